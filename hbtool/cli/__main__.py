@@ -1,0 +1,5 @@
+import sys
+
+from hbtool.cli import main
+
+sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per ``hbtool`` subcommand; each provides ``register(subparsers)``."""

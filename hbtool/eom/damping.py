@@ -1,0 +1,48 @@
+"""Viscous damping matrices built from a linear model."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+
+def undamped_modes(mass: NDArray, stiffness: NDArray) -> tuple[NDArray, NDArray]:
+    """Eigenpairs of K phi = w^2 M phi, ascending, mass-normalised.
+
+    Returns
+    -------
+    omega : ndarray, shape (n,)
+        Angular natural frequencies [rad/s]; rigid-body modes give 0 (negative round-off
+        eigenvalues are clipped).
+    shapes : ndarray, shape (n, n)
+        Mass-normalised mode shapes in columns.
+    """
+    lam, phi = scipy.linalg.eigh(stiffness, mass)
+    return np.sqrt(np.clip(lam, 0.0, None)), phi
+
+
+def rigid_mode_mask(omega: NDArray, rtol: float = 1e-6) -> NDArray[np.bool_]:
+    """True for the modes whose frequency is zero relative to the highest one."""
+    return omega <= rtol * np.max(omega)
+
+
+def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float) -> NDArray:
+    """C = M Phi diag(2 zeta w_r) Phi^T M over the flexible modes; rigid-body modes undamped.
+
+    Parameters
+    ----------
+    mass, stiffness : ndarray, shape (n, n)
+    ratio : float
+        Modal damping ratio zeta of every flexible mode.
+
+    Returns
+    -------
+    ndarray, shape (n, n)
+        Symmetric; annihilates the rigid-body modes, so damping does not resist steady rotation.
+    """
+    omega, phi = undamped_modes(mass, stiffness)
+    flex = ~rigid_mode_mask(omega)
+    mp = mass @ phi[:, flex]
+    c = mp @ np.diag(2.0 * ratio * omega[flex]) @ mp.T
+    return 0.5 * (c + c.T)

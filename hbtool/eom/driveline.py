@@ -1,0 +1,196 @@
+"""Equations of motion of the driveline (spec sections 2 and 5).
+
+Absolute coordinates theta = [th_f, th_h, th_i, th_u, th_o, th_VE2] (rad), body order of
+:data:`hbtool.model.driveline.BODY_NAMES`. Element deformations d = P theta (eq. 7):
+
+    d1 = th_f - th_h                (clutch, rad)
+    d2 = th_h - th_i                (input shaft, rad)
+    d3 = R_ie th_i + R_oe th_o      (engaged mesh, m; > b/2 is drive-flank contact)
+    d4 = R_iu th_i + R_ou th_u      (unloaded mesh, m)
+    d5 = th_o - th_VE2              (axle, rad)
+
+The element forces f(d, ddot) act on the bodies as -P^T f, so
+M theta'' = -P^T f + T(t) and, with G = P M^-1 P^T,
+
+    G^-1 d'' + f(d, d') = G^-1 P M^-1 T(t),
+
+which is closed in d: P annihilates the rigid-body mode (P r = 0), so the uniform rotation
+and any net mean torque drop out exactly. The damping C = P^T C_d P (it annihilates r too)
+contributes C_d d'. This relative system, with the clutch and both meshes as nonlinear
+elements and the input shaft and axle as linear springs, is a
+:class:`~hbtool.eom.system.MechanicalSystem` in d.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hbtool.eom.damping import modal_damping_matrix
+from hbtool.eom.elements import Backlash, ClutchElement
+from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+from hbtool.model.driveline import ELEMENT_NAMES, ELEMENT_UNITS, Driveline
+from hbtool.model.vehicle import Damping, DrivelineCase
+
+CLUTCH, SHAFT, ENGAGED, UNLOADED, AXLE = range(5)
+
+
+def deformation_matrix(driveline: Driveline) -> NDArray[np.float64]:
+    """P (5 x 6) with d = P theta."""
+    r = driveline.radius
+    return np.array(
+        [
+            [1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+            [0.0, 1.0, -1.0, 0.0, 0.0, 0.0],
+            [0.0, 0.0, r.engaged_input, 0.0, r.engaged_output, 0.0],
+            [0.0, 0.0, r.unloaded_input, r.unloaded_gear, 0.0, 0.0],
+            [0.0, 0.0, 0.0, 0.0, 1.0, -1.0],
+        ]
+    )
+
+
+def rigid_body_mode(driveline: Driveline) -> NDArray[np.float64]:
+    """The null vector r of P (P r = 0), scaled so that the flywheel entry is 1."""
+    return np.array([1.0, 1.0, 1.0, -driveline.unloaded_ratio, -driveline.engaged_ratio, -driveline.engaged_ratio])
+
+
+def mass_matrix(driveline: Driveline) -> NDArray[np.float64]:
+    """M = diag(inertias) [kg m^2]."""
+    return np.diag(driveline.inertia.as_tuple())
+
+
+def element_stiffnesses(driveline: Driveline, clutch_stiffness: float | None = None) -> NDArray[np.float64]:
+    """Linear element stiffnesses (k_C, k_i, k_g, k_g, k_VE2), meshes in contact."""
+    kc = driveline.clutch_stiffness if clutch_stiffness is None else clutch_stiffness
+    kg = driveline.mesh.stiffness
+    return np.array([kc, driveline.input_shaft_stiffness, kg, kg, driveline.axle_stiffness])
+
+
+def stiffness_matrix(driveline: Driveline, clutch_stiffness: float | None = None) -> NDArray[np.float64]:
+    """K = P^T diag(k) P of the LTI model (eq. 4)."""
+    p = deformation_matrix(driveline)
+    return p.T @ np.diag(element_stiffnesses(driveline, clutch_stiffness)) @ p
+
+
+def relative_mass_matrix(driveline: Driveline) -> NDArray[np.float64]:
+    """G^-1 = (P M^-1 P^T)^-1, the mass matrix of the relative coordinates d."""
+    p = deformation_matrix(driveline)
+    g = p @ np.diag(1.0 / np.asarray(driveline.inertia.as_tuple())) @ p.T
+    mr = np.linalg.inv(g)
+    return 0.5 * (mr + mr.T)
+
+
+def relative_damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[np.float64]:
+    """C_d (5 x 5) with C = P^T C_d P.
+
+    ``modal``: ``damping.ratio`` on every mode of the relative LTI system, which are the
+    flexible modes of the absolute model (linear clutch stiffness, meshes in contact);
+    built in d, it has no component on the rigid-body mode at all.
+    ``element``: diag(c).
+    """
+    if damping.model == "modal":
+        return modal_damping_matrix(
+            relative_mass_matrix(driveline), np.diag(element_stiffnesses(driveline)), damping.ratio
+        )
+    return np.diag(np.asarray(damping.element, dtype=float))
+
+
+def damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[np.float64]:
+    """Absolute damping matrix C = P^T C_d P (6 x 6); C r = 0 for the rigid-body mode r."""
+    p = deformation_matrix(driveline)
+    return p.T @ relative_damping_matrix(driveline, damping) @ p
+
+
+@dataclass(frozen=True, eq=False)
+class DrivelineModel:
+    """The driveline equations of motion for one case.
+
+    Attributes
+    ----------
+    case : DrivelineCase
+    system : MechanicalSystem
+        The closed relative-coordinate system in d (5 DOFs).
+    deformation : ndarray, shape (5, 6)
+        P.
+    mass_abs, stiffness_abs, damping_abs : ndarray, shape (6, 6)
+        Absolute LTI matrices (stiffness with the linear clutch, meshes in contact).
+    load : ndarray, shape (5, 6)
+        L = G^-1 P M^-1, mapping body torques to generalised forces in d.
+    """
+
+    case: DrivelineCase
+    system: MechanicalSystem
+    deformation: NDArray[np.float64]
+    mass_abs: NDArray[np.float64]
+    stiffness_abs: NDArray[np.float64]
+    damping_abs: NDArray[np.float64]
+    load: NDArray[np.float64]
+
+    @property
+    def firing_omega(self) -> float:
+        """Excitation (firing) angular frequency [rad/s] of the case."""
+        return self.case.operating.firing_omega
+
+
+def body_torques(case: DrivelineCase) -> tuple[NDArray, NDArray, NDArray]:
+    """Mean, cosine and sine body-torque coefficients (6,), (H, 6), (H, 6): engine + drags."""
+    mean = case.drags.body_torques()
+    mean[0] += case.torque.mean
+    a, b = case.torque.cos_sin()
+    cos = np.zeros((a.size, 6))
+    sin = np.zeros((a.size, 6))
+    cos[:, 0] = a
+    sin[:, 0] = b
+    return mean, cos, sin
+
+
+def driveline_model(case: DrivelineCase) -> DrivelineModel:
+    """Build the equations of motion of a case.
+
+    Parameters
+    ----------
+    case : DrivelineCase
+
+    Returns
+    -------
+    DrivelineModel
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> model = driveline_model(load_vehicle().case("B", "wot"))
+    >>> model.system.n_dof, [e.name for e in model.system.elements]
+    (5, ['clutch', 'engaged_mesh', 'unloaded_mesh'])
+    """
+    dl = case.driveline
+    p = deformation_matrix(dl)
+    m = mass_matrix(dl)
+    mr = relative_mass_matrix(dl)
+    cd = relative_damping_matrix(dl, case.damping)
+    load = mr @ p @ np.diag(1.0 / np.diag(m))
+    kr = np.zeros((5, 5))
+    kr[SHAFT, SHAFT] = dl.input_shaft_stiffness
+    kr[AXLE, AXLE] = dl.axle_stiffness
+    unit = np.eye(5)
+    mesh = dl.mesh
+    elements = (
+        ClutchElement(unit[CLUTCH], case.clutch, name="clutch"),
+        Backlash(unit[ENGAGED], mesh.stiffness, 0.5 * mesh.backlash, mesh.law, mesh.sharpness, name="engaged_mesh"),
+        Backlash(unit[UNLOADED], mesh.stiffness, 0.5 * mesh.backlash, mesh.law, mesh.sharpness, name="unloaded_mesh"),
+    )
+    mean, cos, sin = body_torques(case)
+    excitation = HarmonicExcitation(load @ mean, cos @ load.T, sin @ load.T)
+    half_gap = max(0.5 * mesh.backlash, 1e-6)
+    system = MechanicalSystem(
+        mass=mr,
+        damping=cd,
+        stiffness=kr,
+        elements=elements,
+        excitation=excitation,
+        dof_names=ELEMENT_NAMES,
+        dof_units=ELEMENT_UNITS,
+        dof_scale=np.array([0.1, 0.01, half_gap, half_gap, 0.1]),
+    )
+    return DrivelineModel(case, system, p, m, stiffness_matrix(dl), p.T @ cd @ p, load)

@@ -1,0 +1,155 @@
+"""Nonlinear elements of a generic mechanical system.
+
+An element acts on the scalar z = w^T q (and zdot = w^T qdot) of the coordinates q and
+applies the force w f(z, zdot). Every law returns the value and both exact partials,
+vectorised over samples, so that harmonic balance and implicit time integration share
+them. ``degree`` is the polynomial degree of a smooth polynomial law (used by the AFT
+sampling rule) and ``None`` for nonsmooth or non-polynomial laws.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hbtool.exceptions import ModelError
+from hbtool.model import _validate as v
+from hbtool.model.backlash import mesh_force
+from hbtool.model.clutch import ClutchDamper, clutch_torque
+
+Law = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
+
+
+@runtime_checkable
+class NonlinearElement(Protocol):
+    """What a solver needs of a nonlinear element."""
+
+    name: str
+    direction: NDArray[np.float64]
+    degree: int | None
+    uses_velocity: bool
+
+    def law(self, z: NDArray, zdot: NDArray) -> Law:
+        """Force f and partials df/dz, df/dzdot at the samples (z, zdot)."""
+        ...
+
+
+def _direction(name: str, w) -> NDArray[np.float64]:
+    a = np.asarray(w, dtype=float)
+    if a.ndim != 1 or a.size == 0 or not np.all(np.isfinite(a)) or not np.any(a):
+        raise ModelError(f"{name}.direction must be a non-zero finite vector, got {w!r}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class CubicSpring:
+    """f = coefficient * z^3."""
+
+    direction: NDArray[np.float64]
+    coefficient: float
+    name: str = "cubic_spring"
+    degree: int | None = field(default=3, init=False)
+    uses_velocity: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction(self.name, self.direction))
+        object.__setattr__(self, "coefficient", v.finite(f"{self.name}.coefficient", self.coefficient))
+
+    def law(self, z, zdot) -> Law:
+        z = np.asarray(z, float)
+        return self.coefficient * z**3, 3.0 * self.coefficient * z**2, np.zeros_like(z)
+
+
+@dataclass(frozen=True, eq=False)
+class UnilateralSpring:
+    """f = stiffness * (z - gap) for z >= gap, else 0."""
+
+    direction: NDArray[np.float64]
+    stiffness: float
+    gap: float
+    name: str = "unilateral_spring"
+    degree: int | None = field(default=None, init=False)
+    uses_velocity: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction(self.name, self.direction))
+        object.__setattr__(self, "stiffness", v.positive(f"{self.name}.stiffness", self.stiffness))
+        object.__setattr__(self, "gap", v.finite(f"{self.name}.gap", self.gap))
+
+    def law(self, z, zdot) -> Law:
+        z = np.asarray(z, float)
+        on = z >= self.gap
+        return np.where(on, self.stiffness * (z - self.gap), 0.0), np.where(on, self.stiffness, 0.0), np.zeros_like(z)
+
+
+@dataclass(frozen=True, eq=False)
+class Backlash:
+    """Two-sided clearance: f = k (z - gap) for z > gap, k (z + gap) for z < -gap, 0 inside.
+
+    ``law="tanh"`` uses the smoothed form of the paper's eq. 24 with ``sharpness`` [1/z];
+    ``gap`` is the half-clearance (b/2 of a gear mesh).
+    """
+
+    direction: NDArray[np.float64]
+    stiffness: float
+    gap: float
+    law_type: str = "exact"
+    sharpness: float = np.inf
+    name: str = "backlash"
+    degree: int | None = field(default=None, init=False)
+    uses_velocity: bool = field(default=False, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction(self.name, self.direction))
+        object.__setattr__(self, "stiffness", v.positive(f"{self.name}.stiffness", self.stiffness))
+        object.__setattr__(self, "gap", v.nonnegative(f"{self.name}.gap", self.gap))
+        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh"))
+        object.__setattr__(self, "sharpness", v.sharpness(f"{self.name}.sharpness", self.sharpness))
+
+    def law(self, z, zdot) -> Law:
+        f, k = mesh_force(z, self.stiffness, 2.0 * self.gap, self.law_type, self.sharpness)
+        return f, k, np.zeros_like(f)
+
+
+@dataclass(frozen=True, eq=False)
+class TanhFriction:
+    """Regularised dry friction f = force * tanh(zdot / eps)."""
+
+    direction: NDArray[np.float64]
+    force: float
+    eps: float
+    name: str = "tanh_friction"
+    degree: int | None = field(default=None, init=False)
+    uses_velocity: bool = field(default=True, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction(self.name, self.direction))
+        object.__setattr__(self, "force", v.nonnegative(f"{self.name}.force", self.force))
+        object.__setattr__(self, "eps", v.positive(f"{self.name}.eps", self.eps))
+
+    def law(self, z, zdot) -> Law:
+        zdot = np.asarray(zdot, float)
+        t = np.tanh(zdot / self.eps)
+        e = np.exp(-2.0 * np.abs(zdot / self.eps))
+        return self.force * t, np.zeros_like(t), self.force / self.eps * 4.0 * e / (1.0 + e) ** 2
+
+
+@dataclass(frozen=True, eq=False)
+class ClutchElement:
+    """The multi-staged clutch damper law T_C(z, zdot) of :mod:`hbtool.model.clutch`."""
+
+    direction: NDArray[np.float64]
+    clutch: ClutchDamper
+    name: str = "clutch"
+    degree: int | None = field(default=None, init=False)
+    uses_velocity: bool = field(default=True, init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "direction", _direction(self.name, self.direction))
+
+    def law(self, z, zdot) -> Law:
+        return clutch_torque(self.clutch, z, zdot)

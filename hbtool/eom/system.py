@@ -1,0 +1,194 @@
+"""A generic second-order mechanical system with nonlinear elements.
+
+    M q'' + C q' + K q + sum_e w_e f_e(w_e^T q, w_e^T q') = F(t)
+
+with the periodic excitation F(t) = F_0 + sum_{k=1..H_F} (F_ck cos(k w t) + F_sk sin(k w t)),
+w the excitation (fundamental) angular frequency. Every solver of hbtool (time domain,
+harmonic balance, continuation, stability) works on this description.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.eom.elements import NonlinearElement
+from hbtool.exceptions import ModelError
+
+
+def _matrix(name: str, a: ArrayLike, n: int | None = None) -> NDArray[np.float64]:
+    try:
+        m = np.array(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a numeric matrix") from None
+    if m.ndim != 2 or m.shape[0] != m.shape[1]:
+        raise ModelError(f"{name} must be a square matrix, got shape {m.shape}")
+    if n is not None and m.shape[0] != n:
+        raise ModelError(f"{name} must be {n} x {n}, got {m.shape[0]} x {m.shape[1]}")
+    if not np.all(np.isfinite(m)):
+        raise ModelError(f"{name} has non-finite entries")
+    m.setflags(write=False)
+    return m
+
+
+@dataclass(frozen=True, eq=False)
+class HarmonicExcitation:
+    """Periodic forcing F(t) = mean + sum_k cos[k-1] cos(k w t) + sin[k-1] sin(k w t).
+
+    Parameters
+    ----------
+    mean : array_like, shape (n,)
+        Static force F_0.
+    cos, sin : array_like, shape (H_F, n)
+        Coefficients of harmonics k = 1..H_F of the excitation frequency w.
+    """
+
+    mean: NDArray[np.float64]
+    cos: NDArray[np.float64]
+    sin: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        mean = np.atleast_1d(np.asarray(self.mean, dtype=float))
+        n = mean.size
+        c = np.asarray(self.cos, dtype=float).reshape(-1, n) if np.size(self.cos) else np.zeros((0, n))
+        s = np.asarray(self.sin, dtype=float).reshape(-1, n) if np.size(self.sin) else np.zeros((0, n))
+        h = max(c.shape[0], s.shape[0])
+        c = np.vstack([c, np.zeros((h - c.shape[0], n))])
+        s = np.vstack([s, np.zeros((h - s.shape[0], n))])
+        for name, a in (("mean", mean), ("cos", c), ("sin", s)):
+            if not np.all(np.isfinite(a)):
+                raise ModelError(f"excitation {name} has non-finite entries")
+            a.setflags(write=False)
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "cos", c)
+        object.__setattr__(self, "sin", s)
+
+    @property
+    def n_harmonics(self) -> int:
+        """Highest excitation harmonic H_F."""
+        return self.cos.shape[0]
+
+    def __call__(self, t: ArrayLike, omega: float) -> NDArray[np.float64]:
+        """F(t), shape (n,) for scalar t, else (n, len(t))."""
+        t = np.asarray(t, dtype=float)
+        k = np.arange(1, self.n_harmonics + 1)
+        ph = np.multiply.outer(t, k * omega)
+        f = np.cos(ph) @ self.cos + np.sin(ph) @ self.sin + self.mean
+        return np.moveaxis(f, -1, 0)
+
+
+@dataclass(frozen=True, eq=False)
+class MechanicalSystem:
+    """M q'' + C q' + K q + sum_e w_e f_e(w_e^T q, w_e^T q') = F(t).
+
+    Parameters
+    ----------
+    mass, damping, stiffness : array_like, shape (n, n)
+        Linear part; ``mass`` must be symmetric positive definite.
+    elements : tuple of NonlinearElement
+        Each with a direction vector of length n.
+    excitation : HarmonicExcitation
+        Forcing at harmonics of the excitation frequency.
+    dof_names, dof_units : tuple of str
+        Labels and units of the coordinates q.
+    dof_scale : array_like, shape (n,)
+        Typical magnitude of each coordinate (solvers scale unknowns by it).
+    """
+
+    mass: NDArray[np.float64]
+    damping: NDArray[np.float64]
+    stiffness: NDArray[np.float64]
+    elements: tuple[NonlinearElement, ...]
+    excitation: HarmonicExcitation
+    dof_names: tuple[str, ...] = ()
+    dof_units: tuple[str, ...] = ()
+    dof_scale: NDArray[np.float64] | None = None
+    _w: NDArray[np.float64] = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        m = _matrix("mass", self.mass)
+        n = m.shape[0]
+        object.__setattr__(self, "mass", m)
+        object.__setattr__(self, "damping", _matrix("damping", self.damping, n))
+        object.__setattr__(self, "stiffness", _matrix("stiffness", self.stiffness, n))
+        try:
+            np.linalg.cholesky(0.5 * (m + m.T))
+        except np.linalg.LinAlgError:
+            raise ModelError("mass matrix must be symmetric positive definite") from None
+        els = tuple(self.elements)
+        for i, e in enumerate(els):
+            if not isinstance(e, NonlinearElement):
+                raise ModelError(f"elements[{i}] does not provide name/direction/degree/law")
+            if e.direction.shape != (n,):
+                raise ModelError(
+                    f"element {e.name!r} acts on {e.direction.size} coordinates but the system has {n}"
+                )
+        object.__setattr__(self, "elements", els)
+        if self.excitation.mean.size != n:
+            raise ModelError(f"excitation has {self.excitation.mean.size} DOFs but the system has {n}")
+        names = tuple(self.dof_names) or tuple(f"q{i + 1}" for i in range(n))
+        units = tuple(self.dof_units) or ("1",) * n
+        if len(names) != n or len(units) != n:
+            raise ModelError("dof_names and dof_units need one entry per coordinate")
+        object.__setattr__(self, "dof_names", names)
+        object.__setattr__(self, "dof_units", units)
+        scale = np.ones(n) if self.dof_scale is None else np.asarray(self.dof_scale, dtype=float)
+        if scale.shape != (n,) or not np.all(scale > 0) or not np.all(np.isfinite(scale)):
+            raise ModelError(f"dof_scale must be {n} positive finite numbers, got {self.dof_scale!r}")
+        scale.setflags(write=False)
+        object.__setattr__(self, "dof_scale", scale)
+        w = np.array([e.direction for e in els]).reshape(len(els), n)
+        w.setflags(write=False)
+        object.__setattr__(self, "_w", w)
+
+    @property
+    def n_dof(self) -> int:
+        """Number of coordinates n."""
+        return self.mass.shape[0]
+
+    @property
+    def directions(self) -> NDArray[np.float64]:
+        """Element directions stacked, shape (n_elements, n)."""
+        return self._w
+
+    def element_forces(self, q: ArrayLike, qdot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+        """Element forces and partials at samples.
+
+        Parameters
+        ----------
+        q, qdot : array_like, shape (n, ...)
+            Coordinates and velocities (extra axes are samples).
+
+        Returns
+        -------
+        f, dfdz, dfdzdot : ndarray, shape (n_elements, ...)
+        """
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        z = np.tensordot(self._w, q, axes=(1, 0))
+        zd = np.tensordot(self._w, qdot, axes=(1, 0))
+        out = [e.law(z[i], zd[i]) for i, e in enumerate(self.elements)]
+        shape = (len(self.elements),) + q.shape[1:]
+        if not out:
+            zero = np.zeros(shape)
+            return zero, zero, zero
+        return tuple(np.stack([o[j] for o in out]).reshape(shape) for j in range(3))
+
+    def nonlinear_force(self, q: ArrayLike, qdot: ArrayLike) -> NDArray[np.float64]:
+        """sum_e w_e f_e, shape like ``q``."""
+        f, _, _ = self.element_forces(q, qdot)
+        return np.tensordot(self._w, f, axes=(0, 0)) if len(self.elements) else np.zeros_like(np.asarray(q, float))
+
+    def acceleration(self, t: ArrayLike, q: ArrayLike, qdot: ArrayLike, omega: float) -> NDArray[np.float64]:
+        """q'' from the equation of motion, shape like ``q`` (samples along the last axes)."""
+        q = np.asarray(q, dtype=float)
+        qdot = np.asarray(qdot, dtype=float)
+        force = (
+            self.excitation(t, omega).reshape(q.shape)
+            - np.tensordot(self.damping, qdot, axes=(1, 0))
+            - np.tensordot(self.stiffness, q, axes=(1, 0))
+            - self.nonlinear_force(q, qdot)
+        )
+        return np.linalg.solve(self.mass, force.reshape(self.n_dof, -1)).reshape(q.shape)

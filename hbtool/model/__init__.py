@@ -1,0 +1,1 @@
+"""Physical model descriptions: driveline, clutch damper, gear backlash, engine, drag, vehicle."""

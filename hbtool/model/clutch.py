@@ -1,0 +1,304 @@
+"""Multi-staged clutch damper: description and torque law (spec section 3, eqs. 17-22).
+
+Sign convention: d1 = theta_flywheel - theta_hub (rad) is positive when the engine drives
+(wide-open throttle), and the clutch torque T_C acts on the flywheel as -T_C and on the
+hub as +T_C.
+
+The law is T_C(d1, d1dot) = T_S(d) + T_H(d, d1dot) + T_Pr(d) with d = d1 - phi_Pr when a
+pre-load is present (else d = d1). Each part is a sum of tanh switches of sharpness
+``sharpness`` (the paper's s_C = 1e3 in 1/rad and s/rad); ``sharpness = inf`` evaluates
+the sharp, piecewise-linear limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.exceptions import ModelError
+from hbtool.model import _validate as v
+from hbtool.model._smooth import smooth_sign
+
+HYSTERESIS_LAWS = ("paper", "symmetric")
+
+
+@dataclass(frozen=True)
+class ClutchDamper:
+    """A multi-staged clutch damper with hysteresis, pre-load and optional stoppers.
+
+    Parameters
+    ----------
+    name : str
+        Label (e.g. ``"A"``).
+    stiffness : tuple of float, length N
+        Stage stiffnesses k_1..k_N [N m/rad], each >= 0.
+    hysteresis : tuple of float, length N
+        Stage hysteresis levels H_1..H_N [N m], each >= 0 (friction band width in stage j).
+    positive_angles : tuple of float, length N
+        phi_p1 <= ... <= phi_pN [rad], >= 0. The first N-1 are stage transitions, the N-th
+        the end of travel where a positive stopper begins.
+    negative_angles : tuple of float, length N
+        The negative-side angles with their sign, -phi_n1 >= ... >= -phi_nN [rad], <= 0
+        (as listed in the paper's Table 3).
+    preload_positive, preload_negative : float
+        T_Pr1 >= 0 and T_Pr2 <= 0 [N m]; both zero for no pre-load.
+    preload_angle : float
+        phi_Pr [rad]; the law is evaluated at d1 - phi_Pr.
+    stopper_positive, stopper_negative : bool
+        Whether a stopper stage of stiffness ``stopper_stiffness`` begins beyond the last
+        angle on that side (no further hysteresis increment).
+    stopper_stiffness : float
+        Stopper stage stiffness [N m/rad] (the paper: 4 x 1838.0).
+    hysteresis_law : {"paper", "symmetric"}
+        ``"paper"``: eqs. 18-21 (unloading branch continuous across stages);
+        ``"symmetric"``: +-H_j/2 about T_S in stage j.
+    sharpness : float
+        tanh sharpness s_C [1/rad and s/rad]; ``inf`` for the sharp law.
+    """
+
+    name: str
+    stiffness: tuple[float, ...]
+    hysteresis: tuple[float, ...]
+    positive_angles: tuple[float, ...]
+    negative_angles: tuple[float, ...]
+    preload_positive: float = 0.0
+    preload_negative: float = 0.0
+    preload_angle: float = 0.0
+    stopper_positive: bool = False
+    stopper_negative: bool = False
+    stopper_stiffness: float = 4 * 1838.0
+    hysteresis_law: str = "paper"
+    sharpness: float = 1.0e3
+    _field: str = field(default="clutch", repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        f = f"{self._field}.{self.name}" if self._field == "clutch" else self._field
+        k = v.float_tuple(f"{f}.stiffness", self.stiffness)
+        h = v.float_tuple(f"{f}.hysteresis", self.hysteresis)
+        pa = v.float_tuple(f"{f}.positive_angles", self.positive_angles)
+        na = v.float_tuple(f"{f}.negative_angles", self.negative_angles)
+        n = len(k)
+        if n < 1:
+            raise ModelError(f"{f}.stiffness must list at least one stage, got {list(self.stiffness)!r}")
+        for key, seq in (("hysteresis", h), ("positive_angles", pa), ("negative_angles", na)):
+            if len(seq) != n:
+                raise ModelError(
+                    f"{f}.{key} has {len(seq)} entries but {f}.stiffness has {n} stages"
+                )
+        for i, x in enumerate(k):
+            v.nonnegative(f"{f}.stiffness[{i}]", x)
+        for i, x in enumerate(h):
+            v.nonnegative(f"{f}.hysteresis[{i}]", x)
+        for i, x in enumerate(pa):
+            if x < 0:
+                raise ModelError(f"{f}.positive_angles[{i}] must be >= 0, got {x!r}")
+            if i and x < pa[i - 1]:
+                raise ModelError(
+                    f"{f}.positive_angles must be non-decreasing; entry {i} = {x!r} < {pa[i - 1]!r}"
+                )
+        for i, x in enumerate(na):
+            if x > 0:
+                raise ModelError(f"{f}.negative_angles[{i}] must be <= 0, got {x!r}")
+            if i and x > na[i - 1]:
+                raise ModelError(
+                    f"{f}.negative_angles must be non-increasing (more negative); "
+                    f"entry {i} = {x!r} > {na[i - 1]!r}"
+                )
+        tp = v.nonnegative(f"{f}.preload_positive", self.preload_positive)
+        tn = v.finite(f"{f}.preload_negative", self.preload_negative)
+        if tn > 0:
+            raise ModelError(f"{f}.preload_negative must be <= 0, got {self.preload_negative!r}")
+        object.__setattr__(self, "stiffness", k)
+        object.__setattr__(self, "hysteresis", h)
+        object.__setattr__(self, "positive_angles", pa)
+        object.__setattr__(self, "negative_angles", na)
+        object.__setattr__(self, "preload_positive", tp)
+        object.__setattr__(self, "preload_negative", tn)
+        object.__setattr__(self, "preload_angle", v.finite(f"{f}.preload_angle", self.preload_angle))
+        object.__setattr__(
+            self, "stopper_stiffness", v.nonnegative(f"{f}.stopper_stiffness", self.stopper_stiffness)
+        )
+        for key in ("stopper_positive", "stopper_negative"):
+            if not isinstance(getattr(self, key), bool):
+                raise ModelError(f"{f}.{key} must be true or false, got {getattr(self, key)!r}")
+        v.choice(f"{f}.hysteresis_law", self.hysteresis_law, HYSTERESIS_LAWS)
+        object.__setattr__(self, "sharpness", v.sharpness(f"{f}.sharpness", self.sharpness))
+
+    @property
+    def n_stages(self) -> int:
+        """Number of stiffness stages N (stoppers not counted)."""
+        return len(self.stiffness)
+
+    def _switches(self) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """Positive switch angles, negative switch magnitudes and the elastic increments.
+
+        Returns arrays (phi_p, phi_n, dk_p, dk_n) of the stage transitions j = 2..N plus the
+        stoppers; a side without a stopper gets a zero increment there.
+        """
+        k = np.asarray(self.stiffness)
+        pa = np.asarray(self.positive_angles)
+        na = -np.asarray(self.negative_angles)
+        dk_stage = np.diff(k)
+        phi_p = list(pa[:-1])
+        phi_n = list(na[:-1])
+        dk_p = list(dk_stage)
+        dk_n = list(dk_stage)
+        # stoppers are one more switch on each side; a disabled side adds nothing
+        phi_p.append(pa[-1])
+        phi_n.append(na[-1])
+        dk_stop = self.stopper_stiffness - k[-1]
+        dk_p.append(dk_stop if self.stopper_positive else 0.0)
+        dk_n.append(dk_stop if self.stopper_negative else 0.0)
+        return np.array(phi_p), np.array(phi_n), np.array(dk_p), np.array(dk_n)
+
+    def torque(self, d1: ArrayLike, d1dot: ArrayLike):
+        """Shortcut for :func:`clutch_torque` with this damper."""
+        return clutch_torque(self, d1, d1dot)
+
+    def mean_stage_stiffness(self, torque: float) -> float:
+        """Stiffness [N m/rad] of the stage in which the sharp elastic torque equals ``torque``.
+
+        Used as the effective linear clutch stiffness at a mean transmitted torque.
+        """
+        grid = np.linspace(
+            min(self.negative_angles[-1], 0.0) - 0.5, max(self.positive_angles[-1], 0.0) + 0.5, 20001
+        )
+        sharp = _with_sharpness(self, np.inf)
+        ts, dts = elastic_torque(sharp, grid)
+        ts = ts + preload_torque(sharp, grid)[0]
+        i = int(np.searchsorted(ts, torque))
+        i = min(max(i, 1), grid.size - 1)
+        return float(dts[i])
+
+
+def _with_sharpness(c: ClutchDamper, s: float) -> ClutchDamper:
+    from dataclasses import replace
+
+    return replace(c, sharpness=s)
+
+
+def elastic_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Elastic (stiffness) part T_S(d) of eq. 17 and dT_S/dd.
+
+    Parameters
+    ----------
+    c : ClutchDamper
+    d : array_like
+        Clutch deflection measured from the pre-load angle [rad].
+
+    Returns
+    -------
+    torque : ndarray [N m]
+    stiffness : ndarray [N m/rad]
+    """
+    d = np.asarray(d, dtype=float)
+    s = c.sharpness
+    phi_p, phi_n, dk_p, dk_n = c._switches()
+    t = c.stiffness[0] * d
+    dt = np.full_like(d, c.stiffness[0])
+    for pp, pn, kp, kn in zip(phi_p, phi_n, dk_p, dk_n):
+        if kp:
+            u = d - pp
+            th, dth = smooth_sign(u, s)
+            t = t + 0.5 * kp * u * (th + 1.0)
+            dt = dt + 0.5 * kp * ((th + 1.0) + u * dth)
+        if kn:
+            u = d + pn
+            th, dth = smooth_sign(u, s)
+            t = t - 0.5 * kn * u * (th - 1.0)
+            dt = dt - 0.5 * kn * ((th - 1.0) + u * dth)
+    return t, dt
+
+
+def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+    """Dry-friction hysteresis part T_H(d, ddot) of eqs. 18-21 and its two partials.
+
+    Returns
+    -------
+    torque : ndarray [N m]
+    d_torque_d_angle : ndarray [N m/rad]
+    d_torque_d_rate : ndarray [N m s/rad]
+    """
+    d, ddot = np.broadcast_arrays(np.asarray(d, float), np.asarray(ddot, float))
+    s = c.sharpness
+    h = np.asarray(c.hysteresis)
+    sv, dsv = smooth_sign(ddot, s)
+    phi_p = np.asarray(c.positive_angles[:-1])
+    phi_n = -np.asarray(c.negative_angles[:-1])
+    dh = np.diff(h)
+    if c.hysteresis_law == "paper":
+        t = 0.5 * h[-1] * sv
+        dt_dv = 0.5 * h[-1] * dsv
+        dt_dd = np.zeros_like(d)
+        for pp, pn, dhj in zip(phi_p, phi_n, dh):
+            if not dhj:
+                continue
+            a, da = smooth_sign(d - pp, s)
+            b, db = smooth_sign(d + pn, s)
+            q = 0.25 * dhj
+            t = t + q * (a * (1.0 + sv) + b * (1.0 - sv))
+            dt_dd = dt_dd + q * (da * (1.0 + sv) + db * (1.0 - sv))
+            dt_dv = dt_dv + q * (a - b) * dsv
+        return t, dt_dd, dt_dv
+    # symmetric: band H(d) of the stage d is in, centred on T_S
+    band = np.full_like(d, h[0])
+    dband = np.zeros_like(d)
+    for pp, pn, dhj in zip(phi_p, phi_n, dh):
+        if not dhj:
+            continue
+        a, da = smooth_sign(d - pp, s)
+        b, db = smooth_sign(d + pn, s)
+        band = band + dhj * (0.5 * (1.0 + a) + 0.5 * (1.0 - b))
+        dband = dband + dhj * 0.5 * (da - db)
+    return 0.5 * band * sv, 0.5 * dband * sv, 0.5 * band * dsv
+
+
+def preload_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Pre-load part T_Pr(d) of eq. 22 and its derivative; zero without a pre-load."""
+    d = np.asarray(d, dtype=float)
+    if not (c.preload_positive or c.preload_negative):
+        return np.zeros_like(d), np.zeros_like(d)
+    th, dth = smooth_sign(d, c.sharpness)
+    t = 0.5 * c.preload_positive * (th + 1.0) + 0.5 * c.preload_negative * (1.0 - th)
+    return t, 0.5 * (c.preload_positive - c.preload_negative) * dth
+
+
+def clutch_torque(c: ClutchDamper, d1: ArrayLike, d1dot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+    """Clutch damper torque T_C(d1, d1dot) and its exact partial derivatives.
+
+    Vectorised over samples: ``d1`` and ``d1dot`` broadcast against each other.
+
+    Parameters
+    ----------
+    c : ClutchDamper
+        The damper description.
+    d1 : array_like
+        Clutch deflection theta_f - theta_h [rad].
+    d1dot : array_like
+        Its rate [rad/s].
+
+    Returns
+    -------
+    torque : ndarray
+        T_C [N m], positive when it decelerates the flywheel and drives the hub.
+    dtorque_dd1 : ndarray
+        dT_C/dd1 [N m/rad].
+    dtorque_dd1dot : ndarray
+        dT_C/dd1dot [N m s/rad].
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> c = load_vehicle().clutches["A"]
+    >>> t, k, _ = clutch_torque(c, 0.336, 1.0)
+    >>> round(float(k), 1)
+    1838.0
+    """
+    d = np.asarray(d1, dtype=float) - c.preload_angle
+    d, ddot = np.broadcast_arrays(d, np.asarray(d1dot, dtype=float))
+    ts, dts = elastic_torque(c, d)
+    th, dth_dd, dth_dv = hysteresis_torque(c, d, ddot)
+    tp, dtp = preload_torque(c, d)
+    return ts + th + tp, dts + dth_dd + dtp, dth_dv

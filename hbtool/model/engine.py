@@ -1,0 +1,152 @@
+"""Engine torque (spec section 6, eq. 25) and the operating condition.
+
+T_E(t) = T_M + sum_i T_pi cos(i w_p t + phi_pi), w_p = 2 pi f_p, with the firing
+frequency f_p = (cylinders / strokes * 2) * rpm / 60 (4-cylinder 4-stroke: 2 rpm/60 Hz).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.exceptions import ModelError
+from hbtool.model import _validate as v
+
+CONDITIONS = ("wot", "coast")
+
+
+@dataclass(frozen=True)
+class EngineTorque:
+    """Mean torque plus a series of firing harmonics.
+
+    Parameters
+    ----------
+    mean : float
+        T_M [N m].
+    amplitudes : tuple of float
+        T_p1..T_pn [N m], >= 0; harmonic i is at i times the firing frequency.
+    phases : tuple of float
+        phi_p1..phi_pn [rad].
+    """
+
+    mean: float
+    amplitudes: tuple[float, ...]
+    phases: tuple[float, ...]
+    _field: str = "engine"
+
+    def __post_init__(self) -> None:
+        f = self._field
+        object.__setattr__(self, "mean", v.finite(f"{f}.mean", self.mean))
+        a = v.float_tuple(f"{f}.amplitudes", self.amplitudes)
+        p = v.float_tuple(f"{f}.phases", self.phases)
+        if len(a) != len(p):
+            raise ModelError(f"{f}.amplitudes has {len(a)} entries but {f}.phases has {len(p)}")
+        for i, x in enumerate(a):
+            v.nonnegative(f"{f}.amplitudes[{i}]", x)
+        object.__setattr__(self, "amplitudes", a)
+        object.__setattr__(self, "phases", p)
+
+    @property
+    def n_harmonics(self) -> int:
+        """Number of firing harmonics in the series."""
+        return len(self.amplitudes)
+
+    def complex_amplitudes(self) -> NDArray[np.complex128]:
+        """T~_i = T_pi exp(i phi_pi), so that T_E = T_M + Re sum T~_i exp(i i w_p t)."""
+        return np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
+
+    def cos_sin(self) -> tuple[NDArray, NDArray]:
+        """Real Fourier coefficients (a_i, b_i) with T_E = T_M + sum a_i cos + b_i sin."""
+        c = self.complex_amplitudes()
+        return c.real.copy(), -c.imag
+
+    def __call__(self, t: ArrayLike, firing_omega: float) -> NDArray[np.float64]:
+        """Torque [N m] at times ``t`` [s] for the firing angular frequency [rad/s]."""
+        t = np.asarray(t, dtype=float)
+        out = np.full_like(t, self.mean)
+        for i, (a, p) in enumerate(zip(self.amplitudes, self.phases), start=1):
+            out = out + a * np.cos(i * firing_omega * t + p)
+        return out
+
+    @classmethod
+    def from_complex(cls, mean: float, amplitudes: ArrayLike, field: str = "engine") -> "EngineTorque":
+        """Build from complex amplitudes T~_i."""
+        c = np.asarray(amplitudes, dtype=complex)
+        return cls(float(mean), tuple(np.abs(c).tolist()), tuple(np.angle(c).tolist()), field)
+
+
+def coast_effective_torque(idle: EngineTorque, drive: EngineTorque) -> EngineTorque:
+    """Effective coast (tip-out) torque T_Ec = T_idle - T_drive, harmonic by harmonic (eqs. 32-33).
+
+    Both series are subtracted with complex amplitudes at the same firing frequency; a
+    series shorter than the other is padded with zeros.
+
+    Parameters
+    ----------
+    idle : EngineTorque
+        The 700 r/min (idle) torque.
+    drive : EngineTorque
+        The torque before tip-out (3000 r/min WOT).
+
+    Returns
+    -------
+    EngineTorque
+        The effective torque applied at the flywheel under coast.
+    """
+    a, b = idle.complex_amplitudes(), drive.complex_amplitudes()
+    n = max(a.size, b.size)
+    a = np.pad(a, (0, n - a.size))
+    b = np.pad(b, (0, n - b.size))
+    return EngineTorque.from_complex(idle.mean - drive.mean, a - b, field="engine.coast")
+
+
+@dataclass(frozen=True)
+class OperatingCondition:
+    """Engine condition and speed.
+
+    Parameters
+    ----------
+    condition : {"wot", "coast"}
+        Wide-open throttle or coast (tip-out).
+    rpm : float
+        Engine speed [r/min], > 0.
+    cylinders : int
+        Number of cylinders (4).
+    strokes : int
+        2 or 4 (four-stroke: one firing per cylinder every two revolutions).
+    """
+
+    condition: str
+    rpm: float
+    cylinders: int = 4
+    strokes: int = 4
+
+    def __post_init__(self) -> None:
+        v.choice("condition", self.condition, CONDITIONS)
+        object.__setattr__(self, "rpm", v.positive("rpm", self.rpm))
+        if not isinstance(self.cylinders, int) or self.cylinders < 1:
+            raise ModelError(f"engine.cylinders must be a positive integer, got {self.cylinders!r}")
+        if self.strokes not in (2, 4):
+            raise ModelError(f"engine.strokes must be 2 or 4, got {self.strokes!r}")
+
+    @property
+    def firing_order(self) -> float:
+        """Firings per crankshaft revolution (engine order of the firing frequency)."""
+        return self.cylinders * 2.0 / self.strokes
+
+    @property
+    def firing_frequency(self) -> float:
+        """f_p [Hz]."""
+        return self.firing_order * self.rpm / 60.0
+
+    @property
+    def firing_omega(self) -> float:
+        """w_p = 2 pi f_p [rad/s]."""
+        return 2.0 * np.pi * self.firing_frequency
+
+    @property
+    def shaft_speed(self) -> float:
+        """Input-shaft (engine) angular speed w_i = 2 pi rpm/60 [rad/s]."""
+        return 2.0 * np.pi * self.rpm / 60.0

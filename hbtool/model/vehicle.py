@@ -1,0 +1,211 @@
+"""The vehicle: driveline + clutch variants + operating conditions, and one analysis case.
+
+A :class:`Vehicle` is what a configuration file describes (the built-in default is the
+paper's vehicle). :meth:`Vehicle.case` picks one clutch, one condition and an engine
+speed and returns a :class:`DrivelineCase`, the complete physical input of every solver.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
+from typing import Mapping
+
+from hbtool.exceptions import ModelError
+from hbtool.model import _validate as v
+from hbtool.model.clutch import ClutchDamper
+from hbtool.model.drag import COAST_DRAG_MODES, DragTorques, VehicleLoad, wot_drag_torques
+from hbtool.model.driveline import ELEMENT_NAMES, Driveline
+from hbtool.model.engine import CONDITIONS, EngineTorque, OperatingCondition, coast_effective_torque
+
+DAMPING_MODELS = ("modal", "element")
+
+
+@dataclass(frozen=True)
+class Damping:
+    """Viscous damping of the driveline.
+
+    Parameters
+    ----------
+    model : {"modal", "element"}
+        ``"modal"``: ``ratio`` on every flexible mode of the linear model (meshes in contact,
+        linear clutch stiffness), none on the rigid-body mode; ``"element"``: one viscous
+        coefficient per element.
+    ratio : float
+        Modal damping ratio (0.05).
+    element : tuple of 5 float
+        Element coefficients (clutch, input shaft, engaged mesh, unloaded mesh, axle)
+        [N m s/rad, N m s/rad, N s/m, N s/m, N m s/rad], used by ``model="element"``.
+    """
+
+    model: str = "modal"
+    ratio: float = 0.05
+    element: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        v.choice("damping.model", self.model, DAMPING_MODELS)
+        object.__setattr__(self, "ratio", v.nonnegative("damping.ratio", self.ratio))
+        el = v.float_tuple("damping.element", self.element)
+        if len(el) != len(ELEMENT_NAMES):
+            raise ModelError(f"damping.element needs {len(ELEMENT_NAMES)} coefficients, got {len(el)}")
+        for name, c in zip(ELEMENT_NAMES, el):
+            v.nonnegative(f"damping.element.{name}", c)
+        object.__setattr__(self, "element", el)
+
+
+@dataclass(frozen=True)
+class ConditionSpec:
+    """One engine condition at its reference speed: torque, drags and stopper use.
+
+    Parameters
+    ----------
+    name : {"wot", "coast"}
+    rpm : float
+        Reference engine speed [r/min] at which the torque harmonics are given.
+    torque : EngineTorque
+        Torque applied at the flywheel (for coast: the effective tip-out torque).
+    drags : DragTorques
+    stoppers : bool
+        Whether the clutches' enabled stoppers are used under this condition.
+    """
+
+    name: str
+    rpm: float
+    torque: EngineTorque
+    drags: DragTorques
+    stoppers: bool
+
+    def __post_init__(self) -> None:
+        v.choice("condition", self.name, CONDITIONS)
+        object.__setattr__(self, "rpm", v.positive(f"condition.{self.name}.rpm", self.rpm))
+
+
+@dataclass(frozen=True)
+class DrivelineCase:
+    """Everything a solver needs for one clutch, one condition and one engine speed.
+
+    Parameters
+    ----------
+    driveline : Driveline
+    clutch : ClutchDamper
+        With the stoppers that this condition uses.
+    torque : EngineTorque
+        Flywheel torque (held at the condition's reference values over engine speed).
+    drags : DragTorques
+    operating : OperatingCondition
+        Condition name and engine speed [r/min].
+    damping : Damping
+    """
+
+    driveline: Driveline
+    clutch: ClutchDamper
+    torque: EngineTorque
+    drags: DragTorques
+    operating: OperatingCondition
+    damping: Damping
+
+    @property
+    def label(self) -> str:
+        """Short label, e.g. ``"A-wot-1800"``."""
+        return f"{self.clutch.name}-{self.operating.condition}-{self.operating.rpm:g}"
+
+    def at_rpm(self, rpm: float) -> "DrivelineCase":
+        """The same case at another engine speed (torque and drags unchanged)."""
+        return replace(self, operating=replace(self.operating, rpm=rpm))
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A driveline with its clutch variants and operating conditions.
+
+    Parameters
+    ----------
+    driveline : Driveline
+    damping : Damping
+    load : VehicleLoad
+    clutches : mapping of str to ClutchDamper
+    conditions : mapping of str to ConditionSpec
+    cylinders, strokes : int
+    config : mapping
+        The configuration (TOML) dictionary this vehicle was built from (provenance).
+    """
+
+    driveline: Driveline
+    damping: Damping
+    load: VehicleLoad
+    clutches: Mapping[str, ClutchDamper]
+    conditions: Mapping[str, ConditionSpec]
+    cylinders: int = 4
+    strokes: int = 4
+    config: Mapping = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "clutches", MappingProxyType(dict(self.clutches)))
+        object.__setattr__(self, "conditions", MappingProxyType(dict(self.conditions)))
+
+    def case(self, clutch: str, condition: str, rpm: float | None = None) -> DrivelineCase:
+        """One analysis case.
+
+        Parameters
+        ----------
+        clutch : str
+            A clutch name of this vehicle (``"A"``, ``"B"``, ``"C"`` in the default).
+        condition : {"wot", "coast"}
+        rpm : float, optional
+            Engine speed [r/min]; default: the condition's reference speed.
+
+        Returns
+        -------
+        DrivelineCase
+
+        Examples
+        --------
+        >>> from hbtool.config import load_vehicle
+        >>> case = load_vehicle().case("A", "wot", 1800)
+        >>> case.operating.firing_frequency
+        60.0
+        """
+        if clutch not in self.clutches:
+            raise ModelError(f"unknown clutch {clutch!r}; this vehicle has {', '.join(self.clutches)}")
+        if condition not in self.conditions:
+            raise ModelError(f"unknown condition {condition!r}; use one of {', '.join(self.conditions)}")
+        spec = self.conditions[condition]
+        c = self.clutches[clutch]
+        if not spec.stoppers:
+            c = replace(c, stopper_positive=False, stopper_negative=False)
+        op = OperatingCondition(condition, spec.rpm if rpm is None else rpm, self.cylinders, self.strokes)
+        return DrivelineCase(self.driveline, c, spec.torque, spec.drags, op, self.damping)
+
+
+def build_conditions(
+    driveline: Driveline,
+    load: VehicleLoad,
+    wot: tuple[float, EngineTorque, bool],
+    coast: tuple[float, EngineTorque, float, EngineTorque, bool, str],
+) -> dict[str, ConditionSpec]:
+    """WOT and coast condition specs from the engine data (spec sections 6-7).
+
+    Parameters
+    ----------
+    wot : (rpm, torque, stoppers)
+    coast : (idle_rpm, idle_torque, drive_rpm, drive_torque, stoppers, drag_mode)
+        ``drag_mode`` ``"unloaded_only"`` (default: T_Ec plus the unloaded-gear drag at the
+        pre-tip-out WOT state) or ``"literal"`` (T_Ec plus all four drags).
+    """
+    import math
+
+    rpm_w, tq_w, stop_w = wot
+    drags_w, _ = wot_drag_torques(tq_w.mean, 2 * math.pi * rpm_w / 60, driveline, load)
+    idle_rpm, idle, drive_rpm, drive, stop_c, mode = coast
+    v.positive("condition.coast.idle.rpm", idle_rpm)
+    v.choice("condition.coast.drag", mode, COAST_DRAG_MODES)
+    drags_pre, _ = wot_drag_torques(drive.mean, 2 * math.pi * v.positive("condition.coast.drive.rpm", drive_rpm) / 60,
+                                    driveline, load)
+    if mode == "unloaded_only":
+        drags_c = DragTorques(0.0, drags_pre.unloaded_gear, 0.0, 0.0)
+    else:
+        drags_c = drags_pre
+    return {
+        "wot": ConditionSpec("wot", rpm_w, tq_w, drags_w, stop_w),
+        "coast": ConditionSpec("coast", drive_rpm, coast_effective_torque(idle, drive), drags_c, stop_c),
+    }

@@ -1,0 +1,27 @@
+"""Shared figure helpers: headless backend, figure creation, saving."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def new_axes(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (7.0, 4.5), **kw):
+    """A new figure and its axes (no pyplot state is kept after saving)."""
+    fig, ax = plt.subplots(nrows, ncols, figsize=figsize, **kw)
+    return fig, ax
+
+
+def save_figure(fig, path: str | Path) -> Path:
+    """Save ``fig`` as PNG (parent folders created) and close it."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(p, dpi=120)
+    plt.close(fig)
+    return p

@@ -1,0 +1,151 @@
+"""Linear analysis of M q'' + C q' + K q = F: natural frequencies, damping ratios, FRFs.
+
+Generic in (M, C, K); :func:`driveline_modes` and :func:`driveline_mobility` apply it to
+the LTI driveline of spec section 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.eom.damping import rigid_mode_mask, undamped_modes
+from hbtool.eom.driveline import (
+    damping_matrix,
+    deformation_matrix,
+    element_stiffnesses,
+    mass_matrix,
+    relative_damping_matrix,
+    relative_mass_matrix,
+    stiffness_matrix,
+)
+from hbtool.exceptions import ModelError
+from hbtool.model.driveline import BODY_NAMES, Driveline
+from hbtool.model.vehicle import Damping
+
+
+@dataclass(frozen=True)
+class ModalResult:
+    """Flexible modes of a linear system.
+
+    Attributes
+    ----------
+    frequencies_hz : ndarray, shape (m,)
+        Undamped natural frequencies [Hz], ascending, rigid-body modes excluded.
+    damping_ratios : ndarray, shape (m,)
+        Damping ratio of each mode, from the damped (state-space) eigenvalues.
+    shapes : ndarray, shape (n, m)
+        Mass-normalised undamped mode shapes (columns).
+    """
+
+    frequencies_hz: NDArray[np.float64]
+    damping_ratios: NDArray[np.float64]
+    shapes: NDArray[np.float64]
+
+
+def damped_eigenvalues(mass: NDArray, damping: NDArray, stiffness: NDArray) -> NDArray[np.complex128]:
+    """Eigenvalues s of det(s^2 M + s C + K) = 0 (state-space companion form)."""
+    n = mass.shape[0]
+    a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)]])
+    return scipy.linalg.eigvals(a)
+
+
+def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) -> ModalResult:
+    """Natural frequencies, damping ratios and mode shapes of the flexible modes.
+
+    Each undamped mode is paired with the damped eigenvalue (upper half-plane) closest to
+    i w_r; its damping ratio is -Re(s)/|s|.
+
+    Parameters
+    ----------
+    mass, damping, stiffness : array_like, shape (n, n)
+
+    Returns
+    -------
+    ModalResult
+    """
+    m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
+    omega, phi = undamped_modes(m, k)
+    flex = ~rigid_mode_mask(omega)
+    s = damped_eigenvalues(m, c, k)
+    s = s[s.imag > 0]
+    zeta = []
+    for w in omega[flex]:
+        j = int(np.argmin(np.abs(np.abs(s) - w))) if s.size else -1
+        zeta.append(float(-s[j].real / abs(s[j])) if j >= 0 else 1.0)
+    return ModalResult(omega[flex] / (2 * np.pi), np.asarray(zeta), phi[:, flex])
+
+
+def receptance(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, omega: ArrayLike,
+               drive: int) -> NDArray[np.complex128]:
+    """Receptance H_j(w) = Q_j / F_drive of all coordinates, shape (n, len(omega)).
+
+    Parameters
+    ----------
+    omega : array_like
+        Angular frequencies [rad/s], > 0 for a system with a rigid-body mode.
+    drive : int
+        Index of the driven coordinate.
+    """
+    m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    n = m.shape[0]
+    if not 0 <= drive < n:
+        raise ModelError(f"drive index {drive} is outside 0..{n - 1}")
+    f = np.zeros(n)
+    f[drive] = 1.0
+    out = np.empty((n, w.size), dtype=complex)
+    for i, wi in enumerate(w):
+        out[:, i] = np.linalg.solve(k - wi**2 * m + 1j * wi * c, f)
+    return out
+
+
+def driveline_modes(driveline: Driveline, damping: Damping) -> ModalResult:
+    """Flexible modes of the LTI driveline (linear clutch, meshes in contact).
+
+    Computed in the relative coordinates, where the rigid-body mode is absent exactly;
+    the mode shapes are returned in absolute coordinates (6 bodies), M-normalised.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> v = load_vehicle()
+    >>> [round(f, 1) for f in driveline_modes(v.driveline, v.damping).frequencies_hz[:3]]
+    [7.6, 60.6, 272.8]
+    """
+    mr = relative_mass_matrix(driveline)
+    kd = np.diag(element_stiffnesses(driveline))
+    cd = relative_damping_matrix(driveline, damping)
+    rel = modal_analysis(mr, cd, kd)
+    # absolute shapes: theta = M^-1 P^T G^-1 d (the M-orthogonal complement of the rigid mode)
+    p = deformation_matrix(driveline)
+    m = mass_matrix(driveline)
+    theta = np.linalg.solve(m, p.T @ mr @ rel.shapes)
+    theta /= np.sqrt(np.einsum("ij,ij->j", theta, m @ theta))
+    return ModalResult(rel.frequencies_hz, rel.damping_ratios, theta)
+
+
+def driveline_mobility(driveline: Driveline, damping: Damping, frequency_hz: ArrayLike) -> dict[str, NDArray]:
+    """Torsional mobilities Y_jf = i w Theta_j / T_f for a unit torque at the flywheel (eqs. 5-6).
+
+    Parameters
+    ----------
+    frequency_hz : array_like
+        Frequencies [Hz], > 0.
+
+    Returns
+    -------
+    dict
+        ``{"flywheel": Y_ff, "clutch_hub": Y_hf, "input_shaft": Y_if, ...}`` for every body,
+        complex arrays [rad/(N m s)].
+    """
+    f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
+    if np.any(f <= 0):
+        raise ModelError("FRF frequencies must be > 0 Hz (the driveline has a rigid-body mode)")
+    w = 2 * np.pi * f
+    h = receptance(mass_matrix(driveline), damping_matrix(driveline, damping), stiffness_matrix(driveline), w, 0)
+    y = 1j * w * h
+    return {name: y[i] for i, name in enumerate(BODY_NAMES)}

@@ -1,0 +1,91 @@
+"""The main study (``hbtool run`` / ``make run``) on a vehicle: a list of steps, each writing
+figures and data into the output folder and returning a few lines for ``report.md``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hbtool.model.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one study step produced: a report section and the files it wrote."""
+
+    title: str
+    lines: tuple[str, ...]
+    files: tuple[str, ...]
+    wall_time_s: float
+
+
+def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
+    """Modes and mobility FRFs of the LTI driveline."""
+    from hbtool.plots._style import save_figure
+    from hbtool.plots.linear import mobility_plot
+    from hbtool.solvers.linear import driveline_mobility, driveline_modes
+
+    t0 = time.perf_counter()
+    modes = driveline_modes(vehicle.driveline, vehicle.damping)
+    (out / "modes.json").write_text(json.dumps({
+        "natural_frequencies_hz": modes.frequencies_hz.tolist(),
+        "damping_ratios": modes.damping_ratios.tolist()}, indent=2))
+    f = np.geomspace(1.0, 1000.0, 2000)
+    save_figure(mobility_plot(f, driveline_mobility(vehicle.driveline, vehicle.damping, f), modes.frequencies_hz),
+                out / "frf.png")
+    lines = ["| mode | ours [Hz] | paper [Hz] |", "|---|---|---|"]
+    for i, (fo, fp) in enumerate(zip(modes.frequencies_hz, (7.6, 60.6, 273.0, None, None)), start=1):
+        lines.append(f"| {i} | {fo:.1f} | {fp if fp else '-'} |")
+    return StepResult("Linear model: natural frequencies", tuple(lines), ("modes.json", "frf.png"),
+                      time.perf_counter() - t0)
+
+
+def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
+    """Clutch characteristics of every clutch (with the coast stoppers)."""
+    from hbtool.plots._style import save_figure
+    from hbtool.plots.clutch import clutch_curves_plot
+
+    t0 = time.perf_counter()
+    clutches = [vehicle.case(n, "coast").clutch for n in vehicle.clutches]
+    save_figure(clutch_curves_plot(clutches), out / "clutch.png")
+    lines = [f"- clutch {c.name}: {c.n_stages} stages, k = {', '.join(f'{k:g}' for k in c.stiffness)} N m/rad"
+             for c in clutches]
+    return StepResult("Clutch dampers", tuple(lines), ("clutch.png",), time.perf_counter() - t0)
+
+
+DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch)
+
+
+def run_study(vehicle: Vehicle, out_dir: str | Path, steps=DEFAULT_STEPS, progress=None) -> list[StepResult]:
+    """Run the study steps and write ``report.md`` into ``out_dir``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    out_dir : str or Path
+    steps : sequence of callables ``(vehicle, out) -> StepResult``
+    progress : callable, optional
+        Called with each step's name before it runs.
+
+    Returns
+    -------
+    list of StepResult
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = []
+    for step in steps:
+        if progress is not None:
+            progress(step.__name__)
+        results.append(step(vehicle, out))
+    lines = ["# hbtool study report", ""]
+    for r in results:
+        lines += [f"## {r.title}", "", *r.lines, "", f"Files: {', '.join(r.files)} ({r.wall_time_s:.2f} s)", ""]
+    (out / "report.md").write_text("\n".join(lines))
+    return results
