@@ -195,6 +195,7 @@ def build_conditions(
     import math
 
     rpm_w, tq_w, stop_w = wot
+    v.positive("condition.wot.rpm", rpm_w)
     drags_w, _ = wot_drag_torques(tq_w.mean, 2 * math.pi * rpm_w / 60, driveline, load)
     idle_rpm, idle, drive_rpm, drive, stop_c, mode = coast
     v.positive("condition.coast.idle.rpm", idle_rpm)
