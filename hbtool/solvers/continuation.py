@@ -1,0 +1,472 @@
+"""Pseudo-arc-length continuation of the solutions of R(x, lam) = 0 in a scalar parameter.
+
+Generic: ``fun(x, lam) -> (R, dR/dx, dR/dlam)`` with R of length n and x of length n,
+in well-scaled (order-one) variables; the harmonic-balance residual is one such function.
+
+Method
+------
+Tangent predictor: t solves [dR/dx, dR/dlam; t_prev^T] t = [0; 1], normalised in the
+weighted norm ||(dx, w dlam)||, so the orientation never flips at a fold. Corrector: Newton
+on the bordered system [R = 0; t^T W ((x, lam) - (x_p, lam_p)) = 0] (the pseudo-arc-length
+hyperplane orthogonal to the tangent). Step control: the step grows or shrinks with the
+ratio of a target to the actual Newton iteration count and shrinks when the tangent turns
+by more than ``max_turn`` between points; a failed corrector halves the step, and the run
+stops with an explicit message when the step falls below ``ds_min``. Every accepted point
+is kept, whatever ends the run.
+
+Test functions along the branch: the parameter component of the tangent (a sign change is
+a fold) and the sign of det of the bordered Jacobian (a sign change without a fold is a
+branch point); further user test functions (e.g. Floquet-based) come in through
+``monitors``. Each detected change is located by bisection along the arc to ``locate_tol``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from hbtool.exceptions import ModelError
+
+Residual = Callable[[NDArray, float], tuple[NDArray, NDArray, NDArray]]
+
+STATUS_MESSAGES = {
+    0: "reached the end of the parameter range",
+    1: "reached the maximum number of steps",
+    2: "left the parameter bounds",
+    -1: "the first point did not converge",
+    -2: "the step size fell below ds_min",
+    -3: "interrupted",
+    -4: "stopped by the callback",
+    -5: "the wall-time budget was used up",
+}
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """Options of :func:`continue_branch` (validated at construction).
+
+    Parameters
+    ----------
+    ds : float
+        Initial step in the weighted arc length (scaled variables).
+    ds_min, ds_max : float
+        Step bounds, 0 < ds_min <= ds <= ds_max.
+    max_steps : int
+        Maximum number of accepted steps.
+    param_weight : float
+        Weight w of the parameter in the arc-length norm ||(dx, w dlam)||.
+    newton_tol : float
+        Corrector convergence: max-norm of R (scaled) below this.
+    newton_max_iter : int
+        Corrector iteration limit.
+    target_iterations : int
+        Newton iterations aimed at per step (step control).
+    max_turn : float
+        Largest accepted angle [rad] between successive tangents.
+    growth : float
+        Largest step growth factor per step (> 1).
+    lam_bounds : (float, float) or None
+        Parameter bounds; default: the continuation span.
+    detect_folds, detect_branch_points : bool
+        Monitor the tangent's parameter component and the bordered determinant.
+    locate_tol : float
+        Bisection stops when the bracket is shorter than this both in the parameter and in
+        the arc length (at a fold the parameter error is then O(locate_tol^2)).
+    max_wall_time : float
+        Wall-time budget [s] (inf for none).
+    """
+
+    ds: float = 0.05
+    ds_min: float = 1e-6
+    ds_max: float = 0.5
+    max_steps: int = 500
+    param_weight: float = 1.0
+    newton_tol: float = 1e-9
+    newton_max_iter: int = 12
+    target_iterations: int = 4
+    max_turn: float = 0.5
+    growth: float = 2.0
+    lam_bounds: tuple[float, float] | None = None
+    detect_folds: bool = True
+    detect_branch_points: bool = True
+    locate_tol: float = 1e-6
+    max_wall_time: float = math.inf
+
+    def __post_init__(self) -> None:
+        if not (0 < self.ds_min <= self.ds <= self.ds_max) or not math.isfinite(self.ds_max):
+            raise ModelError(
+                f"need 0 < ds_min <= ds <= ds_max < inf; got ds_min={self.ds_min}, ds={self.ds}, ds_max={self.ds_max}"
+            )
+        for name in ("max_steps", "newton_max_iter", "target_iterations"):
+            if int(getattr(self, name)) < 1:
+                raise ModelError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if not self.param_weight > 0:
+            raise ModelError(f"param_weight must be > 0, got {self.param_weight!r}")
+        if not self.newton_tol > 0:
+            raise ModelError(f"newton_tol must be > 0, got {self.newton_tol!r}")
+        if not 0 < self.max_turn <= math.pi:
+            raise ModelError(f"max_turn must be in (0, pi], got {self.max_turn!r}")
+        if not self.growth > 1:
+            raise ModelError(f"growth must be > 1, got {self.growth!r}")
+        if self.lam_bounds is not None and not self.lam_bounds[0] < self.lam_bounds[1]:
+            raise ModelError(f"lam_bounds must be (lo, hi) with lo < hi, got {self.lam_bounds!r}")
+        if not self.locate_tol > 0:
+            raise ModelError(f"locate_tol must be > 0, got {self.locate_tol!r}")
+
+
+@dataclass(frozen=True)
+class SpecialPoint:
+    """A bifurcation located on the branch.
+
+    Attributes
+    ----------
+    kind : str
+        ``"fold"``, ``"branch-point"`` or a monitor's name (e.g. ``"period-doubling"``).
+    lam : float
+        Located parameter value.
+    bracket : (float, float)
+        Parameter values of the final bisection bracket.
+    index : int
+        Index of the accepted point just before it.
+    x : ndarray
+        The state at ``lam``.
+    located : bool
+        False when the bisection did not converge (``lam`` is then the bracket midpoint).
+    """
+
+    kind: str
+    lam: float
+    bracket: tuple[float, float]
+    index: int
+    x: NDArray[np.float64] = field(repr=False)
+    located: bool = True
+
+
+@dataclass(frozen=True)
+class ContinuationResult:
+    """A traced branch: every accepted point, whatever ended the run.
+
+    Attributes
+    ----------
+    success : bool
+        True if the run reached the end of the range (status 0).
+    status : int
+        See :data:`STATUS_MESSAGES`.
+    message : str
+    x : ndarray, shape (n_points, n)
+    lam : ndarray, shape (n_points,)
+    arclength : ndarray, shape (n_points,)
+        Cumulative weighted arc length.
+    tangent_lam : ndarray, shape (n_points,)
+        Parameter component of the unit tangent (its sign changes at folds).
+    newton_iterations : ndarray of int, shape (n_points,)
+    residual_norm : ndarray, shape (n_points,)
+        Scaled max-norm of R at each point.
+    special_points : tuple of SpecialPoint
+    monitors : dict of str to ndarray
+        Values of the monitor functions at each point.
+    n_rejected : int
+        Rejected steps (corrector failure or too large a turn).
+    wall_time_s : float
+    """
+
+    success: bool
+    status: int
+    message: str
+    x: NDArray[np.float64]
+    lam: NDArray[np.float64]
+    arclength: NDArray[np.float64]
+    tangent_lam: NDArray[np.float64]
+    newton_iterations: NDArray[np.int64]
+    residual_norm: NDArray[np.float64]
+    special_points: tuple[SpecialPoint, ...]
+    monitors: dict[str, NDArray[np.float64]]
+    n_rejected: int
+    wall_time_s: float
+
+    @property
+    def n_points(self) -> int:
+        """Number of accepted points."""
+        return self.lam.size
+
+
+def newton_fixed(fun: Residual, x0: NDArray, lam: float, tol: float, max_iter: int) -> tuple[NDArray, int, float, bool]:
+    """Newton on R(x, lam) = 0 at fixed lam with a backtracking line search on ||R||.
+
+    Returns (x, iterations, residual max-norm, converged); never raises on numerical failure.
+    """
+    x = np.array(x0, dtype=float)
+    r, jx, _ = fun(x, lam)
+    nr = float(np.max(np.abs(r))) if r.size else 0.0
+    for it in range(1, max_iter + 1):
+        if nr < tol:
+            return x, it - 1, nr, True
+        try:
+            dx = scipy.linalg.solve(jx, -r, check_finite=False)
+        except (scipy.linalg.LinAlgError, ValueError):
+            return x, it, nr, False
+        step = 1.0
+        while step > 1e-4:
+            xt = x + step * dx
+            rt, jt, _ = fun(xt, lam)
+            nt = float(np.max(np.abs(rt)))
+            if np.isfinite(nt) and nt < (1 - 1e-4 * step) * nr or nt < tol:
+                break
+            step *= 0.5
+        else:
+            return x, it, nr, False
+        x, r, jx, nr = xt, rt, jt, nt
+    return x, max_iter, nr, nr < tol
+
+
+def _tangent(jx: NDArray, jl: NDArray, prev: NDArray, weight: float) -> tuple[NDArray, float]:
+    """Unit tangent (weighted) oriented along ``prev``, and sign(det) of the bordered matrix."""
+    n = jx.shape[0]
+    a = np.zeros((n + 1, n + 1))
+    a[:n, :n] = jx
+    a[:n, n] = jl
+    a[n, :] = prev
+    rhs = np.zeros(n + 1)
+    rhs[n] = 1.0
+    lu, piv = scipy.linalg.lu_factor(a, check_finite=False)
+    t = scipy.linalg.lu_solve((lu, piv), rhs, check_finite=False)
+    t /= math.sqrt(float(t[:n] @ t[:n]) + (weight * t[n]) ** 2)
+    # det sign of the bordered matrix with the tangent itself as the last row
+    a[n, :n] = t[:n]
+    a[n, n] = weight**2 * t[n]
+    lu, piv = scipy.linalg.lu_factor(a, check_finite=False)
+    sign = np.prod(np.sign(np.diag(lu))) * (-1) ** int(np.sum(piv != np.arange(n + 1)))
+    return t, float(sign)
+
+
+def _corrector(fun: Residual, xp: NDArray, lp: float, t: NDArray, weight: float, tol: float,
+               max_iter: int) -> tuple[NDArray, float, int, float, bool]:
+    """Newton on [R; t^T W (y - y_p)] = 0 from the predicted point (xp, lp)."""
+    n = xp.size
+    x, lam = xp.copy(), lp
+    tw = t.copy()
+    tw[n] *= weight**2
+    nr = math.inf
+    for it in range(1, max_iter + 1):
+        r, jx, jl = fun(x, lam)
+        nr = float(np.max(np.abs(r)))
+        if not np.isfinite(nr):
+            return x, lam, it, nr, False
+        g = float(tw[:n] @ (x - xp) + tw[n] * (lam - lp))
+        if nr < tol and abs(g) < tol:
+            return x, lam, it - 1, nr, True
+        a = np.zeros((n + 1, n + 1))
+        a[:n, :n] = jx
+        a[:n, n] = jl
+        a[n, :] = tw
+        try:
+            dy = scipy.linalg.solve(a, -np.append(r, g), check_finite=False)
+        except (scipy.linalg.LinAlgError, ValueError):
+            return x, lam, it, nr, False
+        if not np.all(np.isfinite(dy)):
+            return x, lam, it, nr, False
+        x = x + dy[:n]
+        lam = lam + dy[n]
+    r, _, _ = fun(x, lam)
+    nr = float(np.max(np.abs(r)))
+    return x, lam, max_iter, nr, nr < tol
+
+
+def continue_branch(
+    fun: Residual,
+    x0: NDArray,
+    lam_start: float,
+    lam_end: float,
+    options: ContinuationOptions | None = None,
+    monitors: dict[str, Callable[[NDArray, float], float]] | None = None,
+    callback: Callable[[int, NDArray, float], bool | None] | None = None,
+) -> ContinuationResult:
+    """Trace the branch of R(x, lam) = 0 from ``lam_start`` towards ``lam_end``.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x, lam) -> (R, dR/dx, dR/dlam)``, shapes (n,), (n, n), (n,), in scaled variables.
+    x0 : array_like, shape (n,)
+        Initial guess at ``lam_start`` (corrected by Newton at fixed lam first).
+    lam_start, lam_end : float
+        Parameter span; the run ends when the branch reaches ``lam_end`` (the last point is
+        corrected onto it exactly).
+    options : ContinuationOptions, optional
+    monitors : dict, optional
+        ``name -> f(x, lam)``: scalar test functions; a sign change between two points is
+        located by bisection and reported as a special point of kind ``name``.
+    callback : callable, optional
+        ``callback(index, x, lam)`` after every accepted point; returning True stops the run
+        (status -4).
+
+    Returns
+    -------
+    ContinuationResult
+        Never raises on numerical failure; KeyboardInterrupt ends the run with status -3
+        and the points traced so far.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> fun = lambda x, l: (np.array([x[0]**3 - x[0] + l]), np.array([[3*x[0]**2 - 1]]), np.array([1.0]))
+    >>> res = continue_branch(fun, np.array([-1.3247]), -1.0, 1.0)
+    >>> res.success, [p.kind for p in res.special_points]
+    (True, ['fold', 'fold'])
+    """
+    opt = options or ContinuationOptions()
+    monitors = dict(monitors or {})
+    t_start = time.perf_counter()
+    direction = 1.0 if lam_end >= lam_start else -1.0
+    lo, hi = opt.lam_bounds if opt.lam_bounds is not None else (min(lam_start, lam_end), max(lam_start, lam_end))
+    w = opt.param_weight
+    xs: list[NDArray] = []
+    lams: list[float] = []
+    arcs: list[float] = []
+    tls: list[float] = []
+    its: list[int] = []
+    res_norms: list[float] = []
+    mon_vals: dict[str, list[float]] = {k: [] for k in monitors}
+    dets: list[float] = []
+    specials: list[SpecialPoint] = []
+    n_rejected = 0
+
+    def finish(status: int, detail: str = "") -> ContinuationResult:
+        n = len(lams)
+        msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
+        return ContinuationResult(
+            success=status == 0, status=status, message=msg,
+            x=np.array(xs).reshape(n, -1) if n else np.zeros((0, np.size(x0))),
+            lam=np.array(lams), arclength=np.array(arcs), tangent_lam=np.array(tls),
+            newton_iterations=np.array(its, dtype=np.int64), residual_norm=np.array(res_norms),
+            special_points=tuple(specials), monitors={k: np.array(v) for k, v in mon_vals.items()},
+            n_rejected=n_rejected, wall_time_s=time.perf_counter() - t_start,
+        )
+
+    try:
+        x, it, nr, ok = newton_fixed(fun, np.asarray(x0, float), lam_start, opt.newton_tol, 4 * opt.newton_max_iter)
+        if not ok:
+            return finish(-1, f"residual {nr:.3e} after {it} Newton iterations at lam={lam_start:g}")
+        n = x.size
+        _, jx, jl = fun(x, lam_start)
+        prev = np.zeros(n + 1)
+        prev[n] = direction
+        t, det_sign = _tangent(jx, jl, prev, w)
+
+        def accept(x, lam, t, it, nr, det_sign, ds):
+            xs.append(x)
+            lams.append(lam)
+            arcs.append(arcs[-1] + ds if arcs else 0.0)
+            tls.append(float(t[-1]))
+            its.append(it)
+            res_norms.append(nr)
+            dets.append(det_sign)
+            for k, f in monitors.items():
+                mon_vals[k].append(float(f(x, lam)))
+            if callback is not None and callback(len(lams) - 1, x, lam):
+                return True
+            return False
+
+        if accept(x, lam_start, t, it, nr, det_sign, 0.0):
+            return finish(-4)
+        lam = lam_start
+        ds = opt.ds
+        for _step in range(opt.max_steps):
+            if time.perf_counter() - t_start > opt.max_wall_time:
+                return finish(-5, f"after {len(lams)} points at lam={lam:g}")
+            while True:
+                xp = x + ds * t[:n]
+                lp = lam + ds * t[n]
+                xn, ln, itn, nrn, ok = _corrector(fun, xp, lp, t, w, opt.newton_tol, opt.newton_max_iter)
+                turn = math.inf
+                if ok:
+                    _, jx, jl = fun(xn, ln)
+                    tn, det_n = _tangent(jx, jl, t, w)
+                    cosang = float(tn[:n] @ t[:n] + w**2 * tn[n] * t[n])
+                    turn = math.acos(max(-1.0, min(1.0, cosang)))
+                if ok and turn <= opt.max_turn:
+                    break
+                n_rejected += 1
+                ds *= 0.5
+                if ds < opt.ds_min:
+                    why = "corrector failed" if not ok else f"tangent turned {turn:.2f} rad"
+                    return finish(-2, f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
+                                      "a looser newton_tol or more harmonics")
+            # the end of the range: land exactly on lam_end
+            if (ln - lam_end) * direction >= 0 and (lam - lam_end) * direction < 0:
+                frac = (lam_end - lam) / (ln - lam)
+                xe, ite, nre, oke = newton_fixed(fun, x + frac * (xn - x), lam_end, opt.newton_tol,
+                                                 2 * opt.newton_max_iter)
+                if oke:
+                    _, jx, jl = fun(xe, lam_end)
+                    te, de = _tangent(jx, jl, t, w)
+                    seg = math.sqrt(float((xe - x) @ (xe - x)) + (w * (lam_end - lam)) ** 2)
+                    _detect(fun, opt, specials, monitors, x, lam, t, det_sign, xe, lam_end, te, de, len(lams) - 1,
+                            mon_vals, seg)
+                    accept(xe, lam_end, te, ite, nre, de, seg)
+                    return finish(0)
+            seg = math.sqrt(float((xn - x) @ (xn - x)) + (w * (ln - lam)) ** 2)
+            _detect(fun, opt, specials, monitors, x, lam, t, det_sign, xn, ln, tn, det_n, len(lams) - 1, mon_vals, seg)
+            stop = accept(xn, ln, tn, itn, nrn, det_n, seg)
+            x, lam, t, det_sign = xn, ln, tn, det_n
+            if stop:
+                return finish(-4)
+            if not lo - 1e-12 * max(1.0, abs(lo)) <= lam <= hi + 1e-12 * max(1.0, abs(hi)):
+                return finish(2, f"lam={lam:g} outside [{lo:g}, {hi:g}]")
+            factor = opt.target_iterations / max(itn, 1)
+            if turn > 0:
+                factor = min(factor, 0.5 * opt.max_turn / turn)
+            ds = min(opt.ds_max, ds * min(opt.growth, max(0.5, factor)))
+        return finish(1, f"{opt.max_steps} steps, last lam={lam:g}")
+    except KeyboardInterrupt:
+        return finish(-3, f"after {len(lams)} points")
+
+
+def _detect(fun, opt, specials, monitors, x0, l0, t0, d0, x1, l1, t1, d1, index, mon_vals, seg) -> None:
+    """Check the test functions between two accepted points and locate each sign change."""
+    tests: list[tuple[str, Callable[[NDArray, float, NDArray, float], float], float, float]] = []
+    fold = opt.detect_folds and t0[-1] * t1[-1] < 0
+    if fold:
+        tests.append(("fold", lambda x, l, t, d: t[-1], t0[-1], t1[-1]))
+    if opt.detect_branch_points and d0 * d1 < 0 and not fold:
+        tests.append(("branch-point", lambda x, l, t, d: d, d0, d1))
+    for name, f in monitors.items():
+        v0 = mon_vals[name][-1] if mon_vals[name] else None
+        v1 = float(f(x1, l1))
+        if v0 is not None and v0 * v1 < 0:
+            tests.append((name, lambda x, l, t, d, f=f: float(f(x, l)), v0, v1))
+    for name, g, g0, g1 in tests:
+        specials.append(_bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg))
+
+
+def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> SpecialPoint:
+    """Bisection in the step length from (x0, l0) along t0 until the parameter bracket is small."""
+    a, b = 0.0, seg
+    la, lb = l0, l1
+    xa, xb = x0, x1
+    n = x0.size
+    for _ in range(60):
+        # both brackets must be small: near a fold lam(s) is flat, so only the arc length
+        # bracket says how far the located point is from it
+        if abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol:
+            break
+        m = 0.5 * (a + b)
+        xm, lm, _, _, ok = _corrector(fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol,
+                                      opt.newton_max_iter)
+        if not ok:
+            return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False)
+        _, jx, jl = fun(xm, lm)
+        tm, dm = _tangent(jx, jl, t0, opt.param_weight)
+        gm = g(xm, lm, tm, dm)
+        if gm * g0 > 0:
+            a, la, xa, g0 = m, lm, xm, gm
+        else:
+            b, lb, xb = m, lm, xm
+    return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb),
+                        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol)
