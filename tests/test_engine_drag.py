@@ -63,3 +63,44 @@ def test_coast_drags_default_and_literal(vehicle):
     lit = load_vehicle(overrides=["condition.coast.drag=literal"]).conditions["coast"].drags
     assert lit.unloaded_gear == pytest.approx(2.080, abs=0.0005)
     assert lit.input_shaft > 0 and lit.vehicle > 0
+
+
+MAP = ["condition.wot.torque=map", "condition.wot.map.rpm=[1000, 3000]", "condition.wot.map.mean=[150, 190]",
+       "condition.wot.map.amplitudes=[[200, 100], [300, 120]]",
+       "condition.wot.map.phases=[[3.1, -2.5], [-3.1, -2.4]]"]
+
+
+def test_default_torque_is_held_constant_over_speed(vehicle):
+    assert vehicle.case("A", "wot", 1000).torque == vehicle.case("A", "wot", 4000).torque
+    assert vehicle.case("A", "wot", 1000).drags == vehicle.case("A", "wot", 4000).drags
+
+
+def test_torque_map_interpolates_complex_amplitudes_and_rebalances_drags():
+    from hbtool.config import load_vehicle
+
+    v = load_vehicle(overrides=MAP)
+    mid = v.case("A", "wot", 2000).torque
+    assert mid.mean == pytest.approx(170.0)
+    # phases 3.1 and -3.1 straddle the wrap: the interpolated phase stays near pi, not near 0
+    assert abs(abs(mid.phases[0]) - np.pi) < 0.05
+    c1 = 200 * np.exp(3.1j)
+    c2 = 300 * np.exp(-3.1j)
+    assert mid.amplitudes[0] == pytest.approx(abs(0.5 * (c1 + c2)))
+    assert v.case("A", "wot", 500).torque.mean == pytest.approx(150.0)  # held beyond the table
+    case = v.case("A", "wot", 1000)
+    d = case.drags
+    dl = v.driveline
+    assert d.input_shaft + dl.engaged_ratio * (d.output_shaft + d.vehicle) + dl.unloaded_ratio * d.unloaded_gear \
+        == pytest.approx(150.0)
+    assert case.at_rpm(3000).torque.mean == pytest.approx(190.0)
+
+
+def test_bad_torque_map_is_rejected():
+    from hbtool.config import load_vehicle
+    from hbtool.exceptions import ModelError
+
+    bad = MAP[:1] + ["condition.wot.map.rpm=[3000, 1000]"] + MAP[2:]
+    with pytest.raises(ModelError, match="strictly increasing"):
+        load_vehicle(overrides=bad)
+    with pytest.raises(ModelError, match="condition.wot.torque must be"):
+        load_vehicle(overrides=["condition.wot.torque=table"])

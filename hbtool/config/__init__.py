@@ -21,7 +21,7 @@ from hbtool.model.backlash import GearMesh
 from hbtool.model.clutch import ClutchDamper
 from hbtool.model.drag import VehicleLoad
 from hbtool.model.driveline import Driveline, GearRadii, Inertias
-from hbtool.model.engine import EngineTorque
+from hbtool.model.engine import EngineTorque, EngineTorqueMap
 from hbtool.model.vehicle import Damping, Vehicle, build_conditions
 
 __all__ = [
@@ -214,6 +214,37 @@ def _clutch(name: str, t: dict) -> ClutchDamper:
     return ClutchDamper(name=name, **kw)
 
 
+def _condition_args(cw: dict, cc: dict) -> tuple[tuple, tuple]:
+    wot = (_number(cw["rpm"], "condition.wot.rpm"), _engine_torque(cw, "condition.wot"),
+           _bool(cw["stoppers"], "condition.wot.stoppers"))
+    coast = (
+        _number(cc["idle"]["rpm"], "condition.coast.idle.rpm"),
+        _engine_torque(cc["idle"], "condition.coast.idle"),
+        _number(cc["drive"]["rpm"], "condition.coast.drive.rpm"),
+        _engine_torque(cc["drive"], "condition.coast.drive"),
+        _bool(cc["stoppers"], "condition.coast.stoppers"),
+        cc["drag"],
+    )
+    return wot, coast
+
+
+def _torque_map(table: dict, path: str) -> EngineTorqueMap | None:
+    """The condition's torque map when ``torque = "map"``, else None."""
+    source = table.get("torque", "constant")
+    if source not in ("constant", "map"):
+        raise ConfigError(f"{path}.torque must be 'constant' or 'map', got {source!r}")
+    if source == "constant":
+        return None
+    m = table["map"]
+    rows = {}
+    for key in ("amplitudes", "phases"):
+        if not isinstance(m[key], list) or not all(isinstance(r, list) for r in m[key]):
+            raise ConfigError(f"{path}.map.{key} must be a list of rows (one per speed)")
+        rows[key] = tuple(_numbers(r, f"{path}.map.{key}[{i}]") for i, r in enumerate(m[key]))
+    return EngineTorqueMap(_numbers(m["rpm"], f"{path}.map.rpm"), _numbers(m["mean"], f"{path}.map.mean"),
+                           rows["amplitudes"], rows["phases"], f"{path}.map")
+
+
 def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
     """Build and validate a :class:`~hbtool.model.vehicle.Vehicle` from a configuration dictionary.
 
@@ -248,19 +279,9 @@ def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
     )
     load = VehicleLoad(**{k: _number(x, f"drag.{k}") for k, x in cfg["drag"].items()})
     cw, cc = cfg["condition"]["wot"], cfg["condition"]["coast"]
+    maps = {name: _torque_map(cfg["condition"][name], f"condition.{name}") for name in ("wot", "coast")}
     conditions = build_conditions(
-        driveline,
-        load,
-        (_number(cw["rpm"], "condition.wot.rpm"), _engine_torque(cw, "condition.wot"),
-         _bool(cw["stoppers"], "condition.wot.stoppers")),
-        (
-            _number(cc["idle"]["rpm"], "condition.coast.idle.rpm"),
-            _engine_torque(cc["idle"], "condition.coast.idle"),
-            _number(cc["drive"]["rpm"], "condition.coast.drive.rpm"),
-            _engine_torque(cc["drive"], "condition.coast.drive"),
-            _bool(cc["stoppers"], "condition.coast.stoppers"),
-            cc["drag"],
-        ),
+        driveline, load, *_condition_args(cw, cc), maps=maps,
     )
     clutches = {name: _clutch(name, t) for name, t in cfg["clutch"].items()}
     if not clutches:

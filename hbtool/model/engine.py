@@ -150,3 +150,63 @@ class OperatingCondition:
     def shaft_speed(self) -> float:
         """Input-shaft (engine) angular speed w_i = 2 pi rpm/60 [rad/s]."""
         return 2.0 * np.pi * self.rpm / 60.0
+
+
+@dataclass(frozen=True)
+class EngineTorqueMap:
+    """Engine torque harmonics tabulated against engine speed, interpolated linearly.
+
+    Amplitudes and phases are interpolated through the complex amplitudes
+    T~_i = T_pi exp(i phi_pi) (so a phase wrap between two table speeds does no harm);
+    outside the table the end values are held.
+
+    Parameters
+    ----------
+    rpm : tuple of float
+        Strictly increasing engine speeds [r/min], at least two.
+    mean : tuple of float
+        T_M at each speed [N m].
+    amplitudes, phases : tuple of tuple of float
+        One row per speed, one column per firing harmonic [N m], [rad].
+    """
+
+    rpm: tuple[float, ...]
+    mean: tuple[float, ...]
+    amplitudes: tuple[tuple[float, ...], ...]
+    phases: tuple[tuple[float, ...], ...]
+    _field: str = "torque_map"
+
+    def __post_init__(self) -> None:
+        f = self._field
+        rpm = v.float_tuple(f"{f}.rpm", self.rpm)
+        if len(rpm) < 2:
+            raise ModelError(f"{f}.rpm needs at least two speeds, got {list(self.rpm)!r}")
+        if any(b <= a for a, b in zip(rpm, rpm[1:])) or rpm[0] <= 0:
+            raise ModelError(f"{f}.rpm must be positive and strictly increasing, got {list(self.rpm)!r}")
+        mean = v.float_tuple(f"{f}.mean", self.mean)
+        if len(mean) != len(rpm):
+            raise ModelError(f"{f}.mean has {len(mean)} entries but {f}.rpm has {len(rpm)}")
+        rows = []
+        for key in ("amplitudes", "phases"):
+            table = getattr(self, key)
+            if len(table) != len(rpm):
+                raise ModelError(f"{f}.{key} has {len(table)} rows but {f}.rpm has {len(rpm)}")
+            rows.append(tuple(v.float_tuple(f"{f}.{key}[{i}]", r) for i, r in enumerate(table)))
+        widths = {len(r) for r in rows[0] + rows[1]}
+        if len(widths) != 1:
+            raise ModelError(f"{f}.amplitudes and {f}.phases rows must all have the same number of harmonics")
+        if any(a < 0 for r in rows[0] for a in r):
+            raise ModelError(f"{f}.amplitudes must be >= 0")
+        object.__setattr__(self, "rpm", rpm)
+        object.__setattr__(self, "mean", mean)
+        object.__setattr__(self, "amplitudes", rows[0])
+        object.__setattr__(self, "phases", rows[1])
+
+    def __call__(self, rpm: float) -> EngineTorque:
+        """The interpolated torque series at ``rpm`` [r/min]."""
+        x = np.asarray(self.rpm)
+        c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
+        re = [np.interp(rpm, x, col) for col in c.real.T]
+        im = [np.interp(rpm, x, col) for col in c.imag.T]
+        return EngineTorque.from_complex(float(np.interp(rpm, x, self.mean)), np.array(re) + 1j * np.array(im),
+                                         field=self._field)

@@ -16,7 +16,7 @@ from hbtool.model import _validate as v
 from hbtool.model.clutch import ClutchDamper
 from hbtool.model.drag import COAST_DRAG_MODES, DragTorques, VehicleLoad, wot_drag_torques
 from hbtool.model.driveline import ELEMENT_NAMES, Driveline
-from hbtool.model.engine import CONDITIONS, EngineTorque, OperatingCondition, coast_effective_torque
+from hbtool.model.engine import CONDITIONS, EngineTorque, EngineTorqueMap, OperatingCondition, coast_effective_torque
 
 DAMPING_MODELS = ("modal", "element")
 
@@ -67,6 +67,8 @@ class ConditionSpec:
     drags : DragTorques
     stoppers : bool
         Whether the clutches' enabled stoppers are used under this condition.
+    torque_map : EngineTorqueMap or None
+        Torque harmonics vs engine speed; None holds ``torque`` constant over speed.
     """
 
     name: str
@@ -74,6 +76,7 @@ class ConditionSpec:
     torque: EngineTorque
     drags: DragTorques
     stoppers: bool
+    torque_map: EngineTorqueMap | None = None
 
     def __post_init__(self) -> None:
         v.choice("condition", self.name, CONDITIONS)
@@ -95,6 +98,11 @@ class DrivelineCase:
     operating : OperatingCondition
         Condition name and engine speed [r/min].
     damping : Damping
+    torque_map : EngineTorqueMap or None
+        When set, :meth:`at_rpm` takes the torque from this map.
+    drag_load : VehicleLoad or None
+        When set (WOT with a torque map), :meth:`at_rpm` rebalances the drags against the
+        mapped mean torque (spec section 7).
     """
 
     driveline: Driveline
@@ -103,6 +111,8 @@ class DrivelineCase:
     drags: DragTorques
     operating: OperatingCondition
     damping: Damping
+    torque_map: EngineTorqueMap | None = None
+    drag_load: VehicleLoad | None = None
 
     @property
     def label(self) -> str:
@@ -110,8 +120,20 @@ class DrivelineCase:
         return f"{self.clutch.name}-{self.operating.condition}-{self.operating.rpm:g}"
 
     def at_rpm(self, rpm: float) -> "DrivelineCase":
-        """The same case at another engine speed (torque and drags unchanged)."""
-        return replace(self, operating=replace(self.operating, rpm=rpm))
+        """The same case at another engine speed [r/min].
+
+        Without a torque map the torque and drags are held (the default source of spec
+        section 6); with one, the torque is interpolated at ``rpm`` and, at WOT, the drags
+        are rebalanced against its mean.
+        """
+        op = replace(self.operating, rpm=rpm)
+        if self.torque_map is None:
+            return replace(self, operating=op)
+        torque = self.torque_map(op.rpm)
+        drags = self.drags
+        if self.drag_load is not None:
+            drags, _ = wot_drag_torques(torque.mean, op.shaft_speed, self.driveline, self.drag_load)
+        return replace(self, operating=op, torque=torque, drags=drags)
 
 
 @dataclass(frozen=True)
@@ -174,7 +196,9 @@ class Vehicle:
         if not spec.stoppers:
             c = replace(c, stopper_positive=False, stopper_negative=False)
         op = OperatingCondition(condition, spec.rpm if rpm is None else rpm, self.cylinders, self.strokes)
-        return DrivelineCase(self.driveline, c, spec.torque, spec.drags, op, self.damping)
+        case = DrivelineCase(self.driveline, c, spec.torque, spec.drags, op, self.damping, spec.torque_map,
+                             self.load if (spec.torque_map is not None and condition == "wot") else None)
+        return case.at_rpm(op.rpm) if spec.torque_map is not None else case
 
 
 def build_conditions(
@@ -182,6 +206,7 @@ def build_conditions(
     load: VehicleLoad,
     wot: tuple[float, EngineTorque, bool],
     coast: tuple[float, EngineTorque, float, EngineTorque, bool, str],
+    maps: dict[str, EngineTorqueMap | None] | None = None,
 ) -> dict[str, ConditionSpec]:
     """WOT and coast condition specs from the engine data (spec sections 6-7).
 
@@ -191,7 +216,10 @@ def build_conditions(
     coast : (idle_rpm, idle_torque, drive_rpm, drive_torque, stoppers, drag_mode)
         ``drag_mode`` ``"unloaded_only"`` (default: T_Ec plus the unloaded-gear drag at the
         pre-tip-out WOT state) or ``"literal"`` (T_Ec plus all four drags).
+    maps : dict, optional
+        Condition name -> torque map over engine speed (for coast: of the effective torque).
     """
+    maps = maps or {}
     import math
 
     rpm_w, tq_w, stop_w = wot
@@ -207,6 +235,7 @@ def build_conditions(
     else:
         drags_c = drags_pre
     return {
-        "wot": ConditionSpec("wot", rpm_w, tq_w, drags_w, stop_w),
-        "coast": ConditionSpec("coast", drive_rpm, coast_effective_torque(idle, drive), drags_c, stop_c),
+        "wot": ConditionSpec("wot", rpm_w, tq_w, drags_w, stop_w, maps.get("wot")),
+        "coast": ConditionSpec("coast", drive_rpm, coast_effective_torque(idle, drive), drags_c, stop_c,
+                               maps.get("coast")),
     }
