@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from hbtool.exceptions import ModelError
 from hbtool.model import _validate as v
+from hbtool.model._smooth import smooth_sign
 from hbtool.model.backlash import mesh_force
 from hbtool.model.clutch import ClutchDamper, clutch_torque
 
@@ -66,11 +67,17 @@ class CubicSpring:
 
 @dataclass(frozen=True, eq=False)
 class UnilateralSpring:
-    """f = stiffness * (z - gap) for z >= gap, else 0."""
+    """f = stiffness * (z - gap) for z >= gap, else 0.
+
+    ``law_type="tanh"`` is the one-sided counterpart of the paper's eq. 24,
+    f = k (z - gap) (1 + tanh(s (z - gap))) / 2, with ``sharpness`` s [1/z].
+    """
 
     direction: NDArray[np.float64]
     stiffness: float
     gap: float
+    law_type: str = "exact"
+    sharpness: float = np.inf
     name: str = "unilateral_spring"
     degree: int | None = field(default=None, init=False)
     uses_velocity: bool = field(default=False, init=False)
@@ -79,11 +86,17 @@ class UnilateralSpring:
         object.__setattr__(self, "direction", _direction(self.name, self.direction))
         object.__setattr__(self, "stiffness", v.positive(f"{self.name}.stiffness", self.stiffness))
         object.__setattr__(self, "gap", v.finite(f"{self.name}.gap", self.gap))
+        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh"))
+        object.__setattr__(self, "sharpness", v.sharpness(f"{self.name}.sharpness", self.sharpness))
 
     def law(self, z, zdot) -> Law:
-        z = np.asarray(z, float)
-        on = z >= self.gap
-        return np.where(on, self.stiffness * (z - self.gap), 0.0), np.where(on, self.stiffness, 0.0), np.zeros_like(z)
+        u = np.asarray(z, float) - self.gap
+        if self.law_type == "exact":
+            on = u >= 0
+            return np.where(on, self.stiffness * u, 0.0), np.where(on, self.stiffness, 0.0), np.zeros_like(u)
+        th, dth = smooth_sign(u, self.sharpness)
+        k = self.stiffness
+        return 0.5 * k * u * (1.0 + th), 0.5 * k * (1.0 + th + u * dth), np.zeros_like(u)
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,3 +166,24 @@ class ClutchElement:
 
     def law(self, z, zdot) -> Law:
         return clutch_torque(self.clutch, z, zdot)
+
+
+def smoothed_contacts(elements, width: float) -> tuple:
+    """Elements with every exact contact law (backlash, unilateral spring) replaced by its tanh
+    form of sharpness 1/width; other elements unchanged.
+
+    ``width`` is in the unit of each element's coordinate. The tanh form differs from the
+    exact law by at most about 0.28 k width (at the contact point), and its contact instants
+    move continuously with the orbit, which the AFT-sampled exact law does not (its residual
+    is only piecewise smooth, with a kink whenever a contact instant crosses a sample).
+    """
+    if not (np.isfinite(width) and width > 0):
+        raise ModelError(f"contact smoothing width must be > 0, got {width!r}")
+    out = []
+    for e in elements:
+        if isinstance(e, Backlash) and e.law_type == "exact":
+            e = Backlash(e.direction, e.stiffness, e.gap, "tanh", 1.0 / width, name=e.name)
+        elif isinstance(e, UnilateralSpring) and e.law_type == "exact":
+            e = UnilateralSpring(e.direction, e.stiffness, e.gap, "tanh", 1.0 / width, name=e.name)
+        out.append(e)
+    return tuple(out)
