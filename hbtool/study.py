@@ -59,7 +59,24 @@ def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
     return StepResult("Clutch dampers", tuple(lines), ("clutch.png",), time.perf_counter() - t0)
 
 
-DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch)
+def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
+    """The five linear rattle-criterion studies (clutch A, WOT 1800 r/min, undamped, first harmonic)."""
+    from hbtool.solvers.criterion import criterion_studies
+
+    t0 = time.perf_counter()
+    studies = criterion_studies(vehicle, out)
+    lines = ["Linear 5DOF criterion (clutch A, WOT 1800 r/min, effective clutch stiffness "
+             f"{studies[0]['clutch_stiffness']:g} N m/rad, undamped, first harmonic):", "",
+             "| parameter | boundaries | rattle |", "|---|---|---|"]
+    files: list[str] = []
+    for st in studies:
+        bands = ", ".join(f"{b['from']:.4g}-{b['to']:.4g}" for b in st["rattle"]) or "none"
+        lines.append(f"| {st['parameter']} | {', '.join(f'{b:.4g}' for b in st['boundaries']) or 'none'} | {bands} |")
+        files += st["files"]
+    return StepResult("Linear rattle criterion", tuple(lines), tuple(files), time.perf_counter() - t0)
+
+
+DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch, step_criterion)
 
 
 def run_study(vehicle: Vehicle, out_dir: str | Path, steps=DEFAULT_STEPS, progress=None) -> list[StepResult]:

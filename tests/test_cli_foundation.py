@@ -83,7 +83,9 @@ def test_run_writes_report_and_figures(run_cli, tmp_path):
     assert code == 0
     for name in ("report.md", "frf.png", "clutch.png", "modes.json"):
         assert (tmp_path / name).exists(), name
-    assert "7.6" in (tmp_path / "report.md").read_text()
+    report = (tmp_path / "report.md").read_text()
+    assert "7.6" in report and "Linear rattle criterion" in report
+    assert (tmp_path / "criterion_rpm.png").exists()
 
 
 def test_console_script_help():
