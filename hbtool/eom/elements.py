@@ -70,7 +70,8 @@ class UnilateralSpring:
     """f = stiffness * (z - gap) for z >= gap, else 0.
 
     ``law_type="tanh"`` is the one-sided counterpart of the paper's eq. 24,
-    f = k (z - gap) (1 + tanh(s (z - gap))) / 2, with ``sharpness`` s [1/z].
+    f = k (z - gap) (1 + tanh(s (z - gap))) / 2; ``"softplus"`` is
+    f = k w log(1 + exp((z - gap)/w)), w = 1/s (monotone and convex); ``sharpness`` s [1/z].
     """
 
     direction: NDArray[np.float64]
@@ -86,7 +87,7 @@ class UnilateralSpring:
         object.__setattr__(self, "direction", _direction(self.name, self.direction))
         object.__setattr__(self, "stiffness", v.positive(f"{self.name}.stiffness", self.stiffness))
         object.__setattr__(self, "gap", v.finite(f"{self.name}.gap", self.gap))
-        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh"))
+        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh", "softplus"))
         object.__setattr__(self, "sharpness", v.sharpness(f"{self.name}.sharpness", self.sharpness))
 
     def law(self, z, zdot) -> Law:
@@ -94,6 +95,10 @@ class UnilateralSpring:
         if self.law_type == "exact":
             on = u >= 0
             return np.where(on, self.stiffness * u, 0.0), np.where(on, self.stiffness, 0.0), np.zeros_like(u)
+        if self.law_type == "softplus":
+            w = 1.0 / self.sharpness
+            return (self.stiffness * w * np.logaddexp(0.0, u / w), self.stiffness * 0.5 * (1.0 + np.tanh(0.5 * u / w)),
+                    np.zeros_like(u))
         th, dth = smooth_sign(u, self.sharpness)
         k = self.stiffness
         return 0.5 * k * u * (1.0 + th), 0.5 * k * (1.0 + th + u * dth), np.zeros_like(u)
@@ -120,7 +125,7 @@ class Backlash:
         object.__setattr__(self, "direction", _direction(self.name, self.direction))
         object.__setattr__(self, "stiffness", v.positive(f"{self.name}.stiffness", self.stiffness))
         object.__setattr__(self, "gap", v.nonnegative(f"{self.name}.gap", self.gap))
-        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh"))
+        v.choice(f"{self.name}.law", self.law_type, ("exact", "tanh", "softplus"))
         object.__setattr__(self, "sharpness", v.sharpness(f"{self.name}.sharpness", self.sharpness))
 
     def law(self, z, zdot) -> Law:
@@ -168,22 +173,26 @@ class ClutchElement:
         return clutch_torque(self.clutch, z, zdot)
 
 
-def smoothed_contacts(elements, width: float) -> tuple:
-    """Elements with every exact contact law (backlash, unilateral spring) replaced by its tanh
-    form of sharpness 1/width; other elements unchanged.
+def smoothed_contacts(elements, width: float, law: str = "softplus") -> tuple:
+    """Elements with every exact contact law (backlash, unilateral spring) replaced by a
+    smooth form of width ``width``; other elements unchanged.
 
-    ``width`` is in the unit of each element's coordinate. The tanh form differs from the
-    exact law by at most about 0.28 k width (at the contact point), and its contact instants
-    move continuously with the orbit, which the AFT-sampled exact law does not (its residual
-    is only piecewise smooth, with a kink whenever a contact instant crosses a sample).
+    ``width`` is in the unit of each element's coordinate. ``law="softplus"`` (default) is
+    monotone and convex on each flank and exceeds the exact force by at most k width log 2
+    (at the contact point); ``law="tanh"`` is the paper's eq. 24 form. Either way the contact
+    instants move continuously with the orbit, which the AFT-sampled exact law does not: its
+    residual is only piecewise smooth, with a kink whenever a contact instant crosses a
+    sample, and near folds a continuation then breaks into a staircase of spurious folds.
     """
     if not (np.isfinite(width) and width > 0):
         raise ModelError(f"contact smoothing width must be > 0, got {width!r}")
+    if law not in ("softplus", "tanh"):
+        raise ModelError(f"contact smoothing law must be 'softplus' or 'tanh', got {law!r}")
     out = []
     for e in elements:
         if isinstance(e, Backlash) and e.law_type == "exact":
-            e = Backlash(e.direction, e.stiffness, e.gap, "tanh", 1.0 / width, name=e.name)
+            e = Backlash(e.direction, e.stiffness, e.gap, law, 1.0 / width, name=e.name)
         elif isinstance(e, UnilateralSpring) and e.law_type == "exact":
-            e = UnilateralSpring(e.direction, e.stiffness, e.gap, "tanh", 1.0 / width, name=e.name)
+            e = UnilateralSpring(e.direction, e.stiffness, e.gap, law, 1.0 / width, name=e.name)
         out.append(e)
     return tuple(out)

@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 from hbtool.model import _validate as v
 from hbtool.model._smooth import smooth_sign
 
-MESH_LAWS = ("exact", "tanh")
+MESH_LAWS = ("exact", "tanh", "softplus")
 
 
 @dataclass(frozen=True)
@@ -27,10 +27,12 @@ class GearMesh:
         k_g [N/m] along the line of action, > 0.
     backlash : float
         Total backlash b [m], >= 0 (the free play is -b/2 < r < b/2).
-    law : {"exact", "tanh"}
-        ``"exact"``: piecewise linear; ``"tanh"``: the paper's tanh-smoothed eq. 24.
+    law : {"exact", "tanh", "softplus"}
+        ``"exact"``: piecewise linear; ``"tanh"``: the paper's tanh-smoothed eq. 24;
+        ``"softplus"``: k [w sp((r - b/2)/w) - w sp((-r - b/2)/w)], sp(u) = log(1 + e^u), w = 1/s,
+        a monotone, convex-per-flank regularisation (used for continuation).
     sharpness : float
-        s_g [1/m] of the tanh law (the paper: 1e10); ignored by ``"exact"``.
+        s_g [1/m] of the tanh or softplus law (the paper: 1e10); ignored by ``"exact"``.
     """
 
     stiffness: float = 2.7e8
@@ -62,8 +64,9 @@ def mesh_force(
         k_g [N/m].
     backlash : float
         Total backlash b [m].
-    law : {"exact", "tanh"}
-        Piecewise-linear law, or the paper's tanh form of sharpness ``sharpness`` [1/m].
+    law : {"exact", "tanh", "softplus"}
+        Piecewise-linear law, the paper's tanh form, or the softplus form, of sharpness
+        ``sharpness`` [1/m].
     sharpness : float
         s_g [1/m] for ``law="tanh"``.
 
@@ -86,6 +89,12 @@ def mesh_force(
         contact = np.abs(r) > h
         f = np.where(contact, stiffness * (r - np.sign(r) * h), 0.0)
         return f, np.where(contact, stiffness, 0.0)
+    if law == "softplus":
+        w = 1.0 / sharpness
+        a, b = (r - h) / w, (-r - h) / w
+        f = stiffness * w * (np.logaddexp(0.0, a) - np.logaddexp(0.0, b))
+        df = stiffness * (0.5 * (1.0 + np.tanh(0.5 * a)) + 0.5 * (1.0 + np.tanh(0.5 * b)))
+        return f, df
     up, dup = smooth_sign(r - h, sharpness)
     lo, dlo = smooth_sign(r + h, sharpness)
     f = stiffness * (r + 0.5 * ((r - h) * up - (r + h) * lo))

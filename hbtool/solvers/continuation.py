@@ -69,6 +69,10 @@ class ContinuationOptions:
         Newton iterations aimed at per step (step control).
     max_turn : float
         Largest accepted angle [rad] between successive tangents.
+    max_correction : float
+        Largest accepted corrector distance relative to the step (weighted norm of the
+        correction / ds); larger corrections mean the corrector jumped to another sheet of
+        the solution set (near folds of nonsmooth branches), so the step is rejected.
     growth : float
         Largest step growth factor per step (> 1).
     lam_bounds : (float, float) or None
@@ -91,6 +95,7 @@ class ContinuationOptions:
     newton_max_iter: int = 12
     target_iterations: int = 4
     max_turn: float = 0.5
+    max_correction: float = 0.5
     growth: float = 2.0
     lam_bounds: tuple[float, float] | None = None
     detect_folds: bool = True
@@ -112,6 +117,8 @@ class ContinuationOptions:
             raise ModelError(f"newton_tol must be > 0, got {self.newton_tol!r}")
         if not 0 < self.max_turn <= math.pi:
             raise ModelError(f"max_turn must be in (0, pi], got {self.max_turn!r}")
+        if not self.max_correction > 0:
+            raise ModelError(f"max_correction must be > 0, got {self.max_correction!r}")
         if not self.growth > 1:
             raise ModelError(f"growth must be > 1, got {self.growth!r}")
         if self.lam_bounds is not None and not self.lam_bounds[0] < self.lam_bounds[1]:
@@ -300,8 +307,9 @@ def continue_branch(
         corrected onto it exactly).
     options : ContinuationOptions, optional
     monitors : dict, optional
-        ``name -> f(x, lam)``: scalar test functions; a sign change between two points is
-        located by bisection and reported as a special point of kind ``name``.
+        ``name -> f(x, lam)``: scalar test functions; a sign change between two points (or,
+        for an integer-valued function such as an unstable-multiplier count, any change)
+        is located by bisection and reported as a special point of kind ``name``.
     callback : callable, optional
         ``callback(index, x, lam)`` after every accepted point; returning True stops the run
         (status -4).
@@ -345,7 +353,7 @@ def continue_branch(
             x=np.array(xs).reshape(n, -1) if n else np.zeros((0, np.size(x0))),
             lam=np.array(lams), arclength=np.array(arcs), tangent_lam=np.array(tls),
             newton_iterations=np.array(its, dtype=np.int64), residual_norm=np.array(res_norms),
-            special_points=tuple(specials), monitors={k: np.array(v) for k, v in mon_vals.items()},
+            special_points=tuple(specials), monitors={k: np.array(v, dtype=float) for k, v in mon_vals.items()},
             n_rejected=n_rejected, wall_time_s=time.perf_counter() - t_start,
         )
 
@@ -368,7 +376,7 @@ def continue_branch(
             res_norms.append(nr)
             dets.append(det_sign)
             for k, f in monitors.items():
-                mon_vals[k].append(float(f(x, lam)))
+                mon_vals[k].append(f(x, lam))
             if callback is not None and callback(len(lams) - 1, x, lam):
                 return True
             return False
@@ -385,17 +393,20 @@ def continue_branch(
                 lp = lam + ds * t[n]
                 xn, ln, itn, nrn, ok = _corrector(fun, xp, lp, t, w, opt.newton_tol, opt.newton_max_iter)
                 turn = math.inf
+                corr = math.inf
                 if ok:
                     _, jx, jl = fun(xn, ln)
                     tn, det_n = _tangent(jx, jl, t, w)
                     cosang = float(tn[:n] @ t[:n] + w**2 * tn[n] * t[n])
                     turn = math.acos(max(-1.0, min(1.0, cosang)))
-                if ok and turn <= opt.max_turn:
+                    corr = math.sqrt(float((xn - xp) @ (xn - xp)) + (w * (ln - lp)) ** 2) / ds
+                if ok and turn <= opt.max_turn and corr <= opt.max_correction:
                     break
                 n_rejected += 1
                 ds *= 0.5
                 if ds < opt.ds_min:
-                    why = "corrector failed" if not ok else f"tangent turned {turn:.2f} rad"
+                    why = ("corrector failed" if not ok else f"tangent turned {turn:.2f} rad" if turn > opt.max_turn
+                           else f"corrector moved {corr:.2f} step lengths")
                     return finish(-2, f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
                                       "a looser newton_tol or more harmonics")
             # the end of the range: land exactly on lam_end
@@ -438,11 +449,19 @@ def _detect(fun, opt, specials, monitors, x0, l0, t0, d0, x1, l1, t1, d1, index,
         tests.append(("branch-point", lambda x, l, t, d: d, d0, d1))
     for name, f in monitors.items():
         v0 = mon_vals[name][-1] if mon_vals[name] else None
-        v1 = float(f(x1, l1))
-        if v0 is not None and v0 * v1 < 0:
-            tests.append((name, lambda x, l, t, d, f=f: float(f(x, l)), v0, v1))
+        v1 = f(x1, l1)
+        if v0 is not None and _changed(v0, v1):
+            tests.append((name, lambda x, l, t, d, f=f: f(x, l), v0, v1))
     for name, g, g0, g1 in tests:
         specials.append(_bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg))
+
+
+def _changed(a: float, b: float) -> bool:
+    """A test-function event: a sign change of a real test function, or any change of an
+    integer-valued (discrete state) one."""
+    if isinstance(a, (int, np.integer)) and isinstance(b, (int, np.integer)):
+        return a != b
+    return float(a) * float(b) < 0
 
 
 def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> SpecialPoint:
@@ -464,7 +483,7 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
         _, jx, jl = fun(xm, lm)
         tm, dm = _tangent(jx, jl, t0, opt.param_weight)
         gm = g(xm, lm, tm, dm)
-        if gm * g0 > 0:
+        if not _changed(g0, gm):
             a, la, xa, g0 = m, lm, xm, gm
         else:
             b, lb, xb = m, lm, xm

@@ -1,0 +1,149 @@
+"""Frequency-response curves of a generic MDOF system by HB continuation in the excitation frequency.
+
+The exact contact laws (backlash, unilateral spring) are replaced for the continuation by
+their softplus forms of width ``contact_smoothing`` (relative to each element's gap; see
+:func:`hbtool.eom.elements.smoothed_contacts`): the AFT-sampled exact law gives a residual
+that is only piecewise smooth (a kink whenever a contact instant crosses a sample), and near
+folds the branch then breaks into a staircase of spurious tiny folds (measured on the
+unilateral-spring example: 26 folds instead of 2 at N = 1024; the paper's tanh form at
+3e-3 x gap still gave 8). The width is stated in every result;
+``validation/frc_examples.py`` shows how the folds move with it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import xarray as xr
+
+from hbtool.config.problem import FrequencySweep
+from hbtool.eom.elements import Backlash, UnilateralSpring, smoothed_contacts
+from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
+from hbtool.results.branch import branch_dataset
+from hbtool.solvers.continuation import ContinuationOptions
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.hb_continuation import FrequencyParameter, HBBranch, continue_periodic, linear_guess
+
+DEFAULT_HARMONICS = 21
+DEFAULT_CONTACT_SMOOTHING = 3e-3
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyResponse:
+    """A traced frequency-response curve.
+
+    Attributes
+    ----------
+    branch : HBBranch
+    dataset : xarray.Dataset
+    contact_smoothing : float
+        Relative tanh width used for the contact laws (0: none were present).
+    wall_time_s : float
+    problem : HBProblem
+        The HB problem traced (its ``elements`` are the laws actually used).
+    """
+
+    branch: HBBranch
+    dataset: xr.Dataset
+    contact_smoothing: float
+    wall_time_s: float
+    problem: HBProblem
+
+
+def _smoothing_width(system: MechanicalSystem, relative: float) -> float | None:
+    gaps = [abs(e.gap) for e in system.elements if isinstance(e, (Backlash, UnilateralSpring))
+            and e.law_type == "exact"]
+    if not gaps:
+        return None
+    return relative * max(max(gaps), 1e-12)
+
+
+def frequency_response(
+    system: MechanicalSystem,
+    sweep: FrequencySweep,
+    *,
+    contact_smoothing: float = DEFAULT_CONTACT_SMOOTHING,
+    options: ContinuationOptions | None = None,
+    stability: bool = True,
+    progress=None,
+) -> FrequencyResponse:
+    """Trace the periodic response of ``system`` from ``sweep.omega_start`` to ``sweep.omega_end``.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    sweep : FrequencySweep
+        Range [rad/s], H (default 21) and N (default: the sampling rule).
+    contact_smoothing : float
+        softplus width of exact contact laws relative to their gap (> 0).
+    options : ContinuationOptions, optional
+    stability : bool
+        Hill's method at every point and period-doubling / Neimark-Sacker detection.
+    progress : callable, optional
+        ``progress(index, omega)`` per accepted point; True stops the run.
+
+    Returns
+    -------
+    FrequencyResponse
+    """
+    t0 = time.perf_counter()
+    if not contact_smoothing > 0:
+        raise ModelError(f"contact_smoothing must be > 0, got {contact_smoothing!r}")
+    h = sweep.harmonics or DEFAULT_HARMONICS
+    width = _smoothing_width(system, contact_smoothing)
+    elements = smoothed_contacts(system.elements, width) if width else None
+    problem = HBProblem(system, h, sweep.time_samples, elements=elements)
+    x0 = linear_guess(problem, sweep.omega_start)
+    opt = options or ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=3000)
+    branch = continue_periodic(FrequencyParameter(problem), x0, sweep.omega_start, sweep.omega_end, opt,
+                               stability=stability, callback=progress)
+    ds = frc_dataset(system, branch, problem.basis.samples, width or 0.0)
+    return FrequencyResponse(branch, ds, contact_smoothing if width else 0.0, time.perf_counter() - t0, problem)
+
+
+def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
+    """First-harmonic amplitude, max, min and mean of every coordinate, shapes (n_points, n)."""
+    basis = HarmonicBasis(branch.harmonics, max(samples, 2 * branch.harmonics + 1))
+    c = branch.coefficients
+    if c.shape[0] == 0:
+        z = np.zeros((0, c.shape[1]))
+        return {"amplitude_h1": z, "max": z, "min": z, "mean": z}
+    # the fundamental of a period-nu orbit is harmonic nu of the basis
+    k = branch.subharmonic
+    amp = np.hypot(c[:, :, 2 * k - 1], c[:, :, 2 * k])
+    x = basis.synthesize(c)
+    return {"amplitude_h1": amp, "max": x.max(axis=-1), "min": x.min(axis=-1), "mean": c[:, :, 0]}
+
+
+def frc_dataset(system: MechanicalSystem, branch: HBBranch, samples: int, smoothing_width: float) -> xr.Dataset:
+    """The branch as a Dataset with dims (point, dof)."""
+    st = dof_statistics(branch, samples)
+    units = system.dof_units
+    unit = units[0] if len(set(units)) == 1 else "coordinate units"
+    res = branch.result
+    variables = {
+        name: (("point", "dof"), st[name], {"units": unit, "long_name": ln})
+        for name, ln in (("amplitude_h1", "amplitude of the excitation-frequency harmonic"),
+                         ("max", "maximum over one period"), ("min", "minimum over one period"),
+                         ("mean", "mean over one period"))
+    }
+    variables["stable"] = (("point",), branch.stable, {"units": "1", "long_name": "stable (Hill's method)"})
+    variables["max_multiplier"] = (("point",), np.array([f.max_multiplier if f else np.nan for f in branch.floquet]),
+                                   {"units": "1", "long_name": "largest Floquet multiplier modulus"})
+    variables["residual"] = (("point",), res.residual_norm, {"units": "1", "long_name": "scaled residual max-norm"})
+    variables["newton_iterations"] = (("point",), res.newton_iterations.astype(np.int32),
+                                      {"units": "1", "long_name": "corrector iterations"})
+    specials = [{"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index}
+                for p in branch.special_points]
+    return branch_dataset(
+        "omega", branch.lam, "rad/s", "excitation angular frequency", res.arclength, variables, specials,
+        coords={"dof": ("dof", list(system.dof_names), {"units": "1", "long_name": "coordinate"})},
+        attrs={"status": res.status, "message": res.message, "success": res.success,
+               "harmonics": branch.harmonics, "time_samples": branch.samples,
+               "contact_smoothing_width": smoothing_width, "stability_method": "hill",
+               "n_rejected_steps": res.n_rejected, "wall_time_s": res.wall_time_s},
+    )

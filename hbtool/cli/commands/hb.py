@@ -1,0 +1,110 @@
+"""``hbtool hb``: harmonic-balance steady state of one driveline case."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
+from hbtool.exceptions import ModelError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "hb", help="harmonic-balance steady state of one case",
+        description="Periodic steady state of the nonlinear driveline by multi-harmonic balance with AFT "
+        "(exact backlash and the paper's clutch law), with a cold start of its own, and the same mesh "
+        "metrics as `hbtool simulate` (SI units: m, m/s^2).",
+        epilog="example: hbtool hb --clutch C --condition wot --rpm 1800 --harmonics 128 --validate --json",
+    )
+    add_case_options(p)
+    add_model_options(p)
+    p.add_argument("--harmonics", type=int, default=128, help="harmonics H of the firing frequency (default 128)")
+    p.add_argument("--samples", type=int, default=None,
+                   help="AFT time samples N (default: next power of two >= 16 H for these nonsmooth laws)")
+    p.add_argument("--converge", action="store_true",
+                   help="raise H over 32, 64, 128, 256 until the mesh metrics settle (then --harmonics is ignored)")
+    p.add_argument("--start", default="auto", choices=("auto", "static", "time"),
+                   help="cold start: homotopy from the static state, time-domain warm-up, or auto (default)")
+    p.add_argument("--validate", action="store_true",
+                   help="check the orbit with a short time-domain run started on it")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--plot", metavar="FILE.png", help="plot mesh deflections and accelerations over one period")
+    p.set_defaults(func=run)
+
+
+def _validation_json(val: Any, hb_metrics: dict) -> dict | None:
+    if val is None:
+        return None
+    td = {"engaged": val.contact_metrics.get("engaged_mesh"), "unloaded": val.contact_metrics.get("unloaded_mesh")}
+    agree = {k: (td[k] or {}).get("impact") == hb_metrics.get(k, {}).get("impact") for k in td}
+    return {"max_drift": val.max_drift, "period_map_drift": float(max(val.endpoint_drift)),
+            "message": val.message, "engaged": td["engaged"],
+            "unloaded": td["unloaded"], "impact_types_agree": all(agree.values()), "agreement": agree}
+
+
+def run(args) -> int:
+    from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, solve_case
+
+    if args.harmonics < 1:
+        raise ModelError(f"harmonics must be >= 1, got {args.harmonics}")
+    case = case_from_args(args)
+    res = solve_case(case, harmonics=args.harmonics, levels=DRIVELINE_LEVELS if args.converge else None,
+                     start=args.start, validate=args.validate, samples=args.samples)
+    sol = res.solution
+    m = res.metrics
+    if args.plot and m:
+        from hbtool.plots._style import new_axes, save_figure
+
+        o = sol.orbit()
+        fig, ax = new_axes(2, 1, figsize=(7.0, 6.0), sharex=True)
+        hg = 0.5 * case.driveline.mesh.backlash
+        for i, name in ((2, "engaged"), (3, "unloaded")):
+            ax[0].plot(o.t * 1e3, o.q[i] * 1e6, label=name)
+            ax[1].plot(o.t * 1e3, o.qddot[i], label=name)
+        for y in (hg, -hg):
+            ax[0].axhline(y * 1e6, color="k", lw=0.6, ls="--")
+        ax[0].set_ylabel("mesh deflection [um]")
+        ax[1].set_ylabel("mesh acceleration [m/s^2]")
+        ax[1].set_xlabel("time [ms]")
+        ax[0].legend()
+        ax[0].set_title(f"{case.label}: HB H={sol.harmonics} ({sol.status})")
+        save_figure(fig, ensure_parent(args.plot))
+    out = {
+        "clutch": case.clutch.name,
+        "condition": case.operating.condition,
+        "rpm": case.operating.rpm,
+        "periodic": True,
+        "period_multiple": sol.subharmonic,
+        "engaged": m.get("engaged"),
+        "unloaded": m.get("unloaded"),
+        "converged": sol.success,
+        "residual": sol.residual,
+        "harmonics": sol.harmonics,
+        "time_samples": sol.samples,
+        "iterations": sol.iterations,
+        "wall_time_s": res.wall_time_s,
+        "status": sol.status,
+        "message": sol.message,
+        "start": sol.start,
+        "laws": sol.laws,
+    }
+    if args.converge:
+        out["harmonics_settled"] = res.converged_in_h
+        out["levels"] = [{k: v for k, v in lv.items() if k not in ("metrics", "coefficients")} for lv in res.levels]
+    if args.validate:
+        out["validation"] = _validation_json(sol.validation, m)
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{case.label}: HB H={sol.harmonics} N={sol.samples}: {sol.status} ({sol.message}); "
+              f"{sol.iterations} iterations, {res.wall_time_s:.2f} s, start {sol.start}")
+        if m:
+            print(f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
+                  f"{'max [m]':>11s}  impact (per period)")
+            for name, mm in m.items():
+                print(f"{name:9s} {mm['pp_accel']:18.4g} {mm['pp_disp']:13.4g} {mm['min_disp']:11.4g} "
+                      f"{mm['max_disp']:11.4g}  {mm['impact']} ({mm['impacts_per_period']:g})")
+        if args.validate and out["validation"]:
+            v = out["validation"]
+            print(f"validation: drift {v['max_drift']:.2e}; impact types agree: {v['impact_types_agree']}")
+    return 0 if sol.success else 1

@@ -1,0 +1,114 @@
+"""``hbtool simulate``: time-domain steady state of one driveline case."""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING, Any
+
+from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
+
+
+if TYPE_CHECKING:
+    from hbtool.eom.driveline import DrivelineModel
+    from hbtool.model.vehicle import DrivelineCase
+    from hbtool.solvers.timedomain import TimeDomainResult
+
+
+def register(sub: Any) -> None:
+    """Add the ``simulate`` parser to the subcommands ``sub``."""
+    p = sub.add_parser(
+        "simulate", help="time-domain steady state of one case (the validator)",
+        description="Integrate the nonlinear driveline from its static equilibrium until the response "
+        "is periodic, then report the mesh metrics of the steady window (SI units: m, m/s^2).",
+        epilog="example: hbtool simulate --clutch B --condition wot --rpm 1800 --json --plot b.png",
+    )
+    add_case_options(p)
+    add_model_options(p)
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--plot", metavar="FILE.png", help="write the Figures 7-12 style plot")
+    p.add_argument("--out", metavar="FILE.nc", help="write the steady window as NetCDF")
+    p.add_argument("--rtol", type=float, default=None, help="integrator relative tolerance (default 1e-7)")
+    p.add_argument("--atol", type=float, default=None,
+                   help="absolute tolerance relative to the coordinate scales (default: rtol)")
+    p.add_argument("--periodicity-tol", type=float, default=None,
+                   help="scaled period-to-period difference that counts as periodic (default 1e-3)")
+    p.add_argument("--max-periods", type=int, default=600, help="give up after this many periods (default 600)")
+    p.add_argument("--max-period-multiple", type=int, default=4, help="largest period multiple tried (default 4)")
+    p.add_argument("--samples-per-period", type=int, default=None, help="output samples per period (default 2048)")
+    p.add_argument("--method", default="odeint", help="odeint (LSODA, default), LSODA, DOP853, RK45, Radau, BDF")
+    p.set_defaults(func=run)
+
+
+def simulate_case(
+    case: "DrivelineCase", args: argparse.Namespace
+) -> tuple["DrivelineModel", "TimeDomainResult", dict[str, dict[str, Any]]]:
+    """Run the steady-state simulation of ``case`` with the options of ``args``.
+
+    Returns (model, result, metrics) where metrics is ``{"engaged": ..., "unloaded": ...}``
+    or ``{}`` when the integration failed.
+    """
+    from hbtool.eom.driveline import driveline_model
+    from hbtool.results.metrics import driveline_mesh_metrics
+    from hbtool.solvers import timedomain as td
+
+    kw = {
+        "rtol": td.DEFAULT_RTOL if args.rtol is None else args.rtol,
+        "atol": args.atol,
+        "periodicity_tol": td.DEFAULT_PERIODICITY_TOL if args.periodicity_tol is None else args.periodicity_tol,
+        "max_periods": args.max_periods,
+        "max_period_multiple": args.max_period_multiple,
+        "samples_per_period": td.DEFAULT_SAMPLES if args.samples_per_period is None else args.samples_per_period,
+        "method": args.method,
+    }
+    model = driveline_model(case)
+    res = td.simulate_steady_state(model.system, model.firing_omega, **kw)
+    metrics = {}
+    if res.success and res.t.size:
+        metrics = driveline_mesh_metrics(res.q, res.qddot, 0.5 * case.driveline.mesh.backlash,
+                                         res.window_periods, periodic=res.periodic)
+    return model, res, metrics
+
+
+def run(args: argparse.Namespace) -> int:
+    """Handler of ``hbtool simulate``; exit code 0, or 1 when the integration failed."""
+    case = case_from_args(args)
+    model, res, metrics = simulate_case(case, args)
+    label = case.label
+    if args.out and res.t.size:
+        from hbtool.results.timeseries import to_dataset, write_netcdf
+
+        ds = to_dataset(res, system=model.system, label=label, metrics=metrics,
+                        attrs={"clutch": case.clutch.name, "condition": case.operating.condition,
+                               "rpm": case.operating.rpm})
+        write_netcdf(ds, ensure_parent(args.out))
+    if args.plot:
+        from hbtool.plots._style import save_figure
+        from hbtool.plots.timedomain import timedomain_plot
+
+        fig = timedomain_plot(res, model.system, 0.5 * case.driveline.mesh.backlash,
+                              title=f"{label}: {res.status}", metrics=metrics)
+        save_figure(fig, ensure_parent(args.plot))
+    out = {
+        "clutch": case.clutch.name,
+        "condition": case.operating.condition,
+        "rpm": case.operating.rpm,
+        "periodic": res.periodic,
+        "period_multiple": res.period_multiple,
+        "engaged": metrics.get("engaged"),
+        "unloaded": metrics.get("unloaded"),
+        "periods_simulated": res.periods_simulated,
+        "wall_time_s": res.wall_time_s,
+        "status": res.status,
+        "message": res.message,
+    }
+    if args.json:
+        print_json(out)
+    else:
+        print(f"{label}: {res.message}; {res.periods_simulated} periods in {res.wall_time_s:.1f} s")
+        if metrics:
+            print(f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
+                  f"{'max [m]':>11s}  impact (per period)")
+            for name, m in metrics.items():
+                print(f"{name:9s} {m['pp_accel']:18.4g} {m['pp_disp']:13.4g} {m['min_disp']:11.4g} "
+                      f"{m['max_disp']:11.4g}  {m['impact']} ({m['impacts_per_period']:g})")
+    return 0 if res.success else 1

@@ -1,0 +1,43 @@
+"""Frequency-response curve of a generic system: one panel per coordinate."""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from hbtool.plots._style import new_axes
+from hbtool.plots.branch import branch_plot
+
+
+def frc_plot(ds: xr.Dataset):
+    """Half peak-to-peak of every coordinate vs excitation frequency; stable solid, unstable
+    dashed, bifurcations marked.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        From :func:`hbtool.analysis.frc.frc_dataset`.
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    dofs = list(ds["dof"].values)
+    fig, axes = new_axes(len(dofs), 1, figsize=(7.0, 2.8 * len(dofs) + 0.6), squeeze=False, sharex=True)
+    omega = ds["omega"].values
+    stable = ds["stable"].values.astype(bool)
+    for i, (ax, name) in enumerate(zip(axes[:, 0], dofs)):
+        amp = 0.5 * (ds["max"].values[:, i] - ds["min"].values[:, i])
+        specials = []
+        for kind, idx, val in zip(ds["special_kind"].values, ds["special_point"].values, ds["special_value"].values):
+            j = int(idx)
+            frac = 0.0 if j + 1 >= omega.size or omega[j + 1] == omega[j] else (val - omega[j]) / (omega[j + 1] - omega[j])
+            yv = amp[j] + np.clip(frac, 0, 1) * ((amp[min(j + 1, amp.size - 1)]) - amp[j])
+            specials.append((str(kind), float(val), float(yv)))
+        branch_plot(omega, amp, stable, specials, ax=ax, label=str(name))
+        ax.set_ylabel(f"{name}: (max - min)/2 [{ds['max'].attrs.get('units', '')}]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[-1, 0].set_xlabel("excitation frequency [rad/s]")
+    axes[0, 0].set_title(f"HB continuation, H = {ds.attrs.get('harmonics')}: {ds.attrs.get('message', '')}", fontsize=9)
+    return fig

@@ -1,0 +1,175 @@
+"""Harmonic balance of the driveline cases: solve, metrics, per-output convergence in H.
+
+Thin layer over the generic solver for :class:`~hbtool.model.vehicle.DrivelineCase`: the
+mesh metrics are those of the time-domain validator
+(:func:`hbtool.results.metrics.driveline_mesh_metrics`), evaluated on the HB orbit with
+accelerations from the equation of motion.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from hbtool.eom.driveline import DrivelineModel, driveline_model
+from hbtool.results.metrics import driveline_mesh_metrics
+from hbtool.solvers.hb.solve import HBSolution, solve_periodic
+
+#: Default H levels of the driveline convergence control.
+DRIVELINE_LEVELS = (32, 64, 128, 256)
+
+
+@dataclass(frozen=True, eq=False)
+class DrivelineHB:
+    """HB result of one driveline case.
+
+    Attributes
+    ----------
+    model : DrivelineModel
+    solution : HBSolution
+        The accepted (last) level.
+    metrics : dict
+        ``{"engaged": {...}, "unloaded": {...}}`` of the accepted level (empty on failure).
+    levels : tuple of dict
+        Per H level: harmonics, samples, status, success, start, coefficients, iterations,
+        wall time and metrics.
+    converged_in_h : bool or None
+        Whether the outputs settled within the tolerances (None without convergence control).
+    wall_time_s : float
+        Everything included (cold start, all levels, validation).
+    """
+
+    model: DrivelineModel
+    solution: HBSolution
+    metrics: dict[str, dict[str, Any]]
+    levels: tuple[dict[str, Any], ...]
+    converged_in_h: bool | None
+    wall_time_s: float
+
+
+def hb_metrics(sol: HBSolution, half_gap: float, samples: int | None = None) -> dict[str, dict[str, Any]]:
+    """Mesh metrics of an HB solution (EOM accelerations on the orbit)."""
+    if not np.all(np.isfinite(sol.coefficients)):
+        return {}
+    o = sol.orbit(samples)
+    return driveline_mesh_metrics(o.q, o.qddot, half_gap, periods=float(sol.subharmonic), periodic=True)
+
+
+def _rel(a: float, b: float) -> float:
+    return abs(a - b) / max(abs(b), 1e-300)
+
+
+def solve_case(
+    case,
+    *,
+    harmonics: int | None = 128,
+    levels: tuple[int, ...] | None = None,
+    disp_rtol: float = 5e-3,
+    accel_rtol: float = 3e-2,
+    initial: ArrayLike | None = None,
+    start: str = "auto",
+    validate: bool = False,
+    **options: Any,
+) -> DrivelineHB:
+    """HB steady state of a driveline case, optionally with convergence control in H.
+
+    Parameters
+    ----------
+    case : DrivelineCase
+    harmonics : int, optional
+        H of a single solve (ignored when ``levels`` is given).
+    levels : tuple of int, optional
+        Convergence control: solve at each H in turn (warm-started) until the P-P
+        deflections of both meshes change by less than ``disp_rtol`` and the P-P
+        accelerations by less than ``accel_rtol`` between two levels, and the impact types
+        agree. If the first (coarse) level fails from a cold start, the top level is
+        solved from the solver's time-domain warm-up instead and checked against the level
+        below it.
+    disp_rtol, accel_rtol : float
+        Relative tolerances of the convergence control.
+    initial : array_like, shape (5, P'), optional
+        Warm start.
+    start : str
+        Cold-start mode of :func:`~hbtool.solvers.hb.solve.solve_periodic`.
+    validate : bool
+        Time-domain guard on the first level (cold start) and on the accepted level.
+    **options
+        Passed to :func:`~hbtool.solvers.hb.solve.solve_periodic`.
+
+    Returns
+    -------
+    DrivelineHB
+    """
+    t0 = time.perf_counter()
+    model = driveline_model(case)
+    half_gap = 0.5 * case.driveline.mesh.backlash
+    om = model.firing_omega
+    hs = tuple(levels) if levels else (int(harmonics),)
+    recs: list[dict[str, Any]] = []
+    guess = initial
+    sol = None
+    prev = None
+    settled = None
+    for i, h in enumerate(hs):
+        last = i == len(hs) - 1
+        # the time-domain fallback of a cold start belongs to the top level (impacting orbits
+        # have no nearby solution at coarse H), so the first of several levels tries the
+        # static homotopy only
+        first_start = "static" if (guess is None and start == "auto" and len(hs) > 1) else start
+        sol = solve_periodic(model.system, om, harmonics=h, initial=guess, start=first_start,
+                             validate=validate and (guess is None or last), **options)
+        met = hb_metrics(sol, half_gap) if sol.success else {}
+        recs.append({"harmonics": h, "samples": sol.samples, "status": sol.status, "success": sol.success,
+                     "start": sol.start, "coefficients": sol.coefficients,
+                     "iterations": sol.iterations, "wall_time_s": sol.wall_time_s, "metrics": met})
+        if not sol.success:
+            if i == 0 and initial is None and start == "auto" and len(hs) > 1:
+                # impacting orbits need many harmonics: a coarse level may have no nearby
+                # solution at all. Restart at the top level from the time-domain warm-up
+                # (started on the coarse homotopy orbit) and check convergence against the
+                # level below it instead.
+                t_fb = time.perf_counter()
+                top = solve_periodic(model.system, om, harmonics=hs[-1], start="auto", validate=validate,
+                                     **options)
+                met = hb_metrics(top, half_gap) if top.success else {}
+                recs.append({"harmonics": hs[-1], "samples": top.samples, "status": top.status,
+                             "coefficients": top.coefficients,
+                             "success": top.success, "start": top.start, "iterations": top.iterations,
+                             "wall_time_s": time.perf_counter() - t_fb, "metrics": met})
+                sol = top
+                if top.success:
+                    below = solve_periodic(model.system, om, harmonics=hs[-2], initial=top.coefficients, **options)
+                    mb = hb_metrics(below, half_gap) if below.success else {}
+                    recs.append({"harmonics": hs[-2], "samples": below.samples, "status": below.status,
+                                 "coefficients": below.coefficients,
+                                 "success": below.success, "start": below.start, "iterations": below.iterations,
+                                 "wall_time_s": below.wall_time_s, "metrics": mb, "check_only": True})
+                    settled = bool(mb) and all(
+                        _rel(met[k]["pp_disp"], mb[k]["pp_disp"]) < disp_rtol
+                        and _rel(met[k]["pp_accel"], mb[k]["pp_accel"]) < accel_rtol
+                        and met[k]["impact"] == mb[k]["impact"]
+                        for k in ("engaged", "unloaded")
+                    )
+            break
+        guess = sol.coefficients
+        if prev is not None and levels:
+            ok = all(
+                _rel(met[k]["pp_disp"], prev[k]["pp_disp"]) < disp_rtol
+                and _rel(met[k]["pp_accel"], prev[k]["pp_accel"]) < accel_rtol
+                and met[k]["impact"] == prev[k]["impact"]
+                for k in ("engaged", "unloaded")
+            )
+            if ok:
+                settled = True
+                if validate and sol.validation is None:
+                    sol = solve_periodic(model.system, om, harmonics=h, initial=guess, validate=True, **options)
+                break
+        prev = met
+    if levels and settled is None:
+        settled = False
+    metrics = hb_metrics(sol, half_gap) if sol is not None and sol.success else {}
+    return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0)

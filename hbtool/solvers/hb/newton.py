@@ -1,0 +1,210 @@
+"""Damped Newton with a residual-based line search and LU reuse, for scaled HB systems.
+
+Works in scaled variables: unknowns u = x / s (s: coordinate scales) and residual
+rho = R / f (f: typical force of each equation), so that the convergence test
+max|rho| <= tol is dimensionless. Never raises on numerical failure: the result says
+what happened.
+
+Factorisation reuse: the LU factors of the Jacobian are kept while
+the residual contracts by at least ``reuse_ratio`` per iteration (chord iterations cost
+one AFT and one triangular solve); otherwise the Jacobian is rebuilt and refactorised.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+Residual = Callable[[NDArray[np.float64], bool], tuple[NDArray[np.float64], NDArray[np.float64] | None]]
+
+STATUSES = ("converged", "max_iterations", "line_search_failed", "stalled", "non_finite", "singular")
+
+
+@dataclass(frozen=True, eq=False)
+class NewtonResult:
+    """Outcome of :func:`newton`.
+
+    Attributes
+    ----------
+    success : bool
+        True iff ``status == "converged"``.
+    status : str
+        One of :data:`STATUSES`.
+    message : str
+    iterations : int
+        Newton iterations taken.
+    jacobians : int
+        Jacobian evaluations (LU factorisations).
+    residual : float
+        max|rho| at ``x`` (scaled, dimensionless).
+    x : ndarray, shape (n,)
+        Final unknowns in physical units.
+    history : tuple of float
+        max|rho| after every iteration (starting value first).
+    wall_time_s : float
+    """
+
+    success: bool
+    status: str
+    message: str
+    iterations: int
+    jacobians: int
+    residual: float
+    x: NDArray[np.float64]
+    history: tuple[float, ...]
+    wall_time_s: float
+
+
+def _factor(jac: NDArray[np.float64]):
+    """LU factors of jac, shifted by a tiny multiple of the identity when it is singular.
+
+    A neutral direction (e.g. the mean position of a free body inside a clearance, which
+    no force fixes) makes the Jacobian exactly singular while the residual has no component
+    along it; the shift mu = 1e-12 max|J| turns the step into the (nearly) least-norm one
+    instead of failing.
+    """
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        # the singular case is handled below; scipy's LinAlgWarning would only be noise
+        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
+        try:
+            lu = scipy.linalg.lu_factor(jac, check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        d = np.abs(np.diag(lu[0]))
+        big = float(np.max(np.abs(jac))) if jac.size else 1.0
+        if np.all(np.isfinite(d)) and d.min() > 1e-13 * big:
+            return lu
+        try:
+            return scipy.linalg.lu_factor(jac + 1e-12 * big * np.eye(jac.shape[0]), check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+
+
+def newton(
+    fun: Residual,
+    x0: NDArray[np.float64],
+    xscale: NDArray[np.float64],
+    fscale: NDArray[np.float64],
+    *,
+    tol: float = 1e-9,
+    max_iter: int = 50,
+    reuse_ratio: float = 0.8,
+    min_step: float = 1.0 / 256,
+    stall_window: int = 8,
+) -> NewtonResult:
+    """Solve fun(x) = 0 by damped Newton.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x, jacobian) -> (R, dR/dx or None)`` in physical units, x of shape (n,).
+    x0 : ndarray, shape (n,)
+        Initial guess (physical units).
+    xscale, fscale : ndarray, shape (n,)
+        Unknown and residual scales (> 0).
+    tol : float
+        Convergence when max|R / fscale| <= tol.
+    max_iter : int
+        Iteration limit.
+    reuse_ratio : float
+        Keep the LU factors while the scaled residual norm shrinks by this factor per step.
+    min_step : float
+        Smallest line-search step before declaring failure.
+    stall_window : int
+        Stop as ``stalled`` when the best residual has not improved by 10 % over this many
+        iterations (nonsmooth laws can leave a floor that Newton cannot cross).
+
+    Returns
+    -------
+    NewtonResult
+    """
+    t0 = time.perf_counter()
+    xs = np.asarray(xscale, float)
+    fs = np.asarray(fscale, float)
+    u = np.asarray(x0, float) / xs
+
+    def evaluate(u: NDArray, jac: bool):
+        r, j = fun(u * xs, jac)
+        rho = r / fs
+        if j is not None:
+            j = j * xs[None, :] / fs[:, None]
+        return rho, j
+
+    def done(status: str, message: str, u, rho, it, nj, hist) -> NewtonResult:
+        res = float(np.max(np.abs(rho))) if np.all(np.isfinite(rho)) else float("inf")
+        return NewtonResult(status == "converged", status, message, it, nj, res, u * xs, tuple(hist),
+                            time.perf_counter() - t0)
+
+    try:
+        rho, jac = evaluate(u, True)
+    except (FloatingPointError, OverflowError, ValueError) as exc:  # numerical only
+        return done("non_finite", f"residual evaluation failed at the initial guess: {exc}", u, np.array([np.inf]), 0, 0, [])
+    if not np.all(np.isfinite(rho)):
+        return done("non_finite", "non-finite residual at the initial guess", u, rho, 0, 0, [float("inf")])
+    nj = 0
+    lu = None
+    fresh = True
+    norm2 = float(np.dot(rho, rho))
+    hist = [float(np.max(np.abs(rho)))]
+    best = hist[0]
+    best_it = 0
+    it = 0
+    while True:
+        res = hist[-1]
+        if res <= tol:
+            return done("converged", f"max scaled residual {res:.3e} <= {tol:.1e}", u, rho, it, nj, hist)
+        if it >= max_iter:
+            return done("max_iterations", f"no convergence in {max_iter} iterations (residual {res:.3e})",
+                        u, rho, it, nj, hist)
+        if it - best_it >= stall_window:
+            return done("stalled", f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it, nj, hist)
+        if lu is None:
+            if jac is None:
+                rho, jac = evaluate(u, True)
+            if not np.all(np.isfinite(jac)):
+                return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
+            lu = _factor(jac)
+            if lu is None:
+                return done("singular", "Jacobian factorisation failed", u, rho, it, nj, hist)
+            nj += 1
+            fresh = True
+            jac = None
+        d = scipy.linalg.lu_solve(lu, -rho, check_finite=False)
+        if not np.all(np.isfinite(d)):
+            return done("singular", "Newton step is not finite (singular Jacobian)", u, rho, it, nj, hist)
+        t = 1.0
+        accepted = False
+        while t >= min_step:
+            un = u + t * d
+            rn, _ = evaluate(un, False)
+            if np.all(np.isfinite(rn)):
+                n2 = float(np.dot(rn, rn))
+                if n2 <= (1.0 - 1e-4 * t) * norm2:
+                    accepted = True
+                    break
+                # quadratic model of ||rho||^2 along the step, safeguarded to [0.1 t, 0.5 t]
+                tq = t * t * norm2 / (n2 + norm2 * (2.0 * t - 1.0)) if n2 + norm2 * (2.0 * t - 1.0) > 0 else 0.5 * t
+                t = min(max(tq, 0.1 * t), 0.5 * t)
+            else:
+                t *= 0.25
+        if not accepted:
+            if not fresh:
+                lu = None  # a stale Jacobian may be to blame: rebuild once before giving up
+                continue
+            return done("line_search_failed", f"no descent along the Newton direction (residual {res:.3e})",
+                        u, rho, it, nj, hist)
+        it += 1
+        contraction = np.sqrt(n2 / norm2) if norm2 > 0 else 0.0
+        u, rho, norm2 = un, rn, n2
+        hist.append(float(np.max(np.abs(rho))))
+        if hist[-1] < 0.9 * best:
+            best, best_it = hist[-1], it
+        fresh = False
+        if contraction > reuse_ratio:
+            lu = None

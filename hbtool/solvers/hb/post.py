@@ -1,0 +1,105 @@
+"""Post-processing of harmonic-balance solutions: time histories and mesh metrics.
+
+Accelerations are taken from the equation of motion evaluated on the HB orbit
+(q, q' synthesised from the harmonics, element forces from the laws, then
+q'' = M^-1 (F - C q' - K q - f_nl)): the truncated Fourier series of q'' converges much
+more slowly in H when the force has kinks (impacts), while the displacement and velocity
+series are already converged.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.eom.system import MechanicalSystem
+from hbtool.results.metrics import mesh_metrics
+from hbtool.solvers.hb.basis import HarmonicBasis
+
+
+@dataclass(frozen=True, eq=False)
+class Orbit:
+    """One period of a periodic response reconstructed from its harmonics.
+
+    Attributes
+    ----------
+    t : ndarray, shape (N,)
+        Time [s] over one response period (nu excitation periods).
+    q, qdot : ndarray, shape (n, N)
+        Coordinates and velocities [coordinate units, per s].
+    qddot : ndarray, shape (n, N)
+        Accelerations from the equation of motion on the orbit [units/s^2].
+    qddot_series : ndarray, shape (n, N)
+        Accelerations synthesised from the harmonics (for comparison).
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    qddot: NDArray[np.float64]
+    qddot_series: NDArray[np.float64]
+
+
+def orbit(
+    system: MechanicalSystem,
+    coefficients: ArrayLike,
+    omega: float,
+    subharmonic: int = 1,
+    samples: int | None = None,
+) -> Orbit:
+    """Time histories of all coordinates from their Fourier coefficients.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    coefficients : array_like, shape (n, 2H+1)
+        Real Fourier coefficients of every coordinate (basis layout).
+    omega : float
+        Excitation angular frequency [rad/s]; the fundamental is omega / nu.
+    subharmonic : int
+        nu.
+    samples : int, optional
+        Samples per period (default max(8 (2H+1), 4096)).
+
+    Returns
+    -------
+    Orbit
+    """
+    c = np.asarray(coefficients, dtype=float)
+    h = (c.shape[1] - 1) // 2
+    n = samples or max(8 * (2 * h + 1), 4096)
+    b = HarmonicBasis(h, int(n))
+    om = omega / subharmonic
+    t = b.times(om)
+    q = b.synthesize(c)
+    dq = b.derivative(c, om)
+    qd = b.synthesize(dq)
+    qdd_s = b.synthesize(b.derivative(dq, om))
+    qdd = system.acceleration(t, q, qd, omega)
+    return Orbit(t, q, qd, qdd, qdd_s)
+
+
+def orbit_mesh_metrics(orb: Orbit, meshes: dict[str, int], half_gap: float, subharmonic: int = 1) -> dict[str, dict]:
+    """Mesh metrics (:func:`hbtool.results.metrics.mesh_metrics`, the time-domain validator's
+    definitions) of selected coordinates of an HB orbit.
+
+    Parameters
+    ----------
+    orb : Orbit
+    meshes : dict of str to int
+        Mesh name -> coordinate index (the driveline: engaged 2, unloaded 3).
+    half_gap : float
+        b/2 [m].
+    subharmonic : int
+        Excitation periods spanned by the orbit (impacts are counted per excitation period).
+
+    Returns
+    -------
+    dict of str to dict
+    """
+    return {
+        name: mesh_metrics(orb.q[i], orb.qddot[i], half_gap, periods=float(subharmonic), periodic=True)
+        for name, i in meshes.items()
+    }

@@ -1,0 +1,309 @@
+"""Continuation of harmonic-balance solutions, with Hill stability and bifurcations.
+
+Glue between the generic pseudo-arc-length driver (:mod:`hbtool.solvers.continuation`),
+the HB residual (:class:`hbtool.solvers.hb.residual.HBProblem`) and Hill's method
+(:mod:`hbtool.solvers.stability`). Two parameter kinds share one code path:
+
+- :class:`FrequencyParameter`: lam maps to the excitation frequency omega(lam) (omega itself
+  for a frequency-response curve, or the firing frequency of an engine speed); dR/dlam is
+  exact (chain rule through dR/domega).
+- :class:`ModelParameter`: lam is any numeric model parameter; the system is rebuilt for
+  each value and dR/dlam is a central finite difference of the residual (step documented
+  on the class).
+
+Scaling: Newton and the arc length work on u = x / s (s: the coordinate scales of the
+problem), the residual on R / f (f: the equation force scales at the first point, fixed
+along the run so that the corrector solves one function), and lam / |lam_start|.
+
+Bifurcations: folds and branch points come from the driver (tangent and bordered
+determinant). Every other loss or gain of stability is a change of the number of Floquet
+multipliers outside the unit circle (an integer monitor), located by the same bisection;
+it is classified at the located point by the multiplier nearest the unit circle: real
+negative -> period doubling, complex -> Neimark-Sacker, real positive -> fold or branch
+point (then already reported by the driver, and not repeated).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
+from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, SpecialPoint, continue_branch
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.stability import FloquetResult, hill_floquet
+
+REAL_ARG_TOL = 1e-6  # |arg mu| (or pi - |arg mu|) below this: a real multiplier
+
+
+@dataclass(frozen=True, eq=False)
+class FrequencyParameter:
+    """lam -> excitation frequency omega(lam) = factor * lam [rad/s] on a fixed problem.
+
+    Parameters
+    ----------
+    problem : HBProblem
+    factor : float
+        d omega / d lam (1 for omega itself; 2 pi order / 60 for an engine speed in r/min).
+    """
+
+    problem: HBProblem
+    factor: float = 1.0
+
+    def omega(self, lam: float) -> float:
+        """Excitation angular frequency [rad/s] at lam."""
+        return self.factor * lam
+
+    def problem_at(self, lam: float) -> HBProblem:
+        """The HB problem at lam (the same for every lam)."""
+        return self.problem
+
+    def residual(self, x: NDArray, lam: float) -> tuple[NDArray, NDArray, NDArray]:
+        """R, dR/dx, dR/dlam in physical units."""
+        r, jx, jw = self.problem.residual(x, self.omega(lam))
+        return r, jx, jw * self.factor
+
+
+@dataclass(frozen=True, eq=False)
+class ModelParameter:
+    """lam -> a model parameter: ``build(lam)`` returns the problem at that value.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(lam) -> HBProblem`` (same harmonics, samples and retained coordinates).
+    omega : callable
+        ``omega(lam) -> float``, the excitation frequency [rad/s] (constant for a design
+        parameter at fixed engine speed).
+    rel_step : float
+        dR/dlam by central differences with step rel_step * max(|lam|, abs_floor).
+    abs_floor : float
+        Floor of the step's scale (a parameter that passes through zero).
+    """
+
+    build: Callable[[float], HBProblem]
+    omega: Callable[[float], float]
+    rel_step: float = 1e-6
+    abs_floor: float = 1e-3
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    def problem_at(self, lam: float) -> HBProblem:
+        """The HB problem at lam (a few recent values cached)."""
+        key = float(lam)
+        if key not in self._cache:
+            if len(self._cache) > 6:
+                self._cache.pop(next(iter(self._cache)))
+            self._cache[key] = self.build(key)
+        return self._cache[key]
+
+    def residual(self, x: NDArray, lam: float) -> tuple[NDArray, NDArray, NDArray]:
+        """R, dR/dx (exact), dR/dlam (central difference)."""
+        r, jx, _ = self.problem_at(lam).residual(x, self.omega(lam))
+        h = self.rel_step * max(abs(lam), self.abs_floor)
+        rp, _, _ = self.problem_at(lam + h).residual(x, self.omega(lam + h), jacobian=False)
+        rm, _, _ = self.problem_at(lam - h).residual(x, self.omega(lam - h), jacobian=False)
+        return r, jx, (rp - rm) / (2 * h)
+
+
+@dataclass(frozen=True, eq=False)
+class HBBranch:
+    """A continued branch of periodic solutions.
+
+    Attributes
+    ----------
+    result : ContinuationResult
+        The driver's record (status, message, lam, scaled unknowns, special points).
+    lam : ndarray, shape (n_points,)
+    omega : ndarray, shape (n_points,)
+        Excitation frequency [rad/s] at each point.
+    coefficients : ndarray, shape (n_points, n, 2H+1)
+        Fourier coefficients of every coordinate.
+    floquet : tuple of FloquetResult or None
+    stable : ndarray of bool, shape (n_points,)
+        False where unstable or not computed.
+    special_points : tuple of SpecialPoint
+        Folds, branch points, period doublings, Neimark-Sacker points, by lam.
+    harmonics, samples, subharmonic : int
+    """
+
+    result: ContinuationResult
+    lam: NDArray[np.float64]
+    omega: NDArray[np.float64]
+    coefficients: NDArray[np.float64]
+    floquet: tuple[FloquetResult | None, ...]
+    stable: NDArray[np.bool_]
+    special_points: tuple[SpecialPoint, ...]
+    harmonics: int
+    samples: int
+    subharmonic: int
+
+    @property
+    def success(self) -> bool:
+        """True when the branch reached the end of the range."""
+        return self.result.success
+
+    @property
+    def status(self) -> int:
+        """Driver status (see :data:`hbtool.solvers.continuation.STATUS_MESSAGES`)."""
+        return self.result.status
+
+    @property
+    def message(self) -> str:
+        """Why the run ended."""
+        return self.result.message
+
+
+def orbit_derivatives(problem: HBProblem, coefficients: NDArray, omega: float,
+                      basis: HarmonicBasis) -> tuple[NDArray, NDArray]:
+    """Element stiffness and damping df/dz, df/dzdot at the N samples of ``basis``.
+
+    ``coefficients`` (n, P') of any H' are truncated or padded to the basis.
+    """
+    sysm = problem.system
+    c = np.zeros((sysm.n_dof, basis.n_coef))
+    k = min(basis.n_coef, coefficients.shape[1])
+    c[:, :k] = coefficients[:, :k]
+    fundamental = omega / problem.subharmonic
+    z = sysm.directions @ c
+    zt = basis.synthesize(z)
+    zdt = basis.synthesize(basis.derivative(z, fundamental))
+    laws = tuple(problem.elements) if problem.elements is not None else sysm.elements
+    out = [e.law(zt[i], zdt[i]) for i, e in enumerate(laws)]
+    if not out:
+        empty = np.zeros((0, basis.samples))
+        return empty, empty
+    return np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
+
+def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float,
+               harmonics: int | None = None) -> FloquetResult:
+    """Hill's method on a solution, optionally on a shorter basis of ``harmonics``.
+
+    The truncated basis keeps the orbit's derivatives sampled from the full solution at the
+    problem's N samples; only the perturbation is expanded in fewer harmonics (cheaper, and
+    stated with the result by the caller).
+    """
+    h = problem.harmonics if harmonics is None else min(int(harmonics), problem.harmonics)
+    basis = HarmonicBasis(h, problem.basis.samples)
+    kz, cz = orbit_derivatives(problem, coefficients, omega, basis)
+    return hill_floquet(problem.system, basis, omega / problem.subharmonic, kz, cz)
+
+
+def n_unstable(fl: FloquetResult, tol: float = 1e-6) -> int:
+    """Number of Floquet multipliers with |mu| > 1 + tol."""
+    return int(np.sum(np.abs(fl.multipliers) > 1.0 + tol))
+
+
+def classify_crossing(fl: FloquetResult) -> str:
+    """Kind of bifurcation of the multiplier nearest the unit circle."""
+    mu = fl.multipliers[np.argmin(np.abs(np.abs(fl.multipliers) - 1.0))]
+    arg = abs(np.angle(mu))
+    if arg < 1e-3:
+        return "fold"
+    if np.pi - arg < 1e-3:
+        return "period-doubling"
+    return "neimark-sacker"
+
+
+def continue_periodic(
+    parameter: FrequencyParameter | ModelParameter,
+    x0: NDArray,
+    lam_start: float,
+    lam_end: float,
+    options: ContinuationOptions | None = None,
+    stability: bool = True,
+    stability_harmonics: int | None = None,
+    callback: Callable[[int, float], bool | None] | None = None,
+) -> HBBranch:
+    """Trace periodic solutions over lam by pseudo-arc-length continuation.
+
+    Parameters
+    ----------
+    parameter : FrequencyParameter or ModelParameter
+    x0 : ndarray, shape (m P,)
+        Retained unknowns (physical units) of a solution (or a good guess) at ``lam_start``.
+    lam_start, lam_end : float
+    options : ContinuationOptions, optional
+        In the scaled variables (see the module docstring).
+    stability : bool
+        Hill's method at every point, and period-doubling / Neimark-Sacker monitors.
+    stability_harmonics : int, optional
+        Harmonics of the Hill perturbation basis (default: those of the problem).
+    callback : callable, optional
+        ``callback(index, lam)`` after each accepted point; True stops the run.
+
+    Returns
+    -------
+    HBBranch
+        Never raises on numerical failure (the driver's status says what ended the run).
+    """
+    if not (math.isfinite(lam_start) and math.isfinite(lam_end)) or lam_start == lam_end:
+        raise ModelError(f"need two distinct finite parameter values, got {lam_start!r}, {lam_end!r}")
+    lam_ref = abs(lam_start) if lam_start else 1.0
+    p0 = parameter.problem_at(lam_start)
+    xs = p0.scale
+    fs = p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start))
+
+    def scaled(u, mu):
+        lam = mu * lam_ref
+        r, jx, jl = parameter.residual(u * xs, lam)
+        return r / fs, jx * xs[None, :] / fs[:, None], jl * lam_ref / fs
+
+    last: dict = {}
+
+    def floquet_at(u, mu) -> FloquetResult:
+        key = (float(mu), u.tobytes())
+        if last.get("key") != key:
+            lam = mu * lam_ref
+            prob = parameter.problem_at(lam)
+            om = parameter.omega(lam)
+            last["key"] = key
+            last["value"] = floquet_of(prob, prob.expand(u * xs, om), om, stability_harmonics)
+        return last["value"]
+
+    monitors = {}
+    if stability:
+        monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))}
+    cb = None if callback is None else (lambda i, u, mu: callback(i, mu * lam_ref))
+    opt = options or ContinuationOptions()
+    if opt.lam_bounds is not None:
+        from dataclasses import replace
+
+        opt = replace(opt, lam_bounds=(opt.lam_bounds[0] / lam_ref, opt.lam_bounds[1] / lam_ref))
+    res = continue_branch(scaled, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt,
+                          monitors=monitors, callback=cb)
+    lam = res.lam * lam_ref
+    om = np.array([parameter.omega(v) for v in lam])
+    coefs = np.array([parameter.problem_at(v).expand(u * xs, w) for v, u, w in zip(lam, res.x, om)]) \
+        if lam.size else np.zeros((0, p0.system.n_dof, p0.basis.n_coef))
+    fl: list[FloquetResult | None] = []
+    for u, mu in zip(res.x, res.lam):
+        fl.append(floquet_at(u, mu) if stability else None)
+    stable = np.array([f.stable if f is not None else False for f in fl], dtype=bool)
+    specials = []
+    for p in sorted(res.special_points, key=lambda p: p.index):
+        kind = p.kind
+        if kind == "stability":
+            kind = classify_crossing(floquet_at(p.x, p.lam)) if p.located else "stability-change"
+            near_fold = any(q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1
+                            for q in res.special_points)
+            if kind == "fold" and near_fold:
+                continue
+        specials.append(SpecialPoint(kind, p.lam * lam_ref, (p.bracket[0] * lam_ref, p.bracket[1] * lam_ref),
+                                     p.index, p.x * xs, p.located))
+    specials = tuple(specials)
+    return HBBranch(res, lam, om, coefs, tuple(fl), stable, specials, p0.harmonics, p0.basis.samples,
+                    p0.subharmonic)
+
+
+def linear_guess(problem: HBProblem, omega: float) -> NDArray[np.float64]:
+    """Retained unknowns of the linear response (elements left out), a cold-start guess."""
+    lb = problem.linear_blocks(omega)
+    q = np.linalg.solve(lb.op, lb.rhs[:, :, None])[:, :, 0]  # (H+1, m) complex
+    return problem.basis.from_complex(q.T).ravel()

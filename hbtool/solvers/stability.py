@@ -1,0 +1,237 @@
+"""Stability of periodic solutions: Hill's method, and Floquet multipliers from the monodromy matrix.
+
+Hill's method. A perturbation of a T-periodic orbit is sought as y(t) = exp(lam t) p(t) with
+p periodic (fundamental Omega = 2 pi / T), p expanded in the same real Fourier basis as the
+harmonic-balance solution (coordinate-major, H harmonics). Galerkin projection of the
+linearised equation
+
+    M y'' + (C + sum_e w_e c_e(t) w_e^T) y' + (K + sum_e w_e k_e(t) w_e^T) y = 0,
+
+with k_e = df_e/dz and c_e = df_e/dzdot sampled along the orbit, gives the quadratic
+eigenproblem (lam^2 D2 + lam D1 + D0) P = 0 with
+
+    D2 = M (x) I,
+    D1 = 2 M (x) D + C (x) I + sum_e w_e w_e^T (x) G(c_e),
+    D0 = M (x) D^2 + C (x) D + K (x) I + sum_e w_e w_e^T (x) (G(k_e) + G(c_e) D),
+
+D the derivative matrix of the basis and G(g) the AFT product matrix of the sampled
+weight g (c -> analyze(g synthesize(c))). D0 is the harmonic-balance Jacobian itself.
+
+Selection of the physical exponents. The 2 n (2H + 1) eigenvalues contain each of the 2 n
+Floquet exponents many times, shifted by i m Omega; a shifted copy has its eigenvector
+shifted by m harmonics. hbtool keeps, for each eigenvalue, the energy-weighted mean
+harmonic index of its eigenvector (the displacement part) and selects the 2 n eigenvalues
+with the smallest mean index (ties broken by |Im lam|), the symmetric-eigenvector criterion
+of Lazarus & Thomas (2010). The imaginary parts of the selected exponents are folded into
+(-Omega/2, Omega/2]. The selection's confidence is reported as the largest selected mean
+index relative to H (small is good).
+
+Monodromy. :func:`monodromy_multipliers` integrates the variational equations along the
+orbit of the nonlinear system over one response period (solve_ivp, exact Jacobian from the
+laws) and returns the eigenvalues of the monodromy matrix — the reference Hill's method
+is checked against.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import solve_ivp
+
+from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
+from hbtool.solvers.hb.basis import HarmonicBasis
+
+UNIT_CIRCLE_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class FloquetResult:
+    """Floquet exponents and multipliers of a periodic solution.
+
+    Attributes
+    ----------
+    exponents : ndarray, complex, shape (2n,)
+        Floquet exponents lam [1/s], imaginary parts in (-Omega/2, Omega/2].
+    multipliers : ndarray, complex, shape (2n,)
+        mu = exp(lam T), sorted by decreasing modulus.
+    max_multiplier : float
+        max |mu|.
+    stable : bool
+        max |mu| < 1 + tol.
+    method : str
+        ``"hill"`` or ``"monodromy"``.
+    selection_index : float
+        Hill only: largest mean harmonic index of the selected eigenvectors divided by H
+        (near 0: a clean selection; near 1: the truncation is too short to trust it).
+    success : bool
+        False if the computation failed (``message`` says why; multipliers are then NaN).
+    message : str
+    """
+
+    exponents: NDArray[np.complex128]
+    multipliers: NDArray[np.complex128]
+    max_multiplier: float
+    stable: bool
+    method: str
+    selection_index: float = 0.0
+    success: bool = True
+    message: str = ""
+
+    def critical(self, tol: float = 1e-3) -> str:
+        """Kind of the leading multiplier when it is on the unit circle: ``"fold"`` (+1),
+        ``"period-doubling"`` (-1), ``"neimark-sacker"`` (complex pair) or ``"none"``."""
+        mu = self.multipliers[0]
+        if abs(abs(mu) - 1.0) > tol:
+            return "none"
+        if abs(mu.imag) < tol:
+            return "fold" if mu.real > 0 else "period-doubling"
+        return "neimark-sacker"
+
+
+def _sort_multipliers(mu: NDArray) -> NDArray:
+    return mu[np.argsort(-np.abs(mu), kind="stable")]
+
+
+def hill_matrices(system: MechanicalSystem, basis: HarmonicBasis, fundamental: float,
+                  dfdz: ArrayLike, dfdzdot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+    """The Hill matrices D0, D1, D2 (coordinate-major, size n P) of an orbit.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    basis : HarmonicBasis
+        H harmonics and N samples of the orbit.
+    fundamental : float
+        Omega [rad/s] of the basis (excitation frequency / subharmonic order).
+    dfdz, dfdzdot : array_like, shape (n_elements, N)
+        Element stiffness and damping sampled along the orbit at the basis' N instants.
+    """
+    n, p = system.n_dof, basis.n_coef
+    shape = (len(system.elements), basis.samples)
+    kz = np.asarray(dfdz, dtype=float)
+    cz = np.asarray(dfdzdot, dtype=float)
+    if kz.size != np.prod(shape) or cz.size != np.prod(shape):
+        raise ModelError(f"element derivatives need {basis.samples} samples per element, shape {shape}")
+    kz, cz = kz.reshape(shape), cz.reshape(shape)
+    eye = np.eye(p)
+    d = basis.derivative_matrix(fundamental)
+    m, c, k = system.mass, system.damping, system.stiffness
+    d2 = np.kron(m, eye)
+    d1 = 2.0 * np.kron(m, d) + np.kron(c, eye)
+    d0 = np.kron(m, d @ d) + np.kron(c, d) + np.kron(k, eye)
+    for e, w in enumerate(system.directions):
+        ww = np.outer(w, w)
+        gk = basis.product_matrix(kz[e])
+        if np.any(cz[e]):
+            gc = basis.product_matrix(cz[e])
+            d1 += np.kron(ww, gc)
+            gk = gk + gc @ d
+        d0 += np.kron(ww, gk)
+    return d0, d1, d2
+
+
+def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: float, dfdz: ArrayLike,
+                 dfdzdot: ArrayLike) -> FloquetResult:
+    """Floquet exponents of an orbit by Hill's method (see the module docstring).
+
+    Parameters
+    ----------
+    system, basis, fundamental, dfdz, dfdzdot
+        As :func:`hill_matrices`.
+
+    Returns
+    -------
+    FloquetResult
+    """
+    n, p = system.n_dof, basis.n_coef
+    d0, d1, d2 = hill_matrices(system, basis, fundamental, dfdz, dfdzdot)
+    size = n * p
+    # companion form of the quadratic eigenproblem; D2 = M (x) I is invertible
+    a = np.zeros((2 * size, 2 * size))
+    a[:size, size:] = np.eye(size)
+    a[size:, :size] = -scipy.linalg.solve(d2, d0, assume_a="sym")
+    a[size:, size:] = -scipy.linalg.solve(d2, d1, assume_a="sym")
+    lam, vec = scipy.linalg.eig(a, check_finite=False)
+    disp = vec[:size].reshape(n, p, -1)
+    energy = np.sum(np.abs(disp) ** 2, axis=0)  # (P, 2 size)
+    energy /= np.maximum(energy.sum(axis=0, keepdims=True), 1e-300)
+    mean_index = basis.harmonic.astype(float) @ energy
+    order = np.lexsort((np.abs(lam.imag), np.round(mean_index, 6)))
+    chosen = order[: 2 * n]
+    period = 2.0 * math.pi / fundamental
+    ex = lam[chosen]
+    ex = ex.real + 1j * (np.mod(ex.imag + 0.5 * fundamental, fundamental) - 0.5 * fundamental)
+    mu = _sort_multipliers(np.exp(ex * period))
+    mmax = float(np.abs(mu[0]))
+    return FloquetResult(ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "hill",
+                         float(mean_index[chosen].max() / basis.harmonics))
+
+
+def monodromy_multipliers(system: MechanicalSystem, omega: float, q0: ArrayLike, qdot0: ArrayLike,
+                          periods: int = 1, rtol: float = 1e-10, method: str = "Radau") -> FloquetResult:
+    """Floquet multipliers from the monodromy matrix of the time-domain model.
+
+    Integrates the state and the 2n x 2n variational equations over ``periods`` excitation
+    periods (the response period of a period-``periods`` orbit) from (q0, qdot0), which must
+    lie on the periodic orbit.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    omega : float
+        Excitation angular frequency [rad/s].
+    q0, qdot0 : array_like, shape (n,)
+        A state on the orbit at t = 0 (excitation phase 0).
+    periods : int
+        Response period in excitation periods (the subharmonic order).
+    rtol : float
+        Relative tolerance of the integration.
+    method : str
+        solve_ivp method (implicit by default: the mesh modes are stiff).
+
+    Returns
+    -------
+    FloquetResult
+        With ``success=False`` (and NaN multipliers) if the integration fails.
+    """
+    n = system.n_dof
+    minv = np.linalg.inv(system.mass)
+    w = system.directions
+    scale = np.concatenate([system.dof_scale, system.dof_scale * omega])
+
+    def jac_state(q, qd):
+        _, kz, cz = system.element_forces(q, qd)
+        kk = system.stiffness + (w.T * kz) @ w
+        cc = system.damping + (w.T * cz) @ w
+        return np.block([[np.zeros((n, n)), np.eye(n)], [-minv @ kk, -minv @ cc]])
+
+    def rhs(t, y):
+        q, qd = y[:n], y[n : 2 * n]
+        phi = y[2 * n :].reshape(2 * n, 2 * n)
+        acc = system.acceleration(t, q, qd, omega)
+        return np.concatenate([qd, acc, (jac_state(q, qd) @ phi).ravel()])
+
+    y0 = np.concatenate([np.asarray(q0, float), np.asarray(qdot0, float), np.eye(2 * n).ravel()])
+    period = 2.0 * math.pi / omega * periods
+    atol = np.concatenate([1e-9 * scale, np.full(4 * n * n, 1e-10)])
+    nan = np.full(2 * n, np.nan + 0j)
+    try:
+        with np.errstate(all="ignore"):
+            sol = solve_ivp(rhs, (0.0, period), y0, method=method, rtol=rtol, atol=atol)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        return FloquetResult(nan, nan, math.nan, False, "monodromy", success=False,
+                             message=f"monodromy integration failed: {exc}")
+    if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
+        return FloquetResult(nan, nan, math.nan, False, "monodromy", success=False,
+                             message=f"monodromy integration failed: {sol.message or 'non-finite state'}")
+    phi = sol.y[2 * n :, -1].reshape(2 * n, 2 * n)
+    mu = _sort_multipliers(scipy.linalg.eigvals(phi))
+    with np.errstate(divide="ignore"):
+        ex = np.log(mu.astype(complex)) / period
+    mmax = float(np.abs(mu[0]))
+    return FloquetResult(ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "monodromy")

@@ -1,0 +1,652 @@
+"""Time integration of a :class:`~hbtool.eom.system.MechanicalSystem` to a periodic steady state.
+
+The second-order system M q'' + C q' + K q + sum_e w_e f_e = F(t) is integrated as the
+first-order system y = [q, q'] with the exact Jacobian assembled from the element laws'
+partials. Tolerances are per coordinate: the absolute tolerance of q_i is ``atol *
+dof_scale[i]`` and that of q'_i is ``atol * dof_scale[i] * omega`` (omega the excitation
+frequency), so that a mesh deflection of 1e-5 m and a clutch angle of 0.3 rad are resolved
+to the same relative accuracy.
+
+Method choice (measured, see ``docs/timedomain.md`` and ``benchmarks/bench_timedomain.py``):
+ODEPACK LSODA through :func:`scipy.integrate.odeint` with the exact Jacobian is the
+default; :func:`scipy.integrate.solve_ivp` methods are available for comparison.
+
+Periodicity rule: the state is sampled on a uniform grid of ``samples_per_period`` points
+per excitation period T = 2 pi/omega; after each period the scaled difference
+e_m = max |y(t) - y(t - m T)| / y_scale over the last m periods is evaluated for m = 1 ..
+``max_period_multiple``; the response is periodic with multiple m when e_m <
+``periodicity_tol`` (smallest such m, and for m > 1 every divisor d of m must fail
+clearly, e_d >= 10 ``periodicity_tol``, so that a decaying transient is not mistaken for a
+subharmonic), with y_scale = [dof_scale, omega dof_scale].
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+import time
+import warnings
+from dataclasses import dataclass, field, replace
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.integrate import odeint, solve_ivp
+
+from hbtool.exceptions import ModelError
+from hbtool.eom.system import MechanicalSystem
+from hbtool.results.metrics import detect_period, mesh_metrics
+
+METHODS = ("odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF")
+STATUS_PERIODIC, STATUS_NOT_PERIODIC, STATUS_FAILED = "periodic", "not periodic", "failed"
+
+DEFAULT_RTOL = 1e-7
+DEFAULT_PERIODICITY_TOL = 1e-3
+DEFAULT_SAMPLES = 2048
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True, eq=False)
+class TimeDomainResult:
+    """A window of a simulated response and how it was obtained.
+
+    Attributes
+    ----------
+    t : ndarray, shape (m,)
+        Sample times [s] of the returned window (uniform, ``samples_per_period`` per
+        excitation period, the window's end point excluded so that it is one cycle).
+    q, qdot, qddot : ndarray, shape (n, m)
+        Coordinates, velocities and accelerations (from the equation of motion) at ``t``,
+        in the units of ``dof_units`` (per s, per s^2).
+    omega : float
+        Excitation angular frequency [rad/s].
+    period_multiple : int or None
+        Detected period as a multiple of T = 2 pi/omega, ``None`` if not periodic.
+    periods_simulated : int
+        Excitation periods integrated in total.
+    periodicity_errors : ndarray, shape (max_period_multiple,)
+        Scaled period-to-period differences e_m at the end of the run.
+    success : bool
+        False only when the integration failed numerically.
+    status : str
+        ``"periodic"``, ``"not periodic"`` or ``"failed"``.
+    message : str
+    wall_time_s : float
+    n_rhs, n_jac : int
+        Right-hand-side and Jacobian evaluations.
+    settings : dict
+        Solver settings used (method, rtol, atol, periodicity_tol, ...); treat as read-only.
+    dof_names, dof_units : tuple of str
+    error_history : ndarray, shape (periods checked, max_period_multiple)
+        e_1 .. e_M at every period boundary of the run (``inf`` while fewer than 2 m periods
+        exist): how the transient decayed, and the noise floor an impacting orbit reaches.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    qdot: NDArray[np.float64]
+    qddot: NDArray[np.float64]
+    omega: float
+    period_multiple: int | None
+    periods_simulated: int
+    periodicity_errors: NDArray[np.float64]
+    success: bool
+    status: str
+    message: str
+    wall_time_s: float
+    n_rhs: int
+    n_jac: int
+    settings: Mapping[str, Any] = field(default_factory=dict)
+    dof_names: tuple[str, ...] = ()
+    dof_units: tuple[str, ...] = ()
+    error_history: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+
+    @property
+    def periodic(self) -> bool:
+        """True when a period multiple was detected."""
+        return self.period_multiple is not None
+
+    @property
+    def period(self) -> float:
+        """Excitation period T = 2 pi/omega [s]."""
+        return 2.0 * math.pi / self.omega
+
+    @property
+    def window_periods(self) -> int:
+        """Number of excitation periods the window spans."""
+        n = int(self.settings.get("samples_per_period", 1))
+        return int(round(self.t.size / n)) if n else 0
+
+
+@dataclass(frozen=True, eq=False)
+class OrbitValidation:
+    """Drift of a short integration started on a (claimed) periodic orbit.
+
+    Attributes
+    ----------
+    drift : ndarray, shape (periods,)
+        For lag k = 1..periods: max over t in [0, (periods - k) T] of the scaled difference
+        |y(t + k T) - y(t)| / y_scale (k = periods compares the end state with the start).
+    endpoint_drift : ndarray, shape (periods,)
+        |y(k T) - y(0)| / y_scale (scaled, max over coordinates), k = 1..periods.
+    reference_drift : ndarray or None, shape (periods,)
+        Max scaled difference of each simulated period p = 0..periods-1 from ``reference``.
+    max_drift : float
+        max(drift, endpoint_drift, reference_drift).
+    window : TimeDomainResult
+        The last simulated period (with q'' from the equation of motion).
+    contact_metrics : dict
+        :func:`~hbtool.results.metrics.mesh_metrics` of the last period for every backlash
+        element of the system (keyed by element name), deflection z = w^T q.
+    success : bool
+    message : str
+    """
+
+    drift: NDArray[np.float64]
+    endpoint_drift: NDArray[np.float64]
+    reference_drift: NDArray[np.float64] | None
+    max_drift: float
+    window: TimeDomainResult
+    contact_metrics: dict[str, dict[str, Any]]
+    success: bool
+    message: str
+
+
+# --------------------------------------------------------------------------- right-hand side
+class _FirstOrder:
+    """y' = g(t, y) of the system, y = [q, q'], with the exact Jacobian.
+
+    Precomputes M^-1 applied to every constant operator, evaluates the element laws one by
+    one on scalars (the generic ``element_forces`` pays array-stacking overhead on every
+    call, which dominates an ODE right-hand side), and keeps the last laws' partials so that
+    a Jacobian request at the state just evaluated costs nothing.
+    """
+
+    def __init__(self, system: MechanicalSystem, omega: float) -> None:
+        self.system = system
+        self.n = system.n_dof
+        minv = np.linalg.inv(system.mass)
+        self.minv = minv
+        self.a_k = -minv @ system.stiffness
+        self.a_c = -minv @ system.damping
+        self.w = np.asarray(system.directions, dtype=float)
+        self.b = -minv @ self.w.T  # (n, n_el)
+        exc = system.excitation
+        self.f0 = minv @ exc.mean
+        self.fc = exc.cos @ minv.T  # (H, n)
+        self.fs = exc.sin @ minv.T
+        self.harm = omega * np.arange(1, exc.n_harmonics + 1)
+        self.laws = tuple(e.law for e in system.elements)
+        self.n_rhs = 0
+        self.n_jac = 0
+        self._key: bytes | None = None
+        self._kz = np.zeros(len(self.laws))
+        self._kzd = np.zeros(len(self.laws))
+
+    def _forces(self, q: NDArray, qd: NDArray) -> NDArray:
+        z = self.w @ q
+        zd = self.w @ qd
+        f = np.empty(len(self.laws))
+        for i, law in enumerate(self.laws):
+            fi, ki, kdi = law(z[i], zd[i])
+            f[i] = fi
+            self._kz[i] = ki
+            self._kzd[i] = kdi
+        return f
+
+    def forcing(self, t: float) -> NDArray:
+        ph = self.harm * t
+        return self.f0 + np.cos(ph) @ self.fc + np.sin(ph) @ self.fs
+
+    def __call__(self, t: float, y: NDArray) -> NDArray:
+        self.n_rhs += 1
+        n = self.n
+        q, qd = y[:n], y[n:]
+        f = self._forces(q, qd)
+        self._key = y.tobytes()
+        out = np.empty(2 * n)
+        out[:n] = qd
+        out[n:] = self.a_k @ q + self.a_c @ qd + self.b @ f + self.forcing(t)
+        return out
+
+    def jac(self, t: float, y: NDArray) -> NDArray:
+        self.n_jac += 1
+        n = self.n
+        if self._key != y.tobytes():
+            self._forces(y[:n], y[n:])
+        j = np.zeros((2 * n, 2 * n))
+        j[:n, n:] = np.eye(n)
+        j[n:, :n] = self.a_k + (self.b * self._kz) @ self.w
+        j[n:, n:] = self.a_c + (self.b * self._kzd) @ self.w
+        return j
+
+
+# --------------------------------------------------------------------------- checks
+def _check_positive(name: str, x: Any, upper: float | None = None) -> float:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        raise ModelError(f"{name} must be a number, got {x!r}") from None
+    if not (math.isfinite(v) and v > 0) or (upper is not None and v >= upper):
+        rng = f"in (0, {upper:g})" if upper is not None else "> 0"
+        raise ModelError(f"{name} must be {rng}, got {x!r}")
+    return v
+
+
+def _check_int(name: str, x: Any, lo: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, (int, np.integer)) or int(x) < lo:
+        raise ModelError(f"{name} must be an integer >= {lo}, got {x!r}")
+    return int(x)
+
+
+def _check_tolerances(rtol: Any, atol: Any) -> tuple[float, float]:
+    r = _check_positive("rtol", rtol, 0.1)
+    if r < 1e-13:
+        raise ModelError(f"rtol must be >= 1e-13 (double precision), got {rtol!r}")
+    a = r if atol is None else _check_positive("atol", atol, 1.0)
+    return r, a
+
+
+def _check_method(method: str) -> str:
+    if method not in METHODS:
+        raise ModelError(f"unknown integration method {method!r}; use one of {', '.join(METHODS)}")
+    return method
+
+
+def _state(system: MechanicalSystem, name: str, x: ArrayLike | None) -> NDArray[np.float64]:
+    n = system.n_dof
+    if x is None:
+        return np.zeros(n)
+    a = np.asarray(x, dtype=float).reshape(-1)
+    if a.shape != (n,) or not np.all(np.isfinite(a)):
+        raise ModelError(f"{name} must be {n} finite numbers, got {x!r}")
+    return a
+
+
+def state_scale(system: MechanicalSystem, omega: float) -> NDArray[np.float64]:
+    """Scale of the first-order state [q, q']: [dof_scale, omega dof_scale]."""
+    s = np.asarray(system.dof_scale, dtype=float)
+    return np.concatenate([s, omega * s])
+
+
+# --------------------------------------------------------------------------- static solution
+def static_solution(
+    system: MechanicalSystem, q0: ArrayLike | None = None, *, tol: float = 1e-12, max_iter: int = 200
+) -> NDArray[np.float64]:
+    """Equilibrium under the mean excitation: K q + sum_e w_e f_e(w_e^T q, 0) = F_0.
+
+    Solved in coordinates scaled by ``dof_scale`` and equations scaled by their typical
+    force (|mean| plus the excitation amplitudes of that equation) with pseudo-transient
+    continuation: (I/dt + J) dx = -r with dt grown as the residual falls, which tends to
+    Newton's method near the solution but still moves coordinates whose law has zero
+    stiffness at the start (a mesh inside its backlash), where plain Newton is singular.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    q0 : array_like, shape (n,), optional
+        Start (default zero).
+    tol : float
+        Convergence threshold on the max scaled residual.
+    max_iter : int
+
+    Returns
+    -------
+    ndarray, shape (n,)
+        The static coordinates (units of ``system.dof_units``). If the iteration does not
+        reach ``tol`` the best iterate is returned with a ``RuntimeWarning`` (it is only a
+        starting point for the dynamics).
+    """
+    s = np.asarray(system.dof_scale, dtype=float)
+    exc = system.excitation
+    rs = np.abs(exc.mean) + np.sum(np.hypot(exc.cos, exc.sin), axis=0)
+    rs = np.where(rs > 0, rs, 1.0)
+    w = system.directions
+    zero = np.zeros(system.n_dof)
+
+    def residual(x):
+        q = x * s
+        f, kz, _ = system.element_forces(q, zero)
+        r = (system.stiffness @ q + w.T @ f - exc.mean) / rs
+        jac = (system.stiffness + (w.T * kz) @ w) * s[None, :] / rs[:, None]
+        return r, jac
+
+    x = _state(system, "q0", q0) / s
+    r, jac = residual(x)
+    norm = np.max(np.abs(r))
+    dt = 1.0
+    best = (norm, x.copy())
+    for _ in range(max_iter):
+        if norm < tol:
+            break
+        try:
+            dx = np.linalg.solve(np.eye(x.size) / dt + jac, -r)
+        except np.linalg.LinAlgError:
+            dt *= 0.1
+            continue
+        x_new = x + dx
+        r_new, jac_new = residual(x_new)
+        n_new = np.max(np.abs(r_new))
+        if not np.isfinite(n_new) or n_new > 10 * norm:
+            dt *= 0.25  # reject: too aggressive a pseudo-time step
+            continue
+        # switched evolution relaxation: grow the pseudo-time step as the residual falls
+        dt = min(dt * max(norm / max(n_new, 1e-300), 0.5) * 2.0, 1e12)
+        x, r, jac, norm = x_new, r_new, jac_new, n_new
+        if norm < best[0]:
+            best = (norm, x.copy())
+    if best[0] >= tol:
+        warnings.warn(f"static_solution: scaled residual {best[0]:.2e} >= {tol:.0e}", RuntimeWarning, stacklevel=2)
+    return best[1] * s
+
+
+# --------------------------------------------------------------------------- integration core
+@contextlib.contextmanager
+def _quiet_fortran():
+    """Silence ODEPACK's Fortran messages (they go to file descriptor 1 and would corrupt
+    ``--json`` output); the failure is reported through the result instead."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
+def _integrate(
+    rhs: _FirstOrder, t_grid: NDArray, y0: NDArray, method: str, rtol: float, atol_vec: NDArray, max_step: float
+) -> tuple[NDArray, bool, str]:
+    """States at ``t_grid`` (shape (len, 2n)); ``(y, ok, message)``; never raises on failure."""
+    if method == "odeint":
+        with _quiet_fortran(), warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            y, info = odeint(
+                rhs, y0, t_grid, Dfun=rhs.jac, tfirst=True, rtol=rtol, atol=atol_vec,
+                full_output=True, mxstep=200000, hmax=max_step,
+            )
+        ok = info["message"] == "Integration successful." and np.all(np.isfinite(y))
+        return y, bool(ok), str(info["message"])
+    kw: dict[str, Any] = {"t_eval": t_grid, "rtol": rtol, "atol": atol_vec, "max_step": max_step}
+    if method in ("LSODA", "Radau", "BDF"):
+        kw["jac"] = rhs.jac
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sol = solve_ivp(rhs, (t_grid[0], t_grid[-1]), y0, method=method, **kw)
+    ok = sol.success and sol.y.shape[1] == t_grid.size and np.all(np.isfinite(sol.y))
+    y = sol.y.T if sol.y.shape[1] == t_grid.size else np.full((t_grid.size, y0.size), np.nan)
+    return y, bool(ok), str(sol.message)
+
+
+def _window(
+    system: MechanicalSystem, rhs: _FirstOrder, t: NDArray, y: NDArray, omega: float
+) -> tuple[NDArray, NDArray, NDArray]:
+    """q, q', q'' (each (n, m)) of sampled states y (m, 2n), q'' from the equation of motion."""
+    n = system.n_dof
+    q = np.ascontiguousarray(y[:, :n].T)
+    qd = np.ascontiguousarray(y[:, n:].T)
+    qdd = system.acceleration(t, q, qd, omega) if t.size else np.zeros_like(q)
+    return q, qd, qdd
+
+
+def _result(system, rhs, t, y, omega, multiple, periods, errors, ok, status, message, wall, settings):
+    q, qd, qdd = _window(system, rhs, t, y, omega)
+    return TimeDomainResult(
+        t=t, q=q, qdot=qd, qddot=qdd, omega=float(omega), period_multiple=multiple,
+        periods_simulated=int(periods), periodicity_errors=np.asarray(errors, dtype=float),
+        success=bool(ok), status=status, message=message, wall_time_s=float(wall),
+        n_rhs=rhs.n_rhs, n_jac=rhs.n_jac, settings=dict(settings),
+        dof_names=tuple(system.dof_names), dof_units=tuple(system.dof_units),
+    )
+
+
+# --------------------------------------------------------------------------- public solvers
+def simulate_steady_state(
+    system: MechanicalSystem,
+    omega: float,
+    *,
+    q0: ArrayLike | None = None,
+    qdot0: ArrayLike | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float | None = None,
+    periodicity_tol: float = DEFAULT_PERIODICITY_TOL,
+    max_periods: int = 600,
+    max_period_multiple: int = 4,
+    samples_per_period: int = DEFAULT_SAMPLES,
+    method: str = "odeint",
+    chunk_periods: int = 8,
+) -> TimeDomainResult:
+    """Integrate until the response is periodic and return its last steady window.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    omega : float
+        Excitation angular frequency [rad/s]; T = 2 pi/omega.
+    q0, qdot0 : array_like, shape (n,), optional
+        Initial state; default :func:`static_solution` at rest.
+    rtol : float
+        Relative tolerance of the integrator, in (1e-13, 0.1).
+    atol : float, optional
+        Absolute tolerance relative to the coordinate scales (dimensionless): q_i gets
+        ``atol * dof_scale[i]`` and q'_i ``atol * omega * dof_scale[i]``. Default ``rtol``.
+    periodicity_tol : float
+        Threshold on the scaled period-to-period difference e_m (module docstring), in (0, 1).
+    max_periods : int
+        Give up (status ``"not periodic"``) after this many excitation periods.
+    max_period_multiple : int
+        Largest period multiple m tried.
+    samples_per_period : int
+        Output samples per excitation period (>= 16); also the grid of the periodicity test.
+    method : {"odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF"}
+        ``"odeint"``: ODEPACK LSODA with the exact Jacobian (default); the others are
+        :func:`scipy.integrate.solve_ivp` methods (implicit ones get the exact Jacobian).
+    chunk_periods : int
+        Periods integrated per integrator call between periodicity checks.
+
+    Returns
+    -------
+    TimeDomainResult
+        Window: the last ``period_multiple`` periods when periodic, else the last
+        ``max_period_multiple`` periods. Numerical failure gives ``success=False`` and
+        ``status="failed"`` (never an exception); bad arguments raise ``ModelError``.
+    """
+    start = time.perf_counter()
+    omega = _check_positive("omega", omega)
+    rtol, atol = _check_tolerances(rtol, atol)
+    periodicity_tol = _check_positive("periodicity_tol", periodicity_tol, 1.0)
+    max_periods = _check_int("max_periods", max_periods, 2)
+    mmax = _check_int("max_period_multiple", max_period_multiple, 1)
+    n_s = _check_int("samples_per_period", samples_per_period, 16)
+    chunk = _check_int("chunk_periods", chunk_periods, 1)
+    method = _check_method(method)
+    n = system.n_dof
+    qd_init = _state(system, "qdot0", qdot0)
+    q_init = static_solution(system) if q0 is None else _state(system, "q0", q0)
+    settings = {
+        "method": method, "rtol": rtol, "atol": atol, "periodicity_tol": periodicity_tol,
+        "max_periods": max_periods, "max_period_multiple": mmax, "samples_per_period": n_s,
+        "chunk_periods": chunk, "start": "static solution" if q0 is None else "given state",
+    }
+    rhs = _FirstOrder(system, omega)
+    scale = state_scale(system, omega)
+    atol_vec = atol * scale
+    period = 2.0 * math.pi / omega
+    dt = period / n_s
+    keep = (2 * mmax + chunk) * n_s  # samples needed to test every multiple at every boundary of a chunk
+    y = np.concatenate([q_init, qd_init])
+    buf = y[None, :]
+    t0 = 0.0
+    done = 0
+    errors = np.full(mmax, np.inf)
+    multiple: int | None = None
+    hist: list[NDArray] = []
+    while done < max_periods:
+        k = min(chunk, max_periods - done)
+        grid = t0 + dt * np.arange(k * n_s + 1)
+        ys, ok, msg = _integrate(rhs, grid, y, method, rtol, atol_vec, period / 4)
+        if not ok:
+            return _result(
+                system, rhs, np.zeros(0), np.zeros((0, 2 * n)), omega, None, done, errors, False,
+                STATUS_FAILED, f"integration failed after {done} periods ({method}): {msg}",
+                time.perf_counter() - start, settings,
+            )
+        buf = np.vstack([buf, ys[1:]])[-(keep + 1):]
+        y = ys[-1].copy()
+        t0 = grid[-1]
+        # test at every period boundary of the chunk so the reported count is exact
+        for j in range(1, k + 1):
+            end = buf.shape[0] - (k - j) * n_s
+            m_found, errs = detect_period(buf[:end].T, n_s, periodicity_tol, mmax, scale)
+            hist.append(errs)
+            if m_found is not None:
+                multiple, errors = m_found, errs
+                done += j
+                cut = buf[end - m_found * n_s - 1:end - 1]  # [t_b - m T, t_b), t_b the boundary
+                t_w = t0 - (k - j) * period - m_found * period + dt * np.arange(m_found * n_s)
+                msg = f"periodic with {m_found} x T after {done} periods (e_{m_found} = {errs[m_found - 1]:.2e})"
+                if j < k:
+                    msg += f"; integrated {k - j} periods beyond"
+                res = _result(
+                    system, rhs, t_w, cut, omega, multiple, done + (k - j), errors, True, STATUS_PERIODIC,
+                    msg, time.perf_counter() - start, settings,
+                )
+                return _with_detected(res, done, hist)
+        errors = errs
+        done += k
+    # last chance: a weak subharmonic never separates clearly from its divisors
+    m_found, errors = detect_period(buf.T, n_s, periodicity_tol, mmax, scale, separation=1.0)
+    if m_found is not None:
+        t_w = t0 - m_found * period + dt * np.arange(m_found * n_s)
+        res = _result(
+            system, rhs, t_w, buf[-m_found * n_s - 1:-1], omega, m_found, done, errors, True, STATUS_PERIODIC,
+            f"periodic with {m_found} x T at the last period {done} (e_{m_found} = {errors[m_found - 1]:.2e}; "
+            f"its divisors never failed by the separation factor, a weak subharmonic)",
+            time.perf_counter() - start, settings,
+        )
+        return _with_detected(res, done, hist)
+    w = min(mmax * n_s, buf.shape[0] - 1)
+    t_w = t0 - w * dt + dt * np.arange(w)
+    res = _result(
+        system, rhs, t_w, buf[-w - 1:-1], omega, None, done, errors, True, STATUS_NOT_PERIODIC,
+        f"not periodic with any multiple 1..{mmax} of T after {done} periods "
+        f"(e_1..e_{mmax} = {', '.join(f'{e:.1e}' for e in errors)}; tolerance {periodicity_tol:.0e})",
+        time.perf_counter() - start, settings,
+    )
+    return _with_detected(res, None, hist)
+
+
+def _with_detected(res: TimeDomainResult, periods_to_periodic: int | None, hist: list) -> TimeDomainResult:
+    s = dict(res.settings)
+    s["periods_to_periodic"] = periods_to_periodic
+    h = np.array(hist, dtype=float).reshape(len(hist), -1)
+    return replace(res, settings=s, error_history=h)
+
+
+def contact_metrics(system: MechanicalSystem, q: NDArray, qddot: NDArray, periods: float = 1.0,
+                    periodic: bool = True) -> dict[str, dict[str, Any]]:
+    """:func:`~hbtool.results.metrics.mesh_metrics` of every two-sided clearance element.
+
+    An element counts when it has a ``gap`` attribute and does not use the velocity (the
+    backlash laws); its deflection is z = w^T q.
+    """
+    out = {}
+    for e in system.elements:
+        if hasattr(e, "gap") and not e.uses_velocity and q.shape[1]:
+            z = e.direction @ q
+            zdd = e.direction @ qddot
+            out[e.name] = mesh_metrics(z, zdd, float(e.gap), periods, periodic)
+    return out
+
+
+def validate_orbit(
+    system: MechanicalSystem,
+    omega: float,
+    q0: ArrayLike,
+    qdot0: ArrayLike,
+    *,
+    periods: int = 3,
+    reference: tuple[ArrayLike, ArrayLike] | None = None,
+    rtol: float = DEFAULT_RTOL,
+    atol: float | None = None,
+    samples_per_period: int = DEFAULT_SAMPLES,
+    method: str = "odeint",
+) -> OrbitValidation:
+    """Integrate a few periods from a given state and measure how far the orbit drifts.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    omega : float
+        Excitation angular frequency [rad/s].
+    q0, qdot0 : array_like, shape (n,)
+        State at t = 0 (phase zero of the excitation), e.g. from a harmonic-balance solution.
+    periods : int
+        Periods to integrate (>= 1).
+    reference : (q_ref, qdot_ref), optional
+        One period of the claimed orbit, each shape (n, samples_per_period), sampled at
+        t_j = j T / samples_per_period.
+    rtol, atol, samples_per_period, method
+        As in :func:`simulate_steady_state`.
+
+    Returns
+    -------
+    OrbitValidation
+        Drifts are dimensionless (state scaled by [dof_scale, omega dof_scale]).
+    """
+    start = time.perf_counter()
+    omega = _check_positive("omega", omega)
+    rtol, atol = _check_tolerances(rtol, atol)
+    periods = _check_int("periods", periods, 1)
+    n_s = _check_int("samples_per_period", samples_per_period, 16)
+    method = _check_method(method)
+    n = system.n_dof
+    y0 = np.concatenate([_state(system, "q0", q0), _state(system, "qdot0", qdot0)])
+    ref = None
+    if reference is not None:
+        qr = np.asarray(reference[0], dtype=float)
+        qdr = np.asarray(reference[1], dtype=float)
+        if qr.shape != (n, n_s) or qdr.shape != (n, n_s):
+            raise ModelError(f"reference must be two ({n}, {n_s}) arrays, got {qr.shape} and {qdr.shape}")
+        ref = np.vstack([qr, qdr]).T
+    settings = {"method": method, "rtol": rtol, "atol": atol, "samples_per_period": n_s, "periods": periods}
+    rhs = _FirstOrder(system, omega)
+    scale = state_scale(system, omega)
+    period = 2.0 * math.pi / omega
+    grid = period / n_s * np.arange(periods * n_s + 1)
+    ys, ok, msg = _integrate(rhs, grid, y0, method, rtol, atol * scale, period / 4)
+    wall = time.perf_counter() - start
+    if not ok:
+        empty = _result(system, rhs, np.zeros(0), np.zeros((0, 2 * n)), omega, None, 0, [], False,
+                        STATUS_FAILED, msg, wall, settings)
+        return OrbitValidation(np.full(periods, np.inf), np.full(periods, np.inf), None, math.inf, empty, {},
+                               False, f"integration failed ({method}): {msg}")
+    drift = _orbit_drift(ys / scale, n_s, periods)
+    endpoint = np.max(np.abs(ys[n_s::n_s] - y0) / scale, axis=1)
+    ref_drift = None
+    if ref is not None:
+        cycles = ys[:-1].reshape(periods, n_s, 2 * n) / scale
+        ref_drift = np.max(np.abs(cycles - (ref / scale)[None]), axis=(1, 2))
+    last = slice((periods - 1) * n_s, periods * n_s)
+    window = _result(system, rhs, grid[last], ys[last], omega, None, periods, [], True,
+                     "validated", msg, wall, settings)
+    parts = [np.max(drift), np.max(endpoint)] + ([np.max(ref_drift)] if ref_drift is not None else [])
+    return OrbitValidation(
+        drift=drift, endpoint_drift=endpoint, reference_drift=ref_drift, max_drift=float(max(parts)),
+        window=window, contact_metrics=contact_metrics(system, window.q, window.qddot), success=True,
+        message=f"{periods} periods integrated ({method}); max scaled drift {max(parts):.2e}",
+    )
+
+
+def _orbit_drift(z: NDArray, n_s: int, periods: int) -> NDArray:
+    """d_k = max over t in [0, (P - k) T] of |z(t + k T) - z(t)|, k = 1..P (z scaled, (m, 2n))."""
+    return np.array([float(np.max(np.abs(z[k * n_s:] - z[: z.shape[0] - k * n_s]))) for k in range(1, periods + 1)])

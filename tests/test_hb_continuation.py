@@ -1,0 +1,90 @@
+"""HB continuation of the Duffing oscillator: folds vs the single-harmonic balance, stability
+of the three branches, Hill vs monodromy on the continued orbits, and the frc CLI."""
+
+import json
+
+import numpy as np
+import pytest
+from scipy.optimize import fsolve
+
+from hbtool.config.problem import FrequencySweep, load_problem
+from hbtool.solvers.continuation import ContinuationOptions
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+from hbtool.solvers.stability import monodromy_multipliers
+
+from pathlib import Path
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+F, ZETA2, ALPHA = 0.18, 0.05, 0.1
+
+
+def single_harmonic_folds():
+    """Folds of [(1 - w^2 + 3/4 alpha X)^2 + (c w)^2] X = F^2 in w, X = A^2 (independent algebra)."""
+    def g(v):
+        x, w = v
+        k = 1 - w**2 + 0.75 * ALPHA * x
+        return [(k**2 + (ZETA2 * w) ** 2) * x - F**2, k**2 + (ZETA2 * w) ** 2 + 2 * k * 0.75 * ALPHA * x]
+    return sorted(fsolve(g, guess, xtol=1e-12)[1] for guess in ([8.0, 1.27], [1.3, 1.12]))
+
+
+@pytest.fixture(scope="module")
+def duffing():
+    system, _ = load_problem(EXAMPLES / "duffing.toml")
+    return system
+
+
+def trace(system, h):
+    prob = HBProblem(system, h)
+    return prob, continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
+                                   ContinuationOptions(ds=0.05, ds_max=0.2, locate_tol=1e-9))
+
+
+def test_one_harmonic_folds_equal_the_single_harmonic_balance(duffing):
+    _, br = trace(duffing, 1)
+    assert br.success
+    folds = sorted(p.lam for p in br.special_points if p.kind == "fold")
+    np.testing.assert_allclose(folds, single_harmonic_folds(), rtol=1e-6)
+
+
+def test_multi_harmonic_branch_stability_and_folds(duffing):
+    prob, br = trace(duffing, 9)
+    assert br.success and br.lam[-1] == pytest.approx(1.6)
+    folds = [p for p in br.special_points if p.kind == "fold"]
+    assert len(folds) == 2
+    lo, hi = sorted(p.index for p in folds)
+    # outer branches stable, the middle one (between the two turning points) unstable
+    assert br.stable[: lo + 1].all() and br.stable[hi + 1:].all()
+    assert not br.stable[lo + 1: hi + 1].any()
+    # higher harmonics move the folds of this weakly nonlinear oscillator by well under 1 %
+    np.testing.assert_allclose(sorted(p.lam for p in folds), single_harmonic_folds(), rtol=1e-2)
+    # Hill and monodromy agree on the leading multiplier on each of the three branches
+    basis = HarmonicBasis(9, 2 * 9 + 1)
+    for i in (lo // 2, (lo + hi) // 2, (hi + br.lam.size) // 2):
+        c = br.coefficients[i]
+        q0 = basis.synthesize(c)[:, 0]
+        v0 = basis.synthesize(basis.derivative(c, br.omega[i]))[:, 0]
+        mono = monodromy_multipliers(duffing, br.omega[i], q0, v0, rtol=1e-11)
+        assert abs(br.floquet[i].max_multiplier - mono.max_multiplier) < 1e-3, i
+        assert br.floquet[i].stable == mono.stable
+
+
+def test_frc_cli_json(run_cli, tmp_path):
+    png, nc = tmp_path / "frc.png", tmp_path / "frc.nc"
+    code, out, _ = run_cli("frc", str(EXAMPLES / "duffing.toml"), "--json", "--plot", str(png), "--out", str(nc))
+    assert code == 0
+    data = json.loads(out)
+    for key in ("points", "status", "message", "omega", "dofs", "stable", "bifurcations", "wall_time_s"):
+        assert key in data
+    assert set(data["dofs"][0]) == {"amplitude_h1", "max", "min", "mean"}
+    assert len(data["omega"]) == data["points"] == len(data["stable"]) == len(data["dofs"][0]["max"])
+    assert [b["type"] for b in data["bifurcations"]] == ["fold", "fold"]
+    assert png.stat().st_size > 10_000 and nc.exists()
+
+
+def test_frc_cli_bad_problem(run_cli, tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[system]\nmass = [[1.0]]\n")
+    code, _, err = run_cli("frc", str(bad))
+    assert code == 3 and "missing system.stiffness" in err

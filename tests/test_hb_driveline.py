@@ -1,0 +1,69 @@
+"""HB on the driveline: a no-impact case from a cold start, checked against the time domain."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hbtool.config import load_vehicle
+from hbtool.eom.driveline import driveline_model
+from hbtool.results.metrics import driveline_mesh_metrics
+from hbtool.solvers.hb.driveline import hb_metrics, solve_case
+from hbtool.solvers.hb.residual import HBProblem
+
+
+def test_driveline_condenses_onto_the_three_nonlinear_coordinates():
+    model = driveline_model(load_vehicle().case("A", "wot"))
+    p = HBProblem(model.system, 16)
+    assert p.condensed and p.retained.tolist() == [0, 2, 3]
+    assert p.n_unknowns == 3 * 33
+
+
+def test_driveline_jacobian_matches_finite_differences_at_a_physical_state():
+    model = driveline_model(load_vehicle().case("C", "wot"))
+    s = model.system
+    p = HBProblem(s, 6, 256)
+    rng = np.random.default_rng(3)
+    c = np.zeros((5, p.basis.n_coef))
+    c[:, 0] = [0.2, 0.017, 6.5e-5, 5.2e-5, -0.25]  # meshes in contact, clutch in stage 3-4
+    c[:, 1:] = rng.normal(size=(5, p.basis.n_coef - 1)) * (s.dof_scale[:, None] * 0.05)
+    x = p.reduce(c)
+    om = model.firing_omega
+    _, jac, dom = p.residual(x, om)
+    h = 1e-6 * np.repeat(s.dof_scale[p.retained], p.basis.n_coef)
+    cols = [(p.residual(x + h[i] * e, om, False)[0] - p.residual(x - h[i] * e, om, False)[0]) / (2 * h[i])
+            for i, e in enumerate(np.eye(x.size))]
+    jfd = np.array(cols).T
+    scale = np.abs(jac).max(axis=1, keepdims=True)
+    assert np.max(np.abs(jac - jfd) / scale) < 1e-5
+
+
+def test_no_impact_case_from_a_cold_start_is_validated_by_the_time_domain():
+    case = load_vehicle().case("C", "wot")
+    res = solve_case(case, harmonics=32, validate=True)
+    sol = res.solution
+    assert sol.success, sol.message
+    assert sol.validation is not None and sol.validation.max_drift < 1e-2
+    assert res.metrics["engaged"]["impact"] == "none" and res.metrics["unloaded"]["impact"] == "none"
+    # HB and the 3-period time-domain window agree on the mesh deflection range
+    td = sol.validation.contact_metrics
+    for name, key in (("engaged_mesh", "engaged"), ("unloaded_mesh", "unloaded")):
+        assert abs(td[name]["pp_disp"] - res.metrics[key]["pp_disp"]) < 0.02 * td[name]["pp_disp"]
+
+
+@pytest.mark.slow
+def test_no_impact_cases_match_the_time_domain_steady_state():
+    from hbtool.solvers.timedomain import simulate_steady_state
+
+    for clutch, cond in (("B", "wot"), ("C", "coast")):
+        case = load_vehicle().case(clutch, cond)
+        model = driveline_model(case)
+        td = simulate_steady_state(model.system, model.firing_omega)
+        tm = driveline_mesh_metrics(td.q, td.qddot, 5e-5, td.window_periods, periodic=td.periodic)
+        res = solve_case(case, harmonics=128)
+        assert res.solution.success
+        hm = hb_metrics(res.solution, 5e-5)
+        for k in ("engaged", "unloaded"):
+            assert hm[k]["impact"] == tm[k]["impact"]
+            assert abs(hm[k]["pp_disp"] - tm[k]["pp_disp"]) < 0.02 * tm[k]["pp_disp"]
+            assert abs(hm[k]["pp_accel"] - tm[k]["pp_accel"]) < 0.10 * tm[k]["pp_accel"]

@@ -1,0 +1,98 @@
+"""Hill's method against analytic exponents and against monodromy multipliers on the same orbit."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import fsolve
+
+from hbtool.eom.elements import CubicSpring
+from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.stability import hill_floquet, monodromy_multipliers
+
+
+def duffing(force=0.18):
+    return MechanicalSystem([[1.0]], [[0.05]], [[1.0]], (CubicSpring([1.0], 0.1),),
+                            HarmonicExcitation([0.0], [[force]], [[0.0]]))
+
+
+def test_linear_oscillator_exponents_are_analytic():
+    zeta, wn = 0.05, 2.0
+    sysm = MechanicalSystem([[1.0]], [[2 * zeta * wn]], [[wn**2]], (), HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    basis = HarmonicBasis(8, 32)
+    omega = 0.7
+    res = hill_floquet(sysm, basis, omega, np.zeros((0, 32)), np.zeros((0, 32)))
+    wd = wn * math.sqrt(1 - zeta**2)
+    expected_mu = np.exp((-zeta * wn + 1j * wd) * 2 * math.pi / omega)
+    np.testing.assert_allclose(sorted(res.exponents.real), [-zeta * wn] * 2, rtol=1e-9)
+    np.testing.assert_allclose(np.abs(res.multipliers), abs(expected_mu), rtol=1e-9)
+    # the folded imaginary part is wd modulo omega
+    folded = (wd + omega / 2) % omega - omega / 2
+    np.testing.assert_allclose(sorted(np.abs(res.exponents.imag)), [abs(folded)] * 2, rtol=1e-9)
+    assert res.stable and res.selection_index < 0.2
+
+
+def _flow(sysm, omega, y0, periods=1):
+    def rhs(t, y):
+        return [y[1], float(sysm.acceleration(t, y[:1], y[1:], omega)[0])]
+
+    return solve_ivp(rhs, (0, 2 * math.pi / omega * periods), y0, method="DOP853", rtol=1e-12, atol=1e-13,
+                     dense_output=True)
+
+
+def periodic_orbit(sysm, omega, guess):
+    """Shooting: y0 with flow(T, y0) = y0 (an independent route to stable and unstable orbits)."""
+    y0 = fsolve(lambda y: _flow(sysm, omega, y).y[:, -1] - y, guess, xtol=1e-12)
+    return y0, _flow(sysm, omega, y0)
+
+
+def hill_on_orbit(sysm, omega, sol, h=12, n=64):
+    basis = HarmonicBasis(h, n)
+    t = basis.times(omega)
+    q = sol.sol(t)[0]
+    _, kz, cz = sysm.element_forces(q[None, :], np.zeros((1, n)))
+    return hill_floquet(sysm, basis, omega, kz, cz)
+
+
+# initial guesses at omega = 1.2 from the single-harmonic balance of the three coexisting orbits
+# (q(0), q'(0)) = (a, omega b): upper, middle (unstable) and lower branch
+BRANCHES_1_2 = ([1.363, 2.552], [-1.483, 2.072], [-0.413, 0.070])
+
+
+@pytest.mark.parametrize("omega, guess", [(0.8, [0.5, 0.0]), (1.4, [-0.3, 0.0]), (1.2, BRANCHES_1_2[0]),
+                                          (1.2, BRANCHES_1_2[1]), (1.2, BRANCHES_1_2[2])])
+def test_hill_agrees_with_monodromy_on_duffing_orbits(omega, guess):
+    sysm = duffing()
+    y0, sol = periodic_orbit(sysm, omega, guess)
+    assert np.max(np.abs(sol.y[:, -1] - y0)) < 1e-9
+    hill = hill_on_orbit(sysm, omega, sol)
+    mono = monodromy_multipliers(sysm, omega, y0[:1], y0[1:], rtol=1e-11)
+    assert mono.success
+    # leading multipliers agree to 1e-3 (moduli, and the pair itself)
+    assert hill.max_multiplier == pytest.approx(mono.max_multiplier, abs=1e-3)
+    # each multiplier of one method has a partner within 1e-3 in the other
+    dist = np.abs(hill.multipliers[:, None] - mono.multipliers[None, :])
+    assert dist.min(axis=1).max() < 1e-3 and dist.min(axis=0).max() < 1e-3
+    assert hill.stable == mono.stable
+
+
+def test_the_middle_duffing_branch_at_1_2_is_unstable():
+    sysm = duffing()
+    amplitudes = []
+    verdicts = []
+    for guess in BRANCHES_1_2:
+        y0, sol = periodic_orbit(sysm, 1.2, guess)
+        t = np.linspace(0, 2 * math.pi / 1.2, 400)
+        amplitudes.append(np.ptp(sol.sol(t)[0]) / 2)
+        verdicts.append(hill_on_orbit(sysm, 1.2, sol).stable)
+    order = np.argsort(amplitudes)
+    assert len(set(np.round(amplitudes, 4))) == 3, amplitudes  # three distinct coexisting orbits
+    assert [verdicts[i] for i in order] == [True, False, True]
+
+
+def test_monodromy_failure_is_reported_not_raised():
+    sysm = duffing()
+    res = monodromy_multipliers(sysm, 1.0, [1e200], [0.0])
+    assert not res.success and "failed" in res.message and not res.stable

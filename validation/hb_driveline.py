@@ -1,0 +1,155 @@
+"""HB against the time-domain validator on the six driveline cases of Table 4.
+
+Writes ``validation/results/hb_vs_td.md``. Per case: the time-domain steady state
+(:func:`hbtool.solvers.timedomain.simulate_steady_state`, default settings: LSODA with the
+exact Jacobian, periodicity 1e-4), and HB from a cold start with convergence control in H
+(:func:`hbtool.solvers.hb.driveline.solve_case`, levels 32, 64, 128, 256; P-P deflections within
+0.5 % and P-P accelerations within 3 % between two levels, same impact types), validated by
+a 3-period time-domain run on the HB orbit. Both wall times are measured in this run.
+
+Usage: ``.venv/bin/python validation/hb_driveline.py [--td-cache DIR] [CASE ...]`` with
+CASE like ``A-wot``. The cache (npz + json per case) only avoids recomputing the time-domain
+references between runs; delete it to remeasure.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.eom.driveline import driveline_model  # noqa: E402
+from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
+from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
+from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
+from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
+from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
+
+OUT = Path(__file__).resolve().parent / "results" / "hb_vs_td.md"
+CASES = ("B-wot", "C-wot", "C-coast", "A-wot", "A-coast", "B-coast")
+PAPER = {"A-wot": (769.5, 4845.0, "double-sided"), "B-wot": (3.9, 0.6, "none"), "C-wot": (3.7, 0.5, "none"),
+         "A-coast": (1052.2, 5687.1, "double-sided"), "B-coast": (808.5, 3961.1, "single-sided"),
+         "C-coast": (4.7, 0.7, "none")}
+
+
+def time_domain(case, label: str, cache: Path | None) -> dict:
+    if cache is not None and (cache / f"{label}.json").exists():
+        d = json.loads((cache / f"{label}.json").read_text())
+        d["cached"] = True
+        return d
+    model = driveline_model(case)
+    r = simulate_steady_state(model.system, model.firing_omega)
+    hg = 0.5 * case.driveline.mesh.backlash
+    met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
+    d = {"status": r.status, "success": r.success, "message": r.message, "period_multiple": r.period_multiple,
+         "periods": r.periods_simulated, "wall": r.wall_time_s, "metrics": met, "cached": False}
+    if cache is not None:
+        cache.mkdir(parents=True, exist_ok=True)
+        np.savez(cache / f"{label}.npz", t=r.t, q=r.q, qdot=r.qdot, qddot=r.qddot)
+        (cache / f"{label}.json").write_text(json.dumps(d, indent=1))
+    return d
+
+
+def rel(a, b) -> str:
+    return f"{100 * (a - b) / b:+.2f} %"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--td-cache", default=None)
+    ap.add_argument("cases", nargs="*", default=list(CASES))
+    a = ap.parse_args()
+    cache = Path(a.td_cache) if a.td_cache else None
+    v = load_vehicle()
+    rows, details, level_rows, sub_notes = [], [], [], []
+    for label in a.cases:
+        cl, co = label.split("-")
+        case = v.case(cl, co)
+        td = time_domain(case, label, cache)
+        t0 = time.perf_counter()
+        hb = solve_case(case, levels=DRIVELINE_LEVELS, validate=True)
+        t_hb = time.perf_counter() - t0
+        sol = hb.solution
+        tm, hm = td.get("metrics", {}), hb.metrics
+        print(label, sol.status, sol.harmonics, f"{t_hb:.1f} s", flush=True)
+        if tm and hm:
+            same = all(tm[k]["impact"] == hm[k]["impact"] for k in ("engaged", "unloaded"))
+            rows.append((label, f"{tm['unloaded']['impact']} / {hm['unloaded']['impact']}", "yes" if same else "**no**",
+                         f"{tm['engaged']['pp_disp']:.4e} / {hm['engaged']['pp_disp']:.4e} ({rel(hm['engaged']['pp_disp'], tm['engaged']['pp_disp'])})",
+                         f"{tm['unloaded']['pp_disp']:.4e} / {hm['unloaded']['pp_disp']:.4e} ({rel(hm['unloaded']['pp_disp'], tm['unloaded']['pp_disp'])})",
+                         f"{tm['engaged']['pp_accel']:.4g} / {hm['engaged']['pp_accel']:.4g} ({rel(hm['engaged']['pp_accel'], tm['engaged']['pp_accel'])})",
+                         f"{tm['unloaded']['pp_accel']:.4g} / {hm['unloaded']['pp_accel']:.4g} ({rel(hm['unloaded']['pp_accel'], tm['unloaded']['pp_accel'])})",
+                         sol.harmonics, sol.samples, f"{sol.status}{'' if hb.converged_in_h else ' (H not settled)'}",
+                         f"{t_hb:.1f}", f"{td['wall']:.1f}", td["status"]))
+        else:
+            rows.append((label, "-", "-", "-", "-", "-", "-", sol.harmonics, sol.samples, sol.status, f"{t_hb:.1f}",
+                         f"{td['wall']:.1f}", td["status"]))
+        if tm and hm and not same and cache is not None and (cache / f"{label}.npz").exists():
+            # the time-domain response is not T-periodic here: look for a period-2 orbit from the
+            # last two periods of the time-domain window (nu = 2, same harmonic density)
+            q_td = np.load(cache / f"{label}.npz")["q"]
+            spp = q_td.shape[1] // 4
+            h2 = 2 * sol.harmonics
+            c2 = HarmonicBasis(h2, 2 * spp).analyze(q_td[:, -2 * spp:])
+            model = driveline_model(case)
+            t1 = time.perf_counter()
+            s2 = solve_periodic(model.system, model.firing_omega, harmonics=h2, subharmonic=2, initial=c2, validate=True)
+            t2 = time.perf_counter() - t1
+            m2 = hb_metrics(s2, 0.5 * case.driveline.mesh.backlash) if np.all(np.isfinite(s2.coefficients)) else {}
+            txt = ", ".join(f"{k}: P-P disp {m2[k]['pp_disp']:.4e} m ({rel(m2[k]['pp_disp'], tm[k]['pp_disp'])}), "
+                            f"P-P accel {m2[k]['pp_accel']:.4g} ({rel(m2[k]['pp_accel'], tm[k]['pp_accel'])}), "
+                            f"{m2[k]['impact']}, {m2[k]['impacts_per_period']:g} impacts/period" for k in m2)
+            sub_notes.append(f"- **{label}**, period-2 HB (nu = 2, H = {h2} of omega/2) from the last two periods of the "
+                             f"time-domain window: Newton {s2.stages[-1]['status']} (residual {s2.residual:.1e}); "
+                             f"guard: {s2.status} ({s2.message}); {txt}; {t2:.1f} s.")
+        lv = "; ".join(f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s"
+                       for r in hb.levels)
+        for r in hb.levels:
+            if r["metrics"] and tm:
+                lm = r["metrics"]
+                level_rows.append((label, r["harmonics"], r["samples"], f"{r['wall_time_s']:.1f}",
+                                   *(rel(lm[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded")),
+                                   f"{lm['engaged']['impact']} / {lm['unloaded']['impact']}"))
+        drift = f"{np.max(sol.validation.endpoint_drift):.1e}" if sol.validation is not None else "n/a"
+        details.append(f"- **{label}**: {sol.iterations} Newton iterations in "
+                       f"{len(sol.stages)} stages (last level), levels: {lv}; period-map drift of the HB orbit in "
+                       f"the 3-period time-domain check: {drift}; TD: {td['message']} ({td['periods']} periods)"
+                       f"{' [TD from cache]' if td.get('cached') else ''}; paper (engaged / unloaded P-P accel, "
+                       f"impact): {PAPER[label]}.")
+    hdr = ["case", "unloaded impact TD / HB", "all impact types equal", "engaged P-P disp [m] TD / HB",
+           "unloaded P-P disp [m] TD / HB", "engaged P-P accel [m/s^2] TD / HB", "unloaded P-P accel [m/s^2] TD / HB",
+           "H", "N", "HB status", "HB wall [s]", "TD wall [s]", "TD status"]
+    lines = ["# HB versus the time-domain validator, six driveline cases", "",
+             "Generated by `validation/hb_driveline.py`. HB: cold start of `solve_periodic(start='auto')` "
+             "(homotopy from the static state, time-domain warm-up fallback), convergence control over "
+             "H = 32, 64, 128, 256 (P-P deflections within 0.5 %, P-P accelerations within 3 % between two "
+             "levels, same impact types), the paper's laws exactly (exact backlash, clutch s_C = 1e3), "
+             "accelerations from the equation of motion on the orbit, orbit checked by a 3-period "
+             "time-domain run. HB wall time includes everything (cold start, all levels, validation). "
+             "Percentages are HB relative to TD. Machine: 2 cores shared with other jobs, so wall times "
+             "are indicative.", "",
+             "| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
+    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
+    lines += ["", "Error of every solved H level against the time domain (per output: the H an output needs):", "",
+              "| case | H | N | level wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
+              "unloaded P-P accel | impact types |", "|" + "---|" * 9]
+    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in level_rows]
+    lines += ["", "Details:", ""] + details + [""]
+    if sub_notes:
+        lines += ["Cases whose time-domain response is not T-periodic and whose impact types differ:", ""]
+        lines += sub_notes + [""]
+    OUT.parent.mkdir(parents=True, exist_ok=True)
+    OUT.write_text("\n".join(lines) + "\n")
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
