@@ -131,7 +131,7 @@ def unilateral(lines):
     br = res.branch
     save_figure(frc_plot(res.dataset), OUT / "frc_unilateral.png")
     lines += ["## 2. 2DOF chain with a unilateral spring", "",
-              f"HB (H = {br.harmonics}, N = {br.samples}, contact law tanh-smoothed over "
+              f"HB (H = {br.harmonics}, N = {br.samples}, contact law softplus-smoothed over "
               f"{res.contact_smoothing:g} x gap): {br.message}, {br.lam.size} points, "
               f"{br.result.n_rejected} rejected steps, {t_hb:.1f} s.", "",
               "| bifurcation | w | bracket | stable before / after (Hill) | stable before / after (monodromy) | "
@@ -169,7 +169,7 @@ def backlash(lines):
     br = res.branch
     save_figure(frc_plot(res.dataset), OUT / "frc_backlash.png")
     lines += ["## 3. 2DOF backlash chain", "",
-              f"HB (H = {br.harmonics}, N = {br.samples}, backlash tanh-smoothed over {res.contact_smoothing:g} x gap): "
+              f"HB (H = {br.harmonics}, N = {br.samples}, backlash softplus-smoothed over {res.contact_smoothing:g} x gap): "
               f"{br.message}, {br.lam.size} points, {br.result.n_rejected} rejected steps, {t_hb:.1f} s; bifurcations: "
               + (", ".join(f"{p.kind} at {p.lam:.4f}" for p in br.special_points) or "none") + ".", "",
               "Time-domain spot checks (exact backlash law, from the HB state, to a periodic steady state):", "",
