@@ -55,8 +55,9 @@ TIGHT = {"rtol": td.DEFAULT_RTOL / 10, "atol": None, "periodicity_tol": td.DEFAU
          "samples_per_period": 2 * td.DEFAULT_SAMPLES, "max_periods": 900, "method": "odeint"}
 
 
-# Written after inspecting the results of this script; every statement cites a number above
-# or a run recorded in table4.json.
+# Written after inspecting the results of this script. Numbers come from the tables above /
+# table4.json, except the cumulative harmonic split and the resampling of B WOT, which were
+# computed from the window of a repeated B WOT default run (identical settings) with an FFT.
 DISCUSSION = """
 ## Discussion
 
@@ -77,24 +78,29 @@ pair's metrics agree to 4e-4 between the two runs, but the unloaded pair's P-P a
 (1.9 vs 11.6 m/s^2) and impacts per period (0.25 vs 0.5) do not: over a non-periodic window
 they depend on which intermittent grazes the window contains, so they are not steady values
 (the convergence table shows it). Evidence on why the paper sees rattle: clutch B under
-coast rides the edge of its negative stopper (d1 from -0.2441 to -0.2139 rad, stopper at
--0.24 rad; the static equilibrium under T_Ec = -170.3 N m alone would sit 1.5 mrad inside the
-stopper stage), so the response hinges on how deep the stopper is entered, i.e. on the mean
+coast rides the edge of its negative stopper: the static equilibrium is d1 = -0.2354 rad,
+4.6 mrad short of the stopper at -0.24 rad, and the steady motion reaches -0.2441 rad, 4 mrad
+into the stopper stage (d1 from -0.2441 to -0.2139 rad). The response therefore hinges on how
+deep the stopper is entered, i.e. on the mean
 coast torque, the drag bookkeeping and the hysteresis, which the paper leaves ambiguous (spec
-section 7). The literal coast-drag reading is in the last table when its run finished. We
-did not change any parameter to make B coast rattle.
+section 7). The literal coast-drag reading (T_Ec plus all four drags at their 3000 r/min
+values; last table) keeps clutch B off its stopper (d1 >= -0.2296 rad) and the unloaded pair
+in contact ("none", P-P 7.97 / 1.85 m/s^2), and turns A coast from double-sided into
+single-sided (the paper: double-sided), so it does not reproduce the paper either, as the
+spec anticipated. We did not change any parameter to make B coast rattle.
 
 **No-impact magnitudes (B WOT, C WOT, C coast).** Ours are 1.3-1.6x (engaged) and 2.0-2.6x
 (unloaded) the paper's. The spectra show where the excess is: keeping only the firing
 harmonics up to 10 gives 3.97 / 0.57 (B WOT; paper 3.9 / 0.6), 3.90 / 0.56 (C WOT; paper
 3.7 / 0.5) and 4.99 / 0.68 m/s^2 (C coast; paper 4.7 / 0.7), within 2-13 % of the paper. The
-rest is the ringing of the mesh modes (B WOT, cumulative P-P of d3'': 3.97 up to harmonic
+rest is the ringing of the mesh modes (B WOT, from an FFT of the steady window of the same
+default run, not stored in table4.json; cumulative P-P of d3'': 3.97 up to harmonic
 10, 4.13 up to 20, 4.52 up to 30, 5.22 up to 50; the 1.85 kHz mode is harmonic 31 and the
 4.5 kHz mode harmonic 76, which brings d4'' from 0.78 at 50 to 1.16 at 100 harmonics). In
 these cases nothing but the clutch's dry friction is nonsmooth, and its torque steps by the
 hysteresis H twice per period (at d1' = 0), which rings the mesh modes. The step is
 effectively instantaneous already at s_C = 1e3: with s_C = 1e4 the P-P accelerations change
-by 0.03 % and 0.1 % (B WOT, last table). The ringing is resolved: it does not change by more
+by 0.03 % and 0.14 % (B WOT, last table). The ringing is resolved: it does not change by more
 than 8e-4 when the samples are doubled and the tolerances tightened 10x. The paper's values
 behave as if the mesh-mode content were absent; one way to get that is a coarse output step:
 resampling our B WOT window at 32-64 samples per period (2-4 kHz) gives 3.6-5.1 and
@@ -229,9 +235,10 @@ def render(data: dict) -> str:
         )
     s = data["default_settings"]
     t = data["tight_settings"]
-    figs = [r["figure"] for r in data["default"] if r.get("figure")]
+    figs = sorted(p.name for p in OUT.glob("table4_*.png"))
     if figs:
-        lines += ["", "Figures (like the paper's Figures 7-12): " + ", ".join(f"[{f}]({f})" for f in figs) + "."]
+        lines += ["", "Figures (like the paper's Figures 7-12; written by this script, or by `hbtool simulate "
+                  "--plot` with the same default settings): " + ", ".join(f"[{f}]({f})" for f in figs) + "."]
     lines += [
         "",
         "## Assumptions",
@@ -260,20 +267,22 @@ def render(data: dict) -> str:
         f"{t['samples_per_period']} samples per period. Relative change of each metric, "
         "|default - tight| / |tight|:",
         "",
-        "| case | mesh | P-P accel | P-P disp | min disp | max disp | impact default / tight | wall tight [s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| case | mesh | P-P accel | P-P disp | min disp | max disp | impact default / tight "
+        "| periods to periodic default / tight | wall tight [s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for key, r in tight.items():
         b = base[key]
         if "metrics" not in r or "metrics" not in b:
-            lines.append(f"| {key[0]}-{key[1]} | {r['message']} |||||||")
+            lines.append(f"| {key[0]}-{key[1]} | {r['message']} ||||||||")
             continue
         for mesh in ("engaged", "unloaded"):
             ch = relative_change(b["metrics"][mesh], r["metrics"][mesh])
             lines.append(
                 f"| {key[0]} {key[1].upper()} | {mesh} | {ch['pp_accel']:.2e} | {ch['pp_disp']:.2e} | "
                 f"{ch['min_disp']:.2e} | {ch['max_disp']:.2e} | {b['metrics'][mesh]['impact']} / "
-                f"{r['metrics'][mesh]['impact']} | {r['wall_time_s']:.1f} |"
+                f"{r['metrics'][mesh]['impact']} | {b['periods_to_periodic'] or 'not periodic'} / "
+                f"{r['periods_to_periodic'] or 'not periodic'} | {r['wall_time_s']:.1f} |"
             )
     if extra:
         lines += ["", "## Alternative model readings", "",
