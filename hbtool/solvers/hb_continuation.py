@@ -255,17 +255,16 @@ def continue_periodic(
         r, jx, jl = parameter.residual(u * xs, lam)
         return r / fs, jx * xs[None, :] / fs[:, None], jl * lam_ref / fs
 
-    last: dict = {}
+    computed: dict = {}  # every Floquet result of the run, so accepted points are not recomputed
 
     def floquet_at(u, mu) -> FloquetResult:
         key = (float(mu), u.tobytes())
-        if last.get("key") != key:
+        if key not in computed:
             lam = mu * lam_ref
             prob = parameter.problem_at(lam)
             om = parameter.omega(lam)
-            last["key"] = key
-            last["value"] = floquet_of(prob, prob.expand(u * xs, om), om, stability_harmonics)
-        return last["value"]
+            computed[key] = floquet_of(prob, prob.expand(u * xs, om), om, stability_harmonics)
+        return computed[key]
 
     monitors = {}
     if stability:
