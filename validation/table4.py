@@ -43,6 +43,7 @@ CASES = [("A", "wot"), ("B", "wot"), ("C", "wot"), ("A", "coast"), ("B", "coast"
 
 # documented alternatives of the spec, run to show their effect (none is tuned to the paper)
 EXTRA = [
+    ("A", "wot", ("damping.ratio=0.025",)),  # half the modal damping: sensitivity of the impacting case
     ("B", "wot", ("clutch.B.sharpness=1e4",)),  # friction switch 10x sharper: P-P accel sensitivity
     ("A", "coast", ("condition.coast.drag=literal",)),  # spec section 7, literal coast drags
     ("B", "coast", ("condition.coast.drag=literal",)),
@@ -92,7 +93,7 @@ spec anticipated. We did not change any parameter to make B coast rattle.
 **No-impact magnitudes (B WOT, C WOT, C coast).** Ours are 1.3-1.6x (engaged) and 2.0-2.6x
 (unloaded) the paper's. The spectra show where the excess is: keeping only the firing
 harmonics up to 10 gives 3.97 / 0.57 (B WOT; paper 3.9 / 0.6), 3.90 / 0.56 (C WOT; paper
-3.7 / 0.5) and 4.99 / 0.68 m/s^2 (C coast; paper 4.7 / 0.7), within 2-13 % of the paper. The
+3.7 / 0.5) and 4.99 / 0.68 m/s^2 (C coast; paper 4.7 / 0.7), within 2-12 % of the paper. The
 rest is the ringing of the mesh modes (B WOT, from an FFT of the steady window of the same
 default run, not stored in table4.json; cumulative P-P of d3'': 3.97 up to harmonic
 10, 4.13 up to 20, 4.52 up to 30, 5.22 up to 50; the 1.85 kHz mode is harmonic 31 and the
@@ -114,9 +115,14 @@ acceleration is governed by the impacts and by the damping of the 1.85 and 4.5 k
 modes. The paper states 5 % but writes the nonlinear model's damping with element
 coefficients (c_ge, c_gu) it does not list; the modal 5 % of the LTI model used inside the
 backlash is the spec's default, not a verified reproduction of the paper's damping. A
-coarse output step would only lower our values further. This gap is not explained; a
-damping-sensitivity run was started but not completed within the session, and no damping
-value was adopted to approach the paper.
+coarse output step would only lower our values further. The P-P acceleration is very
+sensitive to that damping: with `damping.ratio=0.025` (half; last table) A WOT is no longer
+periodic after 600 periods (e_1 = 3.1) and the P-P accelerations over its last 4 periods are
+1097 / 7669 m/s^2 with 24 contact re-establishments per period, d1 swinging over 0.283-0.386
+rad (the 60.6 Hz clutch mode sits at the 60 Hz firing frequency). The paper's 769.5 / 4845
+lie between our 5 % and 2.5 % results, so the gap is within the damping-form uncertainty,
+but that is a bracket, not an explanation; no damping value was adopted to approach the
+paper (the 2.5 % metrics are over a non-periodic window and are not steady values).
 
 **Convergence.** With rtol 1e-8 (10x), periodicity tolerance 1e-4 (10x) and 4096 samples
 per period (2x), every metric of A WOT (double-sided impacts) changes by less than 1.5e-4 and
@@ -285,7 +291,7 @@ def render(data: dict) -> str:
                 f"{r['periods_to_periodic'] or 'not periodic'} | {r['wall_time_s']:.1f} |"
             )
     if extra:
-        lines += ["", "## Alternative model readings", "",
+        lines += ["", "## Alternative model readings and sensitivities (documented options; none adopted)", "",
                   "| case | overrides | engaged P-P accel | unloaded P-P accel | unloaded impact | periodic |",
                   "|---|---|---|---|---|---|"]
         for r in extra:
@@ -295,7 +301,7 @@ def render(data: dict) -> str:
             e, u = r["metrics"]["engaged"], r["metrics"]["unloaded"]
             lines.append(f"| {r['clutch']} {r['condition'].upper()} | `{' '.join(r['overrides'])}` | "
                          f"{_fmt(e['pp_accel'])} | {_fmt(u['pp_accel'])} | {u['impact']} | "
-                         f"{r['period_multiple'] if r['periodic'] else 'not periodic'} |")
+                         f"{str(r['period_multiple']) + ' T' if r['periodic'] else 'not periodic'} |")
     lines += ["", DISCUSSION.strip()]
     return "\n".join(lines) + "\n"
 
