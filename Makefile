@@ -16,11 +16,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# The solvers factorise many small dense matrices: BLAS threads only add overhead on small cores.
+THREADS := OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+
 run: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/hbtool run --out $(OUT)
+	MPLBACKEND=Agg $(THREADS) $(BIN)/hbtool run --out $(OUT)
 
 test: $(STAMP)
-	MPLBACKEND=Agg $(BIN)/python -m pytest -q
+	MPLBACKEND=Agg $(THREADS) $(BIN)/python -m pytest -q
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

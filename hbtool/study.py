@@ -76,7 +76,39 @@ def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
     return StepResult("Linear rattle criterion", tuple(lines), tuple(files), time.perf_counter() - t0)
 
 
-DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch, step_criterion)
+def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
+    """The paper's six Table-4 cases by harmonic balance (cold start, H = 128, orbit checked by a
+    short time-domain run), side by side with the paper."""
+    from hbtool.model.reference import TABLE4
+    from hbtool.solvers.hb.driveline import solve_case
+
+    t0 = time.perf_counter()
+    lines = ["Harmonic balance (exact backlash, the paper's clutch law, H = 128, cold start, orbit checked by a "
+             "3-period time-domain run); P-P relative accelerations [m/s^2] and the unloaded pair's impact type. "
+             "`validation/results/table4.md` has the time-domain reproduction and the reasons for the differences.",
+             "", "| case | engaged ours / paper | unloaded ours / paper | unloaded impact ours / paper | HB status | "
+             "wall [s] |", "|---|---|---|---|---|---|"]
+    rows = []
+    for (clutch, condition), (pe, pu, pimp) in TABLE4.items():
+        if clutch not in vehicle.clutches:
+            continue
+        res = solve_case(vehicle.case(clutch, condition), harmonics=128, validate=True)
+        m = res.metrics
+        if m:
+            e, u = m["engaged"], m["unloaded"]
+            row = (f"| {clutch} {condition} | {e['pp_accel']:.4g} / {pe} | {u['pp_accel']:.4g} / {pu} | "
+                   f"{u['impact']} / {pimp}{'' if u['impact'] == pimp else ' (differs)'} | ")
+        else:
+            row = f"| {clutch} {condition} | - / {pe} | - / {pu} | - / {pimp} | "
+        rows.append({"case": f"{clutch}-{condition}", "status": res.solution.status,
+                     "metrics": {k: {kk: vv for kk, vv in v.items()} for k, v in m.items()}})
+        lines.append(row + f"{res.solution.status} | {res.wall_time_s:.1f} |")
+    (out / "table4_hb.json").write_text(json.dumps(rows, indent=2, default=str))
+    return StepResult("Table 4 by harmonic balance", tuple(lines), ("table4_hb.json",), time.perf_counter() - t0)
+
+
+DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch, step_criterion,
+                                                                    step_table4_hb)
 
 
 def run_study(vehicle: Vehicle, out_dir: str | Path, steps=DEFAULT_STEPS, progress=None) -> list[StepResult]:

@@ -87,7 +87,7 @@ def test_run_writes_report_and_figures(run_cli, tmp_path):
     for name in ("report.md", "frf.png", "clutch.png", "modes.json"):
         assert (tmp_path / name).exists(), name
     report = (tmp_path / "report.md").read_text()
-    assert "7.6" in report and "Linear rattle criterion" in report
+    assert "7.6" in report and "Linear rattle criterion" in report and "Table 4 by harmonic balance" in report
     assert (tmp_path / "criterion_rpm.png").exists()
 
 

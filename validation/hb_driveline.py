@@ -32,12 +32,11 @@ from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
 from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
+from hbtool.model.reference import TABLE4  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb_vs_td.md"
 CASES = ("B-wot", "C-wot", "C-coast", "A-wot", "A-coast", "B-coast")
-PAPER = {"A-wot": (769.5, 4845.0, "double-sided"), "B-wot": (3.9, 0.6, "none"), "C-wot": (3.7, 0.5, "none"),
-         "A-coast": (1052.2, 5687.1, "double-sided"), "B-coast": (808.5, 3961.1, "single-sided"),
-         "C-coast": (4.7, 0.7, "none")}
+PAPER = {f"{c}-{k}": v for (c, k), v in TABLE4.items()}
 
 
 def time_domain(case, label: str, cache: Path | None) -> dict:

@@ -24,6 +24,7 @@ import numpy as np
 
 from hbtool.config import load_vehicle
 from hbtool.eom.driveline import driveline_model
+from hbtool.model.reference import TABLE4, TABLE4_CASES
 from hbtool.results.metrics import driveline_mesh_metrics, relative_change
 from hbtool.solvers import timedomain as td
 
@@ -31,15 +32,8 @@ HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
 
 # spec section 8 (the paper's Table 4): P-P relative acceleration [m/s^2] and impact type
-PAPER = {
-    ("A", "wot"): (769.5, 4845.0, "double-sided"),
-    ("B", "wot"): (3.9, 0.6, "none"),
-    ("C", "wot"): (3.7, 0.5, "none"),
-    ("A", "coast"): (1052.2, 5687.1, "double-sided"),
-    ("B", "coast"): (808.5, 3961.1, "single-sided"),
-    ("C", "coast"): (4.7, 0.7, "none"),
-}
-CASES = [("A", "wot"), ("B", "wot"), ("C", "wot"), ("A", "coast"), ("B", "coast"), ("C", "coast")]
+PAPER = TABLE4
+CASES = list(TABLE4_CASES)
 
 # documented alternatives of the spec, run to show their effect (none is tuned to the paper)
 EXTRA = [
