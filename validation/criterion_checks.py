@@ -57,6 +57,28 @@ def nonlinear_case(base, parameter: str, value: float):
     return replace(base, driveline=replace(dl, inertia=inertia))
 
 
+def summary(rows: list[str]) -> list[str]:
+    """Agreement counts of a finished table (criterion vs TD, criterion vs HB, TD vs HB)."""
+    cells = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+    agree_td = sum(c[7].split("/")[0].strip() == "yes" for c in cells)
+    agree_hb = sum(c[7].split("/")[1].strip() == "yes" for c in cells)
+    hb_ok = [c for c in cells if not c[6].startswith("failed")]
+    td_hb = sum(c[5].split(" ")[0] == c[6].split(" ")[0] for c in hb_ok)
+    return ["", "## Findings", "",
+            f"- The criterion's prediction agrees with the time domain at {agree_td} of {len(cells)} points and with "
+            f"HB at {agree_hb} of {len(cells)}.",
+            f"- Time domain and HB give the same unloaded-pair impact type at {td_hb} of the {len(hb_ok)} points "
+            f"where HB converged.",
+            "- Disagreements (study value: criterion / time domain): "
+            + "; ".join(f"{c[0]} {c[2]}: {c[4]} / {c[5]}" for c in cells if c[7].split("/")[0].strip() != "yes") + ".",
+            "- The criterion is the paper's: undamped, first harmonic, one linear clutch stiffness; the nonlinear "
+            "model is damped (5 % modal), carries five torque harmonics, the staged clutch with friction and the "
+            "engaged-mesh flexibility. Near 1800 r/min the firing frequency sits on the 60.6 Hz clutch mode, where "
+            "the undamped response is most sensitive: with 5 % damping the criterion's drag boundary moves from "
+            "35.2 to 7.1 and its flywheel boundary from 15.6 to 6.8 (docs/criterion.md, section 5), on the side of "
+            "the nonlinear results. The criterion is reported as is, not tuned.", ""]
+
+
 def main() -> None:
     vehicle = load_vehicle()
     base = vehicle.case("A", "wot", 1800.0)
@@ -86,13 +108,13 @@ def main() -> None:
                                        periodic=td.periodic)
                 td_imp = td_m["unloaded_mesh"]["impact"] + ("" if td.periodic else " (not periodic)")
                 hb = solve_case(case, harmonics=128, validate=True)
-                hb_imp = hb.metrics["unloaded"]["impact"] if hb.metrics else f"failed ({hb.solution.status})"
+                hb_imp = hb.metrics["unloaded"]["impact"] if hb.metrics else "failed"
                 ok_td = (td_m["unloaded_mesh"]["impact"] != "none") == (predicted == "rattle")
                 ok_hb = bool(hb.metrics) and ((hb.metrics["unloaded"]["impact"] != "none") == (predicted == "rattle"))
                 rows.append(f"| {parameter} | {boundary:.4g} | {value:.4g} | {margin * 1e6:+.3f} | {predicted} | "
                             f"{td_imp} | {hb_imp} ({hb.solution.status}) | {'yes' if ok_td else 'NO'} / "
                             f"{'yes' if ok_hb else 'NO'} | {td.wall_time_s:.0f} | {hb.wall_time_s:.0f} |")
-                OUT.write_text("\n".join(header + rows) + "\n")
+                OUT.write_text("\n".join(header + rows + summary(rows)) + "\n")
                 print(rows[-1], flush=True)
 
 
