@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import fsolve
 
-from hbtool.config.problem import FrequencySweep, load_problem
+from hbtool.config.problem import load_problem
 from hbtool.solvers.continuation import ContinuationOptions
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.residual import HBProblem

@@ -29,7 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hbtool.analysis.frc import frequency_response  # noqa: E402
-from hbtool.config.problem import FrequencySweep, load_problem  # noqa: E402
+from hbtool.config.problem import load_problem  # noqa: E402
 from hbtool.plots._style import save_figure  # noqa: E402
 from hbtool.plots.frc import frc_plot  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402

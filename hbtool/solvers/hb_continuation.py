@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, SpecialPoint, continue_branch
 from hbtool.solvers.hb.basis import HarmonicBasis

@@ -111,7 +111,7 @@ def hill_matrices(system: MechanicalSystem, basis: HarmonicBasis, fundamental: f
     dfdz, dfdzdot : array_like, shape (n_elements, N)
         Element stiffness and damping sampled along the orbit at the basis' N instants.
     """
-    n, p = system.n_dof, basis.n_coef
+    p = basis.n_coef
     shape = (len(system.elements), basis.samples)
     kz = np.asarray(dfdz, dtype=float)
     cz = np.asarray(dfdzdot, dtype=float)

@@ -405,7 +405,7 @@ def solve_periodic(
     if jacobian not in JACOBIAN_MODES:
         raise ModelError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
     args = dict(system=system, subharmonic=subharmonic, condense=condense)
-    base = HBProblem(harmonics=harmonics, samples=samples, **args)  # validates H, N, nu first
+    HBProblem(harmonics=harmonics, samples=samples, **args)  # validates H, N, nu before any work
     stages: list[dict[str, Any]] = []
     good: dict[str, NDArray] = {}
 
