@@ -113,7 +113,7 @@ def driveline_modes(driveline: Driveline, damping: Damping) -> ModalResult:
     --------
     >>> from hbtool.config import load_vehicle
     >>> v = load_vehicle()
-    >>> [round(f, 1) for f in driveline_modes(v.driveline, v.damping).frequencies_hz[:3]]
+    >>> [round(float(f), 1) for f in driveline_modes(v.driveline, v.damping).frequencies_hz[:3]]
     [7.6, 60.6, 272.8]
     """
     mr = relative_mass_matrix(driveline)
