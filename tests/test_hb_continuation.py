@@ -88,3 +88,18 @@ def test_frc_cli_bad_problem(run_cli, tmp_path):
     bad.write_text("[system]\nmass = [[1.0]]\n")
     code, _, err = run_cli("frc", str(bad))
     assert code == 3 and "missing system.stiffness" in err
+
+
+def test_frc_convergence_control_in_h_when_the_problem_does_not_fix_it(duffing):
+    from dataclasses import replace
+
+    from hbtool.analysis.frc import frequency_response
+
+    _, sweep = load_problem(EXAMPLES / "duffing.toml")
+    res = frequency_response(duffing, replace(sweep, harmonics=None), stability=False)
+    assert res.branch.success
+    levels = json.loads(res.dataset.attrs["harmonic_levels"])
+    peaks = json.loads(res.dataset.attrs["peak_amplitudes"])
+    assert res.dataset.attrs["converged_in_h"] == 1 and levels[-1] == res.branch.harmonics
+    # the accepted level changed the peak by less than the tolerance against the level before
+    assert abs(peaks[-1][0] - peaks[-2][0]) / peaks[-2][0] < res.dataset.attrs["h_rtol"]

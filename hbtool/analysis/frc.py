@@ -12,6 +12,7 @@ unilateral-spring example: 26 folds instead of 2 at N = 1024; the paper's tanh f
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 
@@ -30,6 +31,11 @@ from hbtool.solvers.hb_continuation import FrequencyParameter, HBBranch, continu
 
 DEFAULT_HARMONICS = 21
 DEFAULT_CONTACT_SMOOTHING = 3e-3
+#: Harmonic levels of the convergence control (used when the problem does not fix H).
+HARMONIC_LEVELS = (5, 9, 17, 33, 65)
+#: Relative change of the peak half peak-to-peak of every coordinate, and of the frequency at
+#: which it occurs, between two levels below which H is accepted.
+H_RTOL = 1e-2
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,7 +83,11 @@ def frequency_response(
     ----------
     system : MechanicalSystem
     sweep : FrequencySweep
-        Range [rad/s], H (default 21) and N (default: the sampling rule).
+        Range [rad/s], H and N (default: the sampling rule). Without H, the branch is traced
+        at H = 5, 9, 17, 33, 65 in turn (without stability) until the peak half
+        peak-to-peak of every coordinate and its frequency change by less than 1 %; the
+        accepted level is traced again with stability, and the levels are stated in the
+        dataset's attributes.
     contact_smoothing : float
         softplus width of exact contact laws relative to their gap (> 0).
     options : ContinuationOptions, optional
@@ -93,16 +103,58 @@ def frequency_response(
     t0 = time.perf_counter()
     if not contact_smoothing > 0:
         raise ModelError(f"contact_smoothing must be > 0, got {contact_smoothing!r}")
-    h = sweep.harmonics or DEFAULT_HARMONICS
     width = _smoothing_width(system, contact_smoothing)
     elements = smoothed_contacts(system.elements, width) if width else None
-    problem = HBProblem(system, h, sweep.time_samples, elements=elements)
-    x0 = linear_guess(problem, sweep.omega_start)
     opt = options or ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=3000)
-    branch = continue_periodic(FrequencyParameter(problem), x0, sweep.omega_start, sweep.omega_end, opt,
-                               stability=stability, callback=progress)
+
+    def trace(h: int, with_stability: bool, callback=None) -> tuple[HBProblem, HBBranch]:
+        problem = HBProblem(system, h, sweep.time_samples, elements=elements)
+        x0 = linear_guess(problem, sweep.omega_start)
+        return problem, continue_periodic(FrequencyParameter(problem), x0, sweep.omega_start, sweep.omega_end, opt,
+                                          stability=with_stability, callback=callback)
+
+    control: dict = {}
+    if sweep.harmonics is not None:
+        problem, branch = trace(sweep.harmonics, stability, progress)
+    else:
+        h, peaks = _converge_harmonics(system, trace)
+        control = {"harmonic_levels": [p[0] for p in peaks], "peak_amplitudes": [p[1] for p in peaks],
+                   "peak_omegas": [p[2] for p in peaks], "converged_in_h": int(h is not None), "h_rtol": H_RTOL}
+        problem, branch = trace(h if h is not None else HARMONIC_LEVELS[-1], stability, progress)
     ds = frc_dataset(system, branch, problem.basis.samples, width or 0.0)
+    ds.attrs.update({k: (json.dumps(v) if isinstance(v, list) else v) for k, v in control.items()})
     return FrequencyResponse(branch, ds, contact_smoothing if width else 0.0, time.perf_counter() - t0, problem)
+
+
+def _peak(branch: HBBranch, samples: int) -> tuple[list[float], list[float]]:
+    """Largest half peak-to-peak of every coordinate along the branch, and where it occurs."""
+    st = dof_statistics(branch, samples)
+    half = 0.5 * (st["max"] - st["min"])
+    j = np.argmax(half, axis=0)
+    return half[j, np.arange(half.shape[1])].tolist(), branch.lam[j].tolist()
+
+
+def _converge_harmonics(system: MechanicalSystem, trace) -> tuple[int | None, list]:
+    """Trace at the levels of :data:`HARMONIC_LEVELS` (without stability) until the peak half
+    peak-to-peak of every coordinate and its frequency change by less than :data:`H_RTOL`.
+
+    Returns the accepted H (None if no two levels agreed) and (H, peaks, peak omegas) per level.
+    """
+    history: list = []
+    for h in HARMONIC_LEVELS:
+        problem, branch = trace(h, False)
+        if not branch.success:
+            history.append((h, [], []))
+            continue
+        amp, om = _peak(branch, problem.basis.samples)
+        history.append((h, amp, om))
+        if len(history) >= 2 and history[-2][1]:
+            a0, w0 = np.asarray(history[-2][1]), np.asarray(history[-2][2])
+            da = np.max(np.abs(np.asarray(amp) - a0) / np.maximum(np.abs(a0), 1e-300))
+            dw = np.max(np.abs(np.asarray(om) - w0) / np.abs(w0))
+            if da < H_RTOL and dw < H_RTOL:
+                return h, history
+    return None, history
 
 
 def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
