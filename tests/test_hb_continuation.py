@@ -99,7 +99,16 @@ def test_frc_convergence_control_in_h_when_the_problem_does_not_fix_it(duffing):
     res = frequency_response(duffing, replace(sweep, harmonics=None), stability=False)
     assert res.branch.success
     levels = json.loads(res.dataset.attrs["harmonic_levels"])
-    peaks = json.loads(res.dataset.attrs["peak_amplitudes"])
+    residuals = json.loads(res.dataset.attrs["truncation_residuals"])
     assert res.dataset.attrs["converged_in_h"] == 1 and levels[-1] == res.branch.harmonics
-    # the accepted level changed the peak by less than the tolerance against the level before
-    assert abs(peaks[-1][0] - peaks[-2][0]) / peaks[-2][0] < res.dataset.attrs["h_rtol"]
+    assert residuals[-1] < res.dataset.attrs["h_rtol"]
+    assert all(r >= res.dataset.attrs["h_rtol"] for r in residuals[:-1])
+    # an independent check of the accepted level: its folds agree with H = 17 to 1e-4
+    from hbtool.solvers.hb.residual import HBProblem
+
+    prob = HBProblem(duffing, 17)
+    fine = continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
+                             ContinuationOptions(ds=0.05, ds_max=0.2), stability=False)
+    folds = sorted(p.lam for p in res.branch.special_points if p.kind == "fold")
+    folds_fine = sorted(p.lam for p in fine.special_points if p.kind == "fold")
+    np.testing.assert_allclose(folds, folds_fine, rtol=1e-4)

@@ -33,9 +33,10 @@ DEFAULT_HARMONICS = 21
 DEFAULT_CONTACT_SMOOTHING = 3e-3
 #: Harmonic levels of the convergence control (used when the problem does not fix H).
 HARMONIC_LEVELS = (5, 9, 17, 33, 65)
-#: Relative change of the peak half peak-to-peak of every coordinate, and of the frequency at
-#: which it occurs, between two levels below which H is accepted.
-H_RTOL = 1e-2
+#: A level is accepted when every point of its branch, padded with zero harmonics, satisfies
+#: the HB equations of the next level to this scaled residual (the neglected harmonics'
+#: force imbalance relative to the equations' force scales).
+H_RTOL = 1e-3
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,10 +85,11 @@ def frequency_response(
     system : MechanicalSystem
     sweep : FrequencySweep
         Range [rad/s], H and N (default: the sampling rule). Without H, the branch is traced
-        at H = 5, 9, 17, 33, 65 in turn (without stability) until the peak half
-        peak-to-peak of every coordinate and its frequency change by less than 1 %; the
-        accepted level is traced again with stability, and the levels are stated in the
-        dataset's attributes.
+        at H = 5, 9, 17, 33 in turn (without stability) until every point of it, padded with
+        zero harmonics, satisfies the HB equations of the next level to a scaled residual of
+        1e-3; the accepted level is traced again with stability, and the levels and their
+        truncation residuals are stated in the dataset's attributes (65 is used, with
+        ``converged_in_h = 0``, when no level passes).
     contact_smoothing : float
         softplus width of exact contact laws relative to their gap (> 0).
     options : ContinuationOptions, optional
@@ -117,43 +119,43 @@ def frequency_response(
     if sweep.harmonics is not None:
         problem, branch = trace(sweep.harmonics, stability, progress)
     else:
-        h, peaks = _converge_harmonics(system, trace)
-        control = {"harmonic_levels": [p[0] for p in peaks], "peak_amplitudes": [p[1] for p in peaks],
-                   "peak_omegas": [p[2] for p in peaks], "converged_in_h": int(h is not None), "h_rtol": H_RTOL}
+        h, history = _converge_harmonics(system, elements, sweep.time_samples, trace)
+        control = {"harmonic_levels": [x[0] for x in history], "truncation_residuals": [x[1] for x in history],
+                   "converged_in_h": int(h is not None), "h_rtol": H_RTOL}
         problem, branch = trace(h if h is not None else HARMONIC_LEVELS[-1], stability, progress)
     ds = frc_dataset(system, branch, problem.basis.samples, width or 0.0)
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, list) else v) for k, v in control.items()})
     return FrequencyResponse(branch, ds, contact_smoothing if width else 0.0, time.perf_counter() - t0, problem)
 
 
-def _peak(branch: HBBranch, samples: int) -> tuple[list[float], list[float]]:
-    """Largest half peak-to-peak of every coordinate along the branch, and where it occurs."""
-    st = dof_statistics(branch, samples)
-    half = 0.5 * (st["max"] - st["min"])
-    j = np.argmax(half, axis=0)
-    return half[j, np.arange(half.shape[1])].tolist(), branch.lam[j].tolist()
+def truncation_residual(system: MechanicalSystem, elements, samples, branch: HBBranch, harmonics: int) -> float:
+    """Largest scaled HB residual, at ``harmonics``, of the branch's solutions padded with zero
+    harmonics: how far the neglected harmonics are from balance anywhere along the branch."""
+    finer = HBProblem(system, harmonics, samples, elements=elements)
+    worst = 0.0
+    for c, w in zip(branch.coefficients, branch.omega):
+        x = finer.reduce(c)
+        r, _, _ = finer.residual(x, w, jacobian=False)
+        worst = max(worst, float(np.max(np.abs(r / finer.force_scale(x, w)))))
+    return worst
 
 
-def _converge_harmonics(system: MechanicalSystem, trace) -> tuple[int | None, list]:
-    """Trace at the levels of :data:`HARMONIC_LEVELS` (without stability) until the peak half
-    peak-to-peak of every coordinate and its frequency change by less than :data:`H_RTOL`.
+def _converge_harmonics(system: MechanicalSystem, elements, samples, trace) -> tuple[int | None, list]:
+    """Trace at the levels of :data:`HARMONIC_LEVELS` (without stability) until a level's branch
+    satisfies the next level's equations to :data:`H_RTOL` at every point.
 
-    Returns the accepted H (None if no two levels agreed) and (H, peaks, peak omegas) per level.
+    Returns the accepted H (None if none did) and (H, truncation residual) per level.
     """
     history: list = []
-    for h in HARMONIC_LEVELS:
-        problem, branch = trace(h, False)
-        if not branch.success:
-            history.append((h, [], []))
+    for h, h_next in zip(HARMONIC_LEVELS[:-1], HARMONIC_LEVELS[1:]):
+        _, branch = trace(h, False)
+        if not branch.success or branch.lam.size == 0:
+            history.append((h, float("nan")))
             continue
-        amp, om = _peak(branch, problem.basis.samples)
-        history.append((h, amp, om))
-        if len(history) >= 2 and history[-2][1]:
-            a0, w0 = np.asarray(history[-2][1]), np.asarray(history[-2][2])
-            da = np.max(np.abs(np.asarray(amp) - a0) / np.maximum(np.abs(a0), 1e-300))
-            dw = np.max(np.abs(np.asarray(om) - w0) / np.abs(w0))
-            if da < H_RTOL and dw < H_RTOL:
-                return h, history
+        err = truncation_residual(system, elements, samples, branch, h_next)
+        history.append((h, err))
+        if err < H_RTOL:
+            return h, history
     return None, history
 
 
