@@ -17,6 +17,13 @@ def new_axes(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (7.0
     return fig, ax
 
 
+def figure_for(ax, **kw):
+    """(figure, axes): a new figure when ``ax`` is None, else the figure ``ax`` belongs to."""
+    if ax is None:
+        return new_axes(**kw)
+    return ax.figure, ax
+
+
 def save_figure(fig, path: str | Path) -> Path:
     """Save ``fig`` as PNG (parent folders created) and close it."""
     p = Path(path)

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import xarray as xr
 
-from hbtool.plots._style import new_axes
+from hbtool.plots._style import figure_for, new_axes
 
 UM = 1e6  # plotted in micrometres: b/2 = 50 um, deflection offsets are fractions of a um
 
@@ -45,10 +45,7 @@ def criterion_study_plot(ds: xr.Dataset, ax=None, reference: float | None = None
     -------
     matplotlib Figure
     """
-    if ax is None:
-        fig, ax = new_axes()
-    else:
-        fig = ax.figure
+    fig, ax = figure_for(ax)
     par = ds.attrs["parameter"]
     x = ds[par].values
     hb = ds.attrs["half_backlash_m"]
@@ -100,10 +97,7 @@ def criterion_time_history_plot(hist: xr.Dataset, ax=None, label: str = "(b)"):
     -------
     matplotlib Figure
     """
-    if ax is None:
-        fig, ax = new_axes()
-    else:
-        fig = ax.figure
+    fig, ax = figure_for(ax)
     t = hist["time"].values * 1e3
     d = hist["d53"].values * UM
     hb = hist.attrs["half_backlash_m"] * UM

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hbtool.plots._style import new_axes
+from hbtool.plots._style import figure_for
 
 LABELS = {"flywheel": r"$|Y_{ff}|$ flywheel", "clutch_hub": r"$|Y_{hf}|$ clutch hub",
           "input_shaft": r"$|Y_{if}|$ input shaft"}
@@ -29,10 +29,7 @@ def mobility_plot(frequency_hz: ArrayLike, mobilities: dict, natural_hz: ArrayLi
     -------
     matplotlib Figure
     """
-    if ax is None:
-        fig, ax = new_axes()
-    else:
-        fig = ax.figure
+    fig, ax = figure_for(ax)
     for key, label in LABELS.items():
         ax.loglog(frequency_hz, np.abs(mobilities[key]), label=label)
     for f in natural_hz:
