@@ -180,6 +180,10 @@ class ContinuationResult:
         Values of the monitor functions at each point.
     n_rejected : int
         Rejected steps (corrector failure or too large a turn).
+    n_kinks : int
+        Steps accepted at a kink of the branch: the tangent turned by more than
+        ``max_turn`` and the turn did not shrink when the step was halved (a
+        piecewise-smooth branch, e.g. at contact onset).
     wall_time_s : float
     """
 
@@ -195,6 +199,7 @@ class ContinuationResult:
     special_points: tuple[SpecialPoint, ...]
     monitors: dict[str, NDArray[np.float64]]
     n_rejected: int
+    n_kinks: int
     wall_time_s: float
 
     @property
@@ -344,6 +349,7 @@ def continue_branch(
     dets: list[float] = []
     specials: list[SpecialPoint] = []
     n_rejected = 0
+    n_kinks = 0
 
     def finish(status: int, detail: str = "") -> ContinuationResult:
         n = len(lams)
@@ -354,7 +360,7 @@ def continue_branch(
             lam=np.array(lams), arclength=np.array(arcs), tangent_lam=np.array(tls),
             newton_iterations=np.array(its, dtype=np.int64), residual_norm=np.array(res_norms),
             special_points=tuple(specials), monitors={k: np.array(v, dtype=float) for k, v in mon_vals.items()},
-            n_rejected=n_rejected, wall_time_s=time.perf_counter() - t_start,
+            n_rejected=n_rejected, n_kinks=n_kinks, wall_time_s=time.perf_counter() - t_start,
         )
 
     try:
@@ -388,6 +394,7 @@ def continue_branch(
         for _step in range(opt.max_steps):
             if time.perf_counter() - t_start > opt.max_wall_time:
                 return finish(-5, f"after {len(lams)} points at lam={lam:g}")
+            turn_rejected = math.inf  # turn of the last step rejected for its turn alone
             while True:
                 xp = x + ds * t[:n]
                 lp = lam + ds * t[n]
@@ -402,6 +409,13 @@ def continue_branch(
                     corr = math.sqrt(float((xn - xp) @ (xn - xp)) + (w * (ln - lp)) ** 2) / ds
                 if ok and turn <= opt.max_turn and corr <= opt.max_correction:
                     break
+                if ok and corr <= opt.max_correction and turn > 0.7 * turn_rejected:
+                    # the turn did not shrink with the step: a kink of a piecewise-smooth
+                    # branch (contact onset, grazing), not curvature. Accept it.
+                    n_kinks += 1
+                    break
+                if ok and corr <= opt.max_correction:
+                    turn_rejected = turn
                 n_rejected += 1
                 ds *= 0.5
                 if ds < opt.ds_min:

@@ -1,0 +1,533 @@
+"""Engine-speed sweeps of a driveline case: HB continuation, stability, rattle bands.
+
+Method (what every result states in its attributes):
+
+- **Laws.** The contact laws of both meshes are the paper's exact piecewise-linear law
+  (``contact_width = 0``, default) or a softplus of the stated width. The clutch friction
+  switches tanh(s_C d1') are evaluated at the rate scale ``friction_rate`` (alpha = 0.1:
+  switch ten times wider, still far narrower than one AFT sample of d1'): with the raw
+  switch the AFT residual is a staircase in the unknowns (sub-sample switching) and the
+  corrector crawls. Measured at B-WOT 1800 r/min, H = 128: alpha = 0.1 moves the mesh P-P
+  deflections by 0.1 % and the P-P accelerations by 2 %; the spot checks of
+  ``validation/sweep_checks.py`` compare with the time domain on the paper's law.
+  Contact smoothing is *not* negligible for the unloaded pair: its drag load presses it
+  onto the drive flank by only ~1.4e-7 m and at B-WOT 1800 r/min it stays in contact by
+  8e-9 m, so a width of 5e-8 m already turns "no impact" into "single-sided".
+- **Continuation.** Pseudo-arc-length in r/min (:func:`hbtool.solvers.hb_continuation.
+  continue_periodic`), kinks of the piecewise-smooth branch (contact onset) accepted.
+- **Bridging.** Where the step collapses (the exact contact law near grazing, or where
+  impacts switch pattern) the sweep does not stop: the next speed a few r/min on is
+  solved directly from the last point (:func:`hbtool.solvers.hb.solve.solve_periodic`
+  with its smoothing homotopy and speed sub-stepping) and a new continuation segment
+  starts there. The gap is recorded (``segment`` per point, ``gaps`` attribute); a fold
+  inside a gap is not located.
+- **Convergence in H.** Every point carries the truncation residual: the solution padded
+  to 2H satisfies the 2H equations to this scaled residual. At ``check_points`` points
+  spread over the sweep the solution is re-solved at 2H and its P-P deflections and impact
+  types compared (``h_check_*`` attributes).
+- **Stability.** Hill's method on a perturbation basis of ``stability_harmonics``
+  harmonics at the same N samples (the orbit's full derivatives, a truncated perturbation).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from hbtool.eom.driveline import DrivelineModel, driveline_model
+from hbtool.eom.elements import smoothed_contacts
+from hbtool.exceptions import ModelError
+from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
+from hbtool.results.metrics import driveline_mesh_metrics
+from hbtool.solvers.continuation import ContinuationOptions, SpecialPoint
+from hbtool.solvers.hb.post import orbit
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.hb.solve import rate_scaled, solve_periodic
+from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, floquet_of
+
+MESHES = ("engaged", "unloaded")
+
+#: Continuation options of a sweep, in the scaled variables of :func:`continue_periodic`
+#: (unknowns / coordinate scales, r/min / start speed); chosen on B-WOT at H = 128.
+SWEEP_CONTINUATION = ContinuationOptions(ds=0.01, ds_min=1e-4, ds_max=0.5, max_steps=3000, newton_tol=1e-7,
+                                         newton_max_iter=15, target_iterations=6, max_correction=0.5)
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """Options of :func:`sweep_case` (validated at construction).
+
+    Parameters
+    ----------
+    harmonics : int
+        H of the continuation (of the firing frequency).
+    samples : int, optional
+        AFT samples N (default 32 H: impacting orbits of the unloaded gear need far more
+        samples than harmonics, and the Jacobian cost grows only like N log N).
+    friction_rate : float
+        Rate scale alpha of the clutch friction switches (1: the paper's s_C).
+    contact_width : float
+        Softplus width of both contact laws relative to the half backlash (0: exact).
+    stability : bool
+        Hill's method at every point, period-doubling / Neimark-Sacker detection.
+    stability_harmonics : int
+        Harmonics of the Hill perturbation basis.
+    bridge_steps : tuple of float
+        Speed offsets [r/min] tried in turn when a continuation segment stops early.
+    max_segments : int
+        Continuation segments at most (bridges + 1).
+    check_points : int
+        Points re-solved at 2H for the convergence check in H (0: none).
+    continuation : ContinuationOptions
+    """
+
+    harmonics: int = 128
+    samples: int | None = None
+    friction_rate: float = 0.1
+    contact_width: float = 0.0
+    stability: bool = True
+    stability_harmonics: int = 16
+    bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
+    max_segments: int = 40
+    check_points: int = 4
+    continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
+
+    def __post_init__(self) -> None:
+        if int(self.harmonics) != self.harmonics or self.harmonics < 1:
+            raise ModelError(f"harmonics must be an integer >= 1, got {self.harmonics!r}")
+        if self.samples is not None and (int(self.samples) != self.samples or self.samples < 2 * self.harmonics + 1):
+            raise ModelError(f"samples must be an integer >= 2 H + 1 = {2 * self.harmonics + 1}, got {self.samples!r}")
+        if not (math.isfinite(self.friction_rate) and 0 < self.friction_rate <= 1):
+            raise ModelError(f"friction_rate must be in (0, 1], got {self.friction_rate!r}")
+        if not (math.isfinite(self.contact_width) and 0 <= self.contact_width < 1):
+            raise ModelError(f"contact_width must be in [0, 1) (relative to b/2), got {self.contact_width!r}")
+        if self.stability_harmonics < 1:
+            raise ModelError(f"stability_harmonics must be >= 1, got {self.stability_harmonics!r}")
+        if not self.bridge_steps or any(not (math.isfinite(s) and s > 0) for s in self.bridge_steps):
+            raise ModelError(f"bridge_steps must be positive speeds [r/min], got {self.bridge_steps!r}")
+        if self.max_segments < 1 or self.check_points < 0:
+            raise ModelError("max_segments must be >= 1 and check_points >= 0")
+
+    @property
+    def time_samples(self) -> int:
+        """N actually used."""
+        return int(self.samples) if self.samples is not None else 32 * int(self.harmonics)
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """An engine-speed sweep.
+
+    Attributes
+    ----------
+    dataset : xarray.Dataset
+        Dims ``point`` (sweep order) and ``mesh``; see :func:`sweep_dataset`.
+    status : str
+        ``"complete"`` (the whole range, possibly with bridged gaps), ``"partial"`` (stopped
+        early: see message), ``"interrupted"`` or ``"failed"`` (no point at all).
+    message : str
+    wall_time_s : float
+    """
+
+    dataset: xr.Dataset
+    status: str
+    message: str
+    wall_time_s: float
+
+    @property
+    def success(self) -> bool:
+        """True when the whole range was covered."""
+        return self.status == "complete"
+
+
+def sweep_system(model: DrivelineModel, options: SweepOptions):
+    """The driveline system with the sweep's laws (friction rate, contact width)."""
+    els = rate_scaled(model.system.elements, options.friction_rate)
+    if options.contact_width > 0:
+        els = smoothed_contacts(els, options.contact_width * 0.5 * model.case.driveline.mesh.backlash)
+    return replace(model.system, elements=tuple(els))
+
+
+def _mesh_metrics(system, coefficients, omega, half_gap, samples):
+    o = orbit(system, coefficients, omega, 1, samples)
+    met = driveline_mesh_metrics(o.q, o.qddot, half_gap, periods=1.0, periodic=True)
+    clutch = next(e for e in system.elements if e.name == "clutch")
+    d = np.asarray(clutch.direction)
+    torque, _, _ = clutch.law(d @ o.q, d @ o.qdot)
+    met["clutch_torque"] = (float(np.min(torque)), float(np.max(torque)))
+    return met
+
+
+def _truncation_residual(problem2: HBProblem, coefficients, omega) -> float:
+    c = np.zeros((coefficients.shape[0], problem2.basis.n_coef))
+    k = min(c.shape[1], coefficients.shape[1])
+    c[:, :k] = coefficients[:, :k]
+    x = problem2.reduce(c)
+    r, _, _ = problem2.residual(x, omega, jacobian=False)
+    return float(np.max(np.abs(r / problem2.force_scale(x, omega))))
+
+
+def sweep_case(
+    case,
+    rpm_start: float,
+    rpm_end: float,
+    options: SweepOptions | None = None,
+    progress: Callable[[float], None] | None = None,
+    initial: np.ndarray | None = None,
+    labels: dict[str, Any] | None = None,
+) -> SweepResult:
+    """Trace the periodic response of ``case`` over engine speed.
+
+    Parameters
+    ----------
+    case : DrivelineCase
+        Its torque and drags are held over the sweep (or follow its torque map).
+    rpm_start, rpm_end : float
+        Engine-speed range [r/min], > 0; either order.
+    options : SweepOptions, optional
+    progress : callable, optional
+        ``progress(rpm)`` after every accepted point.
+    initial : ndarray, shape (5, P), optional
+        Fourier coefficients of a solution near ``rpm_start`` (default: cold start).
+    labels : dict, optional
+        Extra dataset attributes (e.g. ``{"clutch": "A", "condition": "wot"}``).
+
+    Returns
+    -------
+    SweepResult
+        Never raises on numerical failure; Ctrl-C ends the sweep with status
+        ``"interrupted"`` and every point computed so far.
+    """
+    t0 = time.perf_counter()
+    opt = options or SweepOptions()
+    for name, v in (("rpm_start", rpm_start), ("rpm_end", rpm_end)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ModelError(f"{name} must be a positive engine speed [r/min], got {v!r}")
+    if rpm_start == rpm_end:
+        raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_end} r/min)")
+    if case.torque_map is not None:
+        raise ModelError("sweeps with an engine torque map vary the excitation amplitude with speed; "
+                         "not supported by the frequency continuation yet (use the held torque)")
+    model = driveline_model(case.at_rpm(float(rpm_start)))
+    sysw = sweep_system(model, opt)
+    h, n = int(opt.harmonics), opt.time_samples
+    factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
+    problem = HBProblem(sysw, harmonics=h, samples=n)
+    tol = opt.continuation.newton_tol  # direct solves to the corrector's tolerance
+    param = FrequencyParameter(problem, factor)
+
+    acc = _Trace()
+    status, message = "complete", "reached the end of the range"
+    interrupted = False
+    try:
+        if initial is not None:
+            sol = solve_periodic(sysw, factor * rpm_start, harmonics=h, samples=n, initial=initial, tol=tol)
+            r0 = float(rpm_start)
+        else:
+            # cold start at the start speed; failing that at the condition's reference speed
+            # and at points across the range, then trace from there towards both ends
+            cands = [float(rpm_start)]
+            ref = float(case.operating.rpm)
+            lo, hi = min(rpm_start, rpm_end), max(rpm_start, rpm_end)
+            if lo < ref < hi:
+                cands.append(ref)
+            cands += [float(x) for x in np.linspace(rpm_start, rpm_end, 6)[1:]]
+            tried = []
+            for r0 in dict.fromkeys(cands):
+                sol = solve_periodic(sysw, factor * r0, harmonics=h, samples=n, validate=True, tol=tol)
+                tried.append(f"{r0:.0f} r/min: {sol.status}")
+                if sol.success:
+                    break
+        if not sol.success:
+            return _finish(case, opt, model, _Trace(), [], "failed",
+                           "no periodic solution found to start from (" + "; ".join(tried) + ")", t0,
+                           labels=labels)
+        if r0 != float(rpm_start):
+            back = _Trace()
+            st, msg = _trace(back, param, problem, sysw, opt, factor, r0, float(rpm_start), sol.coefficients,
+                             progress, tol)
+            acc.extend_reversed(back)
+            if st != "complete":
+                status, message = st, msg + " (tracing from the start point back to the range start)"
+        if status != "interrupted":
+            fwd = _Trace()
+            st, msg = _trace(fwd, param, problem, sysw, opt, factor, r0, float(rpm_end), sol.coefficients,
+                             progress, tol)
+            acc.extend(fwd, skip_first=r0 != float(rpm_start))
+            if st != "complete":
+                status, message = st, msg
+        interrupted = status == "interrupted"
+    except KeyboardInterrupt:
+        interrupted = True
+        status, message = "interrupted", "interrupted"
+    return _finish(case, opt, model, acc, acc.segment_msgs, status, message, t0, interrupted=interrupted,
+                   factor=factor, labels=labels)
+
+
+class _Trace:
+    """Points of a sweep by continuation segment (in tracing order)."""
+
+    def __init__(self) -> None:
+        self.rpm: list[np.ndarray] = []
+        self.coef: list[np.ndarray] = []
+        self.stable: list[np.ndarray] = []
+        self.maxmu: list[np.ndarray] = []
+        self.res: list[np.ndarray] = []
+        self.arc: list[np.ndarray] = []
+        self.specials: list[SpecialPoint] = []
+        self.gaps: list[tuple[float, float]] = []
+        self.segment_msgs: list[str] = []
+
+    @property
+    def n_points(self) -> int:
+        return sum(r.size for r in self.rpm)
+
+    def add(self, rpm, coef, stable, maxmu, res, arc, message) -> None:
+        off = float(self.arc[-1][-1]) if self.arc else 0.0
+        self.rpm.append(np.asarray(rpm, float))
+        self.coef.append(np.asarray(coef, float))
+        self.stable.append(np.asarray(stable, bool))
+        self.maxmu.append(np.asarray(maxmu, float))
+        self.res.append(np.asarray(res, float))
+        self.arc.append(np.asarray(arc, float) - (arc[0] if len(arc) else 0.0) + off)
+        self.segment_msgs.append(message)
+
+    def add_branch(self, br) -> None:
+        fl = [f.max_multiplier if f is not None else np.nan for f in br.floquet]
+        self.add(br.lam, br.coefficients, br.stable, fl, br.result.residual_norm, br.result.arclength,
+                 f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min: {br.message}")
+        n_before = self.n_points - br.lam.size
+        self.specials.extend(replace(p, index=p.index + n_before) for p in br.special_points)
+
+    def extend(self, other: "_Trace", skip_first: bool = False) -> None:
+        n_before = self.n_points
+        for k in range(len(other.rpm)):
+            sl = slice(1, None) if (skip_first and k == 0) else slice(None)
+            if other.rpm[k][sl].size:
+                self.add(other.rpm[k][sl], other.coef[k][sl], other.stable[k][sl], other.maxmu[k][sl],
+                         other.res[k][sl], other.arc[k][sl], other.segment_msgs[k])
+        shift = n_before - (1 if skip_first else 0)
+        self.specials.extend(replace(p, index=p.index + shift) for p in other.specials)
+        self.gaps.extend(other.gaps)
+
+    def extend_reversed(self, other: "_Trace") -> None:
+        n, n_before = other.n_points, self.n_points
+        for k in reversed(range(len(other.rpm))):
+            self.add(other.rpm[k][::-1], other.coef[k][::-1], other.stable[k][::-1], other.maxmu[k][::-1],
+                     other.res[k][::-1], -other.arc[k][::-1], other.segment_msgs[k])
+        self.specials.extend(replace(p, index=n_before + max(n - 2 - p.index, 0)) for p in other.specials)
+        self.gaps.extend(other.gaps)
+
+
+def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
+           coef0, progress, tol) -> tuple[str, str]:
+    """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early."""
+    h, n = int(opt.harmonics), opt.time_samples
+    direction = 1.0 if rpm_end > rpm0 else -1.0
+    rpm, coef = rpm0, coef0
+    cb = None if progress is None else (lambda i, lam: progress(lam))
+    for _seg in range(opt.max_segments):
+        br = continue_periodic(param, problem.reduce(coef), rpm, rpm_end, opt.continuation,
+                               stability=opt.stability, stability_harmonics=opt.stability_harmonics, callback=cb)
+        if br.lam.size:
+            acc.add_branch(br)
+        if br.status == -3:
+            return "interrupted", f"interrupted at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else "interrupted"
+        if br.success:
+            return "complete", "reached the end of the range"
+        # the segment stopped early: bridge from the farthest point reached (the branch may
+        # have turned back before stopping) to a speed a little further on
+        if br.lam.size:
+            idx = int(np.argmax(br.lam * direction))
+            last_rpm, last_coef = float(br.lam[idx]), br.coefficients[idx]
+        else:
+            last_rpm, last_coef = rpm, coef
+        bridged = False
+        for step in opt.bridge_steps:
+            target = last_rpm + direction * step
+            if (target - rpm_end) * direction > 0:
+                target = float(rpm_end)
+            s = solve_periodic(sysw, factor * target, harmonics=h, samples=n, initial=last_coef,
+                               initial_omega=factor * last_rpm, tol=tol)
+            if s.success:
+                acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
+                rpm, coef, bridged = target, s.coefficients, True
+                break
+        if not bridged:
+            return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and no direct solve "
+                               f"up to {max(opt.bridge_steps):g} r/min further converged")
+        if rpm == float(rpm_end):
+            # the bridge landed on the end of the range: that point is the last segment
+            fl = floquet_of(problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
+            acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
+                    [fl.max_multiplier if fl is not None else np.nan], [s.residual], [0.0],
+                    f"{rpm:.1f} r/min: direct solve at the end of the range")
+            if progress is not None:
+                progress(rpm)
+            return "complete", "reached the end of the range"
+    return "partial", f"{opt.max_segments} continuation segments used up"
+
+
+def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, interrupted=False, factor=None,
+            labels=None) -> SweepResult:
+    sysw = sweep_system(model, opt)
+    n_pts = acc.n_points
+    rpm = np.concatenate(acc.rpm) if n_pts else np.zeros(0)
+    coef = np.concatenate(acc.coef) if n_pts else np.zeros((0, model.system.n_dof, 2 * opt.harmonics + 1))
+    segment = np.concatenate([np.full(r.size, i, np.int32) for i, r in enumerate(acc.rpm)]) if n_pts \
+        else np.zeros(0, np.int32)
+    half_gap = 0.5 * case.driveline.mesh.backlash
+    factor = factor if factor is not None else model.firing_omega / case.operating.rpm
+    mets = []
+    trunc = np.full(n_pts, np.nan)
+    problem2 = HBProblem(sysw, harmonics=2 * opt.harmonics, samples=2 * opt.time_samples) if n_pts else None
+    try:
+        for i in range(n_pts):
+            mets.append(_mesh_metrics(sysw, coef[i], factor * rpm[i], half_gap, opt.time_samples))
+            trunc[i] = _truncation_residual(problem2, coef[i], factor * rpm[i])
+    except KeyboardInterrupt:
+        interrupted = True
+        status, message = "interrupted", message
+        n_keep = len(mets)
+        rpm, coef, segment, trunc = rpm[:n_keep], coef[:n_keep], segment[:n_keep], trunc[:n_keep]
+        n_pts = n_keep
+    checks = []
+    if n_pts and opt.check_points and not interrupted:
+        checks = _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap)
+    stable = np.concatenate(acc.stable)[:n_pts] if n_pts else np.zeros(0, bool)
+    maxmu = np.concatenate(acc.maxmu)[:n_pts] if n_pts else np.zeros(0)
+    resid = np.concatenate(acc.res)[:n_pts] if n_pts else np.zeros(0)
+    arc = np.concatenate(acc.arc)[:n_pts] if n_pts else np.zeros(0)
+    ds = sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, acc.specials, acc.gaps,
+                       checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {})
+    return SweepResult(ds, status, message, time.perf_counter() - t0)
+
+
+def _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, Any]]:
+    """Re-solve a few points at 2H; compare P-P deflections and impact types."""
+    n_pts = rpm.size
+    idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
+    h2, n2 = 2 * opt.harmonics, 2 * opt.time_samples
+    out = []
+    for i in idx:
+        om = factor * rpm[i]
+        s = solve_periodic(sysw, om, harmonics=h2, samples=n2, initial=coef[i], tol=opt.continuation.newton_tol)
+        rec: dict[str, Any] = {"rpm": float(rpm[i]), "converged": bool(s.success)}
+        if s.success:
+            m2 = _mesh_metrics(sysw, s.coefficients, om, half_gap, n2)
+            for k in MESHES:
+                rec[f"{k}_pp_disp_change"] = abs(mets[i][k]["pp_disp"] / m2[k]["pp_disp"] - 1.0)
+                rec[f"{k}_impact_same"] = mets[i][k]["impact"] == m2[k]["impact"]
+        out.append(rec)
+    return out
+
+
+def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, specials, gaps, checks,
+                  status, message, segment_msgs, wall, labels) -> xr.Dataset:
+    """The sweep as a Dataset (dims ``point``, ``mesh``)."""
+    n_pts = rpm.size
+
+    def per_mesh(key):
+        return np.array([[m[k][key] for k in MESHES] for m in mets], dtype=float).reshape(n_pts, len(MESHES))
+
+    impact = np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], dtype=np.int8)
+    impact = impact.reshape(n_pts, len(MESHES))
+    ct = np.array([m["clutch_torque"] for m in mets], dtype=float).reshape(n_pts, 2)
+    variables = {
+        "pp_disp": (("point", "mesh"), per_mesh("pp_disp"), {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
+        "pp_accel": (("point", "mesh"), per_mesh("pp_accel"),
+                     {"units": "m s-2", "long_name": "peak-to-peak mesh acceleration (equation of motion on the orbit)"}),
+        "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
+        "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
+        "impact": (("point", "mesh"), impact, {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
+        "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
+                               {"units": "1", "long_name": "impacts per firing period"}),
+        "clutch_torque_min": (("point",), ct[:, 0], {"units": "N m", "long_name": "minimum clutch torque"}),
+        "clutch_torque_max": (("point",), ct[:, 1], {"units": "N m", "long_name": "maximum clutch torque"}),
+        "converged": (("point",), np.ones(n_pts, bool), {"units": "1", "long_name": "Newton converged"}),
+        "stable": (("point",), stable, {"units": "1", "long_name": "stable (Hill's method)"}),
+        "max_multiplier": (("point",), maxmu, {"units": "1", "long_name": "largest Floquet multiplier modulus"}),
+        "residual": (("point",), resid, {"units": "1", "long_name": "scaled HB residual max-norm"}),
+        "truncation_residual": (("point",), trunc,
+                                {"units": "1", "long_name": "scaled residual of the solution padded to 2H in the 2H equations"}),
+        "segment": (("point",), segment.astype(np.int32), {"units": "1", "long_name": "continuation segment"}),
+        "harmonics": (("point",), np.full(n_pts, opt.harmonics, np.int32), {"units": "1", "long_name": "harmonics H"}),
+    }
+    sp = [{"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index} for p in specials]
+    opts = {k: v for k, v in asdict(opt).items() if k != "continuation"}
+    attrs = {
+        "status": status, "message": message, "success": status == "complete",
+        **labels, "condition": case.operating.condition,
+        "harmonics": opt.harmonics, "time_samples": opt.time_samples,
+        "friction_rate": opt.friction_rate, "contact_width_rel": opt.contact_width,
+        "laws": (f"clutch friction switches at rate scale {opt.friction_rate:g}; contact laws "
+                 + ("exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2")),
+        "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)" if opt.stability else "none",
+        "gaps_rpm": [list(g) for g in gaps], "segments": segment_msgs,
+        "h_checks": checks, "options": opts, "continuation_options": asdict(opt.continuation),
+        "wall_time_s": wall,
+    }
+    if checks:
+        ok = [c for c in checks if c["converged"]]
+        attrs["h_check_max_pp_disp_change"] = max(
+            [max(c["engaged_pp_disp_change"], c["unloaded_pp_disp_change"]) for c in ok], default=math.nan)
+        attrs["h_check_impacts_same"] = all(c["engaged_impact_same"] and c["unloaded_impact_same"] for c in ok) \
+            and len(ok) == len(checks)
+    attrs["case"] = repr(case)
+    return branch_dataset("rpm", rpm, "r/min", "engine speed", arc, variables, sp,
+                          coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
+                          attrs=attrs)
+
+
+def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
+    """Engine-speed bands with impacts, per mesh: ``{"unloaded": [{"rpm_from", "rpm_to", "impact"}], ...}``."""
+    out = {}
+    order = np.argsort(ds["rpm"].values, kind="stable") if ds.sizes.get("point", 0) else np.zeros(0, int)
+    for j, k in enumerate(MESHES):
+        codes = ds["impact"].values[order, j] if order.size else []
+        b = bands(ds["rpm"].values[order] if order.size else [], codes)
+        out[k] = [{"rpm_from": x["from"], "rpm_to": x["to"], "impact": x["impact"]} for x in b]
+    return out
+
+
+def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
+    """The JSON summary of a sweep (keys of ``hbtool sweep --json``)."""
+    rpm = ds["rpm"].values
+    n = int(rpm.size)
+    kinds = {"fold", "period-doubling", "neimark-sacker", "branch-point"}
+    bif = []
+    if "special" in ds.dims:
+        for k, v in zip(ds["special_kind"].values, ds["special_value"].values):
+            if str(k) in kinds:
+                bif.append({"type": str(k), "rpm": float(v)})
+    return {
+        "points": n,
+        "rpm_min": float(rpm.min()) if n else None,
+        "rpm_max": float(rpm.max()) if n else None,
+        "converged_fraction": float(np.mean(ds["converged"].values)) if n else 0.0,
+        "status": str(ds.attrs.get("status", "")),
+        "message": str(ds.attrs.get("message", "")),
+        "bifurcations": bif,
+        "rattle": rattle_bands(ds),
+        "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
+        "harmonics": int(ds.attrs.get("harmonics", 0)),
+        "laws": str(ds.attrs.get("laws", "")),
+        "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
+    }
+
+
+def _json_attr(v):
+    import json
+
+    if isinstance(v, str):
+        try:
+            return json.loads(v) if v else []
+        except ValueError:
+            return []
+    return v

@@ -1,0 +1,95 @@
+"""``hbtool sweep``: engine-speed sweep of one clutch and condition by HB continuation."""
+
+from __future__ import annotations
+
+import sys
+
+from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
+from hbtool.exceptions import ModelError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "sweep", help="engine-speed sweep: rattle zones, stability, bifurcations",
+        description="Trace the periodic response over engine speed by harmonic balance (AFT, exact contact "
+        "laws) and pseudo-arc-length continuation, with Hill stability and bifurcation detection; report "
+        "where each gear pair rattles. A sweep that stops early, or is interrupted (Ctrl-C), keeps and "
+        "writes every point computed.",
+        epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc")
+    p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
+    p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
+    p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min] (default 1000:4000)")
+    add_model_options(p)
+    p.add_argument("--harmonics", type=int, default=128, help="harmonics H of the firing frequency (default 128)")
+    p.add_argument("--samples", type=int, default=None, help="AFT samples N (default 32 H)")
+    p.add_argument("--friction-rate", type=float, default=0.1,
+                   help="rate scale of the clutch friction switches (1 = the paper's s_C; default 0.1)")
+    p.add_argument("--contact-width", type=float, default=0.0, metavar="REL",
+                   help="softplus smoothing of both contact laws relative to b/2 (default 0: exact; smoothing "
+                   "changes the unloaded pair's impact type near grazing, see docs)")
+    p.add_argument("--no-stability", action="store_true", help="skip Hill's method and bifurcation detection")
+    p.add_argument("--check-points", type=int, default=4, help="points re-solved at 2H to check convergence (default 4)")
+    p.add_argument("--out", metavar="FILE.nc", help="write the sweep as NetCDF")
+    p.add_argument("--plot", metavar="FILE.png", help="write the figure")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def progress_bar(lo: float, hi: float, desc: str, disabled: bool):
+    """(update(rpm), close()) of a tqdm bar over an engine-speed range, on a terminal only."""
+    if disabled or not sys.stderr.isatty():
+        return (lambda rpm: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(hi - lo), desc=desc, unit="r/min", file=sys.stderr)
+
+    def update(rpm: float) -> None:
+        bar.n = int(max(0, min(bar.total, rpm - lo)))
+        bar.set_postfix(rpm=f"{rpm:.0f}")
+        bar.refresh()
+
+    return update, bar.close
+
+
+def run(args) -> int:
+    from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+    from hbtool.results.timeseries import write_netcdf
+
+    lo, hi = parse_range(args.rpm, "--rpm")
+    if lo <= 0:
+        raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
+    opt = SweepOptions(harmonics=args.harmonics, samples=args.samples, friction_rate=args.friction_rate,
+                       contact_width=args.contact_width,
+                       stability=not args.no_stability, check_points=args.check_points)
+    vehicle = load_vehicle_from_args(args)
+    case = vehicle.case(args.clutch, args.condition, lo)
+    update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition}", args.no_progress)
+    try:
+        res = sweep_case(case, lo, hi, opt, progress=update, labels={"clutch": args.clutch})
+    finally:
+        close()
+    ds = res.dataset
+    if args.out:
+        write_netcdf(ds, ensure_parent(args.out))
+    if args.plot and ds.sizes["point"]:
+        from hbtool.plots._style import save_figure
+        from hbtool.plots.sweep import sweep_plot
+
+        save_figure(sweep_plot(ds), ensure_parent(args.plot))
+    summary = sweep_summary(ds)
+    if args.json:
+        print_json(summary)
+    else:
+        print(f"{args.clutch}-{args.condition} {lo:g}-{hi:g} r/min: {res.status} ({res.message}); "
+              f"{summary['points']} points, H = {summary['harmonics']}, {res.wall_time_s:.1f} s")
+        for mesh, bands in summary["rattle"].items():
+            text = ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min {b['impact']}" for b in bands) or "no impacts"
+            print(f"  {mesh:9s}: {text}")
+        for b in summary["bifurcations"]:
+            print(f"  {b['type']:16s} at {b['rpm']:.1f} r/min")
+        if summary["gaps"]:
+            print(f"  {len(summary['gaps'])} short gaps bridged by direct solves (see the dataset's gaps_rpm)")
+    if res.status == "interrupted":
+        return 130
+    return 0 if res.success else 1

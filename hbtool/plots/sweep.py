@@ -1,0 +1,95 @@
+"""Engine-speed sweep figures: P-P mesh deflection and acceleration, rattle zones, rattle maps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hbtool.plots._style import new_axes
+from hbtool.plots.branch import branch_plot
+
+MESH_COLORS = {"engaged": "C0", "unloaded": "C3"}
+ZONE_COLORS = {"single-sided": "#f6c9a0", "double-sided": "#e88a8a"}
+
+
+def _shade_zones(ax, ds) -> None:
+    from hbtool.analysis.sweep import rattle_bands
+
+    seen = set()
+    for band in rattle_bands(ds)["unloaded"]:
+        lab = None if band["impact"] in seen else f"unloaded rattle: {band['impact']}"
+        seen.add(band["impact"])
+        ax.axvspan(band["rpm_from"], band["rpm_to"], color=ZONE_COLORS[band["impact"]], alpha=0.5, lw=0, label=lab)
+
+
+def sweep_plot(ds, title: str | None = None):
+    """Figure of a sweep dataset (:func:`hbtool.analysis.sweep.sweep_case`).
+
+    Top: peak-to-peak deflection of the engaged and unloaded meshes [m]; bottom: their
+    peak-to-peak accelerations [m/s^2]; stable solid, unstable dashed, bifurcation markers,
+    unloaded-pair rattle zones shaded. Each continuation segment is drawn separately (the
+    bridged gaps between them are not joined).
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    fig, axes = new_axes(2, 1, figsize=(8.0, 6.5), sharex=True)
+    rpm = ds["rpm"].values
+    seg = ds["segment"].values if "segment" in ds else np.zeros(rpm.size, int)
+    stable = ds["stable"].values.astype(bool)
+    for ax, var, ylabel in ((axes[0], "pp_disp", "P-P mesh deflection [m]"),
+                            (axes[1], "pp_accel", "P-P mesh acceleration [m/s$^2$]")):
+        _shade_zones(ax, ds)
+        for j, mesh in enumerate(ds["mesh"].values):
+            y = ds[var].values[:, j]
+            for k, s in enumerate(np.unique(seg)):
+                sel = seg == s
+                branch_plot(rpm[sel], y[sel], stable[sel], ax=ax, color=MESH_COLORS.get(str(mesh), f"C{j}"),
+                            label=str(mesh) if k == 0 else None)
+        if "special" in ds.dims and ds.sizes["special"]:
+            for kind, val, idx in zip(ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values):
+                i = int(np.clip(idx, 0, rpm.size - 1))
+                branch_plot([], [], specials=[(str(kind), float(val), float(ds[var].values[i, 1]))], ax=ax)
+        ax.set_yscale("log")
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.3)
+        handles, labels = ax.get_legend_handles_labels()
+        uniq = dict(zip(labels, handles))
+        ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
+    axes[1].set_xlabel("engine speed [r/min]")
+    axes[0].set_title(title or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
+                      f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}", fontsize=8)
+    return fig
+
+
+def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", ax=None):
+    """Two-parameter rattle map: impact type of one mesh over engine speed x a design parameter.
+
+    Parameters
+    ----------
+    rpm : array_like, shape (n_rpm,)
+    values : array_like, shape (n_values,)
+        Design-parameter values (rows).
+    codes : array_like, shape (n_values, n_rpm)
+        Impact codes (0 none, 1 single-sided, 2 double-sided, -1 no solution).
+    parameter : str
+        Axis label of the design parameter.
+
+    Returns
+    -------
+    matplotlib Axes
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    if ax is None:
+        _, ax = new_axes(figsize=(8.0, 4.5))
+    cmap = ListedColormap(["#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"]])
+    norm = BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+    im = ax.pcolormesh(np.asarray(rpm, float), np.asarray(values, float), np.asarray(codes, float), cmap=cmap,
+                       norm=norm, shading="nearest")
+    cb = ax.figure.colorbar(im, ax=ax, ticks=[-1, 0, 1, 2])
+    cb.ax.set_yticklabels(["no solution", "none", "single-sided", "double-sided"])
+    ax.set_xlabel("engine speed [r/min]")
+    ax.set_ylabel(parameter)
+    ax.set_title(f"{mesh} gear pair: impact type", fontsize=9)
+    return ax

@@ -1,0 +1,140 @@
+"""Engine-speed sweeps of the driveline: continuation, dataset, summary, CLI, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+from hbtool.config import load_vehicle
+from hbtool.exceptions import ModelError
+from hbtool.results.branch import IMPACT_CODES
+from hbtool.solvers.hb.solve import solve_periodic
+from hbtool.analysis.sweep import sweep_system
+from hbtool.eom.driveline import driveline_model
+from hbtool.solvers.hb.post import orbit
+from hbtool.results.metrics import driveline_mesh_metrics
+
+FAST = SweepOptions(harmonics=32, stability=True, stability_harmonics=8, check_points=2)
+
+
+@pytest.fixture(scope="module")
+def vehicle():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def short_sweep(vehicle):
+    """B-WOT 1700 -> 1800 r/min at H = 32: no impacts, both meshes in contact."""
+    return sweep_case(vehicle.case("B", "wot"), 1700.0, 1800.0, FAST, labels={"clutch": "B"})
+
+
+def test_short_sweep_reaches_the_end_and_matches_direct_solves(vehicle, short_sweep):
+    ds = short_sweep.dataset
+    assert short_sweep.success, short_sweep.message
+    rpm = ds["rpm"].values
+    assert rpm[0] == pytest.approx(1700.0) and rpm[-1] == pytest.approx(1800.0)
+    assert ds.sizes["point"] >= 3
+    # an independent direct HB solve (cold start) at an interior point of the sweep lands on
+    # the same orbit: same metrics to the corrector tolerance
+    i = ds.sizes["point"] // 2
+    case = vehicle.case("B", "wot").at_rpm(float(rpm[i]))
+    m = driveline_model(case)
+    sysw = sweep_system(m, FAST)
+    sol = solve_periodic(sysw, m.firing_omega, harmonics=32, samples=FAST.time_samples)
+    assert sol.success
+    o = orbit(sysw, sol.coefficients, m.firing_omega, 1, None)
+    met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    for j, k in enumerate(("engaged", "unloaded")):
+        assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
+        assert ds["impact"].values[i, j] == IMPACT_CODES[met[k]["impact"]]
+
+
+def test_sweep_dataset_schema_and_netcdf_round_trip(short_sweep, tmp_path):
+    ds = short_sweep.dataset
+    for name in ("pp_disp", "pp_accel", "min_disp", "max_disp", "impact", "impacts_per_period"):
+        assert ds[name].dims == ("point", "mesh")
+        assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
+    for name in ("converged", "stable", "residual", "truncation_residual", "clutch_torque_min", "clutch_torque_max"):
+        assert ds[name].dims == ("point",)
+    assert list(ds["mesh"].values) == ["engaged", "unloaded"]
+    assert ds["rpm"].attrs["units"] == "r/min"
+    assert np.all(ds["clutch_torque_max"].values > ds["clutch_torque_min"].values)
+    assert np.all(np.isfinite(ds["truncation_residual"].values))
+    path = tmp_path / "s.nc"
+    ds.to_netcdf(path, engine="scipy")
+    back = xr.load_dataset(path, engine="scipy")
+    np.testing.assert_array_equal(back["impact"].values, ds["impact"].values)
+    assert back.attrs["status"] == "complete"
+    checks = json.loads(back.attrs["h_checks"])
+    assert len(checks) == 2 and all(c["converged"] for c in checks)
+
+
+def test_summary_keys(short_sweep):
+    s = sweep_summary(short_sweep.dataset)
+    for key in ("points", "rpm_min", "rpm_max", "converged_fraction", "status", "message", "bifurcations",
+                "rattle", "wall_time_s"):
+        assert key in s
+    assert set(s["rattle"]) == {"engaged", "unloaded"}
+    assert s["rpm_min"] == pytest.approx(1700.0) and s["rpm_max"] == pytest.approx(1800.0)
+
+
+def test_interrupt_keeps_the_points(vehicle):
+    calls = []
+
+    def progress(rpm):
+        calls.append(rpm)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1800.0, SweepOptions(harmonics=32, stability=False,
+                                                                          check_points=0), progress=progress)
+    assert res.status == "interrupted"
+    assert res.dataset.sizes["point"] >= 2
+    assert res.dataset["rpm"].values[0] == pytest.approx(1700.0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(harmonics=0), "harmonics"),
+    (dict(harmonics=16, samples=10), "samples"),
+    (dict(friction_rate=0.0), "friction_rate"),
+    (dict(contact_width=-1.0), "contact_width"),
+    (dict(bridge_steps=()), "bridge_steps"),
+])
+def test_bad_options(kw, match):
+    with pytest.raises(ModelError, match=match):
+        SweepOptions(**kw)
+
+
+@pytest.mark.parametrize("lo, hi", [(0.0, 1000.0), (1000.0, 1000.0), (-5.0, 100.0), (float("nan"), 1000.0)])
+def test_bad_speed_range(vehicle, lo, hi):
+    with pytest.raises(ModelError):
+        sweep_case(vehicle.case("B", "wot"), lo, hi, FAST)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "hbtool", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_cli_sweep_json_plot_and_netcdf(tmp_path):
+    out, png = tmp_path / "s.nc", tmp_path / "s.png"
+    r = run_cli("sweep", "--clutch", "C", "--condition", "wot", "--rpm", "1750:1800", "--harmonics", "32",
+                "--check-points", "0", "--json", "--out", str(out), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["status"] == "complete" and s["points"] >= 2 and s["converged_fraction"] == 1.0
+    assert s["rattle"]["engaged"] == [] or all("rpm_from" in b for b in s["rattle"]["engaged"])
+    assert out.stat().st_size > 0 and png.stat().st_size > 0
+
+
+@pytest.mark.parametrize("args", [("--rpm", "0:1000"), ("--rpm", "2000:1000"), ("--rpm", "abc"),
+                                  ("--harmonics", "0"), ("--clutch", "Z")])
+def test_cli_sweep_bad_input(args):
+    r = run_cli("sweep", *args)
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr

@@ -1,0 +1,169 @@
+"""Time-domain spot checks of the engine-speed sweeps -> validation/results/sweep_checks.md.
+
+For each case (clutch-condition) the sweep 1000-4000 r/min is computed (or read from
+``validation/results/sweeps/<case>.nc``), ``--points`` engine speeds spread evenly over the
+range are taken at the nearest sweep points, and the time-domain validator is run at each
+from the static equilibrium (the independent baseline, cached per speed in
+``validation/results/cache/``). The table compares impact types and P-P deflections;
+a figure per case overlays the time-domain points on the HB curves.
+
+Usage::
+
+    python validation/sweep_checks.py --cases B-wot,A-wot --points 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+from hbtool.config import load_vehicle
+from hbtool.eom.driveline import driveline_model
+from hbtool.results.branch import IMPACT_NAMES
+from hbtool.results.metrics import driveline_mesh_metrics
+from hbtool.solvers import timedomain as td
+
+HERE = Path(__file__).resolve().parent / "results"
+SWEEPS = HERE / "sweeps"
+CACHE = HERE / "cache"
+
+
+def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0)) -> xr.Dataset:
+    """The sweep of ``name`` ("B-wot"), computed once and cached as NetCDF."""
+    SWEEPS.mkdir(parents=True, exist_ok=True)
+    path = SWEEPS / f"{name}.nc"
+    if path.exists():
+        return xr.load_dataset(path, engine="scipy")
+    clutch, cond = name.split("-")
+    res = sweep_case(vehicle.case(clutch, cond), *rpm_range, SweepOptions(), labels={"clutch": clutch})
+    res.dataset.to_netcdf(path, engine="scipy")
+    return res.dataset
+
+
+def td_point(vehicle, name: str, rpm: float) -> dict:
+    """Time-domain steady state at ``rpm`` (cached JSON)."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    path = CACHE / f"td_sweep_{name}_{rpm:.2f}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    clutch, cond = name.split("-")
+    case = vehicle.case(clutch, cond).at_rpm(rpm)
+    model = driveline_model(case)
+    res = td.simulate_steady_state(model.system, model.firing_omega, max_periods=600, max_period_multiple=4)
+    met = {}
+    if res.success and res.t.size:
+        met = driveline_mesh_metrics(res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods,
+                                     periodic=res.periodic)
+    out = {"rpm": rpm, "status": res.status, "message": res.message, "period_multiple": res.period_multiple,
+           "periodic": bool(res.periodic), "wall_time_s": res.wall_time_s, "metrics": met}
+    path.write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+def check_case(vehicle, name: str, points: int) -> dict:
+    ds = load_sweep(vehicle, name)
+    rpm = ds["rpm"].values
+    targets = np.linspace(rpm.min(), rpm.max(), points)
+    rows = []
+    for t in targets:
+        i = int(np.argmin(np.abs(rpm - t)))
+        r = float(rpm[i])
+        tdr = td_point(vehicle, name, r)
+        hb = {k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
+              for j, k in enumerate(("engaged", "unloaded"))}
+        m = tdr["metrics"]
+        same = bool(m) and all(hb[k]["impact"] == m[k]["impact"] for k in hb)
+        stable = bool(ds["stable"].values[i])
+        # where the HB orbit is unstable or the time domain is not T-periodic, agreement of the
+        # impact type is not expected; the row says which
+        if same:
+            verdict = "agree"
+        elif not stable:
+            verdict = "HB unstable"
+        elif not tdr["periodic"] or (tdr["period_multiple"] or 1) > 1:
+            verdict = "TD not T-periodic"
+        else:
+            verdict = "**disagree**"
+        margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
+        rows.append({"rpm": r, "hb": hb, "td": tdr, "stable": stable, "verdict": verdict,
+                     "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
+    return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds}
+
+
+def figure(res: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from hbtool.plots.sweep import sweep_plot
+
+    fig = sweep_plot(res["dataset"])
+    ax = fig.axes[0]
+    for k, j, mk in (("engaged", 0, "s"), ("unloaded", 1, "o")):
+        x = [r["rpm"] for r in res["rows"] if r["td"]["metrics"]]
+        y = [r["td"]["metrics"][k]["pp_disp"] for r in res["rows"] if r["td"]["metrics"]]
+        ax.plot(x, y, mk, mfc="none", color="k", label=f"time domain, {k}")
+    ax.legend(fontsize=7)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(results: list[dict]) -> None:
+    lines = ["# Engine-speed sweeps: time-domain spot checks", "",
+             "Generated by `validation/sweep_checks.py`. Sweep: `hbtool.analysis.sweep.sweep_case` with the default "
+             "`SweepOptions` (H = 128, N = 4096, exact contact laws, clutch friction switches at rate scale 0.1, "
+             "Hill stability on 16 harmonics). Time domain: `simulate_steady_state` from the static equilibrium "
+             "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
+             "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
+             "drive flank separates).", ""]
+    for res in results:
+        s = res["summary"]
+        n_agree = sum(r["verdict"] == "agree" for r in res["rows"])
+        lines += [f"## {res['name']}", "",
+                  f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
+                  f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
+                  f"{s['rattle']['engaged'] or 'none'}. Bifurcations: {s['bifurcations'] or 'none'}.", "",
+                  f"Impact types agree at **{n_agree} of {len(res['rows'])}** speeds.", "",
+                  f"![{res['name']}](sweep_{res['name']}.png)", "",
+                  "| r/min | HB unloaded / engaged | TD unloaded / engaged | TD status | HB stable | "
+                  "unloaded P-P disp HB / TD [m] | engaged P-P disp HB / TD [m] | unloaded margin [m] | verdict |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for r in res["rows"]:
+            m = r["td"]["metrics"]
+            tdi = f"{m['unloaded']['impact']} / {m['engaged']['impact']}" if m else "-"
+            pu = f"{r['hb']['unloaded']['pp_disp']:.3e} / {m['unloaded']['pp_disp']:.3e}" if m else "-"
+            pe = f"{r['hb']['engaged']['pp_disp']:.3e} / {m['engaged']['pp_disp']:.3e}" if m else "-"
+            lines.append(f"| {r['rpm']:.1f} | {r['hb']['unloaded']['impact']} / {r['hb']['engaged']['impact']} | {tdi} | "
+                         f"{r['td']['status']} (x{r['td']['period_multiple']}) | {'yes' if r['stable'] else 'no'} | "
+                         f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['verdict']} |")
+        tdw = [r["td"]["wall_time_s"] for r in res["rows"]]
+        lines += ["", f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
+                      f"(min {np.min(tdw):.1f}, max {np.max(tdw):.1f}).", ""]
+    (HERE / "sweep_checks.md").write_text("\n".join(lines) + "\n")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cases", default="B-wot,A-wot,C-wot,A-coast,B-coast,C-coast")
+    ap.add_argument("--points", type=int, default=20)
+    a = ap.parse_args()
+    vehicle = load_vehicle()
+    results = []
+    for name in a.cases.split(","):
+        t0 = time.perf_counter()
+        res = check_case(vehicle, name, a.points)
+        figure(res, HERE / f"sweep_{name}.png")
+        results.append(res)
+        print(f"{name}: done in {time.perf_counter() - t0:.0f} s", flush=True)
+        write_report(results)
+
+
+if __name__ == "__main__":
+    main()
