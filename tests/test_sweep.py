@@ -138,3 +138,22 @@ def test_cli_sweep_bad_input(args):
     r = run_cli("sweep", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr
+
+
+def test_sweep_that_stops_early_keeps_and_saves_its_points(vehicle, tmp_path):
+    from dataclasses import replace
+
+    from hbtool.analysis.sweep import SWEEP_CONTINUATION
+
+    opt = SweepOptions(harmonics=32, stability=False, check_points=0, max_segments=1,
+                       continuation=replace(SWEEP_CONTINUATION, max_steps=2))
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1800.0, opt)
+    assert res.status == "partial" and not res.success
+    assert "segments used up" in res.message
+    ds = res.dataset
+    assert ds.sizes["point"] == 3 and ds["rpm"].values.max() < 1800.0
+    assert np.all(ds["converged"].values == 1)
+    path = tmp_path / "partial.nc"
+    ds.to_netcdf(path, engine="scipy")
+    back = xr.load_dataset(path, engine="scipy")
+    assert back.attrs["status"] == "partial" and back.sizes["point"] == 3

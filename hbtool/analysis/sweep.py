@@ -360,8 +360,17 @@ def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, 
                 rpm, coef, bridged = target, s.coefficients, True
                 break
         if not bridged:
-            return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and no direct solve "
-                               f"up to {max(opt.bridge_steps):g} r/min further converged")
+            # no warm solve: a cold start (homotopy, time-domain fallback, guard) further on
+            target = last_rpm + direction * max(opt.bridge_steps)
+            if (target - rpm_end) * direction > 0:
+                target = float(rpm_end)
+            s = solve_periodic(sysw, factor * target, harmonics=h, samples=n, validate=True, tol=tol)
+            if s.success:
+                acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
+                rpm, coef, bridged = target, s.coefficients, True
+        if not bridged:
+            return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
+                               f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there converged")
         if rpm == float(rpm_end):
             # the bridge landed on the end of the range: that point is the last segment
             fl = floquet_of(problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
