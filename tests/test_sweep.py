@@ -157,3 +157,36 @@ def test_sweep_that_stops_early_keeps_and_saves_its_points(vehicle, tmp_path):
     ds.to_netcdf(path, engine="scipy")
     back = xr.load_dataset(path, engine="scipy")
     assert back.attrs["status"] == "partial" and back.sizes["point"] == 3
+
+
+def test_grid_codes_follow_segments_and_mark_gaps():
+    from hbtool.analysis.rattle_map import NO_SOLUTION, grid_codes
+
+    ds = xr.Dataset({"impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 2]], np.int8)),
+                     "segment": (("point",), np.array([0, 0, 1, 1]))},
+                    coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])})
+    c = grid_codes(ds, np.array([990.0, 1040.0, 1060.0, 1150.0, 1240.0, 1290.0, 1400.0]))
+    assert list(c[:, 1]) == [NO_SOLUTION, 0, 1, NO_SOLUTION, 1, 2, NO_SOLUTION]
+
+
+def test_cli_map_json_netcdf_plot(tmp_path):
+    out, png = tmp_path / "m.nc", tmp_path / "m.png"
+    r = run_cli("map", "--clutch", "C", "--rpm", "1750:1800", "--vary", "driveline.inertia.flywheel",
+                "--range", "0.15:0.2", "--values", "2", "--harmonics", "32", "--no-stability", "--json",
+                "--out", str(out), "--plot", str(png))
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["values"] == [0.15, 0.2] and s["status"] == ["complete", "complete"]
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["impact"].dims == ("value", "rpm", "mesh")
+    assert np.all(ds["impact"].values >= 0)  # the short sweeps cover the whole grid
+    assert png.stat().st_size > 0
+
+
+@pytest.mark.parametrize("args", [("--vary", "driveline.inertia.flywheel", "--range=-1:0.2"),
+                                  ("--vary", "no.such.key", "--range", "1:2"),
+                                  ("--vary", "driveline.inertia.flywheel", "--range", "0.2:0.1")])
+def test_cli_map_bad_input_before_any_sweep(args):
+    r = run_cli("map", "--rpm", "1750:1800", *args)
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    assert "Traceback" not in r.stderr

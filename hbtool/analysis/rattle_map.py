@@ -1,0 +1,125 @@
+"""Two-parameter rattle maps: engine speed x a design parameter, one sweep per parameter value."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from hbtool.analysis.sweep import MESHES, SweepOptions, sweep_case
+from hbtool.exceptions import ModelError
+
+NO_SOLUTION = -1
+
+
+def grid_codes(ds: xr.Dataset, rpm_grid: np.ndarray) -> np.ndarray:
+    """Impact codes of a sweep on an engine-speed grid, shape (n_rpm, n_mesh).
+
+    A grid speed between two consecutive points of one continuation segment takes the code
+    of the nearer of the two (the first segment covering it wins where a branch folds back);
+    speeds no segment covers (outside the sweep, or in a bridged gap) get :data:`NO_SOLUTION`.
+    """
+    out = np.full((rpm_grid.size, len(MESHES)), NO_SOLUTION, dtype=np.int8)
+    if ds.sizes.get("point", 0) == 0:
+        return out
+    rpm = ds["rpm"].values
+    codes = ds["impact"].values
+    seg = ds["segment"].values
+    done = np.zeros(rpm_grid.size, bool)
+    for i in range(rpm.size):
+        if i + 1 < rpm.size and seg[i + 1] == seg[i]:
+            a, b = rpm[i], rpm[i + 1]
+        else:
+            a = b = rpm[i]
+        sel = ~done & (rpm_grid >= min(a, b) - 1e-9) & (rpm_grid <= max(a, b) + 1e-9)
+        if sel.any():
+            near_a = np.abs(rpm_grid[sel] - a) <= np.abs(rpm_grid[sel] - b)
+            out[sel] = np.where(near_a[:, None], codes[i], codes[min(i + 1, rpm.size - 1)])
+            done |= sel
+    return out
+
+
+def rattle_map(
+    build_case: Callable[[float], Any],
+    key: str,
+    values: Sequence[float],
+    rpm_range: tuple[float, float],
+    options: SweepOptions | None = None,
+    rpm_points: int = 121,
+    progress: Callable[[int, float], None] | None = None,
+) -> xr.Dataset:
+    """Sweep engine speed at each value of a design parameter; impact types on a common grid.
+
+    Parameters
+    ----------
+    build_case : callable
+        ``build_case(value) -> DrivelineCase`` with the design parameter set to ``value``.
+    key : str
+        Name of the design parameter (the config key), for labels.
+    values : sequence of float
+    rpm_range : (float, float)
+        Engine-speed range [r/min].
+    options : SweepOptions, optional
+    rpm_points : int
+        Points of the common engine-speed grid.
+    progress : callable, optional
+        ``progress(index, value)`` after each sweep.
+
+    Returns
+    -------
+    xarray.Dataset
+        Dims ``value``, ``rpm``, ``mesh``: ``impact`` (int8, -1 where no solution), and per value
+        the sweep ``status``, ``points`` and ``wall_time_s``. A sweep that fails is recorded as
+        such; the map keeps the others. Ctrl-C returns the values finished so far.
+    """
+    vals = [float(v) for v in values]
+    if not vals or any(not math.isfinite(v) for v in vals):
+        raise ModelError(f"need finite values of {key}, got {values!r}")
+    lo, hi = rpm_range
+    grid = np.linspace(lo, hi, int(rpm_points))
+    codes, status, points, walls, done = [], [], [], [], []
+    t0 = time.perf_counter()
+    for k, v in enumerate(vals):
+        try:
+            res = sweep_case(build_case(v), lo, hi, options)
+        except ModelError as exc:
+            codes.append(np.full((grid.size, len(MESHES)), NO_SOLUTION, np.int8))
+            status.append(f"invalid: {exc}")
+            points.append(0)
+            walls.append(0.0)
+            done.append(v)
+            continue
+        except KeyboardInterrupt:
+            break
+        codes.append(grid_codes(res.dataset, grid))
+        status.append(res.status)
+        points.append(res.dataset.sizes["point"])
+        walls.append(res.wall_time_s)
+        done.append(v)
+        if progress is not None:
+            progress(k, v)
+        if res.status == "interrupted":
+            break
+    n = len(done)
+    arr = np.array(codes, dtype=np.int8).reshape(n, grid.size, len(MESHES))
+    return xr.Dataset(
+        {
+            "impact": (("value", "rpm", "mesh"), arr,
+                       {"units": "1", "long_name": "impact type", "flag_values": np.array([-1, 0, 1, 2], np.int8),
+                        "flag_meanings": "no_solution none single-sided double-sided"}),
+            "sweep_status": (("value",), np.array(status, dtype=object).astype(str),
+                             {"units": "1", "long_name": "status of the sweep"}),
+            "sweep_points": (("value",), np.array(points, np.int32), {"units": "1", "long_name": "sweep points"}),
+            "sweep_wall_time_s": (("value",), np.array(walls), {"units": "s", "long_name": "sweep wall time"}),
+        },
+        coords={
+            "value": ("value", np.array(done), {"units": "config units", "long_name": key}),
+            "rpm": ("rpm", grid, {"units": "r/min", "long_name": "engine speed"}),
+            "mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"}),
+        },
+        attrs={"parameter": key, "complete": int(n == len(vals)), "wall_time_s": time.perf_counter() - t0},
+    )

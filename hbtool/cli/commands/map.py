@@ -1,0 +1,81 @@
+"""``hbtool map``: rattle map over engine speed x a design parameter."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
+from hbtool.exceptions import ModelError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "map", help="rattle map: engine speed x a design parameter",
+        description="Run one engine-speed sweep (as `hbtool sweep`) per value of a config key and map the "
+        "impact type of the unloaded and engaged pairs over (engine speed, value).",
+        epilog="example: hbtool map --clutch A --condition wot --rpm 1000:4000 "
+        "--vary clutches.A.stiffness[3] --range 900:1800 --values 5 --plot map.png")
+    p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
+    p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
+    p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
+    p.add_argument("--vary", required=True, metavar="KEY", help="dotted config key (as for --set), e.g. "
+                   "driveline.inertia.flywheel")
+    p.add_argument("--range", required=True, metavar="LO:HI", help="values of KEY")
+    p.add_argument("--values", type=int, default=5, help="number of values of KEY (default 5)")
+    add_model_options(p)
+    p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
+    p.add_argument("--no-stability", action="store_true", help="skip Hill's method in the sweeps")
+    p.add_argument("--out", metavar="FILE.nc", help="write the map as NetCDF")
+    p.add_argument("--plot", metavar="FILE.png", help="write the figure (unloaded and engaged pairs)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from hbtool.analysis.rattle_map import rattle_map
+    from hbtool.analysis.sweep import SweepOptions
+    from hbtool.results.timeseries import write_netcdf
+
+    lo, hi = parse_range(args.rpm, "--rpm")
+    if lo <= 0:
+        raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
+    vlo, vhi = parse_range(args.range, "--range")
+    if args.values < 1:
+        raise ModelError(f"--values must be >= 1, got {args.values}")
+    values = np.linspace(vlo, vhi, args.values)
+    # every value must give a valid vehicle before any sweep runs
+    for v in values:
+        args_v = list(args.overrides) + [f"{args.vary}={float(v)!r}"]
+        from hbtool.config import load_vehicle
+
+        load_vehicle(args.config, args_v).case(args.clutch, args.condition, lo)
+    load_vehicle_from_args(args)
+
+    def build(v):
+        from hbtool.config import load_vehicle
+
+        return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
+            args.clutch, args.condition, lo)
+
+    opt = SweepOptions(harmonics=args.harmonics, stability=not args.no_stability, check_points=0)
+    ds = rattle_map(build, args.vary, values, (lo, hi), opt)
+    if args.out:
+        write_netcdf(ds, ensure_parent(args.out))
+    if args.plot:
+        from hbtool.plots._style import new_axes, save_figure
+        from hbtool.plots.sweep import rattle_map_plot
+
+        fig, axes = new_axes(2, 1, figsize=(8.0, 7.0), sharex=True)
+        for ax, j in zip(axes, (1, 0)):
+            rattle_map_plot(ds["rpm"].values, ds["value"].values, ds["impact"].values[:, :, j], args.vary,
+                            mesh=str(ds["mesh"].values[j]), ax=ax)
+        save_figure(fig, ensure_parent(args.plot))
+    summary = {"parameter": args.vary, "values": ds["value"].values, "rpm_min": lo, "rpm_max": hi,
+               "status": [str(s) for s in ds["sweep_status"].values],
+               "complete": bool(ds.attrs["complete"]), "wall_time_s": ds.attrs["wall_time_s"]}
+    if args.json:
+        print_json(summary)
+    else:
+        for v, s, n in zip(ds["value"].values, ds["sweep_status"].values, ds["sweep_points"].values):
+            print(f"{args.vary} = {v:g}: {s}, {n} points")
+    return 0 if all(str(s) == "complete" for s in ds["sweep_status"].values) and summary["complete"] else 1
