@@ -71,8 +71,13 @@ def check_case(vehicle, name: str, points: int) -> dict:
     rpm = ds["rpm"].values
     targets = np.linspace(rpm.min(), rpm.max(), points)
     rows = []
+    used: set[int] = set()
     for t in targets:
-        i = int(np.argmin(np.abs(rpm - t)))
+        # the nearest sweep point not taken yet (where the sweep's steps are long, two targets
+        # could otherwise land on one point)
+        order = np.argsort(np.abs(rpm - t), kind="stable")
+        i = int(next(k for k in order if int(k) not in used))
+        used.add(i)
         r = float(rpm[i])
         tdr = td_point(vehicle, name, r)
         hb = {k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
@@ -122,7 +127,8 @@ def write_report(results: list[dict]) -> None:
              "Hill stability on 16 harmonics). Time domain: `simulate_steady_state` from the static equilibrium "
              "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
              "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
-             "drive flank separates).", ""]
+             "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
+             "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once.", ""]
     for res in results:
         s = res["summary"]
         n_agree = sum(r["verdict"] == "agree" for r in res["rows"])
