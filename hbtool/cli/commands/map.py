@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
+from hbtool.cli.common import add_model_options, ensure_parent, parse_range, print_json
 from hbtool.exceptions import ModelError
 
 
@@ -43,19 +43,15 @@ def run(args) -> int:
     if args.values < 1:
         raise ModelError(f"--values must be >= 1, got {args.values}")
     values = np.linspace(vlo, vhi, args.values)
-    # every value must give a valid vehicle before any sweep runs
-    for v in values:
-        args_v = list(args.overrides) + [f"{args.vary}={float(v)!r}"]
-        from hbtool.config import load_vehicle
-
-        load_vehicle(args.config, args_v).case(args.clutch, args.condition, lo)
-    load_vehicle_from_args(args)
 
     def build(v):
         from hbtool.config import load_vehicle
 
         return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
             args.clutch, args.condition, lo)
+
+    for v in values:  # every value must give a valid vehicle before any sweep runs
+        build(v)
 
     opt = SweepOptions(harmonics=args.harmonics, stability=not args.no_stability, check_points=0)
     ds = rattle_map(build, args.vary, values, (lo, hi), opt)
