@@ -238,9 +238,15 @@ def newton_fixed(fun: Residual, x0: NDArray, lam: float, tol: float, max_iter: i
 
 
 def _tangent(jx: NDArray, jl: NDArray, prev: NDArray, weight: float) -> tuple[NDArray, float]:
-    """Unit tangent (weighted) oriented along ``prev``, and sign(det) of the bordered matrix."""
+    """Unit tangent (weighted) oriented along ``prev``, and sign(det) of the bordered matrix.
+
+    The sign is that of the bordered matrix with the tangent itself as the last row, read
+    off the one factorisation with ``prev`` as the last row: the two matrices differ by
+    e_n (q - p)^T, so det([J; q]) = det([J; p]) q^T t0 with t0 = [J; p]^-1 e_n, and
+    q^T t0 > 0 for q = W t (t a positive multiple of t0).
+    """
     n = jx.shape[0]
-    a = np.zeros((n + 1, n + 1))
+    a = np.empty((n + 1, n + 1))
     a[:n, :n] = jx
     a[:n, n] = jl
     a[n, :] = prev
@@ -249,10 +255,6 @@ def _tangent(jx: NDArray, jl: NDArray, prev: NDArray, weight: float) -> tuple[ND
     lu, piv = scipy.linalg.lu_factor(a, check_finite=False)
     t = scipy.linalg.lu_solve((lu, piv), rhs, check_finite=False)
     t /= math.sqrt(float(t[:n] @ t[:n]) + (weight * t[n]) ** 2)
-    # det sign of the bordered matrix with the tangent itself as the last row
-    a[n, :n] = t[:n]
-    a[n, n] = weight**2 * t[n]
-    lu, piv = scipy.linalg.lu_factor(a, check_finite=False)
     sign = np.prod(np.sign(np.diag(lu))) * (-1) ** int(np.sum(piv != np.arange(n + 1)))
     return t, float(sign)
 
@@ -273,7 +275,7 @@ def _corrector(fun: Residual, xp: NDArray, lp: float, t: NDArray, weight: float,
         g = float(tw[:n] @ (x - xp) + tw[n] * (lam - lp))
         if nr < tol and abs(g) < tol:
             return x, lam, it - 1, nr, True
-        a = np.zeros((n + 1, n + 1))
+        a = np.empty((n + 1, n + 1))
         a[:n, :n] = jx
         a[:n, n] = jl
         a[n, :] = tw
