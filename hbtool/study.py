@@ -1,5 +1,10 @@
-"""The main study (``hbtool run`` / ``make run``) on a vehicle: a list of steps, each writing
-figures and data into the output folder and returning a few lines for ``report.md``.
+"""Studies: the main study (``hbtool run`` / ``make run``) and clutch-design studies
+(``hbtool study``).
+
+The main study is a list of steps, each writing figures and data into the output folder and
+returning a few lines for ``report.md``. A design study runs the engine-speed sweeps of a
+study file (:mod:`hbtool.analysis.designs`) as one cached batch (local process pool or a
+dask cluster) and writes the combined dataset, the comparison figure and the ranking.
 """
 
 from __future__ import annotations
@@ -138,3 +143,73 @@ def run_study(vehicle: Vehicle, out_dir: str | Path, steps=DEFAULT_STEPS, progre
         lines += [f"## {r.title}", "", *r.lines, "", f"Files: {', '.join(r.files)} ({r.wall_time_s:.2f} s)", ""]
     (out / "report.md").write_text("\n".join(lines))
     return results
+
+
+@dataclass(frozen=True)
+class DesignStudyResult:
+    """What :func:`run_design_study` produced.
+
+    Attributes
+    ----------
+    dataset : xarray.Dataset
+        The sweeps combined along ``case`` (:func:`hbtool.analysis.designs.study_dataset`).
+    results : list of TaskResult
+        One per case (the sweep dataset, or the error of a failed case).
+    ranking : list of dict
+    files : tuple of str
+        Files written into the output folder.
+    wall_time_s : float
+    """
+
+    dataset: object
+    results: list
+    ranking: list
+    files: tuple[str, ...]
+    wall_time_s: float
+
+
+def run_design_study(study, out_dir: str | Path, *, workers: int | None = None, scheduler=None,
+                     progress: Callable | None = None) -> DesignStudyResult:
+    """Run every sweep of ``study`` (cached per case in ``out_dir/cache``) and write the results.
+
+    Parameters
+    ----------
+    study : hbtool.analysis.designs.Study
+    out_dir : str or Path
+        Receives ``study.nc``, ``ranking.md``, ``ranking.json``, ``comparison.png`` and the
+        per-case cache ``cache/<key>.nc`` (a re-run computes only the missing cases).
+    workers : int, optional
+        Local process-pool size (default: one per core).
+    scheduler : str or dask Client, optional
+        Run on this dask.distributed cluster instead.
+    progress : callable, optional
+        Called with each finished :class:`~hbtool.analysis.batch.TaskResult`.
+
+    Returns
+    -------
+    DesignStudyResult
+        A failed case is data (its error in the dataset), never an exception.
+    """
+    from hbtool.analysis.batch import run_batch
+    from hbtool.analysis.designs import ranking, ranking_markdown, study_dataset, study_tasks
+    from hbtool.plots._style import save_figure
+    from hbtool.plots.designs import design_comparison_plot
+    from hbtool.results.timeseries import write_netcdf
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results = run_batch(study_tasks(study), cache_dir=out / "cache", workers=workers, scheduler=scheduler,
+                        progress=progress)
+    ds = study_dataset(study, results)
+    write_netcdf(ds, out / "study.nc")
+    rows = ranking(ds)
+    (out / "ranking.json").write_text(json.dumps(rows, indent=2, default=float))
+    (out / "ranking.md").write_text(f"# {study.name}: design ranking\n\n"
+                                    "Best first: longest engine-speed range without impacts on either gear pair "
+                                    "(summed over the conditions, on the study's grid of "
+                                    f"{study.rpm_points} speeds), then the mildest worst impact.\n\n"
+                                    + ranking_markdown(rows, study.conditions) + "\n")
+    save_figure(design_comparison_plot(ds), out / "comparison.png")
+    return DesignStudyResult(ds, results, rows, ("study.nc", "ranking.md", "ranking.json", "comparison.png"),
+                             time.perf_counter() - t0)

@@ -30,6 +30,10 @@ from hbtool.results.metrics import driveline_mesh_metrics
 from hbtool.solvers import timedomain as td
 
 HERE = Path(__file__).resolve().parent / "results"
+#: |unloaded margin| below which the impact type is at the resolution limit (2e-5 of b/2):
+#: the re-solve at 2H moves the unloaded P-P deflection by up to ~1 %, i.e. ~3e-9 m
+#: (benchmarks/results/sweep.md), so a margin this small has no reliable sign
+GRAZING_M = 1e-9
 SWEEPS = HERE / "sweeps"
 CACHE = HERE / "cache"
 
@@ -87,15 +91,17 @@ def check_case(vehicle, name: str, points: int) -> dict:
         stable = bool(ds["stable"].values[i])
         # where the HB orbit is unstable or the time domain is not T-periodic, agreement of the
         # impact type is not expected; the row says which
+        margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
         if same:
             verdict = "agree"
+        elif abs(margin) < GRAZING_M:
+            verdict = "grazing"
         elif not stable:
             verdict = "HB unstable"
         elif not tdr["periodic"] or (tdr["period_multiple"] or 1) > 1:
             verdict = "TD not T-periodic"
         else:
             verdict = "**disagree**"
-        margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
         rows.append({"rpm": r, "hb": hb, "td": tdr, "stable": stable, "verdict": verdict,
                      "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
     return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds}
@@ -128,7 +134,18 @@ def write_report(results: list[dict]) -> None:
              "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
              "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
              "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
-             "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once.", ""]
+             "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
+             f"Verdict *grazing*: the impact types differ and the HB orbit is within {GRAZING_M:g} m of the "
+             "drive flank (|unloaded margin|), i.e. at grazing, where neither solver resolves the type.", "",
+             "| case | sweep points | sweep status | bridged gaps | wall [s] | agree | grazing | HB unstable / TD not "
+             "T-periodic | disagree |", "|---|---|---|---|---|---|---|---|---|"]
+    for res in results:
+        s = res["summary"]
+        v = [r["verdict"] for r in res["rows"]]
+        lines.append(f"| {res['name']} | {s['points']} | {s['status']} | {len(s['gaps'])} | {s['wall_time_s']:.0f} | "
+                     f"{v.count('agree')} of {len(v)} | {v.count('grazing')} | "
+                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |")
+    lines.append("")
     for res in results:
         s = res["summary"]
         n_agree = sum(r["verdict"] == "agree" for r in res["rows"])
@@ -162,7 +179,10 @@ def main() -> None:
     a = ap.parse_args()
     vehicle = load_vehicle()
     results = []
-    for name in a.cases.split(","):
+    names = a.cases.split(",")
+    # cases computed before (cached sweep) stay in the report
+    names += [p.stem for p in sorted(SWEEPS.glob("*.nc")) if p.stem not in names]
+    for name in names:
         t0 = time.perf_counter()
         res = check_case(vehicle, name, a.points)
         figure(res, HERE / f"sweep_{name}.png")

@@ -84,6 +84,14 @@ class SweepOptions:
         Continuation segments at most (bridges + 1).
     check_points : int
         Points re-solved at 2H for the convergence check in H (0: none).
+    spot_checks : int
+        Time-domain spot checks: the short validator (:func:`hbtool.solvers.hb.solve.
+        orbit_check`, 3 periods on the paper's laws, started on the HB orbit) at the middle
+        of every rattle band of either pair and at this many points spread over the sweep
+        (0: none).
+    max_wall_time : float
+        Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
+        points is not cut): beyond it the sweep ends "partial" with every point traced.
     continuation : ContinuationOptions
     """
 
@@ -96,6 +104,8 @@ class SweepOptions:
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
     max_segments: int = 40
     check_points: int = 4
+    spot_checks: int = 0
+    max_wall_time: float = math.inf
     continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
 
     def __post_init__(self) -> None:
@@ -111,8 +121,10 @@ class SweepOptions:
             raise ModelError(f"stability_harmonics must be >= 1, got {self.stability_harmonics!r}")
         if not self.bridge_steps or any(not (math.isfinite(s) and s > 0) for s in self.bridge_steps):
             raise ModelError(f"bridge_steps must be positive speeds [r/min], got {self.bridge_steps!r}")
-        if self.max_segments < 1 or self.check_points < 0:
-            raise ModelError("max_segments must be >= 1 and check_points >= 0")
+        if self.max_segments < 1 or self.check_points < 0 or self.spot_checks < 0:
+            raise ModelError("max_segments must be >= 1, check_points and spot_checks >= 0")
+        if not (isinstance(self.max_wall_time, (int, float)) and self.max_wall_time > 0):
+            raise ModelError(f"max_wall_time must be > 0 [s], got {self.max_wall_time!r}")
 
     @property
     def time_samples(self) -> int:
@@ -251,14 +263,14 @@ def sweep_case(
         if r0 != float(rpm_start):
             back = _Trace()
             st, msg = _trace(back, param, problem, sysw, opt, factor, r0, float(rpm_start), sol.coefficients,
-                             progress, tol)
+                             progress, tol, t0 + opt.max_wall_time)
             acc.extend_reversed(back)
             if st != "complete":
                 status, message = st, msg + " (tracing from the start point back to the range start)"
         if status != "interrupted":
             fwd = _Trace()
             st, msg = _trace(fwd, param, problem, sysw, opt, factor, r0, float(rpm_end), sol.coefficients,
-                             progress, tol)
+                             progress, tol, t0 + opt.max_wall_time)
             acc.extend(fwd, skip_first=r0 != float(rpm_start))
             if st != "complete":
                 status, message = st, msg
@@ -326,14 +338,24 @@ class _Trace:
 
 
 def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
-           coef0, progress, tol) -> tuple[str, str]:
+           coef0, progress, tol, deadline: float = math.inf) -> tuple[str, str]:
     """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early."""
     h, n = int(opt.harmonics), opt.time_samples
     direction = 1.0 if rpm_end > rpm0 else -1.0
     rpm, coef = rpm0, coef0
     cb = None if progress is None else (lambda i, lam: progress(lam))
+
+    def out_of_time() -> tuple[str, str]:
+        at = f" at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else ""
+        return "partial", f"the sweep's wall-time budget of {opt.max_wall_time:g} s was used up{at}"
+
     for _seg in range(opt.max_segments):
-        br = continue_periodic(param, problem.reduce(coef), rpm, rpm_end, opt.continuation,
+        left = deadline - time.perf_counter()
+        if left <= 0:
+            return out_of_time()
+        cont = opt.continuation if not math.isfinite(left) else replace(
+            opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
+        br = continue_periodic(param, problem.reduce(coef), rpm, rpm_end, cont,
                                stability=opt.stability, stability_harmonics=opt.stability_harmonics, callback=cb)
         if br.lam.size:
             acc.add_branch(br)
@@ -341,6 +363,8 @@ def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, 
             return "interrupted", f"interrupted at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else "interrupted"
         if br.success:
             return "complete", "reached the end of the range"
+        if time.perf_counter() >= deadline:
+            return out_of_time()
         # the segment stopped early: bridge from the farthest point reached (the branch may
         # have turned back before stopping) to a speed a little further on
         if br.lam.size:
@@ -413,9 +437,69 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     maxmu = np.concatenate(acc.maxmu)[:n_pts] if n_pts else np.zeros(0)
     resid = np.concatenate(acc.res)[:n_pts] if n_pts else np.zeros(0)
     arc = np.concatenate(acc.arc)[:n_pts] if n_pts else np.zeros(0)
+    spots = []
+    if n_pts and opt.spot_checks and not interrupted:
+        spots = _spot_checks(model.system, opt, rpm, coef, mets, factor)
     ds = sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, acc.specials, acc.gaps,
                        checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {})
+    ds = _with_spot_checks(ds, spots)
     return SweepResult(ds, status, message, time.perf_counter() - t0)
+
+
+def _spot_indices(rpm: np.ndarray, impact: np.ndarray, spread: int) -> list[int]:
+    """Point indices: the middle of every rattle band of either mesh, then ``spread`` points
+    evenly over the sweep (in engine-speed order), without repeats."""
+    order = np.argsort(rpm, kind="stable")
+    out: list[int] = []
+    for j in range(impact.shape[1]):
+        for b in bands(rpm[order], impact[order, j]):
+            out.append(int(np.argmin(np.abs(rpm - 0.5 * (b["from"] + b["to"])))))
+    out += [int(order[k]) for k in np.linspace(0, rpm.size - 1, min(spread, rpm.size)).round().astype(int)]
+    return list(dict.fromkeys(out))
+
+
+def _spot_checks(system, opt, rpm, coef, mets, factor) -> list[dict[str, Any]]:
+    """Short time-domain runs on the paper's laws from the HB orbits of a few points."""
+    from hbtool.solvers.hb.solve import orbit_check
+
+    impact = np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], dtype=np.int8)
+    out = []
+    for i in _spot_indices(rpm, impact, opt.spot_checks):
+        t0 = time.perf_counter()
+        chk = orbit_check(system, coef[i], factor * rpm[i])
+        td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
+        out.append({"rpm": float(rpm[i]), "point": i, "agree": chk.agree, "drift": chk.drift,
+                    "hb_impact": [int(impact[i, j]) for j in range(len(MESHES))],
+                    "td_impact": [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES],
+                    "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
+                    "problems": "; ".join(chk.problems), "wall_time_s": time.perf_counter() - t0})
+    return out
+
+
+def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
+    if not spots:
+        return ds
+    flags = {"flag_values": np.array([-1, 0, 1, 2], np.int8),
+             "flag_meanings": "no_result none single-sided double-sided"}
+    ds = ds.assign({
+        "check_rpm": (("check",), [c["rpm"] for c in spots], {"units": "r/min", "long_name": "spot-check engine speed"}),
+        "check_point": (("check",), np.array([c["point"] for c in spots], np.int32),
+                        {"units": "1", "long_name": "sweep point of the spot check"}),
+        "check_agree": (("check",), np.array([c["agree"] for c in spots], np.int8),
+                        {"units": "1", "long_name": "time domain agrees (drift, impact types, P-P deflections)"}),
+        "check_drift": (("check",), [c["drift"] for c in spots],
+                        {"units": "1", "long_name": "scaled period-map drift of the time-domain run"}),
+        "check_hb_impact": (("check", "mesh"), np.array([c["hb_impact"] for c in spots], np.int8),
+                            {"units": "1", "long_name": "impact type, HB", **flags}),
+        "check_td_impact": (("check", "mesh"), np.array([c["td_impact"] for c in spots], np.int8),
+                            {"units": "1", "long_name": "impact type, time domain", **flags}),
+        "check_td_pp_disp": (("check", "mesh"), np.array([c["td_pp_disp"] for c in spots]),
+                             {"units": "m", "long_name": "peak-to-peak mesh deflection, time domain"}),
+        "check_problems": (("check",), np.array([c["problems"] for c in spots], dtype=str),
+                           {"units": "1", "long_name": "what the time domain disagrees on"}),
+    })
+    ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
+    return ds
 
 
 def _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, Any]]:
@@ -527,6 +611,10 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
         "harmonics": int(ds.attrs.get("harmonics", 0)),
         "laws": str(ds.attrs.get("laws", "")),
+        "spot_checks": [
+            {"rpm": float(r), "agree": bool(a), "problems": str(pr)}
+            for r, a, pr in zip(ds["check_rpm"].values, ds["check_agree"].values, ds["check_problems"].values)
+        ] if "check_rpm" in ds else [],
         "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
     }
 

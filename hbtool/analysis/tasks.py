@@ -33,3 +33,32 @@ def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
          "damping_ratio": (("mode",), res.damping_ratios, {"units": "1", "long_name": "modal damping ratio"})},
         coords={"mode": ("mode", mode, {"units": "1", "long_name": "flexible mode number"})},
     )
+
+
+def sweep_task(config: dict, clutch: str, condition: str, rpm_start: float, rpm_end: float,
+               options: dict | None = None, labels: dict | None = None) -> xr.Dataset:
+    """Engine-speed sweep of one case (the dataset of :func:`hbtool.analysis.sweep.sweep_case`).
+
+    Parameters
+    ----------
+    config : dict
+        Full configuration dictionary of the vehicle.
+    clutch, condition : str
+    rpm_start, rpm_end : float
+        Engine-speed range [r/min].
+    options : dict, optional
+        A ``[sweep]`` table (see :func:`hbtool.analysis.designs.sweep_options`).
+    labels : dict, optional
+        Extra dataset attributes.
+
+    A sweep that stops early returns its points with ``status`` "partial"; only bad input
+    raises (and is recorded as the task's error by the batch runner).
+    """
+    from hbtool.analysis.designs import sweep_options
+    from hbtool.analysis.sweep import sweep_case
+    from hbtool.config import vehicle_from_config
+
+    case = vehicle_from_config(config).case(clutch, condition, float(rpm_start))
+    res = sweep_case(case, float(rpm_start), float(rpm_end), sweep_options(options or {}),
+                     labels={"clutch": clutch, "condition": condition, **(labels or {})})
+    return res.dataset

@@ -86,3 +86,29 @@ def ensure_parent(path: str | Path) -> Path:
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     return p
+
+
+def progress_bar(lo: float, hi: float, desc: str, disabled: bool):
+    """(update(rpm), close()) of a tqdm bar over an engine-speed range, on a terminal only."""
+    if disabled or not sys.stderr.isatty():
+        return (lambda rpm: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(hi - lo), desc=desc, unit="r/min", file=sys.stderr)
+
+    def update(rpm: float) -> None:
+        bar.n = int(max(0, min(bar.total, rpm - lo)))
+        bar.set_postfix(rpm=f"{rpm:.0f}")
+        bar.refresh()
+
+    return update, bar.close
+
+
+def count_bar(total: int, desc: str, disabled: bool):
+    """(update(), close()) of a tqdm bar counting ``total`` items, on a terminal only."""
+    if disabled or not sys.stderr.isatty():
+        return (lambda *a: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="case", file=sys.stderr)
+    return (lambda *a: bar.update(1)), bar.close

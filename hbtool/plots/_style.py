@@ -28,7 +28,8 @@ def save_figure(fig, path: str | Path) -> Path:
     """Save ``fig`` as PNG (parent folders created) and close it."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:  # a figure made with a layout engine keeps it
+        fig.tight_layout()
     fig.savefig(p, dpi=120)
     plt.close(fig)
     return p

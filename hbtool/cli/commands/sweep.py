@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-
-from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
+from hbtool.cli.common import (add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json,
+                               progress_bar)
 from hbtool.exceptions import ModelError
 
 
@@ -34,22 +33,6 @@ def register(sub) -> None:
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
-
-
-def progress_bar(lo: float, hi: float, desc: str, disabled: bool):
-    """(update(rpm), close()) of a tqdm bar over an engine-speed range, on a terminal only."""
-    if disabled or not sys.stderr.isatty():
-        return (lambda rpm: None), (lambda: None)
-    from tqdm import tqdm
-
-    bar = tqdm(total=round(hi - lo), desc=desc, unit="r/min", file=sys.stderr)
-
-    def update(rpm: float) -> None:
-        bar.n = int(max(0, min(bar.total, rpm - lo)))
-        bar.set_postfix(rpm=f"{rpm:.0f}")
-        bar.refresh()
-
-    return update, bar.close
 
 
 def run(args) -> int:

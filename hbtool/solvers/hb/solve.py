@@ -445,36 +445,13 @@ def solve_periodic(
     def check(prob, r, c):
         if not (validate and r.success):
             return None, r.success, r.status, r.message
-        from hbtool.solvers.timedomain import validate_orbit
-
-        b = HarmonicBasis(harmonics, 2 * harmonics + 1)
-        om = omega / subharmonic
-        q0 = b.synthesize(c)[:, 0]
-        v0 = b.synthesize(b.derivative(c, om))[:, 0]
-        val = validate_orbit(system, omega, q0, v0, periods=validate_periods * subharmonic)
-        # the period-map residual (state after each period against the start) is the test:
-        # the in-period drift of an impacting orbit is dominated by the velocity jumps of
-        # impacts shifted by a tiny timing error and says little about the orbit itself
-        end = float(np.max(val.endpoint_drift)) if np.size(val.endpoint_drift) else float("inf")
-        bad = [] if np.isfinite(end) and end <= drift_tol else [f"period-map drift {end:.2e} > {drift_tol:.1e}"]
-        orb = orbit(system, c, omega, subharmonic)
-        from hbtool.results.metrics import mesh_metrics
-
-        for e in system.elements:
-            tdm = val.contact_metrics.get(e.name)
-            if tdm is None:
-                continue
-            z = np.asarray(e.direction) @ orb.q
-            hbm = mesh_metrics(z, np.asarray(e.direction) @ orb.qddot, float(getattr(e, "gap", 0.0)),
-                               periods=float(subharmonic))
-            if hbm["impact"] != tdm["impact"]:
-                bad.append(f"{e.name}: impact {hbm['impact']} (HB) vs {tdm['impact']} (time domain)")
-            elif abs(hbm["pp_disp"] - tdm["pp_disp"]) > contact_rtol * max(tdm["pp_disp"], 1e-300):
-                bad.append(f"{e.name}: P-P deflection {hbm['pp_disp']:.3e} (HB) vs {tdm['pp_disp']:.3e}")
-        if bad:
-            return val, False, "spurious", (f"residual converged ({r.residual:.2e}) but the {validate_periods}-period "
-                                            "time-domain check disagrees: " + "; ".join(bad))
-        return val, True, r.status, r.message + f"; period-map drift {end:.1e}, contact status confirmed"
+        chk = orbit_check(system, c, omega, subharmonic, validate_periods, drift_tol, contact_rtol)
+        if not chk.agree:
+            return chk.validation, False, "spurious", (
+                f"residual converged ({r.residual:.2e}) but the {validate_periods}-period "
+                "time-domain check disagrees: " + "; ".join(chk.problems))
+        return chk.validation, True, r.status, r.message + (f"; period-map drift {chk.drift:.1e}, "
+                                                            "contact status confirmed")
 
     def time_guess() -> NDArray:
         # start the warm-up on the last converged (possibly smoothed) HB orbit when there
@@ -541,3 +518,82 @@ def solve_periodic(
         jacobians=sum(s["jacobians"] for s in stages), condensed=prob.condensed, start=how, laws=laws,
         stages=tuple(stages), validation=validation, wall_time_s=time.perf_counter() - t0, system=system,
     )
+
+
+@dataclass(frozen=True)
+class OrbitCheck:
+    """A short time-domain run started on an HB orbit (:func:`orbit_check`).
+
+    Attributes
+    ----------
+    agree : bool
+        Period-map drift below the tolerance, and every contact element with the same impact
+        type and a P-P deflection within the tolerance in both solvers.
+    drift : float
+        Largest scaled period-map drift (state after each period against the start).
+    hb, time_domain : dict
+        Contact metrics (:func:`hbtool.results.metrics.mesh_metrics`) per element name.
+    problems : tuple of str
+        What disagrees (empty when ``agree``).
+    validation : OrbitValidation
+    """
+
+    agree: bool
+    drift: float
+    hb: dict
+    time_domain: dict
+    problems: tuple[str, ...]
+    validation: Any = field(repr=False)
+
+
+def orbit_check(system: MechanicalSystem, coefficients: ArrayLike, omega: float, subharmonic: int = 1,
+                periods: int = 3, drift_tol: float = 5e-2, contact_rtol: float = 0.05) -> OrbitCheck:
+    """Integrate ``periods`` periods from the HB state at t = 0 and compare with the HB orbit.
+
+    The period-map drift is the test of the orbit: the in-period drift of an impacting orbit
+    is dominated by the velocity jumps of impacts shifted by a tiny timing error and says
+    little about the orbit itself. Contact elements (those with a ``gap``) must also agree
+    on the impact type and, within ``contact_rtol``, the P-P deflection.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    coefficients : array_like, shape (n, 2H+1)
+        Fourier coefficients of every coordinate (fundamental omega / subharmonic).
+    omega : float
+        Excitation angular frequency [rad/s].
+    subharmonic : int
+    periods : int
+        Excitation periods integrated per response period.
+    drift_tol, contact_rtol : float
+
+    Returns
+    -------
+    OrbitCheck
+    """
+    from hbtool.results.metrics import mesh_metrics
+    from hbtool.solvers.timedomain import validate_orbit
+
+    c = np.asarray(coefficients, dtype=float)
+    h = (c.shape[1] - 1) // 2
+    b = HarmonicBasis(h, 2 * h + 1)
+    om = omega / subharmonic
+    q0 = b.synthesize(c)[:, 0]
+    v0 = b.synthesize(b.derivative(c, om))[:, 0]
+    val = validate_orbit(system, omega, q0, v0, periods=periods * subharmonic)
+    end = float(np.max(val.endpoint_drift)) if np.size(val.endpoint_drift) else float("inf")
+    bad = [] if np.isfinite(end) and end <= drift_tol else [f"period-map drift {end:.2e} > {drift_tol:.1e}"]
+    orb = orbit(system, c, omega, subharmonic)
+    hb, td = {}, {}
+    for e in system.elements:
+        tdm = val.contact_metrics.get(e.name)
+        if tdm is None:
+            continue
+        d = np.asarray(e.direction)
+        hbm = mesh_metrics(d @ orb.q, d @ orb.qddot, float(getattr(e, "gap", 0.0)), periods=float(subharmonic))
+        hb[e.name], td[e.name] = hbm, tdm
+        if hbm["impact"] != tdm["impact"]:
+            bad.append(f"{e.name}: impact {hbm['impact']} (HB) vs {tdm['impact']} (time domain)")
+        elif abs(hbm["pp_disp"] - tdm["pp_disp"]) > contact_rtol * max(tdm["pp_disp"], 1e-300):
+            bad.append(f"{e.name}: P-P deflection {hbm['pp_disp']:.3e} (HB) vs {tdm['pp_disp']:.3e}")
+    return OrbitCheck(not bad, end, hb, td, tuple(bad), val)

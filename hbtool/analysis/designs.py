@@ -1,0 +1,474 @@
+"""Clutch-design studies: many engine-speed sweeps (variants x conditions), run as a batch.
+
+A study file (TOML) names the variants of a base vehicle (each a clutch and a list of
+``--set`` overrides), optional parameter grids that expand into variants, the conditions and
+the engine-speed range. :func:`load_study` checks the whole file before any work starts and
+reports every problem at once; :func:`study_tasks` turns it into one batch task per
+(variant, condition) sweep, keyed by the case's full configuration, so that the local
+process pool, a dask cluster and the cache of :mod:`hbtool.analysis.batch` apply unchanged;
+:func:`study_dataset` combines the finished sweeps along a ``case`` dimension on a common
+engine-speed grid, and :func:`ranking` orders the variants.
+
+File format (every key but ``[[variant]]`` or ``[[grid]]`` optional)::
+
+    [study]
+    name = "clutch A, last stage"
+    conditions = ["wot", "coast"]     # default both
+    rpm = [1000.0, 4000.0]            # engine-speed range of every sweep [r/min]
+    rpm_points = 121                  # common grid of the combined dataset
+    config = "vehicle.toml"           # base vehicle (relative to the study file); default built-in
+    set = ["damping.ratio=0.04"]      # overrides applied to every variant
+
+    [sweep]                           # SweepOptions of every sweep (see hbtool.analysis.sweep)
+    harmonics = 128
+    stability = true
+    check_points = 0
+    max_wall_time = 600.0             # s per sweep (the sweep stops "partial" beyond it)
+
+    [[variant]]
+    name = "A-stock"
+    clutch = "A"
+    set = ["clutch.A.hysteresis[3]=30.0"]
+
+    [[grid]]                          # one variant per value (cartesian product over keys)
+    name = "A-k4"                     # variant names "A-k4[stiffness[3]=900]" ...
+    clutch = "A"
+    vary = { "clutch.A.stiffness[3]" = [900.0, 1350.0, 1800.0] }
+    # or   vary = { "clutch.A.stiffness[3]" = { range = [900.0, 1800.0], count = 10 } }
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from hbtool.analysis.batch import Task, TaskResult
+from hbtool.analysis.rattle_map import NO_SOLUTION, grid_codes
+from hbtool.analysis.sweep import MESHES, SweepOptions
+from hbtool.exceptions import ConfigError, ModelError
+
+CONDITIONS = ("wot", "coast")
+STUDY_KEYS = ("name", "conditions", "rpm", "rpm_points", "config", "set")
+SWEEP_KEYS = ("harmonics", "samples", "friction_rate", "contact_width", "stability", "stability_harmonics",
+              "bridge_steps", "max_segments", "check_points", "max_wall_time")
+VARIANT_KEYS = ("name", "clutch", "set")
+GRID_KEYS = ("name", "clutch", "set", "vary")
+TOP_KEYS = ("study", "sweep", "variant", "grid")
+
+
+@dataclass(frozen=True)
+class DesignCase:
+    """One sweep of a study.
+
+    Attributes
+    ----------
+    name : str
+        ``"<variant>/<condition>"``, the ``case`` coordinate.
+    variant, condition, clutch : str
+    config : dict
+        The full configuration of the vehicle (base, study overrides, variant overrides).
+    parameters : dict of str to float
+        Values of the grid keys of this variant (empty for a plain variant).
+    """
+
+    name: str
+    variant: str
+    condition: str
+    clutch: str
+    config: dict = field(repr=False)
+    parameters: dict = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A checked study file.
+
+    Attributes
+    ----------
+    name : str
+    rpm : (float, float)
+        Engine-speed range [r/min].
+    rpm_points : int
+        Points of the common engine-speed grid.
+    conditions : tuple of str
+    sweep : dict
+        Keyword arguments of :class:`SweepOptions`.
+    variants : tuple of str
+    cases : tuple of DesignCase
+        Variants x conditions, variant-major.
+    """
+
+    name: str
+    rpm: tuple[float, float]
+    rpm_points: int
+    conditions: tuple[str, ...]
+    sweep: dict
+    variants: tuple[str, ...]
+    cases: tuple[DesignCase, ...]
+
+    @property
+    def rpm_grid(self) -> np.ndarray:
+        """The common engine-speed grid [r/min]."""
+        return np.linspace(self.rpm[0], self.rpm[1], self.rpm_points)
+
+    def sweep_options(self) -> SweepOptions:
+        """The :class:`SweepOptions` of every sweep."""
+        return sweep_options(self.sweep)
+
+
+def sweep_options(values: dict) -> SweepOptions:
+    """:class:`SweepOptions` from a ``[sweep]`` table (``max_wall_time`` [s] per sweep)."""
+    kw = dict(values)
+    if "bridge_steps" in kw:
+        kw["bridge_steps"] = tuple(kw["bridge_steps"])
+    return SweepOptions(**kw)
+
+
+def _unknown(errors: list[str], where: str, table: dict, allowed: tuple[str, ...]) -> None:
+    for k in table:
+        if k not in allowed:
+            errors.append(f"{where}: unknown key {k!r} (allowed: {', '.join(allowed)})")
+
+
+def _grid_values(errors: list[str], where: str, spec: Any) -> list[float]:
+    if isinstance(spec, dict):
+        if set(spec) != {"range", "count"}:
+            errors.append(f"{where}: a range needs exactly the keys 'range' = [lo, hi] and 'count'")
+            return []
+        rng, cnt = spec["range"], spec["count"]
+        if not (isinstance(rng, list) and len(rng) == 2 and all(isinstance(v, (int, float)) for v in rng)
+                and rng[0] < rng[1]):
+            errors.append(f"{where}: range must be [lo, hi] with lo < hi, got {rng!r}")
+            return []
+        if not (isinstance(cnt, int) and cnt >= 1):
+            errors.append(f"{where}: count must be an integer >= 1, got {cnt!r}")
+            return []
+        return [float(v) for v in np.linspace(rng[0], rng[1], cnt)]
+    if isinstance(spec, list) and spec and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                               and math.isfinite(v) for v in spec):
+        return [float(v) for v in spec]
+    errors.append(f"{where}: values must be a non-empty list of numbers or {{range = [lo, hi], count = n}}, "
+                  f"got {spec!r}")
+    return []
+
+
+def _overrides(errors: list[str], where: str, value: Any) -> list[str]:
+    if value is None:
+        return []
+    if not (isinstance(value, list) and all(isinstance(v, str) for v in value)):
+        errors.append(f"{where}: set must be a list of 'key=value' strings, got {value!r}")
+        return []
+    return list(value)
+
+
+def _short(key: str) -> str:
+    return key.rsplit(".", 1)[-1]
+
+
+def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "study") -> Study:
+    """Check a study table and expand it into cases; every problem is reported at once.
+
+    Parameters
+    ----------
+    data : dict
+        The parsed TOML (see the module docstring).
+    base_dir : str or Path, optional
+        Folder that ``study.config`` is relative to.
+    source : str
+        Name of the file, for the messages.
+
+    Raises
+    ------
+    ConfigError
+        Listing every problem found (unknown keys, bad values, variants whose vehicle is
+        invalid, duplicate names), before any sweep runs.
+    """
+    from hbtool.config import apply_override, load_config, vehicle_from_config
+
+    errors: list[str] = []
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: expected a TOML table")
+    _unknown(errors, source, data, TOP_KEYS)
+    st = data.get("study", {})
+    sw = data.get("sweep", {})
+    if not isinstance(st, dict):
+        errors.append("[study] must be a table")
+        st = {}
+    if not isinstance(sw, dict):
+        errors.append("[sweep] must be a table")
+        sw = {}
+    _unknown(errors, "[study]", st, STUDY_KEYS)
+    _unknown(errors, "[sweep]", sw, SWEEP_KEYS)
+
+    name = st.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name:
+        errors.append(f"[study] name must be a non-empty string, got {name!r}")
+        name = "study"
+    conds = st.get("conditions", list(CONDITIONS))
+    if not (isinstance(conds, list) and conds and all(c in CONDITIONS for c in conds)) or len(set(conds)) != len(conds):
+        errors.append(f"[study] conditions must be a list of distinct values from {list(CONDITIONS)}, got {conds!r}")
+        conds = list(CONDITIONS)
+    rpm = st.get("rpm", [1000.0, 4000.0])
+    if not (isinstance(rpm, list) and len(rpm) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                            and math.isfinite(v) for v in rpm)
+            and 0 < rpm[0] < rpm[1]):
+        errors.append(f"[study] rpm must be [lo, hi] with 0 < lo < hi [r/min], got {rpm!r}")
+        rpm = [1000.0, 4000.0]
+    npts = st.get("rpm_points", 121)
+    if not (isinstance(npts, int) and not isinstance(npts, bool) and npts >= 2):
+        errors.append(f"[study] rpm_points must be an integer >= 2, got {npts!r}")
+        npts = 121
+    sweep_kw = {k: v for k, v in sw.items() if k in SWEEP_KEYS}
+    try:
+        sweep_options(sweep_kw)
+    except (ValueError, TypeError) as exc:
+        errors.append(f"[sweep]: {exc}")
+
+    base = None
+    cfg_path = st.get("config")
+    try:
+        if cfg_path is not None:
+            if not isinstance(cfg_path, str):
+                raise ConfigError(f"[study] config must be a file name, got {cfg_path!r}")
+            p = Path(cfg_path)
+            if base_dir is not None and not p.is_absolute():
+                p = Path(base_dir) / p
+            cfg_path = p
+        base = load_config(cfg_path)
+        for item in _overrides(errors, "[study]", st.get("set")):
+            base = apply_override(base, item)
+    except ModelError as exc:
+        errors.append(f"[study]: {exc}")
+        base = None
+
+    # variants: (name, clutch, overrides, parameters, where)
+    raw: list[tuple[str, str, list[str], dict, str]] = []
+    variants = data.get("variant", [])
+    grids = data.get("grid", [])
+    if not isinstance(variants, list) or not isinstance(grids, list):
+        errors.append("[[variant]] and [[grid]] must be arrays of tables")
+        variants, grids = [], []
+    if not variants and not grids:
+        errors.append(f"{source}: no [[variant]] or [[grid]]: nothing to run")
+    for i, v in enumerate(variants):
+        where = f"[[variant]] #{i + 1}"
+        if not isinstance(v, dict):
+            errors.append(f"{where} must be a table")
+            continue
+        _unknown(errors, where, v, VARIANT_KEYS)
+        vname, clutch = v.get("name"), v.get("clutch")
+        if not isinstance(vname, str) or not vname:
+            errors.append(f"{where}: name must be a non-empty string, got {vname!r}")
+            continue
+        where = f"variant {vname!r}"
+        if not isinstance(clutch, str):
+            errors.append(f"{where}: clutch must be a clutch name, got {clutch!r}")
+            continue
+        raw.append((vname, clutch, _overrides(errors, where, v.get("set")), {}, where))
+    for i, g in enumerate(grids):
+        where = f"[[grid]] #{i + 1}"
+        if not isinstance(g, dict):
+            errors.append(f"{where} must be a table")
+            continue
+        _unknown(errors, where, g, GRID_KEYS)
+        gname, clutch, vary = g.get("name"), g.get("clutch"), g.get("vary")
+        if not isinstance(gname, str) or not gname:
+            errors.append(f"{where}: name must be a non-empty string, got {gname!r}")
+            continue
+        where = f"grid {gname!r}"
+        if not isinstance(clutch, str):
+            errors.append(f"{where}: clutch must be a clutch name, got {clutch!r}")
+            continue
+        if not isinstance(vary, dict) or not vary:
+            errors.append(f"{where}: vary must be a table of config key -> values")
+            continue
+        axes = [(k, _grid_values(errors, f"{where} {k}", spec)) for k, spec in vary.items()]
+        if any(not vals for _, vals in axes):
+            continue
+        extra = _overrides(errors, where, g.get("set"))
+        for combo in itertools.product(*(vals for _, vals in axes)):
+            params = {k: val for (k, _), val in zip(axes, combo)}
+            label = ",".join(f"{_short(k)}={val:g}" for k, val in params.items())
+            raw.append((f"{gname}[{label}]", clutch, extra + [f"{k}={val!r}" for k, val in params.items()],
+                        params, f"{where} at {label}"))
+
+    seen: set[str] = set()
+    cases: list[DesignCase] = []
+    names: list[str] = []
+    for vname, clutch, sets, params, where in raw:
+        if vname in seen:
+            errors.append(f"{where}: duplicate variant name {vname!r}")
+            continue
+        seen.add(vname)
+        if base is None:
+            continue
+        try:
+            cfg = base
+            for item in sets:
+                cfg = apply_override(cfg, item)
+            vehicle = vehicle_from_config(cfg)
+            for cond in conds:
+                vehicle.case(clutch, cond, float(rpm[0]))
+        except ModelError as exc:
+            errors.append(f"{where}: {exc}")
+            continue
+        names.append(vname)
+        cases += [DesignCase(f"{vname}/{cond}", vname, cond, clutch, cfg, params) for cond in conds]
+    if errors:
+        raise ConfigError(f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
+                          + "\n".join(f"  - {e}" for e in errors))
+    return Study(name, (float(rpm[0]), float(rpm[1])), int(npts), tuple(conds), sweep_kw, tuple(names),
+                 tuple(cases))
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and check a study file (see :func:`parse_study`)."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(f"study file {str(p)!r} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"study file {str(p)!r} is not valid TOML: {exc}") from None
+    return parse_study(data, p.parent, str(p))
+
+
+def study_tasks(study: Study) -> list[Task]:
+    """One batch task per case; the key is the case's full configuration and sweep options."""
+    from hbtool.analysis.tasks import sweep_task
+
+    return [Task(c.name, sweep_task, {"config": c.config, "clutch": c.clutch, "condition": c.condition,
+                                       "rpm_start": study.rpm[0], "rpm_end": study.rpm[1], "options": study.sweep,
+                                       "labels": {"variant": c.variant}})
+            for c in study.cases]
+
+
+def _free_length(codes: np.ndarray, grid: np.ndarray) -> float:
+    """Engine-speed length [r/min] of the grid intervals whose both ends are rattle-free on
+    both meshes (no-solution speeds count as not rattle-free: nothing is known there)."""
+    free = np.all(codes == 0, axis=1)
+    both = free[:-1] & free[1:]
+    return float(np.sum(np.diff(grid)[both]))
+
+
+def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
+    """The finished sweeps combined along ``case`` on the study's engine-speed grid.
+
+    Variables: ``impact`` (case, rpm, mesh; -1 where no sweep point covers the speed),
+    ``pp_accel_max`` and ``pp_disp_max`` (case, mesh; the largest over the sweep),
+    ``rattle_free_rpm`` (case), the sweep ``status``/``message``/``points``/``wall_time_s``
+    and the error of a failed task; coordinates ``variant``, ``condition``, ``clutch`` and one
+    per grid key (NaN for variants that do not vary it).
+    """
+    grid = study.rpm_grid
+    by_name = {r.name: r for r in results}
+    nc, nm = len(study.cases), len(MESHES)
+    impact = np.full((nc, grid.size, nm), NO_SOLUTION, np.int8)
+    ppa = np.full((nc, nm), np.nan)
+    ppd = np.full((nc, nm), np.nan)
+    free = np.zeros(nc)
+    status, message, error = [], [], []
+    points = np.zeros(nc, np.int32)
+    wall = np.zeros(nc)
+    for i, c in enumerate(study.cases):
+        r = by_name.get(c.name)
+        if r is None or not r.ok:
+            status.append("failed" if r is not None else "not run")
+            message.append("")
+            error.append(r.error if r is not None else "not run")
+            continue
+        ds = r.dataset
+        impact[i] = grid_codes(ds, grid)
+        if ds.sizes.get("point", 0):
+            ppa[i] = np.nanmax(ds["pp_accel"].values, axis=0)
+            ppd[i] = np.nanmax(ds["pp_disp"].values, axis=0)
+        free[i] = _free_length(impact[i], grid)
+        status.append(str(ds.attrs.get("status", "")))
+        message.append(str(ds.attrs.get("message", "")))
+        error.append("")
+        points[i] = ds.sizes.get("point", 0)
+        wall[i] = float(ds.attrs.get("wall_time_s", r.wall_time_s))
+    keys = sorted({k for c in study.cases for k in c.parameters})
+    coords: dict[str, Any] = {
+        "case": ("case", [c.name for c in study.cases], {"long_name": "variant/condition", "units": "1"}),
+        "variant": ("case", [c.variant for c in study.cases], {"long_name": "design variant", "units": "1"}),
+        "condition": ("case", [c.condition for c in study.cases], {"long_name": "operating condition", "units": "1"}),
+        "clutch": ("case", [c.clutch for c in study.cases], {"long_name": "base clutch", "units": "1"}),
+        "rpm": ("rpm", grid, {"units": "r/min", "long_name": "engine speed"}),
+        "mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"}),
+    }
+    for j, k in enumerate(keys):
+        coords[f"parameter_{j}"] = ("case", [c.parameters.get(k, np.nan) for c in study.cases],
+                                    {"long_name": k, "units": "config units"})
+    return xr.Dataset(
+        {
+            "impact": (("case", "rpm", "mesh"), impact,
+                       {"units": "1", "long_name": "impact type", "flag_values": np.array([-1, 0, 1, 2], np.int8),
+                        "flag_meanings": "no_solution none single-sided double-sided"}),
+            "pp_accel_max": (("case", "mesh"), ppa,
+                             {"units": "m s-2", "long_name": "largest peak-to-peak mesh acceleration over the sweep"}),
+            "pp_disp_max": (("case", "mesh"), ppd,
+                            {"units": "m", "long_name": "largest peak-to-peak mesh deflection over the sweep"}),
+            "rattle_free_rpm": (("case",), free, {"units": "r/min",
+                                                  "long_name": "engine-speed length without impacts on either pair"}),
+            "sweep_status": (("case",), np.array(status, dtype=str), {"units": "1", "long_name": "sweep status"}),
+            "sweep_message": (("case",), np.array(message, dtype=str), {"units": "1", "long_name": "sweep message"}),
+            "case_error": (("case",), np.array(error, dtype=str), {"units": "1", "long_name": "error of a failed task"}),
+            "sweep_points": (("case",), points, {"units": "1", "long_name": "sweep points"}),
+            "sweep_wall_time_s": (("case",), wall, {"units": "s", "long_name": "sweep wall time"}),
+        },
+        coords=coords,
+        attrs={"study": study.name, "rpm_min": study.rpm[0], "rpm_max": study.rpm[1],
+               "sweep_options": repr(study.sweep_options()), "parameters": ", ".join(keys)},
+    )
+
+
+def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
+    """Variants ordered best first: longest rattle-free range (all conditions), then mildest
+    worst impact (largest unloaded-pair P-P acceleration over every sweep).
+
+    Returns
+    -------
+    list of dict
+        ``variant``, ``rattle_free_rpm`` (per condition), ``rattle_free_total``,
+        ``worst_pp_accel`` [m/s^2], ``worst_impact`` (name), ``complete`` (every sweep complete).
+    """
+    from hbtool.results.branch import IMPACT_NAMES
+
+    rows = []
+    unl = list(ds["mesh"].values).index("unloaded")
+    for v in dict.fromkeys(ds["variant"].values.tolist()):
+        sel = ds.isel(case=np.flatnonzero(ds["variant"].values == v))
+        free = {str(c): float(f) for c, f in zip(sel["condition"].values, sel["rattle_free_rpm"].values)}
+        codes = sel["impact"].values
+        worst = int(codes.max()) if codes.size else NO_SOLUTION
+        acc = sel["pp_accel_max"].values[:, unl]
+        rows.append({
+            "variant": str(v), "rattle_free_rpm": free, "rattle_free_total": float(sum(free.values())),
+            "worst_pp_accel": float(np.nanmax(acc)) if np.isfinite(acc).any() else math.nan,
+            "worst_impact": IMPACT_NAMES.get(worst, "no solution"),
+            "complete": bool(all(s == "complete" for s in sel["sweep_status"].values)),
+        })
+    rows.sort(key=lambda r: (-r["rattle_free_total"], r["worst_pp_accel"] if math.isfinite(r["worst_pp_accel"])
+                             else math.inf))
+    return rows
+
+
+def ranking_markdown(rows: list[dict[str, Any]], conditions: tuple[str, ...]) -> str:
+    """The ranking as a markdown table."""
+    head = ("| rank | variant | " + " | ".join(f"rattle-free {c} [r/min]" for c in conditions)
+            + " | worst unloaded P-P accel [m/s^2] | worst impact | sweeps complete |")
+    lines = [head, "|" + "---|" * (len(conditions) + 5)]
+    for k, r in enumerate(rows, start=1):
+        free = " | ".join(f"{r['rattle_free_rpm'].get(c, math.nan):.0f}" for c in conditions)
+        lines.append(f"| {k} | {r['variant']} | {free} | {r['worst_pp_accel']:.4g} | {r['worst_impact']} | "
+                     f"{'yes' if r['complete'] else 'no'} |")
+    return "\n".join(lines)

@@ -1,0 +1,57 @@
+"""Design comparison view: the rattle maps of several designs side by side."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hbtool.plots._style import new_axes
+from hbtool.plots.sweep import ZONE_COLORS
+
+IMPACT_CMAP_COLORS = ("#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"])
+
+
+def design_comparison_plot(ds):
+    """Impact type over engine speed for every variant: one column per condition, one row per
+    gear pair (unloaded on top), variants on the vertical axis in study order.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A study dataset (:func:`hbtool.analysis.designs.study_dataset`).
+
+    Returns
+    -------
+    matplotlib Figure
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    conds = list(dict.fromkeys(ds["condition"].values.tolist()))
+    variants = list(dict.fromkeys(ds["variant"].values.tolist()))
+    meshes = [m for m in ("unloaded", "engaged") if m in ds["mesh"].values]
+    height = min(2.0 + 0.22 * len(variants), 9.0)
+    fig, axes = new_axes(len(meshes), len(conds), figsize=(5.0 * len(conds) + 1.5, 2.0 * height), squeeze=False,
+                         sharex=True, layout="constrained")
+    cmap = ListedColormap(list(IMPACT_CMAP_COLORS))
+    norm = BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+    rpm = ds["rpm"].values
+    im = None
+    for j, cond in enumerate(conds):
+        for i, mesh in enumerate(meshes):
+            ax = axes[i][j]
+            codes = np.full((len(variants), rpm.size), -1.0)
+            for k, v in enumerate(variants):
+                sel = np.flatnonzero((ds["variant"].values == v) & (ds["condition"].values == cond))
+                if sel.size:
+                    codes[k] = ds["impact"].sel(mesh=mesh).values[sel[0]]
+            im = ax.pcolormesh(rpm, np.arange(len(variants)), codes, cmap=cmap, norm=norm, shading="nearest")
+            ax.set_yticks(np.arange(len(variants)))
+            ax.set_yticklabels(variants if j == 0 else [""] * len(variants), fontsize=7 if len(variants) > 20 else 8)
+            ax.invert_yaxis()
+            ax.set_title(f"{cond}: {mesh} gear pair", fontsize=9)
+            if i == len(meshes) - 1:
+                ax.set_xlabel("engine speed [r/min]")
+    if im is not None:
+        cb = fig.colorbar(im, ax=[a for row in axes for a in row], ticks=[-1, 0, 1, 2], fraction=0.04)
+        cb.ax.set_yticklabels(["no solution", "none", "single-sided", "double-sided"])
+    fig.suptitle(f"{ds.attrs.get('study', 'study')}: impact type by design", fontsize=10)
+    return fig
