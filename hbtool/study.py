@@ -10,6 +10,7 @@ dask cluster) and writes the combined dataset, the comparison figure and the ran
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -112,35 +113,144 @@ def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
     return StepResult("Table 4 by harmonic balance", tuple(lines), ("table4_hb.json",), time.perf_counter() - t0)
 
 
-DEFAULT_STEPS: tuple[Callable[[Vehicle, Path], StepResult], ...] = (step_linear, step_clutch, step_criterion,
-                                                                    step_table4_hb)
+VEHICLE_STEPS: dict[str, Callable[[Vehicle, Path], StepResult]] = {
+    "linear": step_linear, "clutch": step_clutch, "criterion": step_criterion, "table4": step_table4_hb}
 
 
-def run_study(vehicle: Vehicle, out_dir: str | Path, steps=DEFAULT_STEPS, progress=None) -> list[StepResult]:
-    """Run the study steps and write ``report.md`` into ``out_dir``.
+def _cached_step(name: str, config: dict, out: Path, run: Callable[[], StepResult]) -> tuple[StepResult, bool]:
+    """Run a step, or reuse its last result when the configuration is the same and every
+    file it wrote is still there (``out/cache/step-<name>-<key>.json``)."""
+    from hbtool.analysis.batch import case_key
+
+    path = out / "cache" / f"step-{name}-{case_key([name, config])}.json"
+    if path.exists():
+        try:
+            d = json.loads(path.read_text())
+            res = StepResult(d["title"], tuple(d["lines"]), tuple(d["files"]), float(d["wall_time_s"]))
+            if all((out / f).exists() for f in res.files):
+                return res, True
+        except (ValueError, KeyError, TypeError):
+            pass  # a damaged cache entry is recomputed
+    res = run()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"title": res.title, "lines": list(res.lines), "files": list(res.files),
+                                "wall_time_s": res.wall_time_s}))
+    return res, False
+
+
+def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
+                progress: Callable | None = None) -> StepResult:
+    """Engine-speed sweeps of every case of the study (cached per case), one NetCDF and one
+    figure per case, the comparison figure and the ranking; report lines per case."""
+    from hbtool.analysis.sweep import sweep_summary
+    from hbtool.model.reference import TABLE4
+    from hbtool.results.branch import IMPACT_NAMES
+    from hbtool.plots._style import save_figure
+    from hbtool.plots.sweep import sweep_plot
+    from hbtool.results.timeseries import write_netcdf
+
+    t0 = time.perf_counter()
+    res = run_design_study(study, out, workers=workers, scheduler=scheduler, progress=progress)
+    files = list(res.files)
+    opt = study.sweep_options()
+    lines = [f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
+             f"(N = {opt.time_samples}), exact contact laws, clutch friction switches at rate scale "
+             f"{opt.friction_rate:g}, Hill stability; time-domain spot checks: 3 periods on the paper's laws "
+             "started on the HB orbit, at the middle of every rattle band and at "
+             f"{opt.spot_checks} points spread over the sweep. A sweep that stops early keeps its points "
+             "(status partial, the reason in the message).", "",
+             "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
+             "bifurcations [r/min] | spot checks agree | at the paper's speed: ours / paper | wall [s] |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    notes = []
+    for case, r in zip(study.cases, res.results):
+        tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{case.variant}-{case.condition}")
+        if not r.ok:
+            lines.append(f"| {case.name} | failed | 0 | - | - | - | - | - | - |")
+            notes.append(f"- {case.name}: {r.error}")
+            continue
+        ds = r.dataset
+        write_netcdf(ds, out / f"sweep_{tag}.nc")
+        files.append(f"sweep_{tag}.nc")
+        if ds.sizes.get("point", 0):
+            save_figure(sweep_plot(ds), out / f"sweep_{tag}.png")
+            files.append(f"sweep_{tag}.png")
+        sm = sweep_summary(ds)
+
+        def fmt(bands):
+            return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
+
+        bif = ", ".join(f"{b['type']} {b['rpm']:.0f}" for b in sm["bifurcations"]) or "none"
+        spots = sm["spot_checks"]
+        agree = f"{sum(c['agree'] for c in spots)} of {len(spots)}" if spots else "-"
+        paper = "-"
+        ref = TABLE4.get((case.clutch, case.condition))
+        if ref is not None and sm["points"]:
+            rpm_ref = 1800.0 if case.condition == "wot" else 3000.0
+            k = int(np.argmin(np.abs(ds["rpm"].values - rpm_ref)))
+            if abs(float(ds["rpm"].values[k]) - rpm_ref) < 10.0:
+                ours = IMPACT_NAMES[int(ds["impact"].values[k, 1])]
+                paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
+        lines.append(f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
+                     f"{fmt(sm['rattle']['engaged'])} | {bif} | {agree} | {paper} | {sm['wall_time_s']:.0f} |")
+        if sm["status"] != "complete":
+            notes.append(f"- {case.name}: {sm['message']}")
+        for c in spots:
+            if not c["agree"]:
+                notes.append(f"- {case.name} at {c['rpm']:.0f} r/min, time domain: {c['problems']}")
+    if notes:
+        lines += ["", "Notes:", *notes]
+    lines += ["", f"Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
+    return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
+
+
+def run_study(study, out_dir: str | Path, *, workers: int | None = None, scheduler=None,
+              progress: Callable[[str], None] | None = None,
+              case_progress: Callable | None = None) -> list[StepResult]:
+    """Run the main study and write ``report.md`` into ``out_dir``.
 
     Parameters
     ----------
-    vehicle : Vehicle
+    study : hbtool.analysis.designs.Study
+        Its ``steps`` run in order on its base vehicle; the sweeps on its cases.
     out_dir : str or Path
-    steps : sequence of callables ``(vehicle, out) -> StepResult``
+    workers, scheduler
+        Where the sweeps run (see :func:`run_design_study`).
     progress : callable, optional
         Called with each step's name before it runs.
+    case_progress : callable, optional
+        Called with each finished sweep (a TaskResult).
 
     Returns
     -------
     list of StepResult
+        Steps whose configuration and files are unchanged since the last run in ``out_dir``
+        are reused (``out/cache``), and so are finished sweeps.
     """
+    from hbtool.config import vehicle_from_config
+
+    t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    vehicle = vehicle_from_config(study.base)
     results = []
-    for step in steps:
+    reused = []
+    for name in study.steps:
         if progress is not None:
-            progress(step.__name__)
-        results.append(step(vehicle, out))
-    lines = ["# hbtool study report", ""]
+            progress(name)
+        if name == "sweeps":
+            results.append(step_sweeps(study, out, workers=workers, scheduler=scheduler, progress=case_progress))
+            continue
+        res, hit = _cached_step(name, study.base, out, lambda name=name: VEHICLE_STEPS[name](vehicle, out))
+        results.append(res)
+        if hit:
+            reused.append(name)
+    lines = ["# hbtool study report", "", f"Study: {study.name}. Variants: {', '.join(study.variants)}; conditions: "
+             f"{', '.join(study.conditions)}. Written by `hbtool run` in {time.perf_counter() - t0:.1f} s"
+             + (f" (reused from the cache: {', '.join(reused)})" if reused else "") + ".", ""]
     for r in results:
-        lines += [f"## {r.title}", "", *r.lines, "", f"Files: {', '.join(r.files)} ({r.wall_time_s:.2f} s)", ""]
+        lines += [f"## {r.title}", "", *r.lines, "",
+                  f"Files: {', '.join(r.files)} (computed in {r.wall_time_s:.2f} s)", ""]
     (out / "report.md").write_text("\n".join(lines))
     return results
 

@@ -18,6 +18,7 @@ File format (every key but ``[[variant]]`` or ``[[grid]]`` optional)::
     rpm_points = 121                  # common grid of the combined dataset
     config = "vehicle.toml"           # base vehicle (relative to the study file); default built-in
     set = ["damping.ratio=0.04"]      # overrides applied to every variant
+    steps = ["linear", "sweeps"]      # steps of `hbtool run` (default all); `hbtool study`: sweeps only
 
     [sweep]                           # SweepOptions of every sweep (see hbtool.analysis.sweep)
     harmonics = 128
@@ -42,7 +43,7 @@ from __future__ import annotations
 import itertools
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -55,9 +56,10 @@ from hbtool.analysis.sweep import MESHES, SweepOptions
 from hbtool.exceptions import ConfigError, ModelError
 
 CONDITIONS = ("wot", "coast")
-STUDY_KEYS = ("name", "conditions", "rpm", "rpm_points", "config", "set")
-SWEEP_KEYS = ("harmonics", "samples", "friction_rate", "contact_width", "stability", "stability_harmonics",
-              "bridge_steps", "max_segments", "check_points", "max_wall_time")
+STUDY_KEYS = ("name", "conditions", "rpm", "rpm_points", "config", "set", "steps")
+#: Steps of the main study (``hbtool run``); ``hbtool study`` runs the sweeps only.
+MAIN_STEPS = ("linear", "clutch", "criterion", "table4", "sweeps")
+SWEEP_KEYS = tuple(f.name for f in fields(SweepOptions) if f.name != "continuation")
 VARIANT_KEYS = ("name", "clutch", "set")
 GRID_KEYS = ("name", "clutch", "set", "vary")
 TOP_KEYS = ("study", "sweep", "variant", "grid")
@@ -103,6 +105,10 @@ class Study:
     variants : tuple of str
     cases : tuple of DesignCase
         Variants x conditions, variant-major.
+    base : dict
+        Configuration of the base vehicle (study ``config`` and ``set`` applied).
+    steps : tuple of str
+        Steps of the main study (:data:`MAIN_STEPS`).
     """
 
     name: str
@@ -112,6 +118,8 @@ class Study:
     sweep: dict
     variants: tuple[str, ...]
     cases: tuple[DesignCase, ...]
+    base: dict = field(default_factory=dict, repr=False)
+    steps: tuple[str, ...] = MAIN_STEPS
 
     @property
     def rpm_grid(self) -> np.ndarray:
@@ -172,7 +180,8 @@ def _short(key: str) -> str:
     return key.rsplit(".", 1)[-1]
 
 
-def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "study") -> Study:
+def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "study",
+                base_config: dict | None = None) -> Study:
     """Check a study table and expand it into cases; every problem is reported at once.
 
     Parameters
@@ -183,6 +192,8 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
         Folder that ``study.config`` is relative to.
     source : str
         Name of the file, for the messages.
+    base_config : dict, optional
+        Base configuration when the study names no ``config`` file (default: built-in vehicle).
 
     Raises
     ------
@@ -225,6 +236,10 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
     if not (isinstance(npts, int) and not isinstance(npts, bool) and npts >= 2):
         errors.append(f"[study] rpm_points must be an integer >= 2, got {npts!r}")
         npts = 121
+    steps = st.get("steps", list(MAIN_STEPS))
+    if not (isinstance(steps, list) and steps and all(x in MAIN_STEPS for x in steps)):
+        errors.append(f"[study] steps must be a non-empty list from {list(MAIN_STEPS)}, got {steps!r}")
+        steps = list(MAIN_STEPS)
     sweep_kw = {k: v for k, v in sw.items() if k in SWEEP_KEYS}
     try:
         sweep_options(sweep_kw)
@@ -241,7 +256,7 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
             if base_dir is not None and not p.is_absolute():
                 p = Path(base_dir) / p
             cfg_path = p
-        base = load_config(cfg_path)
+        base = load_config(cfg_path) if cfg_path is not None or base_config is None else base_config
         for item in _overrides(errors, "[study]", st.get("set")):
             base = apply_override(base, item)
     except ModelError as exc:
@@ -325,10 +340,10 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
         raise ConfigError(f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
                           + "\n".join(f"  - {e}" for e in errors))
     return Study(name, (float(rpm[0]), float(rpm[1])), int(npts), tuple(conds), sweep_kw, tuple(names),
-                 tuple(cases))
+                 tuple(cases), base, tuple(x for x in MAIN_STEPS if x in steps))
 
 
-def load_study(path: str | Path) -> Study:
+def load_study(path: str | Path, base_config: dict | None = None) -> Study:
     """Read and check a study file (see :func:`parse_study`)."""
     p = Path(path)
     try:
@@ -338,7 +353,15 @@ def load_study(path: str | Path) -> Study:
         raise ConfigError(f"study file {str(p)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"study file {str(p)!r} is not valid TOML: {exc}") from None
-    return parse_study(data, p.parent, str(p))
+    return parse_study(data, p.parent, str(p), base_config)
+
+
+def default_study(base_config: dict | None = None) -> Study:
+    """The built-in main study (``hbtool/config/study.toml``): clutches A, B, C, WOT and coast."""
+    from importlib.resources import as_file, files
+
+    with as_file(files("hbtool.config") / "study.toml") as path:
+        return load_study(path, base_config)
 
 
 def study_tasks(study: Study) -> list[Task]:

@@ -102,7 +102,7 @@ class SweepOptions:
     stability: bool = True
     stability_harmonics: int = 16
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
-    max_segments: int = 40
+    max_segments: int = 200
     check_points: int = 4
     spot_checks: int = 0
     max_wall_time: float = math.inf

@@ -13,8 +13,8 @@ def register(sub) -> None:
         "map", help="rattle map: engine speed x a design parameter",
         description="Run one engine-speed sweep (as `hbtool sweep`) per value of a config key and map the "
         "impact type of the unloaded and engaged pairs over (engine speed, value).",
-        epilog="example: hbtool map --clutch A --condition wot --rpm 1000:4000 "
-        "--vary clutches.A.stiffness[3] --range 900:1800 --values 5 --plot map.png")
+        epilog="example: hbtool map --clutch C --condition wot --rpm 2000:2600 "
+        "--vary clutch.C.stiffness[3] --range 400:850 --values 4 --plot map.png")
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
