@@ -180,7 +180,7 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
         def fmt(bands):
             return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
 
-        bif = ", ".join(f"{b['type']} {b['rpm']:.0f}" for b in sm["bifurcations"]) or "none"
+        bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
         spots = sm["spot_checks"]
         agree = f"{sum(c['agree'] for c in spots)} of {len(spots)}" if spots else "-"
         paper = "-"
@@ -202,6 +202,21 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
         lines += ["", "Notes:", *notes]
     lines += ["", f"Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
     return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
+
+
+def _grouped(bifurcations: list[dict], within: float = 50.0) -> list[str]:
+    """Bifurcations of one type closer than ``within`` r/min to the previous one, as one entry:
+    "neimark-sacker 1997" or "neimark-sacker x16 in 1882-1997" (the multiplier count outside
+    the unit circle changing back and forth while a multiplier pair hovers at |mu| = 1)."""
+    out: list[list] = []
+    for b in sorted(bifurcations, key=lambda b: (b["type"], b["rpm"])):
+        if out and out[-1][0] == b["type"] and b["rpm"] - out[-1][2] <= within:
+            out[-1][2] = b["rpm"]
+            out[-1][3] += 1
+        else:
+            out.append([b["type"], b["rpm"], b["rpm"], 1])
+    return [f"{t} {lo:.0f}" if n == 1 else f"{t} x{n} in {lo:.0f}-{hi:.0f}" for t, lo, hi, n in
+            sorted(out, key=lambda g: g[1])]
 
 
 def run_study(study, out_dir: str | Path, *, workers: int | None = None, scheduler=None,

@@ -368,8 +368,11 @@ def study_tasks(study: Study) -> list[Task]:
     """One batch task per case; the key is the case's full configuration and sweep options."""
     from hbtool.analysis.tasks import sweep_task
 
+    # every option spelled out (defaults included), so that the key changes with them
+    opt = study.sweep_options()
+    options = {k: getattr(opt, k) for k in SWEEP_KEYS}
     return [Task(c.name, sweep_task, {"config": c.config, "clutch": c.clutch, "condition": c.condition,
-                                       "rpm_start": study.rpm[0], "rpm_end": study.rpm[1], "options": study.sweep,
+                                       "rpm_start": study.rpm[0], "rpm_end": study.rpm[1], "options": options,
                                        "labels": {"variant": c.variant}})
             for c in study.cases]
 
