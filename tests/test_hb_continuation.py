@@ -112,3 +112,25 @@ def test_frc_convergence_control_in_h_when_the_problem_does_not_fix_it(duffing):
     folds = sorted(p.lam for p in res.branch.special_points if p.kind == "fold")
     folds_fine = sorted(p.lam for p in fine.special_points if p.kind == "fold")
     np.testing.assert_allclose(folds, folds_fine, rtol=1e-4)
+
+
+def test_state_callback_stops_the_branch_where_the_solution_leaves_a_regime(duffing):
+    """The callback sees each point's unknowns; True ends the run (status -4) with the points kept."""
+    prob = HBProblem(duffing, 5)
+    b = prob.basis
+
+    def amplitude(x):
+        return float(np.ptp(b.synthesize(np.asarray(x).reshape(1, -1))[0])) / 2
+
+    seen = []
+
+    def leave(i, lam, x):
+        seen.append((lam, amplitude(x)))
+        return amplitude(x) > 1.0
+
+    br = continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
+                           ContinuationOptions(ds=0.05, ds_max=0.2), stability=False, state_callback=leave)
+    assert br.status == -4 and "callback" in br.message
+    assert len(seen) == br.lam.size
+    amps = [amplitude(prob.reduce(c)) for c in br.coefficients]
+    assert amps[-1] > 1.0 and max(amps[:-1]) <= 1.0

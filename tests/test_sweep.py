@@ -190,3 +190,30 @@ def test_cli_map_bad_input_before_any_sweep(args):
     r = run_cli("map", "--rpm", "1750:1800", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
     assert "Traceback" not in r.stderr
+
+
+def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
+    """Only orbits that leave a flank they touch by more than the clearance count as rattling
+    (where the smoothed impact law is harmless); drag-loaded and grazing orbits do not."""
+    from hbtool.analysis.sweep import IMPACT_LAW_CLEARANCE, _impacting
+    from hbtool.eom.elements import Backlash
+    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    from hbtool.solvers.hb.residual import HBProblem
+
+    g = 5e-5
+    sysm = MechanicalSystem(np.eye(1), np.zeros((1, 1)), np.eye(1), (Backlash(np.ones(1), 1e3, g),),
+                            HarmonicExcitation(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1))))
+    prob = HBProblem(sysm, harmonics=4, samples=64)
+
+    def orbit(mean, amp):
+        c = np.zeros((1, prob.basis.n_coef))
+        c[0, 0], c[0, 1] = mean, amp
+        return prob.reduce(c)
+
+    c = IMPACT_LAW_CLEARANCE * g
+    assert not _impacting(prob, orbit(g + 1e-7, 5e-8), IMPACT_LAW_CLEARANCE)      # pressed on the drive flank
+    assert not _impacting(prob, orbit(g, 0.5 * c), IMPACT_LAW_CLEARANCE)          # grazing
+    assert _impacting(prob, orbit(g, 2 * c), IMPACT_LAW_CLEARANCE)                 # single-sided rattle
+    assert _impacting(prob, orbit(0.0, 1.2 * g), IMPACT_LAW_CLEARANCE)             # double-sided
+    assert _impacting(prob, orbit(-g, 2 * c), IMPACT_LAW_CLEARANCE)                # coast flank
+    assert not _impacting(prob, orbit(0.0, 0.5 * g), IMPACT_LAW_CLEARANCE)         # free flight

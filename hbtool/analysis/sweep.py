@@ -31,6 +31,7 @@ Method (what every result states in its attributes):
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -41,7 +42,7 @@ import numpy as np
 import xarray as xr
 
 from hbtool.eom.driveline import DrivelineModel, driveline_model
-from hbtool.eom.elements import smoothed_contacts
+from hbtool.eom.elements import Backlash, smoothed_contacts
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
 from hbtool.results.metrics import driveline_mesh_metrics
@@ -52,6 +53,10 @@ from hbtool.solvers.hb.solve import rate_scaled, solve_periodic
 from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, floquet_of
 
 MESHES = ("engaged", "unloaded")
+#: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
+#: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
+#: widths): drag-loaded contact stays within ~1e-7 m of the flank.
+IMPACT_LAW_CLEARANCE = 0.05
 
 #: Continuation options of a sweep, in the scaled variables of :func:`continue_periodic`
 #: (unknowns / coordinate scales, r/min / start speed); chosen on B-WOT at H = 128.
@@ -74,6 +79,15 @@ class SweepOptions:
         Rate scale alpha of the clutch friction switches (1: the paper's s_C).
     contact_width : float
         Softplus width of both contact laws relative to the half backlash (0: exact).
+    impact_width : float
+        Softplus width (relative to b/2) of both contact laws on stretches where a pair
+        clearly rattles (0: the exact law there too). Where a continuation segment on the
+        exact law stops at an orbit that leaves a flank it touches by more than
+        :data:`IMPACT_LAW_CLEARANCE` b/2, the sweep continues on this smoothed law while
+        that holds, then returns to the exact law by a Newton polish (:func:`solve_periodic`
+        from the smoothed orbit) and records how much the polish changed the P-P
+        deflections (``law_switches`` attribute); every point says its law
+        (``contact_width`` variable). Band edges (grazing) are always on the exact law.
     stability : bool
         Hill's method at every point, period-doubling / Neimark-Sacker detection.
     stability_harmonics : int
@@ -99,6 +113,7 @@ class SweepOptions:
     samples: int | None = None
     friction_rate: float = 0.1
     contact_width: float = 0.0
+    impact_width: float = 1e-3
     stability: bool = True
     stability_harmonics: int = 16
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
@@ -117,6 +132,8 @@ class SweepOptions:
             raise ModelError(f"friction_rate must be in (0, 1], got {self.friction_rate!r}")
         if not (math.isfinite(self.contact_width) and 0 <= self.contact_width < 1):
             raise ModelError(f"contact_width must be in [0, 1) (relative to b/2), got {self.contact_width!r}")
+        if not (math.isfinite(self.impact_width) and 0 <= self.impact_width < 1):
+            raise ModelError(f"impact_width must be in [0, 1) (relative to b/2), got {self.impact_width!r}")
         if self.stability_harmonics < 1:
             raise ModelError(f"stability_harmonics must be >= 1, got {self.stability_harmonics!r}")
         if not self.bridge_steps or any(not (math.isfinite(s) and s > 0) for s in self.bridge_steps):
@@ -158,12 +175,49 @@ class SweepResult:
         return self.status == "complete"
 
 
-def sweep_system(model: DrivelineModel, options: SweepOptions):
-    """The driveline system with the sweep's laws (friction rate, contact width)."""
+def sweep_system(model: DrivelineModel, options: SweepOptions, width: float | None = None):
+    """The driveline system with the sweep's laws (friction rate, contact width; ``width``
+    [m] overrides the options' contact width, 0 for the exact law)."""
     els = rate_scaled(model.system.elements, options.friction_rate)
-    if options.contact_width > 0:
-        els = smoothed_contacts(els, options.contact_width * 0.5 * model.case.driveline.mesh.backlash)
+    w = options.contact_width * 0.5 * model.case.driveline.mesh.backlash if width is None else width
+    if w > 0:
+        els = smoothed_contacts(els, w)
     return replace(model.system, elements=tuple(els))
+
+
+@dataclass(frozen=True, eq=False)
+class _Law:
+    """One contact law of a sweep: its system, HB problem and continuation parameter."""
+
+    system: Any
+    problem: HBProblem
+    param: FrequencyParameter
+    width: float  # softplus width [m], 0: exact
+
+    @classmethod
+    def build(cls, model: DrivelineModel, opt: SweepOptions, factor: float, width: float | None = None) -> "_Law":
+        sysw = sweep_system(model, opt, width)
+        prob = HBProblem(sysw, harmonics=int(opt.harmonics), samples=opt.time_samples)
+        w = opt.contact_width * 0.5 * model.case.driveline.mesh.backlash if width is None else width
+        return cls(sysw, prob, FrequencyParameter(prob, factor), float(w))
+
+
+def _impacting(problem: HBProblem, x: np.ndarray, clearance: float) -> bool:
+    """True when some contact element's orbit touches a flank and also leaves it by more
+    than ``clearance`` (relative to the gap): a clear single- or double-sided rattle, from
+    the retained unknowns ``x`` in physical units. Drag-loaded contact and near-grazing
+    orbits (the cases a smoothed law misclassifies) are not."""
+    b = problem.basis
+    q = np.asarray(x, float).reshape(problem.n_retained, b.n_coef)
+    z = b.synthesize(problem._w @ q)
+    for i, e in enumerate(problem.system.elements):
+        if not isinstance(e, Backlash):
+            continue
+        g, c = e.gap, clearance * e.gap
+        lo, hi = float(z[i].min()), float(z[i].max())
+        if (hi > g and lo < g - c) or (lo < -g and hi > -g + c):
+            return True
+    return False
 
 
 def _mesh_metrics(system, coefficients, omega, half_gap, samples):
@@ -227,12 +281,15 @@ def sweep_case(
         raise ModelError("sweeps with an engine torque map vary the excitation amplitude with speed; "
                          "not supported by the frequency continuation yet (use the held torque)")
     model = driveline_model(case.at_rpm(float(rpm_start)))
-    sysw = sweep_system(model, opt)
     h, n = int(opt.harmonics), opt.time_samples
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
-    problem = HBProblem(sysw, harmonics=h, samples=n)
+    law = _Law.build(model, opt, factor)
+    sysw = law.system
+    impact_law = None
+    if opt.impact_width > 0 and opt.contact_width == 0:
+        impact_law = _Law.build(model, opt, factor, opt.impact_width * 0.5 * case.driveline.mesh.backlash)
+    laws = (law, impact_law)
     tol = opt.continuation.newton_tol  # direct solves to the corrector's tolerance
-    param = FrequencyParameter(problem, factor)
 
     acc = _Trace()
     status, message = "complete", "reached the end of the range"
@@ -262,14 +319,14 @@ def sweep_case(
                            labels=labels)
         if r0 != float(rpm_start):
             back = _Trace()
-            st, msg = _trace(back, param, problem, sysw, opt, factor, r0, float(rpm_start), sol.coefficients,
+            st, msg = _trace(back, laws, opt, factor, r0, float(rpm_start), sol.coefficients,
                              progress, tol, t0 + opt.max_wall_time)
             acc.extend_reversed(back)
             if st != "complete":
                 status, message = st, msg + " (tracing from the start point back to the range start)"
         if status != "interrupted":
             fwd = _Trace()
-            st, msg = _trace(fwd, param, problem, sysw, opt, factor, r0, float(rpm_end), sol.coefficients,
+            st, msg = _trace(fwd, laws, opt, factor, r0, float(rpm_end), sol.coefficients,
                              progress, tol, t0 + opt.max_wall_time)
             acc.extend(fwd, skip_first=r0 != float(rpm_start))
             if st != "complete":
@@ -295,13 +352,16 @@ class _Trace:
         self.specials: list[SpecialPoint] = []
         self.gaps: list[tuple[float, float]] = []
         self.segment_msgs: list[str] = []
+        self.width: list[np.ndarray] = []
+        self.law_switches: list[dict[str, Any]] = []
 
     @property
     def n_points(self) -> int:
         return sum(r.size for r in self.rpm)
 
-    def add(self, rpm, coef, stable, maxmu, res, arc, message) -> None:
+    def add(self, rpm, coef, stable, maxmu, res, arc, message, width=0.0) -> None:
         off = float(self.arc[-1][-1]) if self.arc else 0.0
+        self.width.append(np.broadcast_to(np.asarray(width, float), np.shape(rpm)).copy())
         self.rpm.append(np.asarray(rpm, float))
         self.coef.append(np.asarray(coef, float))
         self.stable.append(np.asarray(stable, bool))
@@ -310,10 +370,11 @@ class _Trace:
         self.arc.append(np.asarray(arc, float) - (arc[0] if len(arc) else 0.0) + off)
         self.segment_msgs.append(message)
 
-    def add_branch(self, br) -> None:
+    def add_branch(self, br, width: float = 0.0) -> None:
         fl = [f.max_multiplier if f is not None else np.nan for f in br.floquet]
+        law = "exact law" if width == 0 else f"contact law smoothed over {width:.2g} m"
         self.add(br.lam, br.coefficients, br.stable, fl, br.result.residual_norm, br.result.arclength,
-                 f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min: {br.message}")
+                 f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({law}): {br.message}", width)
         n_before = self.n_points - br.lam.size
         self.specials.extend(replace(p, index=p.index + n_before) for p in br.special_points)
 
@@ -323,31 +384,41 @@ class _Trace:
             sl = slice(1, None) if (skip_first and k == 0) else slice(None)
             if other.rpm[k][sl].size:
                 self.add(other.rpm[k][sl], other.coef[k][sl], other.stable[k][sl], other.maxmu[k][sl],
-                         other.res[k][sl], other.arc[k][sl], other.segment_msgs[k])
+                         other.res[k][sl], other.arc[k][sl], other.segment_msgs[k], other.width[k][sl])
         shift = n_before - (1 if skip_first else 0)
         self.specials.extend(replace(p, index=p.index + shift) for p in other.specials)
         self.gaps.extend(other.gaps)
+        self.law_switches.extend(other.law_switches)
 
     def extend_reversed(self, other: "_Trace") -> None:
         n, n_before = other.n_points, self.n_points
         for k in reversed(range(len(other.rpm))):
             self.add(other.rpm[k][::-1], other.coef[k][::-1], other.stable[k][::-1], other.maxmu[k][::-1],
-                     other.res[k][::-1], -other.arc[k][::-1], other.segment_msgs[k])
+                     other.res[k][::-1], -other.arc[k][::-1], other.segment_msgs[k], other.width[k][::-1])
         self.specials.extend(replace(p, index=n_before + max(n - 2 - p.index, 0)) for p in other.specials)
         self.gaps.extend(other.gaps)
+        self.law_switches.extend(other.law_switches)
 
 
-def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
+def _trace(acc: _Trace, laws: tuple, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
            coef0, progress, tol, deadline: float = math.inf) -> tuple[str, str]:
-    """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early."""
+    """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early, on
+    the smoothed impact law while a pair clearly rattles (see ``impact_width``)."""
+    exact, smooth = laws
     h, n = int(opt.harmonics), opt.time_samples
     direction = 1.0 if rpm_end > rpm0 else -1.0
     rpm, coef = rpm0, coef0
+    law = exact
     cb = None if progress is None else (lambda i, lam: progress(lam))
 
     def out_of_time() -> tuple[str, str]:
         at = f" at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else ""
         return "partial", f"the sweep's wall-time budget of {opt.max_wall_time:g} s was used up{at}"
+
+    def stopped_impacting(i: int, lam: float, x: np.ndarray) -> bool:
+        # back to the exact law while the orbit is still clear of grazing: the polish at a
+        # grazing point fails like the exact continuation there
+        return i > 0 and not _impacting(law.problem, x, IMPACT_LAW_CLEARANCE)
 
     for _seg in range(opt.max_segments):
         left = deadline - time.perf_counter()
@@ -355,29 +426,46 @@ def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, 
             return out_of_time()
         cont = opt.continuation if not math.isfinite(left) else replace(
             opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
-        br = continue_periodic(param, problem.reduce(coef), rpm, rpm_end, cont,
-                               stability=opt.stability, stability_harmonics=opt.stability_harmonics, callback=cb)
+        on_smooth = law is smooth and smooth is not None
+        br = continue_periodic(law.param, law.problem.reduce(coef), rpm, rpm_end, cont,
+                               stability=opt.stability, stability_harmonics=opt.stability_harmonics, callback=cb,
+                               state_callback=stopped_impacting if on_smooth else None)
         if br.lam.size:
-            acc.add_branch(br)
+            acc.add_branch(br, law.width)
         if br.status == -3:
             return "interrupted", f"interrupted at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else "interrupted"
         if br.success:
             return "complete", "reached the end of the range"
         if time.perf_counter() >= deadline:
             return out_of_time()
-        # the segment stopped early: bridge from the farthest point reached (the branch may
-        # have turned back before stopping) to a speed a little further on
+        # the segment stopped early: from the farthest point reached (the branch may have
+        # turned back before stopping)
         if br.lam.size:
             idx = int(np.argmax(br.lam * direction))
             last_rpm, last_coef = float(br.lam[idx]), br.coefficients[idx]
         else:
             last_rpm, last_coef = rpm, coef
+        if on_smooth and br.status == -4:
+            # left the double-sided regime: back to the exact law by a Newton polish
+            s = solve_periodic(exact.system, factor * last_rpm, harmonics=h, samples=n, initial=last_coef, tol=tol)
+            if s.success:
+                acc.law_switches.append(_switch_record(smooth, exact, last_coef, s.coefficients, factor * last_rpm,
+                                                       last_rpm))
+                rpm, coef, law = last_rpm, s.coefficients, exact
+                continue
+            law = exact  # the polish failed: bridge on the exact law
+        elif (law is exact and smooth is not None and br.lam.size
+              and _impacting(exact.problem, exact.problem.reduce(last_coef), IMPACT_LAW_CLEARANCE)):
+            # the exact law stops where a pair clearly rattles: go on with the impact law
+            rpm, coef, law = last_rpm, last_coef, smooth
+            acc.law_switches.append({"rpm": last_rpm, "to": "smoothed", "width_m": smooth.width})
+            continue
         bridged = False
         for step in opt.bridge_steps:
             target = last_rpm + direction * step
             if (target - rpm_end) * direction > 0:
                 target = float(rpm_end)
-            s = solve_periodic(sysw, factor * target, harmonics=h, samples=n, initial=last_coef,
+            s = solve_periodic(law.system, factor * target, harmonics=h, samples=n, initial=last_coef,
                                initial_omega=factor * last_rpm, tol=tol)
             if s.success:
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
@@ -388,29 +476,51 @@ def _trace(acc: _Trace, param, problem, sysw, opt: SweepOptions, factor: float, 
             target = last_rpm + direction * max(opt.bridge_steps)
             if (target - rpm_end) * direction > 0:
                 target = float(rpm_end)
-            s = solve_periodic(sysw, factor * target, harmonics=h, samples=n, validate=True, tol=tol)
+            s = solve_periodic(exact.system, factor * target, harmonics=h, samples=n, validate=True, tol=tol)
             if s.success:
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
-                rpm, coef, bridged = target, s.coefficients, True
+                rpm, coef, bridged, law = target, s.coefficients, True, exact
         if not bridged:
             return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
                                f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there converged")
         if rpm == float(rpm_end):
             # the bridge landed on the end of the range: that point is the last segment
-            fl = floquet_of(problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
+            fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
             acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
                     [fl.max_multiplier if fl is not None else np.nan], [s.residual], [0.0],
-                    f"{rpm:.1f} r/min: direct solve at the end of the range")
+                    f"{rpm:.1f} r/min: direct solve at the end of the range", law.width)
             if progress is not None:
                 progress(rpm)
             return "complete", "reached the end of the range"
     return "partial", f"{opt.max_segments} continuation segments used up"
 
 
+def _switch_record(smooth: _Law, exact: _Law, coef_s, coef_e, omega: float, rpm: float) -> dict[str, Any]:
+    """How much the polish from the smoothed to the exact law changed the mesh metrics."""
+    n = smooth.problem.basis.samples
+    half_gap = next(e.gap for e in exact.system.elements if isinstance(e, Backlash))
+    ms = _mesh_metrics(smooth.system, coef_s, omega, half_gap, n)
+    me = _mesh_metrics(exact.system, coef_e, omega, half_gap, n)
+    rec: dict[str, Any] = {"rpm": rpm, "to": "exact", "width_m": smooth.width}
+    for k in MESHES:
+        rec[f"{k}_pp_disp_change"] = abs(ms[k]["pp_disp"] / me[k]["pp_disp"] - 1.0)
+        rec[f"{k}_impact_same"] = ms[k]["impact"] == me[k]["impact"]
+    return rec
+
+
 def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, interrupted=False, factor=None,
             labels=None) -> SweepResult:
-    sysw = sweep_system(model, opt)
     n_pts = acc.n_points
+    width = np.concatenate(acc.width) if n_pts else np.zeros(0)
+    systems: dict[float, Any] = {}  # contact width [m] -> (system, its 2H problem)
+
+    def system_at(i: int):
+        w = float(width[i])
+        if w not in systems:
+            sw = sweep_system(model, opt, w)
+            systems[w] = (sw, HBProblem(sw, harmonics=2 * opt.harmonics, samples=2 * opt.time_samples))
+        return systems[w]
+
     rpm = np.concatenate(acc.rpm) if n_pts else np.zeros(0)
     coef = np.concatenate(acc.coef) if n_pts else np.zeros((0, model.system.n_dof, 2 * opt.harmonics + 1))
     segment = np.concatenate([np.full(r.size, i, np.int32) for i, r in enumerate(acc.rpm)]) if n_pts \
@@ -419,20 +529,21 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     factor = factor if factor is not None else model.firing_omega / case.operating.rpm
     mets = []
     trunc = np.full(n_pts, np.nan)
-    problem2 = HBProblem(sysw, harmonics=2 * opt.harmonics, samples=2 * opt.time_samples) if n_pts else None
     try:
         for i in range(n_pts):
-            mets.append(_mesh_metrics(sysw, coef[i], factor * rpm[i], half_gap, opt.time_samples))
+            sw, problem2 = system_at(i)
+            mets.append(_mesh_metrics(sw, coef[i], factor * rpm[i], half_gap, opt.time_samples))
             trunc[i] = _truncation_residual(problem2, coef[i], factor * rpm[i])
     except KeyboardInterrupt:
         interrupted = True
         status, message = "interrupted", message
         n_keep = len(mets)
         rpm, coef, segment, trunc = rpm[:n_keep], coef[:n_keep], segment[:n_keep], trunc[:n_keep]
+        width = width[:n_keep]
         n_pts = n_keep
     checks = []
     if n_pts and opt.check_points and not interrupted:
-        checks = _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap)
+        checks = _check_in_h(lambda i: system_at(i)[0], opt, rpm, coef, mets, factor, half_gap)
     stable = np.concatenate(acc.stable)[:n_pts] if n_pts else np.zeros(0, bool)
     maxmu = np.concatenate(acc.maxmu)[:n_pts] if n_pts else np.zeros(0)
     resid = np.concatenate(acc.res)[:n_pts] if n_pts else np.zeros(0)
@@ -442,6 +553,9 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
         spots = _spot_checks(model.system, opt, rpm, coef, mets, factor)
     ds = sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, acc.specials, acc.gaps,
                        checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {})
+    ds["contact_width"] = (("point",), width, {"units": "m", "long_name": "softplus width of the contact laws "
+                                               "at this point (0: the exact law)"})
+    ds.attrs["law_switches"] = json.dumps(acc.law_switches, default=float)
     ds = _with_spot_checks(ds, spots)
     return SweepResult(ds, status, message, time.perf_counter() - t0)
 
@@ -502,7 +616,7 @@ def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset
     return ds
 
 
-def _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, Any]]:
+def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, Any]]:
     """Re-solve a few points at 2H; compare P-P deflections and impact types."""
     n_pts = rpm.size
     idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
@@ -510,6 +624,7 @@ def _check_in_h(sysw, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, 
     out = []
     for i in idx:
         om = factor * rpm[i]
+        sysw = system_at(i)
         s = solve_periodic(sysw, om, harmonics=h2, samples=n2, initial=coef[i], tol=opt.continuation.newton_tol)
         rec: dict[str, Any] = {"rpm": float(rpm[i]), "converged": bool(s.success)}
         if s.success:
@@ -560,7 +675,9 @@ def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid
         "harmonics": opt.harmonics, "time_samples": opt.time_samples,
         "friction_rate": opt.friction_rate, "contact_width_rel": opt.contact_width,
         "laws": (f"clutch friction switches at rate scale {opt.friction_rate:g}; contact laws "
-                 + ("exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2")),
+                 + ("exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2")
+                 + (f" (softplus of width {opt.impact_width:g} b/2 where a pair clearly rattles)"
+                    if opt.contact_width == 0 and opt.impact_width > 0 else "")),
         "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)" if opt.stability else "none",
         "gaps_rpm": [list(g) for g in gaps], "segments": segment_msgs,
         "h_checks": checks, "options": opts, "continuation_options": asdict(opt.continuation),
@@ -620,8 +737,6 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
 
 
 def _json_attr(v):
-    import json
-
     if isinstance(v, str):
         try:
             return json.loads(v) if v else []

@@ -219,6 +219,7 @@ def continue_periodic(
     stability: bool = True,
     stability_harmonics: int | None = None,
     callback: Callable[[int, float], bool | None] | None = None,
+    state_callback: Callable[[int, float, NDArray], bool | None] | None = None,
 ) -> HBBranch:
     """Trace periodic solutions over lam by pseudo-arc-length continuation.
 
@@ -236,6 +237,9 @@ def continue_periodic(
         Harmonics of the Hill perturbation basis (default: those of the problem).
     callback : callable, optional
         ``callback(index, lam)`` after each accepted point; True stops the run.
+    state_callback : callable, optional
+        ``state_callback(index, lam, x)`` with the point's retained unknowns (physical
+        units); True stops the run (status -4), e.g. when the solution leaves a regime.
 
     Returns
     -------
@@ -268,7 +272,13 @@ def continue_periodic(
     monitors = {}
     if stability:
         monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))}
-    cb = None if callback is None else (lambda i, u, mu: callback(i, mu * lam_ref))
+    cb = None
+    if callback is not None or state_callback is not None:
+        def cb(i, u, mu):
+            stop = bool(callback(i, mu * lam_ref)) if callback is not None else False
+            if state_callback is not None:
+                stop = bool(state_callback(i, mu * lam_ref, u * xs)) or stop
+            return stop
     opt = options or ContinuationOptions()
     if opt.lam_bounds is not None:
         from dataclasses import replace
