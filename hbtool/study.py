@@ -155,7 +155,7 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
     opt = study.sweep_options()
     lines = [f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
              f"(N = {opt.time_samples}), exact contact laws, clutch friction switches at rate scale "
-             f"{opt.friction_rate:g}, Hill stability; time-domain spot checks: 3 periods on the paper's laws "
+             f"{opt.friction_rate:g}, Hill stability; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
              "started on the HB orbit, at the middle of every rattle band and at "
              f"{opt.spot_checks} points spread over the sweep. A sweep that stops early keeps its points "
              "(status partial, the reason in the message).", "",
@@ -200,7 +200,7 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
                 notes.append(f"- {case.name} at {c['rpm']:.0f} r/min, time domain: {c['problems']}")
     if notes:
         lines += ["", "Notes:", *notes]
-    lines += ["", f"Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
+    lines += ["", "Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
     return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
 
 

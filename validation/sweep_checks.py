@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 from pathlib import Path
 
@@ -34,18 +35,23 @@ HERE = Path(__file__).resolve().parent / "results"
 #: the re-solve at 2H moves the unloaded P-P deflection by up to ~1 %, i.e. ~3e-9 m
 #: (benchmarks/results/sweep.md), so a margin this small has no reliable sign
 GRAZING_M = 1e-9
+#: periods of the time-domain runs started on the HB orbit (--method orbit)
+ORBIT_PERIODS = 20
 SWEEPS = HERE / "sweeps"
 CACHE = HERE / "cache"
 
 
-def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0)) -> xr.Dataset:
-    """The sweep of ``name`` ("B-wot"), computed once and cached as NetCDF."""
+def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0) -> xr.Dataset:
+    """The sweep of ``name`` ("B-wot"), computed once and cached as NetCDF; with
+    ``orbit_points`` its own time-domain spot checks (ORBIT_PERIODS periods from the HB
+    orbit) at that many spread speeds and every rattle band's middle."""
     SWEEPS.mkdir(parents=True, exist_ok=True)
     path = SWEEPS / f"{name}.nc"
     if path.exists():
         return xr.load_dataset(path, engine="scipy")
     clutch, cond = name.split("-")
-    res = sweep_case(vehicle.case(clutch, cond), *rpm_range, SweepOptions(), labels={"clutch": clutch})
+    opt = SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
+    res = sweep_case(vehicle.case(clutch, cond), *rpm_range, opt, labels={"clutch": clutch})
     res.dataset.to_netcdf(path, engine="scipy")
     return res.dataset
 
@@ -70,8 +76,43 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
     return out
 
 
-def check_case(vehicle, name: str, points: int) -> dict:
-    ds = load_sweep(vehicle, name)
+def orbit_rows(ds: xr.Dataset) -> list[dict]:
+    """Rows from the sweep's own spot checks (time domain started on the HB orbit)."""
+    rows = []
+    for c in range(ds.sizes["check"]):
+        i = int(ds["check_point"].values[c])
+        hb = {k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
+              for j, k in enumerate(("engaged", "unloaded"))}
+        td_imp = [int(x) for x in ds["check_td_impact"].values[c]]
+        met = {k: {"impact": IMPACT_NAMES.get(td_imp[j], "?"), "pp_disp": float(ds["check_td_pp_disp"].values[c, j])}
+               for j, k in enumerate(("engaged", "unloaded"))}
+        drift = float(ds["check_drift"].values[c])
+        same = all(hb[k]["impact"] == met[k]["impact"] for k in hb)
+        stable = bool(ds["stable"].values[i])
+        margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
+        if bool(ds["check_agree"].values[c]):
+            verdict = "agree"
+        elif abs(margin) < GRAZING_M and not same:
+            verdict = "grazing"
+        elif not stable:
+            verdict = "HB unstable"
+        elif same:
+            verdict = f"same impacts, {ds['check_problems'].values[c]}"
+        else:
+            verdict = "**disagree**"
+        td = {"metrics": met, "status": f"from the HB orbit, drift {drift:.1e}", "period_multiple": 1,
+              "periodic": True, "wall_time_s": math.nan}
+        rows.append({"rpm": float(ds["rpm"].values[i]), "hb": hb, "td": td, "stable": stable, "verdict": verdict,
+                     "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
+    rows.sort(key=lambda r: r["rpm"])
+    return rows
+
+
+def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
+    ds = load_sweep(vehicle, name, orbit_points=points if method == "orbit" else 0)
+    if "check_rpm" in ds:
+        return {"name": name, "summary": sweep_summary(ds), "rows": orbit_rows(ds), "dataset": ds,
+                "method": f"orbit ({ORBIT_PERIODS} periods from the HB orbit)"}
     rpm = ds["rpm"].values
     targets = np.linspace(rpm.min(), rpm.max(), points)
     rows = []
@@ -104,7 +145,8 @@ def check_case(vehicle, name: str, points: int) -> dict:
             verdict = "**disagree**"
         rows.append({"rpm": r, "hb": hb, "td": tdr, "stable": stable, "verdict": verdict,
                      "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
-    return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds}
+    return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds,
+            "method": "rest (simulate_steady_state from the static equilibrium)"}
 
 
 def figure(res: dict, path: Path) -> None:
@@ -137,19 +179,26 @@ def write_report(results: list[dict]) -> None:
              "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
              f"Verdict *grazing*: the impact types differ and the HB orbit is within {GRAZING_M:g} m of the "
              "drive flank (|unloaded margin|), i.e. at grazing, where neither solver resolves the type.", "",
-             "| case | sweep points | sweep status | bridged gaps | wall [s] | agree | grazing | HB unstable / TD not "
-             "T-periodic | disagree |", "|---|---|---|---|---|---|---|---|---|"]
+             "Two time-domain methods: *rest*, the validator `simulate_steady_state` from the static equilibrium "
+             "(hundreds of periods, the independent check), and *orbit*, the sweep's own spot checks "
+             f"(`SweepOptions.spot_checks`) run for {ORBIT_PERIODS} periods on the paper's laws from the HB "
+             "orbit (`orbit_check`: period-map drift <= 0.05, same impact types, P-P deflections within 5 %), "
+             "at evenly spread speeds and the middle of every rattle band; used where the validator from rest "
+             "costs hours (rattling cases need up to 600 periods per speed).", "",
+             "| case | method | sweep points | sweep status | bridged gaps | wall [s] | agree | grazing | HB unstable / TD not "
+             "T-periodic | other | disagree |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for res in results:
         s = res["summary"]
         v = [r["verdict"] for r in res["rows"]]
-        lines.append(f"| {res['name']} | {s['points']} | {s['status']} | {len(s['gaps'])} | {s['wall_time_s']:.0f} | "
-                     f"{v.count('agree')} of {len(v)} | {v.count('grazing')} | "
-                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |")
+        other = len(v) - sum(v.count(k) for k in ("agree", "grazing", "HB unstable", "TD not T-periodic", "**disagree**"))
+        lines.append(f"| {res['name']} | {res['method'].split()[0]} | {s['points']} | {s['status']} | {len(s['gaps'])} | "
+                     f"{s['wall_time_s']:.0f} | {v.count('agree')} of {len(v)} | {v.count('grazing')} | "
+                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {other} | {v.count('**disagree**')} |")
     lines.append("")
     for res in results:
         s = res["summary"]
         n_agree = sum(r["verdict"] == "agree" for r in res["rows"])
-        lines += [f"## {res['name']}", "",
+        lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}.", "",
                   f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
                   f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
                   f"{s['rattle']['engaged'] or 'none'}. Bifurcations: {s['bifurcations'] or 'none'}.", "",
@@ -166,9 +215,12 @@ def write_report(results: list[dict]) -> None:
             lines.append(f"| {r['rpm']:.1f} | {r['hb']['unloaded']['impact']} / {r['hb']['engaged']['impact']} | {tdi} | "
                          f"{r['td']['status']} (x{r['td']['period_multiple']}) | {'yes' if r['stable'] else 'no'} | "
                          f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['verdict']} |")
-        tdw = [r["td"]["wall_time_s"] for r in res["rows"]]
-        lines += ["", f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
-                      f"(min {np.min(tdw):.1f}, max {np.max(tdw):.1f}).", ""]
+        tdw = [r["td"]["wall_time_s"] for r in res["rows"] if np.isfinite(r["td"]["wall_time_s"])]
+        if tdw:
+            lines += ["", f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
+                          f"(min {np.min(tdw):.1f}, max {np.max(tdw):.1f}).", ""]
+        else:
+            lines += [""]
     (HERE / "sweep_checks.md").write_text("\n".join(lines) + "\n")
 
 
@@ -176,6 +228,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="B-wot,A-wot,C-wot,A-coast,B-coast,C-coast")
     ap.add_argument("--points", type=int, default=20)
+    ap.add_argument("--method", choices=("rest", "orbit"), default="rest",
+                    help="time domain for sweeps computed now: from rest (validator) or from the HB orbit")
     a = ap.parse_args()
     vehicle = load_vehicle()
     results = []
@@ -184,7 +238,7 @@ def main() -> None:
     names += [p.stem for p in sorted(SWEEPS.glob("*.nc")) if p.stem not in names]
     for name in names:
         t0 = time.perf_counter()
-        res = check_case(vehicle, name, a.points)
+        res = check_case(vehicle, name, a.points, a.method)
         figure(res, HERE / f"sweep_{name}.png")
         results.append(res)
         print(f"{name}: done in {time.perf_counter() - t0:.0f} s", flush=True)

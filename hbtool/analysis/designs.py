@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -345,15 +344,10 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
 
 def load_study(path: str | Path, base_config: dict | None = None) -> Study:
     """Read and check a study file (see :func:`parse_study`)."""
+    from hbtool.config import read_toml
+
     p = Path(path)
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"study file {str(p)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"study file {str(p)!r} is not valid TOML: {exc}") from None
-    return parse_study(data, p.parent, str(p), base_config)
+    return parse_study(read_toml(p, "study file"), p.parent, str(p), base_config)
 
 
 def default_study(base_config: dict | None = None) -> Study:

@@ -103,6 +103,8 @@ class SweepOptions:
         orbit_check`, 3 periods on the paper's laws, started on the HB orbit) at the middle
         of every rattle band of either pair and at this many points spread over the sweep
         (0: none).
+    spot_check_periods : int
+        Periods of each spot check's time-domain run.
     max_wall_time : float
         Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
         points is not cut): beyond it the sweep ends "partial" with every point traced.
@@ -120,6 +122,7 @@ class SweepOptions:
     max_segments: int = 200
     check_points: int = 4
     spot_checks: int = 0
+    spot_check_periods: int = 3
     max_wall_time: float = math.inf
     continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
 
@@ -138,8 +141,8 @@ class SweepOptions:
             raise ModelError(f"stability_harmonics must be >= 1, got {self.stability_harmonics!r}")
         if not self.bridge_steps or any(not (math.isfinite(s) and s > 0) for s in self.bridge_steps):
             raise ModelError(f"bridge_steps must be positive speeds [r/min], got {self.bridge_steps!r}")
-        if self.max_segments < 1 or self.check_points < 0 or self.spot_checks < 0:
-            raise ModelError("max_segments must be >= 1, check_points and spot_checks >= 0")
+        if self.max_segments < 1 or self.check_points < 0 or self.spot_checks < 0 or self.spot_check_periods < 1:
+            raise ModelError("max_segments and spot_check_periods must be >= 1, check_points and spot_checks >= 0")
         if not (isinstance(self.max_wall_time, (int, float)) and self.max_wall_time > 0):
             raise ModelError(f"max_wall_time must be > 0 [s], got {self.max_wall_time!r}")
 
@@ -580,13 +583,14 @@ def _spot_checks(system, opt, rpm, coef, mets, factor) -> list[dict[str, Any]]:
     out = []
     for i in _spot_indices(rpm, impact, opt.spot_checks):
         t0 = time.perf_counter()
-        chk = orbit_check(system, coef[i], factor * rpm[i])
+        chk = orbit_check(system, coef[i], factor * rpm[i], periods=opt.spot_check_periods)
         td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
         out.append({"rpm": float(rpm[i]), "point": i, "agree": chk.agree, "drift": chk.drift,
                     "hb_impact": [int(impact[i, j]) for j in range(len(MESHES))],
                     "td_impact": [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES],
                     "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
-                    "problems": "; ".join(chk.problems), "wall_time_s": time.perf_counter() - t0})
+                    "problems": "; ".join(chk.problems), "periods": opt.spot_check_periods,
+                    "wall_time_s": time.perf_counter() - t0})
     return out
 
 
@@ -613,6 +617,8 @@ def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset
                            {"units": "1", "long_name": "what the time domain disagrees on"}),
     })
     ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
+    ds.attrs["spot_check_method"] = ("time-domain validator (paper's laws) started on the HB orbit, "
+                                     f"{spots[0]['periods']} periods")
     return ds
 
 

@@ -52,15 +52,16 @@ def default_config() -> dict[str, Any]:
     return tomllib.loads(default_config_text())
 
 
-def _read_toml(path: str | Path) -> dict[str, Any]:
+def read_toml(path: str | Path, kind: str = "config file") -> dict[str, Any]:
+    """The parsed TOML file; a missing or malformed file is a :class:`ConfigError` naming ``kind``."""
     p = Path(path)
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
-        raise ConfigError(f"config file {str(p)!r} does not exist") from None
+        raise ConfigError(f"{kind} {str(p)!r} does not exist") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {str(p)!r} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{kind} {str(p)!r} is not valid TOML: {exc}") from None
 
 
 def _merge(base: dict, extra: dict, where: str = "") -> dict:
@@ -151,7 +152,7 @@ def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -
     """The configuration dictionary: default, merged with ``path``, then ``overrides``."""
     cfg = default_config()
     if path is not None:
-        cfg = _merge(cfg, _read_toml(path))
+        cfg = _merge(cfg, read_toml(path))
     for item in overrides:
         cfg = apply_override(cfg, item)
     return cfg

@@ -31,7 +31,6 @@ Every problem (unknown keys, wrong shapes, bad values) is collected and reported
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -187,12 +186,6 @@ def load_problem(path: str | Path) -> tuple[MechanicalSystem, FrequencySweep]:
     system : MechanicalSystem
     sweep : FrequencySweep
     """
-    p = Path(path)
-    try:
-        with p.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise ConfigError(f"problem file {str(p)!r} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"problem file {str(p)!r} is not valid TOML: {exc}") from None
-    return problem_from_dict(data)
+    from hbtool.config import read_toml
+
+    return problem_from_dict(read_toml(path, "problem file"))
