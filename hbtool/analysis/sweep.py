@@ -12,7 +12,10 @@ Method (what every result states in its attributes):
   ``validation/sweep_checks.py`` compare with the time domain on the paper's law.
   Contact smoothing is *not* negligible for the unloaded pair: its drag load presses it
   onto the drive flank by only ~1.4e-7 m and at B-WOT 1800 r/min it stays in contact by
-  8e-9 m, so a width of 5e-8 m already turns "no impact" into "single-sided".
+  8e-9 m, so a width of 5e-8 m already turns "no impact" into "single-sided". Where a pair
+  clearly rattles (it leaves a flank it touches by > 5 % of b/2) that width is harmless and
+  the exact law is what stalls the continuation: there the sweep switches to the smoothed
+  impact law (``impact_width``) and back to the exact law by a Newton polish before grazing.
 - **Continuation.** Pseudo-arc-length in r/min (:func:`hbtool.solvers.hb_continuation.
   continue_periodic`), kinks of the piecewise-smooth branch (contact onset) accepted.
 - **Bridging.** Where the step collapses (the exact contact law near grazing, or where
@@ -100,9 +103,9 @@ class SweepOptions:
         Points re-solved at 2H for the convergence check in H (0: none).
     spot_checks : int
         Time-domain spot checks: the short validator (:func:`hbtool.solvers.hb.solve.
-        orbit_check`, 3 periods on the paper's laws, started on the HB orbit) at the middle
-        of every rattle band of either pair and at this many points spread over the sweep
-        (0: none).
+        orbit_check`, ``spot_check_periods`` periods on the paper's laws, started on the HB
+        orbit) at the middle of every rattle band of either pair and at this many points
+        spread over the sweep (0: none).
     spot_check_periods : int
         Periods of each spot check's time-domain run.
     max_wall_time : float

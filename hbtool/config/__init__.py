@@ -43,17 +43,51 @@ CLUTCH_REQUIRED = ("stiffness", "hysteresis", "positive_angles", "negative_angle
 
 
 def default_config_text() -> str:
-    """The built-in configuration file (the paper's vehicle) as TOML text."""
+    """The built-in configuration file (the paper's vehicle) as TOML text.
+
+    Examples
+    --------
+    >>> from hbtool.config import default_config_text
+    >>> text = default_config_text()
+    >>> text.startswith("# hbtool built-in vehicle"), "[driveline.inertia]" in text
+    (True, True)
+    """
     return resources.files("hbtool.config").joinpath("default.toml").read_text(encoding="utf-8")
 
 
 def default_config() -> dict[str, Any]:
-    """The built-in configuration as a nested dictionary."""
+    """The built-in configuration as a nested dictionary.
+
+    Examples
+    --------
+    >>> from hbtool.config import default_config
+    >>> cfg = default_config()
+    >>> sorted(cfg)
+    ['clutch', 'condition', 'damping', 'drag', 'driveline', 'engine']
+    >>> cfg["engine"]
+    {'cylinders': 4, 'strokes': 4}
+    """
     return tomllib.loads(default_config_text())
 
 
 def read_toml(path: str | Path, kind: str = "config file") -> dict[str, Any]:
-    """The parsed TOML file; a missing or malformed file is a :class:`ConfigError` naming ``kind``."""
+    """The parsed TOML file; a missing or malformed file is a :class:`ConfigError` naming ``kind``.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from hbtool.config import dumps_toml, read_toml
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = os.path.join(tmp, "mine.toml")
+    ...     with open(path, "w") as fh:
+    ...         _ = fh.write(dumps_toml({"driveline": {"inertia": {"flywheel": 0.2}}}))
+    ...     print(read_toml(path))
+    {'driveline': {'inertia': {'flywheel': 0.2}}}
+    >>> read_toml("no-such-file.toml")
+    Traceback (most recent call last):
+    ...
+    hbtool.exceptions.ConfigError: config file 'no-such-file.toml' does not exist
+    """
     p = Path(path)
     try:
         with p.open("rb") as fh:
@@ -149,7 +183,21 @@ def apply_override(config: dict[str, Any], assignment: str) -> dict[str, Any]:
 
 
 def load_config(path: str | Path | None = None, overrides: Iterable[str] = ()) -> dict[str, Any]:
-    """The configuration dictionary: default, merged with ``path``, then ``overrides``."""
+    """The configuration dictionary: default, merged with ``path``, then ``overrides``.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from hbtool.config import dumps_toml, load_config
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = os.path.join(tmp, "mine.toml")
+    ...     with open(path, "w") as fh:
+    ...         _ = fh.write(dumps_toml({"driveline": {"inertia": {"flywheel": 0.2}}}))
+    ...     cfg = load_config(path, overrides=["engine.cylinders=6"])
+    >>> inertia = cfg["driveline"]["inertia"]
+    >>> inertia["flywheel"], inertia["vehicle"], cfg["engine"]["cylinders"]   # vehicle: the default
+    (0.2, 3.28, 6)
+    """
     cfg = default_config()
     if path is not None:
         cfg = _merge(cfg, read_toml(path))
@@ -253,6 +301,18 @@ def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
     ------
     ModelError
         Naming the first invalid field and its value.
+
+    Examples
+    --------
+    >>> from hbtool.config import default_config, vehicle_from_config
+    >>> cfg = default_config()
+    >>> sorted(vehicle_from_config(cfg).clutches)
+    ['A', 'B', 'C']
+    >>> cfg["driveline"]["inertia"]["flywheel"] = -1.0
+    >>> vehicle_from_config(cfg)
+    Traceback (most recent call last):
+    ...
+    hbtool.exceptions.ModelError: driveline.inertia.flywheel must be > 0, got -1.0
     """
     d = cfg["driveline"]
     inertia = Inertias(**{k: _number(x, f"driveline.inertia.{k}") for k, x in d["inertia"].items()})
@@ -338,7 +398,22 @@ def _toml_value(x: Any) -> str:
 
 
 def dumps_toml(cfg: dict[str, Any]) -> str:
-    """Write a nested dictionary of scalars and lists as TOML (tables for sub-dictionaries)."""
+    """Write a nested dictionary of scalars and lists as TOML (tables for sub-dictionaries).
+
+    Examples
+    --------
+    >>> import tomllib
+    >>> from hbtool.config import default_config, dumps_toml
+    >>> print(dumps_toml({"title": "demo", "engine": {"cylinders": 4, "strokes": 4}}))
+    title = "demo"
+    <BLANKLINE>
+    [engine]
+    cylinders = 4
+    strokes = 4
+    <BLANKLINE>
+    >>> tomllib.loads(dumps_toml(default_config())) == default_config()
+    True
+    """
     lines: list[str] = []
 
     def table(node: dict, prefix: str) -> None:

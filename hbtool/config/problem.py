@@ -66,6 +66,13 @@ class FrequencySweep:
         H; None asks for convergence control.
     time_samples : int or None
         AFT samples N; None for the default rule.
+
+    Examples
+    --------
+    >>> from hbtool.config.problem import FrequencySweep
+    >>> sweep = FrequencySweep(omega_start=0.8, omega_end=0.5)
+    >>> sweep.harmonics is None, sweep.time_samples is None
+    (True, True)
     """
 
     omega_start: float
@@ -102,7 +109,26 @@ def _vector(errors: list[str], where: str, value: Any, n: int) -> np.ndarray | N
 
 
 def problem_from_dict(data: dict[str, Any]) -> tuple[MechanicalSystem, FrequencySweep]:
-    """Build and validate a generic problem; raises one ConfigError listing every problem."""
+    """Build and validate a generic problem; raises one ConfigError listing every problem.
+
+    Examples
+    --------
+    >>> from hbtool.config.problem import problem_from_dict
+    >>> data = {
+    ...     "system": {"mass": [[1.0]], "damping": [[0.02]], "stiffness": [[1.0]]},
+    ...     "nonlinearity": [{"type": "cubic_spring", "direction": [1.0], "coefficient": 0.5}],
+    ...     "forcing": {"cos": [0.1]},
+    ...     "continuation": {"omega_start": 0.5, "omega_end": 2.0, "harmonics": 5},
+    ... }
+    >>> system, sweep = problem_from_dict(data)
+    >>> system.n_dof, [e.name for e in system.elements], sweep.harmonics
+    (1, ['cubic_spring_0'], 5)
+    >>> problem_from_dict({"system": {"mass": [[1.0]]},
+    ...                    "continuation": {"omega_start": 1.0, "omega_end": 1.0}})
+    Traceback (most recent call last):
+    ...
+    hbtool.exceptions.ConfigError: invalid problem: missing system.stiffness; continuation.omega_start/omega_end ...
+    """
     errors: list[str] = []
     for key in data:
         if key not in SECTIONS and key != "nonlinearity":
@@ -185,6 +211,21 @@ def load_problem(path: str | Path) -> tuple[MechanicalSystem, FrequencySweep]:
     -------
     system : MechanicalSystem
     sweep : FrequencySweep
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from hbtool.config import dumps_toml
+    >>> from hbtool.config.problem import load_problem
+    >>> problem = {"system": {"mass": [[1.0]], "stiffness": [[1.0]]}, "forcing": {"cos": [0.1]},
+    ...            "continuation": {"omega_start": 0.5, "omega_end": 2.0}}
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = os.path.join(tmp, "problem.toml")
+    ...     with open(path, "w") as fh:
+    ...         _ = fh.write(dumps_toml(problem))
+    ...     system, sweep = load_problem(path)
+    >>> system.dof_names, system.excitation.cos.tolist(), (sweep.omega_start, sweep.omega_end)
+    (('q1',), [[0.1]], (0.5, 2.0))
     """
     from hbtool.config import read_toml
 

@@ -17,13 +17,33 @@ def undamped_modes(mass: NDArray, stiffness: NDArray) -> tuple[NDArray, NDArray]
         eigenvalues are clipped).
     shapes : ndarray, shape (n, n)
         Mass-normalised mode shapes in columns.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.damping import undamped_modes
+    >>> mass = np.eye(2)
+    >>> stiffness = np.array([[1.0, -1.0], [-1.0, 1.0]])   # two unit inertias, one unit spring
+    >>> omega, shapes = undamped_modes(mass, stiffness)
+    >>> np.round(omega, 6).tolist()
+    [0.0, 1.414214]
+    >>> bool(np.allclose(shapes.T @ mass @ shapes, np.eye(2)))
+    True
     """
     lam, phi = scipy.linalg.eigh(stiffness, mass)
     return np.sqrt(np.clip(lam, 0.0, None)), phi
 
 
 def rigid_mode_mask(omega: NDArray, rtol: float = 1e-6) -> NDArray[np.bool_]:
-    """True for the modes whose frequency is zero relative to the highest one."""
+    """True for the modes whose frequency is zero relative to the highest one.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.damping import rigid_mode_mask
+    >>> rigid_mode_mask(np.array([1e-9, 1.0, 10.0])).tolist()
+    [True, False, False]
+    """
     return omega <= rtol * np.max(omega)
 
 
@@ -40,6 +60,16 @@ def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float) -> NDA
     -------
     ndarray, shape (n, n)
         Symmetric; annihilates the rigid-body modes, so damping does not resist steady rotation.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.damping import modal_damping_matrix
+    >>> modal_damping_matrix(np.array([[2.0]]), np.array([[8.0]]), 0.1)   # 2 zeta w m = 2 * 0.1 * 2 * 2
+    array([[0.8]])
+    >>> c = modal_damping_matrix(np.eye(2), np.array([[1.0, -1.0], [-1.0, 1.0]]), 0.05)
+    >>> np.round(c, 6).tolist(), np.round(c @ [1.0, 1.0], 12).tolist()
+    ([[0.070711, -0.070711], [-0.070711, 0.070711]], [0.0, 0.0])
     """
     omega, phi = undamped_modes(mass, stiffness)
     flex = ~rigid_mode_mask(omega)

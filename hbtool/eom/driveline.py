@@ -38,7 +38,16 @@ CLUTCH, SHAFT, ENGAGED, UNLOADED, AXLE = range(5)
 
 
 def deformation_matrix(driveline: Driveline) -> NDArray[np.float64]:
-    """P (5 x 6) with d = P theta."""
+    """P (5 x 6) with d = P theta.
+
+    Examples
+    --------
+    >>> from hbtool.eom.driveline import deformation_matrix
+    >>> from hbtool.model.driveline import Driveline
+    >>> p = deformation_matrix(Driveline())
+    >>> p.shape, p[0].tolist()
+    ((5, 6), [1.0, -1.0, 0.0, 0.0, 0.0, 0.0])
+    """
     r = driveline.radius
     return np.array(
         [
@@ -52,30 +61,81 @@ def deformation_matrix(driveline: Driveline) -> NDArray[np.float64]:
 
 
 def rigid_body_mode(driveline: Driveline) -> NDArray[np.float64]:
-    """The null vector r of P (P r = 0), scaled so that the flywheel entry is 1."""
+    """The null vector r of P (P r = 0), scaled so that the flywheel entry is 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import deformation_matrix, rigid_body_mode
+    >>> from hbtool.model.driveline import Driveline
+    >>> r = rigid_body_mode(Driveline())
+    >>> np.round(r, 4).tolist()
+    [1.0, 1.0, 1.0, -1.2893, -0.7717, -0.7717]
+    >>> bool(np.allclose(deformation_matrix(Driveline()) @ r, 0.0))
+    True
+    """
     return np.array([1.0, 1.0, 1.0, -driveline.unloaded_ratio, -driveline.engaged_ratio, -driveline.engaged_ratio])
 
 
 def mass_matrix(driveline: Driveline) -> NDArray[np.float64]:
-    """M = diag(inertias) [kg m^2]."""
+    """M = diag(inertias) [kg m^2].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import mass_matrix
+    >>> from hbtool.model.driveline import Driveline
+    >>> np.diag(mass_matrix(Driveline())).tolist()
+    [0.138, 0.00576, 0.00453, 0.000523, 0.0078, 3.28]
+    """
     return np.diag(driveline.inertia.as_tuple())
 
 
 def element_stiffnesses(driveline: Driveline, clutch_stiffness: float | None = None) -> NDArray[np.float64]:
-    """Linear element stiffnesses (k_C, k_i, k_g, k_g, k_VE2), meshes in contact."""
+    """Linear element stiffnesses (k_C, k_i, k_g, k_g, k_VE2), meshes in contact.
+
+    Examples
+    --------
+    >>> from hbtool.eom.driveline import element_stiffnesses
+    >>> from hbtool.model.driveline import Driveline
+    >>> element_stiffnesses(Driveline()).tolist()
+    [1838.0, 10000.0, 270000000.0, 270000000.0, 663.0]
+    >>> float(element_stiffnesses(Driveline(), clutch_stiffness=10.1)[0])
+    10.1
+    """
     kc = driveline.clutch_stiffness if clutch_stiffness is None else clutch_stiffness
     kg = driveline.mesh.stiffness
     return np.array([kc, driveline.input_shaft_stiffness, kg, kg, driveline.axle_stiffness])
 
 
 def stiffness_matrix(driveline: Driveline, clutch_stiffness: float | None = None) -> NDArray[np.float64]:
-    """K = P^T diag(k) P of the LTI model (eq. 4)."""
+    """K = P^T diag(k) P of the LTI model (eq. 4).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import rigid_body_mode, stiffness_matrix
+    >>> from hbtool.model.driveline import Driveline
+    >>> k = stiffness_matrix(Driveline())
+    >>> k.shape, bool(np.allclose(k, k.T)), bool(np.allclose(k @ rigid_body_mode(Driveline()), 0.0))
+    ((6, 6), True, True)
+    """
     p = deformation_matrix(driveline)
     return p.T @ np.diag(element_stiffnesses(driveline, clutch_stiffness)) @ p
 
 
 def relative_mass_matrix(driveline: Driveline) -> NDArray[np.float64]:
-    """G^-1 = (P M^-1 P^T)^-1, the mass matrix of the relative coordinates d."""
+    """G^-1 = (P M^-1 P^T)^-1, the mass matrix of the relative coordinates d.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import relative_mass_matrix
+    >>> from hbtool.model.driveline import Driveline
+    >>> g_inv = relative_mass_matrix(Driveline())
+    >>> g_inv.shape, bool(np.all(np.linalg.eigvalsh(g_inv) > 0))
+    ((5, 5), True)
+    """
     p = deformation_matrix(driveline)
     g = p @ np.diag(1.0 / np.asarray(driveline.inertia.as_tuple())) @ p.T
     mr = np.linalg.inv(g)
@@ -89,6 +149,18 @@ def relative_damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[n
     flexible modes of the absolute model (linear clutch stiffness, meshes in contact);
     built in d, it has no component on the rigid-body mode at all.
     ``element``: diag(c).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import relative_damping_matrix
+    >>> from hbtool.model.driveline import Driveline
+    >>> from hbtool.model.vehicle import Damping
+    >>> c = relative_damping_matrix(Driveline(), Damping(model="element", element=(1.0, 2.0, 3.0, 4.0, 5.0)))
+    >>> np.diag(c).tolist()
+    [1.0, 2.0, 3.0, 4.0, 5.0]
+    >>> relative_damping_matrix(Driveline(), Damping(ratio=0.05)).shape
+    (5, 5)
     """
     if damping.model == "modal":
         return modal_damping_matrix(
@@ -98,7 +170,18 @@ def relative_damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[n
 
 
 def damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[np.float64]:
-    """Absolute damping matrix C = P^T C_d P (6 x 6); C r = 0 for the rigid-body mode r."""
+    """Absolute damping matrix C = P^T C_d P (6 x 6); C r = 0 for the rigid-body mode r.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.driveline import damping_matrix, rigid_body_mode
+    >>> from hbtool.model.driveline import Driveline
+    >>> from hbtool.model.vehicle import Damping
+    >>> c = damping_matrix(Driveline(), Damping())
+    >>> c.shape, bool(np.allclose(c @ rigid_body_mode(Driveline()), 0.0))
+    ((6, 6), True)
+    """
     p = deformation_matrix(driveline)
     return p.T @ relative_damping_matrix(driveline, damping) @ p
 
@@ -118,6 +201,14 @@ class DrivelineModel:
         Absolute LTI matrices (stiffness with the linear clutch, meshes in contact).
     load : ndarray, shape (5, 6)
         L = G^-1 P M^-1, mapping body torques to generalised forces in d.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import driveline_model
+    >>> model = driveline_model(load_vehicle().case("A", "wot", 1800))
+    >>> round(model.firing_omega, 3), model.deformation.shape, model.mass_abs.shape
+    (376.991, (5, 6), (6, 6))
     """
 
     case: DrivelineCase
@@ -135,7 +226,20 @@ class DrivelineModel:
 
 
 def body_torques(case: DrivelineCase) -> tuple[NDArray, NDArray, NDArray]:
-    """Mean, cosine and sine body-torque coefficients (6,), (H, 6), (H, 6): engine + drags."""
+    """Mean, cosine and sine body-torque coefficients (6,), (H, 6), (H, 6): engine + drags.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import body_torques
+    >>> case = load_vehicle().case("A", "wot", 1800)
+    >>> mean, cos, sin = body_torques(case)
+    >>> np.round(mean, 2).tolist()
+    [168.9, 0.0, -26.12, 1.35, 20.16, 162.6]
+    >>> cos.shape, round(float(cos[0, 0]), 2), float(cos[0, 1])
+    ((5, 6), -88.41, 0.0)
+    """
     mean = case.drags.body_torques()
     mean[0] += case.torque.mean
     a, b = case.torque.cos_sin()

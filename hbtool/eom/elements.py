@@ -26,7 +26,14 @@ Law = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 
 @runtime_checkable
 class NonlinearElement(Protocol):
-    """What a solver needs of a nonlinear element."""
+    """What a solver needs of a nonlinear element.
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import CubicSpring, NonlinearElement
+    >>> isinstance(CubicSpring([1.0], 2.0), NonlinearElement)
+    True
+    """
 
     name: str
     direction: NDArray[np.float64]
@@ -48,7 +55,19 @@ def _direction(name: str, w) -> NDArray[np.float64]:
 
 @dataclass(frozen=True, eq=False)
 class CubicSpring:
-    """f = coefficient * z^3."""
+    """f = coefficient * z^3.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> spring = CubicSpring(direction=[1.0], coefficient=2.0)
+    >>> spring.degree
+    3
+    >>> f, dfdz, dfdzdot = spring.law(np.array([1.0, -2.0]), np.zeros(2))
+    >>> f.tolist(), dfdz.tolist()
+    ([2.0, -16.0], [6.0, 24.0])
+    """
 
     direction: NDArray[np.float64]
     coefficient: float
@@ -72,6 +91,15 @@ class UnilateralSpring:
     ``law_type="tanh"`` is the one-sided counterpart of the paper's eq. 24,
     f = k (z - gap) (1 + tanh(s (z - gap))) / 2; ``"softplus"`` is
     f = k w log(1 + exp((z - gap)/w)), w = 1/s (monotone and convex); ``sharpness`` s [1/z].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import UnilateralSpring
+    >>> stop = UnilateralSpring(direction=[1.0], stiffness=100.0, gap=0.5)
+    >>> f, dfdz, _ = stop.law(np.array([0.0, 1.0]), np.zeros(2))
+    >>> f.tolist(), dfdz.tolist()
+    ([0.0, 50.0], [0.0, 100.0])
     """
 
     direction: NDArray[np.float64]
@@ -110,6 +138,15 @@ class Backlash:
 
     ``law="tanh"`` uses the smoothed form of the paper's eq. 24 with ``sharpness`` [1/z];
     ``gap`` is the half-clearance (b/2 of a gear mesh).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import Backlash
+    >>> mesh = Backlash(direction=[1.0, -1.0], stiffness=10.0, gap=1.0)
+    >>> f, dfdz, _ = mesh.law(np.array([-3.0, 0.5, 3.0]), np.zeros(3))
+    >>> f.tolist(), dfdz.tolist()
+    ([-20.0, 0.0, 20.0], [10.0, 0.0, 10.0])
     """
 
     direction: NDArray[np.float64]
@@ -135,7 +172,17 @@ class Backlash:
 
 @dataclass(frozen=True, eq=False)
 class TanhFriction:
-    """Regularised dry friction f = force * tanh(zdot / eps)."""
+    """Regularised dry friction f = force * tanh(zdot / eps).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import TanhFriction
+    >>> friction = TanhFriction(direction=[1.0], force=2.0, eps=0.01)
+    >>> f, _, dfdzdot = friction.law(np.zeros(3), np.array([-1.0, 0.0, 1.0]))
+    >>> np.round(f, 6).tolist(), float(dfdzdot[1])
+    ([-2.0, 0.0, 2.0], 200.0)
+    """
 
     direction: NDArray[np.float64]
     force: float
@@ -158,7 +205,19 @@ class TanhFriction:
 
 @dataclass(frozen=True, eq=False)
 class ClutchElement:
-    """The multi-staged clutch damper law T_C(z, zdot) of :mod:`hbtool.model.clutch`."""
+    """The multi-staged clutch damper law T_C(z, zdot) of :mod:`hbtool.model.clutch`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import ClutchElement
+    >>> from hbtool.model.clutch import ClutchDamper
+    >>> damper = ClutchDamper("X", stiffness=(10.0, 100.0), hysteresis=(1.0, 4.0),
+    ...                       positive_angles=(0.1, 0.3), negative_angles=(-0.1, -0.3), sharpness=np.inf)
+    >>> element = ClutchElement(direction=[1.0, 0.0], clutch=damper)
+    >>> element.name, [float(x) for x in element.law(0.2, 1.0)]
+    ('clutch', [14.5, 100.0, 0.0])
+    """
 
     direction: NDArray[np.float64]
     clutch: ClutchDamper
@@ -183,6 +242,14 @@ def smoothed_contacts(elements, width: float, law: str = "softplus") -> tuple:
     instants move continuously with the orbit, which the AFT-sampled exact law does not: its
     residual is only piecewise smooth, with a kink whenever a contact instant crosses a
     sample, and near folds a continuation then breaks into a staircase of spurious folds.
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash, CubicSpring, smoothed_contacts
+    >>> mesh, spring = Backlash([1.0], stiffness=10.0, gap=1.0), CubicSpring([1.0], 2.0)
+    >>> smooth = smoothed_contacts((mesh, spring), width=1e-3)
+    >>> smooth[0].law_type, smooth[0].sharpness, smooth[1] is spring
+    ('softplus', 1000.0, True)
     """
     if not (np.isfinite(width) and width > 0):
         raise ModelError(f"contact smoothing width must be > 0, got {width!r}")

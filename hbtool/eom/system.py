@@ -43,6 +43,16 @@ class HarmonicExcitation:
         Static force F_0.
     cos, sin : array_like, shape (H_F, n)
         Coefficients of harmonics k = 1..H_F of the excitation frequency w.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation
+    >>> force = HarmonicExcitation(mean=[0.5], cos=[[1.0]], sin=[[0.0]])   # 0.5 + cos(w t)
+    >>> force.n_harmonics
+    1
+    >>> np.round(force([0.0, np.pi / 2], 1.0), 12).tolist()
+    [[1.5, 0.5]]
     """
 
     mean: NDArray[np.float64]
@@ -95,6 +105,22 @@ class MechanicalSystem:
         Labels and units of the coordinates q.
     dof_scale : array_like, shape (n,)
         Typical magnitude of each coordinate (solvers scale unknowns by it).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> duffing = MechanicalSystem(
+    ...     mass=[[1.0]], damping=[[0.1]], stiffness=[[4.0]],
+    ...     elements=(CubicSpring([1.0], 2.0),),
+    ...     excitation=HarmonicExcitation(mean=[0.5], cos=[[1.0]], sin=[[0.0]]))
+    >>> duffing.n_dof, duffing.dof_names, duffing.directions.tolist()
+    (1, ('q1',), [[1.0]])
+    >>> duffing.nonlinear_force(np.array([[1.0, 2.0]]), np.zeros((1, 2))).tolist()
+    [[2.0, 16.0]]
+    >>> duffing.acceleration(0.0, np.array([1.0]), np.array([0.0]), 1.0).tolist()   # 1.5 - 4 - 2
+    [-4.5]
     """
 
     mass: NDArray[np.float64]

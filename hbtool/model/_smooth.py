@@ -26,6 +26,17 @@ def smooth_sign(x: ArrayLike, sharpness: float) -> tuple[NDArray[np.float64], ND
     -------
     value, derivative : ndarray
         Same shape as ``x``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model._smooth import smooth_sign
+    >>> value, slope = smooth_sign([-1.0, 0.0, 2.0], np.inf)
+    >>> value.tolist(), slope.tolist()
+    ([-1.0, 0.0, 1.0], [0.0, 0.0, 0.0])
+    >>> value, slope = smooth_sign(0.0, 10.0)
+    >>> float(value), float(slope)
+    (0.0, 10.0)
     """
     x = np.asarray(x, dtype=float)
     if np.isinf(sharpness):

@@ -33,6 +33,16 @@ class GearMesh:
         a monotone, convex-per-flank regularisation (used for continuation).
     sharpness : float
         s_g [1/m] of the tanh or softplus law (the paper: 1e10); ignored by ``"exact"``.
+
+    Examples
+    --------
+    >>> from hbtool.model.backlash import GearMesh
+    >>> mesh = GearMesh(stiffness=1e8, backlash=2e-4)
+    >>> mesh.law
+    'exact'
+    >>> force, stiffness = mesh.force([3e-4, 0.0, -3e-4])
+    >>> force.tolist(), stiffness.tolist()
+    ([20000.0, 0.0, -20000.0], [100000000.0, 0.0, 100000000.0])
     """
 
     stiffness: float = 2.7e8

@@ -56,6 +56,19 @@ class ClutchDamper:
         ``"symmetric"``: +-H_j/2 about T_S in stage j.
     sharpness : float
         tanh sharpness s_C [1/rad and s/rad]; ``inf`` for the sharp law.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.clutch import ClutchDamper
+    >>> c = ClutchDamper("X", stiffness=(10.0, 100.0), hysteresis=(1.0, 4.0),
+    ...                  positive_angles=(0.1, 0.3), negative_angles=(-0.1, -0.3), sharpness=np.inf)
+    >>> c.n_stages
+    2
+    >>> c.mean_stage_stiffness(5.0)
+    100.0
+    >>> [float(x) for x in c.torque(0.2, 1.0)]
+    [14.5, 100.0, 0.0]
     """
 
     name: str
@@ -192,6 +205,16 @@ def elastic_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
     -------
     torque : ndarray [N m]
     stiffness : ndarray [N m/rad]
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.clutch import ClutchDamper, elastic_torque
+    >>> c = ClutchDamper("X", stiffness=(10.0, 100.0), hysteresis=(1.0, 4.0),
+    ...                  positive_angles=(0.1, 0.3), negative_angles=(-0.1, -0.3), sharpness=np.inf)
+    >>> torque, stiffness = elastic_torque(c, [0.05, 0.2])
+    >>> np.round(torque, 4).tolist(), stiffness.tolist()
+    ([0.5, 11.0], [10.0, 100.0])
     """
     d = np.asarray(d, dtype=float)
     s = c.sharpness
@@ -220,6 +243,16 @@ def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[N
     torque : ndarray [N m]
     d_torque_d_angle : ndarray [N m/rad]
     d_torque_d_rate : ndarray [N m s/rad]
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.clutch import ClutchDamper, hysteresis_torque
+    >>> c = ClutchDamper("X", stiffness=(10.0, 100.0), hysteresis=(1.0, 4.0),
+    ...                  positive_angles=(0.1, 0.3), negative_angles=(-0.1, -0.3), sharpness=np.inf)
+    >>> torque, _, _ = hysteresis_torque(c, [0.05, 0.2, 0.2], [1.0, 1.0, -1.0])
+    >>> torque.tolist()
+    [0.5, 3.5, -0.5]
     """
     d, ddot = np.broadcast_arrays(np.asarray(d, float), np.asarray(ddot, float))
     s = c.sharpness
@@ -256,7 +289,19 @@ def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[N
 
 
 def preload_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
-    """Pre-load part T_Pr(d) of eq. 22 and its derivative; zero without a pre-load."""
+    """Pre-load part T_Pr(d) of eq. 22 and its derivative; zero without a pre-load.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.clutch import ClutchDamper, preload_torque
+    >>> c = ClutchDamper("P", stiffness=(10.0,), hysteresis=(0.0,), positive_angles=(0.3,),
+    ...                  negative_angles=(-0.3,), preload_positive=2.0, preload_negative=-1.0,
+    ...                  sharpness=np.inf)
+    >>> torque, _ = preload_torque(c, [-0.1, 0.1])
+    >>> torque.tolist()
+    [-1.0, 2.0]
+    """
     d = np.asarray(d, dtype=float)
     if not (c.preload_positive or c.preload_negative):
         return np.zeros_like(d), np.zeros_like(d)

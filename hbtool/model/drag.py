@@ -41,6 +41,13 @@ class VehicleLoad:
         inferred from the paper's results (spec section 7); c > 0 needs it above ~3.556.
     unloaded_drag_share : float
         The paper's 0.1 factor of the unloaded-gear drag in eqs. 29-31.
+
+    Examples
+    --------
+    >>> from hbtool.model.drag import VehicleLoad
+    >>> load = VehicleLoad()
+    >>> round(load.tyre_drag, 2)
+    778.36
     """
 
     friction_coefficient: float = 0.35
@@ -73,6 +80,13 @@ class DragTorques:
     ----------
     input_shaft, unloaded_gear, output_shaft, vehicle : float
         T_Di, T_Du, T_Do, T_DVE2 [N m], each >= 0.
+
+    Examples
+    --------
+    >>> from hbtool.model.drag import DragTorques
+    >>> drags = DragTorques(input_shaft=1.0, unloaded_gear=2.0, output_shaft=3.0, vehicle=4.0)
+    >>> drags.body_torques().tolist()
+    [0.0, 0.0, -1.0, 2.0, 3.0, 4.0]
     """
 
     input_shaft: float
@@ -111,6 +125,15 @@ def wot_drag_torques(mean_torque: float, shaft_speed: float, driveline: Drivelin
     ------
     ModelError
         If the final drive leaves no torque for the gearbox drags (c <= 0).
+
+    Examples
+    --------
+    >>> import math
+    >>> from hbtool.model.drag import VehicleLoad, wot_drag_torques
+    >>> from hbtool.model.driveline import Driveline
+    >>> drags, c = wot_drag_torques(168.9, 2 * math.pi * 1800 / 60, Driveline(), VehicleLoad())
+    >>> round(drags.input_shaft, 2), round(drags.vehicle, 2), round(c, 4)
+    (26.12, 162.6, 0.1386)
     """
     re = driveline.engaged_ratio
     ru = driveline.unloaded_ratio

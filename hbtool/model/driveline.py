@@ -20,7 +20,14 @@ ELEMENT_UNITS = ("rad", "rad", "m", "m", "rad")
 
 @dataclass(frozen=True)
 class Inertias:
-    """Torsional inertias [kg m^2], each > 0 (spec section 1)."""
+    """Torsional inertias [kg m^2], each > 0 (spec section 1).
+
+    Examples
+    --------
+    >>> from hbtool.model.driveline import Inertias
+    >>> Inertias(flywheel=0.2).as_tuple()
+    (0.2, 0.00576, 0.00453, 0.000523, 0.0078, 3.28)
+    """
 
     flywheel: float = 1.38e-1
     clutch_hub: float = 5.76e-3
@@ -40,7 +47,14 @@ class Inertias:
 
 @dataclass(frozen=True)
 class GearRadii:
-    """Base-circle radii [m], each > 0: engaged pair (input, output), unloaded pair (input, gear)."""
+    """Base-circle radii [m], each > 0: engaged pair (input, output), unloaded pair (input, gear).
+
+    Examples
+    --------
+    >>> from hbtool.model.driveline import GearRadii
+    >>> GearRadii().engaged_output
+    0.046
+    """
 
     engaged_input: float = 35.5e-3
     engaged_output: float = 46.0e-3
@@ -69,6 +83,15 @@ class Driveline:
         k_VE2 [N m/rad].
     mesh : GearMesh
         Mesh stiffness k_g [N/m] and backlash b [m], shared by both pairs.
+
+    Examples
+    --------
+    >>> from hbtool.model.driveline import Driveline
+    >>> d = Driveline()
+    >>> d.clutch_stiffness
+    1838.0
+    >>> round(d.engaged_ratio, 4), round(d.unloaded_ratio, 4)
+    (0.7717, 1.2893)
     """
 
     inertia: Inertias = field(default_factory=Inertias)

@@ -29,6 +29,21 @@ class EngineTorque:
         T_p1..T_pn [N m], >= 0; harmonic i is at i times the firing frequency.
     phases : tuple of float
         phi_p1..phi_pn [rad].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.engine import EngineTorque
+    >>> torque = EngineTorque(mean=100.0, amplitudes=(10.0, 5.0), phases=(0.0, -np.pi / 2))
+    >>> torque.n_harmonics
+    2
+    >>> torque([0.0], 2 * np.pi).tolist()
+    [110.0]
+    >>> a, b = torque.cos_sin()
+    >>> bool(np.allclose(a, [10.0, 0.0]) and np.allclose(b, [0.0, 5.0]))
+    True
+    >>> EngineTorque.from_complex(50.0, [3 + 4j]).amplitudes
+    (5.0,)
     """
 
     mean: float
@@ -94,6 +109,17 @@ def coast_effective_torque(idle: EngineTorque, drive: EngineTorque) -> EngineTor
     -------
     EngineTorque
         The effective torque applied at the flywheel under coast.
+
+    Examples
+    --------
+    >>> from hbtool.model.engine import EngineTorque, coast_effective_torque
+    >>> idle = EngineTorque(20.0, (10.0,), (0.0,))
+    >>> drive = EngineTorque(150.0, (30.0, 2.0), (0.0, 0.0))
+    >>> coast = coast_effective_torque(idle, drive)
+    >>> coast.mean, coast.amplitudes
+    (-130.0, (20.0, 2.0))
+    >>> [round(p, 4) for p in coast.phases]
+    [3.1416, 3.1416]
     """
     a, b = idle.complex_amplitudes(), drive.complex_amplitudes()
     n = max(a.size, b.size)
@@ -116,6 +142,15 @@ class OperatingCondition:
         Number of cylinders (4).
     strokes : int
         2 or 4 (four-stroke: one firing per cylinder every two revolutions).
+
+    Examples
+    --------
+    >>> from hbtool.model.engine import OperatingCondition
+    >>> op = OperatingCondition("wot", 1800)
+    >>> op.firing_order, op.firing_frequency
+    (2.0, 60.0)
+    >>> round(op.firing_omega, 3), round(op.shaft_speed, 3)
+    (376.991, 188.496)
     """
 
     condition: str
@@ -168,6 +203,15 @@ class EngineTorqueMap:
         T_M at each speed [N m].
     amplitudes, phases : tuple of tuple of float
         One row per speed, one column per firing harmonic [N m], [rad].
+
+    Examples
+    --------
+    >>> from hbtool.model.engine import EngineTorqueMap
+    >>> table = EngineTorqueMap(rpm=(1000.0, 2000.0), mean=(100.0, 200.0),
+    ...                         amplitudes=((10.0,), (30.0,)), phases=((0.0,), (0.0,)))
+    >>> torque = table(1500.0)
+    >>> torque.mean, torque.amplitudes
+    (150.0, (20.0,))
     """
 
     rpm: tuple[float, ...]

@@ -36,6 +36,17 @@ class Damping:
     element : tuple of 5 float
         Element coefficients (clutch, input shaft, engaged mesh, unloaded mesh, axle)
         [N m s/rad, N m s/rad, N s/m, N s/m, N m s/rad], used by ``model="element"``.
+
+    Examples
+    --------
+    >>> from hbtool.model.vehicle import Damping
+    >>> d = Damping()
+    >>> d.model, d.ratio
+    ('modal', 0.05)
+    >>> Damping(model="rayleigh")
+    Traceback (most recent call last):
+    ...
+    hbtool.exceptions.ModelError: damping.model must be one of 'modal', 'element'; got 'rayleigh'
     """
 
     model: str = "modal"
@@ -69,6 +80,16 @@ class ConditionSpec:
         Whether the clutches' enabled stoppers are used under this condition.
     torque_map : EngineTorqueMap or None
         Torque harmonics vs engine speed; None holds ``torque`` constant over speed.
+
+    Examples
+    --------
+    >>> from hbtool.model.drag import DragTorques
+    >>> from hbtool.model.engine import EngineTorque
+    >>> from hbtool.model.vehicle import ConditionSpec
+    >>> spec = ConditionSpec("wot", 1800, EngineTorque(168.9, (251.5,), (-1.93,)),
+    ...                      DragTorques(26.1, 1.35, 20.2, 162.6), stoppers=False)
+    >>> spec.rpm, spec.torque_map
+    (1800.0, None)
     """
 
     name: str
@@ -103,6 +124,16 @@ class DrivelineCase:
     drag_load : VehicleLoad or None
         When set (WOT with a torque map), :meth:`at_rpm` rebalances the drags against the
         mapped mean torque (spec section 7).
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> case = load_vehicle().case("A", "wot", 1800)
+    >>> case.label
+    'A-wot-1800'
+    >>> faster = case.at_rpm(2400)
+    >>> faster.label, faster.operating.firing_frequency
+    ('A-wot-2400', 80.0)
     """
 
     driveline: Driveline
@@ -150,6 +181,13 @@ class Vehicle:
     cylinders, strokes : int
     config : mapping
         The configuration (TOML) dictionary this vehicle was built from (provenance).
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> vehicle = load_vehicle()
+    >>> sorted(vehicle.clutches), sorted(vehicle.conditions), vehicle.cylinders
+    (['A', 'B', 'C'], ['coast', 'wot'], 4)
     """
 
     driveline: Driveline
@@ -218,6 +256,22 @@ def build_conditions(
         pre-tip-out WOT state) or ``"literal"`` (T_Ec plus all four drags).
     maps : dict, optional
         Condition name -> torque map over engine speed (for coast: of the effective torque).
+
+    Examples
+    --------
+    >>> from hbtool.model.drag import VehicleLoad
+    >>> from hbtool.model.driveline import Driveline
+    >>> from hbtool.model.engine import EngineTorque
+    >>> from hbtool.model.vehicle import build_conditions
+    >>> wot = (1800.0, EngineTorque(168.9, (251.5,), (-1.93,)), False)
+    >>> idle = EngineTorque(20.0, (10.0,), (0.0,))
+    >>> drive = EngineTorque(150.0, (30.0,), (0.0,))
+    >>> coast = (700.0, idle, 3000.0, drive, True, "unloaded_only")
+    >>> specs = build_conditions(Driveline(), VehicleLoad(), wot, coast)
+    >>> sorted(specs), specs["coast"].rpm, specs["coast"].torque.mean
+    (['coast', 'wot'], 3000.0, -130.0)
+    >>> round(specs["coast"].drags.unloaded_gear, 4), specs["coast"].drags.input_shaft
+    (0.7633, 0.0)
     """
     maps = maps or {}
     import math

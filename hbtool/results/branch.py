@@ -31,7 +31,17 @@ SPECIAL_KINDS = ("fold", "period-doubling", "neimark-sacker", "branch-point")
 
 
 def attr_value(v: Any) -> Any:
-    """A NetCDF-safe attribute value (bool -> int, None -> "", containers -> JSON text)."""
+    """A NetCDF-safe attribute value (bool -> int, None -> "", containers -> JSON text).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.results.branch import attr_value
+    >>> attr_value(True), attr_value(None), attr_value(np.float64(2.5))
+    (1, '', 2.5)
+    >>> attr_value({"rtol": 1e-8})
+    '{"rtol": 1e-08}'
+    """
     if isinstance(v, bool) or isinstance(v, np.bool_):
         return int(v)
     if v is None:
@@ -81,6 +91,19 @@ def branch_dataset(
     Returns
     -------
     xarray.Dataset
+
+    Examples
+    --------
+    >>> from hbtool.results.branch import branch_dataset
+    >>> ds = branch_dataset(
+    ...     "rpm", [1000.0, 1500.0, 2000.0], "r/min", "engine speed", [0.0, 0.5, 1.0],
+    ...     {"rattle": (("point",), [False, True, True], {"units": "1", "long_name": "rattle flag"})},
+    ...     special_points=[{"kind": "fold", "value": 1700.0, "lo": 1500.0, "hi": 2000.0, "index": 1}],
+    ... )
+    >>> dict(ds.sizes), str(ds["rattle"].dtype), ds["rattle"].values.tolist()
+    ({'point': 3, 'special': 1}, 'int8', [0, 1, 1])
+    >>> ds["special_kind"].values.tolist(), ds.attrs["parameter"]
+    (['fold'], 'rpm')
     """
     n = len(values)
     data_vars = {}
@@ -136,6 +159,15 @@ def bands(values: Sequence[float], codes: Sequence[int], valid: Sequence[bool] |
     list of dict
         ``{"from": lo, "to": hi, "impact": name}``; a band's ends are the first and last
         point of the run (each end is good to half the local point spacing).
+
+    Examples
+    --------
+    >>> from hbtool.results.branch import bands
+    >>> bands([1000, 1200, 1400, 1600, 1800], [0, 2, 2, 1, 0])
+    [{'from': 1200.0, 'to': 1400.0, 'impact': 'double-sided'},
+     {'from': 1600.0, 'to': 1600.0, 'impact': 'single-sided'}]
+    >>> len(bands([1000, 1200, 1400], [2, 2, 2], valid=[True, False, True]))
+    2
     """
     v = np.asarray(values, dtype=float)
     c = np.asarray(codes, dtype=int)
@@ -155,7 +187,14 @@ def bands(values: Sequence[float], codes: Sequence[int], valid: Sequence[bool] |
 
 
 def finite_or_nan(x: Any) -> float:
-    """float(x), NaN when x is None or not finite."""
+    """float(x), NaN when x is None or not finite.
+
+    Examples
+    --------
+    >>> from hbtool.results.branch import finite_or_nan
+    >>> finite_or_nan("3.5"), finite_or_nan(None), finite_or_nan(float("inf"))
+    (3.5, nan, nan)
+    """
     try:
         f = float(x)
     except (TypeError, ValueError):

@@ -145,6 +145,16 @@ def detect_period(
     -----
     A transient at a frequency within its damping bandwidth of omega/m repeats after m T
     almost exactly; over a few periods it cannot be told from a subharmonic by any lag test.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.results.metrics import detect_period
+    >>> t = np.arange(400) / 100.0
+    >>> x = np.sin(2 * np.pi * t) + 0.5 * np.sin(np.pi * t)
+    >>> multiple, errors = detect_period(x, 100, tol=1e-9)
+    >>> multiple, errors.round(4).tolist()
+    (2, [1.0, 0.0, inf, inf])
     """
     if not (np.isfinite(tol) and tol > 0):
         raise ModelError(f"periodicity tolerance must be > 0, got {tol!r}")
@@ -164,7 +174,15 @@ def detect_period(
 
 
 def flank_contact(r: ArrayLike, half_gap: float) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
-    """Drive-flank (r >= b/2) and coast-flank (r <= -b/2) contact at each sample."""
+    """Drive-flank (r >= b/2) and coast-flank (r <= -b/2) contact at each sample.
+
+    Examples
+    --------
+    >>> from hbtool.results.metrics import flank_contact
+    >>> drive, coast = flank_contact([6e-5, 0.0, -6e-5], 5e-5)
+    >>> drive.tolist(), coast.tolist()
+    ([True, False, False], [False, False, True])
+    """
     a = _signal("r", r)
     h = _half_gap(half_gap)
     return a >= h, a <= -h
@@ -241,7 +259,16 @@ def impacts_per_period(r: ArrayLike, half_gap: float, periods: float = 1.0, peri
 
 
 def peak_to_peak(x: ArrayLike, axis: int = -1) -> NDArray[np.float64] | float:
-    """max - min along ``axis`` (same unit as ``x``)."""
+    """max - min along ``axis`` (same unit as ``x``).
+
+    Examples
+    --------
+    >>> from hbtool.results.metrics import peak_to_peak
+    >>> float(peak_to_peak([1.0, -2.0, 3.0]))
+    5.0
+    >>> peak_to_peak([[0.0, 1.0], [2.0, 5.0]], axis=1).tolist()
+    [1.0, 3.0]
+    """
     a = _signal("x", x)
     return np.ptp(a, axis=axis)
 
@@ -269,6 +296,15 @@ def mesh_metrics(
     dict
         ``pp_accel`` [m/s^2], ``pp_disp`` [m], ``min_disp`` [m], ``max_disp`` [m],
         ``impact`` (str, :func:`impact_type`), ``impacts_per_period`` (float).
+
+    Examples
+    --------
+    >>> from hbtool.results.metrics import mesh_metrics
+    >>> m = mesh_metrics([6e-5, 4e-5, 6e-5, 4e-5], [1.0, -1.0, 2.0, 0.0], 5e-5)
+    >>> m["pp_accel"], m["impact"], m["impacts_per_period"]
+    (3.0, 'single-sided', 2.0)
+    >>> f"{m['pp_disp']:.4g}"
+    '2e-05'
     """
     a = _signal("r", r)
     acc = _signal("rddot", rddot)
@@ -302,6 +338,18 @@ def driveline_mesh_metrics(
     -------
     dict
         ``{"engaged": {...}, "unloaded": {...}}``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.results.metrics import driveline_mesh_metrics
+    >>> q, qddot = np.zeros((5, 4)), np.zeros((5, 4))
+    >>> q[2] = 7e-5                              # engaged mesh: always on the drive flank
+    >>> q[3] = [6e-5, -6e-5, 6e-5, -6e-5]        # unloaded mesh: flank to flank
+    >>> qddot[3] = [10.0, -10.0, 10.0, -10.0]
+    >>> m = driveline_mesh_metrics(q, qddot, 5e-5)
+    >>> m["engaged"]["impact"], m["unloaded"]["impact"], m["unloaded"]["pp_accel"]
+    ('none', 'double-sided', 20.0)
     """
     qa = np.asarray(q, dtype=float)
     qdd = np.asarray(qddot, dtype=float)
@@ -316,6 +364,14 @@ def relative_change(new: dict[str, Any], old: dict[str, Any]) -> dict[str, float
     """|new - old| / |old| for the numeric entries of two metric dictionaries.
 
     Used for the convergence evidence; a zero reference gives ``inf`` unless both are zero.
+
+    Examples
+    --------
+    >>> from hbtool.results.metrics import relative_change
+    >>> relative_change({"pp_accel": 110.0, "impact": "none"}, {"pp_accel": 100.0, "impact": "none"})
+    {'pp_accel': 0.1}
+    >>> relative_change({"pp_accel": 1.0}, {"pp_accel": 0.0})
+    {'pp_accel': inf}
     """
     out = {}
     for k, v in new.items():

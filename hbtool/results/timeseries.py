@@ -63,6 +63,23 @@ def to_dataset(
     -------
     xarray.Dataset
         Writable with ``ds.to_netcdf(path, engine="scipy")``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.results.timeseries import to_dataset
+    >>> from hbtool.solvers.timedomain import TimeDomainResult
+    >>> t = np.arange(4) * (np.pi / 2)
+    >>> q = np.cos(t)[None, :]
+    >>> result = TimeDomainResult(
+    ...     t=t, q=q, qdot=-np.sin(t)[None, :], qddot=-q, omega=1.0, period_multiple=1,
+    ...     periods_simulated=3, periodicity_errors=np.zeros(1), success=True, status="periodic",
+    ...     message="", wall_time_s=0.0, n_rhs=0, n_jac=0, dof_names=("x",), dof_units=("m",))
+    >>> ds = to_dataset(result, label="demo", metrics={"engaged": {"pp_accel": 2.0, "impact": "none"}})
+    >>> dict(ds.sizes), ds.attrs["case"], ds.attrs["period_multiple"]
+    ({'dof': 1, 'time': 4}, 'demo', 1)
+    >>> float(ds["engaged_pp_accel"]), str(ds["engaged_impact"].values)
+    (2.0, 'none')
     """
     names = list(result.dof_names) or [f"q{i + 1}" for i in range(result.q.shape[0])]
     units = list(result.dof_units) or ["1"] * len(names)
@@ -114,7 +131,20 @@ def to_dataset(
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` as NetCDF3 with the scipy engine (parent folders created)."""
+    """Write ``ds`` as NetCDF3 with the scipy engine (parent folders created).
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> import xarray as xr
+    >>> from hbtool.results.timeseries import write_netcdf
+    >>> ds = xr.Dataset({"x": ("time", [1.0, 2.0])}, attrs={"case": "demo"})
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = write_netcdf(ds, os.path.join(tmp, "new", "demo.nc"))
+    ...     with xr.open_dataset(path, engine="scipy") as back:
+    ...         print(path.name, back.attrs["case"], back["x"].values.tolist())
+    demo.nc demo [1.0, 2.0]
+    """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(p, engine="scipy")

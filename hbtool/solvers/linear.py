@@ -39,6 +39,15 @@ class ModalResult:
         Damping ratio of each mode, from the damped (state-space) eigenvalues.
     shapes : ndarray, shape (n, m)
         Mass-normalised undamped mode shapes (columns).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.linear import ModalResult
+    >>> modes = ModalResult(frequencies_hz=np.array([7.6]), damping_ratios=np.array([0.05]),
+    ...                     shapes=np.array([[1.0]]))
+    >>> modes.frequencies_hz.tolist(), modes.damping_ratios.tolist()
+    ([7.6], [0.05])
     """
 
     frequencies_hz: NDArray[np.float64]
@@ -47,7 +56,16 @@ class ModalResult:
 
 
 def damped_eigenvalues(mass: NDArray, damping: NDArray, stiffness: NDArray) -> NDArray[np.complex128]:
-    """Eigenvalues s of det(s^2 M + s C + K) = 0 (state-space companion form)."""
+    """Eigenvalues s of det(s^2 M + s C + K) = 0 (state-space companion form).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.linear import damped_eigenvalues
+    >>> s = damped_eigenvalues(np.eye(1), np.array([[0.2]]), np.array([[4.0]]))   # s^2 + 0.2 s + 4
+    >>> sorted(np.round(s, 4).tolist(), key=lambda z: z.imag)
+    [(-0.1-1.9975j), (-0.1+1.9975j)]
+    """
     n = mass.shape[0]
     a = np.block([[np.zeros((n, n)), np.eye(n)], [-np.linalg.solve(mass, stiffness), -np.linalg.solve(mass, damping)]])
     return scipy.linalg.eigvals(a)
@@ -66,6 +84,17 @@ def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) ->
     Returns
     -------
     ModalResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.linear import modal_analysis
+    >>> modes = modal_analysis([[1.0]], [[0.2]], [[4.0]])   # w = 2 rad/s, zeta = 0.2 / (2 * 2)
+    >>> np.round(2 * np.pi * modes.frequencies_hz, 6).tolist(), np.round(modes.damping_ratios, 6).tolist()
+    ([2.0], [0.05])
+    >>> free_pair = modal_analysis(np.eye(2), np.zeros((2, 2)), [[1.0, -1.0], [-1.0, 1.0]])
+    >>> free_pair.shapes.shape   # the rigid-body mode is dropped
+    (2, 1)
     """
     m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
     omega, phi = undamped_modes(m, k)
@@ -89,6 +118,14 @@ def receptance(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, omega:
         Angular frequencies [rad/s], > 0 for a system with a rigid-body mode.
     drive : int
         Index of the driven coordinate.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.linear import receptance
+    >>> h = receptance([[1.0]], [[0.0]], [[4.0]], [1.0, 3.0], drive=0)   # 1 / (4 - w^2)
+    >>> np.round(h.real, 6).tolist()
+    [[0.333333, -0.2]]
     """
     m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
     w = np.atleast_1d(np.asarray(omega, dtype=float))
@@ -141,6 +178,18 @@ def driveline_mobility(driveline: Driveline, damping: Damping, frequency_hz: Arr
     dict
         ``{"flywheel": Y_ff, "clutch_hub": Y_hf, "input_shaft": Y_if, ...}`` for every body,
         complex arrays [rad/(N m s)].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.linear import driveline_mobility
+    >>> v = load_vehicle()
+    >>> y = driveline_mobility(v.driveline, v.damping, [10.0, 100.0])
+    >>> list(y)
+    ['flywheel', 'clutch_hub', 'input_shaft', 'unloaded_gear', 'output_shaft', 'vehicle']
+    >>> np.round(np.abs(y["flywheel"]), 4).tolist()
+    [0.2396, 0.0121]
     """
     f = np.atleast_1d(np.asarray(frequency_hz, dtype=float))
     if np.any(f <= 0):

@@ -71,6 +71,15 @@ class FloquetResult:
     success : bool
         False if the computation failed (``message`` says why; multipliers are then NaN).
     message : str
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.stability import FloquetResult
+    >>> res = FloquetResult(exponents=np.zeros(2, complex), multipliers=np.array([-1.0 + 0j, 0.5 + 0j]),
+    ...                     max_multiplier=1.0, stable=False, method="hill")
+    >>> res.critical()
+    'period-doubling'
     """
 
     exponents: NDArray[np.complex128]
@@ -110,6 +119,21 @@ def hill_matrices(system: MechanicalSystem, basis: HarmonicBasis, fundamental: f
         Omega [rad/s] of the basis (excitation frequency / subharmonic order).
     dfdz, dfdzdot : array_like, shape (n_elements, N)
         Element stiffness and damping sampled along the orbit at the basis' N instants.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> from hbtool.solvers.stability import hill_matrices
+    >>> sys1 = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]],
+    ...                         elements=(CubicSpring([1.0], 1.0),),
+    ...                         excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> # constant element stiffness 5: D0 = D^2 + (4 + 5) I, D1 = 2 D, D2 = I
+    >>> d0, d1, d2 = hill_matrices(sys1, HarmonicBasis(1, 4), 1.0, np.full((1, 4), 5.0), np.zeros((1, 4)))
+    >>> np.diag(d0).tolist(), d1.tolist(), np.diag(d2).tolist()
+    ([9.0, 8.0, 8.0], [[0.0, 0.0, 0.0], [0.0, 0.0, 2.0], [0.0, -2.0, 0.0]], [1.0, 1.0, 1.0])
     """
     p = basis.n_coef
     shape = (len(system.elements), basis.samples)
@@ -147,6 +171,21 @@ def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: fl
     Returns
     -------
     FloquetResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> from hbtool.solvers.stability import hill_floquet
+    >>> # linear oscillator q'' + 0.2 q' + 4 q = cos(t): exponents -0.1 +- 1.9975i, |mu| = exp(-0.2 pi)
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = hill_floquet(osc, HarmonicBasis(2, 8), 1.0, np.zeros((0, 8)), np.zeros((0, 8)))
+    >>> round(res.max_multiplier, 4), round(float(np.exp(-0.2 * np.pi)), 4), res.stable
+    (0.5335, 0.5335, True)
+    >>> np.round(res.exponents.real, 6).tolist()
+    [-0.1, -0.1]
     """
     n, p = system.n_dof, basis.n_coef
     d0, d1, d2 = hill_matrices(system, basis, fundamental, dfdz, dfdzdot)
@@ -198,6 +237,17 @@ def monodromy_multipliers(system: MechanicalSystem, omega: float, q0: ArrayLike,
     -------
     FloquetResult
         With ``success=False`` (and NaN multipliers) if the integration fails.
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.stability import monodromy_multipliers
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> # a linear system: the multipliers do not depend on the state; a non-stiff method suffices
+    >>> res = monodromy_multipliers(osc, 1.0, [0.0], [0.0], rtol=1e-8, method="DOP853")
+    >>> res.method, round(res.max_multiplier, 4), res.stable
+    ('monodromy', 0.5335, True)
     """
     n = system.n_dof
     minv = np.linalg.inv(system.mass)

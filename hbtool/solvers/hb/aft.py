@@ -40,6 +40,16 @@ class AFTResult:
         dF_e/dOmega at fixed coefficients [force unit s/rad].
     z, zdot : ndarray, shape (n_el, N)
         The sampled local coordinates and rates.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.solvers.hb.aft import AFTResult, evaluate
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> res = evaluate([CubicSpring([1.0], 2.0)], HarmonicBasis(1, 8), np.array([[0.0, 1.0, 0.0]]), 1.0)
+    >>> isinstance(res, AFTResult), res.force.shape, res.jacobian.shape, res.z.shape
+    (True, (1, 3), (1, 3, 3), (1, 8))
     """
 
     force: NDArray[np.float64]
@@ -54,6 +64,18 @@ def apply_derivative_right(j: NDArray[np.float64], basis: HarmonicBasis, omega: 
 
     With a'_m = m omega b_m and b'_m = -m omega a_m, the cos-column m of J D is
     -m omega J[:, sin m] and the sin-column is m omega J[:, cos m]; column 0 vanishes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb.aft import apply_derivative_right
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> basis = HarmonicBasis(1, 4)
+    >>> j = np.arange(9.0).reshape(3, 3)
+    >>> apply_derivative_right(j, basis, 2.0).tolist()
+    [[0.0, -4.0, 2.0], [0.0, -10.0, 8.0], [0.0, -16.0, 14.0]]
+    >>> bool(np.allclose(apply_derivative_right(j, basis, 2.0), j @ basis.derivative_matrix(2.0)))
+    True
     """
     out = np.zeros_like(j)
     w = omega * np.arange(1, basis.harmonics + 1)
@@ -79,6 +101,21 @@ def resolved_slopes(
     d_j = |x_{j+1} - x_{j-1}| / 2, sees the jump instead. For resolved smooth laws it
     equals the analytic slope to O(d^2). Only the Jacobian uses it, so the solution (the
     root of the unchanged residual) is that of the law as given.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import TanhFriction
+    >>> from hbtool.solvers.hb.aft import resolved_slopes
+    >>> friction = TanhFriction([1.0], force=1.0, eps=1e-3)
+    >>> zdot = np.array([[0.0, 1.0, 0.0, -1.0]])       # sampled rate sweeps through the switch
+    >>> z = np.zeros_like(zdot)
+    >>> _, gz, gv = friction.law(z[0], zdot[0])
+    >>> np.round(gv, 6).tolist()                        # analytic: 1/eps at zdot = 0
+    [1000.0, 0.0, 1000.0, 0.0]
+    >>> _, gv_resolved = resolved_slopes([friction], z, zdot, gz[None], gv[None])
+    >>> np.round(gv_resolved, 6).tolist()               # secant: the jump 2 over the sweep 1
+    [[2.0, 0.0, 2.0, 0.0]]
     """
     gz = gz.copy()
     gv = gv.copy()
@@ -127,6 +164,19 @@ def evaluate(
     Returns
     -------
     AFTResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.solvers.hb.aft import evaluate
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> # f = 2 z^3 with z = cos(tau): 2 cos^3 = 1.5 cos(tau) + 0.5 cos(3 tau)
+    >>> res = evaluate([CubicSpring([1.0], 2.0)], HarmonicBasis(1, 8), np.array([[0.0, 1.0, 0.0]]), omega=1.0)
+    >>> round(float(res.force[0, 1]), 12)
+    1.5
+    >>> np.round(np.diag(res.jacobian[0]), 12).tolist()
+    [3.0, 4.5, 1.5]
     """
     n_el = len(elements)
     zd = basis.derivative(z, omega)

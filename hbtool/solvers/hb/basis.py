@@ -33,7 +33,14 @@ NONSMOOTH_MIN_FACTOR = 4
 
 
 def n_coefficients(h: int) -> int:
-    """P = 2H + 1 real coefficients per signal."""
+    """P = 2H + 1 real coefficients per signal.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.hb.basis import n_coefficients
+    >>> n_coefficients(3)
+    7
+    """
     return 2 * h + 1
 
 
@@ -54,6 +61,12 @@ def minimum_samples(h: int, degrees: Iterable[int | None]) -> int:
         harmonics up to m H, and aliases fold onto retained harmonics unless
         N - m H > H); ``4H + 1`` for any non-polynomial law (a floor, not an accuracy
         guarantee); ``2H + 1`` without elements (exact transforms).
+
+    Examples
+    --------
+    >>> from hbtool.solvers.hb.basis import minimum_samples
+    >>> minimum_samples(3, [3]), minimum_samples(3, [None]), minimum_samples(3, [])
+    (13, 13, 7)
     """
     degs = list(degrees)
     n = 2 * h + 1
@@ -69,6 +82,12 @@ def default_samples(h: int, degrees: Iterable[int | None]) -> int:
     fast FFT length, so the AFT is exact. Any non-polynomial (nonsmooth) law: the next power
     of two >= 16 H (and >= 64), because the Fourier coefficients of a kinked or switching
     force decay only algebraically and aliasing must be pushed far above H.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.hb.basis import default_samples
+    >>> default_samples(3, [3]), default_samples(3, [None]), default_samples(8, [None])
+    (15, 64, 128)
     """
     degs = list(degrees)
     if any(m is None for m in degs):
@@ -95,6 +114,30 @@ class HarmonicBasis:
         Harmonic number of each coefficient (0, 1, 1, 2, 2, ...).
     is_sin : ndarray of bool, shape (P,)
         True for the sine coefficients.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> basis = HarmonicBasis(harmonics=1, samples=4)
+    >>> basis.n_coef, basis.harmonic.tolist(), basis.is_sin.tolist()
+    (3, [0, 1, 1], [False, False, True])
+    >>> c = [1.0, 2.0, 3.0]                       # x = 1 + 2 cos(tau) + 3 sin(tau)
+    >>> x = basis.synthesize(c)                   # at tau = 0, pi/2, pi, 3 pi/2
+    >>> np.round(x, 12).tolist()
+    [3.0, 4.0, -1.0, -2.0]
+    >>> np.round(basis.analyze(x), 12).tolist()
+    [1.0, 2.0, 3.0]
+    >>> basis.to_complex(c).tolist()
+    [(1+0j), (2-3j)]
+    >>> basis.derivative(c, omega=2.0).tolist()   # x' = 6 cos(2 t) - 4 sin(2 t)
+    [0.0, 6.0, -4.0]
+    >>> bool(np.allclose(basis.derivative_matrix(2.0) @ c, basis.derivative(c, 2.0)))
+    True
+    >>> np.round(basis.times(omega=1.0), 4).tolist()
+    [0.0, 1.5708, 3.1416, 4.7124]
+    >>> bool(np.allclose(basis.product_matrix(np.full(4, 3.0)), 3.0 * np.eye(3)))
+    True
     """
 
     harmonics: int

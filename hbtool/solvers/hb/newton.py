@@ -48,6 +48,15 @@ class NewtonResult:
     history : tuple of float
         max|rho| after every iteration (starting value first).
     wall_time_s : float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb.newton import NewtonResult
+    >>> res = NewtonResult(success=True, status="converged", message="", iterations=3, jacobians=1,
+    ...                    residual=1e-12, x=np.array([1.0]), history=(1.0, 1e-12), wall_time_s=0.0)
+    >>> res.success, res.history[-1]
+    (True, 1e-12)
     """
 
     success: bool
@@ -123,6 +132,21 @@ def newton(
     Returns
     -------
     NewtonResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb.newton import newton
+    >>> def fun(x, jacobian):                     # x^2 - 2 = 0
+    ...     r = np.array([x[0] ** 2 - 2.0])
+    ...     return r, (np.array([[2.0 * x[0]]]) if jacobian else None)
+    >>> one = np.ones(1)
+    >>> res = newton(fun, one, one, one, tol=1e-12, reuse_ratio=0.0)   # a fresh Jacobian every step
+    >>> res.status, res.iterations, round(float(res.x[0]), 10)
+    ('converged', 5, 1.4142135624)
+    >>> chord = newton(fun, one, one, one, tol=1e-12)   # keeps the first LU while it contracts
+    >>> chord.success, chord.jacobians
+    (True, 1)
     """
     t0 = time.perf_counter()
     xs = np.asarray(xscale, float)

@@ -33,6 +33,16 @@ class Orbit:
         Accelerations from the equation of motion on the orbit [units/s^2].
     qddot_series : ndarray, shape (n, N)
         Accelerations synthesised from the harmonics (for comparison).
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.post import Orbit, orbit
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> orb = orbit(osc, [[0.0, 1.0 / 3.0, 0.0]], omega=1.0, samples=4)
+    >>> isinstance(orb, Orbit), orb.t.shape, orb.q.shape, orb.qddot.shape
+    (True, (4,), (1, 4), (1, 4))
     """
 
     t: NDArray[np.float64]
@@ -66,6 +76,20 @@ def orbit(
     Returns
     -------
     Orbit
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.post import orbit
+    >>> # q'' + 4 q = cos(t) has the exact periodic solution q = cos(t) / 3
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> orb = orbit(osc, [[0.0, 1.0 / 3.0, 0.0]], omega=1.0, samples=4)
+    >>> np.round(orb.t, 4).tolist(), np.round(orb.q, 4).tolist()
+    ([0.0, 1.5708, 3.1416, 4.7124], [[0.3333, 0.0, -0.3333, 0.0]])
+    >>> bool(np.allclose(orb.qddot, orb.qddot_series))
+    True
     """
     c = np.asarray(coefficients, dtype=float)
     h = (c.shape[1] - 1) // 2
@@ -98,6 +122,17 @@ def orbit_mesh_metrics(orb: Orbit, meshes: dict[str, int], half_gap: float, subh
     Returns
     -------
     dict of str to dict
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.post import orbit, orbit_mesh_metrics
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> orb = orbit(osc, [[0.0, 1.0 / 3.0, 0.0]], omega=1.0, samples=4)
+    >>> m = orbit_mesh_metrics(orb, {"x": 0}, half_gap=0.2)["x"]
+    >>> m["impact"], m["impacts_per_period"], round(m["pp_accel"], 4)
+    ('double-sided', 2.0, 0.6667)
     """
     return {
         name: mesh_metrics(orb.q[i], orb.qddot[i], half_gap, periods=float(subharmonic), periodic=True)
