@@ -32,7 +32,15 @@ from hbtool.exceptions import ModelError
 
 
 def case_key(description: Any) -> str:
-    """SHA-256 (hex, 16 chars) of the canonical JSON of ``description`` and the hbtool version."""
+    """SHA-256 (hex, 16 chars) of the canonical JSON of ``description`` and the hbtool version.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.batch import case_key
+    >>> key = case_key({"clutch": "A", "rpm": 1800.0})
+    >>> len(key), key == case_key({"rpm": 1800.0, "clutch": "A"}), key == case_key({"clutch": "B", "rpm": 1800.0})
+    (16, True, False)
+    """
     text = json.dumps({"hbtool": __version__, "case": description}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -51,6 +59,17 @@ class Task:
         Its arguments (picklable).
     key : str
         Cache key; default: :func:`case_key` of (name, func name, kwargs).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.batch import Task, case_key
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> task = Task("base", modes_task, {"config": default_config()})
+    >>> task.name, task.key == case_key(["base", "hbtool.analysis.tasks.modes_task", task.kwargs])
+    ('base', True)
+    >>> Task("mine", modes_task, key="my-key").key
+    'my-key'
     """
 
     name: str
@@ -78,6 +97,18 @@ class TaskResult:
     cached : bool
         Loaded from the cache instead of computed.
     wall_time_s : float
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hbtool.analysis.batch import Task, run_batch
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     res, = run_batch([Task("broken", modes_task, {"config": default_config(), "fail": True})],
+    ...                      cache_dir=tmp, workers=1)
+    >>> res.ok, res.dataset is None, res.cached, res.error.split(" | ")[0]
+    (False, True, False, 'RuntimeError: failing on purpose')
     """
 
     name: str
@@ -99,7 +130,20 @@ def _limit_threads() -> None:
 
 
 def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset | None, str, float]:
-    """Run one task, catching every exception (failures are data). Returns (dataset, error, seconds)."""
+    """Run one task, catching every exception (failures are data). Returns (dataset, error, seconds).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.batch import execute
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> ds, error, seconds = execute(modes_task, {"config": default_config()})
+    >>> ds.sizes["mode"], error, seconds > 0
+    (5, '', True)
+    >>> ds, error, _ = execute(modes_task, {"config": default_config(), "fail": True})   # failures are data
+    >>> ds, error.split(" | ")[0]
+    (None, 'RuntimeError: failing on purpose')
+    """
     t0 = time.perf_counter()
     try:
         ds = func(**kwargs)
@@ -140,6 +184,21 @@ def run_batch(
     Returns
     -------
     list of TaskResult
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from hbtool.analysis.batch import Task, run_batch
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> cfg = default_config()
+    >>> tasks = [Task("base", modes_task, {"config": cfg}), Task("broken", modes_task, {"config": cfg, "fail": True})]
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     first = run_batch(tasks, cache_dir=tmp, workers=1)
+    ...     again = run_batch(tasks, cache_dir=tmp, workers=1)       # the finished case is loaded
+    ...     n_files = len(os.listdir(tmp))
+    >>> [(r.name, r.ok, r.cached) for r in first], [(r.name, r.ok, r.cached) for r in again], n_files
+    ([('base', True, False), ('broken', False, False)], [('base', True, True), ('broken', False, False)], 1)
     """
     from hbtool.results.timeseries import write_netcdf
 
@@ -218,6 +277,21 @@ def combine(results: Sequence[TaskResult], dim: str = "case") -> xr.Dataset:
 
     The combined dataset has ``case`` (names), ``case_ok`` (int8), ``case_error`` (str) and
     ``case_key`` for every task, failed ones included (their variables are NaN-padded).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.analysis.batch import Task, combine, run_batch
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> cfg = default_config()
+    >>> results = run_batch([Task("base", modes_task, {"config": cfg}),
+    ...                      Task("broken", modes_task, {"config": cfg, "fail": True})], workers=1)
+    >>> ds = combine(results)
+    >>> ds["case"].values.tolist(), ds["case_ok"].values.tolist(), dict(ds.sizes)
+    (['base', 'broken'], [1, 0], {'mode': 5, 'case': 2})
+    >>> bool(np.isnan(ds["natural_frequency"].sel(case="broken")).all())        # NaN-padded
+    True
     """
     ok = [r for r in results if r.ok]
     if ok:

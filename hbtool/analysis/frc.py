@@ -52,6 +52,19 @@ class FrequencyResponse:
     wall_time_s : float
     problem : HBProblem
         The HB problem traced (its ``elements`` are the laws actually used).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.frc import frequency_response
+    >>> from hbtool.config.problem import FrequencySweep
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> frc = frequency_response(duffing, FrequencySweep(0.5, 0.7, harmonics=3), stability=False)
+    >>> frc.branch.success, frc.contact_smoothing, frc.problem.harmonics, frc.dataset.attrs["harmonics"]
+    (True, 0.0, 3, 3)
     """
 
     branch: HBBranch
@@ -101,6 +114,24 @@ def frequency_response(
     Returns
     -------
     FrequencyResponse
+
+    Examples
+    --------
+    >>> from hbtool.analysis.frc import frequency_response
+    >>> from hbtool.config.problem import FrequencySweep
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> # hardening Duffing q'' + 0.1 q' + q + 0.5 q^3 = 0.2 cos(omega t)
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> ds = frequency_response(duffing, FrequencySweep(0.8, 1.4, harmonics=3)).dataset
+    >>> ds.attrs["message"], ds["special_kind"].values.tolist(), ds["special_value"].values.round(3).tolist()
+    ('reached the end of the parameter range', ['fold', 'fold'], [1.354, 1.201])
+    >>> # without H: convergence control over H = 5, 9, ... (here without stability, to be quick)
+    >>> auto = frequency_response(duffing, FrequencySweep(0.8, 1.4), stability=False).dataset
+    >>> auto.attrs["harmonics"], auto.attrs["harmonic_levels"], auto.attrs["converged_in_h"]
+    (5, '[5]', 1)
     """
     t0 = time.perf_counter()
     if not contact_smoothing > 0:
@@ -130,7 +161,28 @@ def frequency_response(
 
 def truncation_residual(system: MechanicalSystem, elements, samples, branch: HBBranch, harmonics: int) -> float:
     """Largest scaled HB residual, at ``harmonics``, of the branch's solutions padded with zero
-    harmonics: how far the neglected harmonics are from balance anywhere along the branch."""
+    harmonics: how far the neglected harmonics are from balance anywhere along the branch.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.frc import truncation_residual
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> def branch_at(h):
+    ...     problem = HBProblem(duffing, harmonics=h)
+    ...     return continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.5), 0.5, 0.7,
+    ...                              stability=False)
+    >>> # H = 1 leaves the third harmonic out of balance; H = 3 passes the 1e-3 test at H = 5
+    >>> f"{truncation_residual(duffing, None, None, branch_at(1), 3):.1e}"
+    '1.0e-02'
+    >>> f"{truncation_residual(duffing, None, None, branch_at(3), 5):.1e}"
+    '1.3e-04'
+    """
     finer = HBProblem(system, harmonics, samples, elements=elements)
     worst = 0.0
     for c, w in zip(branch.coefficients, branch.omega):
@@ -160,7 +212,26 @@ def _converge_harmonics(system: MechanicalSystem, elements, samples, trace) -> t
 
 
 def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
-    """First-harmonic amplitude, max, min and mean of every coordinate, shapes (n_points, n)."""
+    """First-harmonic amplitude, max, min and mean of every coordinate, shapes (n_points, n).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.analysis.frc import dof_statistics
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.5], [[1.0]], [[0.0]]))
+    >>> problem = HBProblem(osc, harmonics=1)
+    >>> branch = continue_periodic(FrequencyParameter(problem), linear_guess(problem, 1.0), 1.0, 1.2, stability=False)
+    >>> st = dof_statistics(branch, 64)
+    >>> st["amplitude_h1"].shape, round(float(st["amplitude_h1"][0, 0]), 4), round(1 / abs(3 + 0.2j), 4)
+    ((..., 1), 0.3326, 0.3326)
+    >>> # mean 0.5 / 4; (max - min) / 2 from 64 samples of the orbit
+    >>> round(float(st["mean"][0, 0]), 6), round(float(st["max"][0, 0] - st["min"][0, 0]) / 2, 4)
+    (0.125, 0.3324)
+    """
     basis = HarmonicBasis(branch.harmonics, max(samples, 2 * branch.harmonics + 1))
     c = branch.coefficients
     if c.shape[0] == 0:
@@ -174,7 +245,26 @@ def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
 
 
 def frc_dataset(system: MechanicalSystem, branch: HBBranch, samples: int, smoothing_width: float) -> xr.Dataset:
-    """The branch as a Dataset with dims (point, dof)."""
+    """The branch as a Dataset with dims (point, dof).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.frc import frc_dataset
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> problem = HBProblem(duffing, harmonics=3)
+    >>> branch = continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.5), 0.5, 0.7)
+    >>> ds = frc_dataset(duffing, branch, problem.samples, 0.0)
+    >>> ds["dof"].values.tolist(), ds.attrs["harmonics"], ds.attrs["success"], bool(ds["stable"].all())
+    (['q1'], 3, 1, True)
+    >>> sorted(ds.data_vars)[:5]
+    ['amplitude_h1', 'max', 'max_multiplier', 'mean', 'min']
+    """
     st = dof_statistics(branch, samples)
     units = system.dof_units
     unit = units[0] if len(set(units)) == 1 else "coordinate units"

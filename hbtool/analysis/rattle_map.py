@@ -22,6 +22,18 @@ def grid_codes(ds: xr.Dataset, rpm_grid: np.ndarray) -> np.ndarray:
     A grid speed between two consecutive points of one continuation segment takes the code
     of the nearer of the two (the first segment covering it wins where a branch folds back);
     speeds no segment covers (outside the sweep, or in a bridged gap) get :data:`NO_SOLUTION`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> from hbtool.analysis.rattle_map import grid_codes
+    >>> # a sweep of 4 points in one segment: the unloaded pair starts rattling at 1100 r/min
+    >>> ds = xr.Dataset({"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0]),
+    ...                  "segment": ("point", [0, 0, 0, 0]),
+    ...                  "impact": (("point", "mesh"), [[0, 0], [0, 1], [0, 2], [0, 2]])})
+    >>> grid_codes(ds, np.array([900.0, 1000.0, 1040.0, 1160.0, 1300.0])).tolist()
+    [[-1, -1], [0, 0], [0, 0], [0, 2], [0, 2]]
     """
     out = np.full((rpm_grid.size, len(MESHES)), NO_SOLUTION, dtype=np.int8)
     if ds.sizes.get("point", 0) == 0:
@@ -75,6 +87,20 @@ def rattle_map(
         Dims ``value``, ``rpm``, ``mesh``: ``impact`` (int8, -1 where no solution), and per value
         the sweep ``status``, ``points`` and ``wall_time_s``. A sweep that fails is recorded as
         such; the map keeps the others. Ctrl-C returns the values finished so far.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.rattle_map import rattle_map
+    >>> from hbtool.analysis.sweep import SweepOptions
+    >>> from hbtool.config import load_vehicle
+    >>> def build(share):                       # the unloaded-gear drag share; < 0 is invalid
+    ...     return load_vehicle(overrides=[f"drag.unloaded_drag_share={share}"]).case("B", "wot", 1800.0)
+    >>> coarse = SweepOptions(harmonics=12, check_points=0, stability_harmonics=4)
+    >>> ds = rattle_map(build, "drag.unloaded_drag_share", [0.1, -1.0], (1800.0, 1850.0), coarse, rpm_points=6)
+    >>> dict(ds.sizes), ds["sweep_status"].values.tolist()
+    ({'value': 2, 'rpm': 6, 'mesh': 2}, ['complete', 'invalid: drag.unloaded_drag_share must be >= 0, got -1.0'])
+    >>> ds["impact"].sel(mesh="unloaded").values.tolist()        # -1: no solution
+    [[0, 0, 0, 0, 0, 0], [-1, -1, -1, -1, -1, -1]]
     """
     vals = [float(v) for v in values]
     if not vals or any(not math.isfinite(v) for v in vals):

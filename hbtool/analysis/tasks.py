@@ -19,6 +19,15 @@ def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
         A full configuration dictionary (see :func:`hbtool.config.load_config`).
     fail : bool
         Raise on purpose (to exercise failure handling).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.config import default_config
+    >>> ds = modes_task(default_config())
+    >>> ds.sizes["mode"], np.round(ds["natural_frequency"].values, 1).tolist(), ds["natural_frequency"].attrs["units"]
+    (5, [7.6, 60.6, 272.8, 1846.5, 4487.1], 'Hz')
     """
     from hbtool.config import vehicle_from_config
     from hbtool.solvers.linear import driveline_modes
@@ -53,6 +62,18 @@ def sweep_task(config: dict, clutch: str, condition: str, rpm_start: float, rpm_
 
     A sweep that stops early returns its points with ``status`` "partial"; only bad input
     raises (and is recorded as the task's error by the batch runner).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.tasks import sweep_task
+    >>> from hbtool.config import default_config
+    >>> # a short, coarse sweep (H = 12, no convergence check in H) of clutch B under WOT
+    >>> ds = sweep_task(default_config(), "B", "wot", 1800.0, 1850.0,
+    ...                 options={"harmonics": 12, "check_points": 0, "stability_harmonics": 4})
+    >>> ds.attrs["status"], ds.attrs["clutch"], ds.attrs["condition"], ds["mesh"].values.tolist()
+    ('complete', 'B', 'wot', ['engaged', 'unloaded'])
+    >>> round(float(ds["rpm"].min()), 6), round(float(ds["rpm"].max()), 6), int(ds["impact"].max())   # no impacts
+    (1800.0, 1850.0, 0)
     """
     from hbtool.analysis.designs import sweep_options
     from hbtool.analysis.sweep import sweep_case

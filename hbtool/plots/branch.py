@@ -41,6 +41,18 @@ def branch_plot(x, y, stable=None, specials=(), ax=None, color="C0", label=None,
     Returns
     -------
     matplotlib Axes
+
+    Examples
+    --------
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.branch import branch_plot
+    >>> ax = branch_plot([0.0, 1.0, 2.0, 3.0], [0.0, 1.0, 4.0, 9.0], stable=[True, True, False, False],
+    ...                  specials=[("period-doubling", 1.5, 2.0)], label="q1")
+    >>> [line.get_linestyle() for line in ax.lines]       # stable, unstable, marker
+    ['-', '--', 'None']
+    >>> ax.get_legend_handles_labels()[1]
+    ['q1', 'q1 (unstable)', 'period doubling']
+    >>> plt.close("all")
     """
     if ax is None:
         _, ax = new_axes()

@@ -16,6 +16,17 @@ def clutch_curve(clutch: ClutchDamper, n: int = 2001, margin: float = 0.05):
     d1, t_loading, t_unloading : ndarray
         Deflection [rad] and torque [N m] on each branch, quasi-static (|d1dot| = 1 rad/s,
         far beyond the friction switch width 1/s_C).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.plots.clutch import clutch_curve
+    >>> d1, loading, unloading = clutch_curve(load_vehicle().clutches["A"], n=5)
+    >>> np.round(d1, 2).tolist()
+    [-0.2, -0.04, 0.12, 0.28, 0.44]
+    >>> bool(np.all(loading > unloading))                 # the hysteresis loop
+    True
     """
     lo = min(clutch.negative_angles[-1], 0.0) - margin
     hi = max(clutch.positive_angles[-1], 0.0) + margin
@@ -31,6 +42,16 @@ def clutch_curves_plot(clutches: list[ClutchDamper], axes=None):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.plots.clutch import clutch_curves_plot
+    >>> fig = clutch_curves_plot(list(load_vehicle().clutches.values()))
+    >>> [ax.get_title() for ax in fig.axes]
+    ['clutch A (stopper -)', 'clutch B (stopper -)', 'clutch C']
+    >>> plt.close(fig)
     """
     if axes is None:
         fig, axes = new_axes(1, len(clutches), figsize=(4.2 * len(clutches), 4.0), squeeze=False)

@@ -44,6 +44,25 @@ def criterion_study_plot(ds: xr.Dataset, ax=None, reference: float | None = None
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.criterion import criterion_study_plot
+    >>> hb, rpm = 5e-5, np.linspace(1000.0, 3000.0, 5)      # a synthetic study: rattle in the middle
+    >>> mean, alt = np.full(5, hb + 1e-7), np.array([0.5, 2.0, 3.0, 2.0, 0.5]) * 1e-7
+    >>> ds = xr.Dataset({"d53_mean": ("rpm", mean), "d53_max": ("rpm", mean + alt), "d53_min": ("rpm", mean - alt),
+    ...                  "d53_alt": ("rpm", alt), "rattle": ("rpm", (mean - alt <= hb).astype(int))},
+    ...                 coords={"rpm": ("rpm", rpm, {"long_name": "engine speed", "units": "r/min"})},
+    ...                 attrs={"parameter": "rpm", "half_backlash_m": hb, "boundaries": np.array([1500.0, 2500.0]),
+    ...                        "n_boundaries": 2, "clutch": "A", "condition": "wot",
+    ...                        "clutch_stiffness_N_m_per_rad": 1838.0, "rpm": "varied"})
+    >>> ax = criterion_study_plot(ds, reference=1800.0).axes[0]
+    >>> ax.get_title(), ax.get_xlabel()
+    ('(a) clutch A, wot, k_C = 1838 N m/rad', 'engine speed [r/min]')
+    >>> plt.close("all")
     """
     fig, ax = figure_for(ax)
     par = ds.attrs["parameter"]
@@ -96,6 +115,21 @@ def criterion_time_history_plot(hist: xr.Dataset, ax=None, label: str = "(b)"):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.criterion import criterion_time_history_plot
+    >>> t = np.linspace(0.0, 2.0 / 60.0, 50)                # two firing periods at 60 Hz
+    >>> hist = xr.Dataset({"d53": ("time", 5.01e-5 + 2e-7 * np.cos(2 * np.pi * 60.0 * t))}, coords={"time": t},
+    ...                   attrs={"half_backlash_m": 5e-5, "d53_mean_m": 5.01e-5, "rattle": 1, "value": 1800.0,
+    ...                          "parameter_long_name": "engine speed", "parameter_units": "r/min"})
+    >>> ax = criterion_time_history_plot(hist, label="(b)").axes[0]
+    >>> ax.get_title(), ax.get_xlabel()
+    ('(b) engine speed = 1800 r/min: rattle', 'time [ms]')
+    >>> plt.close("all")
     """
     fig, ax = figure_for(ax)
     t = hist["time"].values * 1e3
@@ -135,6 +169,32 @@ def criterion_figure(ds: xr.Dataset, histories: Sequence[xr.Dataset] = (), refer
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.criterion import criterion_figure
+    >>> hb, rpm = 5e-5, np.linspace(1000.0, 3000.0, 5)      # a synthetic study and two time histories
+    >>> mean, alt = np.full(5, hb + 1e-7), np.array([0.5, 2.0, 3.0, 2.0, 0.5]) * 1e-7
+    >>> ds = xr.Dataset({"d53_mean": ("rpm", mean), "d53_max": ("rpm", mean + alt), "d53_min": ("rpm", mean - alt),
+    ...                  "d53_alt": ("rpm", alt), "rattle": ("rpm", (mean - alt <= hb).astype(int))},
+    ...                 coords={"rpm": ("rpm", rpm, {"long_name": "engine speed", "units": "r/min"})},
+    ...                 attrs={"parameter": "rpm", "half_backlash_m": hb, "boundaries": np.array([1500.0, 2500.0]),
+    ...                        "n_boundaries": 2, "clutch": "A", "condition": "wot",
+    ...                        "clutch_stiffness_N_m_per_rad": 1838.0, "rpm": "varied"})
+    >>> def history(value, amplitude):
+    ...     t = np.linspace(0.0, 2.0 / 60.0, 50)
+    ...     d53 = hb + 1e-7 + amplitude * np.cos(2 * np.pi * 60.0 * t)
+    ...     return xr.Dataset({"d53": ("time", d53)}, coords={"time": t},
+    ...                       attrs={"half_backlash_m": hb, "d53_mean_m": hb + 1e-7, "value": value,
+    ...                              "rattle": int(amplitude >= 1e-7), "parameter_long_name": "engine speed",
+    ...                              "parameter_units": "r/min"})
+    >>> fig = criterion_figure(ds, [history(2000.0, 3e-7), history(2800.0, 5e-8)], reference=1800.0)
+    >>> [ax.get_title()[:3] for ax in fig.axes], fig.axes[2].get_title()
+    (['(b)', '(c)', '(a)'], '(a) clutch A, wot, k_C = 1838 N m/rad')
+    >>> plt.close(fig)
     """
     n = len(histories)
     if n == 0:

@@ -22,6 +22,25 @@ def design_comparison_plot(ds):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.designs import design_comparison_plot
+    >>> codes = np.zeros((4, 3, 2), np.int8)             # (case, rpm, mesh); -1 no solution, 2 double-sided
+    >>> codes[1, :, 1], codes[3, 0, :] = 2, -1
+    >>> ds = xr.Dataset({"impact": (("case", "rpm", "mesh"), codes)},
+    ...                 coords={"variant": ("case", ["base", "base", "stiff", "stiff"]),
+    ...                         "condition": ("case", ["wot", "coast", "wot", "coast"]),
+    ...                         "rpm": ("rpm", [1000.0, 2000.0, 3000.0]), "mesh": ("mesh", ["engaged", "unloaded"])},
+    ...                 attrs={"study": "demo"})
+    >>> fig = design_comparison_plot(ds)
+    >>> fig.get_suptitle(), [ax.get_title() for ax in fig.axes[:4]]
+    ('demo: impact type by design',
+     ['wot: unloaded gear pair', 'coast: unloaded gear pair', 'wot: engaged gear pair', 'coast: engaged gear pair'])
+    >>> plt.close(fig)
     """
     from matplotlib.colors import BoundaryNorm, ListedColormap
 

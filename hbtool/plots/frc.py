@@ -21,6 +21,22 @@ def frc_plot(ds: xr.Dataset):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.analysis.frc import frequency_response
+    >>> from hbtool.config.problem import FrequencySweep
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.plots.frc import frc_plot
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> fig = frc_plot(frequency_response(duffing, FrequencySweep(0.5, 0.7, harmonics=3)).dataset)
+    >>> len(fig.axes), fig.axes[0].get_title()
+    (1, 'HB continuation, H = 3: reached the end of the parameter range')
+    >>> plt.close(fig)
     """
     dofs = list(ds["dof"].values)
     fig, axes = new_axes(len(dofs), 1, figsize=(7.0, 2.8 * len(dofs) + 0.6), squeeze=False, sharex=True)

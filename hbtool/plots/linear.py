@@ -28,6 +28,19 @@ def mobility_plot(frequency_hz: ArrayLike, mobilities: dict, natural_hz: ArrayLi
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.linear import mobility_plot
+    >>> f = np.logspace(0.0, 3.0, 50)
+    >>> mobility = 1.0 / (2j * np.pi * f)                  # a free unit inertia
+    >>> fig = mobility_plot(f, {"flywheel": mobility, "clutch_hub": 0.5 * mobility, "input_shaft": 0.1 * mobility},
+    ...                     natural_hz=[7.6, 60.6, 5000.0])  # 5000 Hz is outside the range: not marked
+    >>> fig.axes[0].get_title(), len(fig.axes[0].lines)
+    ('Torsional mobility, unit torque at the flywheel', 5)
+    >>> plt.close(fig)
     """
     fig, ax = figure_for(ax)
     for key, label in LABELS.items():

@@ -32,6 +32,24 @@ def sweep_plot(ds, title: str | None = None):
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import xarray as xr
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.sweep import sweep_plot
+    >>> rpm = np.array([1000.0, 1500.0, 2000.0, 2500.0])   # a synthetic sweep: the unloaded pair rattles mid-range
+    >>> ds = xr.Dataset({"rpm": ("point", rpm), "segment": ("point", [0, 0, 0, 0]), "stable": ("point", [1, 1, 0, 1]),
+    ...                  "pp_disp": (("point", "mesh"), [[2e-6, 1e-6], [2e-6, 5e-5], [2e-6, 1e-4], [2e-6, 1e-6]]),
+    ...                  "pp_accel": (("point", "mesh"), [[4.0, 0.5], [4.0, 80.0], [4.0, 300.0], [4.0, 0.5]]),
+    ...                  "impact": (("point", "mesh"), [[0, 0], [0, 1], [0, 2], [0, 0]])},
+    ...                 coords={"mesh": ("mesh", ["engaged", "unloaded"])},
+    ...                 attrs={"clutch": "A", "condition": "wot", "harmonics": 12, "laws": "exact"})
+    >>> fig = sweep_plot(ds)
+    >>> fig.axes[0].get_title(), fig.axes[1].get_xlabel(), fig.axes[0].get_yscale()
+    ('clutch A, wot: H = 12, exact', 'engine speed [r/min]', 'log')
+    >>> plt.close(fig)
     """
     fig, axes = new_axes(2, 1, figsize=(8.0, 6.5), sharex=True)
     rpm = ds["rpm"].values
@@ -78,6 +96,17 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
     Returns
     -------
     matplotlib Axes
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.sweep import rattle_map_plot
+    >>> codes = np.array([[0, 0, 1, 2, 2], [0, 1, 2, 2, 0], [-1, 0, 0, 1, 0]])   # (value, rpm)
+    >>> ax = rattle_map_plot(np.linspace(1000.0, 3000.0, 5), [0.5, 1.0, 2.0], codes, "drag multiple")
+    >>> ax.get_title(), ax.get_ylabel(), len(ax.figure.axes)             # with its colour bar
+    ('unloaded gear pair: impact type', 'drag multiple', 2)
+    >>> plt.close("all")
     """
     from matplotlib.colors import BoundaryNorm, ListedColormap
 

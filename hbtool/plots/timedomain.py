@@ -44,6 +44,25 @@ def timedomain_plot(
     Returns
     -------
     matplotlib Figure
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import driveline_model
+    >>> from hbtool.plots.timedomain import timedomain_plot
+    >>> from hbtool.solvers.timedomain import static_solution, validate_orbit
+    >>> case = load_vehicle().case("B", "wot", 1800.0)
+    >>> model = driveline_model(case)
+    >>> system = model.system
+    >>> # one firing period from the static state, 64 samples: a cheap (transient) window
+    >>> window = validate_orbit(system, model.firing_omega, static_solution(system), np.zeros(5), periods=1,
+    ...                         samples_per_period=64).window
+    >>> fig = timedomain_plot(window, system, 0.5 * case.driveline.mesh.backlash, title="B, WOT, 1800 r/min")
+    >>> fig.get_suptitle(), [fig.axes[i].get_title() for i in (0, 2, 3)]
+    ('B, WOT, 1800 r/min', ['(a) clutch torque', '(c) engaged pair', '(d) unloaded pair'])
+    >>> plt.close(fig)
     """
     fig, ax = new_axes(2, 2, figsize=(11.0, 7.5))
     if result.t.size == 0:

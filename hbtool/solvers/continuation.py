@@ -84,6 +84,19 @@ class ContinuationOptions:
         the arc length (at a fold the parameter error is then O(locate_tol^2)).
     max_wall_time : float
         Wall-time budget [s] (inf for none).
+
+    Examples
+    --------
+    >>> from hbtool.exceptions import ModelError
+    >>> from hbtool.solvers.continuation import ContinuationOptions
+    >>> opt = ContinuationOptions(ds=0.01, ds_max=0.1, lam_bounds=(0.0, 2.0))
+    >>> opt.ds, opt.ds_min, opt.ds_max, opt.max_steps
+    (0.01, 1e-06, 0.1, 500)
+    >>> try:
+    ...     ContinuationOptions(ds=1.0)             # ds above the default ds_max = 0.5
+    ... except ModelError as exc:
+    ...     print(exc)
+    need 0 < ds_min <= ds <= ds_max < inf; got ds_min=1e-06, ds=1.0, ds_max=0.5
     """
 
     ds: float = 0.05
@@ -145,6 +158,16 @@ class SpecialPoint:
         The state at ``lam``.
     located : bool
         False when the bisection did not converge (``lam`` is then the bracket midpoint).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.continuation import continue_branch
+    >>> # x^3 - x + lam = 0 folds at x = +-1 / sqrt 3, lam = x - x^3 = +-2 / (3 sqrt 3) = +-0.3849
+    >>> fun = lambda x, l: (np.array([x[0]**3 - x[0] + l]), np.array([[3*x[0]**2 - 1]]), np.array([1.0]))
+    >>> fold = continue_branch(fun, np.array([-1.3247]), -1.0, 1.0).special_points[0]
+    >>> fold.kind, round(float(fold.lam), 4), round(float(fold.x[0]), 4), fold.located
+    ('fold', 0.3849, 0.5774, True)
     """
 
     kind: str
@@ -185,6 +208,17 @@ class ContinuationResult:
         ``max_turn`` and the turn did not shrink when the step was halved (a
         piecewise-smooth branch, e.g. at contact onset).
     wall_time_s : float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.continuation import continue_branch
+    >>> # R = x - lam: the straight branch x = lam
+    >>> res = continue_branch(lambda x, l: (x - l, np.eye(1), -np.ones(1)), np.zeros(1), 0.0, 1.0)
+    >>> res.success, res.status, res.message
+    (True, 0, 'reached the end of the parameter range')
+    >>> res.n_points == res.lam.size, float(res.lam[-1]), bool(np.allclose(res.x[:, 0], res.lam))
+    (True, 1.0, True)
     """
 
     success: bool
@@ -212,6 +246,15 @@ def newton_fixed(fun: Residual, x0: NDArray, lam: float, tol: float, max_iter: i
     """Newton on R(x, lam) = 0 at fixed lam with a backtracking line search on ||R||.
 
     Returns (x, iterations, residual max-norm, converged); never raises on numerical failure.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.continuation import newton_fixed
+    >>> fun = lambda x, l: (x**2 - l, np.diag(2 * x), -np.ones_like(x))     # x^2 = lam
+    >>> x, iterations, residual, converged = newton_fixed(fun, np.array([1.0]), 2.0, 1e-12, 20)
+    >>> round(float(x[0]), 12), iterations, converged
+    (1.414213562373, 5, True)
     """
     x = np.array(x0, dtype=float)
     r, jx, _ = fun(x, lam)

@@ -141,6 +141,17 @@ class ReducedModel:
         k_C (d_M5)_1, the mean clutch torque [N m] (free of k_C).
     wall_time_s : float
         Time the derivation took.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.criterion import reduced_model
+    >>> model = reduced_model()
+    >>> model.mass.shape, model.deformation.shape, model.k_star.shape, model.equations_of_motion().shape
+    ((5, 5), (4, 5), (4, 4), (5, 1))
+    >>> model.element_stiffness.T.tolist()
+    [[k_C, k_i, k_g, k_VE3]]
+    >>> model.fold["I_ie2"]                  # engaged pair folded onto the input shaft
+    (I_OG*R_ie**2 + I_ie*R_oe**2)/R_oe**2
     """
 
     symbols: Mapping[str, sp.Symbol]
@@ -194,6 +205,16 @@ def derive_reduced_model() -> ReducedModel:
     See the module docstring for the steps. Identities the derivation relies on (the engaged
     mesh drops out of the folded stiffness, K5 annihilates the rigid-body mode, K5 factors as
     P5^T diag(k) P5, the mean clutch torque does not depend on k_C) are asserted symbolically.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.criterion import ReducedModel, reduced_model
+    >>> # reduced_model() is derive_reduced_model() run once per process (it takes a second or two)
+    >>> model = reduced_model()
+    >>> isinstance(model, ReducedModel), model.wall_time_s > 0
+    (True, True)
+    >>> model.fold["k_VE3"]                  # the axle stiffness referred to the input side
+    R_ie**2*k_VE2/R_oe**2
     """
     t0 = time.perf_counter()
     pos = {"positive": True}
@@ -285,7 +306,14 @@ def derive_reduced_model() -> ReducedModel:
 
 @lru_cache(maxsize=1)
 def reduced_model() -> ReducedModel:
-    """The symbolic reduced model, derived once per process (see :func:`derive_reduced_model`)."""
+    """The symbolic reduced model, derived once per process (see :func:`derive_reduced_model`).
+
+    Examples
+    --------
+    >>> from hbtool.solvers.criterion import reduced_model
+    >>> reduced_model() is reduced_model()   # derived once, then cached
+    True
+    """
     return derive_reduced_model()
 
 
@@ -296,6 +324,16 @@ class CriterionFunctions:
     Every function takes the 6DOF parameters in the order of :data:`SIX_DOF_PARAMETERS`
     (arrays broadcast); ``d_alt_*`` take ``omega`` [rad/s] as one more, last argument. Each
     returns a list of arrays (or scalars), one per matrix entry in row-major order.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import SIX_DOF_PARAMETERS, case_parameters, criterion_functions
+    >>> p = case_parameters(load_vehicle().case("A", "wot", 1800.0))
+    >>> fn = criterion_functions()
+    >>> k_c, k_i, k_g, k_ve3 = fn.element_stiffness(*(p[n] for n in SIX_DOF_PARAMETERS))
+    >>> float(k_c) == p["k_C"], float(k_g) == p["k_g"], round(float(k_ve3), 2)
+    (True, True, 394.87)
     """
 
     k_star: Callable[..., list]
@@ -319,6 +357,18 @@ def lambdify_model(model: ReducedModel) -> CriterionFunctions:
     Returns
     -------
     CriterionFunctions
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import SIX_DOF_PARAMETERS, case_parameters, lambdify_model, reduced_model
+    >>> fn = lambdify_model(reduced_model())
+    >>> p = case_parameters(load_vehicle().case("A", "wot", 1800.0))
+    >>> args = [p[n] for n in SIX_DOF_PARAMETERS]
+    >>> round(float(fn.clutch_torque_mean(*args)), 6), p["T_M"]       # drags balance the engine
+    (168.9, 168.9)
+    >>> len(fn.k_star(*args)), len(fn.d_alt_numerator(*args, 377.0))
+    (16, 4)
     """
     s = model.symbols
     args = [s[n] for n in SIX_DOF_PARAMETERS]
@@ -344,7 +394,15 @@ def lambdify_model(model: ReducedModel) -> CriterionFunctions:
 
 @lru_cache(maxsize=1)
 def criterion_functions() -> CriterionFunctions:
-    """The lambdified functions of :func:`reduced_model`, generated once per process."""
+    """The lambdified functions of :func:`reduced_model`, generated once per process.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.criterion import CriterionFunctions, criterion_functions
+    >>> fn = criterion_functions()
+    >>> isinstance(fn, CriterionFunctions), fn is criterion_functions()
+    (True, True)
+    """
     return lambdify_model(reduced_model())
 
 
@@ -366,6 +424,18 @@ class CriterionOptions:
         Modal damping ratio on every mode of the 5DOF relative model (the paper: 0, undamped).
     samples : int
         Time samples per firing period for the extremes when ``harmonics > 1``.
+
+    Examples
+    --------
+    >>> from hbtool.exceptions import ModelError
+    >>> from hbtool.solvers.criterion import CriterionOptions
+    >>> CriterionOptions()
+    CriterionOptions(harmonics=1, damping_ratio=0.0, samples=512)
+    >>> try:
+    ...     CriterionOptions(damping_ratio=1.5)
+    ... except ModelError as exc:
+    ...     print(exc)
+    criterion damping ratio must be in [0, 1), got 1.5
     """
 
     harmonics: int = 1
@@ -400,6 +470,17 @@ class CriterionInputs:
         How ``values["k_C"]`` was chosen (stated in every output).
     firing_order : float
         Firings per engine revolution (w_p = 2 pi order rpm / 60); 2 for a 4-cylinder 4-stroke.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_inputs
+    >>> inputs = criterion_inputs(load_vehicle().case("A", "wot", 1800.0))
+    >>> inputs.shape(), inputs.half_backlash, inputs.firing_order, inputs.torque_harmonics.shape
+    ((), 5e-05, 2.0, (5,))
+    >>> grid = inputs.updated(k_C=[500.0, 1000.0, 2000.0])      # a grid of clutch stiffnesses
+    >>> grid.shape(), len(grid.args())
+    ((3,), 19)
     """
 
     values: Mapping[str, ArrayLike]
@@ -451,6 +532,16 @@ class CriterionResult:
         b/2 [m].
     clutch_torque_mean : ndarray
         Mean clutch torque [N m].
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_inputs, evaluate_criterion
+    >>> res = evaluate_criterion(criterion_inputs(load_vehicle().case("A", "wot", 1800.0)))
+    >>> res.d_mean.shape, res.d_alt.shape, res.half_backlash
+    ((4,), (1, 4), 5e-05)
+    >>> round(float(res.margin) * 1e6, 3), bool(res.rattle)                # margin in um
+    (-4.81, True)
     """
 
     d_mean: NDArray[np.float64]
@@ -522,6 +613,17 @@ def evaluate_criterion(inputs: CriterionInputs, options: CriterionOptions = Crit
     Undamped (the default), the unit-torque response is the generated rational function
     adj(K5* - w^2 I) b / det(K5* - w^2 I), evaluated at each harmonic i w_p. With damping the
     modal response of the same generated K5* is used.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_inputs, evaluate_criterion, with_parameter
+    >>> inputs = criterion_inputs(load_vehicle().case("A", "wot", 1800.0))
+    >>> res = evaluate_criterion(with_parameter(inputs, "rpm", [1000.0, 1800.0, 3000.0]))
+    >>> res.rattle.tolist(), res.d53_min.shape
+    ([True, True, False], (3,))
+    >>> bool(res.d53_max[1] - res.d53_mean[1] == res.d53_mean[1] - res.d53_min[1])   # one harmonic: symmetric
+    True
     """
     fn = criterion_functions()
     nh = options.harmonics
@@ -579,6 +681,14 @@ def case_parameters(case: DrivelineCase) -> dict[str, float]:
     -------
     dict
         Keys :data:`SIX_DOF_PARAMETERS`, SI values.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import SIX_DOF_PARAMETERS, case_parameters
+    >>> p = case_parameters(load_vehicle().case("A", "wot", 1800.0))
+    >>> tuple(p) == SIX_DOF_PARAMETERS, p["T_M"], p["k_C"]
+    (True, 168.9, 1838.0)
     """
     dl = case.driveline
     i, r, dr = dl.inertia, dl.radius, case.drags
@@ -605,6 +715,13 @@ def mean_clutch_torque(case: DrivelineCase) -> float:
     float
         [N m]: T_M less the flywheel's share of any net acceleration (exactly T_M when the
         drags balance the engine). It does not depend on the clutch stiffness.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import mean_clutch_torque
+    >>> round(mean_clutch_torque(load_vehicle().case("A", "wot", 1800.0)), 6)
+    168.9
     """
     p = case_parameters(case)
     return float(criterion_functions().clutch_torque_mean(*(p[n] for n in SIX_DOF_PARAMETERS)))
@@ -623,6 +740,13 @@ def effective_clutch_stiffness(case: DrivelineCase) -> tuple[float, str]:
         [N m/rad], from :meth:`ClutchDamper.mean_stage_stiffness`.
     source : str
         A sentence stating how it was obtained.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import effective_clutch_stiffness
+    >>> effective_clutch_stiffness(load_vehicle().case("A", "wot", 1800.0))
+    (1838.0, 'stage stiffness of clutch A at the mean clutch torque 168.90 N m (wot)')
     """
     t = mean_clutch_torque(case)
     k = case.clutch.mean_stage_stiffness(t)
@@ -643,6 +767,17 @@ def criterion_inputs(case: DrivelineCase, clutch_stiffness: float | None = None)
     Returns
     -------
     CriterionInputs
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_inputs
+    >>> case = load_vehicle().case("A", "wot", 1800.0)
+    >>> criterion_inputs(case).clutch_stiffness_source
+    'stage stiffness of clutch A at the mean clutch torque 168.90 N m (wot)'
+    >>> inputs = criterion_inputs(case, clutch_stiffness=500.0)
+    >>> inputs.values["k_C"], inputs.clutch_stiffness_source, round(float(inputs.firing_omega), 4)
+    (500.0, 'given by the caller', 376.9911)
     """
     p = case_parameters(case)
     if clutch_stiffness is None:
@@ -676,6 +811,18 @@ def check_parameter(parameter: str, values: ArrayLike) -> NDArray[np.float64]:
     ------
     ModelError
         With a message naming the parameter and the offending value.
+
+    Examples
+    --------
+    >>> from hbtool.exceptions import ModelError
+    >>> from hbtool.solvers.criterion import check_parameter
+    >>> check_parameter("drag_ratio", [0.0, 2.0]).tolist()
+    [0.0, 2.0]
+    >>> try:
+    ...     check_parameter("rpm", [-100.0])
+    ... except ModelError as exc:
+    ...     print(exc)
+    rpm value must be > 0, got -100.0
     """
     if parameter not in STUDY_PARAMETERS:
         raise ModelError(f"unknown criterion parameter {parameter!r}; use one of {', '.join(STUDY_PARAMETERS)}")
@@ -706,6 +853,18 @@ def with_parameter(inputs: CriterionInputs, parameter: str, values: ArrayLike) -
     Returns
     -------
     CriterionInputs
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_inputs, with_parameter
+    >>> inputs = criterion_inputs(load_vehicle().case("A", "wot", 1800.0))
+    >>> np.round(with_parameter(inputs, "rpm", [900.0, 1800.0]).firing_omega, 4).tolist()   # 2 firings / rev
+    [188.4956, 376.9911]
+    >>> doubled = with_parameter(inputs, "unloaded_inertia_ratio", 2.0)
+    >>> float(doubled.values["I_ou"]) / inputs.values["I_ou"]
+    2.0
     """
     x = check_parameter(parameter, values)
     base = inputs.values
@@ -752,6 +911,14 @@ def find_roots(func: Callable[[float], float], grid: ArrayLike, values: ArrayLik
     -------
     list of float
         Ascending roots; roots between two grid points of equal sign are not found.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.criterion import find_roots
+    >>> roots = find_roots(np.cos, np.linspace(0.0, 6.0, 7))
+    >>> np.round(roots, 10).tolist(), np.round([np.pi / 2, 3 * np.pi / 2], 10).tolist()
+    ([1.5707963268, 4.7123889804], [1.5707963268, 4.7123889804])
     """
     x = np.asarray(grid, float)
     y = np.array([func(v) for v in x]) if values is None else np.asarray(values, float)
@@ -828,6 +995,16 @@ def criterion_boundaries(inputs: CriterionInputs, parameter: str, grid: ArrayLik
         Parameter values where |d53|min = b/2, ascending.
     margin : ndarray
         The margin [m] on ``grid``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_boundaries, criterion_inputs
+    >>> inputs = criterion_inputs(load_vehicle().case("A", "wot", 1800.0))
+    >>> bounds, margin = criterion_boundaries(inputs, "rpm", np.linspace(600.0, 6000.0, 101))
+    >>> [round(b, 1) for b in bounds], margin.shape
+    ([962.6, 2400.8], (101,))
     """
     x = np.asarray(grid, float)
     margin_fn = _margin_function(inputs, parameter, options)
@@ -862,6 +1039,13 @@ def rattle_regions(lo: float, hi: float, boundaries: Sequence[float],
     -------
     rattle, no_rattle : list of dict
         ``[{"from": a, "to": b}, ...]``; adjacent intervals of the same kind are merged.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.criterion import rattle_regions
+    >>> rattle, quiet = rattle_regions(0.0, 10.0, [3.0, 7.0, 12.0], lambda v: 3.0 < v < 7.0)
+    >>> rattle, quiet
+    ([{'from': 3.0, 'to': 7.0}], [{'from': 0.0, 'to': 3.0}, {'from': 7.0, 'to': 10.0}])
     """
     edges = [lo, *[b for b in boundaries if lo < b < hi], hi]
     rattle: list[dict] = []
@@ -910,6 +1094,16 @@ def criterion_study(case: DrivelineCase, parameter: str, lo: float, hi: float, *
         (half the peak-to-peak of the alternating part), ``margin``, ``rattle`` (1/0); attrs:
         the boundaries, the rattle / no-rattle intervals (as ``"a:b"`` strings), b/2, the
         clutch stiffness and its source, and the options.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_study
+    >>> ds = criterion_study(load_vehicle().case("A", "wot", 1800.0), "rpm", 600.0, 6000.0, points=101)
+    >>> ds.sizes["rpm"], sorted(ds.data_vars)[:4], ds.attrs["n_boundaries"]
+    (101, ['clutch_torque_mean', 'd53_alt', 'd53_max', 'd53_mean'], 2)
+    >>> ds.attrs["clutch_stiffness_N_m_per_rad"], int(ds["rattle"].sel(rpm=1800.0, method="nearest"))
+    (1838.0, 1)
     """
     t0 = time.perf_counter()
     check_parameter(parameter, [lo, hi])
@@ -978,6 +1172,15 @@ def study_summary(ds: xr.Dataset) -> dict:
     -------
     dict
         ``{"parameter", "boundaries", "rattle", "no_rattle", "clutch_stiffness", "wall_time_s"}``.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_study, study_summary
+    >>> ds = criterion_study(load_vehicle().case("A", "wot", 1800.0), "rpm", 600.0, 6000.0, points=101)
+    >>> s = study_summary(ds)
+    >>> s["parameter"], [round(b, 1) for b in s["boundaries"]], len(s["rattle"]), len(s["no_rattle"])
+    ('rpm', [962.6, 2400.8], 1, 2)
     """
     def parse(text: str) -> list[dict]:
         if text == "none":
@@ -1021,6 +1224,14 @@ def criterion_time_history(case: DrivelineCase, parameter: str, value: float, *,
     -------
     xarray.Dataset
         ``d53`` [m] vs ``time`` [s]; attrs: b/2, margin, rattle, the parameter and its value.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_time_history
+    >>> hist = criterion_time_history(load_vehicle().case("A", "wot", 1800.0), "rpm", 1800.0, samples=100)
+    >>> hist["d53"].shape, hist.attrs["rattle"], round(hist.attrs["firing_frequency_hz"], 6)
+    ((100,), 1, 60.0)
     """
     inp = with_parameter(criterion_inputs(case, clutch_stiffness), parameter, np.asarray(float(value)))
     res = evaluate_criterion(inp, options)
@@ -1058,6 +1269,16 @@ def study_reference(ds: xr.Dataset) -> float:
     float
         The case's engine speed [r/min], the effective clutch stiffness of the case
         [N m/rad], or 1 for the multiples.
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_study, study_reference
+    >>> case = load_vehicle().case("A", "wot", 1800.0)
+    >>> study_reference(criterion_study(case, "rpm", 600.0, 6000.0, points=21))
+    1800.0
+    >>> study_reference(criterion_study(case, "drag_ratio", 0.0, 60.0, points=21))
+    1.0
     """
     par = ds.attrs["parameter"]
     if par == "rpm":
@@ -1080,6 +1301,14 @@ def default_time_history_values(ds: xr.Dataset) -> list[float]:
     list of float
         The middles of the widest rattle and the widest no-rattle interval, ascending (an end
         of the range stands in for a kind that is absent).
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_study, default_time_history_values
+    >>> ds = criterion_study(load_vehicle().case("A", "wot", 1800.0), "rpm", 600.0, 6000.0, points=101)
+    >>> [round(v, 1) for v in default_time_history_values(ds)]   # mid rattle band, mid of 2400-6000 r/min
+    [1681.7, 4200.4]
     """
     s = study_summary(ds)
     out = []
@@ -1123,6 +1352,17 @@ def criterion_studies(vehicle: Vehicle, out_dir: str | Path, *, clutch: str = "A
     list of dict
         Per study: the :func:`study_summary` keys plus ``"files"`` (names in ``out_dir``) and
         ``"time_history_values"``.
+
+    Examples
+    --------
+    >>> import os, tempfile
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.criterion import criterion_studies
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     out = criterion_studies(load_vehicle(), tmp, ranges={"rpm": (600.0, 6000.0)}, points=21)
+    ...     written = sorted(os.listdir(tmp))
+    >>> written, out[0]["files"], [round(b, 1) for b in out[0]["boundaries"]]
+    (['criterion_rpm.nc', 'criterion_rpm.png'], ['criterion_rpm.png', 'criterion_rpm.nc'], [962.6, 2400.8])
     """
     from hbtool.plots._style import save_figure
     from hbtool.plots.criterion import criterion_figure

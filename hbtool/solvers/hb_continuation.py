@@ -50,6 +50,23 @@ class FrequencyParameter:
     problem : HBProblem
     factor : float
         d omega / d lam (1 for omega itself; 2 pi order / 60 for an engine speed in r/min).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> par = FrequencyParameter(HBProblem(duffing, harmonics=3), factor=2.0)
+    >>> par.omega(0.75), par.problem_at(0.75) is par.problem
+    (1.5, True)
+    >>> r, drdx, drdlam = par.residual(np.zeros(7), 0.75)     # at rest: R = -load
+    >>> np.round(r, 12).tolist(), drdx.shape, drdlam.shape
+    ([0.0, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0], (7, 7), (7,))
     """
 
     problem: HBProblem
@@ -84,6 +101,22 @@ class ModelParameter:
         dR/dlam by central differences with step rel_step * max(|lam|, abs_floor).
     abs_floor : float
         Floor of the step's scale (a parameter that passes through zero).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import ModelParameter
+    >>> def build(k):                                  # lam: the stiffness of q'' + 0.1 q' + k q = cos(t)
+    ...     return HBProblem(MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[k]], elements=(),
+    ...                                       excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]])), harmonics=1)
+    >>> par = ModelParameter(build, omega=lambda k: 1.0)
+    >>> r, drdx, drdk = par.residual(np.array([0.0, 1.0, 0.0]), 4.0)    # q = cos(t)
+    >>> np.round(drdk, 6).tolist()                     # dR/dk = q
+    [0.0, 1.0, 0.0]
+    >>> par.problem_at(4.0) is par.problem_at(4.0)     # cached
+    True
     """
 
     build: Callable[[float], HBProblem]
@@ -129,6 +162,22 @@ class HBBranch:
     special_points : tuple of SpecialPoint
         Folds, branch points, period doublings, Neimark-Sacker points, by lam.
     harmonics, samples, subharmonic : int
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> problem = HBProblem(duffing, harmonics=3)
+    >>> branch = continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.8), 0.8, 1.4, stability=False)
+    >>> branch.success, branch.status, branch.message
+    (True, 0, 'reached the end of the parameter range')
+    >>> branch.coefficients.shape[1:], branch.harmonics, branch.samples, branch.floquet[0] is None
+    ((1, 7), 3, 15, True)
     """
 
     result: ContinuationResult
@@ -163,6 +212,23 @@ def orbit_derivatives(problem: HBProblem, coefficients: NDArray, omega: float,
     """Element stiffness and damping df/dz, df/dzdot at the N samples of ``basis``.
 
     ``coefficients`` (n, P') of any H' are truncated or padded to the basis.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import orbit_derivatives
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> # q = cos(t) sampled at t = 0, pi/2, pi, 3 pi/2: df/dz = 1.5 q^2
+    >>> kz, cz = orbit_derivatives(HBProblem(duffing, harmonics=1), np.array([[0.0, 1.0, 0.0]]), 1.0,
+    ...                            HarmonicBasis(1, 4))
+    >>> np.round(kz, 12).tolist(), cz.tolist()
+    ([[1.5, 0.0, 1.5, 0.0]], [[0.0, 0.0, 0.0, 0.0]])
     """
     sysm = problem.system
     c = np.zeros((sysm.n_dof, basis.n_coef))
@@ -187,6 +253,20 @@ def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float,
     The truncated basis keeps the orbit's derivatives sampled from the full solution at the
     problem's N samples; only the perturbation is expanded in fewer harmonics (cheaper, and
     stated with the result by the caller).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import floquet_of, linear_guess
+    >>> # q'' + 0.2 q' + 4 q = cos(t): |mu| = exp(-0.1 T) = exp(-0.2 pi) for every orbit
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> problem = HBProblem(osc, harmonics=3)
+    >>> fl = floquet_of(problem, problem.expand(linear_guess(problem, 1.0), 1.0), 1.0, harmonics=2)
+    >>> round(fl.max_multiplier, 4), round(float(np.exp(-0.2 * np.pi)), 4), fl.stable
+    (0.5335, 0.5335, True)
     """
     h = problem.harmonics if harmonics is None else min(int(harmonics), problem.harmonics)
     basis = HarmonicBasis(h, problem.basis.samples)
@@ -195,12 +275,37 @@ def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float,
 
 
 def n_unstable(fl: FloquetResult, tol: float = 1e-6) -> int:
-    """Number of Floquet multipliers with |mu| > 1 + tol."""
+    """Number of Floquet multipliers with |mu| > 1 + tol.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb_continuation import n_unstable
+    >>> from hbtool.solvers.stability import FloquetResult
+    >>> fl = FloquetResult(exponents=np.zeros(2, complex), multipliers=np.array([1.5 + 0j, 0.5 + 0j]),
+    ...                    max_multiplier=1.5, stable=False, method="hill")
+    >>> n_unstable(fl)
+    1
+    """
     return int(np.sum(np.abs(fl.multipliers) > 1.0 + tol))
 
 
 def classify_crossing(fl: FloquetResult) -> str:
-    """Kind of bifurcation of the multiplier nearest the unit circle."""
+    """Kind of bifurcation of the multiplier nearest the unit circle.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb_continuation import classify_crossing
+    >>> from hbtool.solvers.stability import FloquetResult
+    >>> def result(mu):
+    ...     mu = np.asarray(mu, complex)
+    ...     return FloquetResult(np.zeros(mu.size, complex), mu, float(np.max(np.abs(mu))), False, "hill")
+    >>> classify_crossing(result([-1.0, 0.3])), classify_crossing(result([1.0, 0.3]))
+    ('period-doubling', 'fold')
+    >>> classify_crossing(result([np.exp(1j), np.exp(-1j), 0.1]))
+    'neimark-sacker'
+    """
     mu = fl.multipliers[np.argmin(np.abs(np.abs(fl.multipliers) - 1.0))]
     arg = abs(np.angle(mu))
     if arg < 1e-3:
@@ -245,6 +350,23 @@ def continue_periodic(
     -------
     HBBranch
         Never raises on numerical failure (the driver's status says what ended the run).
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> # hardening Duffing q'' + 0.1 q' + q + 0.5 q^3 = 0.2 cos(omega t): the resonance bends over
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> problem = HBProblem(duffing, harmonics=3)
+    >>> branch = continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.8), 0.8, 1.4)
+    >>> branch.success, [(p.kind, round(float(p.lam), 3)) for p in branch.special_points]
+    (True, [('fold', 1.354), ('fold', 1.201)])
+    >>> bool(branch.stable[0]), bool(branch.stable[-1]), bool(branch.stable.all())   # unstable between the folds
+    (True, True, False)
     """
     if not (math.isfinite(lam_start) and math.isfinite(lam_end)) or lam_start == lam_end:
         raise ModelError(f"need two distinct finite parameter values, got {lam_start!r}, {lam_end!r}")
@@ -311,7 +433,24 @@ def continue_periodic(
 
 
 def linear_guess(problem: HBProblem, omega: float) -> NDArray[np.float64]:
-    """Retained unknowns of the linear response (elements left out), a cold-start guess."""
+    """Retained unknowns of the linear response (elements left out), a cold-start guess.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb_continuation import linear_guess
+    >>> # q'' + 0.2 q' + 4 q = cos(t): q = a cos(t) + b sin(t) with (3 + 0.2i)(a - ib) = 1
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> problem = HBProblem(osc, harmonics=1)
+    >>> x = linear_guess(problem, 1.0)
+    >>> np.round(x, 6).tolist()
+    [0.0, 0.331858, 0.022124]
+    >>> float(np.max(np.abs(problem.residual(x, 1.0)[0]))) < 1e-12
+    True
+    """
     lb = problem.linear_blocks(omega)
     q = np.linalg.solve(lb.op, lb.rhs[:, :, None])[:, :, 0]  # (H+1, m) complex
     return problem.basis.from_complex(q.T).ravel()

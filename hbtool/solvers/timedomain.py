@@ -82,6 +82,18 @@ class TimeDomainResult:
     error_history : ndarray, shape (periods checked, max_period_multiple)
         e_1 .. e_M at every period boundary of the run (``inf`` while fewer than 2 m periods
         exist): how the transient decayed, and the noise floor an impacting orbit reaches.
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import simulate_steady_state
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = simulate_steady_state(osc, 1.0, samples_per_period=64, chunk_periods=2)
+    >>> res.success, res.periodic, res.period_multiple, round(res.period, 4)
+    (True, True, 1, 6.2832)
+    >>> res.t.shape, res.q.shape, res.qddot.shape, res.window_periods, res.dof_names
+    ((64,), (1, 64), (1, 64), 1, ('q1',))
     """
 
     t: NDArray[np.float64]
@@ -142,6 +154,16 @@ class OrbitValidation:
         element of the system (keyed by element name), deflection z = w^T q.
     success : bool
     message : str
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import validate_orbit
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> val = validate_orbit(osc, 1.0, [0.0], [0.0], periods=2, samples_per_period=64)   # not an orbit
+    >>> val.success, val.drift.shape, round(val.max_drift, 3), val.window.q.shape, val.contact_metrics
+    (True, (2,), 0.287, (1, 64), {})
     """
 
     drift: NDArray[np.float64]
@@ -266,7 +288,18 @@ def _state(system: MechanicalSystem, name: str, x: ArrayLike | None) -> NDArray[
 
 
 def state_scale(system: MechanicalSystem, omega: float) -> NDArray[np.float64]:
-    """Scale of the first-order state [q, q']: [dof_scale, omega dof_scale]."""
+    """Scale of the first-order state [q, q']: [dof_scale, omega dof_scale].
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import state_scale
+    >>> two = MechanicalSystem(mass=[[1.0, 0.0], [0.0, 1.0]], damping=[[0.0, 0.0], [0.0, 0.0]],
+    ...                        stiffness=[[1.0, 0.0], [0.0, 1.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0, 0.0], [], []), dof_scale=[1.0, 0.01])
+    >>> state_scale(two, 10.0).tolist()
+    [1.0, 0.01, 10.0, 0.1]
+    """
     s = np.asarray(system.dof_scale, dtype=float)
     return np.concatenate([s, omega * s])
 
@@ -298,6 +331,20 @@ def static_solution(
         The static coordinates (units of ``system.dof_units``). If the iteration does not
         reach ``tol`` the best iterate is returned with a ``RuntimeWarning`` (it is only a
         starting point for the dynamics).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import static_solution
+    >>> # a free mass pushed by 5 onto a backlash spring (k = 10, gap 0.5): 10 (q - 0.5) = 5. The
+    >>> # start q = 0 lies inside the gap, where the stiffness is zero and plain Newton is singular.
+    >>> free = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[0.0]],
+    ...                         elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
+    ...                         excitation=HarmonicExcitation([5.0], [[1.0]], [[0.0]]))
+    >>> np.round(static_solution(free), 9).tolist()
+    [1.0]
     """
     s = np.asarray(system.dof_scale, dtype=float)
     exc = system.excitation
@@ -459,6 +506,20 @@ def simulate_steady_state(
         Window: the last ``period_multiple`` periods when periodic, else the last
         ``max_period_multiple`` periods. Numerical failure gives ``success=False`` and
         ``status="failed"`` (never an exception); bad arguments raise ``ModelError``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import simulate_steady_state
+    >>> # q'' + 0.5 q' + 4 q = cos(t): steady amplitude 1 / |3 + 0.5i|
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = simulate_steady_state(osc, 1.0, samples_per_period=64, chunk_periods=2)
+    >>> res.status, res.period_multiple, res.periods_simulated
+    ('periodic', 1, 6)
+    >>> round(float(np.ptp(res.q)) / 2, 3), round(1 / abs(3 + 0.5j), 3)
+    (0.329, 0.329)
     """
     start = time.perf_counter()
     omega = _check_positive("omega", omega)
@@ -558,6 +619,20 @@ def contact_metrics(system: MechanicalSystem, q: NDArray, qddot: NDArray, period
 
     An element counts when it has a ``gap`` attribute and does not use the velocity (the
     backlash laws); its deflection is z = w^T q.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import contact_metrics
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]],
+    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> q = np.array([[0.6, 0.0, -0.6, 0.0]])             # flank to flank
+    >>> m = contact_metrics(osc, q, -q)["backlash"]
+    >>> m["impact"], round(m["pp_disp"], 6), m["impacts_per_period"]
+    ('double-sided', 1.2, 2.0)
     """
     out = {}
     for e in system.elements:
@@ -602,6 +677,18 @@ def validate_orbit(
     -------
     OrbitValidation
         Drifts are dimensionless (state scaled by [dof_scale, omega dof_scale]).
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import validate_orbit
+    >>> # q'' + 0.2 q' + 4 q = cos(t) has the orbit q = a cos(t) + b sin(t), a - ib = 1 / (3 + 0.2i)
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> amp = 1 / (3 + 0.2j)
+    >>> val = validate_orbit(osc, 1.0, [amp.real], [-amp.imag], periods=2, samples_per_period=64)
+    >>> val.success, val.max_drift < 1e-5, val.endpoint_drift.shape
+    (True, True, (2,))
     """
     start = time.perf_counter()
     omega = _check_positive("omega", omega)

@@ -41,6 +41,21 @@ class ConvergenceResult:
     message : str
     wall_time_s : float
         All levels included.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.convergence import converge_harmonics
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> res = converge_harmonics(duffing, 1.2, lambda s: float(np.ptp(s.orbit(64).q)), rtol=1e-4, harmonics=(1, 3))
+    >>> res.converged, res.harmonics_tried, res.solution.harmonics
+    (False, (1, 3), 3)
+    >>> res.message
+    'no two consecutive levels within 1.0e-04 up to H=3'
     """
 
     converged: bool
@@ -86,6 +101,22 @@ def converge_harmonics(
     Returns
     -------
     ConvergenceResult
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.convergence import converge_harmonics
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> peak_to_peak = lambda sol: float(np.ptp(sol.orbit(64).q))
+    >>> res = converge_harmonics(duffing, 1.2, peak_to_peak, rtol=1e-4, harmonics=(1, 3, 5, 7))
+    >>> res.converged, res.harmonics_tried, res.solution.harmonics
+    (True, (1, 3, 5, 7), 7)
+    >>> np.round(res.outputs, 4).tolist()
+    [2.4272, 2.4502, 2.4509, 2.4509]
     """
     t0 = time.perf_counter()
     hs = [int(h) for h in harmonics]

@@ -41,6 +41,17 @@ class DrivelineHB:
         Whether the outputs settled within the tolerances (None without convergence control).
     wall_time_s : float
         Everything included (cold start, all levels, validation).
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.hb.driveline import solve_case
+    >>> case = load_vehicle().case("B", "wot", 1800.0)
+    >>> res = solve_case(case, harmonics=12, start="static")
+    >>> type(res.model).__name__, res.solution.success, res.converged_in_h, len(res.levels)
+    ('DrivelineModel', True, None, 1)
+    >>> sorted(res.metrics), res.levels[0]["harmonics"], res.levels[0]["status"]
+    (['engaged', 'unloaded'], 12, 'converged')
     """
 
     model: DrivelineModel
@@ -52,7 +63,18 @@ class DrivelineHB:
 
 
 def hb_metrics(sol: HBSolution, half_gap: float, samples: int | None = None) -> dict[str, dict[str, Any]]:
-    """Mesh metrics of an HB solution (EOM accelerations on the orbit)."""
+    """Mesh metrics of an HB solution (EOM accelerations on the orbit).
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.hb.driveline import hb_metrics, solve_case
+    >>> case = load_vehicle().case("B", "wot", 1800.0)
+    >>> sol = solve_case(case, harmonics=12, start="static").solution
+    >>> m = hb_metrics(sol, 0.5 * case.driveline.mesh.backlash, samples=256)
+    >>> m["engaged"]["impact"], m["unloaded"]["impact"], round(m["engaged"]["pp_disp"] * 1e6, 2)   # P-P in um
+    ('none', 'none', 1.65)
+    """
     if not np.all(np.isfinite(sol.coefficients)):
         return {}
     o = sol.orbit(samples)
@@ -103,6 +125,18 @@ def solve_case(
     Returns
     -------
     DrivelineHB
+
+    Examples
+    --------
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.solvers.hb.driveline import solve_case
+    >>> case = load_vehicle().case("B", "wot", 1800.0)
+    >>> res = solve_case(case, levels=(12, 24), start="static")     # convergence control over two levels
+    >>> # both levels solve, but the P-P outputs still change by more than 0.5 % / 3 % from H = 12 to 24
+    >>> [(lev["harmonics"], lev["status"]) for lev in res.levels], res.converged_in_h
+    ([(12, 'converged'), (24, 'converged')], False)
+    >>> res.solution.harmonics, {k: m["impact"] for k, m in res.metrics.items()}
+    (24, {'engaged': 'none', 'unloaded': 'none'})
     """
     t0 = time.perf_counter()
     model = driveline_model(case)

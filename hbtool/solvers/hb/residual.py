@@ -50,6 +50,19 @@ class LinearBlocks:
         Their derivatives with respect to omega.
     lift_op, lift_rhs : ndarray or None, complex, shapes (H+1, n_l, m), (H+1, n_l)
         Q_l = lift_rhs - lift_op Q_n (condensation only).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.5], [[1.0]], [[0.0]]))
+    >>> lb = HBProblem(osc, harmonics=2).linear_blocks(1.0)
+    >>> lb.op.shape, lb.op[:, 0, 0].tolist()           # S_k = K - k^2 M + i k C
+    ((3, 1, 1), [(4+0j), (3+0.2j), 0.4j])
+    >>> lb.rhs[:, 0].tolist(), lb.lift_op is None     # no condensation without elements
+    ([(0.5+0j), (1+0j), 0j], True)
     """
 
     omega: float
@@ -92,6 +105,23 @@ class HBProblem:
         Indices of the coordinates that are unknowns of the Newton system.
     n_unknowns : int
         m P.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> # two unit masses in a chain, a cubic spring on q1, forced at q2: q2 is condensed out
+    >>> chain = MechanicalSystem(mass=np.eye(2), damping=0.1 * np.eye(2), stiffness=[[2.0, -1.0], [-1.0, 2.0]],
+    ...                          elements=(CubicSpring([1.0, 0.0], 0.5),),
+    ...                          excitation=HarmonicExcitation([0.0, 0.0], [[0.0, 1.0]], [[0.0, 0.0]]))
+    >>> problem = HBProblem(chain, harmonics=3)
+    >>> problem.condensed, problem.retained.tolist(), problem.n_unknowns, problem.samples
+    (True, [0], 7, 15)
+    >>> r, drdx, drdomega = problem.residual(np.zeros(7), 0.5)
+    >>> r.shape, drdx.shape, drdomega.shape, problem.expand(np.zeros(7), 0.5).shape
+    ((7,), (7, 7), (7,), (2, 7))
     """
 
     system: MechanicalSystem

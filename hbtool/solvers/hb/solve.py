@@ -78,6 +78,22 @@ class HBSolution:
     wall_time_s : float
         Everything included (guess, warm-up, all stages, validation).
     system : MechanicalSystem
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import solve_periodic
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> sol = solve_periodic(duffing, 0.8, harmonics=5)
+    >>> sol.success, sol.status, sol.start, sol.laws, sol.coefficients.shape
+    (True, 'converged', 'static', 'laws as given (exact)', (1, 11))
+    >>> q0, qdot0 = sol.state()
+    >>> round(float(q0[0]), 4), round(float(qdot0[0]), 4), sol.orbit(64).q.shape
+    (0.4454, 0.0678, (1, 64))
     """
 
     success: bool
@@ -125,6 +141,19 @@ class RateScaled:
     element : NonlinearElement
     alpha : float
         Rate scale, > 0.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import TanhFriction
+    >>> from hbtool.solvers.hb.solve import RateScaled
+    >>> friction = TanhFriction(direction=[1.0], force=2.0, eps=0.01)
+    >>> wide = RateScaled(friction, alpha=0.1)        # the switch is 10 times wider
+    >>> wide.name, wide.uses_velocity, wide.degree
+    ('tanh_friction', True, None)
+    >>> f, _, dfdzdot = wide.law(np.zeros(1), np.array([0.01]))
+    >>> round(float(f[0]), 6), round(float(2.0 * np.tanh(0.1)), 6), round(float(dfdzdot[0]), 4)
+    (0.199336, 0.199336, 19.8013)
     """
 
     element: NonlinearElement
@@ -161,7 +190,18 @@ class RateScaled:
 
 
 def rate_scaled(elements: Sequence[NonlinearElement], alpha: float) -> tuple[NonlinearElement, ...]:
-    """Every rate-dependent element wrapped in :class:`RateScaled` (others unchanged)."""
+    """Every rate-dependent element wrapped in :class:`RateScaled` (others unchanged).
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import CubicSpring, TanhFriction
+    >>> from hbtool.solvers.hb.solve import rate_scaled
+    >>> elements = (TanhFriction([1.0], force=2.0, eps=0.01), CubicSpring([1.0], 0.5))
+    >>> [type(e).__name__ for e in rate_scaled(elements, 0.1)]
+    ['RateScaled', 'CubicSpring']
+    >>> rate_scaled(elements, 1.0) == elements
+    True
+    """
     if alpha == 1.0:
         return tuple(elements)
     return tuple(RateScaled(e, alpha) if e.uses_velocity else e for e in elements)
@@ -172,6 +212,15 @@ def smoothed_backlash(elements: Sequence[NonlinearElement], width: float) -> tup
 
     ``width`` is in the unit of the element coordinate (m for a mesh); the tanh law then
     differs from the exact one by at most about 0.28 k width.
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash, CubicSpring
+    >>> from hbtool.solvers.hb.solve import smoothed_backlash
+    >>> mesh, spring = Backlash([1.0], stiffness=10.0, gap=1.0), CubicSpring([1.0], 0.5)
+    >>> smooth = smoothed_backlash((mesh, spring), width=0.01)
+    >>> smooth[0].law_type, smooth[0].sharpness, smooth[0].gap, smooth[1] is spring
+    ('tanh', 100.0, 1.0, True)
     """
     out = []
     for e in elements:
@@ -185,6 +234,19 @@ def static_guess(system: MechanicalSystem) -> NDArray[np.float64]:
     """The static equilibrium (:func:`hbtool.solvers.timedomain.static_solution`), shape (n,).
 
     Its non-convergence warning is silenced: it is only a starting point for Newton.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import static_guess
+    >>> # q + q^3 = 2 under the mean force: q = 1
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 1.0),),
+    ...                            excitation=HarmonicExcitation([2.0], [[0.2]], [[0.0]]))
+    >>> np.round(static_guess(duffing), 9).tolist()
+    [1.0]
     """
     from hbtool.solvers.timedomain import static_solution
 
@@ -217,6 +279,16 @@ def warmup_guess(
     q : ndarray, shape (n, 1024)
         Coordinates over the last period, uniformly sampled from phase 0.
     result : TimeDomainResult
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import warmup_guess
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> q, res = warmup_guess(osc, 1.0, periods=3)
+    >>> q.shape, res.periods_simulated, res.status
+    ((1, 1024), 3, 'not periodic')
     """
     from hbtool.solvers.timedomain import simulate_steady_state
 
@@ -300,6 +372,23 @@ def homotopy_path(system: MechanicalSystem, harmonics: int, cold: bool) -> list[
     44 for alpha = 1 directly, because the alpha = 1 Jacobian is nearly blind to the
     sub-sample friction switches). Stages that do not apply are skipped; the last stage is
     always the laws as given.
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash, CubicSpring, TanhFriction
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import homotopy_path
+    >>> def oscillator(*elements):
+    ...     return MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=elements,
+    ...                             excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> homotopy_path(oscillator(CubicSpring([1.0], 0.5)), 64, cold=True)     # smooth laws: one stage
+    [(64, 1.0, 0.0)]
+    >>> rattle = oscillator(TanhFriction([1.0], 2.0, 0.01), Backlash([1.0], 10.0, 0.5))
+    >>> homotopy_path(rattle, 64, cold=False)
+    [(64, 0.3, 0.0), (64, 1.0, 0.0)]
+    >>> homotopy_path(rattle, 64, cold=True)
+    [(32, 0.001, 0.1), (32, 0.01, 0.1), (32, 0.1, 0.1), (32, 0.1, 0.02), (32, 0.1, 0.004), (32, 0.1, 0.0),
+     (64, 0.1, 0.0), (64, 0.3, 0.0), (64, 1.0, 0.0)]
     """
     rate = any(e.uses_velocity and e.degree is None for e in system.elements)
     bl = _has_exact_backlash(system.elements)
@@ -396,6 +485,25 @@ def solve_periodic(
     -------
     HBSolution
         Never raises on numerical failure; bad input raises ModelError.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import solve_periodic
+    >>> # hardening Duffing q'' + 0.1 q' + q + 0.5 q^3 = 0.2 cos(0.8 t)
+    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                            elements=(CubicSpring([1.0], 0.5),),
+    ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    >>> sol = solve_periodic(duffing, 0.8, harmonics=5)
+    >>> sol.success, sol.status, sol.residual < 1e-9
+    (True, 'converged', True)
+    >>> round(float(np.hypot(*sol.coefficients[0, 1:3])), 4)    # first-harmonic amplitude
+    0.4506
+    >>> warm = solve_periodic(duffing, 0.81, harmonics=7, initial=sol.coefficients, validate=True)
+    >>> warm.success, warm.start, type(warm.validation).__name__
+    (True, 'given', 'OrbitValidation')
     """
     t0 = time.perf_counter()
     if not (np.isfinite(omega) and omega > 0):
@@ -536,6 +644,19 @@ class OrbitCheck:
     problems : tuple of str
         What disagrees (empty when ``agree``).
     validation : OrbitValidation
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import orbit_check, solve_periodic
+    >>> # a mean force keeps the mass on one flank of the backlash (no impacts)
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]],
+    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
+    ...                        excitation=HarmonicExcitation([10.0], [[1.0]], [[0.0]]))
+    >>> chk = orbit_check(osc, solve_periodic(osc, 1.0, harmonics=5).coefficients, 1.0)
+    >>> chk.agree, chk.drift < 1e-4, chk.problems, chk.hb["backlash"]["impact"], chk.time_domain["backlash"]["impact"]
+    (True, True, (), 'none', 'none')
     """
 
     agree: bool
@@ -570,6 +691,21 @@ def orbit_check(system: MechanicalSystem, coefficients: ArrayLike, omega: float,
     Returns
     -------
     OrbitCheck
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.solve import orbit_check, solve_periodic
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]],
+    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
+    ...                        excitation=HarmonicExcitation([10.0], [[1.0]], [[0.0]]))
+    >>> c = solve_periodic(osc, 1.0, harmonics=5).coefficients
+    >>> orbit_check(osc, c, 1.0).agree
+    True
+    >>> bad = orbit_check(osc, 2.0 * c, 1.0)          # not an orbit: caught by the drift and the deflection
+    >>> bad.agree, bad.problems
+    (False, ('period-map drift 1.75e+00 > 5.0e-02', 'backlash: P-P deflection 3.077e-01 (HB) vs 6.284e-01'))
     """
     from hbtool.results.metrics import mesh_metrics
     from hbtool.solvers.timedomain import validate_orbit
