@@ -23,7 +23,15 @@ from hbtool.model.vehicle import Vehicle
 
 @dataclass(frozen=True)
 class StepResult:
-    """What one study step produced: a report section and the files it wrote."""
+    """What one study step produced: a report section and the files it wrote.
+
+    Examples
+    --------
+    >>> from hbtool.study import StepResult
+    >>> r = StepResult("Clutch dampers", ("- clutch A: 4 stages",), ("clutch.png",), 0.4)
+    >>> r.title, r.files
+    ('Clutch dampers', ('clutch.png',))
+    """
 
     title: str
     lines: tuple[str, ...]
@@ -32,7 +40,21 @@ class StepResult:
 
 
 def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
-    """Modes and mobility FRFs of the LTI driveline."""
+    """Modes and mobility FRFs of the LTI driveline.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.study import step_linear
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     r = step_linear(load_vehicle(), Path(tmp))
+    ...     r.files, sorted(p.name for p in Path(tmp).iterdir())
+    (('modes.json', 'frf.png'), ['frf.png', 'modes.json'])
+    >>> r.lines[2]
+    '| 1 | 7.6 | 7.6 |'
+    """
     from hbtool.plots._style import save_figure
     from hbtool.plots.linear import mobility_plot
     from hbtool.solvers.linear import driveline_mobility, driveline_modes
@@ -53,7 +75,19 @@ def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
 
 
 def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
-    """Clutch characteristics of every clutch (with the coast stoppers)."""
+    """Clutch characteristics of every clutch (with the coast stoppers).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.study import step_clutch
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     r = step_clutch(load_vehicle(), Path(tmp))
+    >>> r.files, r.lines[0]
+    (('clutch.png',), '- clutch A: 4 stages, k = 10.1, 61.8, 595.8, 1838 N m/rad')
+    """
     from hbtool.plots._style import save_figure
     from hbtool.plots.clutch import clutch_curves_plot
 
@@ -141,7 +175,23 @@ def _cached_step(name: str, config: dict, out: Path, run: Callable[[], StepResul
 def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
                 progress: Callable | None = None) -> StepResult:
     """Engine-speed sweeps of every case of the study (cached per case), one NetCDF and one
-    figure per case, the comparison figure and the ranking; report lines per case."""
+    figure per case, the comparison figure and the ranking; report lines per case.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hbtool.analysis.designs import parse_study
+    >>> tiny = parse_study({"study": {"conditions": ["wot"], "rpm": [1800.0, 1850.0], "rpm_points": 6,
+    ...                               "steps": ["linear", "sweeps"]},
+    ...                     "sweep": {"harmonics": 12, "stability": False, "check_points": 0},
+    ...                     "variant": [{"name": "B", "clutch": "B"}]})
+    >>> from pathlib import Path
+    >>> from hbtool.study import step_sweeps
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     r = step_sweeps(tiny, Path(tmp), workers=1)
+    >>> [f for f in r.files if f.startswith("sweep_")], r.lines[4].split(" | ")[:2]
+    (['sweep_B-wot.nc', 'sweep_B-wot.png'], ['| B/wot', 'complete'])
+    """
     from hbtool.analysis.sweep import sweep_summary
     from hbtool.model.reference import TABLE4
     from hbtool.results.branch import IMPACT_NAMES
@@ -241,6 +291,22 @@ def run_study(study, out_dir: str | Path, *, workers: int | None = None, schedul
     list of StepResult
         Steps whose configuration and files are unchanged since the last run in ``out_dir``
         are reused (``out/cache``), and so are finished sweeps.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hbtool.analysis.designs import parse_study
+    >>> tiny = parse_study({"study": {"conditions": ["wot"], "rpm": [1800.0, 1850.0], "rpm_points": 6,
+    ...                               "steps": ["linear", "sweeps"]},
+    ...                     "sweep": {"harmonics": 12, "stability": False, "check_points": 0},
+    ...                     "variant": [{"name": "B", "clutch": "B"}]})
+    >>> from pathlib import Path
+    >>> from hbtool.study import run_study
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     steps = run_study(tiny, tmp, workers=1)
+    ...     report = (Path(tmp) / "report.md").read_text()
+    >>> [r.title for r in steps], "| B/wot | complete |" in report
+    (['Linear model: natural frequencies', 'Engine-speed sweeps'], True)
     """
     from hbtool.config import vehicle_from_config
 
@@ -284,6 +350,20 @@ class DesignStudyResult:
     files : tuple of str
         Files written into the output folder.
     wall_time_s : float
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hbtool.analysis.designs import parse_study
+    >>> tiny = parse_study({"study": {"conditions": ["wot"], "rpm": [1800.0, 1850.0], "rpm_points": 6,
+    ...                               "steps": ["linear", "sweeps"]},
+    ...                     "sweep": {"harmonics": 12, "stability": False, "check_points": 0},
+    ...                     "variant": [{"name": "B", "clutch": "B"}]})
+    >>> from hbtool.study import run_design_study
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     res = run_design_study(tiny, tmp, workers=1)
+    >>> res.files, res.ranking[0]["variant"], str(res.dataset["sweep_status"].values[0])
+    (('study.nc', 'ranking.md', 'ranking.json', 'comparison.png'), 'B', 'complete')
     """
 
     dataset: object
@@ -314,6 +394,21 @@ def run_design_study(study, out_dir: str | Path, *, workers: int | None = None, 
     -------
     DesignStudyResult
         A failed case is data (its error in the dataset), never an exception.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from hbtool.analysis.designs import parse_study
+    >>> tiny = parse_study({"study": {"conditions": ["wot"], "rpm": [1800.0, 1850.0], "rpm_points": 6,
+    ...                               "steps": ["linear", "sweeps"]},
+    ...                     "sweep": {"harmonics": 12, "stability": False, "check_points": 0},
+    ...                     "variant": [{"name": "B", "clutch": "B"}]})
+    >>> from hbtool.study import run_design_study
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     first = run_design_study(tiny, tmp, workers=1)
+    ...     again = run_design_study(tiny, tmp, workers=1)   # from the cache
+    >>> [r.cached for r in first.results], [r.cached for r in again.results]
+    ([False], [True])
     """
     from hbtool.analysis.batch import run_batch
     from hbtool.analysis.designs import ranking, ranking_markdown, study_dataset, study_tasks

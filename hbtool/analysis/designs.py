@@ -77,6 +77,17 @@ class DesignCase:
         The full configuration of the vehicle (base, study overrides, variant overrides).
     parameters : dict of str to float
         Values of the grid keys of this variant (empty for a plain variant).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import parse_study
+    >>> s = parse_study({"study": {"conditions": ["wot"], "rpm": [1500.0, 2500.0], "rpm_points": 11},
+    ...                  "variant": [{"name": "A", "clutch": "A"}]})
+    >>> s.variants, [c.name for c in s.cases], s.rpm_grid[:3].tolist()
+    (('A',), ['A/wot'], [1500.0, 1600.0, 1700.0])
+    >>> c = s.cases[0]
+    >>> c.variant, c.condition, c.clutch, c.config["clutch"]["A"]["stiffness"][3]
+    ('A', 'wot', 'A', 1838.0)
     """
 
     name: str
@@ -108,6 +119,19 @@ class Study:
         Configuration of the base vehicle (study ``config`` and ``set`` applied).
     steps : tuple of str
         Steps of the main study (:data:`MAIN_STEPS`).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import parse_study
+    >>> s = parse_study({"study": {"conditions": ["wot"], "rpm": [1500.0, 2500.0], "rpm_points": 11},
+    ...                  "variant": [{"name": "A", "clutch": "A"}]})
+    >>> s.variants, [c.name for c in s.cases], s.rpm_grid[:3].tolist()
+    (('A',), ['A/wot'], [1500.0, 1600.0, 1700.0])
+    >>> c = s.cases[0]
+    >>> c.variant, c.condition, c.clutch, c.config["clutch"]["A"]["stiffness"][3]
+    ('A', 'wot', 'A', 1838.0)
+    >>> s.steps
+    ('linear', 'clutch', 'criterion', 'table4', 'sweeps')
     """
 
     name: str
@@ -131,7 +155,15 @@ class Study:
 
 
 def sweep_options(values: dict) -> SweepOptions:
-    """:class:`SweepOptions` from a ``[sweep]`` table (``max_wall_time`` [s] per sweep)."""
+    """:class:`SweepOptions` from a ``[sweep]`` table (``max_wall_time`` [s] per sweep).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import sweep_options
+    >>> o = sweep_options({"harmonics": 64, "bridge_steps": [2.0, 10.0], "max_wall_time": 60.0})
+    >>> o.harmonics, o.time_samples, o.bridge_steps, o.max_wall_time
+    (64, 2048, (2.0, 10.0), 60.0)
+    """
     kw = dict(values)
     if "bridge_steps" in kw:
         kw["bridge_steps"] = tuple(kw["bridge_steps"])
@@ -199,6 +231,24 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
     ConfigError
         Listing every problem found (unknown keys, bad values, variants whose vehicle is
         invalid, duplicate names), before any sweep runs.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import parse_study
+    >>> s = parse_study({"study": {"conditions": ["wot", "coast"]},
+    ...                  "grid": [{"name": "Ak", "clutch": "A", "vary": {"clutch.A.stiffness[3]": [900.0, 1800.0]}}]})
+    >>> s.variants
+    ('Ak[stiffness[3]=900]', 'Ak[stiffness[3]=1800]')
+    >>> len(s.cases), s.cases[0].parameters
+    (4, {'clutch.A.stiffness[3]': 900.0})
+    >>> try:
+    ...     parse_study({"study": {"rpm": [0, 100]}, "variant": [{"name": "Z", "clutch": "Z", "colour": 1}]})
+    ... except ValueError as exc:
+    ...     print(exc)
+    study: 3 problems:
+      - [study] rpm must be [lo, hi] with 0 < lo < hi [r/min], got [0, 100]
+      - [[variant]] #1: unknown key 'colour' (allowed: name, clutch, set)
+      - variant 'Z': unknown clutch 'Z'; this vehicle has A, B, C
     """
     from hbtool.config import apply_override, load_config, vehicle_from_config
 
@@ -343,7 +393,19 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
 
 
 def load_study(path: str | Path, base_config: dict | None = None) -> Study:
-    """Read and check a study file (see :func:`parse_study`)."""
+    """Read and check a study file (see :func:`parse_study`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from hbtool.analysis.designs import load_study
+    >>> with tempfile.TemporaryDirectory() as tmp:
+    ...     path = Path(tmp) / "s.toml"
+    ...     _ = path.write_text('[study]\\nconditions = ["wot"]\\n[[variant]]\\nname = "B"\\nclutch = "B"\\n')
+    ...     load_study(path).cases[0].name
+    'B/wot'
+    """
     from hbtool.config import read_toml
 
     p = Path(path)
@@ -351,7 +413,15 @@ def load_study(path: str | Path, base_config: dict | None = None) -> Study:
 
 
 def default_study(base_config: dict | None = None) -> Study:
-    """The built-in main study (``hbtool/config/study.toml``): clutches A, B, C, WOT and coast."""
+    """The built-in main study (``hbtool/config/study.toml``): clutches A, B, C, WOT and coast.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import default_study
+    >>> s = default_study()
+    >>> s.variants, s.conditions, s.rpm, s.sweep_options().max_wall_time
+    (('A', 'B', 'C'), ('wot', 'coast'), (1000.0, 4000.0), 80.0)
+    """
     from importlib.resources import as_file, files
 
     with as_file(files("hbtool.config") / "study.toml") as path:
@@ -359,7 +429,16 @@ def default_study(base_config: dict | None = None) -> Study:
 
 
 def study_tasks(study: Study) -> list[Task]:
-    """One batch task per case; the key is the case's full configuration and sweep options."""
+    """One batch task per case; the key is the case's full configuration and sweep options.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import parse_study, study_tasks
+    >>> s = parse_study({"variant": [{"name": "A", "clutch": "A"}, {"name": "B", "clutch": "B"}]})
+    >>> tasks = study_tasks(s)
+    >>> [t.name for t in tasks], len({t.key for t in tasks}), tasks[0].kwargs["options"]["harmonics"]
+    (['A/wot', 'A/coast', 'B/wot', 'B/coast'], 4, 128)
+    """
     from hbtool.analysis.tasks import sweep_task
 
     # every option spelled out (defaults included), so that the key changes with them
@@ -460,6 +539,31 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
     list of dict
         ``variant``, ``rattle_free_rpm`` (per condition), ``rattle_free_total``,
         ``worst_pp_accel`` [m/s^2], ``worst_impact`` (name), ``complete`` (every sweep complete).
+
+    Examples
+    --------
+    A study dataset from hand-made sweep results (two points each; "B" rattles single-sided
+    between 1500 and 2000 r/min):
+
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.batch import TaskResult
+    >>> from hbtool.analysis.designs import parse_study, ranking, study_dataset
+    >>> s = parse_study({"study": {"conditions": ["wot"], "rpm": [1000.0, 2000.0], "rpm_points": 3},
+    ...                  "variant": [{"name": "A", "clutch": "A"}, {"name": "B", "clutch": "B"}]})
+    >>> def sweep(codes, accel):
+    ...     return xr.Dataset({"impact": (("point", "mesh"), np.array(codes, np.int8)),
+    ...                        "pp_accel": (("point", "mesh"), np.array(accel, float)),
+    ...                        "pp_disp": (("point", "mesh"), np.full((3, 2), 1e-6)),
+    ...                        "segment": (("point",), np.zeros(3, np.int32))},
+    ...                       coords={"rpm": ("point", [1000.0, 1500.0, 2000.0])}, attrs={"status": "complete"})
+    >>> res = [TaskResult("A/wot", "k1", sweep([[0, 0]] * 3, [[5.0, 1.0]] * 3), "", False, 1.0),
+    ...        TaskResult("B/wot", "k2", sweep([[0, 0], [0, 1], [0, 1]], [[5.0, 1.0], [5.0, 30.0], [6.0, 40.0]]),
+    ...                   "", False, 1.0)]
+    >>> ds = study_dataset(s, res)
+    >>> ds["impact"].dims, ds["rattle_free_rpm"].values.tolist()
+    (('case', 'rpm', 'mesh'), [1000.0, 0.0])
+    >>> [(r["variant"], r["rattle_free_total"], r["worst_pp_accel"], r["worst_impact"]) for r in ranking(ds)]
+    [('A', 1000.0, 1.0, 'none'), ('B', 0.0, 40.0, 'single-sided')]
     """
     from hbtool.results.branch import IMPACT_NAMES
 
@@ -483,7 +587,18 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
 
 
 def ranking_markdown(rows: list[dict[str, Any]], conditions: tuple[str, ...]) -> str:
-    """The ranking as a markdown table."""
+    """The ranking as a markdown table.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.designs import ranking_markdown
+    >>> rows = [{"variant": "A", "rattle_free_rpm": {"wot": 3000.0}, "worst_pp_accel": 1.2,
+    ...          "worst_impact": "none", "complete": True}]
+    >>> print(ranking_markdown(rows, ("wot",)))
+    | rank | variant | rattle-free wot [r/min] | worst unloaded P-P accel [m/s^2] | worst impact | sweeps complete |
+    |---|---|---|---|---|---|
+    | 1 | A | 3000 | 1.2 | none | yes |
+    """
     head = ("| rank | variant | " + " | ".join(f"rattle-free {c} [r/min]" for c in conditions)
             + " | worst unloaded P-P accel [m/s^2] | worst impact | sweeps complete |")
     lines = [head, "|" + "---|" * (len(conditions) + 5)]

@@ -112,6 +112,18 @@ class SweepOptions:
         Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
         points is not cut): beyond it the sweep ends "partial" with every point traced.
     continuation : ContinuationOptions
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions
+    >>> o = SweepOptions(harmonics=64)
+    >>> o.time_samples, o.impact_width, o.friction_rate
+    (2048, 0.001, 0.1)
+    >>> try:
+    ...     SweepOptions(harmonics=0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    harmonics must be an integer >= 1, got 0
     """
 
     harmonics: int = 128
@@ -168,6 +180,18 @@ class SweepResult:
         early: see message), ``"interrupted"`` or ``"failed"`` (no point at all).
     message : str
     wall_time_s : float
+
+    Examples
+    --------
+    A short sweep of clutch B at WOT (H = 12 only, to keep the example fast; the default
+    H = 128 is what the impact types need):
+
+    >>> from hbtool.analysis.sweep import SweepOptions, rattle_bands, sweep_case, sweep_summary
+    >>> from hbtool.config import load_vehicle
+    >>> res = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                  SweepOptions(harmonics=12, stability=False, check_points=0))
+    >>> res.status, res.success, res.dataset.sizes["point"] > 2, res.dataset["impact"].dims
+    ('complete', True, True, ('point', 'mesh'))
     """
 
     dataset: xr.Dataset
@@ -183,7 +207,19 @@ class SweepResult:
 
 def sweep_system(model: DrivelineModel, options: SweepOptions, width: float | None = None):
     """The driveline system with the sweep's laws (friction rate, contact width; ``width``
-    [m] overrides the options' contact width, 0 for the exact law)."""
+    [m] overrides the options' contact width, 0 for the exact law).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions, sweep_system
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import driveline_model
+    >>> model = driveline_model(load_vehicle().case("B", "wot"))
+    >>> [e.law_type for e in sweep_system(model, SweepOptions()).elements[1:]]
+    ['exact', 'exact']
+    >>> [e.law_type for e in sweep_system(model, SweepOptions(), width=5e-8).elements[1:]]
+    ['softplus', 'softplus']
+    """
     els = rate_scaled(model.system.elements, options.friction_rate)
     w = options.contact_width * 0.5 * model.case.driveline.mesh.backlash if width is None else width
     if w > 0:
@@ -275,6 +311,20 @@ def sweep_case(
     SweepResult
         Never raises on numerical failure; Ctrl-C ends the sweep with status
         ``"interrupted"`` and every point computed so far.
+
+    Examples
+    --------
+    A short sweep of clutch B at WOT (H = 12 only, to keep the example fast; the default
+    H = 128 is what the impact types need):
+
+    >>> from hbtool.analysis.sweep import SweepOptions, rattle_bands, sweep_case, sweep_summary
+    >>> from hbtool.config import load_vehicle
+    >>> res = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                  SweepOptions(harmonics=12, stability=False, check_points=0))
+    >>> res.status, res.success, res.dataset.sizes["point"] > 2, res.dataset["impact"].dims
+    ('complete', True, True, ('point', 'mesh'))
+    >>> res.dataset["rpm"].attrs["units"], round(float(res.dataset["rpm"].max()), 6)
+    ('r/min', 1850.0)
     """
     t0 = time.perf_counter()
     opt = options or SweepOptions()
@@ -647,7 +697,17 @@ def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap) -> list[dict[
 
 def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, specials, gaps, checks,
                   status, message, segment_msgs, wall, labels) -> xr.Dataset:
-    """The sweep as a Dataset (dims ``point``, ``mesh``)."""
+    """The sweep as a Dataset (dims ``point``, ``mesh``); called by :func:`sweep_case`.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions, sweep_case
+    >>> from hbtool.config import load_vehicle
+    >>> ds = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                 SweepOptions(harmonics=12, stability=False, check_points=0)).dataset
+    >>> ds["pp_disp"].attrs["units"], ds["impact"].attrs["flag_meanings"], ds.attrs["status"]
+    ('m', 'none single-sided double-sided', 'complete')
+    """
     n_pts = rpm.size
 
     def per_mesh(key):
@@ -705,7 +765,17 @@ def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid
 
 
 def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
-    """Engine-speed bands with impacts, per mesh: ``{"unloaded": [{"rpm_from", "rpm_to", "impact"}], ...}``."""
+    """Engine-speed bands with impacts, per mesh: ``{"unloaded": [{"rpm_from", "rpm_to", "impact"}], ...}``.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep import rattle_bands
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 0]], np.int8))},
+    ...                 coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])})
+    >>> rattle_bands(ds)
+    {'engaged': [], 'unloaded': [{'rpm_from': 1100.0, 'rpm_to': 1200.0, 'impact': 'single-sided'}]}
+    """
     out = {}
     order = np.argsort(ds["rpm"].values, kind="stable") if ds.sizes.get("point", 0) else np.zeros(0, int)
     for j, k in enumerate(MESHES):
@@ -716,7 +786,18 @@ def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
 
 
 def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
-    """The JSON summary of a sweep (keys of ``hbtool sweep --json``)."""
+    """The JSON summary of a sweep (keys of ``hbtool sweep --json``).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+    >>> from hbtool.config import load_vehicle
+    >>> ds = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                 SweepOptions(harmonics=12, stability=False, check_points=0)).dataset
+    >>> s = sweep_summary(ds)
+    >>> s["status"], s["rpm_min"], round(s["rpm_max"], 6), s["converged_fraction"], s["rattle"], s["bifurcations"]
+    ('complete', 1800.0, 1850.0, 1.0, {'engaged': [], 'unloaded': []}, [])
+    """
     rpm = ds["rpm"].values
     n = int(rpm.size)
     kinds = {"fold", "period-doubling", "neimark-sacker", "branch-point"}
