@@ -207,10 +207,13 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
              f"(N = {opt.time_samples}), exact contact laws, clutch friction switches at rate scale "
              f"{opt.friction_rate:g}, Hill stability; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
              "started on the HB orbit, at the middle of every rattle band and at "
-             f"{opt.spot_checks} points spread over the sweep. A sweep that stops early keeps its points "
-             "(status partial, the reason in the message).", "",
+             f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
+             "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
+             "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
+             "early keeps its points (status partial, the reason in the message).", "",
              "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
-             "bifurcations [r/min] | spot checks agree | at the paper's speed: ours / paper | wall [s] |",
+             "bifurcations [r/min] | spot checks: impact types / whole orbit agree | at the paper's speed: ours / paper | "
+             "wall [s] |",
              "|---|---|---|---|---|---|---|---|---|"]
     notes = []
     for case, r in zip(study.cases, res.results):
@@ -232,7 +235,8 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
 
         bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
         spots = sm["spot_checks"]
-        agree = f"{sum(c['agree'] for c in spots)} of {len(spots)}" if spots else "-"
+        agree = (f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}"
+                 if spots else "-")
         paper = "-"
         ref = TABLE4.get((case.clutch, case.condition))
         if ref is not None and sm["points"]:

@@ -638,7 +638,9 @@ def _spot_checks(system, opt, rpm, coef, mets, factor) -> list[dict[str, Any]]:
         t0 = time.perf_counter()
         chk = orbit_check(system, coef[i], factor * rpm[i], periods=opt.spot_check_periods)
         td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
+        td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
         out.append({"rpm": float(rpm[i]), "point": i, "agree": chk.agree, "drift": chk.drift,
+                    "impact_agree": td_codes == [int(impact[i, j]) for j in range(len(MESHES))],
                     "hb_impact": [int(impact[i, j]) for j in range(len(MESHES))],
                     "td_impact": [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES],
                     "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
@@ -658,6 +660,8 @@ def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset
                         {"units": "1", "long_name": "sweep point of the spot check"}),
         "check_agree": (("check",), np.array([c["agree"] for c in spots], np.int8),
                         {"units": "1", "long_name": "time domain agrees (drift, impact types, P-P deflections)"}),
+        "check_impact_agree": (("check",), np.array([c["impact_agree"] for c in spots], np.int8),
+                               {"units": "1", "long_name": "time domain has the same impact types on both pairs"}),
         "check_drift": (("check",), [c["drift"] for c in spots],
                         {"units": "1", "long_name": "scaled period-map drift of the time-domain run"}),
         "check_hb_impact": (("check", "mesh"), np.array([c["hb_impact"] for c in spots], np.int8),
@@ -670,6 +674,7 @@ def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset
                            {"units": "1", "long_name": "what the time domain disagrees on"}),
     })
     ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
+    ds.attrs["spot_checks_impact_agree"] = f"{sum(c['impact_agree'] for c in spots)} of {len(spots)}"
     ds.attrs["spot_check_method"] = ("time-domain validator (paper's laws) started on the HB orbit, "
                                      f"{spots[0]['periods']} periods")
     return ds
@@ -819,8 +824,10 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "harmonics": int(ds.attrs.get("harmonics", 0)),
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
-            {"rpm": float(r), "agree": bool(a), "problems": str(pr)}
-            for r, a, pr in zip(ds["check_rpm"].values, ds["check_agree"].values, ds["check_problems"].values)
+            {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}
+            for r, a, ia, pr in zip(ds["check_rpm"].values, ds["check_agree"].values,
+                                    ds["check_impact_agree"].values if "check_impact_agree" in ds
+                                    else ds["check_agree"].values, ds["check_problems"].values)
         ] if "check_rpm" in ds else [],
         "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
     }
