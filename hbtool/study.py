@@ -192,6 +192,7 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
     >>> [f for f in r.files if f.startswith("sweep_")], r.lines[4].split(" | ")[:2]
     (['sweep_B-wot.nc', 'sweep_B-wot.png'], ['| B/wot', 'complete'])
     """
+    from hbtool.analysis.rattle_map import grid_codes
     from hbtool.analysis.sweep import sweep_summary
     from hbtool.model.reference import TABLE4
     from hbtool.results.branch import IMPACT_NAMES
@@ -241,10 +242,9 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
         ref = TABLE4.get((case.clutch, case.condition))
         if ref is not None and sm["points"]:
             rpm_ref = 1800.0 if case.condition == "wot" else 3000.0
-            k = int(np.argmin(np.abs(ds["rpm"].values - rpm_ref)))
-            if abs(float(ds["rpm"].values[k]) - rpm_ref) < 10.0:
-                ours = IMPACT_NAMES[int(ds["impact"].values[k, 1])]
-                paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
+            code = int(grid_codes(ds, np.array([rpm_ref]))[0, list(ds["mesh"].values).index("unloaded")])
+            ours = IMPACT_NAMES.get(code, "not reached")
+            paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
         lines.append(f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
                      f"{fmt(sm['rattle']['engaged'])} | {bif} | {agree} | {paper} | {sm['wall_time_s']:.0f} |")
         if sm["status"] != "complete":

@@ -73,11 +73,14 @@ def main() -> None:
         o = orbit(sysm, sol.coefficients, om, 1)
         met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash)
         mono_txt = top(mono.multipliers) if mono.success else f"failed ({mono.message})"
-        verdict = ("stable" if mono.success and np.max(np.abs(mono.multipliers)) < 1 else "unstable") \
-            if mono.success else "-"
+        if mono.success:
+            verdict = "stable" if np.max(np.abs(mono.multipliers)) < 1 else "unstable"
+            agree = "yes" if hills[0].stable == hills[1].stable == (verdict == "stable") else "**no**"
+        else:
+            verdict = "stable (Hill)" if hills[0].stable and hills[1].stable else "unstable (Hill)"
+            agree = "- (no monodromy)"
         rows.append(f"| {label} | {met['unloaded']['impact']} | {top(hills[0].multipliers)} | "
-                    f"{top(hills[1].multipliers)} | {mono_txt} | {verdict} | "
-                    f"{'yes' if hills[0].stable == hills[1].stable == (verdict == 'stable') else '**no**'} | "
+                    f"{top(hills[1].multipliers)} | {mono_txt} | {verdict} | {agree} | "
                     f"{t_hb:.1f} | {t_hill:.1f} / {t_mono:.1f} |")
         print(rows[-1], flush=True)
     lines = ["# Stability of the HB orbits of the Table-4 cases: Hill against monodromy", "",
@@ -96,7 +99,14 @@ def main() -> None:
              "(`hb_vs_td.md`: B-coast, 'none' by HB, 'single-sided' and not periodic in the time domain), "
              "this table says whether the HB orbit is unstable, i.e. whether the difference is the "
              "dynamics (a torus or chaos beyond a Neimark-Sacker instability of the periodic orbit) rather "
-             "than an error of either solver.", ""]
+             "than an error of either solver.", "",
+             "B-coast: the largest multiplier is real and negative (monodromy -1.16, Hill 16 harmonics "
+             "1.18 at arg pi): the period-1 orbit has lost its stability by a period doubling, so the "
+             "time-domain response from rest is not T-periodic (none of the multiples 1-4 of T within "
+             "600 periods, `table4.md`), consistent with a cascade beyond it. Hill on 32 harmonics "
+             "overestimates the modulus (1.53) on this orbit. The monodromy integration fails on A-WOT "
+             "(Radau on the exact contact law returns non-finite values across the double-sided impacts); "
+             "there only Hill's verdict is given.", ""]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT}")

@@ -76,6 +76,14 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
     return out
 
 
+def grazing_distance(ds: xr.Dataset, i: int) -> float:
+    """Distance [m] of the unloaded pair's extreme deflections to the nearest flank threshold
+    (+-b/2): small when a contact (either flank) is about to start or end."""
+    g = 0.5 * 1e-4
+    lo, hi = float(ds["min_disp"].values[i, 1]), float(ds["max_disp"].values[i, 1])
+    return min(abs(lo - g), abs(lo + g), abs(hi - g), abs(hi + g))
+
+
 def orbit_rows(ds: xr.Dataset) -> list[dict]:
     """Rows from the sweep's own spot checks (time domain started on the HB orbit)."""
     rows = []
@@ -92,7 +100,7 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
         margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
         if bool(ds["check_agree"].values[c]):
             verdict = "agree"
-        elif abs(margin) < GRAZING_M and not same:
+        elif grazing_distance(ds, i) < GRAZING_M and not same:
             verdict = "grazing"
         elif not stable:
             verdict = "HB unstable"
@@ -103,7 +111,8 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
         td = {"metrics": met, "status": f"from the HB orbit, drift {drift:.1e}", "period_multiple": 1,
               "periodic": True, "wall_time_s": math.nan}
         rows.append({"rpm": float(ds["rpm"].values[i]), "hb": hb, "td": td, "stable": stable, "verdict": verdict,
-                     "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
+                     "unloaded_margin": margin, "grazing": grazing_distance(ds, i),
+                     "segment": int(ds["segment"].values[i])})
     rows.sort(key=lambda r: r["rpm"])
     return rows
 
@@ -135,7 +144,7 @@ def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
         margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
         if same:
             verdict = "agree"
-        elif abs(margin) < GRAZING_M:
+        elif grazing_distance(ds, i) < GRAZING_M:
             verdict = "grazing"
         elif not stable:
             verdict = "HB unstable"
@@ -144,7 +153,8 @@ def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
         else:
             verdict = "**disagree**"
         rows.append({"rpm": r, "hb": hb, "td": tdr, "stable": stable, "verdict": verdict,
-                     "unloaded_margin": margin, "segment": int(ds["segment"].values[i])})
+                     "unloaded_margin": margin, "grazing": grazing_distance(ds, i),
+                     "segment": int(ds["segment"].values[i])})
     return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds,
             "method": "rest (simulate_steady_state from the static equilibrium)"}
 
@@ -177,27 +187,29 @@ def write_report(results: list[dict]) -> None:
              "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
              "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
              "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
-             f"Verdict *grazing*: the impact types differ and the HB orbit is within {GRAZING_M:g} m of the "
-             "drive flank (|unloaded margin|), i.e. at grazing, where neither solver resolves the type.", "",
+             f"Verdict *grazing*: the impact types differ and an extreme of the HB orbit's unloaded-pair "
+             f"deflection is within {GRAZING_M:g} m of a flank threshold (+-b/2), i.e. at grazing, where "
+             "neither solver resolves the type. *same impacts, ...*: the impact types agree, another part of "
+             "the orbit check does not (named).", "",
              "Two time-domain methods: *rest*, the validator `simulate_steady_state` from the static equilibrium "
              "(hundreds of periods, the independent check), and *orbit*, the sweep's own spot checks "
              f"(`SweepOptions.spot_checks`) run for {ORBIT_PERIODS} periods on the paper's laws from the HB "
              "orbit (`orbit_check`: period-map drift <= 0.05, same impact types, P-P deflections within 5 %), "
              "at evenly spread speeds and the middle of every rattle band; used where the validator from rest "
              "costs hours (rattling cases need up to 600 periods per speed).", "",
-             "| case | method | sweep points | sweep status | bridged gaps | wall [s] | agree | grazing | HB unstable / TD not "
-             "T-periodic | other | disagree |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| case | method | sweep points | sweep status | bridged gaps | wall [s] | impact types agree | whole check "
+             "agrees | grazing | HB unstable / TD not T-periodic | disagree |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for res in results:
         s = res["summary"]
         v = [r["verdict"] for r in res["rows"]]
-        other = len(v) - sum(v.count(k) for k in ("agree", "grazing", "HB unstable", "TD not T-periodic", "**disagree**"))
+        same = sum(x == "agree" or x.startswith("same impacts") for x in v)
         lines.append(f"| {res['name']} | {res['method'].split()[0]} | {s['points']} | {s['status']} | {len(s['gaps'])} | "
-                     f"{s['wall_time_s']:.0f} | {v.count('agree')} of {len(v)} | {v.count('grazing')} | "
-                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {other} | {v.count('**disagree**')} |")
+                     f"{s['wall_time_s']:.0f} | {same} of {len(v)} | {v.count('agree')} | {v.count('grazing')} | "
+                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |")
     lines.append("")
     for res in results:
         s = res["summary"]
-        n_agree = sum(r["verdict"] == "agree" for r in res["rows"])
+        n_agree = sum(r["verdict"] == "agree" or r["verdict"].startswith("same impacts") for r in res["rows"])
         lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}.", "",
                   f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
                   f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
@@ -205,8 +217,9 @@ def write_report(results: list[dict]) -> None:
                   f"Impact types agree at **{n_agree} of {len(res['rows'])}** speeds.", "",
                   f"![{res['name']}](sweep_{res['name']}.png)", "",
                   "| r/min | HB unloaded / engaged | TD unloaded / engaged | TD status | HB stable | "
-                  "unloaded P-P disp HB / TD [m] | engaged P-P disp HB / TD [m] | unloaded margin [m] | verdict |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "unloaded P-P disp HB / TD [m] | engaged P-P disp HB / TD [m] | unloaded margin [m] | grazing distance [m] | "
+                  "verdict |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in res["rows"]:
             m = r["td"]["metrics"]
             tdi = f"{m['unloaded']['impact']} / {m['engaged']['impact']}" if m else "-"
@@ -214,7 +227,7 @@ def write_report(results: list[dict]) -> None:
             pe = f"{r['hb']['engaged']['pp_disp']:.3e} / {m['engaged']['pp_disp']:.3e}" if m else "-"
             lines.append(f"| {r['rpm']:.1f} | {r['hb']['unloaded']['impact']} / {r['hb']['engaged']['impact']} | {tdi} | "
                          f"{r['td']['status']} (x{r['td']['period_multiple']}) | {'yes' if r['stable'] else 'no'} | "
-                         f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['verdict']} |")
+                         f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['grazing']:.2e} | {r['verdict']} |")
         tdw = [r["td"]["wall_time_s"] for r in res["rows"] if np.isfinite(r["td"]["wall_time_s"])]
         if tdw:
             lines += ["", f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
