@@ -75,8 +75,11 @@ def sweep_plot(ds, title: str | None = None):
         uniq = dict(zip(labels, handles))
         ax.legend(uniq.values(), uniq.keys(), fontsize=7, loc="best")
     axes[1].set_xlabel("engine speed [r/min]")
-    axes[0].set_title(title or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
-                      f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}", fontsize=8)
+    import textwrap
+
+    axes[0].set_title(textwrap.fill(title or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
+                                    f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}", 120),
+                      fontsize=8)
     return fig
 
 
