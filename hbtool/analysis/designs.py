@@ -466,6 +466,31 @@ def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
     ``rattle_free_rpm`` (case), the sweep ``status``/``message``/``points``/``wall_time_s``
     and the error of a failed task; coordinates ``variant``, ``condition``, ``clutch`` and one
     per grid key (NaN for variants that do not vary it).
+
+    Examples
+    --------
+    A study dataset from hand-made sweep results (two points each; "B" rattles single-sided
+    between 1500 and 2000 r/min):
+
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.batch import TaskResult
+    >>> from hbtool.analysis.designs import parse_study, ranking, study_dataset
+    >>> s = parse_study({"study": {"conditions": ["wot"], "rpm": [1000.0, 2000.0], "rpm_points": 3},
+    ...                  "variant": [{"name": "A", "clutch": "A"}, {"name": "B", "clutch": "B"}]})
+    >>> def sweep(codes, accel):
+    ...     return xr.Dataset({"impact": (("point", "mesh"), np.array(codes, np.int8)),
+    ...                        "pp_accel": (("point", "mesh"), np.array(accel, float)),
+    ...                        "pp_disp": (("point", "mesh"), np.full((3, 2), 1e-6)),
+    ...                        "segment": (("point",), np.zeros(3, np.int32))},
+    ...                       coords={"rpm": ("point", [1000.0, 1500.0, 2000.0])}, attrs={"status": "complete"})
+    >>> res = [TaskResult("A/wot", "k1", sweep([[0, 0]] * 3, [[5.0, 1.0]] * 3), "", False, 1.0),
+    ...        TaskResult("B/wot", "k2", sweep([[0, 0], [0, 1], [0, 1]], [[5.0, 1.0], [5.0, 30.0], [6.0, 40.0]]),
+    ...                   "", False, 1.0)]
+    >>> ds = study_dataset(s, res)
+    >>> ds["impact"].dims, ds["rattle_free_rpm"].values.tolist()
+    (('case', 'rpm', 'mesh'), [1000.0, 0.0])
+    >>> ds["pp_accel_max"].sel(mesh="unloaded").values.tolist(), ds["sweep_status"].values.tolist()
+    ([1.0, 40.0], ['complete', 'complete'])
     """
     grid = study.rpm_grid
     by_name = {r.name: r for r in results}
