@@ -205,8 +205,12 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
     files = list(res.files)
     opt = study.sweep_options()
     lines = [f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
-             f"(N = {opt.time_samples}), exact contact laws, clutch friction switches at rate scale "
-             f"{opt.friction_rate:g}, Hill stability; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
+             f"(N = {opt.time_samples}), exact contact laws"
+             + (f" (smoothed over {opt.impact_width:g} b/2 where a pair clearly rattles, docs/sweeps.md)"
+                if opt.impact_width > 0 and opt.contact_width == 0 else "")
+             + f", clutch friction switches at rate scale {opt.friction_rate:g}"
+             + (", Hill stability" if opt.stability else ", no stability")
+             + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
              "started on the HB orbit, at the middle of every rattle band and at "
              f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
              "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
