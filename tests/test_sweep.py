@@ -217,3 +217,17 @@ def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
     assert _impacting(prob, orbit(0.0, 1.2 * g), IMPACT_LAW_CLEARANCE)             # double-sided
     assert _impacting(prob, orbit(-g, 2 * c), IMPACT_LAW_CLEARANCE)                # coast flank
     assert not _impacting(prob, orbit(0.0, 0.5 * g), IMPACT_LAW_CLEARANCE)         # free flight
+
+
+def test_spot_checks_spread_over_engine_speed_not_over_points():
+    from hbtool.analysis.sweep import _spot_indices
+
+    rpm = np.concatenate([np.linspace(1000.0, 1100.0, 90), np.linspace(1200.0, 4000.0, 10)])
+    impact = np.zeros((rpm.size, 2), np.int8)
+    impact[95:98, 1] = 1  # one rattle band
+    idx = _spot_indices(rpm, impact, 4)
+    assert idx[0] == 96  # the band's middle (3067 r/min) first, then 1000, 2000, 3000, 4000 r/min
+    # 90 of the 100 points lie in 1000-1100 r/min, yet only one check goes there; the target
+    # 3000 r/min lands on the band's middle again and is not repeated
+    np.testing.assert_allclose(sorted(rpm[idx]), [1000.0, 2133.3, 3066.7, 4000.0], atol=1.0)
+    assert len(idx) == len(set(idx)) == 4

@@ -617,14 +617,16 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
 
 
 def _spot_indices(rpm: np.ndarray, impact: np.ndarray, spread: int) -> list[int]:
-    """Point indices: the middle of every rattle band of either mesh, then ``spread`` points
-    evenly over the sweep (in engine-speed order), without repeats."""
+    """Point indices: the middle of every rattle band of either mesh, then the points nearest
+    to ``spread`` engine speeds evenly over the sweep's range, without repeats."""
     order = np.argsort(rpm, kind="stable")
     out: list[int] = []
     for j in range(impact.shape[1]):
         for b in bands(rpm[order], impact[order, j]):
             out.append(int(np.argmin(np.abs(rpm - 0.5 * (b["from"] + b["to"])))))
-    out += [int(order[k]) for k in np.linspace(0, rpm.size - 1, min(spread, rpm.size)).round().astype(int)]
+    # spread in engine speed, not in point index: the points crowd where the branch is hard
+    for target in np.linspace(rpm.min(), rpm.max(), min(spread, rpm.size)) if spread else ():
+        out.append(int(np.argmin(np.abs(rpm - target))))
     return list(dict.fromkeys(out))
 
 
