@@ -98,14 +98,15 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
         same = all(hb[k]["impact"] == met[k]["impact"] for k in hb)
         stable = bool(ds["stable"].values[i])
         margin = float(ds["min_disp"].values[i, 1] - 0.5 * 1e-4)
-        if bool(ds["check_agree"].values[c]):
-            verdict = "agree"
-        elif grazing_distance(ds, i) < GRAZING_M and not same:
+        unstable = "" if stable else " (HB unstable)"
+        if same and bool(ds["check_agree"].values[c]):
+            verdict = "agree" + unstable
+        elif same:
+            verdict = f"same impacts, {ds['check_problems'].values[c]}{unstable}"
+        elif grazing_distance(ds, i) < GRAZING_M:
             verdict = "grazing"
         elif not stable:
             verdict = "HB unstable"
-        elif same:
-            verdict = f"same impacts, {ds['check_problems'].values[c]}"
         else:
             verdict = "**disagree**"
         td = {"metrics": met, "status": f"from the HB orbit, drift {drift:.1e}", "period_multiple": 1,
@@ -202,14 +203,14 @@ def write_report(results: list[dict]) -> None:
     for res in results:
         s = res["summary"]
         v = [r["verdict"] for r in res["rows"]]
-        same = sum(x == "agree" or x.startswith("same impacts") for x in v)
+        same = sum(x.startswith("agree") or x.startswith("same impacts") for x in v)
         lines.append(f"| {res['name']} | {res['method'].split()[0]} | {s['points']} | {s['status']} | {len(s['gaps'])} | "
-                     f"{s['wall_time_s']:.0f} | {same} of {len(v)} | {v.count('agree')} | {v.count('grazing')} | "
+                     f"{s['wall_time_s']:.0f} | {same} of {len(v)} | {sum(x.startswith('agree') for x in v)} | {v.count('grazing')} | "
                      f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |")
     lines.append("")
     for res in results:
         s = res["summary"]
-        n_agree = sum(r["verdict"] == "agree" or r["verdict"].startswith("same impacts") for r in res["rows"])
+        n_agree = sum(r["verdict"].startswith("agree") or r["verdict"].startswith("same impacts") for r in res["rows"])
         lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}.", "",
                   f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
                   f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
