@@ -174,7 +174,9 @@ def figure(res: dict, path: Path) -> None:
         x = [r["rpm"] for r in res["rows"] if r["td"]["metrics"]]
         y = [r["td"]["metrics"][k]["pp_disp"] for r in res["rows"] if r["td"]["metrics"]]
         ax.plot(x, y, mk, mfc="none", color="k", label=f"time domain, {k}")
-    ax.legend(fontsize=7)
+    handles, labels = ax.get_legend_handles_labels()
+    unique = dict(zip(labels, handles))  # one entry per label (bifurcation markers repeat it)
+    ax.legend(unique.values(), unique.keys(), fontsize=7)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
