@@ -36,6 +36,28 @@ def documented_commands() -> list[tuple[str, str]]:
 
 
 COMMANDS = documented_commands()
+_PLACEHOLDER = re.compile(r"\[|\.\.\.|\b[A-Z][A-Z_]+\b")
+
+
+def inline_commands() -> list[tuple[str, str]]:
+    """`hbtool ...` spans in the running text and tables that are concrete invocations
+    (no [optional] parts, no UPPERCASE placeholders such as FILE, LO:HI or DIR)."""
+    out = []
+    for path in DOCS:
+        for span in re.findall(r"`((?:\.venv/bin/)?hbtool [^`]+)`", path.read_text()):
+            body = span.split("hbtool ", 1)[1]
+            if len(body.split()) > 1 and not _PLACEHOLDER.search(body):  # a bare name is a reference
+                out.append((f"{path.name}: {span}", body.split(" (")[0]))
+    return out
+
+
+INLINE = inline_commands()
+
+
+@pytest.mark.parametrize("where,command", INLINE, ids=[w for w, _ in INLINE])
+def test_inline_documented_command_parses(where, command):
+    args = build_parser().parse_args(shlex.split(command))
+    assert callable(args.func)
 
 
 def test_the_docs_show_commands():
