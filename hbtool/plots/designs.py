@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hbtool.plots._style import new_axes
-from hbtool.plots.sweep import ZONE_COLORS
-
-IMPACT_CMAP_COLORS = ("#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"])
+from hbtool.plots.sweep import impact_colorbar, impact_colormap
 
 
 def design_comparison_plot(ds):
@@ -42,16 +40,13 @@ def design_comparison_plot(ds):
      ['wot: unloaded gear pair', 'coast: unloaded gear pair', 'wot: engaged gear pair', 'coast: engaged gear pair'])
     >>> plt.close(fig)
     """
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-
     conds = list(dict.fromkeys(ds["condition"].values.tolist()))
     variants = list(dict.fromkeys(ds["variant"].values.tolist()))
     meshes = [m for m in ("unloaded", "engaged") if m in ds["mesh"].values]
     height = min(2.0 + 0.22 * len(variants), 9.0)
     fig, axes = new_axes(len(meshes), len(conds), figsize=(5.0 * len(conds) + 1.5, 2.0 * height), squeeze=False,
                          sharex=True, layout="constrained")
-    cmap = ListedColormap(list(IMPACT_CMAP_COLORS))
-    norm = BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+    cmap, norm = impact_colormap()
     rpm = ds["rpm"].values
     im = None
     for j, cond in enumerate(conds):
@@ -70,7 +65,6 @@ def design_comparison_plot(ds):
             if i == len(meshes) - 1:
                 ax.set_xlabel("engine speed [r/min]")
     if im is not None:
-        cb = fig.colorbar(im, ax=[a for row in axes for a in row], ticks=[-1, 0, 1, 2], fraction=0.04)
-        cb.ax.set_yticklabels(["no solution", "none", "single-sided", "double-sided"])
+        impact_colorbar(fig, im, [a for row in axes for a in row], fraction=0.04)
     fig.suptitle(f"{ds.attrs.get('study', 'study')}: impact type by design", fontsize=10)
     return fig

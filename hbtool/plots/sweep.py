@@ -9,6 +9,42 @@ from hbtool.plots.branch import branch_plot
 
 MESH_COLORS = {"engaged": "C0", "unloaded": "C3"}
 ZONE_COLORS = {"single-sided": "#f6c9a0", "double-sided": "#e88a8a"}
+IMPACT_LABELS = ("no solution", "none", "single-sided", "double-sided")  # codes -1, 0, 1, 2
+
+
+def impact_colormap():
+    """(cmap, norm) of the impact codes -1 (no solution), 0, 1, 2 for pcolormesh.
+
+    Examples
+    --------
+    >>> from hbtool.plots.sweep import impact_colormap
+    >>> cmap, norm = impact_colormap()
+    >>> cmap.N, [int(norm(c)) for c in (-1, 0, 1, 2)]
+    (4, [0, 1, 2, 3])
+    """
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    cmap = ListedColormap(["#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"]])
+    return cmap, BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+
+
+def impact_colorbar(fig, image, ax, **kw):
+    """A colour bar labelled with the impact types.
+
+    Examples
+    --------
+    >>> import matplotlib.pyplot as plt
+    >>> from hbtool.plots.sweep import impact_colorbar, impact_colormap
+    >>> fig, ax = plt.subplots()
+    >>> cmap, norm = impact_colormap()
+    >>> im = ax.pcolormesh([[0, 1], [2, -1]], cmap=cmap, norm=norm)
+    >>> [t.get_text() for t in impact_colorbar(fig, im, ax).ax.get_yticklabels()]
+    ['no solution', 'none', 'single-sided', 'double-sided']
+    >>> plt.close(fig)
+    """
+    cb = fig.colorbar(image, ax=ax, ticks=[-1, 0, 1, 2], **kw)
+    cb.ax.set_yticklabels(list(IMPACT_LABELS))
+    return cb
 
 
 def _shade_zones(ax, ds) -> None:
@@ -111,16 +147,12 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
     ('unloaded gear pair: impact type', 'drag multiple', 2)
     >>> plt.close("all")
     """
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-
     if ax is None:
         _, ax = new_axes(figsize=(8.0, 4.5))
-    cmap = ListedColormap(["#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"]])
-    norm = BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+    cmap, norm = impact_colormap()
     im = ax.pcolormesh(np.asarray(rpm, float), np.asarray(values, float), np.asarray(codes, float), cmap=cmap,
                        norm=norm, shading="nearest")
-    cb = ax.figure.colorbar(im, ax=ax, ticks=[-1, 0, 1, 2])
-    cb.ax.set_yticklabels(["no solution", "none", "single-sided", "double-sided"])
+    impact_colorbar(ax.figure, im, ax)
     ax.set_xlabel("engine speed [r/min]")
     ax.set_ylabel(parameter)
     ax.set_title(f"{mesh} gear pair: impact type", fontsize=9)
