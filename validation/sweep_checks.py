@@ -213,7 +213,8 @@ def write_report(results: list[dict]) -> None:
     for res in results:
         s = res["summary"]
         n_agree = sum(r["verdict"].startswith("agree") or r["verdict"].startswith("same impacts") for r in res["rows"])
-        lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}.", "",
+        lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}. Sweep laws (as computed and "
+                  f"cached, by the code of that time): {s['laws']}.", "",
                   f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
                   f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
                   f"{s['rattle']['engaged'] or 'none'}. Bifurcations: {s['bifurcations'] or 'none'}.", "",
