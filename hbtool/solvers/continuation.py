@@ -10,8 +10,10 @@ weighted norm ||(dx, w dlam)||, so the orientation never flips at a fold. Correc
 on the bordered system [R = 0; t^T W ((x, lam) - (x_p, lam_p)) = 0] (the pseudo-arc-length
 hyperplane orthogonal to the tangent). Step control: the step grows or shrinks with the
 ratio of a target to the actual Newton iteration count and shrinks when the tangent turns
-by more than ``max_turn`` between points; a failed corrector halves the step, and the run
-stops with an explicit message when the step falls below ``ds_min``. Every accepted point
+by more than ``max_turn`` between points (a turn that does not shrink with the step, or
+persists at ``ds_min``, is accepted as a kink of a piecewise-smooth branch); a failed
+corrector halves the step, and the run stops with an explicit message when the step falls
+below ``ds_min``. Every accepted point
 is kept, whatever ends the run.
 
 Test functions along the branch: the parameter component of the tangent (a sign change is
@@ -206,7 +208,8 @@ class ContinuationResult:
     n_kinks : int
         Steps accepted at a kink of the branch: the tangent turned by more than
         ``max_turn`` and the turn did not shrink when the step was halved (a
-        piecewise-smooth branch, e.g. at contact onset).
+        piecewise-smooth branch, e.g. at contact onset), or still exceeded it at
+        ``ds_min`` (a corner sharper than the smallest step).
     wall_time_s : float
 
     Examples
@@ -293,46 +296,78 @@ def _tangent(jx: NDArray, jl: NDArray, prev: NDArray, weight: float) -> tuple[ND
     a[:n, :n] = jx
     a[:n, n] = jl
     a[n, :] = prev
+    return _tangent_from_lu(scipy.linalg.lu_factor(a, check_finite=False), weight)
+
+
+def _tangent_from_lu(lu_piv: tuple[NDArray, NDArray], weight: float) -> tuple[NDArray, float]:
+    """Tangent and det sign from the LU factors of a bordered matrix [J, dR/dlam; p^T]
+    (any last row p with p^T t > 0: the previous tangent, or its weighted form)."""
+    lu, piv = lu_piv
+    n = lu.shape[0] - 1
     rhs = np.zeros(n + 1)
     rhs[n] = 1.0
-    lu, piv = scipy.linalg.lu_factor(a, check_finite=False)
     t = scipy.linalg.lu_solve((lu, piv), rhs, check_finite=False)
     t /= math.sqrt(float(t[:n] @ t[:n]) + (weight * t[n]) ** 2)
     sign = np.prod(np.sign(np.diag(lu))) * (-1) ** int(np.sum(piv != np.arange(n + 1)))
     return t, float(sign)
 
 
+#: Corrector iterations without a new smallest residual after which it gives up: on the
+#: exact contact laws a corrector that has lost the contact pattern cycles with a growing
+#: residual (measured on B-WOT single-sided rattle: every corrector that failed at 15
+#: iterations had stopped improving by its 4th-6th, every converging one improved within 2).
+CORRECTOR_STALL = 3
+
+
 def _corrector(fun: Residual, xp: NDArray, lp: float, t: NDArray, weight: float, tol: float,
-               max_iter: int) -> tuple[NDArray, float, int, float, bool]:
-    """Newton on [R; t^T W (y - y_p)] = 0 from the predicted point (xp, lp)."""
+               max_iter: int) -> tuple[NDArray, float, int, float, bool, tuple | None]:
+    """Newton on [R; t^T W (y - y_p)] = 0 from the predicted point (xp, lp).
+
+    (A Krylov solve of the later iterations preconditioned by the first factorisation was
+    tried: on B-WOT rattle GMRES needed more than 20 iterations for two steps in three,
+    because the contact pattern, and with it the Jacobian, changes between iterates.)
+
+    Returns (x, lam, iterations, residual, converged, lu): ``lu`` are the LU factors of the
+    last bordered matrix factorised (at the iterate before the converged one; None if the
+    predicted point needed no iteration), from which the caller reads the new tangent and
+    the det sign without another factorisation: the Jacobian there differs from the one at
+    the converged point by the last (quadratically small) correction only.
+    """
     n = xp.size
     x, lam = xp.copy(), lp
     tw = t.copy()
     tw[n] *= weight**2
     nr = math.inf
+    best, it_best = math.inf, 0
+    lu = None
     for it in range(1, max_iter + 1):
         r, jx, jl = fun(x, lam)
         nr = float(np.max(np.abs(r)))
         if not np.isfinite(nr):
-            return x, lam, it, nr, False
+            return x, lam, it, nr, False, None
         g = float(tw[:n] @ (x - xp) + tw[n] * (lam - lp))
         if nr < tol and abs(g) < tol:
-            return x, lam, it - 1, nr, True
+            return x, lam, it - 1, nr, True, lu
+        if nr < best:
+            best, it_best = nr, it
+        elif it - it_best >= CORRECTOR_STALL:
+            return x, lam, it, nr, False, None
         a = np.empty((n + 1, n + 1))
         a[:n, :n] = jx
         a[:n, n] = jl
         a[n, :] = tw
         try:
-            dy = scipy.linalg.solve(a, -np.append(r, g), check_finite=False)
+            lu = scipy.linalg.lu_factor(a, check_finite=False)
+            dy = scipy.linalg.lu_solve(lu, -np.append(r, g), check_finite=False)
         except (scipy.linalg.LinAlgError, ValueError):
-            return x, lam, it, nr, False
+            return x, lam, it, nr, False, None
         if not np.all(np.isfinite(dy)):
-            return x, lam, it, nr, False
+            return x, lam, it, nr, False, None
         x = x + dy[:n]
         lam = lam + dy[n]
     r, _, _ = fun(x, lam)
     nr = float(np.max(np.abs(r)))
-    return x, lam, max_iter, nr, nr < tol
+    return x, lam, max_iter, nr, nr < tol, lu
 
 
 def continue_branch(
@@ -443,12 +478,15 @@ def continue_branch(
             while True:
                 xp = x + ds * t[:n]
                 lp = lam + ds * t[n]
-                xn, ln, itn, nrn, ok = _corrector(fun, xp, lp, t, w, opt.newton_tol, opt.newton_max_iter)
+                xn, ln, itn, nrn, ok, lu = _corrector(fun, xp, lp, t, w, opt.newton_tol, opt.newton_max_iter)
                 turn = math.inf
                 corr = math.inf
                 if ok:
-                    _, jx, jl = fun(xn, ln)
-                    tn, det_n = _tangent(jx, jl, t, w)
+                    if lu is not None:
+                        tn, det_n = _tangent_from_lu(lu, w)
+                    else:
+                        _, jx, jl = fun(xn, ln)
+                        tn, det_n = _tangent(jx, jl, t, w)
                     cosang = float(tn[:n] @ t[:n] + w**2 * tn[n] * t[n])
                     turn = math.acos(max(-1.0, min(1.0, cosang)))
                     corr = math.sqrt(float((xn - xp) @ (xn - xp)) + (w * (ln - lp)) ** 2) / ds
@@ -457,6 +495,12 @@ def continue_branch(
                 if ok and corr <= opt.max_correction and turn > 0.7 * turn_rejected:
                     # the turn did not shrink with the step: a kink of a piecewise-smooth
                     # branch (contact onset, grazing), not curvature. Accept it.
+                    n_kinks += 1
+                    break
+                if ok and corr <= opt.max_correction and 0.5 * ds < opt.ds_min:
+                    # still turning at the smallest step: a corner sharper than ds_min
+                    # (a nearly nonsmooth law); the corrector converged close to the
+                    # predictor, so the point is on the branch. Accept it as a kink.
                     n_kinks += 1
                     break
                 if ok and corr <= opt.max_correction:
@@ -535,7 +579,7 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
         if abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol:
             break
         m = 0.5 * (a + b)
-        xm, lm, _, _, ok = _corrector(fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol,
+        xm, lm, _, _, ok, _ = _corrector(fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol,
                                       opt.newton_max_iter)
         if not ok:
             return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False)

@@ -120,7 +120,8 @@ def solve_case(
     validate : bool
         Time-domain guard on the first level (cold start) and on the accepted level.
     **options
-        Passed to :func:`~hbtool.solvers.hb.solve.solve_periodic`.
+        Passed to :func:`~hbtool.solvers.hb.solve.solve_periodic` (``jacobian`` defaults
+        to ``"auto"`` here).
 
     Returns
     -------
@@ -139,6 +140,10 @@ def solve_case(
     (24, {'engaged': 'none', 'unloaded': 'none'})
     """
     t0 = time.perf_counter()
+    # the paper's friction switch (s_C = 1e3) leaves the exact Jacobian nearly blind where
+    # it stalls; "auto" retries such a stage with sampling-resolved slopes (measured on
+    # A-WOT, warm start 1 % faster at H = 128: fails on "exact", converges on "auto")
+    options.setdefault("jacobian", "auto")
     model = driveline_model(case)
     half_gap = 0.5 * case.driveline.mesh.backlash
     om = model.firing_omega
