@@ -141,6 +141,20 @@ def test_cli_hb_json(capsys):
     assert out["engaged"]["impact"] == "none" and out["unloaded"]["impact"] == "none"
 
 
+def test_cli_hb_reports_the_unstable_b_coast_orbit(capsys):
+    # B-coast at the paper's 3000 r/min: the T-periodic HB orbit exists but the time domain
+    # leaves it (validation/results/hb_stability.md: monodromy multiplier -1.16, period
+    # doubling); hb must say so instead of presenting "no impact" as the response
+    code = main(["hb", "--clutch", "B", "--condition", "coast", "--harmonics", "64", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0 and out["converged"] is True
+    st = out["stability"]
+    assert st["stable"] is False and st["instability"] == "period-doubling"
+    assert 1.1 < st["max_multiplier"] < 1.25
+    main(["hb", "--clutch", "C", "--condition", "wot", "--harmonics", "32", "--json"])
+    assert json.loads(capsys.readouterr().out)["stability"]["stable"] is True
+
+
 def test_cli_hb_rejects_bad_harmonics(capsys):
     assert main(["hb", "--harmonics", "0"]) == 3
     assert "harmonics" in capsys.readouterr().err

@@ -290,8 +290,10 @@ def n_unstable(fl: FloquetResult, tol: float = 1e-6) -> int:
     return int(np.sum(np.abs(fl.multipliers) > 1.0 + tol))
 
 
-def classify_crossing(fl: FloquetResult) -> str:
-    """Kind of bifurcation of the multiplier nearest the unit circle.
+def classify_crossing(fl: FloquetResult, which: str = "nearest") -> str:
+    """Kind of bifurcation of the multiplier nearest the unit circle (``which="nearest"``, at
+    a located crossing) or of the largest one (``"largest"``: how an unstable orbit loses
+    stability; other multipliers may lie closer to the circle).
 
     Examples
     --------
@@ -305,8 +307,14 @@ def classify_crossing(fl: FloquetResult) -> str:
     ('period-doubling', 'fold')
     >>> classify_crossing(result([np.exp(1j), np.exp(-1j), 0.1]))
     'neimark-sacker'
+    >>> unstable = result([-1.17, 0.86 + 0.47j, 0.86 - 0.47j])     # B-coast at 3000 r/min
+    >>> classify_crossing(unstable), classify_crossing(unstable, which="largest")
+    ('neimark-sacker', 'period-doubling')
     """
-    mu = fl.multipliers[np.argmin(np.abs(np.abs(fl.multipliers) - 1.0))]
+    if which not in ("nearest", "largest"):
+        raise ModelError(f"which must be 'nearest' or 'largest', got {which!r}")
+    mods = np.abs(fl.multipliers)
+    mu = fl.multipliers[np.argmax(mods) if which == "largest" else np.argmin(np.abs(mods - 1.0))]
     arg = abs(np.angle(mu))
     if arg < 1e-3:
         return "fold"

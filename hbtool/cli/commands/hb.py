@@ -42,6 +42,21 @@ def _validation_json(val: Any, hb_metrics: dict) -> dict | None:
             "unloaded": td["unloaded"], "impact_types_agree": all(agree.values()), "agreement": agree}
 
 
+def _stability_json(sol) -> dict:
+    from hbtool.solvers.hb_continuation import classify_crossing
+
+    fl = sol.floquet(STABILITY_HARMONICS)
+    out = {"method": "hill", "harmonics": STABILITY_HARMONICS, "stable": bool(fl.stable),
+           "max_multiplier": fl.max_multiplier}
+    if not fl.stable:
+        out["instability"] = classify_crossing(fl, which="largest")
+    return out
+
+
+#: Perturbation harmonics of the Hill stability of the solution (as the sweeps use).
+STABILITY_HARMONICS = 16
+
+
 def run(args) -> int:
     from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, solve_case
 
@@ -88,6 +103,7 @@ def run(args) -> int:
         "start": sol.start,
         "laws": sol.laws,
     }
+    out["stability"] = _stability_json(sol) if sol.success else None
     if args.converge:
         out["harmonics_settled"] = res.converged_in_h
         out["levels"] = [{k: v for k, v in lv.items() if k not in ("metrics", "coefficients")} for lv in res.levels]
@@ -104,6 +120,12 @@ def run(args) -> int:
             for name, mm in m.items():
                 print(f"{name:9s} {mm['pp_accel']:18.4g} {mm['pp_disp']:13.4g} {mm['min_disp']:11.4g} "
                       f"{mm['max_disp']:11.4g}  {mm['impact']} ({mm['impacts_per_period']:g})")
+        st = out["stability"]
+        if st is not None:
+            print(f"stability (Hill, {st['harmonics']} harmonics): " + (
+                f"stable, max |multiplier| {st['max_multiplier']:.3f}" if st["stable"] else
+                f"UNSTABLE, max |multiplier| {st['max_multiplier']:.3f} ({st['instability']}): this orbit "
+                "is not the steady response; `hbtool simulate` shows what the driveline does"))
         if args.validate and out["validation"]:
             v = out["validation"]
             print(f"validation: drift {v['max_drift']:.2e}; impact types agree: {v['impact_types_agree']}")

@@ -119,6 +119,34 @@ class HBSolution:
         """Time histories over one response period (see :func:`~hbtool.solvers.hb.post.orbit`)."""
         return orbit(self.system, self.coefficients, self.omega, self.subharmonic, samples)
 
+    def floquet(self, harmonics: int | None = 16):
+        """Stability of the orbit by Hill's method on a perturbation basis of ``harmonics``
+        harmonics (None: all H); see :func:`hbtool.solvers.hb_continuation.floquet_of`.
+
+        Returns
+        -------
+        FloquetResult
+            ``stable`` False means the periodic solution exists but is not the steady
+            response: a time-domain run leaves it.
+
+        Examples
+        --------
+        >>> from hbtool.eom.elements import CubicSpring
+        >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+        >>> from hbtool.solvers.hb.solve import solve_periodic
+        >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+        ...                            elements=(CubicSpring([1.0], 0.5),),
+        ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+        >>> fl = solve_periodic(duffing, 0.8, harmonics=5).floquet()
+        >>> fl.method, fl.stable, round(fl.max_multiplier, 3)
+        ('hill', True, 0.675)
+        """
+        from hbtool.solvers.hb_continuation import floquet_of
+
+        problem = HBProblem(self.system, harmonics=self.harmonics, samples=self.samples,
+                            subharmonic=self.subharmonic)
+        return floquet_of(problem, self.coefficients, self.omega, harmonics)
+
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """(q, q') at t = 0 [coordinate units, per s]."""
         b = HarmonicBasis(self.harmonics, 2 * self.harmonics + 1)
