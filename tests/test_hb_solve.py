@@ -141,16 +141,24 @@ def test_cli_hb_json(capsys):
     assert out["engaged"]["impact"] == "none" and out["unloaded"]["impact"] == "none"
 
 
-def test_cli_hb_reports_the_unstable_b_coast_orbit(capsys):
-    # B-coast at the paper's 3000 r/min: the T-periodic HB orbit exists but the time domain
-    # leaves it (validation/results/hb_stability.md: monodromy multiplier -1.16, period
-    # doubling); hb must say so instead of presenting "no impact" as the response
-    code = main(["hb", "--clutch", "B", "--condition", "coast", "--harmonics", "64", "--json"])
+def test_cli_hb_follows_the_period_doubling_of_b_coast(capsys):
+    # B-coast at the paper's 3000 r/min: the T-periodic HB orbit (no impacts) exists but is
+    # unstable (validation/results/hb_stability.md: monodromy multiplier -1.16); the time
+    # domain from rest settles after ~1000 periods on a period-2 orbit with single-sided
+    # impacts every second period. hb must report that orbit, confirmed by its guard.
+    code = main(["hb", "--clutch", "B", "--condition", "coast", "--harmonics", "128", "--json"])
     out = json.loads(capsys.readouterr().out)
     assert code == 0 and out["converged"] is True
-    st = out["stability"]
-    assert st["stable"] is False and st["instability"] == "period-doubling"
-    assert 1.1 < st["max_multiplier"] < 1.25
+    assert out["period_multiple"] == 2 and out["stability"]["stable"] is True
+    assert out["unloaded"]["impact"] == "single-sided" and out["unloaded"]["impacts_per_period"] == 0.5
+    t_orbit = out["unstable_t_orbit"]
+    assert t_orbit["unloaded"]["impact"] == "none"
+    assert t_orbit["stability"]["stable"] is False and t_orbit["stability"]["instability"] == "period-doubling"
+    assert 1.1 < t_orbit["stability"]["max_multiplier"] < 1.25
+    # without the follow-up the unstable T-orbit is reported, flagged
+    main(["hb", "--clutch", "B", "--condition", "coast", "--harmonics", "64", "--no-period-doubling", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["period_multiple"] == 1 and out["stability"]["stable"] is False
     main(["hb", "--clutch", "C", "--condition", "wot", "--harmonics", "32", "--json"])
     assert json.loads(capsys.readouterr().out)["stability"]["stable"] is True
 

@@ -655,6 +655,7 @@ def validate_orbit(
     atol: float | None = None,
     samples_per_period: int = DEFAULT_SAMPLES,
     method: str = "odeint",
+    period_multiple: int = 1,
 ) -> OrbitValidation:
     """Integrate a few periods from a given state and measure how far the orbit drifts.
 
@@ -672,6 +673,11 @@ def validate_orbit(
         t_j = j T / samples_per_period.
     rtol, atol, samples_per_period, method
         As in :func:`simulate_steady_state`.
+    period_multiple : int
+        Response period of the claimed orbit in excitation periods (a subharmonic orbit of
+        order nu returns to its state after nu periods only): the period-map drift is taken
+        after every ``period_multiple`` periods and the contact metrics over the last
+        ``period_multiple`` periods (per excitation period). ``periods`` should be a multiple.
 
     Returns
     -------
@@ -694,6 +700,9 @@ def validate_orbit(
     omega = _check_positive("omega", omega)
     rtol, atol = _check_tolerances(rtol, atol)
     periods = _check_int("periods", periods, 1)
+    mult = _check_int("period_multiple", period_multiple, 1)
+    if mult > periods:
+        raise ModelError(f"period_multiple = {mult} exceeds the {periods} periods integrated")
     n_s = _check_int("samples_per_period", samples_per_period, 16)
     method = _check_method(method)
     n = system.n_dof
@@ -718,18 +727,18 @@ def validate_orbit(
         return OrbitValidation(np.full(periods, np.inf), np.full(periods, np.inf), None, math.inf, empty, {},
                                False, f"integration failed ({method}): {msg}")
     drift = _orbit_drift(ys / scale, n_s, periods)
-    endpoint = np.max(np.abs(ys[n_s::n_s] - y0) / scale, axis=1)
+    endpoint = np.max(np.abs(ys[mult * n_s::mult * n_s] - y0) / scale, axis=1)
     ref_drift = None
     if ref is not None:
         cycles = ys[:-1].reshape(periods, n_s, 2 * n) / scale
         ref_drift = np.max(np.abs(cycles - (ref / scale)[None]), axis=(1, 2))
-    last = slice((periods - 1) * n_s, periods * n_s)
+    last = slice((periods - mult) * n_s, periods * n_s)
     window = _result(system, rhs, grid[last], ys[last], omega, None, periods, [], True,
                      "validated", msg, wall, settings)
     parts = [np.max(drift), np.max(endpoint)] + ([np.max(ref_drift)] if ref_drift is not None else [])
     return OrbitValidation(
         drift=drift, endpoint_drift=endpoint, reference_drift=ref_drift, max_drift=float(max(parts)),
-        window=window, contact_metrics=contact_metrics(system, window.q, window.qddot), success=True,
+        window=window, contact_metrics=contact_metrics(system, window.q, window.qddot, float(mult)), success=True,
         message=f"{periods} periods integrated ({method}); max scaled drift {max(parts):.2e}",
     )
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 from typing import Any
 
 from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
@@ -27,6 +28,9 @@ def register(sub) -> None:
                    help="cold start: homotopy from the static state, time-domain warm-up, or auto (default)")
     p.add_argument("--validate", action="store_true",
                    help="check the orbit with a short time-domain run started on it")
+    p.add_argument("--period-doubling", action=argparse.BooleanOptionalAction, default=True,
+                   help="when the T-periodic orbit is unstable by period doubling, solve and report the "
+                   "period-2 orbit next to it (default on)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--plot", metavar="FILE.png", help="plot mesh deflections and accelerations over one period")
     p.set_defaults(func=run)
@@ -64,7 +68,8 @@ def run(args) -> int:
         raise ModelError(f"harmonics must be >= 1, got {args.harmonics}")
     case = case_from_args(args)
     res = solve_case(case, harmonics=args.harmonics, levels=DRIVELINE_LEVELS if args.converge else None,
-                     start=args.start, validate=args.validate, samples=args.samples)
+                     start=args.start, validate=args.validate, samples=args.samples,
+                     period_doubling=args.period_doubling)
     sol = res.solution
     m = res.metrics
     if args.plot and m:
@@ -104,6 +109,13 @@ def run(args) -> int:
         "laws": sol.laws,
     }
     out["stability"] = _stability_json(sol) if sol.success else None
+    if res.unstable_orbit is not None:
+        from hbtool.solvers.hb.driveline import hb_metrics
+
+        u = res.unstable_orbit
+        um = hb_metrics(u, 0.5 * case.driveline.mesh.backlash)
+        out["unstable_t_orbit"] = {"harmonics": u.harmonics, "stability": _stability_json(u),
+                                   "engaged": um.get("engaged"), "unloaded": um.get("unloaded")}
     if args.converge:
         out["harmonics_settled"] = res.converged_in_h
         out["levels"] = [{k: v for k, v in lv.items() if k not in ("metrics", "coefficients")} for lv in res.levels]
@@ -112,7 +124,8 @@ def run(args) -> int:
     if args.json:
         print_json(out)
     else:
-        print(f"{case.label}: HB H={sol.harmonics} N={sol.samples}: {sol.status} ({sol.message}); "
+        basis = f"H={sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else "")
+        print(f"{case.label}: HB {basis} N={sol.samples}: {sol.status} ({sol.message}); "
               f"{sol.iterations} iterations, {res.wall_time_s:.2f} s, start {sol.start}")
         if m:
             print(f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
@@ -120,6 +133,11 @@ def run(args) -> int:
             for name, mm in m.items():
                 print(f"{name:9s} {mm['pp_accel']:18.4g} {mm['pp_disp']:13.4g} {mm['min_disp']:11.4g} "
                       f"{mm['max_disp']:11.4g}  {mm['impact']} ({mm['impacts_per_period']:g})")
+        if "unstable_t_orbit" in out:
+            ut = out["unstable_t_orbit"]
+            print(f"the T-periodic orbit (impacts {ut['engaged']['impact']} / {ut['unloaded']['impact']}) is unstable "
+                  f"(multiplier {ut['stability']['max_multiplier']:.3f}, period doubling); shown: the period-2 orbit "
+                  f"({sol.start})")
         st = out["stability"]
         if st is not None:
             print(f"stability (Hill, {st['harmonics']} harmonics): " + (

@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from hbtool.eom.driveline import DrivelineModel, driveline_model
 from hbtool.results.metrics import driveline_mesh_metrics
-from hbtool.solvers.hb.solve import HBSolution, solve_periodic
+from hbtool.solvers.hb.solve import HBSolution, solve_period_doubled, solve_periodic
 
 #: Default H levels of the driveline convergence control.
 DRIVELINE_LEVELS = (32, 64, 128, 256)
@@ -40,7 +40,10 @@ class DrivelineHB:
     converged_in_h : bool or None
         Whether the outputs settled within the tolerances (None without convergence control).
     wall_time_s : float
-        Everything included (cold start, all levels, validation).
+        Everything included (cold start, all levels, validation, period doubling).
+    unstable_orbit : HBSolution or None
+        With ``period_doubling``: the T-periodic orbit that Hill's method found unstable by
+        period doubling, when ``solution`` is the period-2 orbit that replaced it.
 
     Examples
     --------
@@ -60,6 +63,7 @@ class DrivelineHB:
     levels: tuple[dict[str, Any], ...]
     converged_in_h: bool | None
     wall_time_s: float
+    unstable_orbit: HBSolution | None = None
 
 
 def hb_metrics(sol: HBSolution, half_gap: float, samples: int | None = None) -> dict[str, dict[str, Any]]:
@@ -95,6 +99,7 @@ def solve_case(
     initial: ArrayLike | None = None,
     start: str = "auto",
     validate: bool = False,
+    period_doubling: bool = False,
     **options: Any,
 ) -> DrivelineHB:
     """HB steady state of a driveline case, optionally with convergence control in H.
@@ -119,6 +124,11 @@ def solve_case(
         Cold-start mode of :func:`~hbtool.solvers.hb.solve.solve_periodic`.
     validate : bool
         Time-domain guard on the first level (cold start) and on the accepted level.
+    period_doubling : bool
+        When the accepted T-periodic orbit is unstable with a multiplier below -1 (Hill's
+        method, 16 harmonics), solve the period-2 orbit next to it
+        (:func:`~hbtool.solvers.hb.solve.solve_period_doubled`, H doubled, with the
+        time-domain guard) and return that one if it is confirmed.
     **options
         Passed to :func:`~hbtool.solvers.hb.solve.solve_periodic` (``jacobian`` defaults
         to ``"auto"`` here).
@@ -210,5 +220,19 @@ def solve_case(
         prev = met
     if levels and settled is None:
         settled = False
+    unstable = None
+    if period_doubling and sol is not None and sol.success and sol.subharmonic == 1:
+        fl = sol.floquet(16)
+        neg = fl.multipliers[fl.multipliers.real < 0]
+        mu = float(np.max(np.abs(neg))) if neg.size else 0.0
+        if not fl.stable and mu > 1.0:
+            pd = solve_period_doubled(sol, max_multiplier=mu, validate=True,
+                                      **{k: v for k, v in options.items() if k != "samples"})
+            recs.append({"harmonics": pd.harmonics, "samples": pd.samples, "status": pd.status,
+                         "success": pd.success, "start": pd.start, "coefficients": pd.coefficients,
+                         "iterations": pd.iterations, "wall_time_s": pd.wall_time_s,
+                         "metrics": hb_metrics(pd, half_gap) if pd.success else {}, "subharmonic": 2})
+            if pd.success:
+                unstable, sol = sol, pd
     metrics = hb_metrics(sol, half_gap) if sol is not None and sol.success else {}
-    return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0)
+    return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0, unstable)
