@@ -46,9 +46,10 @@ def main(cases) -> None:
         case = v.case(cl, co)
         model = driveline_model(case)
         hg = 0.5 * case.driveline.mesh.backlash
-        td = simulate_steady_state(model.system, model.firing_omega)
+        # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
+        td = simulate_steady_state(model.system, model.firing_omega, max_periods=2400)
         tm = driveline_mesh_metrics(td.q, td.qddot, hg, td.window_periods, periodic=td.periodic) if td.success else {}
-        cold = solve_case(case, levels=DRIVELINE_LEVELS, validate=True)
+        cold = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         sol = cold.solution
         # H chosen per output: the smallest solved level that meets the accuracy
         # (P-P deflections within 2 %, accelerations within 10 % of the time domain, same
@@ -70,7 +71,8 @@ def main(cases) -> None:
             for lv in sorted((r for r in cold.levels if r["success"] and r["harmonics"] >= pick["harmonics"]),
                              key=lambda r: r["harmonics"]):
                 warm = solve_case(case.at_rpm(1.01 * case.operating.rpm), harmonics=lv["harmonics"],
-                                  initial=lv["coefficients"], initial_omega=model.firing_omega)
+                                  initial=lv["coefficients"], initial_omega=model.firing_omega,
+                                  subharmonic=lv.get("subharmonic", 1))
                 if warm.solution.success:
                     warm_ok, h_warm = True, lv["harmonics"]
                     break

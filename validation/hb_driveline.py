@@ -39,13 +39,17 @@ CASES = ("B-wot", "C-wot", "C-coast", "A-wot", "A-coast", "B-coast")
 PAPER = {f"{c}-{k}": v for (c, k), v in TABLE4.items()}
 
 
+TD_MAX_PERIODS = 2400
+
+
 def time_domain(case, label: str, cache: Path | None) -> dict:
     if cache is not None and (cache / f"{label}.json").exists():
         d = json.loads((cache / f"{label}.json").read_text())
         d["cached"] = True
         return d
     model = driveline_model(case)
-    r = simulate_steady_state(model.system, model.firing_omega)
+    # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
+    r = simulate_steady_state(model.system, model.firing_omega, max_periods=TD_MAX_PERIODS)
     hg = 0.5 * case.driveline.mesh.backlash
     met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
     d = {"status": r.status, "success": r.success, "message": r.message, "period_multiple": r.period_multiple,
@@ -74,7 +78,7 @@ def main() -> None:
         case = v.case(cl, co)
         td = time_domain(case, label, cache)
         t0 = time.perf_counter()
-        hb = solve_case(case, levels=DRIVELINE_LEVELS, validate=True)
+        hb = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         t_hb = time.perf_counter() - t0
         sol = hb.solution
         tm, hm = td.get("metrics", {}), hb.metrics

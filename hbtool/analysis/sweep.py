@@ -60,6 +60,8 @@ MESHES = ("engaged", "unloaded")
 #: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
 #: widths): drag-loaded contact stays within ~1e-7 m of the flank.
 IMPACT_LAW_CLEARANCE = 0.05
+#: Time-domain warm-up [periods] of the last-resort cold start of a bridge.
+LONG_WARMUP_PERIODS = 200
 
 #: Continuation options of a sweep, in the scaled variables of :func:`continue_periodic`
 #: (unknowns / coordinate scales, r/min / start speed); chosen on B-WOT at H = 128.
@@ -533,12 +535,19 @@ def _trace(acc: _Trace, laws: tuple, opt: SweepOptions, factor: float, rpm0: flo
             if (target - rpm_end) * direction > 0:
                 target = float(rpm_end)
             s = solve_periodic(exact.system, factor * target, harmonics=h, samples=n, validate=True, tol=tol)
+            if not s.success and time.perf_counter() < deadline:
+                # last resort: let the time domain settle first (the double-sided rattle
+                # of the coast cases at 1000 r/min is T-periodic after 112-162 periods from
+                # rest, beyond the short warm-up of the cold start)
+                s = solve_periodic(exact.system, factor * target, harmonics=h, samples=n, validate=True, tol=tol,
+                                   start="time", warmup_periods=LONG_WARMUP_PERIODS)
             if s.success:
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
                 rpm, coef, bridged, law = target, s.coefficients, True, exact
         if not bridged:
             return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
-                               f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there converged")
+                               f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there (also "
+                               f"after {LONG_WARMUP_PERIODS} time-domain periods) converged")
         if rpm == float(rpm_end):
             # the bridge landed on the end of the range: that point is the last segment
             fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
