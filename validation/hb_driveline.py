@@ -90,7 +90,8 @@ def main() -> None:
                          f"{tm['unloaded']['pp_disp']:.4e} / {hm['unloaded']['pp_disp']:.4e} ({rel(hm['unloaded']['pp_disp'], tm['unloaded']['pp_disp'])})",
                          f"{tm['engaged']['pp_accel']:.4g} / {hm['engaged']['pp_accel']:.4g} ({rel(hm['engaged']['pp_accel'], tm['engaged']['pp_accel'])})",
                          f"{tm['unloaded']['pp_accel']:.4g} / {hm['unloaded']['pp_accel']:.4g} ({rel(hm['unloaded']['pp_accel'], tm['unloaded']['pp_accel'])})",
-                         sol.harmonics, sol.samples, f"{sol.status}{'' if hb.converged_in_h else ' (H not settled)'}",
+                         f"{sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else ""),
+                         sol.samples, f"{sol.status}{'' if hb.converged_in_h else ' (H not settled)'}",
                          f"{t_hb:.1f}", f"{td['wall']:.1f}", td["status"]))
         else:
             rows.append((label, "-", "-", "-", "-", "-", "-", sol.harmonics, sol.samples, sol.status, f"{t_hb:.1f}",
@@ -136,7 +137,10 @@ def main() -> None:
              "H = 32, 64, 128, 256 (P-P deflections within 0.5 %, P-P accelerations within 3 % between two "
              "levels, same impact types), the paper's laws exactly (exact backlash, clutch s_C = 1e3), "
              "accelerations from the equation of motion on the orbit, orbit checked by a 3-period "
-             "time-domain run. HB wall time includes everything (cold start, all levels, validation). "
+             "time-domain run; an accepted orbit that Hill's method finds unstable by period doubling is "
+             "followed to the period-2 orbit next to it (`solve_case(period_doubling=True)`: time domain "
+             "off the unstable orbit, HB at 2H of omega/2, guard). Time domain up to 2400 periods. "
+             "HB wall time includes everything (cold start, all levels, validation, period doubling). "
              "Percentages are HB relative to TD. Machine: 2 cores shared with other jobs, so wall times "
              "are indicative.", "",
              "| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
