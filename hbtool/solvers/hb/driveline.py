@@ -17,7 +17,7 @@ from numpy.typing import ArrayLike
 
 from hbtool.eom.driveline import DrivelineModel, driveline_model
 from hbtool.results.metrics import driveline_mesh_metrics
-from hbtool.solvers.hb.solve import HBSolution, solve_period_doubled, solve_periodic
+from hbtool.solvers.hb.solve import HBSolution, doubling_multiplier, solve_period_doubled, solve_periodic
 
 #: Default H levels of the driveline convergence control.
 DRIVELINE_LEVELS = (32, 64, 128, 256)
@@ -223,8 +223,7 @@ def solve_case(
     unstable = None
     if period_doubling and sol is not None and sol.success and sol.subharmonic == 1:
         fl = sol.floquet(16)
-        neg = fl.multipliers[fl.multipliers.real < 0]
-        mu = float(np.max(np.abs(neg))) if neg.size else 0.0
+        mu = doubling_multiplier(fl)
         if not fl.stable and mu > 1.0:
             pd = solve_period_doubled(sol, max_multiplier=mu, validate=True,
                                       **{k: v for k, v in options.items() if k != "samples"})

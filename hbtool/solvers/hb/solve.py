@@ -664,6 +664,23 @@ PD_GROWTH = 1e4
 PD_SETTLE_PERIODS = 30
 
 
+def doubling_multiplier(fl) -> float:
+    """Largest |mu| among the Floquet multipliers with negative real part (0 if none): above 1,
+    the orbit loses stability by period doubling.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb.solve import doubling_multiplier
+    >>> from hbtool.solvers.stability import FloquetResult
+    >>> mu = np.array([-1.17 + 0j, 0.86 + 0.47j, 0.86 - 0.47j])
+    >>> doubling_multiplier(FloquetResult(np.zeros(3, complex), mu, 1.17, False, "hill"))
+    1.17
+    """
+    neg = fl.multipliers[np.real(fl.multipliers) < 0]
+    return float(np.max(np.abs(neg))) if neg.size else 0.0
+
+
 def solve_period_doubled(
     base: HBSolution,
     *,
@@ -724,9 +741,7 @@ def solve_period_doubled(
     if base.subharmonic != 1:
         raise ModelError(f"the base orbit must be T-periodic (subharmonic 1), got {base.subharmonic}")
     if max_multiplier is None:
-        fl = base.floquet(16)
-        neg = fl.multipliers[np.real(fl.multipliers) < 0]
-        max_multiplier = float(np.max(np.abs(neg))) if neg.size else 0.0
+        max_multiplier = doubling_multiplier(base.floquet(16))
     if not max_multiplier > 1.0:
         raise ModelError(f"the base orbit is not unstable by period doubling (|mu| = {max_multiplier:.3g})")
     t0 = time.perf_counter()
