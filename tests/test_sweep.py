@@ -231,3 +231,37 @@ def test_spot_checks_spread_over_engine_speed_not_over_points():
     # 3000 r/min lands on the band's middle again and is not repeated
     np.testing.assert_allclose(sorted(rpm[idx]), [1000.0, 2133.3, 3066.7, 4000.0], atol=1.0)
     assert len(idx) == len(set(idx)) == 4
+
+
+def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatch):
+    """When no cold start converges at H, the sweep starts from a long time-domain run at 2H and
+    runs there; every point says its H and its metrics are those of a direct 2H solve."""
+    from dataclasses import replace
+
+    import hbtool.analysis.sweep as sweep_module
+
+    real = sweep_module.solve_periodic
+
+    def fails_at_16(system, omega, **kw):
+        sol = real(system, omega, **kw)
+        if kw.get("harmonics") == 16:
+            return replace(sol, success=False, status="forced_failure", message="H = 16 made to fail")
+        return sol
+
+    monkeypatch.setattr(sweep_module, "solve_periodic", fails_at_16)
+    monkeypatch.setattr(sweep_module, "LONG_WARMUP_PERIODS", 40)
+    opt = SweepOptions(harmonics=16, stability=False, check_points=1)
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
+    assert res.success, res.message
+    ds = res.dataset
+    assert np.all(ds["harmonics"].values == 32)
+    assert json.loads(ds.attrs["h_checks"])[0]["harmonics"] == 64  # the check in H doubles the point's H
+    i = ds.sizes["point"] // 2
+    case = vehicle.case("B", "wot").at_rpm(float(ds["rpm"].values[i]))
+    m = driveline_model(case)
+    sysw = sweep_system(m, opt)
+    sol = real(sysw, m.firing_omega, harmonics=32, samples=2 * opt.time_samples)
+    o = orbit(sysw, sol.coefficients, m.firing_omega, 1, None)
+    met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    for j, k in enumerate(("engaged", "unloaded")):
+        assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)

@@ -50,10 +50,15 @@ from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
 from hbtool.results.metrics import driveline_mesh_metrics
 from hbtool.solvers.continuation import ContinuationOptions, SpecialPoint
+from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb.solve import rate_scaled, solve_periodic
-from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, floquet_of
+from hbtool.solvers.hb.solve import rate_scaled, solve_periodic, warmup_guess
+from hbtool.solvers.hb_continuation import (
+    FrequencyParameter,
+    continue_periodic,
+    floquet_of,
+)
 
 MESHES = ("engaged", "unloaded")
 #: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
@@ -113,6 +118,12 @@ class SweepOptions:
     max_wall_time : float
         Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
         points is not cut): beyond it the sweep ends "partial" with every point traced.
+    escalate_harmonics : bool
+        Where neither a bridge nor a cold start at H converges, try the cold start at 2H
+        and trace on at 2H from there (the double-sided rattle of the coast cases near
+        1000 r/min: H = 128 spans only 4.3 kHz at the 33 Hz firing frequency there, and its
+        orbit fails the time-domain guard, while H = 256 passes it). Every point says its
+        H (``harmonics`` variable).
     continuation : ContinuationOptions
 
     Examples
@@ -141,6 +152,7 @@ class SweepOptions:
     spot_checks: int = 0
     spot_check_periods: int = 3
     max_wall_time: float = math.inf
+    escalate_harmonics: bool = True
     continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
 
     def __post_init__(self) -> None:
@@ -239,11 +251,38 @@ class _Law:
     width: float  # softplus width [m], 0: exact
 
     @classmethod
-    def build(cls, model: DrivelineModel, opt: SweepOptions, factor: float, width: float | None = None) -> "_Law":
+    def build(cls, model: DrivelineModel, opt: SweepOptions, factor: float, width: float | None = None,
+              harmonics: int | None = None) -> "_Law":
         sysw = sweep_system(model, opt, width)
-        prob = HBProblem(sysw, harmonics=int(opt.harmonics), samples=opt.time_samples)
+        h = int(opt.harmonics) if harmonics is None else int(harmonics)
+        prob = HBProblem(sysw, harmonics=h, samples=_samples_at(opt, h))
         w = opt.contact_width * 0.5 * model.case.driveline.mesh.backlash if width is None else width
         return cls(sysw, prob, FrequencyParameter(prob, factor), float(w))
+
+
+def _samples_at(opt: SweepOptions, harmonics: int) -> int:
+    """AFT samples at H: the options' N scaled with H (the same samples per harmonic)."""
+    return opt.time_samples * int(harmonics) // int(opt.harmonics)
+
+
+class _Laws:
+    """The sweep's exact and smoothed-impact laws, built once per H."""
+
+    def __init__(self, model: DrivelineModel, opt: SweepOptions, factor: float) -> None:
+        self.model, self.opt, self.factor = model, opt, factor
+        self._cache: dict[int, tuple[_Law, _Law | None]] = {}
+
+    def at(self, harmonics: int) -> tuple[_Law, "_Law | None"]:
+        h = int(harmonics)
+        if h not in self._cache:
+            opt, model = self.opt, self.model
+            exact = _Law.build(model, opt, self.factor, harmonics=h)
+            smooth = None
+            if opt.impact_width > 0 and opt.contact_width == 0:
+                smooth = _Law.build(model, opt, self.factor, opt.impact_width * 0.5 * model.case.driveline.mesh.backlash,
+                                    harmonics=h)
+            self._cache[h] = (exact, smooth)
+        return self._cache[h]
 
 
 def _impacting(problem: HBProblem, x: np.ndarray, clearance: float) -> bool:
@@ -341,12 +380,8 @@ def sweep_case(
     model = driveline_model(case.at_rpm(float(rpm_start)))
     h, n = int(opt.harmonics), opt.time_samples
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
-    law = _Law.build(model, opt, factor)
-    sysw = law.system
-    impact_law = None
-    if opt.impact_width > 0 and opt.contact_width == 0:
-        impact_law = _Law.build(model, opt, factor, opt.impact_width * 0.5 * case.driveline.mesh.backlash)
-    laws = (law, impact_law)
+    laws = _Laws(model, opt, factor)
+    sysw = laws.at(h)[0].system
     tol = opt.continuation.newton_tol  # direct solves to the corrector's tolerance
 
     acc = _Trace()
@@ -371,20 +406,29 @@ def sweep_case(
                 tried.append(f"{r0:.0f} r/min: {sol.status}")
                 if sol.success:
                     break
+            if not sol.success and time.perf_counter() - t0 < opt.max_wall_time:
+                # last resort, as for a bridge: a long time-domain run at the start speed,
+                # then HB at H and 2H (the sweep then runs at the H that converged)
+                r0 = float(rpm_start)
+                sol = _long_warmup_start(laws, opt, factor * r0, h, tol)
+                tried.append(f"{r0:.0f} r/min after {LONG_WARMUP_PERIODS} time-domain periods at H = {sol.harmonics}: "
+                             f"{sol.status}")
+                if sol.success:
+                    h = sol.harmonics
         if not sol.success:
             return _finish(case, opt, model, _Trace(), [], "failed",
                            "no periodic solution found to start from (" + "; ".join(tried) + ")", t0,
                            labels=labels)
         if r0 != float(rpm_start):
             back = _Trace()
-            st, msg = _trace(back, laws, opt, factor, r0, float(rpm_start), sol.coefficients,
+            st, msg = _trace(back, laws, opt, factor, r0, float(rpm_start), sol.coefficients, h,
                              progress, tol, t0 + opt.max_wall_time)
             acc.extend_reversed(back)
             if st != "complete":
                 status, message = st, msg + " (tracing from the start point back to the range start)"
         if status != "interrupted":
             fwd = _Trace()
-            st, msg = _trace(fwd, laws, opt, factor, r0, float(rpm_end), sol.coefficients,
+            st, msg = _trace(fwd, laws, opt, factor, r0, float(rpm_end), sol.coefficients, h,
                              progress, tol, t0 + opt.max_wall_time)
             acc.extend(fwd, skip_first=r0 != float(rpm_start))
             if st != "complete":
@@ -436,6 +480,17 @@ class _Trace:
         n_before = self.n_points - br.lam.size
         self.specials.extend(replace(p, index=p.index + n_before) for p in br.special_points)
 
+    def add_branch_reversed(self, br, width: float = 0.0) -> None:
+        """A branch traced against the sweep's direction (from a bridge's far end back to
+        where the previous segment stopped), in the sweep's direction."""
+        fl = [f.max_multiplier if f is not None else np.nan for f in br.floquet]
+        law = "exact law" if width == 0 else f"contact law smoothed over {width:.2g} m"
+        m, n_before = br.lam.size, self.n_points
+        self.add(br.lam[::-1], br.coefficients[::-1], br.stable[::-1], fl[::-1], br.result.residual_norm[::-1],
+                 -br.result.arclength[::-1], f"{br.lam[-1]:.1f}-{br.lam[0]:.1f} r/min ({law}, traced from the "
+                 f"end of the range back to the previous segment): {br.message}", width)
+        self.specials.extend(replace(p, index=n_before + max(m - 2 - p.index, 0)) for p in br.special_points)
+
     def extend(self, other: "_Trace", skip_first: bool = False) -> None:
         n_before = self.n_points
         for k in range(len(other.rpm)):
@@ -458,12 +513,28 @@ class _Trace:
         self.law_switches.extend(other.law_switches)
 
 
-def _trace(acc: _Trace, laws: tuple, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
-           coef0, progress, tol, deadline: float = math.inf) -> tuple[str, str]:
+def _long_warmup_start(laws: _Laws, opt: SweepOptions, omega: float, harmonics: int, tol: float):
+    """Last-resort cold start: HB from the last period of a long time-domain run, at H and
+    then (``escalate_harmonics``) at 2H, each with the time-domain guard."""
+    q, _ = warmup_guess(laws.at(harmonics)[0].system, omega, LONG_WARMUP_PERIODS)
+    s = None
+    for h in (harmonics, 2 * harmonics) if opt.escalate_harmonics else (harmonics,):
+        guess = HarmonicBasis(min(h, (q.shape[1] - 1) // 2), q.shape[1]).analyze(q)
+        s = solve_periodic(laws.at(h)[0].system, omega, harmonics=h, samples=_samples_at(opt, h), initial=guess,
+                           validate=True, tol=tol)
+        if s.success:
+            break
+    return s
+
+
+def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
+           coef0, harmonics: int, progress, tol, deadline: float = math.inf) -> tuple[str, str]:
     """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early, on
-    the smoothed impact law while a pair clearly rattles (see ``impact_width``)."""
-    exact, smooth = laws
-    h, n = int(opt.harmonics), opt.time_samples
+    the smoothed impact law while a pair clearly rattles (see ``impact_width``), at
+    ``harmonics`` and at 2H after a cold start needed it (``escalate_harmonics``)."""
+    h = int(harmonics)
+    exact, smooth = laws.at(h)
+    n = _samples_at(opt, h)
     direction = 1.0 if rpm_end > rpm0 else -1.0
     rpm, coef = rpm0, coef0
     law = exact
@@ -538,22 +609,41 @@ def _trace(acc: _Trace, laws: tuple, opt: SweepOptions, factor: float, rpm0: flo
             if not s.success and time.perf_counter() < deadline:
                 # last resort: let the time domain settle first (the double-sided rattle
                 # of the coast cases at 1000 r/min is T-periodic after 112-162 periods from
-                # rest, beyond the short warm-up of the cold start)
-                s = solve_periodic(exact.system, factor * target, harmonics=h, samples=n, validate=True, tol=tol,
-                                   start="time", warmup_periods=LONG_WARMUP_PERIODS)
+                # rest, beyond the short warm-up of the cold start), then HB at H and 2H
+                s = _long_warmup_start(laws, opt, factor * target, h, tol)
             if s.success:
+                if s.harmonics != h:
+                    h = s.harmonics
+                    exact, smooth = laws.at(h)
+                    n = _samples_at(opt, h)
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
                 rpm, coef, bridged, law = target, s.coefficients, True, exact
         if not bridged:
             return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
                                f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there (also "
-                               f"after {LONG_WARMUP_PERIODS} time-domain periods) converged")
+                               f"after {LONG_WARMUP_PERIODS} time-domain periods"
+                               + (f", at H = {h} and {2 * h})" if opt.escalate_harmonics else ")") + " converged")
         if rpm == float(rpm_end):
-            # the bridge landed on the end of the range: that point is the last segment
-            fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
-            acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
-                    [fl.max_multiplier if fl is not None else np.nan], [s.residual], [0.0],
-                    f"{rpm:.1f} r/min: direct solve at the end of the range", law.width)
+            # the bridge landed on the end of the range: trace back from there towards the
+            # point where the last segment stopped, so that the gap is covered
+            left = deadline - time.perf_counter()
+            back = None
+            if left > 0:
+                cont = opt.continuation if not math.isfinite(left) else replace(
+                    opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
+                back = continue_periodic(law.param, law.problem.reduce(coef), rpm, last_rpm, cont,
+                                         stability=opt.stability, stability_harmonics=opt.stability_harmonics)
+            if back is not None and back.lam.size > 1:
+                acc.gaps.pop()
+                if not back.success:
+                    far = float(back.lam[int(np.argmax(np.abs(back.lam - rpm)))])
+                    acc.gaps.append((min(last_rpm, far), max(last_rpm, far)))
+                acc.add_branch_reversed(back, law.width)
+            else:
+                fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
+                acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
+                        [fl.max_multiplier if fl is not None else np.nan], [s.residual], [0.0],
+                        f"{rpm:.1f} r/min: direct solve at the end of the range", law.width)
             if progress is not None:
                 progress(rpm)
             return "complete", "reached the end of the range"
@@ -577,17 +667,22 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
             labels=None) -> SweepResult:
     n_pts = acc.n_points
     width = np.concatenate(acc.width) if n_pts else np.zeros(0)
-    systems: dict[float, Any] = {}  # contact width [m] -> (system, its 2H problem)
+    systems: dict[tuple[float, int], Any] = {}  # (contact width [m], H) -> (system, its 2H problem)
+    # per-point H (a segment after an escalated cold start runs at 2H); coefficients padded
+    hs = np.concatenate([np.full(c.shape[0], (c.shape[-1] - 1) // 2, np.int32) for c in acc.coef]) if n_pts \
+        else np.zeros(0, np.int32)
 
     def system_at(i: int):
-        w = float(width[i])
-        if w not in systems:
-            sw = sweep_system(model, opt, w)
-            systems[w] = (sw, HBProblem(sw, harmonics=2 * opt.harmonics, samples=2 * opt.time_samples))
-        return systems[w]
+        key = (float(width[i]), int(hs[i]))
+        if key not in systems:
+            sw = sweep_system(model, opt, key[0])
+            systems[key] = (sw, HBProblem(sw, harmonics=2 * key[1], samples=2 * _samples_at(opt, key[1])))
+        return systems[key]
 
     rpm = np.concatenate(acc.rpm) if n_pts else np.zeros(0)
-    coef = np.concatenate(acc.coef) if n_pts else np.zeros((0, model.system.n_dof, 2 * opt.harmonics + 1))
+    p_max = max((c.shape[-1] for c in acc.coef), default=2 * opt.harmonics + 1)
+    coef = np.concatenate([np.pad(c, ((0, 0), (0, 0), (0, p_max - c.shape[-1]))) for c in acc.coef]) if n_pts \
+        else np.zeros((0, model.system.n_dof, p_max))
     segment = np.concatenate([np.full(r.size, i, np.int32) for i, r in enumerate(acc.rpm)]) if n_pts \
         else np.zeros(0, np.int32)
     half_gap = 0.5 * case.driveline.mesh.backlash
@@ -597,18 +692,19 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     try:
         for i in range(n_pts):
             sw, problem2 = system_at(i)
-            mets.append(_mesh_metrics(sw, coef[i], factor * rpm[i], half_gap, opt.time_samples))
-            trunc[i] = _truncation_residual(problem2, coef[i], factor * rpm[i])
+            ci = coef[i][:, :2 * hs[i] + 1]
+            mets.append(_mesh_metrics(sw, ci, factor * rpm[i], half_gap, _samples_at(opt, hs[i])))
+            trunc[i] = _truncation_residual(problem2, ci, factor * rpm[i])
     except KeyboardInterrupt:
         interrupted = True
         status, message = "interrupted", message
         n_keep = len(mets)
         rpm, coef, segment, trunc = rpm[:n_keep], coef[:n_keep], segment[:n_keep], trunc[:n_keep]
-        width = width[:n_keep]
+        width, hs = width[:n_keep], hs[:n_keep]
         n_pts = n_keep
     checks = []
     if n_pts and opt.check_points and not interrupted:
-        checks = _check_in_h(lambda i: system_at(i)[0], opt, rpm, coef, mets, factor, half_gap)
+        checks = _check_in_h(lambda i: system_at(i)[0], opt, rpm, coef, mets, factor, half_gap, hs)
     stable = np.concatenate(acc.stable)[:n_pts] if n_pts else np.zeros(0, bool)
     maxmu = np.concatenate(acc.maxmu)[:n_pts] if n_pts else np.zeros(0)
     resid = np.concatenate(acc.res)[:n_pts] if n_pts else np.zeros(0)
@@ -617,7 +713,7 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     if n_pts and opt.spot_checks and not interrupted:
         spots = _spot_checks(model.system, opt, rpm, coef, mets, factor)
     ds = sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, acc.specials, acc.gaps,
-                       checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {})
+                       checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {}, harmonics=hs)
     ds["contact_width"] = (("point",), width, {"units": "m", "long_name": "softplus width of the contact laws "
                                                "at this point (0: the exact law)"})
     ds.attrs["law_switches"] = json.dumps(acc.law_switches, default=float)
@@ -691,17 +787,18 @@ def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset
     return ds
 
 
-def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap) -> list[dict[str, Any]]:
-    """Re-solve a few points at 2H; compare P-P deflections and impact types."""
+def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap, hs=None) -> list[dict[str, Any]]:
+    """Re-solve a few points at twice their H; compare P-P deflections and impact types."""
     n_pts = rpm.size
     idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
-    h2, n2 = 2 * opt.harmonics, 2 * opt.time_samples
     out = []
     for i in idx:
+        h_i = int(hs[i]) if hs is not None else int(opt.harmonics)
+        h2, n2 = 2 * h_i, 2 * _samples_at(opt, h_i)
         om = factor * rpm[i]
         sysw = system_at(i)
         s = solve_periodic(sysw, om, harmonics=h2, samples=n2, initial=coef[i], tol=opt.continuation.newton_tol)
-        rec: dict[str, Any] = {"rpm": float(rpm[i]), "converged": bool(s.success)}
+        rec: dict[str, Any] = {"rpm": float(rpm[i]), "harmonics": h2, "converged": bool(s.success)}
         if s.success:
             m2 = _mesh_metrics(sysw, s.coefficients, om, half_gap, n2)
             for k in MESHES:
@@ -712,7 +809,7 @@ def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap) -> list[dict[
 
 
 def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, specials, gaps, checks,
-                  status, message, segment_msgs, wall, labels) -> xr.Dataset:
+                  status, message, segment_msgs, wall, labels, harmonics=None) -> xr.Dataset:
     """The sweep as a Dataset (dims ``point``, ``mesh``); called by :func:`sweep_case`.
 
     Examples
@@ -750,7 +847,8 @@ def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid
         "truncation_residual": (("point",), trunc,
                                 {"units": "1", "long_name": "scaled residual of the solution padded to 2H in the 2H equations"}),
         "segment": (("point",), segment.astype(np.int32), {"units": "1", "long_name": "continuation segment"}),
-        "harmonics": (("point",), np.full(n_pts, opt.harmonics, np.int32), {"units": "1", "long_name": "harmonics H"}),
+        "harmonics": (("point",), np.full(n_pts, opt.harmonics, np.int32) if harmonics is None
+                      else np.asarray(harmonics, np.int32), {"units": "1", "long_name": "harmonics H"}),
     }
     sp = [{"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index} for p in specials]
     opts = {k: v for k, v in asdict(opt).items() if k != "continuation"}

@@ -160,6 +160,9 @@ class SpecialPoint:
         The state at ``lam``.
     located : bool
         False when the bisection did not converge (``lam`` is then the bracket midpoint).
+    ends : tuple of (ndarray, float), or None
+        The states and parameter values at the two ends of the final bracket (the test
+        function differs between them): what a classification of the event compares.
 
     Examples
     --------
@@ -178,6 +181,8 @@ class SpecialPoint:
     index: int
     x: NDArray[np.float64] = field(repr=False)
     located: bool = True
+    ends: tuple[tuple[NDArray[np.float64], float], tuple[NDArray[np.float64], float]] | None = field(
+        default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -582,7 +587,8 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
         xm, lm, _, _, ok, _ = _corrector(fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol,
                                       opt.newton_max_iter)
         if not ok:
-            return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False)
+            return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False,
+                                ((xa, la), (xb, lb)))
         _, jx, jl = fun(xm, lm)
         tm, dm = _tangent(jx, jl, t0, opt.param_weight)
         gm = g(xm, lm, tm, dm)
@@ -591,4 +597,4 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
         else:
             b, lb, xb = m, lm, xm
     return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb),
-                        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol)
+                        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol, ((xa, la), (xb, lb)))

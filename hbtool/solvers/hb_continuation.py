@@ -18,9 +18,10 @@ along the run so that the corrector solves one function), and lam / |lam_start|.
 Bifurcations: folds and branch points come from the driver (tangent and bordered
 determinant). Every other loss or gain of stability is a change of the number of Floquet
 multipliers outside the unit circle (an integer monitor), located by the same bisection;
-it is classified at the located point by the multiplier nearest the unit circle: real
-negative -> period doubling, complex -> Neimark-Sacker, real positive -> fold or branch
-point (then already reported by the driver, and not repeated).
+it is classified by the multiplier that crossed (on the unstable end of the located
+bracket, the one outside the unit circle nearest to it): real negative -> period doubling,
+complex -> Neimark-Sacker, real positive -> fold or branch point (then already reported by
+the driver, and not repeated).
 """
 
 from __future__ import annotations
@@ -33,7 +34,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hbtool.exceptions import ModelError
-from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, SpecialPoint, continue_branch
+from hbtool.solvers.continuation import (
+    ContinuationOptions,
+    ContinuationResult,
+    SpecialPoint,
+    continue_branch,
+)
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.stability import FloquetResult, hill_floquet
@@ -314,13 +320,47 @@ def classify_crossing(fl: FloquetResult, which: str = "nearest") -> str:
     if which not in ("nearest", "largest"):
         raise ModelError(f"which must be 'nearest' or 'largest', got {which!r}")
     mods = np.abs(fl.multipliers)
-    mu = fl.multipliers[np.argmax(mods) if which == "largest" else np.argmin(np.abs(mods - 1.0))]
+    return _multiplier_kind(fl.multipliers[np.argmax(mods) if which == "largest" else np.argmin(np.abs(mods - 1.0))])
+
+
+def _multiplier_kind(mu: complex) -> str:
     arg = abs(np.angle(mu))
     if arg < 1e-3:
         return "fold"
     if np.pi - arg < 1e-3:
         return "period-doubling"
     return "neimark-sacker"
+
+
+def classify_change(fl_a: FloquetResult, fl_b: FloquetResult, tol: float = 1e-6) -> str:
+    """Kind of the stability change between two nearby orbits (the ends of a located bracket).
+
+    The multiplier that crossed is, on the side with more unstable multipliers, the one
+    outside the unit circle nearest to it. Taking the multiplier nearest the circle at the
+    located point instead fails on piecewise-smooth branches, where a multiplier can jump
+    across the circle at a contact-pattern change while another one (inside) lies closer.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.hb_continuation import classify_change
+    >>> from hbtool.solvers.stability import FloquetResult
+    >>> def result(mu):
+    ...     mu = np.asarray(mu, complex)
+    ...     return FloquetResult(np.zeros(mu.size, complex), mu, float(np.max(np.abs(mu))), False, "hill")
+    >>> before = result([-0.96, 0.86 + 0.47j, 0.86 - 0.47j])      # stable, complex pair at |mu| = 0.98
+    >>> after = result([-1.07, 0.86 + 0.47j, 0.86 - 0.47j])       # the real multiplier jumped out
+    >>> classify_change(before, after), classify_change(after, before)
+    ('period-doubling', 'period-doubling')
+    >>> classify_change(after, after)                              # no change: nearest to the circle
+    'neimark-sacker'
+    """
+    na, nb = n_unstable(fl_a, tol), n_unstable(fl_b, tol)
+    if na == nb:
+        return classify_crossing(fl_b)
+    mu = (fl_a if na > nb else fl_b).multipliers
+    outside = mu[np.abs(mu) > 1.0 + tol]
+    return _multiplier_kind(outside[np.argmin(np.abs(outside))])
 
 
 def continue_periodic(
@@ -428,7 +468,12 @@ def continue_periodic(
     for p in sorted(res.special_points, key=lambda p: p.index):
         kind = p.kind
         if kind == "stability":
-            kind = classify_crossing(floquet_at(p.x, p.lam)) if p.located else "stability-change"
+            if not p.located:
+                kind = "stability-change"
+            elif p.ends is not None:
+                kind = classify_change(floquet_at(*p.ends[0]), floquet_at(*p.ends[1]))
+            else:
+                kind = classify_crossing(floquet_at(p.x, p.lam))
             near_fold = any(q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1
                             for q in res.special_points)
             if kind == "fold" and near_fold:
