@@ -61,6 +61,68 @@ def time_domain(case, label: str, cache: Path | None) -> dict:
     return d
 
 
+#: Tolerances of the tight time-domain reference (integration, periodicity test): the
+#: validator's defaults (1e-7, 1e-3) leave B-coast's unloaded P-P acceleration 26 % low (its
+#: pair separates by only ~7 nm per response period, so the impact speed is set by nm of the
+#: orbit); rtol 1e-9 and 1e-10 agree to 0.3 % there.
+TIGHT_RTOL = 1e-10
+TIGHT_PERIODICITY = 1e-6
+#: H multiples (of the accepted level) of the H study run where HB's P-P acceleration is
+#: more than 10 % from the tight reference, at N = ``STUDY_SAMPLES``.
+STUDY_FACTORS = (3, 4, 6)
+STUDY_SAMPLES = 65536
+
+
+def tight_time_domain(case, label: str, cache: Path | None) -> dict:
+    """The validator's steady state continued with tight tolerances (independent of HB: it
+    starts from the validator's own end state at a period boundary)."""
+    if cache is not None and (cache / f"{label}_tight.json").exists():
+        d = json.loads((cache / f"{label}_tight.json").read_text())
+        d["cached"] = True
+        return d
+    if cache is None or not (cache / f"{label}.npz").exists():
+        return {}
+    model = driveline_model(case)
+    z = np.load(cache / f"{label}.npz")
+    period = 2.0 * np.pi / model.firing_omega
+    phase = np.mod(z["t"] / period + 1e-9, 1.0)
+    j = int(np.argmin(phase))  # first sample of a period in the window
+    r = simulate_steady_state(model.system, model.firing_omega, q0=z["q"][:, j], qdot0=z["qdot"][:, j],
+                              rtol=TIGHT_RTOL, periodicity_tol=TIGHT_PERIODICITY, max_periods=TD_MAX_PERIODS)
+    hg = 0.5 * case.driveline.mesh.backlash
+    met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
+    d = {"status": r.status, "success": r.success, "message": r.message, "period_multiple": r.period_multiple,
+         "periods": r.periods_simulated, "wall": r.wall_time_s, "metrics": met, "cached": False}
+    (cache / f"{label}_tight.json").write_text(json.dumps(d, indent=1))
+    return d
+
+
+def h_study(case, sol, tight: dict) -> list[tuple]:
+    """HB at STUDY_FACTORS x the accepted H (N = STUDY_SAMPLES), warm-started level to level:
+    how the P-P accelerations approach the tight reference."""
+    model = driveline_model(case)
+    hg = 0.5 * case.driveline.mesh.backlash
+    tm = tight["metrics"]
+    rows = []
+    c = sol.coefficients
+    for f in STUDY_FACTORS:
+        h = f * sol.harmonics
+        t0 = time.perf_counter()
+        s = solve_periodic(model.system, model.firing_omega, harmonics=h, samples=STUDY_SAMPLES,
+                           subharmonic=sol.subharmonic, initial=c, jacobian="auto")
+        wall = time.perf_counter() - t0
+        if not s.success:
+            rows.append((h, STUDY_SAMPLES, s.status, f"{wall:.0f}", "-", "-", "-", "-", "-"))
+            continue
+        c = s.coefficients
+        m = hb_metrics(s, hg, samples=2 * STUDY_SAMPLES)
+        rows.append((h, STUDY_SAMPLES, s.status, f"{wall:.0f}",
+                     *(f"{m[k][q]:.4g} ({rel(m[k][q], tm[k][q])})" for q in ("pp_disp", "pp_accel")
+                       for k in ("engaged", "unloaded")),
+                     f"{(m['unloaded']['min_disp'] - hg) * 1e9:+.2f}"))
+    return rows
+
+
 def rel(a, b) -> str:
     return f"{100 * (a - b) / b:+.2f} %"
 
@@ -72,11 +134,12 @@ def main() -> None:
     a = ap.parse_args()
     cache = Path(a.td_cache) if a.td_cache else None
     v = load_vehicle()
-    rows, details, level_rows, sub_notes = [], [], [], []
+    rows, details, level_rows, sub_notes, tight_rows, study_rows = [], [], [], [], [], []
     for label in a.cases:
         cl, co = label.split("-")
         case = v.case(cl, co)
         td = time_domain(case, label, cache)
+        tight = tight_time_domain(case, label, cache)
         t0 = time.perf_counter()
         hb = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         t_hb = time.perf_counter() - t0
@@ -114,6 +177,15 @@ def main() -> None:
             sub_notes.append(f"- **{label}**, period-2 HB (nu = 2, H = {h2} of omega/2) from the last two periods of the "
                              f"time-domain window: Newton {s2.stages[-1]['status']} (residual {s2.residual:.1e}); "
                              f"guard: {s2.status} ({s2.message}); {txt}; {t2:.1f} s.")
+        tt = tight.get("metrics", {})
+        if tt and hm and tm:
+            tight_rows.append((label, tight["status"], tight["periods"], f"{tight['wall']:.0f}",
+                               *(f"{tt[k][q]:.4g} ({rel(tt[k][q], tm[k][q])})" for q in ("pp_disp", "pp_accel")
+                                 for k in ("engaged", "unloaded")),
+                               f"{(tt['unloaded']['min_disp'] - 0.5 * case.driveline.mesh.backlash) * 1e9:+.2f}",
+                               *(rel(hm[k]["pp_accel"], tt[k]["pp_accel"]) for k in ("engaged", "unloaded"))))
+            if any(abs(hm[k]["pp_accel"] / tt[k]["pp_accel"] - 1.0) > 0.10 for k in ("engaged", "unloaded")):
+                study_rows += [(label, *r) for r in h_study(case, sol, tight)]
         lv = "; ".join(f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s"
                        for r in hb.levels)
         for r in hb.levels:
@@ -149,6 +221,23 @@ def main() -> None:
               "| case | H | N | level wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
               "unloaded P-P accel | impact types |", "|" + "---|" * 9]
     lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in level_rows]
+    if tight_rows:
+        lines += ["", f"Tight time-domain reference: the validator's end state (at a period boundary) integrated "
+                  f"on with rtol {TIGHT_RTOL:g} and periodicity tolerance {TIGHT_PERIODICITY:g} until periodic "
+                  "(independent of HB). Its metrics (relative to the validator with default tolerances), the "
+                  "smallest unloaded-mesh deflection minus b/2 (negative: the drive flank separates, by that "
+                  "many nm), and HB's P-P accelerations relative to it:", "",
+                  "| case | status | periods | wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
+                  "unloaded P-P accel | unloaded margin [nm] | HB engaged P-P accel vs tight | "
+                  "HB unloaded P-P accel vs tight |", "|" + "---|" * 11]
+        lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in tight_rows]
+    if study_rows:
+        lines += ["", f"H study where HB's P-P acceleration is more than 10 % from the tight reference: HB at "
+                  f"{', '.join(str(f) for f in STUDY_FACTORS)} x the accepted H, N = {STUDY_SAMPLES}, warm-started "
+                  "level to level (values relative to the tight reference):", "",
+                  "| case | H | N | status | wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
+                  "unloaded P-P accel | unloaded margin [nm] |", "|" + "---|" * 10]
+        lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in study_rows]
     lines += ["", "Details:", ""] + details + [""]
     if sub_notes:
         lines += ["Cases whose time-domain response is not T-periodic and whose impact types differ:", ""]
