@@ -8,7 +8,12 @@ All three are measured in one run on the same machine:
   (static-state homotopy, time-domain warm-up fallback, the 3-period time-domain guard) and
   convergence control over H = 32, 64, 128, 256 -- everything included;
 * HB warm: the solution at an engine speed 1 % higher, started from the converged cold
-  solution at the accepted H (what a continuation step does), no guard.
+  solution at the accepted H (what a continuation step does), no guard;
+* HB warm by continuation: the same 1 % step taken the way ``hbtool sweep`` takes it --
+  pseudo-arc-length continuation on the sweep's laws (clutch friction at rate scale 0.1, the
+  impact law where a pair clearly rattles), Hill stability at every point included -- from
+  the solution on those laws at the case's speed (the previous point of a sweep; not timed),
+  whose errors against the time domain are reported beside it.
 
 Writes ``benchmarks/results/hb.md``. Usage:
 ``.venv/bin/python benchmarks/bench_hb.py [CASE ...]`` (CASE like ``C-wot``).
@@ -24,10 +29,15 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from hbtool.analysis.sweep import SweepOptions, sweep_law_width, sweep_system  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
 from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, solve_case  # noqa: E402
+from hbtool.solvers.hb.post import orbit  # noqa: E402
+from hbtool.solvers.hb.residual import HBProblem  # noqa: E402
+from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
+from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb.md"
@@ -38,9 +48,39 @@ def err(a: float, b: float) -> str:
     return f"{100 * (a - b) / b:+.2f} %"
 
 
+def continuation_step(case, model, levels, tm) -> tuple:
+    """The 1 % speed step as the sweep takes it (see the module docstring): (H, law, errors of
+    the start orbit against the time domain, points, wall time [s], status)."""
+    opt = SweepOptions()
+    h = int(opt.harmonics)
+    lv = next((r for r in levels if r["success"] and r["harmonics"] == h and r.get("subharmonic", 1) == 1), None)
+    if lv is None or not tm:
+        return (h, "-", "-", "-", "-", "-", "-", "-", "-", "no T-periodic solution at this H")
+    width = sweep_law_width(model, opt, lv["coefficients"])
+    sysw = sweep_system(model, opt, width)
+    rpm0 = float(case.operating.rpm)
+    om0 = model.firing_omega
+    start = solve_periodic(sysw, om0, harmonics=h, samples=opt.time_samples, initial=lv["coefficients"],
+                           tol=opt.continuation.newton_tol, jacobian="auto")
+    law = "impact law" if width > 0 else "exact contact"
+    if not start.success:
+        return (h, law, "-", "-", "-", "-", "-", "-", "-", f"start on the sweep laws: {start.status}")
+    o = orbit(sysw, start.coefficients, om0, 1, opt.time_samples)
+    m = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    errs = tuple(err(m[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
+    same = all(m[k]["impact"] == tm[k]["impact"] for k in ("engaged", "unloaded"))
+    problem = HBProblem(sysw, harmonics=h, samples=opt.time_samples)
+    t0 = time.perf_counter()
+    br = continue_periodic(FrequencyParameter(problem, om0 / rpm0), problem.reduce(start.coefficients), rpm0,
+                           1.01 * rpm0, opt.continuation, stability=opt.stability,
+                           stability_harmonics=opt.stability_harmonics)
+    wall = time.perf_counter() - t0
+    return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall, "reached" if br.success else br.message)
+
+
 def main(cases) -> None:
     v = load_vehicle()
-    rows = []
+    rows, cont_rows = [], []
     for label in cases:
         cl, co = label.split("-")
         case = v.case(cl, co)
@@ -88,6 +128,10 @@ def main(cases) -> None:
                      f"{td.wall_time_s / cold.wall_time_s:.1f}",
                      f"{td.wall_time_s / t_warm:.1f}" if warm_ok else "-") + acc)
         print(rows[-1], flush=True)
+        c = continuation_step(case, model, cold.levels, tm)
+        cont_rows.append((label, *c[:-3], c[-3], f"{c[-2]:.2f}" if c[-2] != "-" else "-",
+                          f"{td.wall_time_s / c[-2]:.0f}" if c[-2] != "-" and c[-1] == "reached" else "-", c[-1]))
+        print(cont_rows[-1], flush=True)
     hdr = ["case", "HB status", "H (cold, converged)", "H (accuracy, warm)", "HB cold [s]", "HB warm [s]", "TD [s]", "TD status", "TD / cold", "TD / warm",
            "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged", "P-P accel err unloaded"]
     lines = ["# HB benchmark (cold, warm, time domain)", "",
@@ -104,6 +148,17 @@ def main(cases) -> None:
         kept = [ln for ln in OUT.read_text().splitlines()
                 if ln.startswith("| ") and ln.split(" | ")[0][2:] in CASES and ln.split(" | ")[0][2:] not in new]
     lines += kept + ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
+    chdr = ["case", "H", "contact law", "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged",
+            "P-P accel err unloaded", "impact types as TD", "points", "warm by continuation [s]", "TD / warm",
+            "status"]
+    lines += ["", "Warm step by continuation, as `hbtool sweep` takes it: pseudo-arc-length from the case's "
+              "speed to 1.01 x, on the sweep's laws (clutch friction at rate scale 0.1; the contact law "
+              "smoothed over 1e-3 b/2 where a pair clearly rattles), Hill stability (16 harmonics) at every "
+              "point included; the errors are those of the orbit on these laws at the case's speed against "
+              "the time domain above (the accuracy the step carries). TD / warm uses the TD wall time of the "
+              "table above (same run).", "",
+              "| " + " | ".join(chdr) + " |", "|" + "---|" * len(chdr)]
+    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in cont_rows]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT}")

@@ -82,6 +82,7 @@ def test_summary_keys(short_sweep):
         assert key in s
     assert set(s["rattle"]) == {"engaged", "unloaded"}
     assert s["rpm_min"] == pytest.approx(1700.0) and s["rpm_max"] == pytest.approx(1800.0)
+    assert s["harmonics"] == 32 and s["harmonics_used"] == [32]
 
 
 def test_interrupt_keeps_the_points(vehicle):
@@ -254,7 +255,7 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
     assert res.success, res.message
     ds = res.dataset
-    assert np.all(ds["harmonics"].values == 32)
+    assert np.all(ds["harmonics"].values == 32) and sweep_summary(ds)["harmonics_used"] == [32]
     assert json.loads(ds.attrs["h_checks"])[0]["harmonics"] == 64  # the check in H doubles the point's H
     i = ds.sizes["point"] // 2
     case = vehicle.case("B", "wot").at_rpm(float(ds["rpm"].values[i]))

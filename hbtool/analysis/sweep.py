@@ -303,6 +303,32 @@ def _impacting(problem: HBProblem, x: np.ndarray, clearance: float) -> bool:
     return False
 
 
+def sweep_law_width(model: DrivelineModel, options: SweepOptions, coefficients: np.ndarray) -> float:
+    """Softplus width [m] of the contact laws the sweep uses on the orbit ``coefficients``
+    (shape (n, 2H + 1)): the impact law's where a pair clearly rattles (leaves a flank it
+    touches by more than :data:`IMPACT_LAW_CLEARANCE` b/2), else the options' contact width.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.analysis.sweep import SweepOptions, sweep_law_width
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import driveline_model
+    >>> from hbtool.solvers.hb.solve import static_guess
+    >>> model = driveline_model(load_vehicle().case("B", "wot"))
+    >>> at_rest = np.zeros((model.system.n_dof, 25))
+    >>> at_rest[:, 0] = static_guess(model.system)       # static state: both pairs on a flank, no rattle
+    >>> sweep_law_width(model, SweepOptions(harmonics=12), at_rest)
+    0.0
+    """
+    c = np.asarray(coefficients, float)
+    exact = _Law.build(model, options, 1.0, harmonics=(c.shape[1] - 1) // 2)
+    if (options.impact_width > 0 and options.contact_width == 0
+            and _impacting(exact.problem, exact.problem.reduce(c), IMPACT_LAW_CLEARANCE)):
+        return options.impact_width * 0.5 * model.case.driveline.mesh.backlash
+    return exact.width
+
+
 def _mesh_metrics(system, coefficients, omega, half_gap, samples):
     o = orbit(system, coefficients, omega, 1, samples)
     met = driveline_mesh_metrics(o.q, o.qddot, half_gap, periods=1.0, periodic=True)
@@ -931,6 +957,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "rattle": rattle_bands(ds),
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
         "harmonics": int(ds.attrs.get("harmonics", 0)),
+        # every H the points used (more than one after an escalation to 2H)
+        "harmonics_used": sorted({int(v) for v in ds["harmonics"].values}) if "harmonics" in ds else [],
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}
