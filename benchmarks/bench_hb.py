@@ -41,6 +41,7 @@ from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb.md"
+CONT_TITLE = "Warm step by continuation, as `hbtool sweep` takes it"
 CASES = ("B-wot", "C-wot", "C-coast", "A-wot", "A-coast", "B-coast")
 
 
@@ -69,13 +70,17 @@ def continuation_step(case, model, levels, tm) -> tuple:
     m = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
     errs = tuple(err(m[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
     same = all(m[k]["impact"] == tm[k]["impact"] for k in ("engaged", "unloaded"))
+    # the speed-up counts only at the issue's accuracy (as the warm H of the first table)
+    accurate = same and all(abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
+                            and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10 for k in ("engaged", "unloaded"))
     problem = HBProblem(sysw, harmonics=h, samples=opt.time_samples)
     t0 = time.perf_counter()
     br = continue_periodic(FrequencyParameter(problem, om0 / rpm0), problem.reduce(start.coefficients), rpm0,
                            1.01 * rpm0, opt.continuation, stability=opt.stability,
                            stability_harmonics=opt.stability_harmonics)
     wall = time.perf_counter() - t0
-    return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall, "reached" if br.success else br.message)
+    status = ("reached" if br.success else br.message) + ("" if accurate else "; not at the issue's accuracy")
+    return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall, status)
 
 
 def main(cases) -> None:
@@ -142,23 +147,27 @@ def main(cases) -> None:
              "the speed. Errors: HB at the warm H relative to the time-domain steady state. Targets of issue 4: TD / warm >= 50 and TD / cold > 1 on every case.", "",
              "| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
     new = {r[0] for r in rows}
-    kept = []
+    kept: list[list[str]] = [[], []]
     if OUT.exists():
-        # keep the rows of cases not re-run (each row is one case measured in one run)
-        kept = [ln for ln in OUT.read_text().splitlines()
-                if ln.startswith("| ") and ln.split(" | ")[0][2:] in CASES and ln.split(" | ")[0][2:] not in new]
-    lines += kept + ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
+        # keep the rows of cases not re-run (each row is one case measured in one run), per table
+        table = 0
+        for ln in OUT.read_text().splitlines():
+            if ln.startswith(CONT_TITLE):
+                table = 1
+            if ln.startswith("| ") and ln.split(" | ")[0][2:] in CASES and ln.split(" | ")[0][2:] not in new:
+                kept[table].append(ln)
+    lines += kept[0] + ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
     chdr = ["case", "H", "contact law", "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged",
             "P-P accel err unloaded", "impact types as TD", "points", "warm by continuation [s]", "TD / warm",
             "status"]
-    lines += ["", "Warm step by continuation, as `hbtool sweep` takes it: pseudo-arc-length from the case's "
+    lines += ["", CONT_TITLE + ": pseudo-arc-length from the case's "
               "speed to 1.01 x, on the sweep's laws (clutch friction at rate scale 0.1; the contact law "
               "smoothed over 1e-3 b/2 where a pair clearly rattles), Hill stability (16 harmonics) at every "
               "point included; the errors are those of the orbit on these laws at the case's speed against "
               "the time domain above (the accuracy the step carries). TD / warm uses the TD wall time of the "
               "table above (same run).", "",
               "| " + " | ".join(chdr) + " |", "|" + "---|" * len(chdr)]
-    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in cont_rows]
+    lines += kept[1] + ["| " + " | ".join(str(x) for x in r) + " |" for r in cont_rows]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines) + "\n")
     print(f"wrote {OUT}")

@@ -44,7 +44,13 @@ from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.stability import FloquetResult, hill_floquet
 
-REAL_ARG_TOL = 1e-6  # |arg mu| (or pi - |arg mu|) below this: a real multiplier
+#: |arg mu| (or pi - |arg mu|) below this [rad]: a real multiplier (fold / period doubling).
+#: Hill's method returns a real negative multiplier as the exponent s + i Omega/2 together with
+#: its folded copy, i.e. as a pair at +-(pi - eps) with eps from the truncation: 2.6e-3 rad on
+#: B-coast at 2947 r/min (H = 128, 16 harmonics), where the monodromy matrix has one real
+#: multiplier below -1. A torus whose rotation number is within 0.3 % of 1/2 would be called
+#: a period doubling by this tolerance.
+REAL_ARG_TOL = 0.02
 
 
 @dataclass(frozen=True, eq=False)
@@ -325,9 +331,9 @@ def classify_crossing(fl: FloquetResult, which: str = "nearest") -> str:
 
 def _multiplier_kind(mu: complex) -> str:
     arg = abs(np.angle(mu))
-    if arg < 1e-3:
+    if arg < REAL_ARG_TOL:
         return "fold"
-    if np.pi - arg < 1e-3:
+    if np.pi - arg < REAL_ARG_TOL:
         return "period-doubling"
     return "neimark-sacker"
 
@@ -354,6 +360,9 @@ def classify_change(fl_a: FloquetResult, fl_b: FloquetResult, tol: float = 1e-6)
     ('period-doubling', 'period-doubling')
     >>> classify_change(after, after)                              # no change: nearest to the circle
     'neimark-sacker'
+    >>> hill = result(np.r_[1.0025 * np.exp([3.139j, -3.139j]), 0.86 + 0.47j, 0.86 - 0.47j])
+    >>> classify_change(before, hill)        # Hill's pair at +-(pi - 2.6e-3): one real multiplier
+    'period-doubling'
     """
     na, nb = n_unstable(fl_a, tol), n_unstable(fl_b, tol)
     if na == nb:
