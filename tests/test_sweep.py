@@ -266,3 +266,33 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
     for j, k in enumerate(("engaged", "unloaded")):
         assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
+
+
+def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypatch):
+    """A segment that stops early and a bridge that lands on the end of the range: the sweep
+    traces back from the end to where the segment stopped, so no gap and no repeated point
+    remain."""
+    from dataclasses import replace
+
+    import hbtool.analysis.sweep as sweep_module
+
+    real = sweep_module.continue_periodic
+    calls = []
+
+    def stops_at_1730_once(param, x0, lam_start, lam_end, *args, **kw):
+        calls.append((lam_start, lam_end))
+        if len(calls) == 1:
+            br = real(param, x0, lam_start, 1730.0, *args, **kw)
+            return replace(br, result=replace(br.result, success=False, status=-2, message="made to stop"))
+        return real(param, x0, lam_start, lam_end, *args, **kw)
+
+    monkeypatch.setattr(sweep_module, "continue_periodic", stops_at_1730_once)
+    opt = SweepOptions(harmonics=16, stability=False, check_points=0, bridge_steps=(50.0,))
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
+    assert res.success, res.message
+    ds = res.dataset
+    assert calls[1] == (1750.0, pytest.approx(1730.0))     # the back-trace from the range end
+    rpm = ds["rpm"].values
+    assert rpm[0] == pytest.approx(1700.0) and rpm[-1] == pytest.approx(1750.0)
+    assert np.all(np.diff(rpm) > 0)                         # in sweep order, 1730 r/min once
+    assert json.loads(ds.attrs["gaps_rpm"]) == []           # the bridge's gap is covered

@@ -436,9 +436,9 @@ def sweep_case(
                 # last resort, as for a bridge: a long time-domain run at the start speed,
                 # then HB at H and 2H (the sweep then runs at the H that converged)
                 r0 = float(rpm_start)
-                sol = _long_warmup_start(laws, opt, factor * r0, h, tol)
-                tried.append(f"{r0:.0f} r/min after {LONG_WARMUP_PERIODS} time-domain periods at H = {sol.harmonics}: "
-                             f"{sol.status}")
+                sol = _long_warmup_start(laws, opt, factor * r0, h, tol, t0 + opt.max_wall_time)
+                tried.append(f"{r0:.0f} r/min after {LONG_WARMUP_PERIODS} time-domain periods at H = "
+                             f"{' and '.join(str(x) for x in _escalation(opt, h))}: {sol.status}")
                 if sol.success:
                     h = sol.harmonics
         if not sol.success:
@@ -506,16 +506,20 @@ class _Trace:
         n_before = self.n_points - br.lam.size
         self.specials.extend(replace(p, index=p.index + n_before) for p in br.special_points)
 
-    def add_branch_reversed(self, br, width: float = 0.0) -> None:
+    def add_branch_reversed(self, br, width: float = 0.0, skip_first: bool = False) -> None:
         """A branch traced against the sweep's direction (from a bridge's far end back to
-        where the previous segment stopped), in the sweep's direction."""
-        fl = [f.max_multiplier if f is not None else np.nan for f in br.floquet]
+        where the previous segment stopped), in the sweep's direction; ``skip_first`` drops
+        its (reversed) first point, one the previous segment already holds."""
+        fl = np.array([f.max_multiplier if f is not None else np.nan for f in br.floquet])
         law = "exact law" if width == 0 else f"contact law smoothed over {width:.2g} m"
         m, n_before = br.lam.size, self.n_points
-        self.add(br.lam[::-1], br.coefficients[::-1], br.stable[::-1], fl[::-1], br.result.residual_norm[::-1],
-                 -br.result.arclength[::-1], f"{br.lam[-1]:.1f}-{br.lam[0]:.1f} r/min ({law}, traced from the "
-                 f"end of the range back to the previous segment): {br.message}", width)
-        self.specials.extend(replace(p, index=n_before + max(m - 2 - p.index, 0)) for p in br.special_points)
+        k = 1 if skip_first else 0
+        rev = slice(None, None, -1)
+        self.add(br.lam[rev][k:], br.coefficients[rev][k:], br.stable[rev][k:], fl[rev][k:],
+                 br.result.residual_norm[rev][k:], -br.result.arclength[rev][k:],
+                 f"{br.lam[-1]:.1f}-{br.lam[0]:.1f} r/min ({law}, traced from the end of the range back to the "
+                 f"previous segment): {br.message}", width)
+        self.specials.extend(replace(p, index=n_before + max(m - 2 - p.index - k, 0)) for p in br.special_points)
 
     def extend(self, other: "_Trace", skip_first: bool = False) -> None:
         n_before = self.n_points
@@ -539,12 +543,21 @@ class _Trace:
         self.law_switches.extend(other.law_switches)
 
 
-def _long_warmup_start(laws: _Laws, opt: SweepOptions, omega: float, harmonics: int, tol: float):
+def _escalation(opt: SweepOptions, harmonics: int) -> tuple[int, ...]:
+    """The H tried by the last resort: H, and 2 x the options' H once (never beyond)."""
+    h = int(harmonics)
+    return (h, 2 * h) if opt.escalate_harmonics and h == int(opt.harmonics) else (h,)
+
+
+def _long_warmup_start(laws: _Laws, opt: SweepOptions, omega: float, harmonics: int, tol: float,
+                       deadline: float = math.inf):
     """Last-resort cold start: HB from the last period of a long time-domain run, at H and
-    then (``escalate_harmonics``) at 2H, each with the time-domain guard."""
+    then (``escalate_harmonics``, once) at 2H, each with the time-domain guard."""
     q, _ = warmup_guess(laws.at(harmonics)[0].system, omega, LONG_WARMUP_PERIODS)
     s = None
-    for h in (harmonics, 2 * harmonics) if opt.escalate_harmonics else (harmonics,):
+    for h in _escalation(opt, harmonics):
+        if s is not None and time.perf_counter() >= deadline:
+            break
         guess = HarmonicBasis(min(h, (q.shape[1] - 1) // 2), q.shape[1]).analyze(q)
         s = solve_periodic(laws.at(h)[0].system, omega, harmonics=h, samples=_samples_at(opt, h), initial=guess,
                            validate=True, tol=tol)
@@ -636,7 +649,7 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
                 # last resort: let the time domain settle first (the double-sided rattle
                 # of the coast cases at 1000 r/min is T-periodic after 112-162 periods from
                 # rest, beyond the short warm-up of the cold start), then HB at H and 2H
-                s = _long_warmup_start(laws, opt, factor * target, h, tol)
+                s = _long_warmup_start(laws, opt, factor * target, h, tol, deadline)
             if s.success:
                 if s.harmonics != h:
                     h = s.harmonics
@@ -647,8 +660,8 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
         if not bridged:
             return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
                                f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there (also "
-                               f"after {LONG_WARMUP_PERIODS} time-domain periods"
-                               + (f", at H = {h} and {2 * h})" if opt.escalate_harmonics else ")") + " converged")
+                               f"after {LONG_WARMUP_PERIODS} time-domain periods, at H = "
+                               f"{' and '.join(str(x) for x in _escalation(opt, h))}) converged")
         if rpm == float(rpm_end):
             # the bridge landed on the end of the range: trace back from there towards the
             # point where the last segment stopped, so that the gap is covered
@@ -658,13 +671,19 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
                 cont = opt.continuation if not math.isfinite(left) else replace(
                     opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
                 back = continue_periodic(law.param, law.problem.reduce(coef), rpm, last_rpm, cont,
-                                         stability=opt.stability, stability_harmonics=opt.stability_harmonics)
+                                         stability=opt.stability, stability_harmonics=opt.stability_harmonics,
+                                         callback=cb)
             if back is not None and back.lam.size > 1:
                 acc.gaps.pop()
                 if not back.success:
                     far = float(back.lam[int(np.argmax(np.abs(back.lam - rpm)))])
                     acc.gaps.append((min(last_rpm, far), max(last_rpm, far)))
-                acc.add_branch_reversed(back, law.width)
+                # a back-trace that reached the previous segment ends on its last point: not twice
+                acc.add_branch_reversed(back, law.width, skip_first=back.success)
+                if back.status == -3:
+                    return "interrupted", f"interrupted at {rpm:.1f} r/min"
+                if time.perf_counter() >= deadline:
+                    return out_of_time()
             else:
                 fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
                 acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
