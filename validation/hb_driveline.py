@@ -123,6 +123,12 @@ def h_study(case, sol, tight: dict) -> list[tuple]:
     return rows
 
 
+def md_table(header: list[str], rows: list[tuple]) -> list[str]:
+    """Markdown lines of a table."""
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + \
+        ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
+
+
 def rel(a, b) -> str:
     return f"{100 * (a - b) / b:+.2f} %"
 
@@ -215,29 +221,25 @@ def main() -> None:
              "HB wall time includes everything (cold start, all levels, validation, period doubling). "
              "Percentages are HB relative to TD. Machine: 2 cores shared with other jobs, so wall times "
              "are indicative.", "",
-             "| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
-    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
-    lines += ["", "Error of every solved H level against the time domain (per output: the H an output needs):", "",
-              "| case | H | N | level wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
-              "unloaded P-P accel | impact types |", "|" + "---|" * 9]
-    lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in level_rows]
+             ] + md_table(hdr, rows)
+    lines += ["", "Error of every solved H level against the time domain (per output: the H an output needs):", ""]
+    lines += md_table(["case", "H", "N", "level wall [s]", "engaged P-P disp", "unloaded P-P disp",
+                       "engaged P-P accel", "unloaded P-P accel", "impact types"], level_rows)
     if tight_rows:
         lines += ["", f"Tight time-domain reference: the validator's end state (at a period boundary) integrated "
                   f"on with rtol {TIGHT_RTOL:g} and periodicity tolerance {TIGHT_PERIODICITY:g} until periodic "
                   "(independent of HB). Its metrics (relative to the validator with default tolerances), the "
                   "smallest unloaded-mesh deflection minus b/2 (negative: the drive flank separates, by that "
-                  "many nm), and HB's P-P accelerations relative to it:", "",
-                  "| case | status | periods | wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
-                  "unloaded P-P accel | unloaded margin [nm] | HB engaged P-P accel vs tight | "
-                  "HB unloaded P-P accel vs tight |", "|" + "---|" * 11]
-        lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in tight_rows]
+                  "many nm), and HB's P-P accelerations relative to it:", ""]
+        lines += md_table(["case", "status", "periods", "wall [s]", "engaged P-P disp", "unloaded P-P disp",
+                           "engaged P-P accel", "unloaded P-P accel", "unloaded margin [nm]",
+                           "HB engaged P-P accel vs tight", "HB unloaded P-P accel vs tight"], tight_rows)
     if study_rows:
         lines += ["", f"H study where HB's P-P acceleration is more than 10 % from the tight reference: HB at "
                   f"{', '.join(str(f) for f in STUDY_FACTORS)} x the accepted H, N = {STUDY_SAMPLES}, warm-started "
-                  "level to level (values relative to the tight reference):", "",
-                  "| case | H | N | status | wall [s] | engaged P-P disp | unloaded P-P disp | engaged P-P accel | "
-                  "unloaded P-P accel | unloaded margin [nm] |", "|" + "---|" * 10]
-        lines += ["| " + " | ".join(str(x) for x in r) + " |" for r in study_rows]
+                  "level to level (values relative to the tight reference):", ""]
+        lines += md_table(["case", "H", "N", "status", "wall [s]", "engaged P-P disp", "unloaded P-P disp",
+                           "engaged P-P accel", "unloaded P-P accel", "unloaded margin [nm]"], study_rows)
     lines += ["", "Details:", ""] + details + [""]
     if sub_notes:
         lines += ["Cases whose time-domain response is not T-periodic and whose impact types differ:", ""]
