@@ -83,6 +83,26 @@ def test_summary_keys(short_sweep):
     assert set(s["rattle"]) == {"engaged", "unloaded"}
     assert s["rpm_min"] == pytest.approx(1700.0) and s["rpm_max"] == pytest.approx(1800.0)
     assert s["harmonics"] == 32 and s["harmonics_used"] == [32]
+    assert s["unstable"] == []   # stable everywhere on this stretch
+
+
+def test_unstable_bands_follow_the_branch_past_a_fold():
+    """Past a fold the branch runs back over the same speeds: the unstable middle branch is
+    one band, not one per point of a speed-sorted interleaving with the stable branch."""
+    from hbtool.analysis.sweep import unstable_bands
+
+    up = np.linspace(1000.0, 1100.0, 6)
+    rpm = np.concatenate([up, up[::-1][1:] + 0.5])        # out on the stable branch, back on the unstable one
+    mu = np.concatenate([np.full(6, 0.8), np.full(5, 1.3)])
+    mu[5] = 1.0                                            # the fold itself
+    ds = xr.Dataset({"max_multiplier": ("point", mu), "stable": ("point", mu < 1.0 + 1e-6),
+                     "converged": ("point", np.ones(mu.size, bool))}, coords={"rpm": ("point", rpm)})
+    bands = unstable_bands(ds)
+    assert len(bands) == 1
+    assert bands[0]["rpm_from"] == pytest.approx(1000.5) and bands[0]["rpm_to"] == pytest.approx(1080.5)
+    assert bands[0]["max_multiplier"] == pytest.approx(1.3) and not bands[0]["marginal"]
+    # no stability computed: no bands claimed
+    assert unstable_bands(ds.assign(max_multiplier=("point", np.full(mu.size, np.nan)))) == []
 
 
 def test_interrupt_keeps_the_points(vehicle):
@@ -296,3 +316,32 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
     assert rpm[0] == pytest.approx(1700.0) and rpm[-1] == pytest.approx(1750.0)
     assert np.all(np.diff(rpm) > 0)                         # in sweep order, 1730 r/min once
     assert json.loads(ds.attrs["gaps_rpm"]) == []           # the bridge's gap is covered
+
+
+def _fake_branch(lam, arc, specials=()):
+    from types import SimpleNamespace
+
+    lam = np.asarray(lam, float)
+    return SimpleNamespace(lam=lam, coefficients=np.zeros((lam.size, 6, 3)), stable=np.ones(lam.size, bool),
+                           floquet=(None,) * lam.size, message="m", special_points=tuple(specials),
+                           result=SimpleNamespace(residual_norm=np.zeros(lam.size), arclength=np.asarray(arc, float)))
+
+
+def test_a_segment_starting_at_the_last_speed_held_does_not_repeat_it():
+    """A law switch starts the next segment at the speed where the last one stopped: the
+    sweep holds that speed once, the arc length runs on over the new segment's first step,
+    and the new segment's special points keep pointing at the right points."""
+    from hbtool.analysis.sweep import _Trace
+    from hbtool.solvers.continuation import SpecialPoint
+
+    acc = _Trace()
+    acc.add_branch(_fake_branch([1000.0, 1010.0, 1020.0], [0.0, 1.0, 2.0]))
+    sp = SpecialPoint("fold", 1025.0, (1020.0, 1030.0), 0, np.zeros(1), True, ())
+    acc.add_branch(_fake_branch([1020.0, 1030.0, 1040.0], [5.0, 5.5, 6.0], [sp]), width=1e-8)
+    rpm = np.concatenate(acc.rpm)
+    assert rpm.tolist() == [1000.0, 1010.0, 1020.0, 1030.0, 1040.0]
+    assert np.concatenate(acc.arc).tolist() == [0.0, 1.0, 2.0, 2.5, 3.0]
+    assert acc.specials[0].index == 2 and rpm[acc.specials[0].index] == 1020.0   # bracket 1020-1030
+    # a bridge's new segment (a different speed) keeps its first point
+    acc.add_branch(_fake_branch([1050.0, 1060.0], [0.0, 1.0]))
+    assert np.concatenate(acc.rpm).tolist()[-2:] == [1050.0, 1060.0]

@@ -487,24 +487,34 @@ class _Trace:
     def n_points(self) -> int:
         return sum(r.size for r in self.rpm)
 
-    def add(self, rpm, coef, stable, maxmu, res, arc, message, width=0.0) -> None:
+    def add(self, rpm, coef, stable, maxmu, res, arc, message, width=0.0, arc_origin=None) -> None:
+        """Append a segment; its arc lengths are counted from ``arc_origin`` (default its first
+        point) on from the last arc length held."""
         off = float(self.arc[-1][-1]) if self.arc else 0.0
+        if arc_origin is None:
+            arc_origin = arc[0] if len(arc) else 0.0
         self.width.append(np.broadcast_to(np.asarray(width, float), np.shape(rpm)).copy())
         self.rpm.append(np.asarray(rpm, float))
         self.coef.append(np.asarray(coef, float))
         self.stable.append(np.asarray(stable, bool))
         self.maxmu.append(np.asarray(maxmu, float))
         self.res.append(np.asarray(res, float))
-        self.arc.append(np.asarray(arc, float) - (arc[0] if len(arc) else 0.0) + off)
+        self.arc.append(np.asarray(arc, float) - arc_origin + off)
         self.segment_msgs.append(message)
 
     def add_branch(self, br, width: float = 0.0) -> None:
+        """A branch in the sweep's direction. Its first point is dropped when it repeats the
+        speed of the last point held (a segment that starts where the previous one switched
+        contact law): that speed is then held once, on the law it was reached with."""
         fl = [f.max_multiplier if f is not None else np.nan for f in br.floquet]
         law = "exact law" if width == 0 else f"contact law smoothed over {width:.2g} m"
-        self.add(br.lam, br.coefficients, br.stable, fl, br.result.residual_norm, br.result.arclength,
-                 f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({law}): {br.message}", width)
-        n_before = self.n_points - br.lam.size
-        self.specials.extend(replace(p, index=p.index + n_before) for p in br.special_points)
+        held = [r for r in self.rpm if r.size]
+        k = 1 if (held and br.lam.size > 1 and abs(br.lam[0] - held[-1][-1]) <= 1e-9 * abs(br.lam[0])) else 0
+        n_before = self.n_points
+        self.add(br.lam[k:], br.coefficients[k:], br.stable[k:], fl[k:], br.result.residual_norm[k:],
+                 br.result.arclength[k:], f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({law}): {br.message}", width,
+                 arc_origin=br.result.arclength[0])
+        self.specials.extend(replace(p, index=max(p.index + n_before - k, 0)) for p in br.special_points)
 
     def add_branch_reversed(self, br, width: float = 0.0, skip_first: bool = False) -> None:
         """A branch traced against the sweep's direction (from a bridge's far end back to
@@ -944,6 +954,64 @@ def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
     return out
 
 
+#: Stable stretches between two unstable ones whose largest multiplier stays within this
+#: distance of the unit circle are merged with them into one marginal band: on B-coast's
+#: double-sided stretch (1690-2270 r/min) |mu| wanders around 1 +- 0.01 and Hill's method
+#: and the monodromy matrix differ by 2e-3 there, so each crossing alone means little.
+MARGINAL_MULTIPLIER = 0.01
+
+
+def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[dict[str, Any]]:
+    """Engine-speed bands where the T-periodic response is unstable, in increasing r/min.
+
+    Stretches of unstable points are taken along the branch (point order), so that past a
+    fold the coexisting solutions are not mixed. Each band: ``rpm_from``/``rpm_to`` (the
+    speed range of its unstable points), the largest multiplier modulus of those, the number
+    of separate unstable stretches merged into it, and
+    ``marginal``: True when its largest multiplier is within ``margin`` of 1, or when it
+    merges stretches separated only by points with |mu| >= 1 - margin. Empty when the
+    sweep computed no stability.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep import unstable_bands
+    >>> mu = [0.5, 1.2, 1.3, 0.6, 1.004, 0.998, 1.006, 0.7]
+    >>> ds = xr.Dataset({"max_multiplier": ("point", mu), "stable": ("point", np.array(mu) < 1.0),
+    ...                  "converged": ("point", np.ones(8, bool))},
+    ...                 coords={"rpm": ("point", 1000.0 + 100.0 * np.arange(8))})
+    >>> [(b["rpm_from"], b["rpm_to"], b["stretches"], b["marginal"]) for b in unstable_bands(ds)]
+    [(1100.0, 1200.0, 1, False), (1400.0, 1600.0, 2, True)]
+    """
+    if not ds.sizes.get("point", 0) or "max_multiplier" not in ds:
+        return []
+    mu = np.asarray(ds["max_multiplier"].values, float)
+    ok = np.asarray(ds["converged"].values, bool) & np.isfinite(mu) if "converged" in ds else np.isfinite(mu)
+    if not ok.any():
+        return []
+    # along the branch (point order), not sorted by speed: past a fold the branch runs back
+    # over speeds it already covered, and sorting would interleave coexisting solutions
+    rpm = np.asarray(ds["rpm"].values, float)[ok]
+    mu = mu[ok]
+    unstable = ~np.asarray(ds["stable"].values, bool)[ok]
+    # runs of unstable points: [start, stop) index pairs
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(np.int8), [0]])))
+    runs = list(zip(edges[::2], edges[1::2]))
+    merged: list[list[int]] = []
+    for a, b in runs:
+        if merged and np.all(mu[merged[-1][1]:a] >= 1.0 - margin):
+            merged[-1][1] = b
+            merged[-1][2] += 1
+        else:
+            merged.append([a, b, 1])
+    out = []
+    for a, b, k in merged:
+        top = float(mu[a:b][unstable[a:b]].max())
+        out.append({"rpm_from": float(rpm[a:b].min()), "rpm_to": float(rpm[a:b].max()), "max_multiplier": top,
+                    "stretches": int(k), "marginal": bool(k > 1 or top <= 1.0 + margin)})
+    return sorted(out, key=lambda band: band["rpm_from"])
+
+
 def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
     """The JSON summary of a sweep (keys of ``hbtool sweep --json``).
 
@@ -974,6 +1042,7 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "message": str(ds.attrs.get("message", "")),
         "bifurcations": bif,
         "rattle": rattle_bands(ds),
+        "unstable": unstable_bands(ds),
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
         "harmonics": int(ds.attrs.get("harmonics", 0)),
         # every H the points used (more than one after an escalation to 2H)

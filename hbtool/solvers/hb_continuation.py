@@ -435,7 +435,11 @@ def continue_periodic(
     def scaled(u, mu):
         lam = mu * lam_ref
         r, jx, jl = parameter.residual(u * xs, lam)
-        return r / fs, jx * xs[None, :] / fs[:, None], jl * lam_ref / fs
+        # in place: the Jacobian is a fresh array of every call, and two temporaries of its
+        # size per call were a tenth of a sweep's time
+        jx *= xs[None, :]
+        jx /= fs[:, None]
+        return r / fs, jx, jl * lam_ref / fs
 
     computed: dict = {}  # every Floquet result of the run, so accepted points are not recomputed
 

@@ -188,14 +188,17 @@ def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: fl
     [-0.1, -0.1]
     """
     n, p = system.n_dof, basis.n_coef
-    d0, d1, d2 = hill_matrices(system, basis, fundamental, dfdz, dfdzdot)
+    d0, d1, _ = hill_matrices(system, basis, fundamental, dfdz, dfdzdot)
     size = n * p
     # companion form of the quadratic eigenproblem; D2 = M (x) I is invertible
     a = np.zeros((2 * size, 2 * size))
     a[:size, size:] = np.eye(size)
-    a[size:, :size] = -scipy.linalg.solve(d2, d0, assume_a="sym")
-    a[size:, size:] = -scipy.linalg.solve(d2, d1, assume_a="sym")
-    lam, vec = scipy.linalg.eig(a, check_finite=False)
+    # D2^-1 = M^-1 (x) I: one n x n inverse instead of two solves of size n P
+    d2inv = np.kron(np.linalg.inv(system.mass), np.eye(p))
+    np.matmul(d2inv, d0, out=a[size:, :size])
+    np.matmul(d2inv, d1, out=a[size:, size:])
+    a[size:] *= -1.0
+    lam, vec = scipy.linalg.eig(a, check_finite=False, overwrite_a=True)
     disp = vec[:size].reshape(n, p, -1)
     energy = np.sum(np.abs(disp) ** 2, axis=0)  # (P, 2 size)
     energy /= np.maximum(energy.sum(axis=0, keepdims=True), 1e-300)

@@ -69,6 +69,10 @@ def run(args) -> int:
         for mesh, bands in summary["rattle"].items():
             text = ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min {b['impact']}" for b in bands) or "no impacts"
             print(f"  {mesh:9s}: {text}")
+        if ds.attrs.get("stability_method", "none") != "none":
+            text = ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min (|mu| <= {b['max_multiplier']:.2f}"
+                             f"{', marginal' if b['marginal'] else ''})" for b in summary["unstable"]) or "none"
+            print(f"  unstable : {text}")
         for b in summary["bifurcations"]:
             print(f"  {b['type']:16s} at {b['rpm']:.1f} r/min")
         if summary["gaps"]:
