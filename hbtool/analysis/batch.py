@@ -29,6 +29,7 @@ import xarray as xr
 
 from hbtool import __version__
 from hbtool.exceptions import ModelError
+from hbtool.runtime import single_threaded_blas
 
 
 def case_key(description: Any) -> str:
@@ -125,8 +126,13 @@ class TaskResult:
 
 
 def _limit_threads() -> None:
+    # one BLAS thread per worker process (as many workers as cores): the variables for
+    # libraries loaded later, threadpoolctl for the BLAS a forked worker inherited loaded
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
 
 
 def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset | None, str, float]:
@@ -146,7 +152,8 @@ def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset |
     """
     t0 = time.perf_counter()
     try:
-        ds = func(**kwargs)
+        with single_threaded_blas():   # also on a dask worker (the local pool's workers already are)
+            ds = func(**kwargs)
         if not isinstance(ds, xr.Dataset):
             raise TypeError(f"task returned {type(ds).__name__}, not an xarray Dataset")
         return ds.load(), "", time.perf_counter() - t0

@@ -15,6 +15,7 @@ import sys
 
 from hbtool import __version__
 from hbtool.exceptions import ModelError
+from hbtool.runtime import single_threaded_blas
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args))
+        with single_threaded_blas():
+            return int(args.func(args))
     except ModelError as exc:
         print(f"hbtool {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_INPUT

@@ -1,0 +1,43 @@
+"""Process settings the solvers run best with.
+
+The harmonic-balance and continuation solvers spend their time in LAPACK calls on dense
+matrices of a few hundred to a few thousand rows (LU factorisations, Hill's eigenproblem).
+At these sizes a multi-threaded BLAS costs more in synchronisation than it gains: measured on
+this project's 2-core machine, ``hbtool sweep --clutch C --condition wot --rpm 2200:2500
+--harmonics 64`` takes 24.9 s with OpenBLAS on two threads and 12.2 s on one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+
+#: Environment variables by which a user chooses the BLAS thread count; when any is set,
+#: hbtool leaves the thread pools alone.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def single_threaded_blas() -> Iterator[bool]:
+    """Run the enclosed block with one BLAS thread, unless the user set a thread count.
+
+    Yields True when the limit is in force (restored on exit), False when a thread-count
+    environment variable was set (then nothing is changed).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.runtime import single_threaded_blas
+    >>> with single_threaded_blas():
+    ...     x = np.linalg.solve(np.eye(3), np.ones(3))
+    >>> x.tolist()
+    [1.0, 1.0, 1.0]
+    """
+    if any(os.environ.get(v) for v in THREAD_VARIABLES):
+        yield False
+        return
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield True
