@@ -217,14 +217,14 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
              "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
              "early keeps its points (status partial, the reason in the message).", "",
              "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
-             "bifurcations [r/min] | spot checks: impact types / whole orbit agree | at the paper's speed: ours / paper | "
-             "wall [s] |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "bifurcations [r/min] | unstable [r/min] | spot checks: impact types / whole orbit agree | "
+             "at the paper's speed: ours / paper | wall [s] |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     notes = []
     for case, r in zip(study.cases, res.results):
         tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{case.variant}-{case.condition}")
         if not r.ok:
-            lines.append(f"| {case.name} | failed | 0 | - | - | - | - | - | - |")
+            lines.append(f"| {case.name} | failed | 0 | - | - | - | - | - | - | - |")
             notes.append(f"- {case.name}: {r.error}")
             continue
         ds = r.dataset
@@ -239,6 +239,11 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
             return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
 
         bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
+        ub = sm["unstable"]
+        unstable = (f"{len(ub)} bands in {min(b['rpm_from'] for b in ub):.0f}-{max(b['rpm_to'] for b in ub):.0f}"
+                    if len(ub) > 4 else
+                    ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f}{' (marginal)' if b['marginal'] else ''}"
+                              for b in ub) or "none")
         spots = sm["spot_checks"]
         agree = (f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}"
                  if spots else "-")
@@ -250,7 +255,7 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
             ours = IMPACT_NAMES.get(code, "not reached")
             paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
         lines.append(f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
-                     f"{fmt(sm['rattle']['engaged'])} | {bif} | {agree} | {paper} | {sm['wall_time_s']:.0f} |")
+                     f"{fmt(sm['rattle']['engaged'])} | {bif} | {unstable} | {agree} | {paper} | {sm['wall_time_s']:.0f} |")
         if sm["status"] != "complete":
             notes.append(f"- {case.name}: {sm['message']}")
         for c in spots:
