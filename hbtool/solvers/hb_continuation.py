@@ -429,6 +429,9 @@ def continue_periodic(
         raise ModelError(f"need two distinct finite parameter values, got {lam_start!r}, {lam_end!r}")
     lam_ref = abs(lam_start) if lam_start else 1.0
     p0 = parameter.problem_at(lam_start)
+    if p0.linear_solver != "direct":
+        raise ModelError("continuation factorises the bordered Jacobian densely: build the problem with "
+                         f"linear_solver='direct' (got {p0.linear_solver!r})")
     xs = p0.scale
     fs = p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start))
 

@@ -137,6 +137,32 @@ def resolved_slopes(
     return gz, gv
 
 
+def sample_laws(
+    elements: Sequence[NonlinearElement], basis: HarmonicBasis, z: NDArray[np.float64], omega: float
+) -> tuple[NDArray[np.float64], ...]:
+    """Steps 1-2 of the AFT: samples of z_e and z_e' (n_el, N), and the laws f_e, df/dz,
+    df/dz' there (each (n_el, N)).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.solvers.hb.aft import sample_laws
+    >>> from hbtool.solvers.hb.basis import HarmonicBasis
+    >>> zt, zdt, f, gz, gv = sample_laws([CubicSpring([1.0], 2.0)], HarmonicBasis(1, 4), np.array([[0.0, 1.0, 0.0]]), 1.0)
+    >>> (np.round(zt, 12) + 0.0).tolist(), (np.round(gz, 12) + 0.0).tolist()   # z = cos(tau), df/dz = 6 z^2
+    ([[1.0, 0.0, -1.0, 0.0]], [[6.0, 0.0, 6.0, 0.0]])
+    """
+    zt = basis.synthesize(z)
+    zdt = basis.synthesize(basis.derivative(z, omega))
+    f = np.empty_like(zt)
+    gz = np.empty_like(zt)
+    gv = np.empty_like(zt)
+    for i, e in enumerate(elements):
+        f[i], gz[i], gv[i] = e.law(zt[i], zdt[i])
+    return zt, zdt, f, gz, gv
+
+
 def evaluate(
     elements: Sequence[NonlinearElement],
     basis: HarmonicBasis,
@@ -179,14 +205,7 @@ def evaluate(
     [3.0, 4.5, 1.5]
     """
     n_el = len(elements)
-    zd = basis.derivative(z, omega)
-    zt = basis.synthesize(z)
-    zdt = basis.synthesize(zd)
-    f = np.empty_like(zt)
-    gz = np.empty_like(zt)
-    gv = np.empty_like(zt)
-    for i, e in enumerate(elements):
-        f[i], gz[i], gv[i] = e.law(zt[i], zdt[i])
+    zt, zdt, f, gz, gv = sample_laws(elements, basis, z, omega)
     force = basis.analyze(f)
     if jacobian and resolved:
         gz, gv = resolved_slopes(elements, zt, zdt, gz, gv)

@@ -145,8 +145,8 @@ class HarmonicBasis:
     n_coef: int = field(init=False)
     harmonic: NDArray[np.int64] = field(init=False, repr=False)
     is_sin: NDArray[np.bool_] = field(init=False, repr=False)
-    _diff_idx: NDArray[np.int64] = field(init=False, repr=False)
-    _diff_idx_sum: NDArray[np.int64] = field(init=False, repr=False)
+    _diff_idx: NDArray[np.int64] | None = field(init=False, repr=False)
+    _diff_idx_sum: NDArray[np.int64] | None = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         h, n = self.harmonics, self.samples
@@ -165,9 +165,11 @@ class HarmonicBasis:
         object.__setattr__(self, "n_coef", p)
         object.__setattr__(self, "harmonic", k)
         object.__setattr__(self, "is_sin", s)
-        # DFT indices (mod N) of h_l - h_m and h_l + h_m used by the AFT Jacobian
-        object.__setattr__(self, "_diff_idx", np.mod(k[:, None] - k[None, :], n))
-        object.__setattr__(self, "_diff_idx_sum", np.mod(k[:, None] + k[None, :], n))
+        # DFT indices (mod N) of h_l - h_m and h_l + h_m for the AFT Jacobian: P x P tables,
+        # built on the first product_matrix call (a matrix-free solve at many harmonics never
+        # needs them: 2 x 75 MB at H = 1536)
+        object.__setattr__(self, "_diff_idx", None)
+        object.__setattr__(self, "_diff_idx_sum", None)
 
     # ------------------------------------------------------------------ transforms
     def to_complex(self, c: ArrayLike) -> NDArray[np.complex128]:
@@ -261,6 +263,10 @@ class HarmonicBasis:
         h = self.harmonics
         lead = g.shape[:-1]
         # C_k = Re ghat_k = (1/N) sum g cos(k tau), S_k = -Im ghat_k = (1/N) sum g sin(k tau)
+        if self._diff_idx is None:
+            k = self.harmonic
+            object.__setattr__(self, "_diff_idx", np.mod(k[:, None] - k[None, :], n))
+            object.__setattr__(self, "_diff_idx_sum", np.mod(k[:, None] + k[None, :], n))
         gd = gh[..., self._diff_idx[1::2, 1::2]]  # k = l - m, l, m = 1..H
         gs = gh[..., self._diff_idx_sum[1::2, 1::2]]  # k = l + m
         out = np.empty(lead + (self.n_coef, self.n_coef))

@@ -8,6 +8,11 @@ what happened.
 Factorisation reuse: the LU factors of the Jacobian are kept while
 the residual contracts by at least ``reuse_ratio`` per iteration (chord iterations cost
 one AFT and one triangular solve); otherwise the Jacobian is rebuilt and refactorised.
+
+A residual function may return a matrix-free
+:class:`~hbtool.solvers.hb.krylov.JacobianOperator` instead of the dense Jacobian; the
+steps are then preconditioned GMRES solves (inexact Newton), with the same line search and
+reuse rule.
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
+
+from hbtool.solvers.hb.krylov import JacobianOperator
 
 Residual = Callable[[NDArray[np.float64], bool], tuple[NDArray[np.float64], NDArray[np.float64] | None]]
 
@@ -48,6 +55,8 @@ class NewtonResult:
     history : tuple of float
         max|rho| after every iteration (starting value first).
     wall_time_s : float
+    linear_iterations : int
+        GMRES iterations of all steps (0 with dense LU steps).
 
     Examples
     --------
@@ -68,6 +77,7 @@ class NewtonResult:
     x: NDArray[np.float64]
     history: tuple[float, ...]
     wall_time_s: float
+    linear_iterations: int = 0
 
 
 def _factor(jac: NDArray[np.float64]):
@@ -156,14 +166,18 @@ def newton(
     def evaluate(u: NDArray, jac: bool):
         r, j = fun(u * xs, jac)
         rho = r / fs
-        if j is not None:
+        if isinstance(j, JacobianOperator):
+            j = j.scaled(xs, fs)
+        elif j is not None:
             j = j * xs[None, :] / fs[:, None]
         return rho, j
+
+    gmres = [0]
 
     def done(status: str, message: str, u, rho, it, nj, hist) -> NewtonResult:
         res = float(np.max(np.abs(rho))) if np.all(np.isfinite(rho)) else float("inf")
         return NewtonResult(status == "converged", status, message, it, nj, res, u * xs, tuple(hist),
-                            time.perf_counter() - t0)
+                            time.perf_counter() - t0, gmres[0])
 
     try:
         rho, jac = evaluate(u, True)
@@ -191,15 +205,27 @@ def newton(
         if lu is None:
             if jac is None:
                 rho, jac = evaluate(u, True)
-            if not np.all(np.isfinite(jac)):
-                return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
-            lu = _factor(jac)
-            if lu is None:
-                return done("singular", "Jacobian factorisation failed", u, rho, it, nj, hist)
+            if isinstance(jac, JacobianOperator):
+                # matrix-free: the operator itself is the "factorisation" (its preconditioner
+                # is built with it); each step is a GMRES solve
+                if not (np.all(np.isfinite(jac.dfdz)) and np.all(np.isfinite(jac.dfdzdot))):
+                    return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
+                lu = jac
+            else:
+                if not np.all(np.isfinite(jac)):
+                    return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
+                lu = _factor(jac)
+                if lu is None:
+                    return done("singular", "Jacobian factorisation failed", u, rho, it, nj, hist)
             nj += 1
             fresh = True
             jac = None
-        d = scipy.linalg.lu_solve(lu, -rho, check_finite=False)
+        if isinstance(lu, JacobianOperator):
+            before = lu.iterations[0]
+            d, _ = lu.solve(-rho)
+            gmres[0] += lu.iterations[0] - before
+        else:
+            d = scipy.linalg.lu_solve(lu, -rho, check_finite=False)
         if not np.all(np.isfinite(d)):
             return done("singular", "Newton step is not finite (singular Jacobian)", u, rho, it, nj, hist)
         t = 1.0

@@ -97,6 +97,10 @@ class HBProblem:
         ``"exact"``: the exact derivative of the discrete AFT residual; ``"resolved"``:
         sampling-resolved law slopes (see :func:`hbtool.solvers.hb.aft.resolved_slopes`),
         for Newton on laws with sub-sample switches. The residual is the same.
+    linear_solver : {"direct", "krylov"}
+        What :meth:`residual` returns as dR/dx: the dense matrix (``"direct"``, for LU) or a
+        matrix-free :class:`~hbtool.solvers.hb.krylov.JacobianOperator` (``"krylov"``, for
+        GMRES; many harmonics). The residual and dR/domega are the same.
 
     Attributes
     ----------
@@ -131,6 +135,7 @@ class HBProblem:
     condense: bool | str = "auto"
     elements: Sequence[NonlinearElement] | None = None
     jacobian: str = "exact"
+    linear_solver: str = "direct"
     basis: HarmonicBasis = field(init=False)
     retained: NDArray[np.int64] = field(init=False)
     condensed: bool = field(init=False)
@@ -191,6 +196,8 @@ class HBProblem:
         others = np.setdiff1d(np.arange(n), touched)
         if self.jacobian not in ("exact", "resolved"):
             raise ModelError(f"jacobian must be 'exact' or 'resolved', got {self.jacobian!r}")
+        if self.linear_solver not in ("direct", "krylov"):
+            raise ModelError(f"linear_solver must be 'direct' or 'krylov', got {self.linear_solver!r}")
         mode = self.condense
         if mode not in ("auto", True, False):
             raise ModelError(f"condense must be 'auto', True or False, got {mode!r}")
@@ -326,6 +333,8 @@ class HBProblem:
         r = b.from_complex(rc)
         om_b = omega / self.subharmonic
         jac = dom = None
+        if jacobian and self.linear_solver == "krylov":
+            return self._residual_krylov(q, qc, r, lb, omega)
         if self.elements:
             z = self._w @ q
             res = aft.evaluate(self.elements, b, z, om_b, jacobian=jacobian,
@@ -345,6 +354,27 @@ class HBProblem:
                             blocks[i, :, j, :] += (we[i] * we[j]) * res.jacobian[e]
                 dom = dom + (self._w.T @ res.domega).ravel() / self.subharmonic
         return r.ravel(), jac, dom
+
+    def _residual_krylov(self, q, qc, r_lin, lb, omega):
+        """Residual, matrix-free dR/dx and dR/domega from one sampling of the laws."""
+        from hbtool.solvers.hb.krylov import jacobian_operator
+
+        b = self.basis
+        om_b = omega / self.subharmonic
+        dom = b.from_complex(np.einsum("kij,jk->ik", lb.dop, qc) - lb.drhs.T)
+        r = r_lin
+        samples = None
+        if self.elements:
+            samples = aft.sample_laws(self.elements, b, self._w @ q, om_b)
+            zt, zdt, f, gz, gv = samples
+            r = r + self._w.T @ b.analyze(f)
+            vel = np.array([bool(e.uses_velocity) for e in self.elements], dtype=bool)
+            if vel.any():
+                domega = np.zeros((len(self.elements), b.n_coef))
+                domega[vel] = b.analyze(gv[vel] * zdt[vel] / om_b)
+                dom = dom + (self._w.T @ domega) / self.subharmonic
+        jac = jacobian_operator(self, q.ravel(), omega, samples=samples)
+        return r.ravel(), jac, dom.ravel()
 
     # ------------------------------------------------------------------ coordinates
     def expand(self, x: ArrayLike, omega: float) -> NDArray[np.float64]:

@@ -329,22 +329,37 @@ def warmup_guess(
 
 
 def _stage(label: str, r: NewtonResult) -> dict[str, Any]:
-    return {"stage": label, "status": r.status, "iterations": r.iterations, "jacobians": r.jacobians,
-            "residual": r.residual, "wall_time_s": r.wall_time_s}
+    out = {"stage": label, "status": r.status, "iterations": r.iterations, "jacobians": r.jacobians,
+           "residual": r.residual, "wall_time_s": r.wall_time_s}
+    if r.linear_iterations:
+        out["gmres_iterations"] = r.linear_iterations
+    return out
 
 
-def _newton_auto(problem_args: dict, x0, omega, jacobian: str, tol: float, max_iter: int, stages: list, label: str):
+#: Unknowns from which ``linear_solver="auto"`` takes Newton's steps by matrix-free GMRES
+#: instead of dense LU (:mod:`hbtool.solvers.hb.krylov`).
+KRYLOV_MIN_UNKNOWNS = 7000
+LINEAR_SOLVERS = ("auto", "direct", "krylov")
+
+
+def _newton_auto(problem_args: dict, x0, omega, jacobian: str, tol: float, max_iter: int, stages: list, label: str,
+                 linear_solver: str = "direct"):
     """Newton on one homotopy stage with the Jacobian policy; returns (problem, NewtonResult).
 
     The residual scale is taken at the stage's starting point, so every stage reports its
     residual relative to forces of the orbit it starts from.
     """
     modes = {"exact": ["exact"], "resolved": ["resolved"], "auto": ["exact", "resolved"]}[jacobian]
+    if linear_solver == "auto":
+        big = HBProblem(**problem_args).n_unknowns >= KRYLOV_MIN_UNKNOWNS
+        linear_solver = "krylov" if big else "direct"
+    if linear_solver == "krylov":
+        label += " krylov"
     x = x0
     best = None
     prob = None
     for mode in modes:
-        prob = HBProblem(**problem_args, jacobian=mode)
+        prob = HBProblem(**problem_args, jacobian=mode, linear_solver=linear_solver)
         fs = prob.force_scale(x, omega)
         r = newton(lambda v, j: prob.residual(v, omega, j)[:2], x, prob.scale, fs, tol=tol, max_iter=max_iter)
         stages.append(_stage(f"{label}/{mode}", r))
@@ -451,6 +466,7 @@ def solve_periodic(
     warmup_periods: int = 10,
     condense: bool | str = "auto",
     jacobian: str = "exact",
+    linear_solver: str = "auto",
     tol: float = 1e-9,
     max_iter: int = 80,
     validate: bool = False,
@@ -493,6 +509,11 @@ def solve_periodic(
     jacobian : {"exact", "resolved", "auto"}
         Newton Jacobian (the residual is always the law as given); ``"auto"`` alternates
         exact / resolved when a stage stalls.
+    linear_solver : {"auto", "direct", "krylov"}
+        Newton steps by dense LU or by matrix-free preconditioned GMRES
+        (:mod:`hbtool.solvers.hb.krylov`); ``"auto"``: GMRES from
+        :data:`KRYLOV_MIN_UNKNOWNS` retained unknowns on (the dense Jacobian of H = 1536 on the
+        driveline alone would be 680 MB).
     tol : float
         Max scaled residual for convergence.
     max_iter : int
@@ -541,6 +562,8 @@ def solve_periodic(
         raise ModelError(f"start must be one of {START_MODES}, got {start!r}")
     if jacobian not in JACOBIAN_MODES:
         raise ModelError(f"jacobian must be one of {JACOBIAN_MODES}, got {jacobian!r}")
+    if linear_solver not in LINEAR_SOLVERS:
+        raise ModelError(f"linear_solver must be one of {LINEAR_SOLVERS}, got {linear_solver!r}")
     args = dict(system=system, subharmonic=subharmonic, condense=condense)
     HBProblem(harmonics=harmonics, samples=samples, **args)  # validates H, N, nu before any work
     stages: list[dict[str, Any]] = []
@@ -561,7 +584,7 @@ def solve_periodic(
                       elements=_stage_elements(system, alpha, w))
             label = f"H={h} alpha={alpha:g} width={w:g}"
             x0 = HBProblem(**pa).reduce(c)
-            prob, r = _newton_auto(pa, x0, omega, jacobian, tol, max_iter, stages, label)
+            prob, r = _newton_auto(pa, x0, omega, jacobian, tol, max_iter, stages, label, linear_solver)
             if r.success or prev is None or refinements >= MAX_REFINEMENTS or prev[0] != h:
                 todo.pop(0)
                 if np.all(np.isfinite(r.x)) and (r.success or not todo):
@@ -622,7 +645,7 @@ def solve_periodic(
                         pa["elements"] = _stage_elements(system, alpha, 0.0)
                         x0 = HBProblem(**pa).reduce(cs)
                         prob, r = _newton_auto(pa, x0, float(om_k), jacobian, tol, max_iter, stages,
-                                               f"H={harmonics} alpha={alpha:g} omega={om_k:.6g}")
+                                               f"H={harmonics} alpha={alpha:g} omega={om_k:.6g}", linear_solver)
                         if not r.success:
                             break
                         cs = prob.expand(r.x, float(om_k))
