@@ -11,9 +11,9 @@ All three are measured in one run on the same machine:
   solution at the accepted H (what a continuation step does), no guard;
 * HB warm by continuation: the same 1 % step taken the way ``hbtool sweep`` takes it --
   pseudo-arc-length continuation on the sweep's laws (clutch friction at rate scale 0.1, the
-  impact law where a pair clearly rattles), Hill stability at every point included -- from
-  the solution on those laws at the case's speed (the previous point of a sweep; not timed),
-  whose errors against the time domain are reported beside it.
+  impact law where a pair clearly rattles) -- from the solution on those laws at the case's
+  speed (the previous point of a sweep; not timed), timed for the solutions alone and with
+  Hill stability at every point, with the errors of those laws against the time domain.
 
 Writes ``benchmarks/results/hb.md``. Usage:
 ``.venv/bin/python benchmarks/bench_hb.py [CASE ...]`` (CASE like ``C-wot``).
@@ -56,7 +56,7 @@ def continuation_step(case, model, levels, tm) -> tuple:
     h = int(opt.harmonics)
     lv = next((r for r in levels if r["success"] and r["harmonics"] == h and r.get("subharmonic", 1) == 1), None)
     if lv is None or not tm:
-        return (h, "-", "-", "-", "-", "-", "-", "-", "-", "no T-periodic solution at this H")
+        return (h, "-", "-", "-", "-", "-", "-", "-", "-", "-", "no T-periodic solution at this H")
     width = sweep_law_width(model, opt, lv["coefficients"])
     sysw = sweep_system(model, opt, width)
     rpm0 = float(case.operating.rpm)
@@ -65,7 +65,7 @@ def continuation_step(case, model, levels, tm) -> tuple:
                            tol=opt.continuation.newton_tol, jacobian="auto")
     law = "impact law" if width > 0 else "exact contact"
     if not start.success:
-        return (h, law, "-", "-", "-", "-", "-", "-", "-", f"start on the sweep laws: {start.status}")
+        return (h, law, "-", "-", "-", "-", "-", "-", "-", "-", f"start on the sweep laws: {start.status}")
     o = orbit(sysw, start.coefficients, om0, 1, opt.time_samples)
     m = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
     errs = tuple(err(m[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
@@ -74,13 +74,21 @@ def continuation_step(case, model, levels, tm) -> tuple:
     accurate = same and all(abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
                             and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10 for k in ("engaged", "unloaded"))
     problem = HBProblem(sysw, harmonics=h, samples=opt.time_samples)
+    par = FrequencyParameter(problem, om0 / rpm0)
+    # the solutions alone (what the warm start asks for), then as the sweep takes
+    # the step, with Hill's method at every point
     t0 = time.perf_counter()
-    br = continue_periodic(FrequencyParameter(problem, om0 / rpm0), problem.reduce(start.coefficients), rpm0,
-                           1.01 * rpm0, opt.continuation, stability=opt.stability,
-                           stability_harmonics=opt.stability_harmonics)
+    bare = continue_periodic(par, problem.reduce(start.coefficients), rpm0, 1.01 * rpm0, opt.continuation,
+                             stability=False)
+    wall_bare = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    br = continue_periodic(par, problem.reduce(start.coefficients), rpm0, 1.01 * rpm0, opt.continuation,
+                           stability=opt.stability, stability_harmonics=opt.stability_harmonics)
     wall = time.perf_counter() - t0
-    status = ("reached" if br.success else br.message) + ("" if accurate else "; not at the issue's accuracy")
-    return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall, status)
+    ok = br.success and bare.success
+    status = ("reached" if ok else (br.message if not br.success else bare.message)) + \
+        ("" if accurate else "; not at the issue's accuracy")
+    return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall_bare, wall, status)
 
 
 def main(cases) -> None:
@@ -134,8 +142,12 @@ def main(cases) -> None:
                      f"{td.wall_time_s / t_warm:.1f}" if warm_ok else "-") + acc)
         print(rows[-1], flush=True)
         c = continuation_step(case, model, cold.levels, tm)
-        cont_rows.append((label, *c[:-3], c[-3], f"{c[-2]:.2f}" if c[-2] != "-" else "-",
-                          f"{td.wall_time_s / c[-2]:.0f}" if c[-2] != "-" and c[-1] == "reached" else "-", c[-1]))
+        ok = c[-1] == "reached"
+        cont_rows.append((label, *c[:-3],
+                          f"{c[-3]:.2f}" if c[-3] != "-" else "-",
+                          f"{td.wall_time_s / c[-3]:.0f}" if c[-3] != "-" and ok else "-",
+                          f"{c[-2]:.2f}" if c[-2] != "-" else "-",
+                          f"{td.wall_time_s / c[-2]:.0f}" if c[-2] != "-" and ok else "-", c[-1]))
         print(cont_rows[-1], flush=True)
     hdr = ["case", "HB status", "H (cold, converged)", "H (accuracy, warm)", "HB cold [s]", "HB warm [s]", "TD [s]", "TD status", "TD / cold", "TD / warm",
            "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged", "P-P accel err unloaded"]
@@ -158,14 +170,14 @@ def main(cases) -> None:
                 kept[table].append(ln)
     lines += kept[0] + ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
     chdr = ["case", "H", "contact law", "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged",
-            "P-P accel err unloaded", "impact types as TD", "points", "warm by continuation [s]", "TD / warm",
-            "status"]
+            "P-P accel err unloaded", "impact types as TD", "points", "solutions only [s]", "TD / solutions only",
+            "with Hill at every point [s]", "TD / with Hill", "status"]
     lines += ["", CONT_TITLE + ": pseudo-arc-length from the case's "
               "speed to 1.01 x, on the sweep's laws (clutch friction at rate scale 0.1; the contact law "
-              "smoothed over 1e-3 b/2 where a pair clearly rattles), Hill stability (16 harmonics) at every "
-              "point included; the errors are those of the orbit on these laws at the case's speed against "
-              "the time domain above (the accuracy the step carries). TD / warm uses the TD wall time of the "
-              "table above (same run).", "",
+              "smoothed over 1e-3 b/2 where a pair clearly rattles), timed twice: the solutions alone, and "
+              "with Hill stability (16 harmonics) at every point as the sweep has it; the errors are those of "
+              "the orbit on these laws at the case's speed against the time domain above (the accuracy the "
+              "step carries). The ratios use the TD wall time of the table above (same run).", "",
               "| " + " | ".join(chdr) + " |", "|" + "---|" * len(chdr)]
     lines += kept[1] + ["| " + " | ".join(str(x) for x in r) + " |" for r in cont_rows]
     OUT.parent.mkdir(parents=True, exist_ok=True)

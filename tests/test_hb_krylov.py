@@ -20,10 +20,11 @@ RNG = np.random.default_rng(2024)
 @pytest.mark.parametrize("name", list(_element_cases()))
 @pytest.mark.parametrize("condense", [False, True])
 @pytest.mark.parametrize("nu", [1, 2])
-def test_operator_product_equals_the_dense_jacobian(name, condense, nu):
+@pytest.mark.parametrize("mode", ["exact", "resolved"])
+def test_operator_product_equals_the_dense_jacobian(name, condense, nu, mode):
     sysm = _system([_element_cases()[name], CubicSpring(np.eye(4)[2], 0.2)])
-    dense = HBProblem(sysm, 7, 128, subharmonic=nu, condense=condense)
-    free = HBProblem(sysm, 7, 128, subharmonic=nu, condense=condense, linear_solver="krylov")
+    dense = HBProblem(sysm, 7, 128, subharmonic=nu, condense=condense, jacobian=mode)
+    free = HBProblem(sysm, 7, 128, subharmonic=nu, condense=condense, jacobian=mode, linear_solver="krylov")
     x = RNG.normal(size=dense.n_unknowns) * 0.6
     r, jac, dom = dense.residual(x, 1.3)
     r2, op, dom2 = free.residual(x, 1.3)
@@ -67,6 +68,39 @@ def test_newton_krylov_finds_the_dense_newton_solution(monkeypatch):
     assert all("krylov" in st["stage"] for st in free.stages)
     np.testing.assert_allclose(free.coefficients, direct.coefficients, rtol=0,
                                atol=1e-8 * np.abs(direct.coefficients).max())
+
+
+def test_newton_krylov_records_gmres_work_and_auto_switches_by_size(monkeypatch):
+    monkeypatch.setattr(krylov, "COARSE_HARMONICS", 2)
+    sysm = _system([_element_cases()["backlash_tanh"], CubicSpring(np.eye(4)[2], 0.2)])
+    kw = dict(harmonics=9, samples=256, tol=1e-10)
+    free = solve_periodic(sysm, 1.1, linear_solver="krylov", **kw)
+    assert free.success and all(st.get("gmres_iterations", 0) > 0 for st in free.stages)
+    from hbtool.solvers.hb import solve as solve_module
+
+    n = HBProblem(sysm, 9, 256).n_unknowns
+    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n)          # this problem is "large"
+    auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
+    assert auto.success and all("krylov" in st["stage"] for st in auto.stages)
+    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n + 1)      # now it is not
+    auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
+    assert auto.success and not any("krylov" in st["stage"] for st in auto.stages)
+
+
+def test_newton_krylov_takes_the_least_norm_step_on_a_free_mean_position():
+    """A mass inside a clearance it never closes: no force fixes its mean, the Jacobian is
+    singular at the static harmonic. The dense path shifts its LU; so does the coarse level."""
+    from hbtool.eom.elements import Backlash
+    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+
+    free_mass = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[0.0]],
+                                 elements=(Backlash([1.0], 10.0, 5.0, "tanh", 100.0),),
+                                 excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    kw = dict(harmonics=5, samples=64, tol=1e-9)
+    direct = solve_periodic(free_mass, 1.0, linear_solver="direct", **kw)
+    free = solve_periodic(free_mass, 1.0, linear_solver="krylov", **kw)
+    assert direct.success and free.success, (direct.message, free.message)
+    np.testing.assert_allclose(free.coefficients[:, 1:], direct.coefficients[:, 1:], atol=1e-8)
 
 
 def test_linear_solver_is_validated():

@@ -345,3 +345,18 @@ def test_a_segment_starting_at_the_last_speed_held_does_not_repeat_it():
     # a bridge's new segment (a different speed) keeps its first point
     acc.add_branch(_fake_branch([1050.0, 1060.0], [0.0, 1.0]))
     assert np.concatenate(acc.rpm).tolist()[-2:] == [1050.0, 1060.0]
+
+
+def test_unstable_bands_do_not_run_across_gaps_or_dropped_points():
+    from hbtool.analysis.sweep import unstable_bands
+
+    rpm = np.array([1000.0, 1005.0, 1010.0, 1050.0, 1055.0, 1060.0, 1065.0])
+    mu = np.array([1.2, 1.2, 1.2, 1.2, 1.2, np.nan, 1.2])
+    ds = xr.Dataset({"max_multiplier": ("point", mu), "stable": ("point", np.zeros(7, bool)),
+                     "converged": ("point", np.ones(7, bool))}, coords={"rpm": ("point", rpm)},
+                    attrs={"gaps_rpm": "[[1010.0, 1050.0]]"})
+    bands = [(b["rpm_from"], b["rpm_to"]) for b in unstable_bands(ds)]
+    # the bridged gap 1010-1050 and the point without a multiplier (1060) break the branch
+    assert bands == [(1000.0, 1010.0), (1050.0, 1055.0), (1065.0, 1065.0)]
+    # without "stable" the multipliers decide
+    assert [(b["rpm_from"], b["rpm_to"]) for b in unstable_bands(ds.drop_vars("stable"))] == bands

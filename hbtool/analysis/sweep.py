@@ -54,6 +54,7 @@ from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb.solve import rate_scaled, solve_periodic, warmup_guess
+from hbtool.solvers.stability import UNIT_CIRCLE_TOL
 from hbtool.solvers.hb_continuation import (
     FrequencyParameter,
     continue_periodic,
@@ -965,7 +966,9 @@ def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[
     """Engine-speed bands where the T-periodic response is unstable, in increasing r/min.
 
     Stretches of unstable points are taken along the branch (point order), so that past a
-    fold the coexisting solutions are not mixed. Each band: ``rpm_from``/``rpm_to`` (the
+    fold the coexisting solutions are not mixed, and neither a stretch nor a merge runs
+    across a break of the branch (a bridged gap, or points without a converged multiplier).
+    Each band: ``rpm_from``/``rpm_to`` (the
     speed range of its unstable points), the largest multiplier modulus of those, the number
     of separate unstable stretches merged into it, and
     ``marginal``: True when its largest multiplier is within ``margin`` of 1, or when it
@@ -985,21 +988,35 @@ def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[
     """
     if not ds.sizes.get("point", 0) or "max_multiplier" not in ds:
         return []
-    mu = np.asarray(ds["max_multiplier"].values, float)
-    ok = np.asarray(ds["converged"].values, bool) & np.isfinite(mu) if "converged" in ds else np.isfinite(mu)
+    mu_all = np.asarray(ds["max_multiplier"].values, float)
+    ok = np.isfinite(mu_all)
+    if "converged" in ds:
+        ok &= np.asarray(ds["converged"].values, bool)
     if not ok.any():
         return []
+    rpm_all = np.asarray(ds["rpm"].values, float)
+    unstable_all = (~np.asarray(ds["stable"].values, bool) if "stable" in ds
+                    else mu_all > 1.0 + UNIT_CIRCLE_TOL)
     # along the branch (point order), not sorted by speed: past a fold the branch runs back
-    # over speeds it already covered, and sorting would interleave coexisting solutions
-    rpm = np.asarray(ds["rpm"].values, float)[ok]
-    mu = mu[ok]
-    unstable = ~np.asarray(ds["stable"].values, bool)[ok]
-    # runs of unstable points: [start, stop) index pairs
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], unstable.astype(np.int8), [0]])))
-    runs = list(zip(edges[::2], edges[1::2]))
+    # over speeds it already covered, and sorting would interleave coexisting solutions.
+    # Between two kept points the branch is broken where points were dropped (not converged,
+    # no multiplier) or a bridged gap lies between them: no run or merge crosses a break.
+    idx = np.flatnonzero(ok)
+    rpm, mu, unstable = rpm_all[idx], mu_all[idx], unstable_all[idx]
+    broken = np.diff(idx) > 1
+    for lo, hi in _json_attr(ds.attrs.get("gaps_rpm", "[]")):
+        a, b = np.minimum(rpm[:-1], rpm[1:]), np.maximum(rpm[:-1], rpm[1:])
+        broken |= (a <= lo + 1e-9) & (b >= hi - 1e-9)
+    # runs of unstable points: [start, stop) index pairs, split at breaks
+    runs: list[tuple[int, int]] = []
+    for i in np.flatnonzero(unstable):
+        if runs and runs[-1][1] == i and not broken[i - 1]:
+            runs[-1] = (runs[-1][0], i + 1)
+        else:
+            runs.append((i, i + 1))
     merged: list[list[int]] = []
     for a, b in runs:
-        if merged and np.all(mu[merged[-1][1]:a] >= 1.0 - margin):
+        if merged and not broken[merged[-1][1] - 1:a].any() and np.all(mu[merged[-1][1]:a] >= 1.0 - margin):
             merged[-1][1] = b
             merged[-1][2] += 1
         else:

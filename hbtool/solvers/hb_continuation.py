@@ -438,6 +438,9 @@ def continue_periodic(
     def scaled(u, mu):
         lam = mu * lam_ref
         r, jx, jl = parameter.residual(u * xs, lam)
+        if not isinstance(jx, np.ndarray):
+            raise ModelError("continuation factorises the bordered Jacobian densely: the problem at "
+                             f"lam={lam:g} was built with a matrix-free linear_solver")
         # in place: the Jacobian is a fresh array of every call, and two temporaries of its
         # size per call were a tenth of a sweep's time
         jx *= xs[None, :]

@@ -193,11 +193,10 @@ def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: fl
     # companion form of the quadratic eigenproblem; D2 = M (x) I is invertible
     a = np.zeros((2 * size, 2 * size))
     a[:size, size:] = np.eye(size)
-    # D2^-1 = M^-1 (x) I: one n x n inverse instead of two solves of size n P
-    d2inv = np.kron(np.linalg.inv(system.mass), np.eye(p))
-    np.matmul(d2inv, d0, out=a[size:, :size])
-    np.matmul(d2inv, d1, out=a[size:, size:])
-    a[size:] *= -1.0
+    # D2^-1 = M^-1 (x) I: one n x n inverse, applied block-wise (coordinate-major layout)
+    minv = np.linalg.inv(system.mass)
+    for cols, dk in ((slice(0, size), d0), (slice(size, 2 * size), d1)):
+        a[size:, cols] = -np.einsum("ij,jakb->iakb", minv, dk.reshape(n, p, n, p)).reshape(size, size)
     lam, vec = scipy.linalg.eig(a, check_finite=False, overwrite_a=True)
     disp = vec[:size].reshape(n, p, -1)
     energy = np.sum(np.abs(disp) ** 2, axis=0)  # (P, 2 size)

@@ -263,7 +263,8 @@ class HarmonicBasis:
         h = self.harmonics
         lead = g.shape[:-1]
         # C_k = Re ghat_k = (1/N) sum g cos(k tau), S_k = -Im ghat_k = (1/N) sum g sin(k tau)
-        if self._diff_idx is None:
+        if self._diff_idx_sum is None:
+            # _diff_idx_sum last: a reader that sees it set sees both tables
             k = self.harmonic
             object.__setattr__(self, "_diff_idx", np.mod(k[:, None] - k[None, :], n))
             object.__setattr__(self, "_diff_idx_sum", np.mod(k[:, None] + k[None, :], n))

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from hbtool.solvers.hb import aft
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.linalg import lu_factor_shifted
 
 if TYPE_CHECKING:  # pragma: no cover
     from hbtool.solvers.hb.residual import HBProblem
@@ -174,10 +175,11 @@ class JacobianOperator:
 
 
 def jacobian_operator(problem: "HBProblem", x: NDArray[np.float64], omega: float,
-                      samples: tuple | None = None, coarse_harmonics: int | None = None) -> JacobianOperator:
+                      slopes: tuple | None = None, coarse_harmonics: int | None = None) -> JacobianOperator:
     """The matrix-free Jacobian of ``problem`` at retained unknowns ``x`` (physical units) and
-    excitation frequency ``omega`` [rad/s] (see the module docstring); ``samples``: the
-    output of :func:`~hbtool.solvers.hb.aft.sample_laws` at ``x`` when already computed;
+    excitation frequency ``omega`` [rad/s] (see the module docstring); ``slopes``: the
+    sampled (dfdz, dfdzdot) at ``x`` when already computed (resolved ones for a
+    ``jacobian="resolved"`` problem);
     ``coarse_harmonics``: H_c of the preconditioner (0: mean-slope blocks only; default
     :data:`COARSE_HARMONICS`)."""
     b = problem.basis
@@ -186,9 +188,10 @@ def jacobian_operator(problem: "HBProblem", x: NDArray[np.float64], omega: float
     lb = problem.linear_blocks(omega)
     om_b = omega / problem.subharmonic
     n_el = len(problem.elements)
-    if n_el:
-        zt, zdt, _, gz, gv = samples if samples is not None else aft.sample_laws(problem.elements, b,
-                                                                                 problem._w @ q, om_b)
+    if n_el and slopes is not None:
+        gz, gv = slopes
+    elif n_el:
+        zt, zdt, _, gz, gv = aft.sample_laws(problem.elements, b, problem._w @ q, om_b)
         if problem.jacobian == "resolved":
             gz, gv = aft.resolved_slopes(problem.elements, zt, zdt, gz, gv)
     else:
@@ -240,8 +243,5 @@ def _coarse_lu(problem: "HBProblem", omega: float, gz, gv, hc: int):
         for i in nz:
             for j in nz:
                 blocks[i, :, j, :] += (we[i] * we[j]) * je
-    with np.errstate(all="ignore"):
-        try:
-            return scipy.linalg.lu_factor(jc, check_finite=False)
-        except (ValueError, np.linalg.LinAlgError):
-            return None
+    # shifted when singular (a mean position no force fixes), as the dense Newton does
+    return lu_factor_shifted(jc)

@@ -18,7 +18,6 @@ reuse rule.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass
 from typing import Callable
 
@@ -27,6 +26,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from hbtool.solvers.hb.krylov import JacobianOperator
+from hbtool.solvers.hb.linalg import lu_factor_shifted
 
 Residual = Callable[[NDArray[np.float64], bool], tuple[NDArray[np.float64], NDArray[np.float64] | None]]
 
@@ -78,31 +78,6 @@ class NewtonResult:
     history: tuple[float, ...]
     wall_time_s: float
     linear_iterations: int = 0
-
-
-def _factor(jac: NDArray[np.float64]):
-    """LU factors of jac, shifted by a tiny multiple of the identity when it is singular.
-
-    A neutral direction (e.g. the mean position of a free body inside a clearance, which
-    no force fixes) makes the Jacobian exactly singular while the residual has no component
-    along it; the shift mu = 1e-12 max|J| turns the step into the (nearly) least-norm one
-    instead of failing.
-    """
-    with np.errstate(all="ignore"), warnings.catch_warnings():
-        # the singular case is handled below; scipy's LinAlgWarning would only be noise
-        warnings.simplefilter("ignore", scipy.linalg.LinAlgWarning)
-        try:
-            lu = scipy.linalg.lu_factor(jac, check_finite=False)
-        except (ValueError, np.linalg.LinAlgError):
-            return None
-        d = np.abs(np.diag(lu[0]))
-        big = float(np.max(np.abs(jac))) if jac.size else 1.0
-        if np.all(np.isfinite(d)) and d.min() > 1e-13 * big:
-            return lu
-        try:
-            return scipy.linalg.lu_factor(jac + 1e-12 * big * np.eye(jac.shape[0]), check_finite=False)
-        except (ValueError, np.linalg.LinAlgError):
-            return None
 
 
 def newton(
@@ -214,15 +189,16 @@ def newton(
             else:
                 if not np.all(np.isfinite(jac)):
                     return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
-                lu = _factor(jac)
+                lu = lu_factor_shifted(jac)
                 if lu is None:
                     return done("singular", "Jacobian factorisation failed", u, rho, it, nj, hist)
             nj += 1
             fresh = True
             jac = None
+        gmres_info = 0
         if isinstance(lu, JacobianOperator):
             before = lu.iterations[0]
-            d, _ = lu.solve(-rho)
+            d, gmres_info = lu.solve(-rho)
             gmres[0] += lu.iterations[0] - before
         else:
             d = scipy.linalg.lu_solve(lu, -rho, check_finite=False)
@@ -247,7 +223,8 @@ def newton(
             if not fresh:
                 lu = None  # a stale Jacobian may be to blame: rebuild once before giving up
                 continue
-            return done("line_search_failed", f"no descent along the Newton direction (residual {res:.3e})",
+            why = (f"; GMRES had not reached its tolerance (info {gmres_info})" if gmres_info else "")
+            return done("line_search_failed", f"no descent along the Newton direction (residual {res:.3e}){why}",
                         u, rho, it, nj, hist)
         it += 1
         contraction = np.sqrt(n2 / norm2) if norm2 > 0 else 0.0

@@ -363,17 +363,20 @@ class HBProblem:
         om_b = omega / self.subharmonic
         dom = b.from_complex(np.einsum("kij,jk->ik", lb.dop, qc) - lb.drhs.T)
         r = r_lin
-        samples = None
+        slopes = None
         if self.elements:
-            samples = aft.sample_laws(self.elements, b, self._w @ q, om_b)
-            zt, zdt, f, gz, gv = samples
+            zt, zdt, f, gz, gv = aft.sample_laws(self.elements, b, self._w @ q, om_b)
             r = r + self._w.T @ b.analyze(f)
+            if self.jacobian == "resolved":
+                # as the dense path: the resolved rate slopes also enter dR/domega
+                gz, gv = aft.resolved_slopes(self.elements, zt, zdt, gz, gv)
+            slopes = (gz, gv)
             vel = np.array([bool(e.uses_velocity) for e in self.elements], dtype=bool)
             if vel.any():
                 domega = np.zeros((len(self.elements), b.n_coef))
                 domega[vel] = b.analyze(gv[vel] * zdt[vel] / om_b)
                 dom = dom + (self._w.T @ domega) / self.subharmonic
-        jac = jacobian_operator(self, q.ravel(), omega, samples=samples)
+        jac = jacobian_operator(self, q.ravel(), omega, slopes=slopes)
         return r.ravel(), jac, dom.ravel()
 
     # ------------------------------------------------------------------ coordinates
