@@ -67,3 +67,23 @@ def test_no_impact_cases_match_the_time_domain_steady_state():
             assert hm[k]["impact"] == tm[k]["impact"]
             assert abs(hm[k]["pp_disp"] - tm[k]["pp_disp"]) < 0.02 * tm[k]["pp_disp"]
             assert abs(hm[k]["pp_accel"] - tm[k]["pp_accel"]) < 0.10 * tm[k]["pp_accel"]
+
+
+def test_a_followed_orbit_is_checked_at_twice_its_harmonics():
+    """The convergence check the period-2 follow-up gets: a solve at 2H, recorded as a check."""
+    from hbtool.solvers.hb.driveline import _settled_at_double_h, hb_metrics
+    from hbtool.solvers.hb.solve import solve_periodic
+
+    case = load_vehicle().case("B", "wot", 1800.0)
+    model = driveline_model(case)
+    hg = 0.5 * case.driveline.mesh.backlash
+    sol = solve_periodic(model.system, model.firing_omega, harmonics=12, start="static")
+    assert sol.success
+    recs: list = []
+    # 12 -> 24 changes the P-P accelerations by more than 3 % (solve_case's docstring example)
+    assert not _settled_at_double_h(model.system, model.firing_omega, sol, hg, 5e-3, 3e-2, recs, {})
+    assert recs[-1]["harmonics"] == 24 and recs[-1]["check_only"] and recs[-1]["success"]
+    m, m2 = hb_metrics(sol, hg), recs[-1]["metrics"]
+    worst = max(abs(m[k]["pp_accel"] / m2[k]["pp_accel"] - 1) for k in m)
+    assert worst > 3e-2
+    assert _settled_at_double_h(model.system, model.firing_omega, sol, hg, 1.0, 2 * worst, recs, {})

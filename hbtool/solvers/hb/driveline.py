@@ -89,6 +89,26 @@ def _rel(a: float, b: float) -> float:
     return abs(a - b) / max(abs(b), 1e-300)
 
 
+def _settled_at_double_h(system, omega, sol, half_gap, disp_rtol, accel_rtol, recs, options) -> bool:
+    """Solve the orbit ``sol`` again at 2H (same subharmonic order, warm), record that level
+    as a check, and say whether the P-P outputs and impact types stayed within tolerance."""
+    h2 = 2 * sol.harmonics
+    chk = solve_periodic(system, omega, harmonics=h2, subharmonic=sol.subharmonic, initial=sol.coefficients,
+                         **{k: v for k, v in options.items() if k != "samples"})
+    met = hb_metrics(sol, half_gap)
+    mc = hb_metrics(chk, half_gap) if chk.success else {}
+    recs.append({"harmonics": h2, "samples": chk.samples, "status": chk.status, "success": chk.success,
+                 "start": chk.start, "coefficients": chk.coefficients, "iterations": chk.iterations,
+                 "wall_time_s": chk.wall_time_s, "metrics": mc, "subharmonic": sol.subharmonic,
+                 "check_only": True})
+    return bool(mc) and all(
+        _rel(met[k]["pp_disp"], mc[k]["pp_disp"]) < disp_rtol
+        and _rel(met[k]["pp_accel"], mc[k]["pp_accel"]) < accel_rtol
+        and met[k]["impact"] == mc[k]["impact"]
+        for k in ("engaged", "unloaded")
+    )
+
+
 def solve_case(
     case,
     *,
@@ -128,7 +148,9 @@ def solve_case(
         When the accepted T-periodic orbit is unstable with a multiplier below -1 (Hill's
         method, 16 harmonics), solve the period-2 orbit next to it
         (:func:`~hbtool.solvers.hb.solve.solve_period_doubled`, H doubled, with the
-        time-domain guard) and return that one if it is confirmed.
+        time-domain guard) and return that one if it is confirmed; with ``levels``, its
+        convergence in H is then checked against a solve at twice its H (recorded as a
+        ``check_only`` level, and what ``converged_in_h`` reports).
     **options
         Passed to :func:`~hbtool.solvers.hb.solve.solve_periodic` (``jacobian`` defaults
         to ``"auto"`` here).
@@ -233,5 +255,11 @@ def solve_case(
                          "metrics": hb_metrics(pd, half_gap) if pd.success else {}, "subharmonic": 2})
             if pd.success:
                 unstable, sol = sol, pd
+                if levels:
+                    # the T-orbit's convergence control says nothing about the period-2 orbit:
+                    # check it against 2H of omega/2 (B-coast: its unloaded P-P acceleration
+                    # still changes by several per cent there)
+                    settled = _settled_at_double_h(model.system, om, pd, half_gap, disp_rtol, accel_rtol, recs,
+                                                   options)
     metrics = hb_metrics(sol, half_gap) if sol is not None and sol.success else {}
     return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0, unstable)
