@@ -234,3 +234,26 @@ def test_validate_orbit_on_the_driveline_reports_mesh_metrics():
     assert val.success and set(val.contact_metrics) == {"engaged_mesh", "unloaded_mesh"}
     assert val.max_drift > 1e-2  # the static state is not on the periodic orbit
     assert val.window.q.shape == (5, 64)
+
+
+def test_tolerance_check_flags_a_steady_state_that_moves_under_tighter_tolerances(capsys):
+    """At rtol 1e-4 the tiny unloaded-pair acceleration of C-WOT (about 1 m/s^2) is mostly
+    integration error: 100x tighter tolerances move it by tens of per cent, and the check
+    says so; the deflections barely move."""
+    code = main(["simulate", "--clutch", "C", "--condition", "wot", "--rpm", "1800", "--rtol", "1e-4",
+                 "--periodicity-tol", "1e-2", "--samples-per-period", "512", "--check-tolerance", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    tc = out["tolerance_check"]
+    assert tc["status"] == "periodic" and tc["rtol"] == pytest.approx(1e-6)
+    assert tc["sensitive"] is True and tc["impact_types_same"] is True
+    assert tc["relative_change"]["unloaded"]["pp_accel"] > 0.05
+    assert tc["relative_change"]["engaged"]["pp_disp"] < 0.02
+
+
+def test_refine_steady_state_rejects_a_factor_that_does_not_tighten():
+    osc = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[4.0]], elements=(),
+                           excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    res = td.simulate_steady_state(osc, 1.0, samples_per_period=64, chunk_periods=2)
+    with pytest.raises(ModelError, match="factor"):
+        td.refine_steady_state(osc, res, factor=0.5)

@@ -606,6 +606,63 @@ def simulate_steady_state(
     return _with_detected(res, None, hist)
 
 
+def refine_steady_state(system: MechanicalSystem, result: TimeDomainResult, factor: float = 100.0,
+                        max_periods: int = 600) -> TimeDomainResult:
+    """Continue a periodic steady state with tolerances ``factor`` times tighter.
+
+    Starts from the first state of ``result``'s window that lies on a period boundary (so the
+    excitation phase is 0) and integrates with rtol and atol divided by ``factor`` and the
+    periodicity tolerance divided by 10, until periodic again. A steady state whose metrics
+    move under this is tolerance-sensitive: on B-coast at 3000 r/min the unloaded gear leaves
+    its flank by 7 nm per response period, and the default tolerances leave its P-P
+    acceleration 26 % low (7.75 m/s^2; rtol 1e-10 until periodic: 10.53 m/s^2, 1496 more
+    periods), while the other Table-4 cases move by at most 0.12 %.
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    result : TimeDomainResult
+        A run of :func:`simulate_steady_state` with a window (its settings give the
+        tolerances, method and sampling to tighten).
+    factor : float
+        > 1: how much tighter rtol and atol are.
+    max_periods : int
+        Periods allowed to become periodic again.
+
+    Returns
+    -------
+    TimeDomainResult
+        Of the tighter run (never raises on numerical failure).
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.timedomain import refine_steady_state, simulate_steady_state
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = simulate_steady_state(osc, 1.0, samples_per_period=64, chunk_periods=2)
+    >>> tight = refine_steady_state(osc, res, factor=100.0)
+    >>> # amplitude 1 / |3 + 0.5 i| = 0.3288 (the 64 samples per period see 0.3286)
+    >>> tight.status, f"{tight.settings['rtol']:.0e}", round(float(abs(tight.q).max()), 3)
+    ('periodic', '1e-09', 0.329)
+    """
+    if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 1.0):
+        raise ModelError(f"factor must be a finite number > 1, got {factor!r}")
+    if not result.t.size:
+        raise ModelError("the run to refine has no steady window")
+    st = result.settings
+    phase = np.mod(result.t / result.period + 1e-9, 1.0)
+    j = int(np.argmin(phase))  # the first sample of a period in the window
+    rtol = float(st["rtol"]) / factor
+    atol = float(st["atol"] if st.get("atol") is not None else st["rtol"]) / factor
+    return simulate_steady_state(
+        system, result.omega, q0=result.q[:, j], qdot0=result.qdot[:, j], rtol=max(rtol, 1.1e-13),
+        atol=max(atol, 1.1e-13), periodicity_tol=float(st["periodicity_tol"]) / 10.0, max_periods=int(max_periods),
+        max_period_multiple=int(st.get("max_period_multiple", 4)),
+        samples_per_period=int(st.get("samples_per_period", DEFAULT_SAMPLES)), method=str(st.get("method", "odeint")),
+    )
+
+
 def _with_detected(res: TimeDomainResult, periods_to_periodic: int | None, hist: list) -> TimeDomainResult:
     s = dict(res.settings)
     s["periods_to_periodic"] = periods_to_periodic

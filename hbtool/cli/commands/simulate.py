@@ -36,7 +36,38 @@ def register(sub: Any) -> None:
     p.add_argument("--max-period-multiple", type=int, default=4, help="largest period multiple tried (default 4)")
     p.add_argument("--samples-per-period", type=int, default=None, help="output samples per period (default 2048)")
     p.add_argument("--method", default="odeint", help="odeint (LSODA, default), LSODA, DOP853, RK45, Radau, BDF")
+    p.add_argument("--check-tolerance", action="store_true",
+                   help="continue the steady state with 100x tighter tolerances until periodic again and report "
+                        "how much the metrics move (near-grazing orbits can be tolerance-sensitive)")
     p.set_defaults(func=run)
+
+
+#: Relative change of a P-P metric under 100x tighter tolerances above which a steady state
+#: is reported as tolerance-sensitive.
+SENSITIVE_CHANGE = 0.05
+
+
+def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, Any]:
+    """The ``"tolerance_check"`` object of ``hbtool simulate --check-tolerance``."""
+    from hbtool.results.metrics import driveline_mesh_metrics
+    from hbtool.solvers.timedomain import refine_steady_state
+
+    tight = refine_steady_state(model.system, res, factor=100.0, max_periods=max_periods)
+    out: dict[str, Any] = {"rtol": tight.settings["rtol"], "periodicity_tol": tight.settings["periodicity_tol"],
+                           "status": tight.status, "periods": tight.periods_simulated,
+                           "wall_time_s": tight.wall_time_s}
+    if not (tight.success and tight.t.size and metrics):
+        out["sensitive"] = None
+        return out
+    m2 = driveline_mesh_metrics(tight.q, tight.qddot, 0.5 * case.driveline.mesh.backlash, tight.window_periods,
+                                periodic=tight.periodic)
+    change = {k: {q: abs(m2[k][q] / metrics[k][q] - 1.0) if metrics[k][q] else float("inf")
+                  for q in ("pp_disp", "pp_accel")} for k in m2}
+    same = all(m2[k]["impact"] == metrics[k]["impact"] for k in m2)
+    out.update({"engaged": m2["engaged"], "unloaded": m2["unloaded"], "relative_change": change,
+                "impact_types_same": same,
+                "sensitive": (not same) or any(v > SENSITIVE_CHANGE for c in change.values() for v in c.values())})
+    return out
 
 
 def simulate_case(
@@ -101,6 +132,8 @@ def run(args: argparse.Namespace) -> int:
         "status": res.status,
         "message": res.message,
     }
+    if args.check_tolerance and res.periodic:
+        out["tolerance_check"] = tolerance_check(case, model, res, metrics, args.max_periods)
     if args.json:
         print_json(out)
     else:
@@ -111,4 +144,13 @@ def run(args: argparse.Namespace) -> int:
             for name, m in metrics.items():
                 print(f"{name:9s} {m['pp_accel']:18.4g} {m['pp_disp']:13.4g} {m['min_disp']:11.4g} "
                       f"{m['max_disp']:11.4g}  {m['impact']} ({m['impacts_per_period']:g})")
+        tc = out.get("tolerance_check")
+        if tc is not None:
+            if tc["sensitive"] is None:
+                print(f"tolerance check (rtol {tc['rtol']:.0e}): {tc['status']} after {tc['periods']} periods")
+            else:
+                worst = max(v for c in tc["relative_change"].values() for v in c.values())
+                verdict = "SENSITIVE: trust the tighter run" if tc["sensitive"] else "insensitive"
+                print(f"tolerance check (rtol {tc['rtol']:.0e}, {tc['periods']} periods, {tc['wall_time_s']:.1f} s): "
+                      f"largest P-P change {100 * worst:.2f} %, {verdict}")
     return 0 if res.success else 1
