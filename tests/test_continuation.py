@@ -114,3 +114,21 @@ def test_decreasing_parameter_direction():
 def test_invalid_options(kw):
     with pytest.raises(ModelError):
         ContinuationOptions(**kw)
+
+
+def test_a_branch_that_keeps_turning_back_at_one_parameter_value_ends_with_status():
+    """lam = 1e-7 sin(50 x): the branch folds back and forth within 1e-7 of lam = 0 and never
+    reaches lam_end; the run stops after STUCK_FOLDS folds in a row (status -6), keeping its
+    points, instead of using up max_steps."""
+    from hbtool.solvers.continuation import STUCK_FOLDS
+
+    def fun(x, lam):
+        return (np.array([lam - 1e-7 * np.sin(50.0 * x[0])]), np.array([[-5e-6 * np.cos(50.0 * x[0])]]),
+                np.array([1.0]))
+
+    res = continue_branch(fun, np.array([0.0]), 0.0, 1.0,
+                          ContinuationOptions(ds=0.01, ds_max=0.02, max_steps=5000, lam_bounds=(-1.0, 1.0)))
+    assert res.status == -6 and not res.success
+    assert "turning back" in res.message
+    assert [p.kind for p in res.special_points][-STUCK_FOLDS:] == ["fold"] * STUCK_FOLDS
+    assert res.lam.size > STUCK_FOLDS and np.abs(res.lam).max() <= 1.1e-7

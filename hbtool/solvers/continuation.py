@@ -46,7 +46,16 @@ STATUS_MESSAGES = {
     -3: "interrupted",
     -4: "stopped by the callback",
     -5: "the wall-time budget was used up",
+    -6: "the branch keeps turning back at one parameter value",
 }
+
+#: A run ends with status -6 when this many special points in a row are folds located within
+#: :data:`STUCK_LAM` (relative) of each other: at a corner of a nearly nonsmooth branch the
+#: corrector can accept a kink at ds_min, the tangent flips, and the branch is traced back and
+#: forth over the same point (C-coast, exact contact law, from 1600 r/min down: 404 folds
+#: within 2e-3 r/min of 1536.6 r/min until the wall-time budget ran out).
+STUCK_FOLDS = 8
+STUCK_LAM = 1e-5
 
 
 @dataclass(frozen=True)
@@ -536,6 +545,11 @@ def continue_branch(
             x, lam, t, det_sign = xn, ln, tn, det_n
             if stop:
                 return finish(-4)
+            last = specials[-STUCK_FOLDS:]
+            if len(last) == STUCK_FOLDS and all(p.kind == "fold" for p in last):
+                span = max(p.lam for p in last) - min(p.lam for p in last)
+                if span <= STUCK_LAM * max(1.0, abs(lam)):
+                    return finish(-6, f"{STUCK_FOLDS} folds in a row within {span:.1e} of lam={lam:g}")
             if not lo - 1e-12 * max(1.0, abs(lo)) <= lam <= hi + 1e-12 * max(1.0, abs(hi)):
                 return finish(2, f"lam={lam:g} outside [{lo:g}, {hi:g}]")
             factor = opt.target_iterations / max(itn, 1)
