@@ -218,30 +218,17 @@ def jacobian_operator(problem: "HBProblem", x: NDArray[np.float64], omega: float
 def _coarse_lu(problem: "HBProblem", omega: float, gz, gv, hc: int):
     """LU of the dense Jacobian restricted to harmonics <= hc: the same entries as the full
     dense Jacobian's (a product-matrix entry depends only on its two harmonics and N)."""
-    b = problem.basis
-    m = problem.n_retained
-    pc = 2 * hc + 1
-    bc = HarmonicBasis(hc, b.samples)
-    lb = problem.linear_blocks(omega)
-    jc = np.zeros((m * pc, m * pc))
-    blocks = jc.reshape(m, pc, m, pc)
-    # linear part: per harmonic k the real 2 x 2 form of the complex m x m block
-    blocks[:, 0, :, 0] = lb.op[0].real
-    for k in range(1, hc + 1):
-        a, bb = lb.op[k].real, lb.op[k].imag
-        c, s_ = 2 * k - 1, 2 * k
-        blocks[:, c, :, c] = a
-        blocks[:, c, :, s_] = bb
-        blocks[:, s_, :, c] = -bb
-        blocks[:, s_, :, s_] = a
+    from hbtool.solvers.hb.residual import add_element_jacobians, block_indices, linear_matrix
+
+    bc = HarmonicBasis(hc, problem.basis.samples)
+    jc = linear_matrix(problem.linear_blocks(omega).op, *block_indices(hc, problem.n_retained))
     om_b = omega / problem.subharmonic
-    for e, we in enumerate(problem._w):
+    jes = []
+    for e, el in enumerate(problem.elements):
         je = bc.product_matrix(gz[e])
-        if problem.elements[e].uses_velocity:
+        if el.uses_velocity:
             je = je + aft.apply_derivative_right(bc.product_matrix(gv[e]), bc, om_b)
-        nz = np.flatnonzero(we)
-        for i in nz:
-            for j in nz:
-                blocks[i, :, j, :] += (we[i] * we[j]) * je
+        jes.append(je)
+    add_element_jacobians(jc, problem._w, jes)
     # shifted when singular (a mean position no force fixes), as the dense Newton does
     return lu_factor_shifted(jc)
