@@ -23,6 +23,8 @@ run: $(STAMP)
 	MPLBACKEND=Agg $(THREADS) $(BIN)/hbtool run --out $(OUT)
 
 test: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	MPLBACKEND=Agg $(THREADS) $(BIN)/python -m pytest -q
 
 clean:

@@ -61,8 +61,15 @@ def continuation_step(case, model, levels, tm) -> tuple:
     sysw = sweep_system(model, opt, width)
     rpm0 = float(case.operating.rpm)
     om0 = model.firing_omega
-    start = solve_periodic(sysw, om0, harmonics=h, samples=opt.time_samples, initial=lv["coefficients"],
-                           tol=opt.continuation.newton_tol, jacobian="auto")
+    start = solve_periodic(
+        sysw,
+        om0,
+        harmonics=h,
+        samples=opt.time_samples,
+        initial=lv["coefficients"],
+        tol=opt.continuation.newton_tol,
+        jacobian="auto",
+    )
     law = "impact law" if width > 0 else "exact contact"
     if not start.success:
         return (h, law, "-", "-", "-", "-", "-", "-", "-", "-", f"start on the sweep laws: {start.status}")
@@ -71,23 +78,34 @@ def continuation_step(case, model, levels, tm) -> tuple:
     errs = tuple(err(m[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
     same = all(m[k]["impact"] == tm[k]["impact"] for k in ("engaged", "unloaded"))
     # the speed-up counts only at the issue's accuracy (as the warm H of the first table)
-    accurate = same and all(abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
-                            and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10 for k in ("engaged", "unloaded"))
+    accurate = same and all(
+        abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02 and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10
+        for k in ("engaged", "unloaded")
+    )
     problem = HBProblem(sysw, harmonics=h, samples=opt.time_samples)
     par = FrequencyParameter(problem, om0 / rpm0)
     # the solutions alone (what the issue's warm start asks for), then as the sweep takes
     # the step, with Hill's method at every point
     t0 = time.perf_counter()
-    bare = continue_periodic(par, problem.reduce(start.coefficients), rpm0, 1.01 * rpm0, opt.continuation,
-                             stability=False)
+    bare = continue_periodic(
+        par, problem.reduce(start.coefficients), rpm0, 1.01 * rpm0, opt.continuation, stability=False
+    )
     wall_bare = time.perf_counter() - t0
     t0 = time.perf_counter()
-    br = continue_periodic(par, problem.reduce(start.coefficients), rpm0, 1.01 * rpm0, opt.continuation,
-                           stability=opt.stability, stability_harmonics=opt.stability_harmonics)
+    br = continue_periodic(
+        par,
+        problem.reduce(start.coefficients),
+        rpm0,
+        1.01 * rpm0,
+        opt.continuation,
+        stability=opt.stability,
+        stability_harmonics=opt.stability_harmonics,
+    )
     wall = time.perf_counter() - t0
     ok = br.success and bare.success
-    status = ("reached" if ok else (br.message if not br.success else bare.message)) + \
-        ("" if accurate else "; not at the issue's accuracy")
+    status = ("reached" if ok else (br.message if not br.success else bare.message)) + (
+        "" if accurate else "; not at the issue's accuracy"
+    )
     return (h, law, *errs, "yes" if same else "**no**", br.lam.size, wall_bare, wall, status)
 
 
@@ -110,9 +128,12 @@ def main(cases) -> None:
         pick = None
         for lv in sorted((r for r in cold.levels if r["success"] and r["metrics"]), key=lambda r: r["harmonics"]):
             m = lv["metrics"]
-            if tm and all(m[k]["impact"] == tm[k]["impact"]
-                          and abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
-                          and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10 for k in ("engaged", "unloaded")):
+            if tm and all(
+                m[k]["impact"] == tm[k]["impact"]
+                and abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
+                and abs(m[k]["pp_accel"] / tm[k]["pp_accel"] - 1) < 0.10
+                for k in ("engaged", "unloaded")
+            ):
                 pick = lv
                 break
         t_warm, warm_ok, h_warm = float("nan"), False, None
@@ -121,11 +142,17 @@ def main(cases) -> None:
             # at that H after the speed change, then the next solved level up is used (the
             # time of the failed attempt is included)
             t0 = time.perf_counter()
-            for lv in sorted((r for r in cold.levels if r["success"] and r["harmonics"] >= pick["harmonics"]),
-                             key=lambda r: r["harmonics"]):
-                warm = solve_case(case.at_rpm(1.01 * case.operating.rpm), harmonics=lv["harmonics"],
-                                  initial=lv["coefficients"], initial_omega=model.firing_omega,
-                                  subharmonic=lv.get("subharmonic", 1))
+            for lv in sorted(
+                (r for r in cold.levels if r["success"] and r["harmonics"] >= pick["harmonics"]),
+                key=lambda r: r["harmonics"],
+            ):
+                warm = solve_case(
+                    case.at_rpm(1.01 * case.operating.rpm),
+                    harmonics=lv["harmonics"],
+                    initial=lv["coefficients"],
+                    initial_omega=model.firing_omega,
+                    subharmonic=lv.get("subharmonic", 1),
+                )
                 if warm.solution.success:
                     warm_ok, h_warm = True, lv["harmonics"]
                     break
@@ -134,30 +161,73 @@ def main(cases) -> None:
         acc = ("-",) * 4
         if tm and hm:
             acc = tuple(err(hm[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
-        h_txt = "-" if pick is None else (f"{pick['harmonics']}" if h_warm in (None, pick["harmonics"])
-                                          else f"{pick['harmonics']} (warm at {h_warm})")
-        rows.append((label, sol.status, sol.harmonics, h_txt, f"{cold.wall_time_s:.2f}",
-                     f"{t_warm:.2f}" + ("" if warm_ok else " (failed)"), f"{td.wall_time_s:.1f}", td.status,
-                     f"{td.wall_time_s / cold.wall_time_s:.1f}",
-                     f"{td.wall_time_s / t_warm:.1f}" if warm_ok else "-") + acc)
+        h_txt = (
+            "-"
+            if pick is None
+            else (
+                f"{pick['harmonics']}"
+                if h_warm in (None, pick["harmonics"])
+                else f"{pick['harmonics']} (warm at {h_warm})"
+            )
+        )
+        rows.append(
+            (
+                label,
+                sol.status,
+                sol.harmonics,
+                h_txt,
+                f"{cold.wall_time_s:.2f}",
+                f"{t_warm:.2f}" + ("" if warm_ok else " (failed)"),
+                f"{td.wall_time_s:.1f}",
+                td.status,
+                f"{td.wall_time_s / cold.wall_time_s:.1f}",
+                f"{td.wall_time_s / t_warm:.1f}" if warm_ok else "-",
+            )
+            + acc
+        )
         print(rows[-1], flush=True)
         c = continuation_step(case, model, cold.levels, tm)
         ok = c[-1] == "reached"
-        cont_rows.append((label, *c[:-3],
-                          f"{c[-3]:.2f}" if c[-3] != "-" else "-",
-                          f"{td.wall_time_s / c[-3]:.0f}" if c[-3] != "-" and ok else "-",
-                          f"{c[-2]:.2f}" if c[-2] != "-" else "-",
-                          f"{td.wall_time_s / c[-2]:.0f}" if c[-2] != "-" and ok else "-", c[-1]))
+        cont_rows.append(
+            (
+                label,
+                *c[:-3],
+                f"{c[-3]:.2f}" if c[-3] != "-" else "-",
+                f"{td.wall_time_s / c[-3]:.0f}" if c[-3] != "-" and ok else "-",
+                f"{c[-2]:.2f}" if c[-2] != "-" else "-",
+                f"{td.wall_time_s / c[-2]:.0f}" if c[-2] != "-" and ok else "-",
+                c[-1],
+            )
+        )
         print(cont_rows[-1], flush=True)
-    hdr = ["case", "HB status", "H (cold, converged)", "H (accuracy, warm)", "HB cold [s]", "HB warm [s]", "TD [s]", "TD status", "TD / cold", "TD / warm",
-           "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged", "P-P accel err unloaded"]
-    lines = ["# HB benchmark (cold, warm, time domain)", "",
-             "Generated by `benchmarks/bench_hb.py`; the timings of each row (each case) from one run, OPENBLAS_NUM_THREADS=1, on a "
-             "2-core machine shared with other jobs (indicative). Cold: the full strategy with convergence "
-             "control to the top settled level. Warm: at the smallest H meeting the issue's accuracy (P-P "
-             "deflections 2 %, accelerations 10 %, same impact types), from that level's solution, at 1.01 x "
-             "the speed. Errors: HB at the warm H relative to the time-domain steady state. Targets of issue 4: TD / warm >= 50 and TD / cold > 1 on every case.", "",
-             "| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
+    hdr = [
+        "case",
+        "HB status",
+        "H (cold, converged)",
+        "H (accuracy, warm)",
+        "HB cold [s]",
+        "HB warm [s]",
+        "TD [s]",
+        "TD status",
+        "TD / cold",
+        "TD / warm",
+        "P-P disp err engaged",
+        "P-P disp err unloaded",
+        "P-P accel err engaged",
+        "P-P accel err unloaded",
+    ]
+    lines = [
+        "# HB benchmark (cold, warm, time domain)",
+        "",
+        "Generated by `benchmarks/bench_hb.py`; the timings of each row (each case) from one run, OPENBLAS_NUM_THREADS=1, on a "
+        "2-core machine shared with other jobs (indicative). Cold: the full strategy with convergence "
+        "control to the top settled level. Warm: at the smallest H meeting the issue's accuracy (P-P "
+        "deflections 2 %, accelerations 10 %, same impact types), from that level's solution, at 1.01 x "
+        "the speed. Errors: HB at the warm H relative to the time-domain steady state. Targets of issue 4: TD / warm >= 50 and TD / cold > 1 on every case.",
+        "",
+        "| " + " | ".join(hdr) + " |",
+        "|" + "---|" * len(hdr),
+    ]
     new = {r[0] for r in rows}
     kept: list[list[str]] = [[], []]
     if OUT.exists():
@@ -169,16 +239,34 @@ def main(cases) -> None:
             if ln.startswith("| ") and ln.split(" | ")[0][2:] in CASES and ln.split(" | ")[0][2:] not in new:
                 kept[table].append(ln)
     lines += kept[0] + ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
-    chdr = ["case", "H", "contact law", "P-P disp err engaged", "P-P disp err unloaded", "P-P accel err engaged",
-            "P-P accel err unloaded", "impact types as TD", "points", "solutions only [s]", "TD / solutions only",
-            "with Hill at every point [s]", "TD / with Hill", "status"]
-    lines += ["", CONT_TITLE + ": pseudo-arc-length from the case's "
-              "speed to 1.01 x, on the sweep's laws (clutch friction at rate scale 0.1; the contact law "
-              "smoothed over 1e-3 b/2 where a pair clearly rattles), timed twice: the solutions alone, and "
-              "with Hill stability (16 harmonics) at every point as the sweep has it; the errors are those of "
-              "the orbit on these laws at the case's speed against the time domain above (the accuracy the "
-              "step carries). The ratios use the TD wall time of the table above (same run).", "",
-              "| " + " | ".join(chdr) + " |", "|" + "---|" * len(chdr)]
+    chdr = [
+        "case",
+        "H",
+        "contact law",
+        "P-P disp err engaged",
+        "P-P disp err unloaded",
+        "P-P accel err engaged",
+        "P-P accel err unloaded",
+        "impact types as TD",
+        "points",
+        "solutions only [s]",
+        "TD / solutions only",
+        "with Hill at every point [s]",
+        "TD / with Hill",
+        "status",
+    ]
+    lines += [
+        "",
+        CONT_TITLE + ": pseudo-arc-length from the case's "
+        "speed to 1.01 x, on the sweep's laws (clutch friction at rate scale 0.1; the contact law "
+        "smoothed over 1e-3 b/2 where a pair clearly rattles), timed twice: the solutions alone, and "
+        "with Hill stability (16 harmonics) at every point as the sweep has it; the errors are those of "
+        "the orbit on these laws at the case's speed against the time domain above (the accuracy the "
+        "step carries). The ratios use the TD wall time of the table above (same run).",
+        "",
+        "| " + " | ".join(chdr) + " |",
+        "|" + "---|" * len(chdr),
+    ]
     lines += kept[1] + ["| " + " | ".join(str(x) for x in r) + " |" for r in cont_rows]
     OUT.parent.mkdir(parents=True, exist_ok=True)
     OUT.write_text("\n".join(lines) + "\n")

@@ -33,8 +33,13 @@ vary = { "clutch.C.hysteresis[3]" = [15.0, 20.0, 26.5, 35.0] }
 def hbtool(*args: str) -> None:
     cmd = [str(ROOT / ".venv" / "bin" / "hbtool"), *args]
     print("$ hbtool", " ".join(args), flush=True)
-    subprocess.run(cmd, check=True, cwd=ROOT, env={**os.environ, "MPLBACKEND": "Agg", "OPENBLAS_NUM_THREADS": "1"},
-                   stdout=subprocess.DEVNULL)
+    subprocess.run(
+        cmd,
+        check=True,
+        cwd=ROOT,
+        env={**os.environ, "MPLBACKEND": "Agg", "OPENBLAS_NUM_THREADS": "1"},
+        stdout=subprocess.DEVNULL,
+    )
 
 
 def main() -> None:
@@ -44,8 +49,19 @@ def main() -> None:
     hbtool("criterion", "--vary", "rpm", "--range", "600:6000", "--plot", str(FIG / "criterion.png"))
     hbtool("frc", "examples/duffing.toml", "--plot", str(FIG / "frc.png"))
     hbtool("hb", "--clutch", "A", "--condition", "wot", "--rpm", "1800", "--plot", str(FIG / "hb.png"))
-    hbtool("sweep", "--clutch", "C", "--condition", "wot", "--rpm", "1000:4000", "--check-points", "0",
-           "--plot", str(FIG / "sweep.png"))
+    hbtool(
+        "sweep",
+        "--clutch",
+        "C",
+        "--condition",
+        "wot",
+        "--rpm",
+        "1000:4000",
+        "--check-points",
+        "0",
+        "--plot",
+        str(FIG / "sweep.png"),
+    )
     with tempfile.TemporaryDirectory() as tmp:
         study = Path(tmp) / "study.toml"
         study.write_text(STUDY)

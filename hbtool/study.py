@@ -61,17 +61,23 @@ def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
 
     t0 = time.perf_counter()
     modes = driveline_modes(vehicle.driveline, vehicle.damping)
-    (out / "modes.json").write_text(json.dumps({
-        "natural_frequencies_hz": modes.frequencies_hz.tolist(),
-        "damping_ratios": modes.damping_ratios.tolist()}, indent=2))
+    (out / "modes.json").write_text(
+        json.dumps(
+            {"natural_frequencies_hz": modes.frequencies_hz.tolist(), "damping_ratios": modes.damping_ratios.tolist()},
+            indent=2,
+        )
+    )
     f = np.geomspace(1.0, 1000.0, 2000)
-    save_figure(mobility_plot(f, driveline_mobility(vehicle.driveline, vehicle.damping, f), modes.frequencies_hz),
-                out / "frf.png")
+    save_figure(
+        mobility_plot(f, driveline_mobility(vehicle.driveline, vehicle.damping, f), modes.frequencies_hz),
+        out / "frf.png",
+    )
     lines = ["| mode | ours [Hz] | paper [Hz] |", "|---|---|---|"]
     for i, (fo, fp) in enumerate(zip(modes.frequencies_hz, (7.6, 60.6, 273.0, None, None)), start=1):
         lines.append(f"| {i} | {fo:.1f} | {fp if fp else '-'} |")
-    return StepResult("Linear model: natural frequencies", tuple(lines), ("modes.json", "frf.png"),
-                      time.perf_counter() - t0)
+    return StepResult(
+        "Linear model: natural frequencies", tuple(lines), ("modes.json", "frf.png"), time.perf_counter() - t0
+    )
 
 
 def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
@@ -94,8 +100,10 @@ def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
     t0 = time.perf_counter()
     clutches = [vehicle.case(n, "coast").clutch for n in vehicle.clutches]
     save_figure(clutch_curves_plot(clutches), out / "clutch.png")
-    lines = [f"- clutch {c.name}: {c.n_stages} stages, k = {', '.join(f'{k:g}' for k in c.stiffness)} N m/rad"
-             for c in clutches]
+    lines = [
+        f"- clutch {c.name}: {c.n_stages} stages, k = {', '.join(f'{k:g}' for k in c.stiffness)} N m/rad"
+        for c in clutches
+    ]
     return StepResult("Clutch dampers", tuple(lines), ("clutch.png",), time.perf_counter() - t0)
 
 
@@ -105,9 +113,13 @@ def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
 
     t0 = time.perf_counter()
     studies = criterion_studies(vehicle, out)
-    lines = ["Linear 5DOF criterion (clutch A, WOT 1800 r/min, effective clutch stiffness "
-             f"{studies[0]['clutch_stiffness']:g} N m/rad, undamped, first harmonic):", "",
-             "| parameter | boundaries | rattle |", "|---|---|---|"]
+    lines = [
+        "Linear 5DOF criterion (clutch A, WOT 1800 r/min, effective clutch stiffness "
+        f"{studies[0]['clutch_stiffness']:g} N m/rad, undamped, first harmonic):",
+        "",
+        "| parameter | boundaries | rattle |",
+        "|---|---|---|",
+    ]
     files: list[str] = []
     for st in studies:
         bands = ", ".join(f"{b['from']:.4g}-{b['to']:.4g}" for b in st["rattle"]) or "none"
@@ -123,11 +135,14 @@ def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
     from hbtool.solvers.hb.driveline import solve_case
 
     t0 = time.perf_counter()
-    lines = ["Harmonic balance (exact backlash, the paper's clutch law, H = 128, cold start, orbit checked by a "
-             "3-period time-domain run); P-P relative accelerations [m/s^2] and the unloaded pair's impact type. "
-             "`validation/results/table4.md` has the time-domain reproduction and the reasons for the differences.",
-             "", "| case | engaged ours / paper | unloaded ours / paper | unloaded impact ours / paper | HB status | "
-             "wall [s] |", "|---|---|---|---|---|---|"]
+    lines = [
+        "Harmonic balance (exact backlash, the paper's clutch law, H = 128, cold start, orbit checked by a "
+        "3-period time-domain run); P-P relative accelerations [m/s^2] and the unloaded pair's impact type. "
+        "`validation/results/table4.md` has the time-domain reproduction and the reasons for the differences.",
+        "",
+        "| case | engaged ours / paper | unloaded ours / paper | unloaded impact ours / paper | HB status | wall [s] |",
+        "|---|---|---|---|---|---|",
+    ]
     rows = []
     for (clutch, condition), (pe, pu, pimp) in TABLE4.items():
         if clutch not in vehicle.clutches:
@@ -136,19 +151,30 @@ def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
         m = res.metrics
         if m:
             e, u = m["engaged"], m["unloaded"]
-            row = (f"| {clutch} {condition} | {e['pp_accel']:.4g} / {pe} | {u['pp_accel']:.4g} / {pu} | "
-                   f"{u['impact']} / {pimp}{'' if u['impact'] == pimp else ' (differs)'} | ")
+            row = (
+                f"| {clutch} {condition} | {e['pp_accel']:.4g} / {pe} | {u['pp_accel']:.4g} / {pu} | "
+                f"{u['impact']} / {pimp}{'' if u['impact'] == pimp else ' (differs)'} | "
+            )
         else:
             row = f"| {clutch} {condition} | - / {pe} | - / {pu} | - / {pimp} | "
-        rows.append({"case": f"{clutch}-{condition}", "status": res.solution.status,
-                     "metrics": {k: {kk: vv for kk, vv in v.items()} for k, v in m.items()}})
+        rows.append(
+            {
+                "case": f"{clutch}-{condition}",
+                "status": res.solution.status,
+                "metrics": {k: {kk: vv for kk, vv in v.items()} for k, v in m.items()},
+            }
+        )
         lines.append(row + f"{res.solution.status} | {res.wall_time_s:.1f} |")
     (out / "table4_hb.json").write_text(json.dumps(rows, indent=2, default=str))
     return StepResult("Table 4 by harmonic balance", tuple(lines), ("table4_hb.json",), time.perf_counter() - t0)
 
 
 VEHICLE_STEPS: dict[str, Callable[[Vehicle, Path], StepResult]] = {
-    "linear": step_linear, "clutch": step_clutch, "criterion": step_criterion, "table4": step_table4_hb}
+    "linear": step_linear,
+    "clutch": step_clutch,
+    "criterion": step_criterion,
+    "table4": step_table4_hb,
+}
 
 
 def _cached_step(name: str, config: dict, out: Path, run: Callable[[], StepResult]) -> tuple[StepResult, bool]:
@@ -167,13 +193,17 @@ def _cached_step(name: str, config: dict, out: Path, run: Callable[[], StepResul
             pass  # a damaged cache entry is recomputed
     res = run()
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"title": res.title, "lines": list(res.lines), "files": list(res.files),
-                                "wall_time_s": res.wall_time_s}))
+    path.write_text(
+        json.dumps(
+            {"title": res.title, "lines": list(res.lines), "files": list(res.files), "wall_time_s": res.wall_time_s}
+        )
+    )
     return res, False
 
 
-def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
-                progress: Callable | None = None) -> StepResult:
+def step_sweeps(
+    study, out: Path, *, workers: int | None = None, scheduler=None, progress: Callable | None = None
+) -> StepResult:
     """Engine-speed sweeps of every case of the study (cached per case), one NetCDF and one
     figure per case, the comparison figure and the ranking; report lines per case.
 
@@ -195,31 +225,37 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
     from hbtool.analysis.rattle_map import grid_codes
     from hbtool.analysis.sweep import sweep_summary
     from hbtool.model.reference import TABLE4
-    from hbtool.results.branch import IMPACT_NAMES
     from hbtool.plots._style import save_figure
     from hbtool.plots.sweep import sweep_plot
+    from hbtool.results.branch import IMPACT_NAMES
     from hbtool.results.timeseries import write_netcdf
 
     t0 = time.perf_counter()
     res = run_design_study(study, out, workers=workers, scheduler=scheduler, progress=progress)
     files = list(res.files)
     opt = study.sweep_options()
-    lines = [f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
-             f"(N = {opt.time_samples}), exact contact laws"
-             + (f" (smoothed over {opt.impact_width:g} b/2 where a pair clearly rattles, docs/sweeps.md)"
-                if opt.impact_width > 0 and opt.contact_width == 0 else "")
-             + f", clutch friction switches at rate scale {opt.friction_rate:g}"
-             + (", Hill stability" if opt.stability else ", no stability")
-             + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
-             "started on the HB orbit, at the middle of every rattle band and at "
-             f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
-             "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
-             "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
-             "early keeps its points (status partial, the reason in the message).", "",
-             "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
-             "bifurcations [r/min] | unstable [r/min] | spot checks: impact types / whole orbit agree | "
-             "at the paper's speed: ours / paper | wall [s] |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
+        f"(N = {opt.time_samples}), exact contact laws"
+        + (
+            f" (smoothed over {opt.impact_width:g} b/2 where a pair clearly rattles, docs/sweeps.md)"
+            if opt.impact_width > 0 and opt.contact_width == 0
+            else ""
+        )
+        + f", clutch friction switches at rate scale {opt.friction_rate:g}"
+        + (", Hill stability" if opt.stability else ", no stability")
+        + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
+        "started on the HB orbit, at the middle of every rattle band and at "
+        f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
+        "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
+        "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
+        "early keeps its points (status partial, the reason in the message).",
+        "",
+        "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
+        "bifurcations [r/min] | unstable [r/min] | spot checks: impact types / whole orbit agree | "
+        "at the paper's speed: ours / paper | wall [s] |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     notes = []
     for case, r in zip(study.cases, res.results):
         tag = re.sub(r"[^A-Za-z0-9_.-]+", "_", f"{case.variant}-{case.condition}")
@@ -240,13 +276,18 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
 
         bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
         ub = sm["unstable"]
-        unstable = (f"{len(ub)} bands in {min(b['rpm_from'] for b in ub):.0f}-{max(b['rpm_to'] for b in ub):.0f}"
-                    if len(ub) > 4 else
-                    ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f}{' (marginal)' if b['marginal'] else ''}"
-                              for b in ub) or "none")
+        unstable = (
+            f"{len(ub)} bands in {min(b['rpm_from'] for b in ub):.0f}-{max(b['rpm_to'] for b in ub):.0f}"
+            if len(ub) > 4
+            else ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f}{' (marginal)' if b['marginal'] else ''}" for b in ub)
+            or "none"
+        )
         spots = sm["spot_checks"]
-        agree = (f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}"
-                 if spots else "-")
+        agree = (
+            f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}"
+            if spots
+            else "-"
+        )
         paper = "-"
         ref = TABLE4.get((case.clutch, case.condition))
         if ref is not None and sm["points"]:
@@ -254,8 +295,10 @@ def step_sweeps(study, out: Path, *, workers: int | None = None, scheduler=None,
             code = int(grid_codes(ds, np.array([rpm_ref]))[0, list(ds["mesh"].values).index("unloaded")])
             ours = IMPACT_NAMES.get(code, "not reached")
             paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
-        lines.append(f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
-                     f"{fmt(sm['rattle']['engaged'])} | {bif} | {unstable} | {agree} | {paper} | {sm['wall_time_s']:.0f} |")
+        lines.append(
+            f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
+            f"{fmt(sm['rattle']['engaged'])} | {bif} | {unstable} | {agree} | {paper} | {sm['wall_time_s']:.0f} |"
+        )
         if sm["status"] != "complete":
             notes.append(f"- {case.name}: {sm['message']}")
         for c in spots:
@@ -278,13 +321,21 @@ def _grouped(bifurcations: list[dict], within: float = 50.0) -> list[str]:
             out[-1][3] += 1
         else:
             out.append([b["type"], b["rpm"], b["rpm"], 1])
-    return [f"{t} {lo:.0f}" if n == 1 else f"{t} x{n} in {lo:.0f}-{hi:.0f}" for t, lo, hi, n in
-            sorted(out, key=lambda g: g[1])]
+    return [
+        f"{t} {lo:.0f}" if n == 1 else f"{t} x{n} in {lo:.0f}-{hi:.0f}"
+        for t, lo, hi, n in sorted(out, key=lambda g: g[1])
+    ]
 
 
-def run_study(study, out_dir: str | Path, *, workers: int | None = None, scheduler=None,
-              progress: Callable[[str], None] | None = None,
-              case_progress: Callable | None = None) -> list[StepResult]:
+def run_study(
+    study,
+    out_dir: str | Path,
+    *,
+    workers: int | None = None,
+    scheduler=None,
+    progress: Callable[[str], None] | None = None,
+    case_progress: Callable | None = None,
+) -> list[StepResult]:
     """Run the main study and write ``report.md`` into ``out_dir``.
 
     Parameters
@@ -339,12 +390,24 @@ def run_study(study, out_dir: str | Path, *, workers: int | None = None, schedul
         results.append(res)
         if hit:
             reused.append(name)
-    lines = ["# hbtool study report", "", f"Study: {study.name}. Variants: {', '.join(study.variants)}; conditions: "
-             f"{', '.join(study.conditions)}. Written by `hbtool run` in {time.perf_counter() - t0:.1f} s"
-             + (f" (reused from the cache: {', '.join(reused)})" if reused else "") + ".", ""]
+    lines = [
+        "# hbtool study report",
+        "",
+        f"Study: {study.name}. Variants: {', '.join(study.variants)}; conditions: "
+        f"{', '.join(study.conditions)}. Written by `hbtool run` in {time.perf_counter() - t0:.1f} s"
+        + (f" (reused from the cache: {', '.join(reused)})" if reused else "")
+        + ".",
+        "",
+    ]
     for r in results:
-        lines += [f"## {r.title}", "", *r.lines, "",
-                  f"Files: {', '.join(r.files)} (computed in {r.wall_time_s:.2f} s)", ""]
+        lines += [
+            f"## {r.title}",
+            "",
+            *r.lines,
+            "",
+            f"Files: {', '.join(r.files)} (computed in {r.wall_time_s:.2f} s)",
+            "",
+        ]
     (out / "report.md").write_text("\n".join(lines))
     return results
 
@@ -386,8 +449,9 @@ class DesignStudyResult:
     wall_time_s: float
 
 
-def run_design_study(study, out_dir: str | Path, *, workers: int | None = None, scheduler=None,
-                     progress: Callable | None = None) -> DesignStudyResult:
+def run_design_study(
+    study, out_dir: str | Path, *, workers: int | None = None, scheduler=None, progress: Callable | None = None
+) -> DesignStudyResult:
     """Run every sweep of ``study`` (cached per case in ``out_dir/cache``) and write the results.
 
     Parameters
@@ -432,17 +496,22 @@ def run_design_study(study, out_dir: str | Path, *, workers: int | None = None, 
     t0 = time.perf_counter()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_batch(study_tasks(study), cache_dir=out / "cache", workers=workers, scheduler=scheduler,
-                        progress=progress)
+    results = run_batch(
+        study_tasks(study), cache_dir=out / "cache", workers=workers, scheduler=scheduler, progress=progress
+    )
     ds = study_dataset(study, results)
     write_netcdf(ds, out / "study.nc")
     rows = ranking(ds)
     (out / "ranking.json").write_text(json.dumps(rows, indent=2, default=float))
-    (out / "ranking.md").write_text(f"# {study.name}: design ranking\n\n"
-                                    "Best first: longest engine-speed range without impacts on either gear pair "
-                                    "(summed over the conditions, on the study's grid of "
-                                    f"{study.rpm_points} speeds), then the mildest worst impact.\n\n"
-                                    + ranking_markdown(rows, study.conditions) + "\n")
+    (out / "ranking.md").write_text(
+        f"# {study.name}: design ranking\n\n"
+        "Best first: longest engine-speed range without impacts on either gear pair "
+        "(summed over the conditions, on the study's grid of "
+        f"{study.rpm_points} speeds), then the mildest worst impact.\n\n"
+        + ranking_markdown(rows, study.conditions)
+        + "\n"
+    )
     save_figure(design_comparison_plot(ds), out / "comparison.png")
-    return DesignStudyResult(ds, results, rows, ("study.nc", "ranking.md", "ranking.json", "comparison.png"),
-                             time.perf_counter() - t0)
+    return DesignStudyResult(
+        ds, results, rows, ("study.nc", "ranking.md", "ranking.json", "comparison.png"), time.perf_counter() - t0
+    )

@@ -10,11 +10,18 @@ from hbtool.results.branch import IMPACT_CODES, bands, branch_dataset
 def small_branch():
     rpm = np.array([1000.0, 1500.0, 2000.0, 2500.0, 3000.0])
     return branch_dataset(
-        "rpm", rpm, "r/min", "engine speed", np.arange(5.0),
+        "rpm",
+        rpm,
+        "r/min",
+        "engine speed",
+        np.arange(5.0),
         {
             "stable": (("point",), np.array([True, True, False, True, True]), {"units": "1", "long_name": "stable"}),
-            "pp_disp": (("point", "mesh"), np.arange(10.0).reshape(5, 2) * 1e-5,
-                        {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
+            "pp_disp": (
+                ("point", "mesh"),
+                np.arange(10.0).reshape(5, 2) * 1e-5,
+                {"units": "m", "long_name": "peak-to-peak mesh deflection"},
+            ),
         },
         special_points=[{"kind": "fold", "value": 1750.0, "lo": 1749.0, "hi": 1751.0, "index": 1}],
         coords={"mesh": ("mesh", ["engaged", "unloaded"], {"long_name": "gear pair", "units": "1"})},
@@ -37,7 +44,9 @@ def test_netcdf_round_trip_with_scipy(tmp_path):
 
 def test_complex_and_unlabelled_variables_are_refused():
     with pytest.raises(TypeError, match="complex"):
-        branch_dataset("x", [1.0], "1", "x", [0.0], {"a": (("point",), np.array([1j]), {"units": "1", "long_name": "a"})})
+        branch_dataset(
+            "x", [1.0], "1", "x", [0.0], {"a": (("point",), np.array([1j]), {"units": "1", "long_name": "a"})}
+        )
     with pytest.raises(ValueError, match="lacks attributes"):
         branch_dataset("x", [1.0], "1", "x", [0.0], {"a": (("point",), np.array([1.0]), {"units": "1"})})
 
@@ -51,8 +60,7 @@ def test_rattle_bands():
         {"from": 1600.0, "to": 1600.0, "impact": "single-sided"},
     ]
     # an invalid point splits a band
-    assert bands(rpm, codes, valid=[1, 1, 0, 1, 1, 1, 1])[0] == {"from": 1100.0, "to": 1100.0,
-                                                                 "impact": "single-sided"}
+    assert bands(rpm, codes, valid=[1, 1, 0, 1, 1, 1, 1])[0] == {"from": 1100.0, "to": 1100.0, "impact": "single-sided"}
     assert IMPACT_CODES["double-sided"] == 2
 
 

@@ -84,8 +84,9 @@ def test_usage_error_exit_code_2(run_cli):
 def test_run_writes_report_and_figures(run_cli, tmp_path):
     # the built-in study without its sweeps (those are covered by tests/test_designs.py)
     study = tmp_path / "study.toml"
-    study.write_text('[study]\nsteps = ["linear", "clutch", "criterion", "table4"]\n'
-                     '[[variant]]\nname = "A"\nclutch = "A"\n')
+    study.write_text(
+        '[study]\nsteps = ["linear", "clutch", "criterion", "table4"]\n[[variant]]\nname = "A"\nclutch = "A"\n'
+    )
     code, _, _ = run_cli("run", str(study), "--out", str(tmp_path))
     assert code == 0
     for name in ("report.md", "frf.png", "clutch.png", "modes.json"):

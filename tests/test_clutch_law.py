@@ -184,10 +184,28 @@ def test_vectorised_over_samples(vehicle):
 @pytest.mark.parametrize(
     "change, field",
     [
-        (dict(stiffness=(10.0, -1.0), hysteresis=(1.0, 1.0), positive_angles=(0.1, 0.2), negative_angles=(-0.1, -0.2)), "stiffness[1]"),
-        (dict(stiffness=(10.0, 20.0), hysteresis=(1.0, 1.0), positive_angles=(0.2, 0.1), negative_angles=(-0.1, -0.2)), "positive_angles"),
-        (dict(stiffness=(10.0, 20.0), hysteresis=(1.0, 1.0), positive_angles=(0.1, 0.2), negative_angles=(-0.2, -0.1)), "negative_angles"),
-        (dict(stiffness=(10.0, 20.0), hysteresis=(1.0,), positive_angles=(0.1, 0.2), negative_angles=(-0.1, -0.2)), "hysteresis"),
+        (
+            dict(
+                stiffness=(10.0, -1.0), hysteresis=(1.0, 1.0), positive_angles=(0.1, 0.2), negative_angles=(-0.1, -0.2)
+            ),
+            "stiffness[1]",
+        ),
+        (
+            dict(
+                stiffness=(10.0, 20.0), hysteresis=(1.0, 1.0), positive_angles=(0.2, 0.1), negative_angles=(-0.1, -0.2)
+            ),
+            "positive_angles",
+        ),
+        (
+            dict(
+                stiffness=(10.0, 20.0), hysteresis=(1.0, 1.0), positive_angles=(0.1, 0.2), negative_angles=(-0.2, -0.1)
+            ),
+            "negative_angles",
+        ),
+        (
+            dict(stiffness=(10.0, 20.0), hysteresis=(1.0,), positive_angles=(0.1, 0.2), negative_angles=(-0.1, -0.2)),
+            "hysteresis",
+        ),
         (dict(stiffness=(10.0,), hysteresis=(-1.0,), positive_angles=(0.1,), negative_angles=(-0.1,)), "hysteresis[0]"),
     ],
 )

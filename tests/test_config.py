@@ -30,8 +30,10 @@ def test_toml_round_trip_of_the_default(tmp_path):
 
 def test_partial_user_file_is_merged_over_the_default(tmp_path):
     path = tmp_path / "partial.toml"
-    path.write_text("[driveline.inertia]\nflywheel = 0.25\n\n[clutch.D]\nstiffness = [100.0]\n"
-                    "hysteresis = [1.0]\npositive_angles = [0.3]\nnegative_angles = [-0.3]\n")
+    path.write_text(
+        "[driveline.inertia]\nflywheel = 0.25\n\n[clutch.D]\nstiffness = [100.0]\n"
+        "hysteresis = [1.0]\npositive_angles = [0.3]\nnegative_angles = [-0.3]\n"
+    )
     v = load_vehicle(path)
     assert v.driveline.inertia.flywheel == 0.25
     assert v.driveline.inertia.clutch_hub == 5.76e-3

@@ -16,8 +16,11 @@ def s_curve(x, lam):
 
 def pitchfork(x, lam):
     """x (lam - x^2) = 0 with a passive second unknown: branch point at lam = 0 on x = 0."""
-    return (np.array([x[0] * (lam - x[0] ** 2), x[1] - lam]),
-            np.array([[lam - 3 * x[0] ** 2, 0.0], [0.0, 1.0]]), np.array([x[0], -1.0]))
+    return (
+        np.array([x[0] * (lam - x[0] ** 2), x[1] - lam]),
+        np.array([[lam - 3 * x[0] ** 2, 0.0], [0.0, 1.0]]),
+        np.array([x[0], -1.0]),
+    )
 
 
 def circle(x, lam):
@@ -49,8 +52,9 @@ def test_detects_a_branch_point_on_the_trivial_branch():
 
 def test_leaving_the_bounds_stops_with_status_and_keeps_the_points():
     # the upper half circle from lam = -0.5 towards 2: the fold at lam = 1 turns it back
-    res = continue_branch(circle, np.array([math.sqrt(0.75)]), -0.5, 2.0,
-                          ContinuationOptions(lam_bounds=(-0.6, 2.0), max_steps=2000))
+    res = continue_branch(
+        circle, np.array([math.sqrt(0.75)]), -0.5, 2.0, ContinuationOptions(lam_bounds=(-0.6, 2.0), max_steps=2000)
+    )
     assert not res.success and res.status == 2
     assert "outside" in res.message
     assert res.lam.max() == pytest.approx(1.0, abs=1e-3)
@@ -66,9 +70,10 @@ def test_first_point_failure_is_reported_not_raised():
 
 def test_step_below_minimum_stops_with_a_message():
     def ending(x, lam):  # the branch x = sqrt(1 - lam) ends at lam = 1 (no continuation beyond)
-        return np.array([x[0] ** 2 - (1 - lam) ]), np.array([[2 * x[0]]]), np.array([1.0])
+        return np.array([x[0] ** 2 - (1 - lam)]), np.array([[2 * x[0]]]), np.array([1.0])
 
     opts = ContinuationOptions(ds=0.05, ds_min=1e-4, max_steps=1000)
+
     # a residual that is undefined past lam = 0.5 forces corrector failures
     def broken(x, lam):
         r, jx, jl = ending(x, lam)
@@ -83,7 +88,7 @@ def test_max_steps_and_callback_stop():
     res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, ContinuationOptions(max_steps=3))
     assert res.status == 1 and res.n_points == 4
     seen = []
-    res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, callback=lambda i, x, l: seen.append(i) or i >= 2)
+    res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, callback=lambda i, x, lam: seen.append(i) or i >= 2)
     assert res.status == -4 and seen == [0, 1, 2]
 
 
@@ -97,7 +102,7 @@ def test_keyboard_interrupt_keeps_the_points():
 
 
 def test_monitor_sign_change_is_located():
-    res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, monitors={"x-crossing": lambda x, l: x[0] - 0.5})
+    res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, monitors={"x-crossing": lambda x, lam: x[0] - 0.5})
     crossings = [p for p in res.special_points if p.kind == "x-crossing"]
     assert len(crossings) == 1
     assert crossings[0].lam == pytest.approx(-(0.5**3 - 0.5), abs=1e-5)
@@ -109,8 +114,16 @@ def test_decreasing_parameter_direction():
     assert len([p for p in res.special_points if p.kind == "fold"]) == 2
 
 
-@pytest.mark.parametrize("kw", [dict(ds=1.0, ds_max=0.5), dict(ds_min=0.0), dict(max_steps=0),
-                                dict(lam_bounds=(1.0, 0.0)), dict(param_weight=-1.0)])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(ds=1.0, ds_max=0.5),
+        dict(ds_min=0.0),
+        dict(max_steps=0),
+        dict(lam_bounds=(1.0, 0.0)),
+        dict(param_weight=-1.0),
+    ],
+)
 def test_invalid_options(kw):
     with pytest.raises(ModelError):
         ContinuationOptions(**kw)
@@ -123,11 +136,19 @@ def test_a_branch_that_keeps_turning_back_at_one_parameter_value_ends_with_statu
     from hbtool.solvers.continuation import STUCK_FOLDS
 
     def fun(x, lam):
-        return (np.array([lam - 1e-7 * np.sin(50.0 * x[0])]), np.array([[-5e-6 * np.cos(50.0 * x[0])]]),
-                np.array([1.0]))
+        return (
+            np.array([lam - 1e-7 * np.sin(50.0 * x[0])]),
+            np.array([[-5e-6 * np.cos(50.0 * x[0])]]),
+            np.array([1.0]),
+        )
 
-    res = continue_branch(fun, np.array([0.0]), 0.0, 1.0,
-                          ContinuationOptions(ds=0.01, ds_max=0.02, max_steps=5000, lam_bounds=(-1.0, 1.0)))
+    res = continue_branch(
+        fun,
+        np.array([0.0]),
+        0.0,
+        1.0,
+        ContinuationOptions(ds=0.01, ds_max=0.02, max_steps=5000, lam_bounds=(-1.0, 1.0)),
+    )
     assert res.status == -6 and not res.success
     assert "turning back" in res.message
     assert [p.kind for p in res.special_points][-STUCK_FOLDS:] == ["fold"] * STUCK_FOLDS

@@ -51,8 +51,9 @@ def numeric_reduction(case, k_c):
     mean6, _, _ = body_torques(case)
     f5 = t.T @ mean6
     r = dl.radius
-    p5 = np.array([[1.0, -1, 0, 0, 0], [0, 1, -1, 0, 0], [0, 0, r.unloaded_input, r.unloaded_gear, 0],
-                   [0, 0, 1, 0, -1]])
+    p5 = np.array(
+        [[1.0, -1, 0, 0, 0], [0, 1, -1, 0, 0], [0, 0, r.unloaded_input, r.unloaded_gear, 0], [0, 0, 1, 0, -1]]
+    )
     m5i = np.linalg.inv(m5)
     kstar = p5 @ m5i @ k5 @ np.linalg.pinv(p5)
     return kstar, p5 @ m5i @ f5, p5 @ m5i @ np.eye(5)[0], m5, k5, p5
@@ -60,8 +61,14 @@ def numeric_reduction(case, k_c):
 
 def cases(vehicle):
     """A few parameter sets: the paper's cases and a perturbed vehicle."""
-    other = load_vehicle(overrides=["driveline.inertia.flywheel=0.21", "driveline.inertia.unloaded_gear=8e-4",
-                                    "driveline.radius.engaged_output=0.052", "driveline.stiffness.axle=900"])
+    other = load_vehicle(
+        overrides=[
+            "driveline.inertia.flywheel=0.21",
+            "driveline.inertia.unloaded_gear=8e-4",
+            "driveline.radius.engaged_output=0.052",
+            "driveline.stiffness.axle=900",
+        ]
+    )
     return [vehicle.case("A", "wot"), vehicle.case("B", "coast"), other.case("C", "wot", 2500)]
 
 
@@ -93,13 +100,15 @@ def test_equations_of_motion_match_spec_eqs_38_42():
     te = sp.Symbol("T_E")
     kc, ki, kg, kv = s["k_C"], s["k_i"], s["k_g"], s["k_VE3"]
     riu, rou = s["R_iu"], s["R_ou"]
-    spec = sp.Matrix([
-        s["I_f"] * fdd + kc * (f - h) - te,
-        s["I_h"] * hdd - kc * f + (kc + ki) * h - ki * i,
-        s["I_ie2"] * idd - ki * h + (ki + kv + kg * riu**2) * i + kg * riu * rou * u - kv * v + s["T_D1"],
-        s["I_ou"] * udd + kg * riu * rou * i + kg * rou**2 * u - s["T_D2"],
-        s["I_VE3"] * vdd - kv * i + kv * v + s["T_D3"],
-    ])
+    spec = sp.Matrix(
+        [
+            s["I_f"] * fdd + kc * (f - h) - te,
+            s["I_h"] * hdd - kc * f + (kc + ki) * h - ki * i,
+            s["I_ie2"] * idd - ki * h + (ki + kv + kg * riu**2) * i + kg * riu * rou * u - kv * v + s["T_D1"],
+            s["I_ou"] * udd + kg * riu * rou * i + kg * rou**2 * u - s["T_D2"],
+            s["I_VE3"] * vdd - kv * i + kv * v + s["T_D3"],
+        ]
+    )
     assert (m.equations_of_motion() - spec).applyfunc(sp.expand).is_zero_matrix
 
 
@@ -113,8 +122,7 @@ def test_kstar_equals_numerical_reduction_of_6dof(vehicle, fn, k_c):
         sym = np.array(fn.k_star(*args), float).reshape(4, 4)
         # zero entries are exact zeros symbolically and round-off numerically
         np.testing.assert_allclose(sym, kstar, rtol=1e-12, atol=1e-13 * np.abs(kstar).max())
-        np.testing.assert_allclose(np.array(fn.t_mean(*args), float), tm5, rtol=1e-12,
-                                   atol=1e-13 * np.abs(tm5).max())
+        np.testing.assert_allclose(np.array(fn.t_mean(*args), float), tm5, rtol=1e-12, atol=1e-13 * np.abs(tm5).max())
         np.testing.assert_allclose(np.array(fn.t_force(*args), float), b, rtol=1e-12, atol=1e-13 * np.abs(b).max())
 
 
@@ -132,8 +140,15 @@ def mp_responses(case, k_c, omega, dps=40):
     q = {k: mp.mpf(v) for k, v in p.items()}
     re = q["R_ie"] / q["R_oe"]
     m6 = mp.diag([q["I_f"], q["I_h"], q["I_ie"], q["I_ou"], q["I_OG"], q["I_VE2"]])
-    p6 = mp.matrix([[1, -1, 0, 0, 0, 0], [0, 1, -1, 0, 0, 0], [0, 0, q["R_ie"], 0, q["R_oe"], 0],
-                    [0, 0, q["R_iu"], q["R_ou"], 0, 0], [0, 0, 0, 0, 1, -1]])
+    p6 = mp.matrix(
+        [
+            [1, -1, 0, 0, 0, 0],
+            [0, 1, -1, 0, 0, 0],
+            [0, 0, q["R_ie"], 0, q["R_oe"], 0],
+            [0, 0, q["R_iu"], q["R_ou"], 0, 0],
+            [0, 0, 0, 0, 1, -1],
+        ]
+    )
     k6 = p6.T * mp.diag([q["k_C"], q["k_i"], q["k_g"], q["k_g"], q["k_VE2"]]) * p6
     f6 = mp.matrix([q["T_M"], 0, -q["T_Di"], q["T_Du"], q["T_Do"], q["T_DVE2"]])
     t = mp.zeros(6, 5)
@@ -204,6 +219,7 @@ def test_rederived_model_matches_cached_functions(fn):
     base = crit.case_parameters(load_vehicle().case("A", "wot"))
     args = [base[n] * rng.uniform(0.5, 2.0, 50) for n in crit.SIX_DOF_PARAMETERS]
     w = rng.uniform(50.0, 800.0, 50)
+
     def stacked(values):
         return np.stack(np.broadcast_arrays(*(np.asarray(v, float) for v in values)))
 
@@ -211,8 +227,9 @@ def test_rederived_model_matches_cached_functions(fn):
         a = stacked(getattr(new, name)(*args))
         b = stacked(getattr(fn, name)(*args))
         np.testing.assert_allclose(a, b, rtol=1e-13, atol=0)
-    np.testing.assert_allclose(stacked(new.d_alt_numerator(*args, w)), stacked(fn.d_alt_numerator(*args, w)),
-                               rtol=1e-13)
+    np.testing.assert_allclose(
+        stacked(new.d_alt_numerator(*args, w)), stacked(fn.d_alt_numerator(*args, w)), rtol=1e-13
+    )
     np.testing.assert_allclose(new.d_alt_denominator(*args, w), fn.d_alt_denominator(*args, w), rtol=1e-13)
 
 
@@ -226,13 +243,18 @@ def test_sign_conventions_wot_statics(vehicle):
     dl, dr = case.driveline, case.drags
     re, ru = dl.engaged_ratio, dl.unloaded_ratio
     # the drags balance the engine (spec eq. 27a), so the statics below are exact
-    assert case.torque.mean - dr.input_shaft - re * dr.output_shaft - ru * dr.unloaded_gear - re * dr.vehicle \
+    assert (
+        case.torque.mean - dr.input_shaft - re * dr.output_shaft - ru * dr.unloaded_gear - re * dr.vehicle
         == pytest.approx(0.0, abs=1e-9)
+    )
     res = crit.evaluate_criterion(crit.criterion_inputs(case))
     k_c = 1838.0
-    expected = [case.torque.mean / k_c, case.torque.mean / dl.input_shaft_stiffness,
-                dr.unloaded_gear / (dl.mesh.stiffness * dl.radius.unloaded_gear),
-                re * dr.vehicle / (re**2 * dl.axle_stiffness)]
+    expected = [
+        case.torque.mean / k_c,
+        case.torque.mean / dl.input_shaft_stiffness,
+        dr.unloaded_gear / (dl.mesh.stiffness * dl.radius.unloaded_gear),
+        re * dr.vehicle / (re**2 * dl.axle_stiffness),
+    ]
     np.testing.assert_allclose(res.d_mean, expected, rtol=1e-10)
     assert res.d_mean[2] > 0
     assert float(res.d53_mean) > 0.5 * dl.mesh.backlash
@@ -429,13 +451,16 @@ def test_bad_input_raises(vehicle):
         crit.evaluate_criterion(crit.criterion_inputs(case), crit.CriterionOptions(harmonics=9))
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--vary", "rpm", "--range", "3000:1000"], "LO < HI"),
-    (["--vary", "speed", "--range", "1:2"], "unknown criterion parameter"),
-    (["--vary", "drag_ratio", "--range", "-2:3"], "must be >= 0"),
-    (["--vary", "unloaded_inertia_ratio", "--range=-1:2"], "multiple must be > 0"),
-    (["--vary", "rpm", "--range", "600:6000", "--clutch-stiffness", "0"], "--clutch-stiffness"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--vary", "rpm", "--range", "3000:1000"], "LO < HI"),
+        (["--vary", "speed", "--range", "1:2"], "unknown criterion parameter"),
+        (["--vary", "drag_ratio", "--range", "-2:3"], "must be >= 0"),
+        (["--vary", "unloaded_inertia_ratio", "--range=-1:2"], "multiple must be > 0"),
+        (["--vary", "rpm", "--range", "600:6000", "--clutch-stiffness", "0"], "--clutch-stiffness"),
+    ],
+)
 def test_cli_bad_input_exit_3(capsys, argv, message):
     assert main(["criterion", *argv]) == 3
     err = capsys.readouterr().err.strip()

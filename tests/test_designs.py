@@ -15,12 +15,22 @@ DATA = Path(__file__).parent / "data"
 
 
 def test_grid_expands_to_the_cartesian_product_with_full_configs():
-    study = parse_study({
-        "study": {"conditions": ["wot", "coast"], "rpm": [1000.0, 2000.0]},
-        "variant": [{"name": "A", "clutch": "A"}],
-        "grid": [{"name": "Ak", "clutch": "A", "vary": {"clutch.A.stiffness[3]": [900.0, 1800.0],
-                                                         "clutch.A.hysteresis[3]": {"range": [20.0, 30.0], "count": 3}}}],
-    })
+    study = parse_study(
+        {
+            "study": {"conditions": ["wot", "coast"], "rpm": [1000.0, 2000.0]},
+            "variant": [{"name": "A", "clutch": "A"}],
+            "grid": [
+                {
+                    "name": "Ak",
+                    "clutch": "A",
+                    "vary": {
+                        "clutch.A.stiffness[3]": [900.0, 1800.0],
+                        "clutch.A.hysteresis[3]": {"range": [20.0, 30.0], "count": 3},
+                    },
+                }
+            ],
+        }
+    )
     assert study.variants[0] == "A" and len(study.variants) == 1 + 2 * 3
     assert len(study.cases) == 2 * len(study.variants)
     c = next(c for c in study.cases if c.parameters == {"clutch.A.stiffness[3]": 900.0, "clutch.A.hysteresis[3]": 25.0})
@@ -36,9 +46,16 @@ def test_bad_study_file_lists_every_problem_before_any_work():
         load_study(DATA / "bad_study.toml")
     msg = str(err.value)
     assert "8 problems" in msg
-    for needle in ("unknown key 'colour'", "rpm must be [lo, hi]", "harmonics must be an integer >= 1",
-                   "unknown key 'typo'", "count must be an integer >= 1", "positive_angles must be non-decreasing",
-                   "unknown clutch 'Z'", "duplicate variant name 'A-bad-stages'"):
+    for needle in (
+        "unknown key 'colour'",
+        "rpm must be [lo, hi]",
+        "harmonics must be an integer >= 1",
+        "unknown key 'typo'",
+        "count must be an integer >= 1",
+        "positive_angles must be non-decreasing",
+        "unknown clutch 'Z'",
+        "duplicate variant name 'A-bad-stages'",
+    ):
         assert needle in msg, needle
 
 

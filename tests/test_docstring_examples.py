@@ -8,7 +8,11 @@ import pytest
 
 import hbtool
 
-MODULES = sorted(m.name for m in pkgutil.walk_packages(hbtool.__path__, "hbtool.") if ".cli.commands." not in m.name and not m.name.endswith("__main__"))
+MODULES = sorted(
+    m.name
+    for m in pkgutil.walk_packages(hbtool.__path__, "hbtool.")
+    if ".cli.commands." not in m.name and not m.name.endswith("__main__")
+)
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -31,8 +31,9 @@ def test_torque_series_evaluation():
     expected = 10 + 2 * np.cos(w * t + 0.3) + np.cos(2 * w * t - 1.0)
     np.testing.assert_allclose(tq(t, w), expected)
     a, b = tq.cos_sin()
-    np.testing.assert_allclose(10 + a[0] * np.cos(w * t) + b[0] * np.sin(w * t) + a[1] * np.cos(2 * w * t)
-                               + b[1] * np.sin(2 * w * t), expected)
+    np.testing.assert_allclose(
+        10 + a[0] * np.cos(w * t) + b[0] * np.sin(w * t) + a[1] * np.cos(2 * w * t) + b[1] * np.sin(2 * w * t), expected
+    )
 
 
 def test_wot_drag_torques_match_the_spec(vehicle):
@@ -42,7 +43,9 @@ def test_wot_drag_torques_match_the_spec(vehicle):
     assert d.unloaded_gear == pytest.approx(1.352, abs=0.0005)
     assert d.vehicle == pytest.approx(162.60, abs=0.005)
     dl = vehicle.driveline
-    input_referred = d.input_shaft + dl.engaged_ratio * (d.output_shaft + d.vehicle) + dl.unloaded_ratio * d.unloaded_gear
+    input_referred = (
+        d.input_shaft + dl.engaged_ratio * (d.output_shaft + d.vehicle) + dl.unloaded_ratio * d.unloaded_gear
+    )
     assert input_referred == pytest.approx(168.9, rel=1e-12)
     assert dl.engaged_ratio * d.vehicle == pytest.approx(125.48, abs=0.005)
 
@@ -65,9 +68,13 @@ def test_coast_drags_default_and_literal(vehicle):
     assert lit.input_shaft > 0 and lit.vehicle > 0
 
 
-MAP = ["condition.wot.torque=map", "condition.wot.map.rpm=[1000, 3000]", "condition.wot.map.mean=[150, 190]",
-       "condition.wot.map.amplitudes=[[200, 100], [300, 120]]",
-       "condition.wot.map.phases=[[3.1, -2.5], [-3.1, -2.4]]"]
+MAP = [
+    "condition.wot.torque=map",
+    "condition.wot.map.rpm=[1000, 3000]",
+    "condition.wot.map.mean=[150, 190]",
+    "condition.wot.map.amplitudes=[[200, 100], [300, 120]]",
+    "condition.wot.map.phases=[[3.1, -2.5], [-3.1, -2.4]]",
+]
 
 
 def test_default_torque_is_held_constant_over_speed(vehicle):
@@ -90,8 +97,9 @@ def test_torque_map_interpolates_complex_amplitudes_and_rebalances_drags():
     case = v.case("A", "wot", 1000)
     d = case.drags
     dl = v.driveline
-    assert d.input_shaft + dl.engaged_ratio * (d.output_shaft + d.vehicle) + dl.unloaded_ratio * d.unloaded_gear \
-        == pytest.approx(150.0)
+    assert d.input_shaft + dl.engaged_ratio * (
+        d.output_shaft + d.vehicle
+    ) + dl.unloaded_ratio * d.unloaded_gear == pytest.approx(150.0)
     assert case.at_rpm(3000).torque.mean == pytest.approx(190.0)
 
 

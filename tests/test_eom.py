@@ -26,15 +26,23 @@ def test_stiffness_matrix_matches_eq4(vehicle):
     dl = vehicle.driveline
     r = dl.radius
     kc, ki, kg, kv = 1838.0, 1.0e4, 2.7e8, 663.0
-    expected = np.array([
-        [kc, -kc, 0, 0, 0, 0],
-        [-kc, kc + ki, -ki, 0, 0, 0],
-        [0, -ki, ki + kg * (r.unloaded_input**2 + r.engaged_input**2), kg * r.unloaded_input * r.unloaded_gear,
-         kg * r.engaged_input * r.engaged_output, 0],
-        [0, 0, kg * r.unloaded_input * r.unloaded_gear, kg * r.unloaded_gear**2, 0, 0],
-        [0, 0, kg * r.engaged_input * r.engaged_output, 0, kg * r.engaged_output**2 + kv, -kv],
-        [0, 0, 0, 0, -kv, kv],
-    ])
+    expected = np.array(
+        [
+            [kc, -kc, 0, 0, 0, 0],
+            [-kc, kc + ki, -ki, 0, 0, 0],
+            [
+                0,
+                -ki,
+                ki + kg * (r.unloaded_input**2 + r.engaged_input**2),
+                kg * r.unloaded_input * r.unloaded_gear,
+                kg * r.engaged_input * r.engaged_output,
+                0,
+            ],
+            [0, 0, kg * r.unloaded_input * r.unloaded_gear, kg * r.unloaded_gear**2, 0, 0],
+            [0, 0, kg * r.engaged_input * r.engaged_output, 0, kg * r.engaged_output**2 + kv, -kv],
+            [0, 0, 0, 0, -kv, kv],
+        ]
+    )
     np.testing.assert_allclose(stiffness_matrix(dl), expected, rtol=1e-12, atol=1e-9)
 
 
@@ -56,8 +64,9 @@ def test_relative_system_reproduces_the_absolute_equations(vehicle, clutch, cond
         torque[0] = m.case.torque(t, w)
         torque += m.case.drags.body_torques()
         thetadd = np.linalg.solve(m.mass_abs, -p.T @ f - m.damping_abs @ thetadot + torque)
-        np.testing.assert_allclose(sys.acceleration(t, d, ddot, w), p @ thetadd, rtol=1e-9,
-                                   atol=1e-9 * np.abs(p @ thetadd).max())
+        np.testing.assert_allclose(
+            sys.acceleration(t, d, ddot, w), p @ thetadd, rtol=1e-9, atol=1e-9 * np.abs(p @ thetadd).max()
+        )
         # adding a rigid rotation changes nothing in d
         r = rigid_body_mode(m.case.driveline)
         np.testing.assert_allclose(p @ (theta + 7.0 * r), d, atol=1e-15)
@@ -65,8 +74,9 @@ def test_relative_system_reproduces_the_absolute_equations(vehicle, clutch, cond
 
 def _static_mesh_deflection(model, index):
     force = model.system.excitation.mean[index]
-    law = model.system.elements[[e.name for e in model.system.elements].index(
-        "engaged_mesh" if index == 2 else "unloaded_mesh")].law
+    law = model.system.elements[
+        [e.name for e in model.system.elements].index("engaged_mesh" if index == 2 else "unloaded_mesh")
+    ].law
     return brentq(lambda r: law(np.array([r]), np.array([0.0]))[0][0] - force, -1e-2, 1e-2, xtol=1e-16)
 
 

@@ -2,6 +2,7 @@
 of the three branches, Hill vs monodromy on the continued orbits, and the frc CLI."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,18 +15,18 @@ from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
 from hbtool.solvers.stability import monodromy_multipliers
 
-from pathlib import Path
-
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 F, ZETA2, ALPHA = 0.18, 0.05, 0.1
 
 
 def single_harmonic_folds():
     """Folds of [(1 - w^2 + 3/4 alpha X)^2 + (c w)^2] X = F^2 in w, X = A^2 (independent algebra)."""
+
     def g(v):
         x, w = v
         k = 1 - w**2 + 0.75 * ALPHA * x
         return [(k**2 + (ZETA2 * w) ** 2) * x - F**2, k**2 + (ZETA2 * w) ** 2 + 2 * k * 0.75 * ALPHA * x]
+
     return sorted(fsolve(g, guess, xtol=1e-12)[1] for guess in ([8.0, 1.27], [1.3, 1.12]))
 
 
@@ -37,8 +38,13 @@ def duffing():
 
 def trace(system, h):
     prob = HBProblem(system, h)
-    return prob, continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
-                                   ContinuationOptions(ds=0.05, ds_max=0.2, locate_tol=1e-9))
+    return prob, continue_periodic(
+        FrequencyParameter(prob),
+        linear_guess(prob, 0.5),
+        0.5,
+        1.6,
+        ContinuationOptions(ds=0.05, ds_max=0.2, locate_tol=1e-9),
+    )
 
 
 def test_one_harmonic_folds_equal_the_single_harmonic_balance(duffing):
@@ -55,8 +61,8 @@ def test_multi_harmonic_branch_stability_and_folds(duffing):
     assert len(folds) == 2
     lo, hi = sorted(p.index for p in folds)
     # outer branches stable, the middle one (between the two turning points) unstable
-    assert br.stable[: lo + 1].all() and br.stable[hi + 1:].all()
-    assert not br.stable[lo + 1: hi + 1].any()
+    assert br.stable[: lo + 1].all() and br.stable[hi + 1 :].all()
+    assert not br.stable[lo + 1 : hi + 1].any()
     # higher harmonics move the folds of this weakly nonlinear oscillator by well under 1 %
     np.testing.assert_allclose(sorted(p.lam for p in folds), single_harmonic_folds(), rtol=1e-2)
     # Hill and monodromy agree on the leading multiplier on each of the three branches
@@ -107,8 +113,14 @@ def test_frc_convergence_control_in_h_when_the_problem_does_not_fix_it(duffing):
     from hbtool.solvers.hb.residual import HBProblem
 
     prob = HBProblem(duffing, 17)
-    fine = continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
-                             ContinuationOptions(ds=0.05, ds_max=0.2), stability=False)
+    fine = continue_periodic(
+        FrequencyParameter(prob),
+        linear_guess(prob, 0.5),
+        0.5,
+        1.6,
+        ContinuationOptions(ds=0.05, ds_max=0.2),
+        stability=False,
+    )
     folds = sorted(p.lam for p in res.branch.special_points if p.kind == "fold")
     folds_fine = sorted(p.lam for p in fine.special_points if p.kind == "fold")
     np.testing.assert_allclose(folds, folds_fine, rtol=1e-4)
@@ -128,8 +140,15 @@ def test_state_callback_stops_the_branch_where_the_solution_leaves_a_regime(duff
         seen.append((lam, amplitude(x)))
         return amplitude(x) > 1.0
 
-    br = continue_periodic(FrequencyParameter(prob), linear_guess(prob, 0.5), 0.5, 1.6,
-                           ContinuationOptions(ds=0.05, ds_max=0.2), stability=False, state_callback=leave)
+    br = continue_periodic(
+        FrequencyParameter(prob),
+        linear_guess(prob, 0.5),
+        0.5,
+        1.6,
+        ContinuationOptions(ds=0.05, ds_max=0.2),
+        stability=False,
+        state_callback=leave,
+    )
     assert br.status == -4 and "callback" in br.message
     assert len(seen) == br.lam.size
     amps = [amplitude(prob.reduce(c)) for c in br.coefficients]

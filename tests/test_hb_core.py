@@ -157,7 +157,7 @@ def test_condensed_and_full_solutions_agree():
     for condense in (True, False):
         p = HBProblem(sysm, 9, 128, condense=condense)
         x0 = np.zeros(p.n_unknowns)
-        r = newton(lambda x, j: p.residual(x, 1.3, j)[:2], x0, p.scale, p.force_scale(x0, 1.3), tol=1e-12)
+        r = newton(lambda x, j, p=p: p.residual(x, 1.3, j)[:2], x0, p.scale, p.force_scale(x0, 1.3), tol=1e-12)
         assert r.success, r.message
         sols.append(p.expand(r.x, 1.3))
     assert np.abs(sols[0] - sols[1]).max() < 1e-10 * np.abs(sols[1]).max()

@@ -31,8 +31,10 @@ def test_driveline_jacobian_matches_finite_differences_at_a_physical_state():
     om = model.firing_omega
     _, jac, dom = p.residual(x, om)
     h = 1e-6 * np.repeat(s.dof_scale[p.retained], p.basis.n_coef)
-    cols = [(p.residual(x + h[i] * e, om, False)[0] - p.residual(x - h[i] * e, om, False)[0]) / (2 * h[i])
-            for i, e in enumerate(np.eye(x.size))]
+    cols = [
+        (p.residual(x + h[i] * e, om, False)[0] - p.residual(x - h[i] * e, om, False)[0]) / (2 * h[i])
+        for i, e in enumerate(np.eye(x.size))
+    ]
     jfd = np.array(cols).T
     scale = np.abs(jac).max(axis=1, keepdims=True)
     assert np.max(np.abs(jac - jfd) / scale) < 1e-5

@@ -46,7 +46,7 @@ def test_preconditioner_is_the_exact_inverse_on_its_coarse_level():
     x = RNG.normal(size=p.n_unknowns) * 0.6
     _, jac, _ = p.residual(x, 1.1)
     v = RNG.normal(size=x.size)
-    exact = jacobian_operator(p, x, 1.1, coarse_harmonics=6)          # H_c = H: the dense LU itself
+    exact = jacobian_operator(p, x, 1.1, coarse_harmonics=6)  # H_c = H: the dense LU itself
     np.testing.assert_allclose(exact.precondition(jac @ v), v, rtol=1e-9, atol=1e-9)
     d, info = exact.solve(jac @ v)
     assert info == 0 and np.allclose(d, v, atol=1e-6)
@@ -66,8 +66,9 @@ def test_newton_krylov_finds_the_dense_newton_solution(monkeypatch):
     free = solve_periodic(sysm, 1.1, linear_solver="krylov", **kw)
     assert direct.success and free.success, (direct.message, free.message)
     assert all("krylov" in st["stage"] for st in free.stages)
-    np.testing.assert_allclose(free.coefficients, direct.coefficients, rtol=0,
-                               atol=1e-8 * np.abs(direct.coefficients).max())
+    np.testing.assert_allclose(
+        free.coefficients, direct.coefficients, rtol=0, atol=1e-8 * np.abs(direct.coefficients).max()
+    )
 
 
 def test_newton_krylov_records_gmres_work_and_auto_switches_by_size(monkeypatch):
@@ -79,10 +80,10 @@ def test_newton_krylov_records_gmres_work_and_auto_switches_by_size(monkeypatch)
     from hbtool.solvers.hb import solve as solve_module
 
     n = HBProblem(sysm, 9, 256).n_unknowns
-    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n)          # this problem is "large"
+    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n)  # this problem is "large"
     auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
     assert auto.success and all("krylov" in st["stage"] for st in auto.stages)
-    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n + 1)      # now it is not
+    monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n + 1)  # now it is not
     auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
     assert auto.success and not any("krylov" in st["stage"] for st in auto.stages)
 
@@ -93,9 +94,13 @@ def test_newton_krylov_takes_the_least_norm_step_on_a_free_mean_position():
     from hbtool.eom.elements import Backlash
     from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 
-    free_mass = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[0.0]],
-                                 elements=(Backlash([1.0], 10.0, 5.0, "tanh", 100.0),),
-                                 excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+    free_mass = MechanicalSystem(
+        mass=[[1.0]],
+        damping=[[0.1]],
+        stiffness=[[0.0]],
+        elements=(Backlash([1.0], 10.0, 5.0, "tanh", 100.0),),
+        excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]),
+    )
     kw = dict(harmonics=5, samples=64, tol=1e-9)
     direct = solve_periodic(free_mass, 1.0, linear_solver="direct", **kw)
     free = solve_periodic(free_mass, 1.0, linear_solver="krylov", **kw)

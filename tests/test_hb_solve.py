@@ -94,8 +94,14 @@ def test_warm_start_accepts_any_number_of_harmonics():
 
 def test_convergence_control_reports_the_harmonics_it_needed():
     sysm = _sdof(0.02, 1.0, TanhFriction(np.ones(1), 0.05, 0.01), 0.1)
-    res = converge_harmonics(sysm, 1.0, lambda s: _half_range(_hb_samples(s)), rtol=1e-3,
-                             harmonics=(4, 8, 16, 32), initial=np.array([[0.0, 0.5, 0.0]]))
+    res = converge_harmonics(
+        sysm,
+        1.0,
+        lambda s: _half_range(_hb_samples(s)),
+        rtol=1e-3,
+        harmonics=(4, 8, 16, 32),
+        initial=np.array([[0.0, 0.5, 0.0]]),
+    )
     assert res.converged, res.message
     assert res.solution.harmonics == res.harmonics_tried[-1]
     assert res.changes[-1] < 1e-3 and (len(res.changes) < 2 or not res.changes[-2] < 1e-3)

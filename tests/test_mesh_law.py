@@ -25,8 +25,13 @@ def test_exact_law_is_continuous_at_the_flanks():
 
 @pytest.mark.parametrize("s", [1e7, 1e10])
 def test_tanh_law_approaches_exact_away_from_flanks(s):
-    r = np.concatenate([np.linspace(-4e-4, -B / 2 - 50 / s, 50), np.linspace(-B / 2 + 50 / s, B / 2 - 50 / s, 50),
-                        np.linspace(B / 2 + 50 / s, 4e-4, 50)])
+    r = np.concatenate(
+        [
+            np.linspace(-4e-4, -B / 2 - 50 / s, 50),
+            np.linspace(-B / 2 + 50 / s, B / 2 - 50 / s, 50),
+            np.linspace(B / 2 + 50 / s, 4e-4, 50),
+        ]
+    )
     f_t, k_t = mesh_force(r, K, B, "tanh", s)
     f_e, k_e = mesh_force(r, K, B, "exact")
     np.testing.assert_allclose(f_t, f_e, atol=K * 1e-12)
@@ -36,8 +41,9 @@ def test_tanh_law_approaches_exact_away_from_flanks(s):
 def test_tanh_law_derivative_against_finite_differences():
     s = 1e7
     rng = np.random.default_rng(0)
-    r = np.concatenate([B / 2 + rng.uniform(-3 / s, 3 / s, 20), -B / 2 + rng.uniform(-3 / s, 3 / s, 20),
-                        rng.uniform(-3e-4, 3e-4, 20)])
+    r = np.concatenate(
+        [B / 2 + rng.uniform(-3 / s, 3 / s, 20), -B / 2 + rng.uniform(-3 / s, 3 / s, 20), rng.uniform(-3e-4, 3e-4, 20)]
+    )
     _, k = mesh_force(r, K, B, "tanh", s)
     h = 1e-12
     fd = (mesh_force(r + h, K, B, "tanh", s)[0] - mesh_force(r - h, K, B, "tanh", s)[0]) / (2 * h)

@@ -29,23 +29,34 @@ def test_other_examples_load(name):
 def test_every_problem_is_listed_at_once():
     data = {
         "system": {"mass": [[1.0, 0.0], [0.0, 1.0]], "stiffness": [[1.0]], "springs": 3},
-        "nonlinearity": [{"type": "quartic_spring", "direction": [1.0, 0.0]},
-                         {"type": "backlash", "direction": [1.0], "stiffness": 5.0, "gap": 0.5}],
+        "nonlinearity": [
+            {"type": "quartic_spring", "direction": [1.0, 0.0]},
+            {"type": "backlash", "direction": [1.0], "stiffness": 5.0, "gap": 0.5},
+        ],
         "forcing": {"cos": [0.1]},
         "continuation": {"omega_start": 1.0},
     }
     with pytest.raises(ConfigError) as err:
         problem_from_dict(data)
     msg = str(err.value)
-    for needle in ("unknown key system.springs", "system.stiffness must be 2 x 2", "nonlinearity[0].type",
-                   "nonlinearity[1].direction", "forcing.cos", "missing continuation.omega_end"):
+    for needle in (
+        "unknown key system.springs",
+        "system.stiffness must be 2 x 2",
+        "nonlinearity[0].type",
+        "nonlinearity[1].direction",
+        "forcing.cos",
+        "missing continuation.omega_end",
+    ):
         assert needle in msg, needle
 
 
 def test_bad_element_value_names_it():
-    data = {"system": {"mass": [[1.0]], "stiffness": [[1.0]]},
-            "nonlinearity": [{"type": "tanh_friction", "direction": [1.0], "force": 0.05, "eps": -1.0}],
-            "forcing": {"cos": [0.1]}, "continuation": {"omega_start": 0.9, "omega_end": 1.1}}
+    data = {
+        "system": {"mass": [[1.0]], "stiffness": [[1.0]]},
+        "nonlinearity": [{"type": "tanh_friction", "direction": [1.0], "force": 0.05, "eps": -1.0}],
+        "forcing": {"cos": [0.1]},
+        "continuation": {"omega_start": 0.9, "omega_end": 1.1},
+    }
     with pytest.raises(ConfigError, match=r"nonlinearity\[0\]: tanh_friction_0.eps must be > 0"):
         problem_from_dict(data)
 

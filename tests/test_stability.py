@@ -14,8 +14,9 @@ from hbtool.solvers.stability import hill_floquet, monodromy_multipliers
 
 
 def duffing(force=0.18):
-    return MechanicalSystem([[1.0]], [[0.05]], [[1.0]], (CubicSpring([1.0], 0.1),),
-                            HarmonicExcitation([0.0], [[force]], [[0.0]]))
+    return MechanicalSystem(
+        [[1.0]], [[0.05]], [[1.0]], (CubicSpring([1.0], 0.1),), HarmonicExcitation([0.0], [[force]], [[0.0]])
+    )
 
 
 def test_linear_oscillator_exponents_are_analytic():
@@ -38,8 +39,9 @@ def _flow(sysm, omega, y0, periods=1):
     def rhs(t, y):
         return [y[1], float(sysm.acceleration(t, y[:1], y[1:], omega)[0])]
 
-    return solve_ivp(rhs, (0, 2 * math.pi / omega * periods), y0, method="DOP853", rtol=1e-12, atol=1e-13,
-                     dense_output=True)
+    return solve_ivp(
+        rhs, (0, 2 * math.pi / omega * periods), y0, method="DOP853", rtol=1e-12, atol=1e-13, dense_output=True
+    )
 
 
 def periodic_orbit(sysm, omega, guess):
@@ -61,8 +63,10 @@ def hill_on_orbit(sysm, omega, sol, h=12, n=64):
 BRANCHES_1_2 = ([1.363, 2.552], [-1.483, 2.072], [-0.413, 0.070])
 
 
-@pytest.mark.parametrize("omega, guess", [(0.8, [0.5, 0.0]), (1.4, [-0.3, 0.0]), (1.2, BRANCHES_1_2[0]),
-                                          (1.2, BRANCHES_1_2[1]), (1.2, BRANCHES_1_2[2])])
+@pytest.mark.parametrize(
+    "omega, guess",
+    [(0.8, [0.5, 0.0]), (1.4, [-0.3, 0.0]), (1.2, BRANCHES_1_2[0]), (1.2, BRANCHES_1_2[1]), (1.2, BRANCHES_1_2[2])],
+)
 def test_hill_agrees_with_monodromy_on_duffing_orbits(omega, guess):
     sysm = duffing()
     y0, sol = periodic_orbit(sysm, omega, guess)

@@ -10,15 +10,14 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary, sweep_system
 from hbtool.config import load_vehicle
+from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_CODES
-from hbtool.solvers.hb.solve import solve_periodic
-from hbtool.analysis.sweep import sweep_system
-from hbtool.eom.driveline import driveline_model
-from hbtool.solvers.hb.post import orbit
 from hbtool.results.metrics import driveline_mesh_metrics
+from hbtool.solvers.hb.post import orbit
+from hbtool.solvers.hb.solve import solve_periodic
 
 FAST = SweepOptions(harmonics=32, stability=True, stability_harmonics=8, check_points=2)
 
@@ -77,13 +76,22 @@ def test_sweep_dataset_schema_and_netcdf_round_trip(short_sweep, tmp_path):
 
 def test_summary_keys(short_sweep):
     s = sweep_summary(short_sweep.dataset)
-    for key in ("points", "rpm_min", "rpm_max", "converged_fraction", "status", "message", "bifurcations",
-                "rattle", "wall_time_s"):
+    for key in (
+        "points",
+        "rpm_min",
+        "rpm_max",
+        "converged_fraction",
+        "status",
+        "message",
+        "bifurcations",
+        "rattle",
+        "wall_time_s",
+    ):
         assert key in s
     assert set(s["rattle"]) == {"engaged", "unloaded"}
     assert s["rpm_min"] == pytest.approx(1700.0) and s["rpm_max"] == pytest.approx(1800.0)
     assert s["harmonics"] == 32 and s["harmonics_used"] == [32]
-    assert s["unstable"] == []   # stable everywhere on this stretch
+    assert s["unstable"] == []  # stable everywhere on this stretch
 
 
 def test_unstable_bands_follow_the_branch_past_a_fold():
@@ -92,11 +100,17 @@ def test_unstable_bands_follow_the_branch_past_a_fold():
     from hbtool.analysis.sweep import unstable_bands
 
     up = np.linspace(1000.0, 1100.0, 6)
-    rpm = np.concatenate([up, up[::-1][1:] + 0.5])        # out on the stable branch, back on the unstable one
+    rpm = np.concatenate([up, up[::-1][1:] + 0.5])  # out on the stable branch, back on the unstable one
     mu = np.concatenate([np.full(6, 0.8), np.full(5, 1.3)])
-    mu[5] = 1.0                                            # the fold itself
-    ds = xr.Dataset({"max_multiplier": ("point", mu), "stable": ("point", mu < 1.0 + 1e-6),
-                     "converged": ("point", np.ones(mu.size, bool))}, coords={"rpm": ("point", rpm)})
+    mu[5] = 1.0  # the fold itself
+    ds = xr.Dataset(
+        {
+            "max_multiplier": ("point", mu),
+            "stable": ("point", mu < 1.0 + 1e-6),
+            "converged": ("point", np.ones(mu.size, bool)),
+        },
+        coords={"rpm": ("point", rpm)},
+    )
     bands = unstable_bands(ds)
     assert len(bands) == 1
     assert bands[0]["rpm_from"] == pytest.approx(1000.5) and bands[0]["rpm_to"] == pytest.approx(1080.5)
@@ -113,20 +127,28 @@ def test_interrupt_keeps_the_points(vehicle):
         if len(calls) == 3:
             raise KeyboardInterrupt
 
-    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1800.0, SweepOptions(harmonics=32, stability=False,
-                                                                          check_points=0), progress=progress)
+    res = sweep_case(
+        vehicle.case("B", "wot"),
+        1700.0,
+        1800.0,
+        SweepOptions(harmonics=32, stability=False, check_points=0),
+        progress=progress,
+    )
     assert res.status == "interrupted"
     assert res.dataset.sizes["point"] >= 2
     assert res.dataset["rpm"].values[0] == pytest.approx(1700.0)
 
 
-@pytest.mark.parametrize("kw, match", [
-    (dict(harmonics=0), "harmonics"),
-    (dict(harmonics=16, samples=10), "samples"),
-    (dict(friction_rate=0.0), "friction_rate"),
-    (dict(contact_width=-1.0), "contact_width"),
-    (dict(bridge_steps=()), "bridge_steps"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        (dict(harmonics=0), "harmonics"),
+        (dict(harmonics=16, samples=10), "samples"),
+        (dict(friction_rate=0.0), "friction_rate"),
+        (dict(contact_width=-1.0), "contact_width"),
+        (dict(bridge_steps=()), "bridge_steps"),
+    ],
+)
 def test_bad_options(kw, match):
     with pytest.raises(ModelError, match=match):
         SweepOptions(**kw)
@@ -144,8 +166,24 @@ def run_cli(*args):
 
 def test_cli_sweep_json_plot_and_netcdf(tmp_path):
     out, png = tmp_path / "s.nc", tmp_path / "s.png"
-    r = run_cli("sweep", "--clutch", "C", "--condition", "wot", "--rpm", "1750:1800", "--harmonics", "32",
-                "--check-points", "0", "--json", "--out", str(out), "--plot", str(png))
+    r = run_cli(
+        "sweep",
+        "--clutch",
+        "C",
+        "--condition",
+        "wot",
+        "--rpm",
+        "1750:1800",
+        "--harmonics",
+        "32",
+        "--check-points",
+        "0",
+        "--json",
+        "--out",
+        str(out),
+        "--plot",
+        str(png),
+    )
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["status"] == "complete" and s["points"] >= 2 and s["converged_fraction"] == 1.0
@@ -153,8 +191,9 @@ def test_cli_sweep_json_plot_and_netcdf(tmp_path):
     assert out.stat().st_size > 0 and png.stat().st_size > 0
 
 
-@pytest.mark.parametrize("args", [("--rpm", "0:1000"), ("--rpm", "2000:1000"), ("--rpm", "abc"),
-                                  ("--harmonics", "0"), ("--clutch", "Z")])
+@pytest.mark.parametrize(
+    "args", [("--rpm", "0:1000"), ("--rpm", "2000:1000"), ("--rpm", "abc"), ("--harmonics", "0"), ("--clutch", "Z")]
+)
 def test_cli_sweep_bad_input(args):
     r = run_cli("sweep", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
@@ -166,8 +205,13 @@ def test_sweep_that_stops_early_keeps_and_saves_its_points(vehicle, tmp_path):
 
     from hbtool.analysis.sweep import SWEEP_CONTINUATION
 
-    opt = SweepOptions(harmonics=32, stability=False, check_points=0, max_segments=1,
-                       continuation=replace(SWEEP_CONTINUATION, max_steps=2))
+    opt = SweepOptions(
+        harmonics=32,
+        stability=False,
+        check_points=0,
+        max_segments=1,
+        continuation=replace(SWEEP_CONTINUATION, max_steps=2),
+    )
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1800.0, opt)
     assert res.status == "partial" and not res.success
     assert "segments used up" in res.message
@@ -183,18 +227,40 @@ def test_sweep_that_stops_early_keeps_and_saves_its_points(vehicle, tmp_path):
 def test_grid_codes_follow_segments_and_mark_gaps():
     from hbtool.analysis.rattle_map import NO_SOLUTION, grid_codes
 
-    ds = xr.Dataset({"impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 2]], np.int8)),
-                     "segment": (("point",), np.array([0, 0, 1, 1]))},
-                    coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])})
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 2]], np.int8)),
+            "segment": (("point",), np.array([0, 0, 1, 1])),
+        },
+        coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])},
+    )
     c = grid_codes(ds, np.array([990.0, 1040.0, 1060.0, 1150.0, 1240.0, 1290.0, 1400.0]))
     assert list(c[:, 1]) == [NO_SOLUTION, 0, 1, NO_SOLUTION, 1, 2, NO_SOLUTION]
 
 
 def test_cli_map_json_netcdf_plot(tmp_path):
     out, png = tmp_path / "m.nc", tmp_path / "m.png"
-    r = run_cli("map", "--clutch", "C", "--rpm", "1750:1800", "--vary", "driveline.inertia.flywheel",
-                "--range", "0.15:0.2", "--values", "2", "--harmonics", "32", "--no-stability", "--json",
-                "--out", str(out), "--plot", str(png))
+    r = run_cli(
+        "map",
+        "--clutch",
+        "C",
+        "--rpm",
+        "1750:1800",
+        "--vary",
+        "driveline.inertia.flywheel",
+        "--range",
+        "0.15:0.2",
+        "--values",
+        "2",
+        "--harmonics",
+        "32",
+        "--no-stability",
+        "--json",
+        "--out",
+        str(out),
+        "--plot",
+        str(png),
+    )
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["values"] == [0.15, 0.2] and s["status"] == ["complete", "complete"]
@@ -204,9 +270,14 @@ def test_cli_map_json_netcdf_plot(tmp_path):
     assert png.stat().st_size > 0
 
 
-@pytest.mark.parametrize("args", [("--vary", "driveline.inertia.flywheel", "--range=-1:0.2"),
-                                  ("--vary", "no.such.key", "--range", "1:2"),
-                                  ("--vary", "driveline.inertia.flywheel", "--range", "0.2:0.1")])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("--vary", "driveline.inertia.flywheel", "--range=-1:0.2"),
+        ("--vary", "no.such.key", "--range", "1:2"),
+        ("--vary", "driveline.inertia.flywheel", "--range", "0.2:0.1"),
+    ],
+)
 def test_cli_map_bad_input_before_any_sweep(args):
     r = run_cli("map", "--rpm", "1750:1800", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
@@ -222,8 +293,13 @@ def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
     from hbtool.solvers.hb.residual import HBProblem
 
     g = 5e-5
-    sysm = MechanicalSystem(np.eye(1), np.zeros((1, 1)), np.eye(1), (Backlash(np.ones(1), 1e3, g),),
-                            HarmonicExcitation(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1))))
+    sysm = MechanicalSystem(
+        np.eye(1),
+        np.zeros((1, 1)),
+        np.eye(1),
+        (Backlash(np.ones(1), 1e3, g),),
+        HarmonicExcitation(np.zeros(1), np.zeros((1, 1)), np.zeros((1, 1))),
+    )
     prob = HBProblem(sysm, harmonics=4, samples=64)
 
     def orbit(mean, amp):
@@ -232,12 +308,12 @@ def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
         return prob.reduce(c)
 
     c = IMPACT_LAW_CLEARANCE * g
-    assert not _impacting(prob, orbit(g + 1e-7, 5e-8), IMPACT_LAW_CLEARANCE)      # pressed on the drive flank
-    assert not _impacting(prob, orbit(g, 0.5 * c), IMPACT_LAW_CLEARANCE)          # grazing
-    assert _impacting(prob, orbit(g, 2 * c), IMPACT_LAW_CLEARANCE)                 # single-sided rattle
-    assert _impacting(prob, orbit(0.0, 1.2 * g), IMPACT_LAW_CLEARANCE)             # double-sided
-    assert _impacting(prob, orbit(-g, 2 * c), IMPACT_LAW_CLEARANCE)                # coast flank
-    assert not _impacting(prob, orbit(0.0, 0.5 * g), IMPACT_LAW_CLEARANCE)         # free flight
+    assert not _impacting(prob, orbit(g + 1e-7, 5e-8), IMPACT_LAW_CLEARANCE)  # pressed on the drive flank
+    assert not _impacting(prob, orbit(g, 0.5 * c), IMPACT_LAW_CLEARANCE)  # grazing
+    assert _impacting(prob, orbit(g, 2 * c), IMPACT_LAW_CLEARANCE)  # single-sided rattle
+    assert _impacting(prob, orbit(0.0, 1.2 * g), IMPACT_LAW_CLEARANCE)  # double-sided
+    assert _impacting(prob, orbit(-g, 2 * c), IMPACT_LAW_CLEARANCE)  # coast flank
+    assert not _impacting(prob, orbit(0.0, 0.5 * g), IMPACT_LAW_CLEARANCE)  # free flight
 
 
 def test_spot_checks_spread_over_engine_speed_not_over_points():
@@ -311,20 +387,26 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
     assert res.success, res.message
     ds = res.dataset
-    assert calls[1] == (1750.0, pytest.approx(1730.0))     # the back-trace from the range end
+    assert calls[1] == (1750.0, pytest.approx(1730.0))  # the back-trace from the range end
     rpm = ds["rpm"].values
     assert rpm[0] == pytest.approx(1700.0) and rpm[-1] == pytest.approx(1750.0)
-    assert np.all(np.diff(rpm) > 0)                         # in sweep order, 1730 r/min once
-    assert json.loads(ds.attrs["gaps_rpm"]) == []           # the bridge's gap is covered
+    assert np.all(np.diff(rpm) > 0)  # in sweep order, 1730 r/min once
+    assert json.loads(ds.attrs["gaps_rpm"]) == []  # the bridge's gap is covered
 
 
 def _fake_branch(lam, arc, specials=()):
     from types import SimpleNamespace
 
     lam = np.asarray(lam, float)
-    return SimpleNamespace(lam=lam, coefficients=np.zeros((lam.size, 6, 3)), stable=np.ones(lam.size, bool),
-                           floquet=(None,) * lam.size, message="m", special_points=tuple(specials),
-                           result=SimpleNamespace(residual_norm=np.zeros(lam.size), arclength=np.asarray(arc, float)))
+    return SimpleNamespace(
+        lam=lam,
+        coefficients=np.zeros((lam.size, 6, 3)),
+        stable=np.ones(lam.size, bool),
+        floquet=(None,) * lam.size,
+        message="m",
+        special_points=tuple(specials),
+        result=SimpleNamespace(residual_norm=np.zeros(lam.size), arclength=np.asarray(arc, float)),
+    )
 
 
 def test_a_segment_starting_at_the_last_speed_held_does_not_repeat_it():
@@ -341,7 +423,7 @@ def test_a_segment_starting_at_the_last_speed_held_does_not_repeat_it():
     rpm = np.concatenate(acc.rpm)
     assert rpm.tolist() == [1000.0, 1010.0, 1020.0, 1030.0, 1040.0]
     assert np.concatenate(acc.arc).tolist() == [0.0, 1.0, 2.0, 2.5, 3.0]
-    assert acc.specials[0].index == 2 and rpm[acc.specials[0].index] == 1020.0   # bracket 1020-1030
+    assert acc.specials[0].index == 2 and rpm[acc.specials[0].index] == 1020.0  # bracket 1020-1030
     # a bridge's new segment (a different speed) keeps its first point
     acc.add_branch(_fake_branch([1050.0, 1060.0], [0.0, 1.0]))
     assert np.concatenate(acc.rpm).tolist()[-2:] == [1050.0, 1060.0]
@@ -352,9 +434,15 @@ def test_unstable_bands_do_not_run_across_gaps_or_dropped_points():
 
     rpm = np.array([1000.0, 1005.0, 1010.0, 1050.0, 1055.0, 1060.0, 1065.0])
     mu = np.array([1.2, 1.2, 1.2, 1.2, 1.2, np.nan, 1.2])
-    ds = xr.Dataset({"max_multiplier": ("point", mu), "stable": ("point", np.zeros(7, bool)),
-                     "converged": ("point", np.ones(7, bool))}, coords={"rpm": ("point", rpm)},
-                    attrs={"gaps_rpm": "[[1010.0, 1050.0]]"})
+    ds = xr.Dataset(
+        {
+            "max_multiplier": ("point", mu),
+            "stable": ("point", np.zeros(7, bool)),
+            "converged": ("point", np.ones(7, bool)),
+        },
+        coords={"rpm": ("point", rpm)},
+        attrs={"gaps_rpm": "[[1010.0, 1050.0]]"},
+    )
     bands = [(b["rpm_from"], b["rpm_to"]) for b in unstable_bands(ds)]
     # the bridged gap 1010-1050 and the point without a multiplier (1060) break the branch
     assert bands == [(1000.0, 1010.0), (1050.0, 1055.0), (1065.0, 1065.0)]

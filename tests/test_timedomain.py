@@ -17,8 +17,17 @@ from hbtool.exceptions import ModelError
 from hbtool.results.timeseries import to_dataset, write_netcdf
 from hbtool.solvers import timedomain as td
 
-ISSUE_KEYS = {"clutch", "condition", "rpm", "periodic", "period_multiple", "engaged", "unloaded",
-              "periods_simulated", "wall_time_s"}
+ISSUE_KEYS = {
+    "clutch",
+    "condition",
+    "rpm",
+    "periodic",
+    "period_multiple",
+    "engaged",
+    "unloaded",
+    "periods_simulated",
+    "wall_time_s",
+}
 MESH_KEYS = {"pp_accel", "pp_disp", "min_disp", "max_disp", "impact", "impacts_per_period"}
 
 # a damped 2-DOF linear system forced at two harmonics of omega
@@ -50,8 +59,9 @@ def _analytic(t: np.ndarray):
 
 def test_linear_steady_state_matches_analytic_response():
     sys_ = _linear_system()
-    res = td.simulate_steady_state(sys_, OMEGA, rtol=1e-10, periodicity_tol=1e-8, samples_per_period=128,
-                                   max_periods=400)
+    res = td.simulate_steady_state(
+        sys_, OMEGA, rtol=1e-10, periodicity_tol=1e-8, samples_per_period=128, max_periods=400
+    )
     assert res.success and res.status == "periodic" and res.period_multiple == 1
     q_ref, qdd_ref = _analytic(res.t)
     amp = np.max(np.abs(q_ref - q_ref.mean(axis=1, keepdims=True)))
@@ -63,8 +73,14 @@ def test_linear_steady_state_matches_analytic_response():
 def test_static_solution_leaves_the_backlash_and_balances_the_mean_force():
     # mass 1 joined to mass 2 through a backlash; mass 2 grounded by a linear spring
     el = Backlash(np.array([1.0, -1.0]), stiffness=1e4, gap=1e-3)
-    sys_ = MechanicalSystem(np.eye(2), np.zeros((2, 2)), np.diag([0.0, 100.0]), (el,),
-                            HarmonicExcitation([5.0, 0.0], [], []), dof_scale=[1e-3, 1e-2])
+    sys_ = MechanicalSystem(
+        np.eye(2),
+        np.zeros((2, 2)),
+        np.diag([0.0, 100.0]),
+        (el,),
+        HarmonicExcitation([5.0, 0.0], [], []),
+        dof_scale=[1e-3, 1e-2],
+    )
     q = td.static_solution(sys_)  # starts inside the free play, where Newton alone is singular
     assert q[1] == pytest.approx(5.0 / 100.0, rel=1e-10)
     assert q[0] - q[1] == pytest.approx(1e-3 + 5.0 / 1e4, rel=1e-10)
@@ -77,8 +93,9 @@ PERIOD_BOUNCE = 4 * GAP / V0 + 2 * math.pi * math.sqrt(1.0 / KC)  # two flights 
 
 def _bouncer() -> MechanicalSystem:
     el = Backlash(np.array([1.0]), stiffness=KC, gap=GAP)
-    return MechanicalSystem(np.eye(1), np.zeros((1, 1)), np.zeros((1, 1)), (el,),
-                            HarmonicExcitation([0.0], [], []), dof_scale=[GAP])
+    return MechanicalSystem(
+        np.eye(1), np.zeros((1, 1)), np.zeros((1, 1)), (el,), HarmonicExcitation([0.0], [], []), dof_scale=[GAP]
+    )
 
 
 def test_free_vibration_across_backlash_conserves_energy_and_closes_the_orbit():
@@ -99,8 +116,9 @@ def test_free_vibration_across_backlash_conserves_energy_and_closes_the_orbit():
 
 def test_validator_reports_drift_of_a_wrong_orbit():
     sys_ = _bouncer()
-    wrong = td.validate_orbit(sys_, 1.05 * 2 * math.pi / PERIOD_BOUNCE, [0.0], [V0], periods=2,
-                              rtol=1e-10, samples_per_period=256)
+    wrong = td.validate_orbit(
+        sys_, 1.05 * 2 * math.pi / PERIOD_BOUNCE, [0.0], [V0], periods=2, rtol=1e-10, samples_per_period=256
+    )
     assert wrong.success and wrong.max_drift > 0.1
 
 
@@ -111,12 +129,21 @@ def test_validator_against_reference_time_histories():
     q_ref, _ = _analytic(t)
     h = 1e-7 * 2 * math.pi / OMEGA
     qd_ref = (_analytic(t + h)[0] - _analytic(t - h)[0]) / (2 * h)
-    val = td.validate_orbit(sys_, OMEGA, q_ref[:, 0], qd_ref[:, 0], periods=2, reference=(q_ref, qd_ref),
-                            rtol=1e-10, samples_per_period=n_s)
+    val = td.validate_orbit(
+        sys_, OMEGA, q_ref[:, 0], qd_ref[:, 0], periods=2, reference=(q_ref, qd_ref), rtol=1e-10, samples_per_period=n_s
+    )
     assert val.reference_drift.shape == (2,)
     assert val.max_drift < 1e-5
-    off = td.validate_orbit(sys_, OMEGA, q_ref[:, 0] + 0.01, qd_ref[:, 0], periods=2, reference=(q_ref, qd_ref),
-                            rtol=1e-10, samples_per_period=n_s)
+    off = td.validate_orbit(
+        sys_,
+        OMEGA,
+        q_ref[:, 0] + 0.01,
+        qd_ref[:, 0],
+        periods=2,
+        reference=(q_ref, qd_ref),
+        rtol=1e-10,
+        samples_per_period=n_s,
+    )
     assert off.reference_drift[0] >= 0.01 - 1e-9
 
 
@@ -131,10 +158,16 @@ def test_finite_time_blow_up_is_a_failed_result_not_an_exception():
 
 @pytest.mark.parametrize(
     "kw, match",
-    [({"rtol": 0.0}, "rtol"), ({"rtol": 0.5}, "rtol"), ({"atol": -1e-6}, "atol"),
-     ({"periodicity_tol": 0.0}, "periodicity_tol"), ({"periodicity_tol": float("nan")}, "periodicity_tol"),
-     ({"samples_per_period": 4}, "samples_per_period"), ({"max_periods": 1}, "max_periods"),
-     ({"method": "euler"}, "method")],
+    [
+        ({"rtol": 0.0}, "rtol"),
+        ({"rtol": 0.5}, "rtol"),
+        ({"atol": -1e-6}, "atol"),
+        ({"periodicity_tol": 0.0}, "periodicity_tol"),
+        ({"periodicity_tol": float("nan")}, "periodicity_tol"),
+        ({"samples_per_period": 4}, "samples_per_period"),
+        ({"max_periods": 1}, "max_periods"),
+        ({"method": "euler"}, "method"),
+    ],
 )
 def test_bad_options_raise_model_error(kw, match):
     with pytest.raises(ModelError, match=match):
@@ -142,10 +175,8 @@ def test_bad_options_raise_model_error(kw, match):
 
 
 def test_dataset_is_netcdf_safe(tmp_path):
-    res = td.simulate_steady_state(_linear_system(), OMEGA, rtol=1e-8, periodicity_tol=1e-5,
-                                   samples_per_period=64)
-    ds = to_dataset(res, system=_linear_system(), label="linear",
-                    metrics={"m": {"pp_disp": 1.0, "impact": "none"}})
+    res = td.simulate_steady_state(_linear_system(), OMEGA, rtol=1e-8, periodicity_tol=1e-5, samples_per_period=64)
+    ds = to_dataset(res, system=_linear_system(), label="linear", metrics={"m": {"pp_disp": 1.0, "impact": "none"}})
     assert ds["q"].dims == ("dof", "time") and ds["time"].attrs["units"] == "s"
     path = write_netcdf(ds, tmp_path / "sub" / "r.nc")
     back = xr.open_dataset(path, engine="scipy")
@@ -163,9 +194,24 @@ def _cli(capsys, *argv):
 def test_cli_simulate_json_keys(capsys, tmp_path):
     # a short, loose run of clutch B at WOT (no impacts in the steady state): checks the
     # interface, not the physics (too few periods to be periodic)
-    code, out = _cli(capsys, "--clutch", "B", "--condition", "wot", "--rpm", "1800", "--json",
-                     "--max-periods", "2", "--samples-per-period", "64", "--rtol", "1e-4",
-                     "--out", str(tmp_path / "b.nc"))
+    code, out = _cli(
+        capsys,
+        "--clutch",
+        "B",
+        "--condition",
+        "wot",
+        "--rpm",
+        "1800",
+        "--json",
+        "--max-periods",
+        "2",
+        "--samples-per-period",
+        "64",
+        "--rtol",
+        "1e-4",
+        "--out",
+        str(tmp_path / "b.nc"),
+    )
     assert code == 0
     data = json.loads(out.out)
     assert ISSUE_KEYS <= set(data)
@@ -178,8 +224,13 @@ def test_cli_simulate_json_keys(capsys, tmp_path):
 
 @pytest.mark.parametrize(
     "argv, match",
-    [(["--clutch", "Z"], "unknown clutch"), (["--rpm", "-1800"], "rpm"), (["--rtol", "5"], "rtol"),
-     (["--periodicity-tol", "-1"], "periodicity_tol"), (["--samples-per-period", "2"], "samples_per_period")],
+    [
+        (["--clutch", "Z"], "unknown clutch"),
+        (["--rpm", "-1800"], "rpm"),
+        (["--rtol", "5"], "rtol"),
+        (["--periodicity-tol", "-1"], "periodicity_tol"),
+        (["--samples-per-period", "2"], "samples_per_period"),
+    ],
 )
 def test_cli_bad_input_exit_3(capsys, argv, match):
     code, out = _cli(capsys, *argv)
@@ -229,8 +280,9 @@ def test_validate_orbit_on_the_driveline_reports_mesh_metrics():
 
     model = driveline_model(load_vehicle().case("B", "wot"))
     s = model.system
-    val = td.validate_orbit(s, model.firing_omega, td.static_solution(s), np.zeros(5), periods=1,
-                            rtol=1e-5, samples_per_period=64)
+    val = td.validate_orbit(
+        s, model.firing_omega, td.static_solution(s), np.zeros(5), periods=1, rtol=1e-5, samples_per_period=64
+    )
     assert val.success and set(val.contact_metrics) == {"engaged_mesh", "unloaded_mesh"}
     assert val.max_drift > 1e-2  # the static state is not on the periodic orbit
     assert val.window.q.shape == (5, 64)
@@ -240,8 +292,25 @@ def test_tolerance_check_flags_a_steady_state_that_moves_under_tighter_tolerance
     """At rtol 1e-4 the tiny unloaded-pair acceleration of C-WOT (about 1 m/s^2) is mostly
     integration error: 100x tighter tolerances move it by tens of per cent, and the check
     says so; the deflections barely move."""
-    code = main(["simulate", "--clutch", "C", "--condition", "wot", "--rpm", "1800", "--rtol", "1e-4",
-                 "--periodicity-tol", "1e-2", "--samples-per-period", "512", "--check-tolerance", "--json"])
+    code = main(
+        [
+            "simulate",
+            "--clutch",
+            "C",
+            "--condition",
+            "wot",
+            "--rpm",
+            "1800",
+            "--rtol",
+            "1e-4",
+            "--periodicity-tol",
+            "1e-2",
+            "--samples-per-period",
+            "512",
+            "--check-tolerance",
+            "--json",
+        ]
+    )
     out = json.loads(capsys.readouterr().out)
     assert code == 0
     tc = out["tolerance_check"]
@@ -252,8 +321,13 @@ def test_tolerance_check_flags_a_steady_state_that_moves_under_tighter_tolerance
 
 
 def test_refine_steady_state_rejects_a_factor_that_does_not_tighten():
-    osc = MechanicalSystem(mass=[[1.0]], damping=[[0.5]], stiffness=[[4.0]], elements=(),
-                           excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    osc = MechanicalSystem(
+        mass=[[1.0]],
+        damping=[[0.5]],
+        stiffness=[[4.0]],
+        elements=(),
+        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]),
+    )
     res = td.simulate_steady_state(osc, 1.0, samples_per_period=64, chunk_periods=2)
     with pytest.raises(ModelError, match="factor"):
         td.refine_steady_state(osc, res, factor=0.5)

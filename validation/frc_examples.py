@@ -77,9 +77,14 @@ def duffing(lines):
     save_figure(frc_plot(res.dataset), OUT / "frc_duffing.png")
     folds = sorted(p.lam for p in br.special_points if p.kind == "fold")
     sh = single_harmonic_folds()
-    lines += ["## 1. Duffing oscillator", "",
-              f"HB (H = {br.harmonics}, N = {br.samples}): {br.message}, {br.lam.size} points, {t_hb:.1f} s.", "",
-              "| fold | HB H=9 | single-harmonic balance | difference |", "|---|---|---|---|"]
+    lines += [
+        "## 1. Duffing oscillator",
+        "",
+        f"HB (H = {br.harmonics}, N = {br.samples}): {br.message}, {br.lam.size} points, {t_hb:.1f} s.",
+        "",
+        "| fold | HB H=9 | single-harmonic balance | difference |",
+        "|---|---|---|---|",
+    ]
     for f_hb, f_sh in zip(folds, sh):
         lines.append(f"| {'lower' if f_hb < 1.2 else 'upper'} | {f_hb:.5f} | {f_sh:.5f} | {f_hb - f_sh:+.2e} |")
     # time-domain up/down sweep with the state carried over
@@ -99,27 +104,41 @@ def duffing(lines):
     jump_up = grid[int(np.argmax(-np.diff(up)))]
     jump_down = grid[int(np.argmax(-np.diff(down))) + 1] if np.any(np.diff(down) < -0.3) else math.nan
     dw = grid[1] - grid[0]
-    lines += ["", f"Time-domain sweep (steps of {dw:.3f} rad/s, state carried over): the upward sweep drops from the "
-              f"upper branch between w = {jump_up:.3f} and {jump_up + dw:.3f} (HB upper fold {folds[1]:.4f}); "
-              f"the downward sweep jumps up between w = {jump_down - dw:.3f} and {jump_down:.3f} "
-              f"(HB lower fold {folds[0]:.4f}).", ""]
+    lines += [
+        "",
+        f"Time-domain sweep (steps of {dw:.3f} rad/s, state carried over): the upward sweep drops from the "
+        f"upper branch between w = {jump_up:.3f} and {jump_up + dw:.3f} (HB upper fold {folds[1]:.4f}); "
+        f"the downward sweep jumps up between w = {jump_down - dw:.3f} and {jump_down:.3f} "
+        f"(HB lower fold {folds[0]:.4f}).",
+        "",
+    ]
     ok_up = jump_up <= folds[1] <= jump_up + dw
     ok_down = jump_down - dw <= folds[0] <= jump_down
-    lines.append(f"Jumps bracket the HB folds: upward {'yes' if ok_up else 'NO'}, downward {'yes' if ok_down else 'NO'}.")
+    lines.append(
+        f"Jumps bracket the HB folds: upward {'yes' if ok_up else 'NO'}, downward {'yes' if ok_down else 'NO'}."
+    )
     # Hill vs monodromy
-    lines += ["", "| point | w | branch | Hill max abs(mu) | monodromy max abs(mu) | difference | stable (Hill / monodromy) |",
-              "|---|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "| point | w | branch | Hill max abs(mu) | monodromy max abs(mu) | difference | stable (Hill / monodromy) |",
+        "|---|---|---|---|---|---|---|",
+    ]
     fi = sorted(p.index for p in br.special_points if p.kind == "fold")
-    picks = [(fi[0] // 2, "lower-frequency stable"), ((fi[0] + fi[1]) // 2, "middle"),
-             ((fi[1] + br.lam.size) // 2, "upper-frequency stable")]
+    picks = [
+        (fi[0] // 2, "lower-frequency stable"),
+        ((fi[0] + fi[1]) // 2, "middle"),
+        ((fi[1] + br.lam.size) // 2, "upper-frequency stable"),
+    ]
     worst = 0.0
     for i, label in picks:
         q0, v0 = state_at_zero(br, i)
         mono = monodromy_multipliers(system, br.omega[i], q0, v0, rtol=1e-11)
         d = abs(br.floquet[i].max_multiplier - mono.max_multiplier)
         worst = max(worst, d)
-        lines.append(f"| {i} | {br.lam[i]:.4f} | {label} | {br.floquet[i].max_multiplier:.6f} | "
-                     f"{mono.max_multiplier:.6f} | {d:.1e} | {br.floquet[i].stable} / {mono.stable} |")
+        lines.append(
+            f"| {i} | {br.lam[i]:.4f} | {label} | {br.floquet[i].max_multiplier:.6f} | "
+            f"{mono.max_multiplier:.6f} | {d:.1e} | {br.floquet[i].stable} / {mono.stable} |"
+        )
     lines += ["", f"Largest Hill-monodromy difference of the leading multiplier: {worst:.1e} (target 1e-3).", ""]
 
 
@@ -130,12 +149,17 @@ def unilateral(lines):
     t_hb = time.perf_counter() - t0
     br = res.branch
     save_figure(frc_plot(res.dataset), OUT / "frc_unilateral.png")
-    lines += ["## 2. 2DOF chain with a unilateral spring", "",
-              f"HB (H = {br.harmonics}, N = {br.samples}, contact law softplus-smoothed over "
-              f"{res.contact_smoothing:g} x gap): {br.message}, {br.lam.size} points, "
-              f"{br.result.n_rejected} rejected steps, {t_hb:.1f} s.", "",
-              "| bifurcation | w | bracket | stable before / after (Hill) | stable before / after (monodromy) | "
-              "leading multiplier after (Hill / monodromy) |", "|---|---|---|---|---|---|"]
+    lines += [
+        "## 2. 2DOF chain with a unilateral spring",
+        "",
+        f"HB (H = {br.harmonics}, N = {br.samples}, contact law softplus-smoothed over "
+        f"{res.contact_smoothing:g} x gap): {br.message}, {br.lam.size} points, "
+        f"{br.result.n_rejected} rejected steps, {t_hb:.1f} s.",
+        "",
+        "| bifurcation | w | bracket | stable before / after (Hill) | stable before / after (monodromy) | "
+        "leading multiplier after (Hill / monodromy) |",
+        "|---|---|---|---|---|---|",
+    ]
     smooth_system = with_laws(system, res.problem.elements)  # monodromy of the same (smoothed) law
     agree = 0
     for p in br.special_points:
@@ -147,17 +171,24 @@ def unilateral(lines):
         hill = (br.floquet[i].stable, br.floquet[min(i + 1, br.lam.size - 1)].stable)
         mono = (row[0].stable, row[1].stable)
         agree += hill == mono
-        lines.append(f"| {p.kind} | {p.lam:.5f} | [{p.bracket[0]:.5f}, {p.bracket[1]:.5f}] | {hill[0]} / {hill[1]} | "
-                     f"{mono[0]} / {mono[1]} | {br.floquet[min(i + 1, br.lam.size - 1)].max_multiplier:.4f} / "
-                     f"{row[1].max_multiplier:.4f} |")
-    lines += ["", f"Stability verdicts on both sides of each bifurcation agree between Hill and monodromy in "
-              f"{agree} of {len(br.special_points)} cases.", ""]
-    lines += ["Folds against the contact smoothing width (relative to the gap):", "",
-              "| width | folds |", "|---|---|"]
+        lines.append(
+            f"| {p.kind} | {p.lam:.5f} | [{p.bracket[0]:.5f}, {p.bracket[1]:.5f}] | {hill[0]} / {hill[1]} | "
+            f"{mono[0]} / {mono[1]} | {br.floquet[min(i + 1, br.lam.size - 1)].max_multiplier:.4f} / "
+            f"{row[1].max_multiplier:.4f} |"
+        )
+    lines += [
+        "",
+        f"Stability verdicts on both sides of each bifurcation agree between Hill and monodromy in "
+        f"{agree} of {len(br.special_points)} cases.",
+        "",
+    ]
+    lines += ["Folds against the contact smoothing width (relative to the gap):", "", "| width | folds |", "|---|---|"]
     for width in (1e-2, 3e-3, 1e-3):
         r = frequency_response(system, sweep, contact_smoothing=width, stability=False)
-        lines.append(f"| {width:g} | {', '.join(f'{p.lam:.5f}' for p in r.branch.special_points if p.kind == 'fold')} "
-                     f"({r.branch.message}) |")
+        lines.append(
+            f"| {width:g} | {', '.join(f'{p.lam:.5f}' for p in r.branch.special_points if p.kind == 'fold')} "
+            f"({r.branch.message}) |"
+        )
     lines.append("")
 
 
@@ -168,12 +199,19 @@ def backlash(lines):
     t_hb = time.perf_counter() - t0
     br = res.branch
     save_figure(frc_plot(res.dataset), OUT / "frc_backlash.png")
-    lines += ["## 3. 2DOF backlash chain", "",
-              f"HB (H = {br.harmonics}, N = {br.samples}, backlash softplus-smoothed over {res.contact_smoothing:g} x gap): "
-              f"{br.message}, {br.lam.size} points, {br.result.n_rejected} rejected steps, {t_hb:.1f} s; bifurcations: "
-              + (", ".join(f"{p.kind} at {p.lam:.4f}" for p in br.special_points) or "none") + ".", "",
-              "Time-domain spot checks (exact backlash law, from the HB state, to a periodic steady state):", "",
-              "| w | HB (max-min)/2 of q1 | TD | difference | HB stable | TD periodic |", "|---|---|---|---|---|---|"]
+    lines += [
+        "## 3. 2DOF backlash chain",
+        "",
+        f"HB (H = {br.harmonics}, N = {br.samples}, backlash softplus-smoothed over {res.contact_smoothing:g} x gap): "
+        f"{br.message}, {br.lam.size} points, {br.result.n_rejected} rejected steps, {t_hb:.1f} s; bifurcations: "
+        + (", ".join(f"{p.kind} at {p.lam:.4f}" for p in br.special_points) or "none")
+        + ".",
+        "",
+        "Time-domain spot checks (exact backlash law, from the HB state, to a periodic steady state):",
+        "",
+        "| w | HB (max-min)/2 of q1 | TD | difference | HB stable | TD periodic |",
+        "|---|---|---|---|---|---|",
+    ]
     stable_idx = np.flatnonzero(br.stable)
     picks = stable_idx[np.linspace(0, stable_idx.size - 1, 10).astype(int)] if stable_idx.size >= 10 else stable_idx
     worst = 0.0
@@ -184,15 +222,21 @@ def backlash(lines):
         hb = half_pp(br, i)
         rel = abs(hb - td) / max(td, 1e-12)
         worst = max(worst, rel)
-        lines.append(f"| {br.lam[i]:.4f} | {hb:.5f} | {td:.5f} | {100 * rel:.2f} % | {br.stable[i]} | "
-                     f"{r.periodic} (x{r.period_multiple}) |")
+        lines.append(
+            f"| {br.lam[i]:.4f} | {hb:.5f} | {td:.5f} | {100 * rel:.2f} % | {br.stable[i]} | "
+            f"{r.periodic} (x{r.period_multiple}) |"
+        )
     lines += ["", f"Largest difference: {100 * worst:.2f} %.", ""]
 
 
 def main() -> None:
-    lines = ["# HB continuation of the generic examples (issue 5)", "",
-             "Generated by `validation/frc_examples.py`. Stability by Hill's method on every point; "
-             "monodromy multipliers from the variational equations integrated along the orbit (Radau).", ""]
+    lines = [
+        "# HB continuation of the generic examples (issue 5)",
+        "",
+        "Generated by `validation/frc_examples.py`. Stability by Hill's method on every point; "
+        "monodromy multipliers from the variational equations integrated along the orbit (Radau).",
+        "",
+    ]
     for part in (duffing, unilateral, backlash):
         part(lines)
         (OUT / "frc_examples.md").write_text("\n".join(lines) + "\n")

@@ -130,7 +130,7 @@ def duffing_branches(om: float, c: float = 0.05, a3: float = 0.1, f: float = 0.1
     """
     k = 1 - om**2
     e = 0.75 * a3
-    roots = np.roots([e**2, 2 * k * e, k**2 + (c * om) ** 2, -f**2])
+    roots = np.roots([e**2, 2 * k * e, k**2 + (c * om) ** 2, -(f**2)])
     out = []
     for r in sorted(x.real for x in roots if abs(x.imag) < 1e-9 and x.real > 0):
         s = k + e * r
@@ -154,8 +154,11 @@ def linear_section() -> list[str]:
     m = np.array([[2.0, 0.3], [0.3, 1.0]])
     k = np.array([[3.0, -1.0], [-1.0, 1.5]])
     c = 0.02 * k + 0.01 * m
-    exc = HarmonicExcitation(np.array([0.2, -0.1]), np.array([[1.0, 0.0], [0.0, 0.3], [0.1, 0.1]]),
-                             np.array([[0.0, 0.5], [0.2, 0.0], [0.0, 0.0]]))
+    exc = HarmonicExcitation(
+        np.array([0.2, -0.1]),
+        np.array([[1.0, 0.0], [0.0, 0.3], [0.1, 0.1]]),
+        np.array([[0.0, 0.5], [0.2, 0.0], [0.0, 0.0]]),
+    )
     sysm = MechanicalSystem(m, c, k, (CubicSpring(np.array([1.0, 0.0]), 0.0),), exc)
     rows = []
     for om in (0.3, 0.9, 1.7):
@@ -167,29 +170,54 @@ def linear_section() -> list[str]:
             got = sol.coefficients[:, 2 * h - 1] - 1j * sol.coefficients[:, 2 * h]
             err = max(err, abs(got - ref).max() / abs(ref).max())
         rows.append((om, sol.status, f"{err:.1e}"))
-    return ["## Linear 2-DOF system, three forced harmonics plus a static load", "",
+    return (
+        [
+            "## Linear 2-DOF system, three forced harmonics plus a static load",
+            "",
             "HB (H = 5, zero-coefficient element so that condensation is exercised) against the analytic "
-            "FRF (K - (k w)^2 M + i k w C)^-1 F_k, k = 0..3.", ""] + table(rows, ["w", "status", "max relative error"]) + [""]
+            "FRF (K - (k w)^2 M + i k w C)^-1 F_k, k = 0..3.",
+            "",
+        ]
+        + table(rows, ["w", "status", "max relative error"])
+        + [""]
+    )
 
 
 def duffing_section() -> list[str]:
     sysm = sdof(0.05, 1.0, CubicSpring(np.ones(1), 0.1), 0.18)
     br = duffing_branches(1.2)
     assert len(br) == 3, "three coexisting single-harmonic branches expected at w = 1.2"
-    cases = [(0.8, "from rest", guess(0.0)), (1.0, "from rest", guess(0.0)), (1.4, "from rest", guess(0.0)),
-             (1.2, "low branch", br[0]), (1.2, "middle branch", br[1]), (1.2, "high branch", br[2])]
+    cases = [
+        (0.8, "from rest", guess(0.0)),
+        (1.0, "from rest", guess(0.0)),
+        (1.4, "from rest", guess(0.0)),
+        (1.2, "low branch", br[0]),
+        (1.2, "middle branch", br[1]),
+        (1.2, "high branch", br[2]),
+    ]
     hs = (1, 3, 5, 7, 9, 11, 13, 15)
     rows, conv = [], []
     for om, label, g in cases:
         t0 = time.perf_counter()
         ref_sol = solve_periodic(sysm, om, harmonics=25, initial=g, tol=1e-12)
         tb = time.perf_counter() - t0
-        y_hb = np.array([hb_samples(ref_sol)[0], HarmonicBasis(25, 51).synthesize(HarmonicBasis(25, 51).derivative(ref_sol.coefficients[0], om))[0]])
+        y_hb = np.array(
+            [
+                hb_samples(ref_sol)[0],
+                HarmonicBasis(25, 51).synthesize(HarmonicBasis(25, 51).derivative(ref_sol.coefficients[0], om))[0],
+            ]
+        )
         if label == "middle branch":
             y_guess, how = y_hb, "shooting from the HB state (unstable orbit)"
         else:
-            y_guess = long_run_end(sysm, om, 400, y0=y_hb * (1 + 1e-3)) if label != "from rest" else long_run_end(sysm, om, 400)
-            how = "shooting from the end of a 400-period run" + (" from rest" if label == "from rest" else " started 0.1 % off the HB state")
+            y_guess = (
+                long_run_end(sysm, om, 400, y0=y_hb * (1 + 1e-3))
+                if label != "from rest"
+                else long_run_end(sysm, om, 400)
+            )
+            how = "shooting from the end of a 400-period run" + (
+                " from rest" if label == "from rest" else " started 0.1 % off the HB state"
+            )
         t0 = time.perf_counter()
         y0, q_td, res = td_orbit(sysm, om, y_guess)
         tt = time.perf_counter() - t0
@@ -199,17 +227,50 @@ def duffing_section() -> list[str]:
             s = solve_periodic(sysm, om, harmonics=h, initial=ref_sol.coefficients, tol=1e-12)
             errs.append(abs(amp(hb_samples(s)) - a_td) / a_td if s.success else float("nan"))
         a_hb = amp(hb_samples(ref_sol))
-        rows.append((om, label, f"{a_td:.8f}", f"{a_hb:.8f}", f"{abs(a_hb - a_td) / a_td:.1e}", ref_sol.status,
-                     f"{tb * 1e3:.0f}", f"{tt * 1e3:.0f}", how, f"{res:.0e}"))
+        rows.append(
+            (
+                om,
+                label,
+                f"{a_td:.8f}",
+                f"{a_hb:.8f}",
+                f"{abs(a_hb - a_td) / a_td:.1e}",
+                ref_sol.status,
+                f"{tb * 1e3:.0f}",
+                f"{tt * 1e3:.0f}",
+                how,
+                f"{res:.0e}",
+            )
+        )
         conv.append([om, label] + [f"{e:.1e}" for e in errs])
-    out = ["## Duffing oscillator q'' + 0.05 q' + q + 0.1 q^3 = 0.18 cos(w t)", "",
-           "Amplitude = half the peak-to-peak range of q(t) on a common 4096-point grid of one period. HB at H = 25 (N = 4H+1 rounded to a "
-           "fast FFT length: exact AFT). The branch at w = 1.2 is selected by the initial guess of HB "
-           "(the three roots of the single-harmonic amplitude equation); 'from rest': HB from a zero guess; the time-domain orbit on the same branch is found by shooting.", ""]
-    out += table(rows, ["w", "branch", "TD amplitude", "HB amplitude", "rel. error", "HB status", "HB ms", "TD ms",
-                        "TD reference", "shooting residual"])
-    out += ["", "Relative amplitude error against the time-domain orbit versus H (exponential decay until the "
-            "time-domain accuracy floor ~1e-10 is reached):", ""]
+    out = [
+        "## Duffing oscillator q'' + 0.05 q' + q + 0.1 q^3 = 0.18 cos(w t)",
+        "",
+        "Amplitude = half the peak-to-peak range of q(t) on a common 4096-point grid of one period. HB at H = 25 (N = 4H+1 rounded to a "
+        "fast FFT length: exact AFT). The branch at w = 1.2 is selected by the initial guess of HB "
+        "(the three roots of the single-harmonic amplitude equation); 'from rest': HB from a zero guess; the time-domain orbit on the same branch is found by shooting.",
+        "",
+    ]
+    out += table(
+        rows,
+        [
+            "w",
+            "branch",
+            "TD amplitude",
+            "HB amplitude",
+            "rel. error",
+            "HB status",
+            "HB ms",
+            "TD ms",
+            "TD reference",
+            "shooting residual",
+        ],
+    )
+    out += [
+        "",
+        "Relative amplitude error against the time-domain orbit versus H (exponential decay until the "
+        "time-domain accuracy floor ~1e-10 is reached):",
+        "",
+    ]
     out += table(conv, ["w", "branch"] + [f"H={h}" for h in hs])
     return out + [""]
 
@@ -219,21 +280,36 @@ def friction_section() -> list[str]:
     rows, conv_rows = [], []
     for om in (0.9, 1.0, 1.1):
         t0 = time.perf_counter()
-        cc = converge_harmonics(sysm, om, output=lambda s: amp(hb_samples(s)), rtol=1e-3,
-                                harmonics=(4, 8, 16, 32, 64), initial=guess(0.5))
+        cc = converge_harmonics(
+            sysm, om, output=lambda s: amp(hb_samples(s)), rtol=1e-3, harmonics=(4, 8, 16, 32, 64), initial=guess(0.5)
+        )
         tb = time.perf_counter() - t0
         y_end = long_run_end(sysm, om, 300)
         y0, q_td, res = td_orbit(sysm, om, y_end)
         a_td = amp(q_td)
         sol = cc.solution
         a_hb = amp(hb_samples(sol))
-        rows.append((om, f"{a_td:.6f}", f"{a_hb:.6f}", f"{abs(a_hb - a_td) / a_td * 100:.3f} %", cc.converged,
-                     sol.harmonics, sol.samples, f"{tb:.2f}"))
+        rows.append(
+            (
+                om,
+                f"{a_td:.6f}",
+                f"{a_hb:.6f}",
+                f"{abs(a_hb - a_td) / a_td * 100:.3f} %",
+                cc.converged,
+                sol.harmonics,
+                sol.samples,
+                f"{tb:.2f}",
+            )
+        )
         conv_rows.append([om] + [f"H={h}: {abs(v - a_td) / a_td:.1e}" for h, v in zip(cc.harmonics_tried, cc.outputs)])
-    out = ["## Dry friction q'' + 0.02 q' + q + 0.05 tanh(q'/0.01) = 0.1 cos(w t)", "",
-           "Convergence control: H doubled from 4 until the amplitude changes by less than 0.1 % between two "
-           "levels; N from the sampling rule for nonsmooth laws (next power of two >= 16 H). TD: shooting from the "
-           "end of a 300-period DOP853 run from rest.", ""]
+    out = [
+        "## Dry friction q'' + 0.02 q' + q + 0.05 tanh(q'/0.01) = 0.1 cos(w t)",
+        "",
+        "Convergence control: H doubled from 4 until the amplitude changes by less than 0.1 % between two "
+        "levels; N from the sampling rule for nonsmooth laws (next power of two >= 16 H). TD: shooting from the "
+        "end of a 300-period DOP853 run from rest.",
+        "",
+    ]
     out += table(rows, ["w", "TD amplitude", "HB amplitude", "rel. error", "converged", "H needed", "N", "HB s"])
     out += ["", "Error of each level against the time domain:", ""]
     out += ["- w = " + " ; ".join(str(x) for x in r) for r in conv_rows]
@@ -246,8 +322,9 @@ def clearance_section() -> list[str]:
     rows, conv = [], []
     for om in (0.8, 1.0, 1.2):
         t0 = time.perf_counter()
-        cc = converge_harmonics(sysm, om, output=lambda s: amp(hb_samples(s)), rtol=2e-3, harmonics=hs,
-                                initial=guess(1.0))
+        cc = converge_harmonics(
+            sysm, om, output=lambda s: amp(hb_samples(s)), rtol=2e-3, harmonics=hs, initial=guess(1.0)
+        )
         tb = time.perf_counter() - t0
         y_end = long_run_end(sysm, om, 150, events=(0.5, -0.5))
         y0, q_td, res = td_orbit(sysm, om, y_end, events=(0.5, -0.5))
@@ -255,25 +332,46 @@ def clearance_section() -> list[str]:
         sol = cc.solution
         a_hb = amp(hb_samples(sol))
         errs = [abs(v - a_td) / a_td for v in cc.outputs]
-        rows.append((om, f"{a_td:.6f}", f"{a_hb:.6f}", f"{abs(a_hb - a_td) / a_td * 100:.3f} %", cc.converged,
-                     sol.harmonics, sol.samples, f"{tb:.2f}", f"{res:.0e}"))
+        rows.append(
+            (
+                om,
+                f"{a_td:.6f}",
+                f"{a_hb:.6f}",
+                f"{abs(a_hb - a_td) / a_td * 100:.3f} %",
+                cc.converged,
+                sol.harmonics,
+                sol.samples,
+                f"{tb:.2f}",
+                f"{res:.0e}",
+            )
+        )
         # rate: slope of log(error) against log(H) over the levels tried
         hh = np.array(cc.harmonics_tried, float)
         ee = np.array(errs)
         ok = ee > 0
         rate = np.polyfit(np.log(hh[ok]), np.log(ee[ok]), 1)[0] if ok.sum() >= 2 else float("nan")
         conv.append([om] + [f"{e:.1e}" for e in errs] + [""] * (len(hs) - len(errs)) + [f"{rate:.2f}"])
-    out = ["## Clearance q'' + 0.1 q' + g(q) = 0.5 cos(w t), g = q - 0.5 sign(q) for |q| > 0.5, 0 inside", "",
-           "The exact piecewise-linear law (Backlash, gap 0.5). Convergence control: H doubled from 4 until the "
-           "amplitude changes by less than 0.2 %. TD: event-restarted DOP853 (no step across a kink), shooting "
-           "from the end of a 150-period run from rest.", ""]
-    out += table(rows, ["w", "TD amplitude", "HB amplitude", "rel. error", "converged", "H needed", "N", "HB s",
-                        "shooting residual"])
-    out += ["", "Error against the time domain versus H (convergence-control levels only), and the fitted "
-            "algebraic rate p (error ~ H^p). At w = 1.0 and 1.2 the steady orbit does not touch the stops "
-            "(half-range < 0.5: the free oscillator 0.5/|1 - w^2 + 0.1 i w| fits inside the clearance, with a "
-            "mean that no force fixes), so the law is linear (zero) on the orbit and H = 8 is already exact; "
-            "those two points say nothing about the nonsmooth rate.", ""]
+    out = [
+        "## Clearance q'' + 0.1 q' + g(q) = 0.5 cos(w t), g = q - 0.5 sign(q) for |q| > 0.5, 0 inside",
+        "",
+        "The exact piecewise-linear law (Backlash, gap 0.5). Convergence control: H doubled from 4 until the "
+        "amplitude changes by less than 0.2 %. TD: event-restarted DOP853 (no step across a kink), shooting "
+        "from the end of a 150-period run from rest.",
+        "",
+    ]
+    out += table(
+        rows,
+        ["w", "TD amplitude", "HB amplitude", "rel. error", "converged", "H needed", "N", "HB s", "shooting residual"],
+    )
+    out += [
+        "",
+        "Error against the time domain versus H (convergence-control levels only), and the fitted "
+        "algebraic rate p (error ~ H^p). At w = 1.0 and 1.2 the steady orbit does not touch the stops "
+        "(half-range < 0.5: the free oscillator 0.5/|1 - w^2 + 0.1 i w| fits inside the clearance, with a "
+        "mean that no force fixes), so the law is linear (zero) on the orbit and H = 8 is already exact; "
+        "those two points say nothing about the nonsmooth rate.",
+        "",
+    ]
     out += table(conv, ["w"] + [f"H={h}" for h in hs] + ["p"])
     # the rate of the nonsmooth law, on contact orbits, over a fixed H sequence
     rate_rows = []
@@ -292,17 +390,25 @@ def clearance_section() -> list[str]:
         ok = np.isfinite(ee) & (ee > 0)
         p = np.polyfit(np.log(np.array(hs, float)[ok]), np.log(ee[ok]), 1)[0] if ok.sum() >= 2 else float("nan")
         rate_rows.append([om, f"{a_td:.6f}"] + [f"{e:.1e}" for e in errs] + [f"{p:.2f}"])
-    out += ["", "Convergence rate of the exact clearance law on orbits with contact (every H solved, warm-started "
-            "from the previous level):", ""]
+    out += [
+        "",
+        "Convergence rate of the exact clearance law on orbits with contact (every H solved, warm-started "
+        "from the previous level):",
+        "",
+    ]
     out += table(rate_rows, ["w", "TD amplitude"] + [f"H={h}" for h in hs] + ["p"])
     return out + [""]
 
 
 def main() -> None:
     t0 = time.perf_counter()
-    lines = ["# Harmonic balance: academic validation", "",
-             "Generated by `validation/hb_benchmarks.py`; every time-domain reference is computed there with "
-             "scipy (independent of hbtool's solvers).", ""]
+    lines = [
+        "# Harmonic balance: academic validation",
+        "",
+        "Generated by `validation/hb_benchmarks.py`; every time-domain reference is computed there with "
+        "scipy (independent of hbtool's solvers).",
+        "",
+    ]
     for sec in (linear_section, duffing_section, friction_section, clearance_section):
         lines += sec()
         print(sec.__name__, f"{time.perf_counter() - t0:.1f} s", flush=True)

@@ -27,12 +27,12 @@ import numpy as np  # noqa: E402
 
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
+from hbtool.model.reference import TABLE4  # noqa: E402
 from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
 from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
-from hbtool.model.reference import TABLE4  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb_vs_td.md"
 CASES = ("B-wot", "C-wot", "C-coast", "A-wot", "A-coast", "B-coast")
@@ -52,8 +52,16 @@ def time_domain(case, label: str, cache: Path | None) -> dict:
     r = simulate_steady_state(model.system, model.firing_omega, max_periods=TD_MAX_PERIODS)
     hg = 0.5 * case.driveline.mesh.backlash
     met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
-    d = {"status": r.status, "success": r.success, "message": r.message, "period_multiple": r.period_multiple,
-         "periods": r.periods_simulated, "wall": r.wall_time_s, "metrics": met, "cached": False}
+    d = {
+        "status": r.status,
+        "success": r.success,
+        "message": r.message,
+        "period_multiple": r.period_multiple,
+        "periods": r.periods_simulated,
+        "wall": r.wall_time_s,
+        "metrics": met,
+        "cached": False,
+    }
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
         np.savez(cache / f"{label}.npz", t=r.t, q=r.q, qdot=r.qdot, qddot=r.qddot)
@@ -87,12 +95,27 @@ def tight_time_domain(case, label: str, cache: Path | None) -> dict:
     period = 2.0 * np.pi / model.firing_omega
     phase = np.mod(z["t"] / period + 1e-9, 1.0)
     j = int(np.argmin(phase))  # first sample of a period in the window
-    r = simulate_steady_state(model.system, model.firing_omega, q0=z["q"][:, j], qdot0=z["qdot"][:, j],
-                              rtol=TIGHT_RTOL, periodicity_tol=TIGHT_PERIODICITY, max_periods=TD_MAX_PERIODS)
+    r = simulate_steady_state(
+        model.system,
+        model.firing_omega,
+        q0=z["q"][:, j],
+        qdot0=z["qdot"][:, j],
+        rtol=TIGHT_RTOL,
+        periodicity_tol=TIGHT_PERIODICITY,
+        max_periods=TD_MAX_PERIODS,
+    )
     hg = 0.5 * case.driveline.mesh.backlash
     met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
-    d = {"status": r.status, "success": r.success, "message": r.message, "period_multiple": r.period_multiple,
-         "periods": r.periods_simulated, "wall": r.wall_time_s, "metrics": met, "cached": False}
+    d = {
+        "status": r.status,
+        "success": r.success,
+        "message": r.message,
+        "period_multiple": r.period_multiple,
+        "periods": r.periods_simulated,
+        "wall": r.wall_time_s,
+        "metrics": met,
+        "cached": False,
+    }
     (cache / f"{label}_tight.json").write_text(json.dumps(d, indent=1))
     return d
 
@@ -108,25 +131,43 @@ def h_study(case, sol, tight: dict) -> list[tuple]:
     for f in STUDY_FACTORS:
         h = f * sol.harmonics
         t0 = time.perf_counter()
-        s = solve_periodic(model.system, model.firing_omega, harmonics=h, samples=STUDY_SAMPLES,
-                           subharmonic=sol.subharmonic, initial=c, jacobian="auto")
+        s = solve_periodic(
+            model.system,
+            model.firing_omega,
+            harmonics=h,
+            samples=STUDY_SAMPLES,
+            subharmonic=sol.subharmonic,
+            initial=c,
+            jacobian="auto",
+        )
         wall = time.perf_counter() - t0
         if not s.success:
             rows.append((h, STUDY_SAMPLES, s.status, f"{wall:.0f}", "-", "-", "-", "-", "-"))
             continue
         c = s.coefficients
         m = hb_metrics(s, hg, samples=2 * STUDY_SAMPLES)
-        rows.append((h, STUDY_SAMPLES, s.status, f"{wall:.0f}",
-                     *(f"{m[k][q]:.4g} ({rel(m[k][q], tm[k][q])})" for q in ("pp_disp", "pp_accel")
-                       for k in ("engaged", "unloaded")),
-                     f"{(m['unloaded']['min_disp'] - hg) * 1e9:+.2f}"))
+        rows.append(
+            (
+                h,
+                STUDY_SAMPLES,
+                s.status,
+                f"{wall:.0f}",
+                *(
+                    f"{m[k][q]:.4g} ({rel(m[k][q], tm[k][q])})"
+                    for q in ("pp_disp", "pp_accel")
+                    for k in ("engaged", "unloaded")
+                ),
+                f"{(m['unloaded']['min_disp'] - hg) * 1e9:+.2f}",
+            )
+        )
     return rows
 
 
 def md_table(header: list[str], rows: list[tuple]) -> list[str]:
     """Markdown lines of a table."""
-    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + \
-        ["| " + " | ".join(str(x) for x in r) + " |" for r in rows]
+    return ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)] + [
+        "| " + " | ".join(str(x) for x in r) + " |" for r in rows
+    ]
 
 
 def rel(a, b) -> str:
@@ -154,92 +195,204 @@ def main() -> None:
         print(label, sol.status, sol.harmonics, f"{t_hb:.1f} s", flush=True)
         if tm and hm:
             same = all(tm[k]["impact"] == hm[k]["impact"] for k in ("engaged", "unloaded"))
-            rows.append((label, f"{tm['unloaded']['impact']} / {hm['unloaded']['impact']}", "yes" if same else "**no**",
-                         f"{tm['engaged']['pp_disp']:.4e} / {hm['engaged']['pp_disp']:.4e} ({rel(hm['engaged']['pp_disp'], tm['engaged']['pp_disp'])})",
-                         f"{tm['unloaded']['pp_disp']:.4e} / {hm['unloaded']['pp_disp']:.4e} ({rel(hm['unloaded']['pp_disp'], tm['unloaded']['pp_disp'])})",
-                         f"{tm['engaged']['pp_accel']:.4g} / {hm['engaged']['pp_accel']:.4g} ({rel(hm['engaged']['pp_accel'], tm['engaged']['pp_accel'])})",
-                         f"{tm['unloaded']['pp_accel']:.4g} / {hm['unloaded']['pp_accel']:.4g} ({rel(hm['unloaded']['pp_accel'], tm['unloaded']['pp_accel'])})",
-                         f"{sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else ""),
-                         sol.samples, f"{sol.status}{'' if hb.converged_in_h else ' (H not settled)'}",
-                         f"{t_hb:.1f}", f"{td['wall']:.1f}", td["status"]))
+            rows.append(
+                (
+                    label,
+                    f"{tm['unloaded']['impact']} / {hm['unloaded']['impact']}",
+                    "yes" if same else "**no**",
+                    f"{tm['engaged']['pp_disp']:.4e} / {hm['engaged']['pp_disp']:.4e} ({rel(hm['engaged']['pp_disp'], tm['engaged']['pp_disp'])})",
+                    f"{tm['unloaded']['pp_disp']:.4e} / {hm['unloaded']['pp_disp']:.4e} ({rel(hm['unloaded']['pp_disp'], tm['unloaded']['pp_disp'])})",
+                    f"{tm['engaged']['pp_accel']:.4g} / {hm['engaged']['pp_accel']:.4g} ({rel(hm['engaged']['pp_accel'], tm['engaged']['pp_accel'])})",
+                    f"{tm['unloaded']['pp_accel']:.4g} / {hm['unloaded']['pp_accel']:.4g} ({rel(hm['unloaded']['pp_accel'], tm['unloaded']['pp_accel'])})",
+                    f"{sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else ""),
+                    sol.samples,
+                    f"{sol.status}{'' if hb.converged_in_h else ' (H not settled)'}",
+                    f"{t_hb:.1f}",
+                    f"{td['wall']:.1f}",
+                    td["status"],
+                )
+            )
         else:
-            rows.append((label, "-", "-", "-", "-", "-", "-", sol.harmonics, sol.samples, sol.status, f"{t_hb:.1f}",
-                         f"{td['wall']:.1f}", td["status"]))
+            rows.append(
+                (
+                    label,
+                    "-",
+                    "-",
+                    "-",
+                    "-",
+                    "-",
+                    "-",
+                    sol.harmonics,
+                    sol.samples,
+                    sol.status,
+                    f"{t_hb:.1f}",
+                    f"{td['wall']:.1f}",
+                    td["status"],
+                )
+            )
         if tm and hm and not same and cache is not None and (cache / f"{label}.npz").exists():
             # the time-domain response is not T-periodic here: look for a period-2 orbit from the
             # last two periods of the time-domain window (nu = 2, same harmonic density)
             q_td = np.load(cache / f"{label}.npz")["q"]
             spp = q_td.shape[1] // 4
             h2 = 2 * sol.harmonics
-            c2 = HarmonicBasis(h2, 2 * spp).analyze(q_td[:, -2 * spp:])
+            c2 = HarmonicBasis(h2, 2 * spp).analyze(q_td[:, -2 * spp :])
             model = driveline_model(case)
             t1 = time.perf_counter()
-            s2 = solve_periodic(model.system, model.firing_omega, harmonics=h2, subharmonic=2, initial=c2, validate=True)
+            s2 = solve_periodic(
+                model.system, model.firing_omega, harmonics=h2, subharmonic=2, initial=c2, validate=True
+            )
             t2 = time.perf_counter() - t1
             m2 = hb_metrics(s2, 0.5 * case.driveline.mesh.backlash) if np.all(np.isfinite(s2.coefficients)) else {}
-            txt = ", ".join(f"{k}: P-P disp {m2[k]['pp_disp']:.4e} m ({rel(m2[k]['pp_disp'], tm[k]['pp_disp'])}), "
-                            f"P-P accel {m2[k]['pp_accel']:.4g} ({rel(m2[k]['pp_accel'], tm[k]['pp_accel'])}), "
-                            f"{m2[k]['impact']}, {m2[k]['impacts_per_period']:g} impacts/period" for k in m2)
-            sub_notes.append(f"- **{label}**, period-2 HB (nu = 2, H = {h2} of omega/2) from the last two periods of the "
-                             f"time-domain window: Newton {s2.stages[-1]['status']} (residual {s2.residual:.1e}); "
-                             f"guard: {s2.status} ({s2.message}); {txt}; {t2:.1f} s.")
+            txt = ", ".join(
+                f"{k}: P-P disp {m2[k]['pp_disp']:.4e} m ({rel(m2[k]['pp_disp'], tm[k]['pp_disp'])}), "
+                f"P-P accel {m2[k]['pp_accel']:.4g} ({rel(m2[k]['pp_accel'], tm[k]['pp_accel'])}), "
+                f"{m2[k]['impact']}, {m2[k]['impacts_per_period']:g} impacts/period"
+                for k in m2
+            )
+            sub_notes.append(
+                f"- **{label}**, period-2 HB (nu = 2, H = {h2} of omega/2) from the last two periods of the "
+                f"time-domain window: Newton {s2.stages[-1]['status']} (residual {s2.residual:.1e}); "
+                f"guard: {s2.status} ({s2.message}); {txt}; {t2:.1f} s."
+            )
         tt = tight.get("metrics", {})
         if tt and hm and tm:
-            tight_rows.append((label, tight["status"], tight["periods"], f"{tight['wall']:.0f}",
-                               *(f"{tt[k][q]:.4g} ({rel(tt[k][q], tm[k][q])})" for q in ("pp_disp", "pp_accel")
-                                 for k in ("engaged", "unloaded")),
-                               f"{(tt['unloaded']['min_disp'] - 0.5 * case.driveline.mesh.backlash) * 1e9:+.2f}",
-                               *(rel(hm[k]["pp_accel"], tt[k]["pp_accel"]) for k in ("engaged", "unloaded"))))
+            tight_rows.append(
+                (
+                    label,
+                    tight["status"],
+                    tight["periods"],
+                    f"{tight['wall']:.0f}",
+                    *(
+                        f"{tt[k][q]:.4g} ({rel(tt[k][q], tm[k][q])})"
+                        for q in ("pp_disp", "pp_accel")
+                        for k in ("engaged", "unloaded")
+                    ),
+                    f"{(tt['unloaded']['min_disp'] - 0.5 * case.driveline.mesh.backlash) * 1e9:+.2f}",
+                    *(rel(hm[k]["pp_accel"], tt[k]["pp_accel"]) for k in ("engaged", "unloaded")),
+                )
+            )
             if any(abs(hm[k]["pp_accel"] / tt[k]["pp_accel"] - 1.0) > 0.10 for k in ("engaged", "unloaded")):
                 study_rows += [(label, *r) for r in h_study(case, sol, tight)]
-        lv = "; ".join(f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s"
-                       for r in hb.levels)
+        lv = "; ".join(
+            f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s" for r in hb.levels
+        )
         for r in hb.levels:
             if r["metrics"] and tm:
                 lm = r["metrics"]
-                level_rows.append((label, r["harmonics"], r["samples"], f"{r['wall_time_s']:.1f}",
-                                   *(rel(lm[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded")),
-                                   f"{lm['engaged']['impact']} / {lm['unloaded']['impact']}"))
+                level_rows.append(
+                    (
+                        label,
+                        r["harmonics"],
+                        r["samples"],
+                        f"{r['wall_time_s']:.1f}",
+                        *(rel(lm[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded")),
+                        f"{lm['engaged']['impact']} / {lm['unloaded']['impact']}",
+                    )
+                )
         drift = f"{np.max(sol.validation.endpoint_drift):.1e}" if sol.validation is not None else "n/a"
-        details.append(f"- **{label}**: {sol.iterations} Newton iterations in "
-                       f"{len(sol.stages)} stages (last level), levels: {lv}; period-map drift of the HB orbit in "
-                       f"the 3-period time-domain check: {drift}; TD: {td['message']} ({td['periods']} periods)"
-                       f"{' [TD from cache]' if td.get('cached') else ''}; paper (engaged / unloaded P-P accel, "
-                       f"impact): {PAPER[label]}.")
-    hdr = ["case", "unloaded impact TD / HB", "all impact types equal", "engaged P-P disp [m] TD / HB",
-           "unloaded P-P disp [m] TD / HB", "engaged P-P accel [m/s^2] TD / HB", "unloaded P-P accel [m/s^2] TD / HB",
-           "H", "N", "HB status", "HB wall [s]", "TD wall [s]", "TD status"]
-    lines = ["# HB versus the time-domain validator, six driveline cases", "",
-             "Generated by `validation/hb_driveline.py`. HB: cold start of `solve_periodic(start='auto')` "
-             "(homotopy from the static state, time-domain warm-up fallback), convergence control over "
-             "H = 32, 64, 128, 256 (P-P deflections within 0.5 %, P-P accelerations within 3 % between two "
-             "levels, same impact types), the paper's laws exactly (exact backlash, clutch s_C = 1e3), "
-             "accelerations from the equation of motion on the orbit, orbit checked by a 3-period "
-             "time-domain run; an accepted orbit that Hill's method finds unstable by period doubling is "
-             "followed to the period-2 orbit next to it (`solve_case(period_doubling=True)`: time domain "
-             "off the unstable orbit, HB at 2H of omega/2, guard). Time domain up to 2400 periods. "
-             "HB wall time includes everything (cold start, all levels, validation, period doubling). "
-             "Percentages are HB relative to TD. Machine: 2 cores shared with other jobs, so wall times "
-             "are indicative.", "",
-             ] + md_table(hdr, rows)
+        details.append(
+            f"- **{label}**: {sol.iterations} Newton iterations in "
+            f"{len(sol.stages)} stages (last level), levels: {lv}; period-map drift of the HB orbit in "
+            f"the 3-period time-domain check: {drift}; TD: {td['message']} ({td['periods']} periods)"
+            f"{' [TD from cache]' if td.get('cached') else ''}; paper (engaged / unloaded P-P accel, "
+            f"impact): {PAPER[label]}."
+        )
+    hdr = [
+        "case",
+        "unloaded impact TD / HB",
+        "all impact types equal",
+        "engaged P-P disp [m] TD / HB",
+        "unloaded P-P disp [m] TD / HB",
+        "engaged P-P accel [m/s^2] TD / HB",
+        "unloaded P-P accel [m/s^2] TD / HB",
+        "H",
+        "N",
+        "HB status",
+        "HB wall [s]",
+        "TD wall [s]",
+        "TD status",
+    ]
+    lines = [
+        "# HB versus the time-domain validator, six driveline cases",
+        "",
+        "Generated by `validation/hb_driveline.py`. HB: cold start of `solve_periodic(start='auto')` "
+        "(homotopy from the static state, time-domain warm-up fallback), convergence control over "
+        "H = 32, 64, 128, 256 (P-P deflections within 0.5 %, P-P accelerations within 3 % between two "
+        "levels, same impact types), the paper's laws exactly (exact backlash, clutch s_C = 1e3), "
+        "accelerations from the equation of motion on the orbit, orbit checked by a 3-period "
+        "time-domain run; an accepted orbit that Hill's method finds unstable by period doubling is "
+        "followed to the period-2 orbit next to it (`solve_case(period_doubling=True)`: time domain "
+        "off the unstable orbit, HB at 2H of omega/2, guard). Time domain up to 2400 periods. "
+        "HB wall time includes everything (cold start, all levels, validation, period doubling). "
+        "Percentages are HB relative to TD. Machine: 2 cores shared with other jobs, so wall times "
+        "are indicative.",
+        "",
+    ] + md_table(hdr, rows)
     lines += ["", "Error of every solved H level against the time domain (per output: the H an output needs):", ""]
-    lines += md_table(["case", "H", "N", "level wall [s]", "engaged P-P disp", "unloaded P-P disp",
-                       "engaged P-P accel", "unloaded P-P accel", "impact types"], level_rows)
+    lines += md_table(
+        [
+            "case",
+            "H",
+            "N",
+            "level wall [s]",
+            "engaged P-P disp",
+            "unloaded P-P disp",
+            "engaged P-P accel",
+            "unloaded P-P accel",
+            "impact types",
+        ],
+        level_rows,
+    )
     if tight_rows:
-        lines += ["", f"Tight time-domain reference: the validator's end state (at a period boundary) integrated "
-                  f"on with rtol {TIGHT_RTOL:g} and periodicity tolerance {TIGHT_PERIODICITY:g} until periodic "
-                  "(independent of HB). Its metrics (relative to the validator with default tolerances), the "
-                  "smallest unloaded-mesh deflection minus b/2 (negative: the drive flank separates, by that "
-                  "many nm), and HB's P-P accelerations relative to it:", ""]
-        lines += md_table(["case", "status", "periods", "wall [s]", "engaged P-P disp", "unloaded P-P disp",
-                           "engaged P-P accel", "unloaded P-P accel", "unloaded margin [nm]",
-                           "HB engaged P-P accel vs tight", "HB unloaded P-P accel vs tight"], tight_rows)
+        lines += [
+            "",
+            f"Tight time-domain reference: the validator's end state (at a period boundary) integrated "
+            f"on with rtol {TIGHT_RTOL:g} and periodicity tolerance {TIGHT_PERIODICITY:g} until periodic "
+            "(independent of HB). Its metrics (relative to the validator with default tolerances), the "
+            "smallest unloaded-mesh deflection minus b/2 (negative: the drive flank separates, by that "
+            "many nm), and HB's P-P accelerations relative to it:",
+            "",
+        ]
+        lines += md_table(
+            [
+                "case",
+                "status",
+                "periods",
+                "wall [s]",
+                "engaged P-P disp",
+                "unloaded P-P disp",
+                "engaged P-P accel",
+                "unloaded P-P accel",
+                "unloaded margin [nm]",
+                "HB engaged P-P accel vs tight",
+                "HB unloaded P-P accel vs tight",
+            ],
+            tight_rows,
+        )
     if study_rows:
-        lines += ["", f"H study where HB's P-P acceleration is more than 10 % from the tight reference: HB at "
-                  f"{', '.join(str(f) for f in STUDY_FACTORS)} x the accepted H, N = {STUDY_SAMPLES}, warm-started "
-                  "level to level (values relative to the tight reference):", ""]
-        lines += md_table(["case", "H", "N", "status", "wall [s]", "engaged P-P disp", "unloaded P-P disp",
-                           "engaged P-P accel", "unloaded P-P accel", "unloaded margin [nm]"], study_rows)
+        lines += [
+            "",
+            f"H study where HB's P-P acceleration is more than 10 % from the tight reference: HB at "
+            f"{', '.join(str(f) for f in STUDY_FACTORS)} x the accepted H, N = {STUDY_SAMPLES}, warm-started "
+            "level to level (values relative to the tight reference):",
+            "",
+        ]
+        lines += md_table(
+            [
+                "case",
+                "H",
+                "N",
+                "status",
+                "wall [s]",
+                "engaged P-P disp",
+                "unloaded P-P disp",
+                "engaged P-P accel",
+                "unloaded P-P accel",
+                "unloaded margin [nm]",
+            ],
+            study_rows,
+        )
     lines += ["", "Details:", ""] + details + [""]
     if sub_notes:
         lines += ["Cases whose time-domain response is not T-periodic and whose impact types differ:", ""]

@@ -68,10 +68,18 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
     res = td.simulate_steady_state(model.system, model.firing_omega, max_periods=600, max_period_multiple=4)
     met = {}
     if res.success and res.t.size:
-        met = driveline_mesh_metrics(res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods,
-                                     periodic=res.periodic)
-    out = {"rpm": rpm, "status": res.status, "message": res.message, "period_multiple": res.period_multiple,
-           "periodic": bool(res.periodic), "wall_time_s": res.wall_time_s, "metrics": met}
+        met = driveline_mesh_metrics(
+            res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods, periodic=res.periodic
+        )
+    out = {
+        "rpm": rpm,
+        "status": res.status,
+        "message": res.message,
+        "period_multiple": res.period_multiple,
+        "periodic": bool(res.periodic),
+        "wall_time_s": res.wall_time_s,
+        "metrics": met,
+    }
     path.write_text(json.dumps(out, indent=1, default=float))
     return out
 
@@ -89,11 +97,15 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
     rows = []
     for c in range(ds.sizes["check"]):
         i = int(ds["check_point"].values[c])
-        hb = {k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
-              for j, k in enumerate(("engaged", "unloaded"))}
+        hb = {
+            k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
+            for j, k in enumerate(("engaged", "unloaded"))
+        }
         td_imp = [int(x) for x in ds["check_td_impact"].values[c]]
-        met = {k: {"impact": IMPACT_NAMES.get(td_imp[j], "?"), "pp_disp": float(ds["check_td_pp_disp"].values[c, j])}
-               for j, k in enumerate(("engaged", "unloaded"))}
+        met = {
+            k: {"impact": IMPACT_NAMES.get(td_imp[j], "?"), "pp_disp": float(ds["check_td_pp_disp"].values[c, j])}
+            for j, k in enumerate(("engaged", "unloaded"))
+        }
         drift = float(ds["check_drift"].values[c])
         same = all(hb[k]["impact"] == met[k]["impact"] for k in hb)
         stable = bool(ds["stable"].values[i])
@@ -109,11 +121,25 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
             verdict = "HB unstable"
         else:
             verdict = "**disagree**"
-        td = {"metrics": met, "status": f"from the HB orbit, drift {drift:.1e}", "period_multiple": 1,
-              "periodic": True, "wall_time_s": math.nan}
-        rows.append({"rpm": float(ds["rpm"].values[i]), "hb": hb, "td": td, "stable": stable, "verdict": verdict,
-                     "unloaded_margin": margin, "grazing": grazing_distance(ds, i),
-                     "segment": int(ds["segment"].values[i])})
+        td = {
+            "metrics": met,
+            "status": f"from the HB orbit, drift {drift:.1e}",
+            "period_multiple": 1,
+            "periodic": True,
+            "wall_time_s": math.nan,
+        }
+        rows.append(
+            {
+                "rpm": float(ds["rpm"].values[i]),
+                "hb": hb,
+                "td": td,
+                "stable": stable,
+                "verdict": verdict,
+                "unloaded_margin": margin,
+                "grazing": grazing_distance(ds, i),
+                "segment": int(ds["segment"].values[i]),
+            }
+        )
     rows.sort(key=lambda r: r["rpm"])
     return rows
 
@@ -121,8 +147,13 @@ def orbit_rows(ds: xr.Dataset) -> list[dict]:
 def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
     ds = load_sweep(vehicle, name, orbit_points=points if method == "orbit" else 0)
     if "check_rpm" in ds:
-        return {"name": name, "summary": sweep_summary(ds), "rows": orbit_rows(ds), "dataset": ds,
-                "method": f"orbit ({ORBIT_PERIODS} periods from the HB orbit)"}
+        return {
+            "name": name,
+            "summary": sweep_summary(ds),
+            "rows": orbit_rows(ds),
+            "dataset": ds,
+            "method": f"orbit ({ORBIT_PERIODS} periods from the HB orbit)",
+        }
     rpm = ds["rpm"].values
     targets = np.linspace(rpm.min(), rpm.max(), points)
     rows = []
@@ -135,8 +166,10 @@ def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
         used.add(i)
         r = float(rpm[i])
         tdr = td_point(vehicle, name, r)
-        hb = {k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
-              for j, k in enumerate(("engaged", "unloaded"))}
+        hb = {
+            k: {"impact": IMPACT_NAMES[int(ds["impact"].values[i, j])], "pp_disp": float(ds["pp_disp"].values[i, j])}
+            for j, k in enumerate(("engaged", "unloaded"))
+        }
         m = tdr["metrics"]
         same = bool(m) and all(hb[k]["impact"] == m[k]["impact"] for k in hb)
         stable = bool(ds["stable"].values[i])
@@ -153,11 +186,25 @@ def check_case(vehicle, name: str, points: int, method: str = "rest") -> dict:
             verdict = "TD not T-periodic"
         else:
             verdict = "**disagree**"
-        rows.append({"rpm": r, "hb": hb, "td": tdr, "stable": stable, "verdict": verdict,
-                     "unloaded_margin": margin, "grazing": grazing_distance(ds, i),
-                     "segment": int(ds["segment"].values[i])})
-    return {"name": name, "summary": sweep_summary(ds), "rows": rows, "dataset": ds,
-            "method": "rest (simulate_steady_state from the static equilibrium)"}
+        rows.append(
+            {
+                "rpm": r,
+                "hb": hb,
+                "td": tdr,
+                "stable": stable,
+                "verdict": verdict,
+                "unloaded_margin": margin,
+                "grazing": grazing_distance(ds, i),
+                "segment": int(ds["segment"].values[i]),
+            }
+        )
+    return {
+        "name": name,
+        "summary": sweep_summary(ds),
+        "rows": rows,
+        "dataset": ds,
+        "method": "rest (simulate_steady_state from the static equilibrium)",
+    }
 
 
 def figure(res: dict, path: Path) -> None:
@@ -170,7 +217,7 @@ def figure(res: dict, path: Path) -> None:
 
     fig = sweep_plot(res["dataset"])
     ax = fig.axes[0]
-    for k, j, mk in (("engaged", 0, "s"), ("unloaded", 1, "o")):
+    for k, mk in (("engaged", "s"), ("unloaded", "o")):
         x = [r["rpm"] for r in res["rows"] if r["td"]["metrics"]]
         y = [r["td"]["metrics"][k]["pp_disp"] for r in res["rows"] if r["td"]["metrics"]]
         ax.plot(x, y, mk, mfc="none", color="k", label=f"time domain, {k}")
@@ -182,60 +229,82 @@ def figure(res: dict, path: Path) -> None:
 
 
 def write_report(results: list[dict]) -> None:
-    lines = ["# Engine-speed sweeps: time-domain spot checks", "",
-             "Generated by `validation/sweep_checks.py`. Sweep: `hbtool.analysis.sweep.sweep_case` with the default "
-             "`SweepOptions` (H = 128, N = 4096, exact contact laws, clutch friction switches at rate scale 0.1, "
-             "Hill stability on 16 harmonics). Time domain: `simulate_steady_state` from the static equilibrium "
-             "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
-             "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
-             "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
-             "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
-             f"Verdict *grazing*: the impact types differ and an extreme of the HB orbit's unloaded-pair "
-             f"deflection is within {GRAZING_M:g} m of a flank threshold (+-b/2), i.e. at grazing, where "
-             "neither solver resolves the type. *same impacts, ...*: the impact types agree, another part of "
-             "the orbit check does not (named).", "",
-             "Two time-domain methods: *rest*, the validator `simulate_steady_state` from the static equilibrium "
-             "(hundreds of periods, the independent check), and *orbit*, the sweep's own spot checks "
-             f"(`SweepOptions.spot_checks`) run for {ORBIT_PERIODS} periods on the paper's laws from the HB "
-             "orbit (`orbit_check`: period-map drift <= 0.05, same impact types, P-P deflections within 5 %), "
-             "at evenly spread speeds and the middle of every rattle band; used where the validator from rest "
-             "costs hours (rattling cases need up to 600 periods per speed).", "",
-             "| case | method | sweep points | sweep status | bridged gaps | wall [s] | impact types agree | whole check "
-             "agrees | grazing | HB unstable / TD not T-periodic | disagree |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Engine-speed sweeps: time-domain spot checks",
+        "",
+        "Generated by `validation/sweep_checks.py`. Sweep: `hbtool.analysis.sweep.sweep_case` with the default "
+        "`SweepOptions` (H = 128, N = 4096, exact contact laws, clutch friction switches at rate scale 0.1, "
+        "Hill stability on 16 harmonics). Time domain: `simulate_steady_state` from the static equilibrium "
+        "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
+        "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
+        "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
+        "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
+        f"Verdict *grazing*: the impact types differ and an extreme of the HB orbit's unloaded-pair "
+        f"deflection is within {GRAZING_M:g} m of a flank threshold (+-b/2), i.e. at grazing, where "
+        "neither solver resolves the type. *same impacts, ...*: the impact types agree, another part of "
+        "the orbit check does not (named).",
+        "",
+        "Two time-domain methods: *rest*, the validator `simulate_steady_state` from the static equilibrium "
+        "(hundreds of periods, the independent check), and *orbit*, the sweep's own spot checks "
+        f"(`SweepOptions.spot_checks`) run for {ORBIT_PERIODS} periods on the paper's laws from the HB "
+        "orbit (`orbit_check`: period-map drift <= 0.05, same impact types, P-P deflections within 5 %), "
+        "at evenly spread speeds and the middle of every rattle band; used where the validator from rest "
+        "costs hours (rattling cases need up to 600 periods per speed).",
+        "",
+        "| case | method | sweep points | sweep status | bridged gaps | wall [s] | impact types agree | whole check "
+        "agrees | grazing | HB unstable / TD not T-periodic | disagree |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for res in results:
         s = res["summary"]
         v = [r["verdict"] for r in res["rows"]]
         same = sum(x.startswith("agree") or x.startswith("same impacts") for x in v)
-        lines.append(f"| {res['name']} | {res['method'].split()[0]} | {s['points']} | {s['status']} | {len(s['gaps'])} | "
-                     f"{s['wall_time_s']:.0f} | {same} of {len(v)} | {sum(x.startswith('agree') for x in v)} | {v.count('grazing')} | "
-                     f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |")
+        lines.append(
+            f"| {res['name']} | {res['method'].split()[0]} | {s['points']} | {s['status']} | {len(s['gaps'])} | "
+            f"{s['wall_time_s']:.0f} | {same} of {len(v)} | {sum(x.startswith('agree') for x in v)} | {v.count('grazing')} | "
+            f"{v.count('HB unstable') + v.count('TD not T-periodic')} | {v.count('**disagree**')} |"
+        )
     lines.append("")
     for res in results:
         s = res["summary"]
         n_agree = sum(r["verdict"].startswith("agree") or r["verdict"].startswith("same impacts") for r in res["rows"])
-        lines += [f"## {res['name']}", "", f"Time-domain method: {res['method']}. Sweep laws (as computed and "
-                  f"cached, by the code of that time): {s['laws']}.", "",
-                  f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
-                  f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
-                  f"{s['rattle']['engaged'] or 'none'}. Bifurcations: {s['bifurcations'] or 'none'}.", "",
-                  f"Impact types agree at **{n_agree} of {len(res['rows'])}** speeds.", "",
-                  f"![{res['name']}](sweep_{res['name']}.png)", "",
-                  "| r/min | HB unloaded / engaged | TD unloaded / engaged | TD status | HB stable | "
-                  "unloaded P-P disp HB / TD [m] | engaged P-P disp HB / TD [m] | unloaded margin [m] | grazing distance [m] | "
-                  "verdict |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            f"## {res['name']}",
+            "",
+            f"Time-domain method: {res['method']}. Sweep laws (as computed and "
+            f"cached, by the code of that time): {s['laws']}.",
+            "",
+            f"Sweep: {s['points']} points, status {s['status']} ({s['message']}), {len(s['gaps'])} bridged gaps, "
+            f"{s['wall_time_s']:.0f} s. Rattle bands: unloaded {s['rattle']['unloaded'] or 'none'}; engaged "
+            f"{s['rattle']['engaged'] or 'none'}. Bifurcations: {s['bifurcations'] or 'none'}.",
+            "",
+            f"Impact types agree at **{n_agree} of {len(res['rows'])}** speeds.",
+            "",
+            f"![{res['name']}](sweep_{res['name']}.png)",
+            "",
+            "| r/min | HB unloaded / engaged | TD unloaded / engaged | TD status | HB stable | "
+            "unloaded P-P disp HB / TD [m] | engaged P-P disp HB / TD [m] | unloaded margin [m] | grazing distance [m] | "
+            "verdict |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for r in res["rows"]:
             m = r["td"]["metrics"]
             tdi = f"{m['unloaded']['impact']} / {m['engaged']['impact']}" if m else "-"
             pu = f"{r['hb']['unloaded']['pp_disp']:.3e} / {m['unloaded']['pp_disp']:.3e}" if m else "-"
             pe = f"{r['hb']['engaged']['pp_disp']:.3e} / {m['engaged']['pp_disp']:.3e}" if m else "-"
-            lines.append(f"| {r['rpm']:.1f} | {r['hb']['unloaded']['impact']} / {r['hb']['engaged']['impact']} | {tdi} | "
-                         f"{r['td']['status']} (x{r['td']['period_multiple']}) | {'yes' if r['stable'] else 'no'} | "
-                         f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['grazing']:.2e} | {r['verdict']} |")
+            lines.append(
+                f"| {r['rpm']:.1f} | {r['hb']['unloaded']['impact']} / {r['hb']['engaged']['impact']} | {tdi} | "
+                f"{r['td']['status']} (x{r['td']['period_multiple']}) | {'yes' if r['stable'] else 'no'} | "
+                f"{pu} | {pe} | {r['unloaded_margin']:.2e} | {r['grazing']:.2e} | {r['verdict']} |"
+            )
         tdw = [r["td"]["wall_time_s"] for r in res["rows"] if np.isfinite(r["td"]["wall_time_s"])]
         if tdw:
-            lines += ["", f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
-                          f"(min {np.min(tdw):.1f}, max {np.max(tdw):.1f}).", ""]
+            lines += [
+                "",
+                f"Time-domain cost at these speeds: mean {np.mean(tdw):.1f} s per speed "
+                f"(min {np.min(tdw):.1f}, max {np.max(tdw):.1f}).",
+                "",
+            ]
         else:
             lines += [""]
     (HERE / "sweep_checks.md").write_text("\n".join(lines) + "\n")
@@ -245,8 +314,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="B-wot,A-wot,C-wot,A-coast,B-coast,C-coast")
     ap.add_argument("--points", type=int, default=20)
-    ap.add_argument("--method", choices=("rest", "orbit"), default="rest",
-                    help="time domain for sweeps computed now: from rest (validator) or from the HB orbit")
+    ap.add_argument(
+        "--method",
+        choices=("rest", "orbit"),
+        default="rest",
+        help="time domain for sweeps computed now: from rest (validator) or from the HB orbit",
+    )
     a = ap.parse_args()
     vehicle = load_vehicle()
     results = []

@@ -80,8 +80,9 @@ class Task:
 
     def __post_init__(self) -> None:
         if not self.key:
-            object.__setattr__(self, "key", case_key([self.name, f"{self.func.__module__}.{self.func.__qualname__}",
-                                                      self.kwargs]))
+            object.__setattr__(
+                self, "key", case_key([self.name, f"{self.func.__module__}.{self.func.__qualname__}", self.kwargs])
+            )
 
 
 @dataclass(frozen=True)
@@ -152,7 +153,7 @@ def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset |
     """
     t0 = time.perf_counter()
     try:
-        with single_threaded_blas():   # also on a dask worker (the local pool's workers already are)
+        with single_threaded_blas():  # also on a dask worker (the local pool's workers already are)
             ds = func(**kwargs)
         if not isinstance(ds, xr.Dataset):
             raise TypeError(f"task returned {type(ds).__name__}, not an xarray Dataset")
@@ -265,7 +266,8 @@ def run_batch(
 
 def _run_dask(todo: Sequence[Task], scheduler: Any, finish: Callable) -> None:
     try:
-        from dask.distributed import Client, as_completed as dask_completed
+        from dask.distributed import Client
+        from dask.distributed import as_completed as dask_completed
     except ImportError:
         raise ModelError("running on a dask cluster needs dask.distributed: pip install 'hbtool[dask]'") from None
     own = not isinstance(scheduler, Client)
@@ -302,13 +304,23 @@ def combine(results: Sequence[TaskResult], dim: str = "case") -> xr.Dataset:
     """
     ok = [r for r in results if r.ok]
     if ok:
-        combined = xr.concat([r.dataset.assign_coords({dim: r.name}) for r in ok], dim=dim, join="outer",
-                             combine_attrs="drop_conflicts", data_vars="all", coords="minimal",
-                             compat="override")
+        combined = xr.concat(
+            [r.dataset.assign_coords({dim: r.name}) for r in ok],
+            dim=dim,
+            join="outer",
+            combine_attrs="drop_conflicts",
+            data_vars="all",
+            coords="minimal",
+            compat="override",
+        )
         combined = combined.reindex({dim: [r.name for r in results]})
     else:
         combined = xr.Dataset(coords={dim: [r.name for r in results]})
     combined[f"{dim}_ok"] = ((dim,), [int(r.ok) for r in results], {"long_name": "case finished", "units": "1"})
-    combined[f"{dim}_error"] = ((dim,), [r.error for r in results], {"long_name": "error of a failed case", "units": "1"})
+    combined[f"{dim}_error"] = (
+        (dim,),
+        [r.error for r in results],
+        {"long_name": "error of a failed case", "units": "1"},
+    )
     combined[f"{dim}_key"] = ((dim,), [r.key for r in results], {"long_name": "cache key", "units": "1"})
     return combined

@@ -182,19 +182,27 @@ def _grid_values(errors: list[str], where: str, spec: Any) -> list[float]:
             errors.append(f"{where}: a range needs exactly the keys 'range' = [lo, hi] and 'count'")
             return []
         rng, cnt = spec["range"], spec["count"]
-        if not (isinstance(rng, list) and len(rng) == 2 and all(isinstance(v, (int, float)) for v in rng)
-                and rng[0] < rng[1]):
+        if not (
+            isinstance(rng, list)
+            and len(rng) == 2
+            and all(isinstance(v, (int, float)) for v in rng)
+            and rng[0] < rng[1]
+        ):
             errors.append(f"{where}: range must be [lo, hi] with lo < hi, got {rng!r}")
             return []
         if not (isinstance(cnt, int) and cnt >= 1):
             errors.append(f"{where}: count must be an integer >= 1, got {cnt!r}")
             return []
         return [float(v) for v in np.linspace(rng[0], rng[1], cnt)]
-    if isinstance(spec, list) and spec and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                               and math.isfinite(v) for v in spec):
+    if (
+        isinstance(spec, list)
+        and spec
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in spec)
+    ):
         return [float(v) for v in spec]
-    errors.append(f"{where}: values must be a non-empty list of numbers or {{range = [lo, hi], count = n}}, "
-                  f"got {spec!r}")
+    errors.append(
+        f"{where}: values must be a non-empty list of numbers or {{range = [lo, hi], count = n}}, got {spec!r}"
+    )
     return []
 
 
@@ -211,8 +219,9 @@ def _short(key: str) -> str:
     return key.rsplit(".", 1)[-1]
 
 
-def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "study",
-                base_config: dict | None = None) -> Study:
+def parse_study(
+    data: dict, base_dir: str | Path | None = None, source: str = "study", base_config: dict | None = None
+) -> Study:
     """Check a study table and expand it into cases; every problem is reported at once.
 
     Parameters
@@ -276,9 +285,12 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
         errors.append(f"[study] conditions must be a list of distinct values from {list(CONDITIONS)}, got {conds!r}")
         conds = list(CONDITIONS)
     rpm = st.get("rpm", [1000.0, 4000.0])
-    if not (isinstance(rpm, list) and len(rpm) == 2 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                            and math.isfinite(v) for v in rpm)
-            and 0 < rpm[0] < rpm[1]):
+    if not (
+        isinstance(rpm, list)
+        and len(rpm) == 2
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in rpm)
+        and 0 < rpm[0] < rpm[1]
+    ):
         errors.append(f"[study] rpm must be [lo, hi] with 0 < lo < hi [r/min], got {rpm!r}")
         rpm = [1000.0, 4000.0]
     npts = st.get("rpm_points", 121)
@@ -360,8 +372,15 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
         for combo in itertools.product(*(vals for _, vals in axes)):
             params = {k: val for (k, _), val in zip(axes, combo)}
             label = ",".join(f"{_short(k)}={val:g}" for k, val in params.items())
-            raw.append((f"{gname}[{label}]", clutch, extra + [f"{k}={val!r}" for k, val in params.items()],
-                        params, f"{where} at {label}"))
+            raw.append(
+                (
+                    f"{gname}[{label}]",
+                    clutch,
+                    extra + [f"{k}={val!r}" for k, val in params.items()],
+                    params,
+                    f"{where} at {label}",
+                )
+            )
 
     seen: set[str] = set()
     cases: list[DesignCase] = []
@@ -386,10 +405,21 @@ def parse_study(data: dict, base_dir: str | Path | None = None, source: str = "s
         names.append(vname)
         cases += [DesignCase(f"{vname}/{cond}", vname, cond, clutch, cfg, params) for cond in conds]
     if errors:
-        raise ConfigError(f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
-                          + "\n".join(f"  - {e}" for e in errors))
-    return Study(name, (float(rpm[0]), float(rpm[1])), int(npts), tuple(conds), sweep_kw, tuple(names),
-                 tuple(cases), base, tuple(x for x in MAIN_STEPS if x in steps))
+        raise ConfigError(
+            f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
+            + "\n".join(f"  - {e}" for e in errors)
+        )
+    return Study(
+        name,
+        (float(rpm[0]), float(rpm[1])),
+        int(npts),
+        tuple(conds),
+        sweep_kw,
+        tuple(names),
+        tuple(cases),
+        base,
+        tuple(x for x in MAIN_STEPS if x in steps),
+    )
 
 
 def load_study(path: str | Path, base_config: dict | None = None) -> Study:
@@ -444,10 +474,22 @@ def study_tasks(study: Study) -> list[Task]:
     # every option spelled out (defaults included), so that the key changes with them
     opt = study.sweep_options()
     options = {k: getattr(opt, k) for k in SWEEP_KEYS}
-    return [Task(c.name, sweep_task, {"config": c.config, "clutch": c.clutch, "condition": c.condition,
-                                       "rpm_start": study.rpm[0], "rpm_end": study.rpm[1], "options": options,
-                                       "labels": {"variant": c.variant}})
-            for c in study.cases]
+    return [
+        Task(
+            c.name,
+            sweep_task,
+            {
+                "config": c.config,
+                "clutch": c.clutch,
+                "condition": c.condition,
+                "rpm_start": study.rpm[0],
+                "rpm_end": study.rpm[1],
+                "options": options,
+                "labels": {"variant": c.variant},
+            },
+        )
+        for c in study.cases
+    ]
 
 
 def _free_length(codes: np.ndarray, grid: np.ndarray) -> float:
@@ -530,28 +572,56 @@ def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
         "mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"}),
     }
     for j, k in enumerate(keys):
-        coords[f"parameter_{j}"] = ("case", [c.parameters.get(k, np.nan) for c in study.cases],
-                                    {"long_name": k, "units": "config units"})
+        coords[f"parameter_{j}"] = (
+            "case",
+            [c.parameters.get(k, np.nan) for c in study.cases],
+            {"long_name": k, "units": "config units"},
+        )
     return xr.Dataset(
         {
-            "impact": (("case", "rpm", "mesh"), impact,
-                       {"units": "1", "long_name": "impact type", "flag_values": np.array([-1, 0, 1, 2], np.int8),
-                        "flag_meanings": "no_solution none single-sided double-sided"}),
-            "pp_accel_max": (("case", "mesh"), ppa,
-                             {"units": "m s-2", "long_name": "largest peak-to-peak mesh acceleration over the sweep"}),
-            "pp_disp_max": (("case", "mesh"), ppd,
-                            {"units": "m", "long_name": "largest peak-to-peak mesh deflection over the sweep"}),
-            "rattle_free_rpm": (("case",), free, {"units": "r/min",
-                                                  "long_name": "engine-speed length without impacts on either pair"}),
+            "impact": (
+                ("case", "rpm", "mesh"),
+                impact,
+                {
+                    "units": "1",
+                    "long_name": "impact type",
+                    "flag_values": np.array([-1, 0, 1, 2], np.int8),
+                    "flag_meanings": "no_solution none single-sided double-sided",
+                },
+            ),
+            "pp_accel_max": (
+                ("case", "mesh"),
+                ppa,
+                {"units": "m s-2", "long_name": "largest peak-to-peak mesh acceleration over the sweep"},
+            ),
+            "pp_disp_max": (
+                ("case", "mesh"),
+                ppd,
+                {"units": "m", "long_name": "largest peak-to-peak mesh deflection over the sweep"},
+            ),
+            "rattle_free_rpm": (
+                ("case",),
+                free,
+                {"units": "r/min", "long_name": "engine-speed length without impacts on either pair"},
+            ),
             "sweep_status": (("case",), np.array(status, dtype=str), {"units": "1", "long_name": "sweep status"}),
             "sweep_message": (("case",), np.array(message, dtype=str), {"units": "1", "long_name": "sweep message"}),
-            "case_error": (("case",), np.array(error, dtype=str), {"units": "1", "long_name": "error of a failed task"}),
+            "case_error": (
+                ("case",),
+                np.array(error, dtype=str),
+                {"units": "1", "long_name": "error of a failed task"},
+            ),
             "sweep_points": (("case",), points, {"units": "1", "long_name": "sweep points"}),
             "sweep_wall_time_s": (("case",), wall, {"units": "s", "long_name": "sweep wall time"}),
         },
         coords=coords,
-        attrs={"study": study.name, "rpm_min": study.rpm[0], "rpm_max": study.rpm[1],
-               "sweep_options": repr(study.sweep_options()), "parameters": ", ".join(keys)},
+        attrs={
+            "study": study.name,
+            "rpm_min": study.rpm[0],
+            "rpm_max": study.rpm[1],
+            "sweep_options": repr(study.sweep_options()),
+            "parameters": ", ".join(keys),
+        },
     )
 
 
@@ -600,14 +670,19 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
         codes = sel["impact"].values
         worst = int(codes.max()) if codes.size else NO_SOLUTION
         acc = sel["pp_accel_max"].values[:, unl]
-        rows.append({
-            "variant": str(v), "rattle_free_rpm": free, "rattle_free_total": float(sum(free.values())),
-            "worst_pp_accel": float(np.nanmax(acc)) if np.isfinite(acc).any() else math.nan,
-            "worst_impact": IMPACT_NAMES.get(worst, "no solution"),
-            "complete": bool(all(s == "complete" for s in sel["sweep_status"].values)),
-        })
-    rows.sort(key=lambda r: (-r["rattle_free_total"], r["worst_pp_accel"] if math.isfinite(r["worst_pp_accel"])
-                             else math.inf))
+        rows.append(
+            {
+                "variant": str(v),
+                "rattle_free_rpm": free,
+                "rattle_free_total": float(sum(free.values())),
+                "worst_pp_accel": float(np.nanmax(acc)) if np.isfinite(acc).any() else math.nan,
+                "worst_impact": IMPACT_NAMES.get(worst, "no solution"),
+                "complete": bool(all(s == "complete" for s in sel["sweep_status"].values)),
+            }
+        )
+    rows.sort(
+        key=lambda r: (-r["rattle_free_total"], r["worst_pp_accel"] if math.isfinite(r["worst_pp_accel"]) else math.inf)
+    )
     return rows
 
 
@@ -624,11 +699,16 @@ def ranking_markdown(rows: list[dict[str, Any]], conditions: tuple[str, ...]) ->
     |---|---|---|---|---|---|
     | 1 | A | 3000 | 1.2 | none | yes |
     """
-    head = ("| rank | variant | " + " | ".join(f"rattle-free {c} [r/min]" for c in conditions)
-            + " | worst unloaded P-P accel [m/s^2] | worst impact | sweeps complete |")
+    head = (
+        "| rank | variant | "
+        + " | ".join(f"rattle-free {c} [r/min]" for c in conditions)
+        + " | worst unloaded P-P accel [m/s^2] | worst impact | sweeps complete |"
+    )
     lines = [head, "|" + "---|" * (len(conditions) + 5)]
     for k, r in enumerate(rows, start=1):
         free = " | ".join(f"{r['rattle_free_rpm'].get(c, math.nan):.0f}" for c in conditions)
-        lines.append(f"| {k} | {r['variant']} | {free} | {r['worst_pp_accel']:.4g} | {r['worst_impact']} | "
-                     f"{'yes' if r['complete'] else 'no'} |")
+        lines.append(
+            f"| {k} | {r['variant']} | {free} | {r['worst_pp_accel']:.4g} | {r['worst_impact']} | "
+            f"{'yes' if r['complete'] else 'no'} |"
+        )
     return "\n".join(lines)

@@ -75,8 +75,9 @@ class FrequencyResponse:
 
 
 def _smoothing_width(system: MechanicalSystem, relative: float) -> float | None:
-    gaps = [abs(e.gap) for e in system.elements if isinstance(e, (Backlash, UnilateralSpring))
-            and e.law_type == "exact"]
+    gaps = [
+        abs(e.gap) for e in system.elements if isinstance(e, (Backlash, UnilateralSpring)) and e.law_type == "exact"
+    ]
     if not gaps:
         return None
     return relative * max(max(gaps), 1e-12)
@@ -143,16 +144,27 @@ def frequency_response(
     def trace(h: int, with_stability: bool, callback=None) -> tuple[HBProblem, HBBranch]:
         problem = HBProblem(system, h, sweep.time_samples, elements=elements)
         x0 = linear_guess(problem, sweep.omega_start)
-        return problem, continue_periodic(FrequencyParameter(problem), x0, sweep.omega_start, sweep.omega_end, opt,
-                                          stability=with_stability, callback=callback)
+        return problem, continue_periodic(
+            FrequencyParameter(problem),
+            x0,
+            sweep.omega_start,
+            sweep.omega_end,
+            opt,
+            stability=with_stability,
+            callback=callback,
+        )
 
     control: dict = {}
     if sweep.harmonics is not None:
         problem, branch = trace(sweep.harmonics, stability, progress)
     else:
         h, history = _converge_harmonics(system, elements, sweep.time_samples, trace)
-        control = {"harmonic_levels": [x[0] for x in history], "truncation_residuals": [x[1] for x in history],
-                   "converged_in_h": int(h is not None), "h_rtol": H_RTOL}
+        control = {
+            "harmonic_levels": [x[0] for x in history],
+            "truncation_residuals": [x[1] for x in history],
+            "converged_in_h": int(h is not None),
+            "h_rtol": H_RTOL,
+        }
         problem, branch = trace(h if h is not None else HARMONIC_LEVELS[-1], stability, progress)
     ds = frc_dataset(system, branch, problem.basis.samples, width or 0.0)
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, list) else v) for k, v in control.items()})
@@ -271,23 +283,47 @@ def frc_dataset(system: MechanicalSystem, branch: HBBranch, samples: int, smooth
     res = branch.result
     variables = {
         name: (("point", "dof"), st[name], {"units": unit, "long_name": ln})
-        for name, ln in (("amplitude_h1", "amplitude of the excitation-frequency harmonic"),
-                         ("max", "maximum over one period"), ("min", "minimum over one period"),
-                         ("mean", "mean over one period"))
+        for name, ln in (
+            ("amplitude_h1", "amplitude of the excitation-frequency harmonic"),
+            ("max", "maximum over one period"),
+            ("min", "minimum over one period"),
+            ("mean", "mean over one period"),
+        )
     }
     variables["stable"] = (("point",), branch.stable, {"units": "1", "long_name": "stable (Hill's method)"})
-    variables["max_multiplier"] = (("point",), np.array([f.max_multiplier if f else np.nan for f in branch.floquet]),
-                                   {"units": "1", "long_name": "largest Floquet multiplier modulus"})
+    variables["max_multiplier"] = (
+        ("point",),
+        np.array([f.max_multiplier if f else np.nan for f in branch.floquet]),
+        {"units": "1", "long_name": "largest Floquet multiplier modulus"},
+    )
     variables["residual"] = (("point",), res.residual_norm, {"units": "1", "long_name": "scaled residual max-norm"})
-    variables["newton_iterations"] = (("point",), res.newton_iterations.astype(np.int32),
-                                      {"units": "1", "long_name": "corrector iterations"})
-    specials = [{"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index}
-                for p in branch.special_points]
+    variables["newton_iterations"] = (
+        ("point",),
+        res.newton_iterations.astype(np.int32),
+        {"units": "1", "long_name": "corrector iterations"},
+    )
+    specials = [
+        {"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index}
+        for p in branch.special_points
+    ]
     return branch_dataset(
-        "omega", branch.lam, "rad/s", "excitation angular frequency", res.arclength, variables, specials,
+        "omega",
+        branch.lam,
+        "rad/s",
+        "excitation angular frequency",
+        res.arclength,
+        variables,
+        specials,
         coords={"dof": ("dof", list(system.dof_names), {"units": "1", "long_name": "coordinate"})},
-        attrs={"status": res.status, "message": res.message, "success": res.success,
-               "harmonics": branch.harmonics, "time_samples": branch.samples,
-               "contact_smoothing_width": smoothing_width, "stability_method": "hill",
-               "n_rejected_steps": res.n_rejected, "wall_time_s": res.wall_time_s},
+        attrs={
+            "status": res.status,
+            "message": res.message,
+            "success": res.success,
+            "harmonics": branch.harmonics,
+            "time_samples": branch.samples,
+            "contact_smoothing_width": smoothing_width,
+            "stability_method": "hill",
+            "n_rejected_steps": res.n_rejected,
+            "wall_time_s": res.wall_time_s,
+        },
     )

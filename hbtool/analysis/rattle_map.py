@@ -134,11 +134,21 @@ def rattle_map(
     arr = np.array(codes, dtype=np.int8).reshape(n, grid.size, len(MESHES))
     return xr.Dataset(
         {
-            "impact": (("value", "rpm", "mesh"), arr,
-                       {"units": "1", "long_name": "impact type", "flag_values": np.array([-1, 0, 1, 2], np.int8),
-                        "flag_meanings": "no_solution none single-sided double-sided"}),
-            "sweep_status": (("value",), np.array(status, dtype=object).astype(str),
-                             {"units": "1", "long_name": "status of the sweep"}),
+            "impact": (
+                ("value", "rpm", "mesh"),
+                arr,
+                {
+                    "units": "1",
+                    "long_name": "impact type",
+                    "flag_values": np.array([-1, 0, 1, 2], np.int8),
+                    "flag_meanings": "no_solution none single-sided double-sided",
+                },
+            ),
+            "sweep_status": (
+                ("value",),
+                np.array(status, dtype=object).astype(str),
+                {"units": "1", "long_name": "status of the sweep"},
+            ),
             "sweep_points": (("value",), np.array(points, np.int32), {"units": "1", "long_name": "sweep points"}),
             "sweep_wall_time_s": (("value",), np.array(walls), {"units": "s", "long_name": "sweep wall time"}),
         },

@@ -54,12 +54,12 @@ from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb.solve import rate_scaled, solve_periodic, warmup_guess
-from hbtool.solvers.stability import UNIT_CIRCLE_TOL
 from hbtool.solvers.hb_continuation import (
     FrequencyParameter,
     continue_periodic,
     floquet_of,
 )
+from hbtool.solvers.stability import UNIT_CIRCLE_TOL
 
 MESHES = ("engaged", "unloaded")
 #: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
@@ -71,8 +71,16 @@ LONG_WARMUP_PERIODS = 200
 
 #: Continuation options of a sweep, in the scaled variables of :func:`continue_periodic`
 #: (unknowns / coordinate scales, r/min / start speed); chosen on B-WOT at H = 128.
-SWEEP_CONTINUATION = ContinuationOptions(ds=0.01, ds_min=1e-4, ds_max=0.5, max_steps=3000, newton_tol=1e-7,
-                                         newton_max_iter=15, target_iterations=6, max_correction=0.5)
+SWEEP_CONTINUATION = ContinuationOptions(
+    ds=0.01,
+    ds_min=1e-4,
+    ds_max=0.5,
+    max_steps=3000,
+    newton_tol=1e-7,
+    newton_max_iter=15,
+    target_iterations=6,
+    max_correction=0.5,
+)
 
 
 @dataclass(frozen=True)
@@ -252,8 +260,14 @@ class _Law:
     width: float  # softplus width [m], 0: exact
 
     @classmethod
-    def build(cls, model: DrivelineModel, opt: SweepOptions, factor: float, width: float | None = None,
-              harmonics: int | None = None) -> "_Law":
+    def build(
+        cls,
+        model: DrivelineModel,
+        opt: SweepOptions,
+        factor: float,
+        width: float | None = None,
+        harmonics: int | None = None,
+    ) -> _Law:
         sysw = sweep_system(model, opt, width)
         h = int(opt.harmonics) if harmonics is None else int(harmonics)
         prob = HBProblem(sysw, harmonics=h, samples=_samples_at(opt, h))
@@ -273,15 +287,16 @@ class _Laws:
         self.model, self.opt, self.factor = model, opt, factor
         self._cache: dict[int, tuple[_Law, _Law | None]] = {}
 
-    def at(self, harmonics: int) -> tuple[_Law, "_Law | None"]:
+    def at(self, harmonics: int) -> tuple[_Law, _Law | None]:
         h = int(harmonics)
         if h not in self._cache:
             opt, model = self.opt, self.model
             exact = _Law.build(model, opt, self.factor, harmonics=h)
             smooth = None
             if opt.impact_width > 0 and opt.contact_width == 0:
-                smooth = _Law.build(model, opt, self.factor, opt.impact_width * 0.5 * model.case.driveline.mesh.backlash,
-                                    harmonics=h)
+                smooth = _Law.build(
+                    model, opt, self.factor, opt.impact_width * 0.5 * model.case.driveline.mesh.backlash, harmonics=h
+                )
             self._cache[h] = (exact, smooth)
         return self._cache[h]
 
@@ -324,8 +339,11 @@ def sweep_law_width(model: DrivelineModel, options: SweepOptions, coefficients: 
     """
     c = np.asarray(coefficients, float)
     exact = _Law.build(model, options, 1.0, harmonics=(c.shape[1] - 1) // 2)
-    if (options.impact_width > 0 and options.contact_width == 0
-            and _impacting(exact.problem, exact.problem.reduce(c), IMPACT_LAW_CLEARANCE)):
+    if (
+        options.impact_width > 0
+        and options.contact_width == 0
+        and _impacting(exact.problem, exact.problem.reduce(c), IMPACT_LAW_CLEARANCE)
+    ):
         return options.impact_width * 0.5 * model.case.driveline.mesh.backlash
     return exact.width
 
@@ -402,8 +420,10 @@ def sweep_case(
     if rpm_start == rpm_end:
         raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_end} r/min)")
     if case.torque_map is not None:
-        raise ModelError("sweeps with an engine torque map vary the excitation amplitude with speed; "
-                         "not supported by the frequency continuation yet (use the held torque)")
+        raise ModelError(
+            "sweeps with an engine torque map vary the excitation amplitude with speed; "
+            "not supported by the frequency continuation yet (use the held torque)"
+        )
     model = driveline_model(case.at_rpm(float(rpm_start)))
     h, n = int(opt.harmonics), opt.time_samples
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
@@ -438,25 +458,47 @@ def sweep_case(
                 # then HB at H and 2H (the sweep then runs at the H that converged)
                 r0 = float(rpm_start)
                 sol = _long_warmup_start(laws, opt, factor * r0, h, tol, t0 + opt.max_wall_time)
-                tried.append(f"{r0:.0f} r/min after {LONG_WARMUP_PERIODS} time-domain periods at H = "
-                             f"{' and '.join(str(x) for x in _escalation(opt, h))}: {sol.status}")
+                tried.append(
+                    f"{r0:.0f} r/min after {LONG_WARMUP_PERIODS} time-domain periods at H = "
+                    f"{' and '.join(str(x) for x in _escalation(opt, h))}: {sol.status}"
+                )
                 if sol.success:
                     h = sol.harmonics
         if not sol.success:
-            return _finish(case, opt, model, _Trace(), [], "failed",
-                           "no periodic solution found to start from (" + "; ".join(tried) + ")", t0,
-                           labels=labels)
+            return _finish(
+                case,
+                opt,
+                model,
+                _Trace(),
+                [],
+                "failed",
+                "no periodic solution found to start from (" + "; ".join(tried) + ")",
+                t0,
+                labels=labels,
+            )
         if r0 != float(rpm_start):
             back = _Trace()
-            st, msg = _trace(back, laws, opt, factor, r0, float(rpm_start), sol.coefficients, h,
-                             progress, tol, t0 + opt.max_wall_time)
+            st, msg = _trace(
+                back,
+                laws,
+                opt,
+                factor,
+                r0,
+                float(rpm_start),
+                sol.coefficients,
+                h,
+                progress,
+                tol,
+                t0 + opt.max_wall_time,
+            )
             acc.extend_reversed(back)
             if st != "complete":
                 status, message = st, msg + " (tracing from the start point back to the range start)"
         if status != "interrupted":
             fwd = _Trace()
-            st, msg = _trace(fwd, laws, opt, factor, r0, float(rpm_end), sol.coefficients, h,
-                             progress, tol, t0 + opt.max_wall_time)
+            st, msg = _trace(
+                fwd, laws, opt, factor, r0, float(rpm_end), sol.coefficients, h, progress, tol, t0 + opt.max_wall_time
+            )
             acc.extend(fwd, skip_first=r0 != float(rpm_start))
             if st != "complete":
                 status, message = st, msg
@@ -464,8 +506,19 @@ def sweep_case(
     except KeyboardInterrupt:
         interrupted = True
         status, message = "interrupted", "interrupted"
-    return _finish(case, opt, model, acc, acc.segment_msgs, status, message, t0, interrupted=interrupted,
-                   factor=factor, labels=labels)
+    return _finish(
+        case,
+        opt,
+        model,
+        acc,
+        acc.segment_msgs,
+        status,
+        message,
+        t0,
+        interrupted=interrupted,
+        factor=factor,
+        labels=labels,
+    )
 
 
 class _Trace:
@@ -512,9 +565,17 @@ class _Trace:
         held = [r for r in self.rpm if r.size]
         k = 1 if (held and br.lam.size > 1 and abs(br.lam[0] - held[-1][-1]) <= 1e-9 * abs(br.lam[0])) else 0
         n_before = self.n_points
-        self.add(br.lam[k:], br.coefficients[k:], br.stable[k:], fl[k:], br.result.residual_norm[k:],
-                 br.result.arclength[k:], f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({law}): {br.message}", width,
-                 arc_origin=br.result.arclength[0])
+        self.add(
+            br.lam[k:],
+            br.coefficients[k:],
+            br.stable[k:],
+            fl[k:],
+            br.result.residual_norm[k:],
+            br.result.arclength[k:],
+            f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({law}): {br.message}",
+            width,
+            arc_origin=br.result.arclength[0],
+        )
         self.specials.extend(replace(p, index=max(p.index + n_before - k, 0)) for p in br.special_points)
 
     def add_branch_reversed(self, br, width: float = 0.0, skip_first: bool = False) -> None:
@@ -526,29 +587,52 @@ class _Trace:
         m, n_before = br.lam.size, self.n_points
         k = 1 if skip_first else 0
         rev = slice(None, None, -1)
-        self.add(br.lam[rev][k:], br.coefficients[rev][k:], br.stable[rev][k:], fl[rev][k:],
-                 br.result.residual_norm[rev][k:], -br.result.arclength[rev][k:],
-                 f"{br.lam[-1]:.1f}-{br.lam[0]:.1f} r/min ({law}, traced from the end of the range back to the "
-                 f"previous segment): {br.message}", width)
+        self.add(
+            br.lam[rev][k:],
+            br.coefficients[rev][k:],
+            br.stable[rev][k:],
+            fl[rev][k:],
+            br.result.residual_norm[rev][k:],
+            -br.result.arclength[rev][k:],
+            f"{br.lam[-1]:.1f}-{br.lam[0]:.1f} r/min ({law}, traced from the end of the range back to the "
+            f"previous segment): {br.message}",
+            width,
+        )
         self.specials.extend(replace(p, index=n_before + max(m - 2 - p.index - k, 0)) for p in br.special_points)
 
-    def extend(self, other: "_Trace", skip_first: bool = False) -> None:
+    def extend(self, other: _Trace, skip_first: bool = False) -> None:
         n_before = self.n_points
         for k in range(len(other.rpm)):
             sl = slice(1, None) if (skip_first and k == 0) else slice(None)
             if other.rpm[k][sl].size:
-                self.add(other.rpm[k][sl], other.coef[k][sl], other.stable[k][sl], other.maxmu[k][sl],
-                         other.res[k][sl], other.arc[k][sl], other.segment_msgs[k], other.width[k][sl])
+                self.add(
+                    other.rpm[k][sl],
+                    other.coef[k][sl],
+                    other.stable[k][sl],
+                    other.maxmu[k][sl],
+                    other.res[k][sl],
+                    other.arc[k][sl],
+                    other.segment_msgs[k],
+                    other.width[k][sl],
+                )
         shift = n_before - (1 if skip_first else 0)
         self.specials.extend(replace(p, index=p.index + shift) for p in other.specials)
         self.gaps.extend(other.gaps)
         self.law_switches.extend(other.law_switches)
 
-    def extend_reversed(self, other: "_Trace") -> None:
+    def extend_reversed(self, other: _Trace) -> None:
         n, n_before = other.n_points, self.n_points
         for k in reversed(range(len(other.rpm))):
-            self.add(other.rpm[k][::-1], other.coef[k][::-1], other.stable[k][::-1], other.maxmu[k][::-1],
-                     other.res[k][::-1], -other.arc[k][::-1], other.segment_msgs[k], other.width[k][::-1])
+            self.add(
+                other.rpm[k][::-1],
+                other.coef[k][::-1],
+                other.stable[k][::-1],
+                other.maxmu[k][::-1],
+                other.res[k][::-1],
+                -other.arc[k][::-1],
+                other.segment_msgs[k],
+                other.width[k][::-1],
+            )
         self.specials.extend(replace(p, index=n_before + max(n - 2 - p.index, 0)) for p in other.specials)
         self.gaps.extend(other.gaps)
         self.law_switches.extend(other.law_switches)
@@ -560,8 +644,9 @@ def _escalation(opt: SweepOptions, harmonics: int) -> tuple[int, ...]:
     return (h, 2 * h) if opt.escalate_harmonics and h == int(opt.harmonics) else (h,)
 
 
-def _long_warmup_start(laws: _Laws, opt: SweepOptions, omega: float, harmonics: int, tol: float,
-                       deadline: float = math.inf):
+def _long_warmup_start(
+    laws: _Laws, opt: SweepOptions, omega: float, harmonics: int, tol: float, deadline: float = math.inf
+):
     """Last-resort cold start: HB from the last period of a long time-domain run, at H and
     then (``escalate_harmonics``, once) at 2H, each with the time-domain guard."""
     q, _ = warmup_guess(laws.at(harmonics)[0].system, omega, LONG_WARMUP_PERIODS)
@@ -570,15 +655,27 @@ def _long_warmup_start(laws: _Laws, opt: SweepOptions, omega: float, harmonics: 
         if s is not None and time.perf_counter() >= deadline:
             break
         guess = HarmonicBasis(min(h, (q.shape[1] - 1) // 2), q.shape[1]).analyze(q)
-        s = solve_periodic(laws.at(h)[0].system, omega, harmonics=h, samples=_samples_at(opt, h), initial=guess,
-                           validate=True, tol=tol)
+        s = solve_periodic(
+            laws.at(h)[0].system, omega, harmonics=h, samples=_samples_at(opt, h), initial=guess, validate=True, tol=tol
+        )
         if s.success:
             break
     return s
 
 
-def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: float, rpm_end: float,
-           coef0, harmonics: int, progress, tol, deadline: float = math.inf) -> tuple[str, str]:
+def _trace(
+    acc: _Trace,
+    laws: _Laws,
+    opt: SweepOptions,
+    factor: float,
+    rpm0: float,
+    rpm_end: float,
+    coef0,
+    harmonics: int,
+    progress,
+    tol,
+    deadline: float = math.inf,
+) -> tuple[str, str]:
     """Continuation segments from rpm0 to rpm_end, bridged where a segment stops early, on
     the smoothed impact law while a pair clearly rattles (see ``impact_width``), at
     ``harmonics`` and at 2H after a cold start needed it (``escalate_harmonics``)."""
@@ -603,12 +700,23 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
         left = deadline - time.perf_counter()
         if left <= 0:
             return out_of_time()
-        cont = opt.continuation if not math.isfinite(left) else replace(
-            opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
+        cont = (
+            opt.continuation
+            if not math.isfinite(left)
+            else replace(opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
+        )
         on_smooth = law is smooth and smooth is not None
-        br = continue_periodic(law.param, law.problem.reduce(coef), rpm, rpm_end, cont,
-                               stability=opt.stability, stability_harmonics=opt.stability_harmonics, callback=cb,
-                               state_callback=stopped_impacting if on_smooth else None)
+        br = continue_periodic(
+            law.param,
+            law.problem.reduce(coef),
+            rpm,
+            rpm_end,
+            cont,
+            stability=opt.stability,
+            stability_harmonics=opt.stability_harmonics,
+            callback=cb,
+            state_callback=stopped_impacting if on_smooth else None,
+        )
         if br.lam.size:
             acc.add_branch(br, law.width)
         if br.status == -3:
@@ -628,13 +736,18 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
             # left the double-sided regime: back to the exact law by a Newton polish
             s = solve_periodic(exact.system, factor * last_rpm, harmonics=h, samples=n, initial=last_coef, tol=tol)
             if s.success:
-                acc.law_switches.append(_switch_record(smooth, exact, last_coef, s.coefficients, factor * last_rpm,
-                                                       last_rpm))
+                acc.law_switches.append(
+                    _switch_record(smooth, exact, last_coef, s.coefficients, factor * last_rpm, last_rpm)
+                )
                 rpm, coef, law = last_rpm, s.coefficients, exact
                 continue
             law = exact  # the polish failed: bridge on the exact law
-        elif (law is exact and smooth is not None and br.lam.size
-              and _impacting(exact.problem, exact.problem.reduce(last_coef), IMPACT_LAW_CLEARANCE)):
+        elif (
+            law is exact
+            and smooth is not None
+            and br.lam.size
+            and _impacting(exact.problem, exact.problem.reduce(last_coef), IMPACT_LAW_CLEARANCE)
+        ):
             # the exact law stops where a pair clearly rattles: go on with the impact law
             rpm, coef, law = last_rpm, last_coef, smooth
             acc.law_switches.append({"rpm": last_rpm, "to": "smoothed", "width_m": smooth.width})
@@ -644,8 +757,15 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
             target = last_rpm + direction * step
             if (target - rpm_end) * direction > 0:
                 target = float(rpm_end)
-            s = solve_periodic(law.system, factor * target, harmonics=h, samples=n, initial=last_coef,
-                               initial_omega=factor * last_rpm, tol=tol)
+            s = solve_periodic(
+                law.system,
+                factor * target,
+                harmonics=h,
+                samples=n,
+                initial=last_coef,
+                initial_omega=factor * last_rpm,
+                tol=tol,
+            )
             if s.success:
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
                 rpm, coef, bridged = target, s.coefficients, True
@@ -669,21 +789,33 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
                 acc.gaps.append((min(last_rpm, target), max(last_rpm, target)))
                 rpm, coef, bridged, law = target, s.coefficients, True, exact
         if not bridged:
-            return "partial", (f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
-                               f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there (also "
-                               f"after {LONG_WARMUP_PERIODS} time-domain periods, at H = "
-                               f"{' and '.join(str(x) for x in _escalation(opt, h))}) converged")
+            return "partial", (
+                f"continuation stopped at {last_rpm:.1f} r/min ({br.message}) and neither a direct "
+                f"solve up to {max(opt.bridge_steps):g} r/min further nor a cold start there (also "
+                f"after {LONG_WARMUP_PERIODS} time-domain periods, at H = "
+                f"{' and '.join(str(x) for x in _escalation(opt, h))}) converged"
+            )
         if rpm == float(rpm_end):
             # the bridge landed on the end of the range: trace back from there towards the
             # point where the last segment stopped, so that the gap is covered
             left = deadline - time.perf_counter()
             back = None
             if left > 0:
-                cont = opt.continuation if not math.isfinite(left) else replace(
-                    opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
-                back = continue_periodic(law.param, law.problem.reduce(coef), rpm, last_rpm, cont,
-                                         stability=opt.stability, stability_harmonics=opt.stability_harmonics,
-                                         callback=cb)
+                cont = (
+                    opt.continuation
+                    if not math.isfinite(left)
+                    else replace(opt.continuation, max_wall_time=min(opt.continuation.max_wall_time, left))
+                )
+                back = continue_periodic(
+                    law.param,
+                    law.problem.reduce(coef),
+                    rpm,
+                    last_rpm,
+                    cont,
+                    stability=opt.stability,
+                    stability_harmonics=opt.stability_harmonics,
+                    callback=cb,
+                )
             if back is not None and back.lam.size > 1:
                 acc.gaps.pop()
                 if not back.success:
@@ -697,9 +829,16 @@ def _trace(acc: _Trace, laws: _Laws, opt: SweepOptions, factor: float, rpm0: flo
                     return out_of_time()
             else:
                 fl = floquet_of(law.problem, coef, factor * rpm, opt.stability_harmonics) if opt.stability else None
-                acc.add([rpm], coef[None], [fl.stable if fl is not None else False],
-                        [fl.max_multiplier if fl is not None else np.nan], [s.residual], [0.0],
-                        f"{rpm:.1f} r/min: direct solve at the end of the range", law.width)
+                acc.add(
+                    [rpm],
+                    coef[None],
+                    [fl.stable if fl is not None else False],
+                    [fl.max_multiplier if fl is not None else np.nan],
+                    [s.residual],
+                    [0.0],
+                    f"{rpm:.1f} r/min: direct solve at the end of the range",
+                    law.width,
+                )
             if progress is not None:
                 progress(rpm)
             return "complete", "reached the end of the range"
@@ -719,14 +858,18 @@ def _switch_record(smooth: _Law, exact: _Law, coef_s, coef_e, omega: float, rpm:
     return rec
 
 
-def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, interrupted=False, factor=None,
-            labels=None) -> SweepResult:
+def _finish(
+    case, opt, model, acc: _Trace, segment_msgs, status, message, t0, interrupted=False, factor=None, labels=None
+) -> SweepResult:
     n_pts = acc.n_points
     width = np.concatenate(acc.width) if n_pts else np.zeros(0)
     systems: dict[tuple[float, int], Any] = {}  # (contact width [m], H) -> (system, its 2H problem)
     # per-point H (a segment after an escalated cold start runs at 2H); coefficients padded
-    hs = np.concatenate([np.full(c.shape[0], (c.shape[-1] - 1) // 2, np.int32) for c in acc.coef]) if n_pts \
+    hs = (
+        np.concatenate([np.full(c.shape[0], (c.shape[-1] - 1) // 2, np.int32) for c in acc.coef])
+        if n_pts
         else np.zeros(0, np.int32)
+    )
 
     def system_at(i: int):
         key = (float(width[i]), int(hs[i]))
@@ -737,10 +880,16 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
 
     rpm = np.concatenate(acc.rpm) if n_pts else np.zeros(0)
     p_max = max((c.shape[-1] for c in acc.coef), default=2 * opt.harmonics + 1)
-    coef = np.concatenate([np.pad(c, ((0, 0), (0, 0), (0, p_max - c.shape[-1]))) for c in acc.coef]) if n_pts \
+    coef = (
+        np.concatenate([np.pad(c, ((0, 0), (0, 0), (0, p_max - c.shape[-1]))) for c in acc.coef])
+        if n_pts
         else np.zeros((0, model.system.n_dof, p_max))
-    segment = np.concatenate([np.full(r.size, i, np.int32) for i, r in enumerate(acc.rpm)]) if n_pts \
+    )
+    segment = (
+        np.concatenate([np.full(r.size, i, np.int32) for i, r in enumerate(acc.rpm)])
+        if n_pts
         else np.zeros(0, np.int32)
+    )
     half_gap = 0.5 * case.driveline.mesh.backlash
     factor = factor if factor is not None else model.firing_omega / case.operating.rpm
     mets = []
@@ -748,7 +897,7 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     try:
         for i in range(n_pts):
             sw, problem2 = system_at(i)
-            ci = coef[i][:, :2 * hs[i] + 1]
+            ci = coef[i][:, : 2 * hs[i] + 1]
             mets.append(_mesh_metrics(sw, ci, factor * rpm[i], half_gap, _samples_at(opt, hs[i])))
             trunc[i] = _truncation_residual(problem2, ci, factor * rpm[i])
     except KeyboardInterrupt:
@@ -768,10 +917,33 @@ def _finish(case, opt, model, acc: _Trace, segment_msgs, status, message, t0, in
     spots = []
     if n_pts and opt.spot_checks and not interrupted:
         spots = _spot_checks(model.system, opt, rpm, coef, mets, factor)
-    ds = sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, acc.specials, acc.gaps,
-                       checks, status, message, segment_msgs, time.perf_counter() - t0, labels or {}, harmonics=hs)
-    ds["contact_width"] = (("point",), width, {"units": "m", "long_name": "softplus width of the contact laws "
-                                               "at this point (0: the exact law)"})
+    ds = sweep_dataset(
+        case,
+        opt,
+        rpm,
+        arc,
+        segment,
+        coef,
+        mets,
+        stable,
+        maxmu,
+        resid,
+        trunc,
+        acc.specials,
+        acc.gaps,
+        checks,
+        status,
+        message,
+        segment_msgs,
+        time.perf_counter() - t0,
+        labels or {},
+        harmonics=hs,
+    )
+    ds["contact_width"] = (
+        ("point",),
+        width,
+        {"units": "m", "long_name": "softplus width of the contact laws at this point (0: the exact law)"},
+    )
     ds.attrs["law_switches"] = json.dumps(acc.law_switches, default=float)
     ds = _with_spot_checks(ds, spots)
     return SweepResult(ds, status, message, time.perf_counter() - t0)
@@ -802,44 +974,85 @@ def _spot_checks(system, opt, rpm, coef, mets, factor) -> list[dict[str, Any]]:
         chk = orbit_check(system, coef[i], factor * rpm[i], periods=opt.spot_check_periods)
         td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
         td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
-        out.append({"rpm": float(rpm[i]), "point": i, "agree": chk.agree, "drift": chk.drift,
-                    "impact_agree": td_codes == [int(impact[i, j]) for j in range(len(MESHES))],
-                    "hb_impact": [int(impact[i, j]) for j in range(len(MESHES))],
-                    "td_impact": [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES],
-                    "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
-                    "problems": "; ".join(chk.problems), "periods": opt.spot_check_periods,
-                    "wall_time_s": time.perf_counter() - t0})
+        out.append(
+            {
+                "rpm": float(rpm[i]),
+                "point": i,
+                "agree": chk.agree,
+                "drift": chk.drift,
+                "impact_agree": td_codes == [int(impact[i, j]) for j in range(len(MESHES))],
+                "hb_impact": [int(impact[i, j]) for j in range(len(MESHES))],
+                "td_impact": [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES],
+                "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
+                "problems": "; ".join(chk.problems),
+                "periods": opt.spot_check_periods,
+                "wall_time_s": time.perf_counter() - t0,
+            }
+        )
     return out
 
 
 def _with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
     if not spots:
         return ds
-    flags = {"flag_values": np.array([-1, 0, 1, 2], np.int8),
-             "flag_meanings": "no_result none single-sided double-sided"}
-    ds = ds.assign({
-        "check_rpm": (("check",), [c["rpm"] for c in spots], {"units": "r/min", "long_name": "spot-check engine speed"}),
-        "check_point": (("check",), np.array([c["point"] for c in spots], np.int32),
-                        {"units": "1", "long_name": "sweep point of the spot check"}),
-        "check_agree": (("check",), np.array([c["agree"] for c in spots], np.int8),
-                        {"units": "1", "long_name": "time domain agrees (drift, impact types, P-P deflections)"}),
-        "check_impact_agree": (("check",), np.array([c["impact_agree"] for c in spots], np.int8),
-                               {"units": "1", "long_name": "time domain has the same impact types on both pairs"}),
-        "check_drift": (("check",), [c["drift"] for c in spots],
-                        {"units": "1", "long_name": "scaled period-map drift of the time-domain run"}),
-        "check_hb_impact": (("check", "mesh"), np.array([c["hb_impact"] for c in spots], np.int8),
-                            {"units": "1", "long_name": "impact type, HB", **flags}),
-        "check_td_impact": (("check", "mesh"), np.array([c["td_impact"] for c in spots], np.int8),
-                            {"units": "1", "long_name": "impact type, time domain", **flags}),
-        "check_td_pp_disp": (("check", "mesh"), np.array([c["td_pp_disp"] for c in spots]),
-                             {"units": "m", "long_name": "peak-to-peak mesh deflection, time domain"}),
-        "check_problems": (("check",), np.array([c["problems"] for c in spots], dtype=str),
-                           {"units": "1", "long_name": "what the time domain disagrees on"}),
-    })
+    flags = {
+        "flag_values": np.array([-1, 0, 1, 2], np.int8),
+        "flag_meanings": "no_result none single-sided double-sided",
+    }
+    ds = ds.assign(
+        {
+            "check_rpm": (
+                ("check",),
+                [c["rpm"] for c in spots],
+                {"units": "r/min", "long_name": "spot-check engine speed"},
+            ),
+            "check_point": (
+                ("check",),
+                np.array([c["point"] for c in spots], np.int32),
+                {"units": "1", "long_name": "sweep point of the spot check"},
+            ),
+            "check_agree": (
+                ("check",),
+                np.array([c["agree"] for c in spots], np.int8),
+                {"units": "1", "long_name": "time domain agrees (drift, impact types, P-P deflections)"},
+            ),
+            "check_impact_agree": (
+                ("check",),
+                np.array([c["impact_agree"] for c in spots], np.int8),
+                {"units": "1", "long_name": "time domain has the same impact types on both pairs"},
+            ),
+            "check_drift": (
+                ("check",),
+                [c["drift"] for c in spots],
+                {"units": "1", "long_name": "scaled period-map drift of the time-domain run"},
+            ),
+            "check_hb_impact": (
+                ("check", "mesh"),
+                np.array([c["hb_impact"] for c in spots], np.int8),
+                {"units": "1", "long_name": "impact type, HB", **flags},
+            ),
+            "check_td_impact": (
+                ("check", "mesh"),
+                np.array([c["td_impact"] for c in spots], np.int8),
+                {"units": "1", "long_name": "impact type, time domain", **flags},
+            ),
+            "check_td_pp_disp": (
+                ("check", "mesh"),
+                np.array([c["td_pp_disp"] for c in spots]),
+                {"units": "m", "long_name": "peak-to-peak mesh deflection, time domain"},
+            ),
+            "check_problems": (
+                ("check",),
+                np.array([c["problems"] for c in spots], dtype=str),
+                {"units": "1", "long_name": "what the time domain disagrees on"},
+            ),
+        }
+    )
     ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
     ds.attrs["spot_checks_impact_agree"] = f"{sum(c['impact_agree'] for c in spots)} of {len(spots)}"
-    ds.attrs["spot_check_method"] = ("time-domain validator (paper's laws) started on the HB orbit, "
-                                     f"{spots[0]['periods']} periods")
+    ds.attrs["spot_check_method"] = (
+        f"time-domain validator (paper's laws) started on the HB orbit, {spots[0]['periods']} periods"
+    )
     return ds
 
 
@@ -864,8 +1077,28 @@ def _check_in_h(system_at, opt, rpm, coef, mets, factor, half_gap, hs=None) -> l
     return out
 
 
-def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid, trunc, specials, gaps, checks,
-                  status, message, segment_msgs, wall, labels, harmonics=None) -> xr.Dataset:
+def sweep_dataset(
+    case,
+    opt,
+    rpm,
+    arc,
+    segment,
+    coef,
+    mets,
+    stable,
+    maxmu,
+    resid,
+    trunc,
+    specials,
+    gaps,
+    checks,
+    status,
+    message,
+    segment_msgs,
+    wall,
+    labels,
+    harmonics=None,
+) -> xr.Dataset:
     """The sweep as a Dataset (dims ``point``, ``mesh``); called by :func:`sweep_case`.
 
     Examples
@@ -886,52 +1119,93 @@ def sweep_dataset(case, opt, rpm, arc, segment, coef, mets, stable, maxmu, resid
     impact = impact.reshape(n_pts, len(MESHES))
     ct = np.array([m["clutch_torque"] for m in mets], dtype=float).reshape(n_pts, 2)
     variables = {
-        "pp_disp": (("point", "mesh"), per_mesh("pp_disp"), {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
-        "pp_accel": (("point", "mesh"), per_mesh("pp_accel"),
-                     {"units": "m s-2", "long_name": "peak-to-peak mesh acceleration (equation of motion on the orbit)"}),
+        "pp_disp": (
+            ("point", "mesh"),
+            per_mesh("pp_disp"),
+            {"units": "m", "long_name": "peak-to-peak mesh deflection"},
+        ),
+        "pp_accel": (
+            ("point", "mesh"),
+            per_mesh("pp_accel"),
+            {"units": "m s-2", "long_name": "peak-to-peak mesh acceleration (equation of motion on the orbit)"},
+        ),
         "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
         "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
         "impact": (("point", "mesh"), impact, {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
-        "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
-                               {"units": "1", "long_name": "impacts per firing period"}),
+        "impacts_per_period": (
+            ("point", "mesh"),
+            per_mesh("impacts_per_period"),
+            {"units": "1", "long_name": "impacts per firing period"},
+        ),
         "clutch_torque_min": (("point",), ct[:, 0], {"units": "N m", "long_name": "minimum clutch torque"}),
         "clutch_torque_max": (("point",), ct[:, 1], {"units": "N m", "long_name": "maximum clutch torque"}),
         "converged": (("point",), np.ones(n_pts, bool), {"units": "1", "long_name": "Newton converged"}),
         "stable": (("point",), stable, {"units": "1", "long_name": "stable (Hill's method)"}),
         "max_multiplier": (("point",), maxmu, {"units": "1", "long_name": "largest Floquet multiplier modulus"}),
         "residual": (("point",), resid, {"units": "1", "long_name": "scaled HB residual max-norm"}),
-        "truncation_residual": (("point",), trunc,
-                                {"units": "1", "long_name": "scaled residual of the solution padded to 2H in the 2H equations"}),
+        "truncation_residual": (
+            ("point",),
+            trunc,
+            {"units": "1", "long_name": "scaled residual of the solution padded to 2H in the 2H equations"},
+        ),
         "segment": (("point",), segment.astype(np.int32), {"units": "1", "long_name": "continuation segment"}),
-        "harmonics": (("point",), np.full(n_pts, opt.harmonics, np.int32) if harmonics is None
-                      else np.asarray(harmonics, np.int32), {"units": "1", "long_name": "harmonics H"}),
+        "harmonics": (
+            ("point",),
+            np.full(n_pts, opt.harmonics, np.int32) if harmonics is None else np.asarray(harmonics, np.int32),
+            {"units": "1", "long_name": "harmonics H"},
+        ),
     }
     sp = [{"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index} for p in specials]
     opts = {k: v for k, v in asdict(opt).items() if k != "continuation"}
     attrs = {
-        "status": status, "message": message, "success": status == "complete",
-        **labels, "condition": case.operating.condition,
-        "harmonics": opt.harmonics, "time_samples": opt.time_samples,
-        "friction_rate": opt.friction_rate, "contact_width_rel": opt.contact_width,
-        "laws": (f"clutch friction switches at rate scale {opt.friction_rate:g}; contact laws "
-                 + ("exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2")
-                 + (f" (softplus of width {opt.impact_width:g} b/2 where a pair clearly rattles)"
-                    if opt.contact_width == 0 and opt.impact_width > 0 else "")),
-        "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)" if opt.stability else "none",
-        "gaps_rpm": [list(g) for g in gaps], "segments": segment_msgs,
-        "h_checks": checks, "options": opts, "continuation_options": asdict(opt.continuation),
+        "status": status,
+        "message": message,
+        "success": status == "complete",
+        **labels,
+        "condition": case.operating.condition,
+        "harmonics": opt.harmonics,
+        "time_samples": opt.time_samples,
+        "friction_rate": opt.friction_rate,
+        "contact_width_rel": opt.contact_width,
+        "laws": (
+            f"clutch friction switches at rate scale {opt.friction_rate:g}; contact laws "
+            + ("exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2")
+            + (
+                f" (softplus of width {opt.impact_width:g} b/2 where a pair clearly rattles)"
+                if opt.contact_width == 0 and opt.impact_width > 0
+                else ""
+            )
+        ),
+        "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)"
+        if opt.stability
+        else "none",
+        "gaps_rpm": [list(g) for g in gaps],
+        "segments": segment_msgs,
+        "h_checks": checks,
+        "options": opts,
+        "continuation_options": asdict(opt.continuation),
         "wall_time_s": wall,
     }
     if checks:
         ok = [c for c in checks if c["converged"]]
         attrs["h_check_max_pp_disp_change"] = max(
-            [max(c["engaged_pp_disp_change"], c["unloaded_pp_disp_change"]) for c in ok], default=math.nan)
-        attrs["h_check_impacts_same"] = all(c["engaged_impact_same"] and c["unloaded_impact_same"] for c in ok) \
-            and len(ok) == len(checks)
+            [max(c["engaged_pp_disp_change"], c["unloaded_pp_disp_change"]) for c in ok], default=math.nan
+        )
+        attrs["h_check_impacts_same"] = all(c["engaged_impact_same"] and c["unloaded_impact_same"] for c in ok) and len(
+            ok
+        ) == len(checks)
     attrs["case"] = repr(case)
-    return branch_dataset("rpm", rpm, "r/min", "engine speed", arc, variables, sp,
-                          coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
-                          attrs=attrs)
+    return branch_dataset(
+        "rpm",
+        rpm,
+        "r/min",
+        "engine speed",
+        arc,
+        variables,
+        sp,
+        coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
+        attrs=attrs,
+    )
 
 
 def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
@@ -995,8 +1269,7 @@ def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[
     if not ok.any():
         return []
     rpm_all = np.asarray(ds["rpm"].values, float)
-    unstable_all = (~np.asarray(ds["stable"].values, bool) if "stable" in ds
-                    else mu_all > 1.0 + UNIT_CIRCLE_TOL)
+    unstable_all = ~np.asarray(ds["stable"].values, bool) if "stable" in ds else mu_all > 1.0 + UNIT_CIRCLE_TOL
     # along the branch (point order), not sorted by speed: past a fold the branch runs back
     # over speeds it already covered, and sorting would interleave coexisting solutions.
     # Between two kept points the branch is broken where points were dropped (not converged,
@@ -1016,7 +1289,7 @@ def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[
             runs.append((i, i + 1))
     merged: list[list[int]] = []
     for a, b in runs:
-        if merged and not broken[merged[-1][1] - 1:a].any() and np.all(mu[merged[-1][1]:a] >= 1.0 - margin):
+        if merged and not broken[merged[-1][1] - 1 : a].any() and np.all(mu[merged[-1][1] : a] >= 1.0 - margin):
             merged[-1][1] = b
             merged[-1][2] += 1
         else:
@@ -1024,8 +1297,15 @@ def unstable_bands(ds: xr.Dataset, margin: float = MARGINAL_MULTIPLIER) -> list[
     out = []
     for a, b, k in merged:
         top = float(mu[a:b][unstable[a:b]].max())
-        out.append({"rpm_from": float(rpm[a:b].min()), "rpm_to": float(rpm[a:b].max()), "max_multiplier": top,
-                    "stretches": int(k), "marginal": bool(k > 1 or top <= 1.0 + margin)})
+        out.append(
+            {
+                "rpm_from": float(rpm[a:b].min()),
+                "rpm_to": float(rpm[a:b].max()),
+                "max_multiplier": top,
+                "stretches": int(k),
+                "marginal": bool(k > 1 or top <= 1.0 + margin),
+            }
+        )
     return sorted(out, key=lambda band: band["rpm_from"])
 
 
@@ -1067,10 +1347,15 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}
-            for r, a, ia, pr in zip(ds["check_rpm"].values, ds["check_agree"].values,
-                                    ds["check_impact_agree"].values if "check_impact_agree" in ds
-                                    else ds["check_agree"].values, ds["check_problems"].values)
-        ] if "check_rpm" in ds else [],
+            for r, a, ia, pr in zip(
+                ds["check_rpm"].values,
+                ds["check_agree"].values,
+                ds["check_impact_agree"].values if "check_impact_agree" in ds else ds["check_agree"].values,
+                ds["check_problems"].values,
+            )
+        ]
+        if "check_rpm" in ds
+        else [],
         "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
     }
 

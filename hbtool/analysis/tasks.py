@@ -38,14 +38,23 @@ def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
     res = driveline_modes(v.driveline, v.damping)
     mode = np.arange(1, res.frequencies_hz.size + 1)
     return xr.Dataset(
-        {"natural_frequency": (("mode",), res.frequencies_hz, {"units": "Hz", "long_name": "natural frequency"}),
-         "damping_ratio": (("mode",), res.damping_ratios, {"units": "1", "long_name": "modal damping ratio"})},
+        {
+            "natural_frequency": (("mode",), res.frequencies_hz, {"units": "Hz", "long_name": "natural frequency"}),
+            "damping_ratio": (("mode",), res.damping_ratios, {"units": "1", "long_name": "modal damping ratio"}),
+        },
         coords={"mode": ("mode", mode, {"units": "1", "long_name": "flexible mode number"})},
     )
 
 
-def sweep_task(config: dict, clutch: str, condition: str, rpm_start: float, rpm_end: float,
-               options: dict | None = None, labels: dict | None = None) -> xr.Dataset:
+def sweep_task(
+    config: dict,
+    clutch: str,
+    condition: str,
+    rpm_start: float,
+    rpm_end: float,
+    options: dict | None = None,
+    labels: dict | None = None,
+) -> xr.Dataset:
     """Engine-speed sweep of one case (the dataset of :func:`hbtool.analysis.sweep.sweep_case`).
 
     Parameters
@@ -80,6 +89,11 @@ def sweep_task(config: dict, clutch: str, condition: str, rpm_start: float, rpm_
     from hbtool.config import vehicle_from_config
 
     case = vehicle_from_config(config).case(clutch, condition, float(rpm_start))
-    res = sweep_case(case, float(rpm_start), float(rpm_end), sweep_options(options or {}),
-                     labels={"clutch": clutch, "condition": condition, **(labels or {})})
+    res = sweep_case(
+        case,
+        float(rpm_start),
+        float(rpm_end),
+        sweep_options(options or {}),
+        labels={"clutch": clutch, "condition": condition, **(labels or {})},
+    )
     return res.dataset

@@ -16,7 +16,11 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
     """``--config FILE`` and repeatable ``--set key=value``."""
     parser.add_argument("--config", metavar="FILE", help="TOML file merged over the built-in vehicle")
     parser.add_argument(
-        "--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+        "--set",
+        metavar="KEY=VALUE",
+        action="append",
+        default=[],
+        dest="overrides",
         help="override one config key (dotted TOML path), e.g. driveline.inertia.flywheel=0.2; repeatable",
     )
 
@@ -26,7 +30,9 @@ def add_case_options(parser: argparse.ArgumentParser, rpm_default: float | None 
     parser.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     parser.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     parser.add_argument(
-        "--rpm", type=float, default=rpm_default,
+        "--rpm",
+        type=float,
+        default=rpm_default,
         help="engine speed [r/min] (default: the condition's reference speed)",
     )
 

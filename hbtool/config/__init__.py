@@ -12,9 +12,10 @@ import copy
 import math
 import re
 import tomllib
+from collections.abc import Iterable
 from importlib import resources
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 from hbtool.exceptions import ConfigError
 from hbtool.model.backlash import GearMesh
@@ -35,9 +36,18 @@ __all__ = [
 ]
 
 CLUTCH_KEYS = (
-    "stiffness", "hysteresis", "positive_angles", "negative_angles", "preload_positive",
-    "preload_negative", "preload_angle", "stopper_positive", "stopper_negative",
-    "stopper_stiffness", "hysteresis_law", "sharpness",
+    "stiffness",
+    "hysteresis",
+    "positive_angles",
+    "negative_angles",
+    "preload_positive",
+    "preload_negative",
+    "preload_angle",
+    "stopper_positive",
+    "stopper_negative",
+    "stopper_stiffness",
+    "hysteresis_law",
+    "sharpness",
 )
 CLUTCH_REQUIRED = ("stiffness", "hysteresis", "positive_angles", "negative_angles")
 
@@ -264,8 +274,11 @@ def _clutch(name: str, t: dict) -> ClutchDamper:
 
 
 def _condition_args(cw: dict, cc: dict) -> tuple[tuple, tuple]:
-    wot = (_number(cw["rpm"], "condition.wot.rpm"), _engine_torque(cw, "condition.wot"),
-           _bool(cw["stoppers"], "condition.wot.stoppers"))
+    wot = (
+        _number(cw["rpm"], "condition.wot.rpm"),
+        _engine_torque(cw, "condition.wot"),
+        _bool(cw["stoppers"], "condition.wot.stoppers"),
+    )
     coast = (
         _number(cc["idle"]["rpm"], "condition.coast.idle.rpm"),
         _engine_torque(cc["idle"], "condition.coast.idle"),
@@ -290,8 +303,13 @@ def _torque_map(table: dict, path: str) -> EngineTorqueMap | None:
         if not isinstance(m[key], list) or not all(isinstance(r, list) for r in m[key]):
             raise ConfigError(f"{path}.map.{key} must be a list of rows (one per speed)")
         rows[key] = tuple(_numbers(r, f"{path}.map.{key}[{i}]") for i, r in enumerate(m[key]))
-    return EngineTorqueMap(_numbers(m["rpm"], f"{path}.map.rpm"), _numbers(m["mean"], f"{path}.map.mean"),
-                           rows["amplitudes"], rows["phases"], f"{path}.map")
+    return EngineTorqueMap(
+        _numbers(m["rpm"], f"{path}.map.rpm"),
+        _numbers(m["mean"], f"{path}.map.mean"),
+        rows["amplitudes"],
+        rows["phases"],
+        f"{path}.map",
+    )
 
 
 def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
@@ -342,7 +360,10 @@ def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
     cw, cc = cfg["condition"]["wot"], cfg["condition"]["coast"]
     maps = {name: _torque_map(cfg["condition"][name], f"condition.{name}") for name in ("wot", "coast")}
     conditions = build_conditions(
-        driveline, load, *_condition_args(cw, cc), maps=maps,
+        driveline,
+        load,
+        *_condition_args(cw, cc),
+        maps=maps,
     )
     clutches = {name: _clutch(name, t) for name, t in cfg["clutch"].items()}
     if not clutches:
@@ -430,4 +451,3 @@ def dumps_toml(cfg: dict[str, Any]) -> str:
 
     table(cfg, "")
     return "\n".join(lines).rstrip() + "\n"
-

@@ -125,8 +125,11 @@ class UnilateralSpring:
             return np.where(on, self.stiffness * u, 0.0), np.where(on, self.stiffness, 0.0), np.zeros_like(u)
         if self.law_type == "softplus":
             w = 1.0 / self.sharpness
-            return (self.stiffness * w * np.logaddexp(0.0, u / w), self.stiffness * 0.5 * (1.0 + np.tanh(0.5 * u / w)),
-                    np.zeros_like(u))
+            return (
+                self.stiffness * w * np.logaddexp(0.0, u / w),
+                self.stiffness * 0.5 * (1.0 + np.tanh(0.5 * u / w)),
+                np.zeros_like(u),
+            )
         th, dth = smooth_sign(u, self.sharpness)
         k = self.stiffness
         return 0.5 * k * u * (1.0 + th), 0.5 * k * (1.0 + th + u * dth), np.zeros_like(u)

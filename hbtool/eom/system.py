@@ -148,9 +148,7 @@ class MechanicalSystem:
             if not isinstance(e, NonlinearElement):
                 raise ModelError(f"elements[{i}] does not provide name/direction/degree/law")
             if e.direction.shape != (n,):
-                raise ModelError(
-                    f"element {e.name!r} acts on {e.direction.size} coordinates but the system has {n}"
-                )
+                raise ModelError(f"element {e.name!r} acts on {e.direction.size} coordinates but the system has {n}")
         object.__setattr__(self, "elements", els)
         if self.excitation.mean.size != n:
             raise ModelError(f"excitation has {self.excitation.mean.size} DOFs but the system has {n}")

@@ -97,9 +97,7 @@ class ClutchDamper:
             raise ModelError(f"{f}.stiffness must list at least one stage, got {list(self.stiffness)!r}")
         for key, seq in (("hysteresis", h), ("positive_angles", pa), ("negative_angles", na)):
             if len(seq) != n:
-                raise ModelError(
-                    f"{f}.{key} has {len(seq)} entries but {f}.stiffness has {n} stages"
-                )
+                raise ModelError(f"{f}.{key} has {len(seq)} entries but {f}.stiffness has {n} stages")
         for i, x in enumerate(k):
             v.nonnegative(f"{f}.stiffness[{i}]", x)
         for i, x in enumerate(h):
@@ -108,16 +106,13 @@ class ClutchDamper:
             if x < 0:
                 raise ModelError(f"{f}.positive_angles[{i}] must be >= 0, got {x!r}")
             if i and x < pa[i - 1]:
-                raise ModelError(
-                    f"{f}.positive_angles must be non-decreasing; entry {i} = {x!r} < {pa[i - 1]!r}"
-                )
+                raise ModelError(f"{f}.positive_angles must be non-decreasing; entry {i} = {x!r} < {pa[i - 1]!r}")
         for i, x in enumerate(na):
             if x > 0:
                 raise ModelError(f"{f}.negative_angles[{i}] must be <= 0, got {x!r}")
             if i and x > na[i - 1]:
                 raise ModelError(
-                    f"{f}.negative_angles must be non-increasing (more negative); "
-                    f"entry {i} = {x!r} > {na[i - 1]!r}"
+                    f"{f}.negative_angles must be non-increasing (more negative); entry {i} = {x!r} > {na[i - 1]!r}"
                 )
         tp = v.nonnegative(f"{f}.preload_positive", self.preload_positive)
         tn = v.finite(f"{f}.preload_negative", self.preload_negative)
@@ -130,9 +125,7 @@ class ClutchDamper:
         object.__setattr__(self, "preload_positive", tp)
         object.__setattr__(self, "preload_negative", tn)
         object.__setattr__(self, "preload_angle", v.finite(f"{f}.preload_angle", self.preload_angle))
-        object.__setattr__(
-            self, "stopper_stiffness", v.nonnegative(f"{f}.stopper_stiffness", self.stopper_stiffness)
-        )
+        object.__setattr__(self, "stopper_stiffness", v.nonnegative(f"{f}.stopper_stiffness", self.stopper_stiffness))
         for key in ("stopper_positive", "stopper_negative"):
             if not isinstance(getattr(self, key), bool):
                 raise ModelError(f"{f}.{key} must be true or false, got {getattr(self, key)!r}")
@@ -175,9 +168,7 @@ class ClutchDamper:
 
         Used as the effective linear clutch stiffness at a mean transmitted torque.
         """
-        grid = np.linspace(
-            min(self.negative_angles[-1], 0.0) - 0.5, max(self.positive_angles[-1], 0.0) + 0.5, 20001
-        )
+        grid = np.linspace(min(self.negative_angles[-1], 0.0) - 0.5, max(self.positive_angles[-1], 0.0) + 0.5, 20001)
         sharp = _with_sharpness(self, np.inf)
         ts, dts = elastic_torque(sharp, grid)
         ts = ts + preload_torque(sharp, grid)[0]

@@ -59,8 +59,14 @@ class VehicleLoad:
     unloaded_drag_share: float = 0.1
 
     def __post_init__(self) -> None:
-        for name in ("friction_coefficient", "vehicle_mass", "front_axle_share", "gravity",
-                     "tyre_radius", "final_drive_ratio"):
+        for name in (
+            "friction_coefficient",
+            "vehicle_mass",
+            "front_axle_share",
+            "gravity",
+            "tyre_radius",
+            "final_drive_ratio",
+        ):
             object.__setattr__(self, name, v.positive(f"drag.{name}", getattr(self, name)))
         object.__setattr__(
             self, "unloaded_drag_share", v.nonnegative("drag.unloaded_drag_share", self.unloaded_drag_share)
@@ -103,7 +109,9 @@ class DragTorques:
         return np.array([0.0, 0.0, -self.input_shaft, self.unloaded_gear, self.output_shaft, self.vehicle])
 
 
-def wot_drag_torques(mean_torque: float, shaft_speed: float, driveline: Driveline, load: VehicleLoad) -> tuple[DragTorques, float]:
+def wot_drag_torques(
+    mean_torque: float, shaft_speed: float, driveline: Driveline, load: VehicleLoad
+) -> tuple[DragTorques, float]:
     """Drag torques in steady WOT driving: the input-referred total equals T_M (eqs. 27-31).
 
     Parameters

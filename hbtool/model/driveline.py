@@ -102,9 +102,7 @@ class Driveline:
     mesh: GearMesh = field(default_factory=GearMesh)
 
     def __post_init__(self) -> None:
-        object.__setattr__(
-            self, "clutch_stiffness", v.positive("driveline.stiffness.clutch", self.clutch_stiffness)
-        )
+        object.__setattr__(self, "clutch_stiffness", v.positive("driveline.stiffness.clutch", self.clutch_stiffness))
         object.__setattr__(
             self,
             "input_shaft_stiffness",

@@ -86,7 +86,7 @@ class EngineTorque:
         return out
 
     @classmethod
-    def from_complex(cls, mean: float, amplitudes: ArrayLike, field: str = "engine") -> "EngineTorque":
+    def from_complex(cls, mean: float, amplitudes: ArrayLike, field: str = "engine") -> EngineTorque:
         """Build from complex amplitudes T~_i."""
         c = np.asarray(amplitudes, dtype=complex)
         return cls(float(mean), tuple(np.abs(c).tolist()), tuple(np.angle(c).tolist()), field)
@@ -252,5 +252,6 @@ class EngineTorqueMap:
         c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
         re = [np.interp(rpm, x, col) for col in c.real.T]
         im = [np.interp(rpm, x, col) for col in c.imag.T]
-        return EngineTorque.from_complex(float(np.interp(rpm, x, self.mean)), np.array(re) + 1j * np.array(im),
-                                         field=self._field)
+        return EngineTorque.from_complex(
+            float(np.interp(rpm, x, self.mean)), np.array(re) + 1j * np.array(im), field=self._field
+        )

@@ -7,9 +7,9 @@ speed and returns a :class:`DrivelineCase`, the complete physical input of every
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
-from typing import Mapping
 
 from hbtool.exceptions import ModelError
 from hbtool.model import _validate as v
@@ -150,7 +150,7 @@ class DrivelineCase:
         """Short label, e.g. ``"A-wot-1800"``."""
         return f"{self.clutch.name}-{self.operating.condition}-{self.operating.rpm:g}"
 
-    def at_rpm(self, rpm: float) -> "DrivelineCase":
+    def at_rpm(self, rpm: float) -> DrivelineCase:
         """The same case at another engine speed [r/min].
 
         Without a torque map the torque and drags are held (the default source of spec
@@ -234,8 +234,16 @@ class Vehicle:
         if not spec.stoppers:
             c = replace(c, stopper_positive=False, stopper_negative=False)
         op = OperatingCondition(condition, spec.rpm if rpm is None else rpm, self.cylinders, self.strokes)
-        case = DrivelineCase(self.driveline, c, spec.torque, spec.drags, op, self.damping, spec.torque_map,
-                             self.load if (spec.torque_map is not None and condition == "wot") else None)
+        case = DrivelineCase(
+            self.driveline,
+            c,
+            spec.torque,
+            spec.drags,
+            op,
+            self.damping,
+            spec.torque_map,
+            self.load if (spec.torque_map is not None and condition == "wot") else None,
+        )
         return case.at_rpm(op.rpm) if spec.torque_map is not None else case
 
 
@@ -282,14 +290,16 @@ def build_conditions(
     idle_rpm, idle, drive_rpm, drive, stop_c, mode = coast
     v.positive("condition.coast.idle.rpm", idle_rpm)
     v.choice("condition.coast.drag", mode, COAST_DRAG_MODES)
-    drags_pre, _ = wot_drag_torques(drive.mean, 2 * math.pi * v.positive("condition.coast.drive.rpm", drive_rpm) / 60,
-                                    driveline, load)
+    drags_pre, _ = wot_drag_torques(
+        drive.mean, 2 * math.pi * v.positive("condition.coast.drive.rpm", drive_rpm) / 60, driveline, load
+    )
     if mode == "unloaded_only":
         drags_c = DragTorques(0.0, drags_pre.unloaded_gear, 0.0, 0.0)
     else:
         drags_c = drags_pre
     return {
         "wot": ConditionSpec("wot", rpm_w, tq_w, drags_w, stop_w, maps.get("wot")),
-        "coast": ConditionSpec("coast", drive_rpm, coast_effective_torque(idle, drive), drags_c, stop_c,
-                               maps.get("coast")),
+        "coast": ConditionSpec(
+            "coast", drive_rpm, coast_effective_torque(idle, drive), drags_c, stop_c, maps.get("coast")
+        ),
     }

@@ -6,8 +6,12 @@ import numpy as np
 
 from hbtool.plots._style import new_axes
 
-MARKERS = {"fold": ("^", "fold"), "period-doubling": ("s", "period doubling"),
-           "neimark-sacker": ("D", "Neimark-Sacker"), "branch-point": ("o", "branch point")}
+MARKERS = {
+    "fold": ("^", "fold"),
+    "period-doubling": ("s", "period doubling"),
+    "neimark-sacker": ("D", "Neimark-Sacker"),
+    "branch-point": ("o", "branch point"),
+}
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:

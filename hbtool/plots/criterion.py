@@ -74,7 +74,9 @@ def criterion_study_plot(ds: xr.Dataset, ax=None, reference: float | None = None
     ax.axhline(hb * UM, color="C2", lw=1.5, ls="--", label="b/2")
     lo, hi = _focus_limits(ds)
     ax.set_ylim(lo, hi)
-    edges = [x[0], *np.atleast_1d(ds.attrs["boundaries"]).tolist(), x[-1]] if ds.attrs["n_boundaries"] else [x[0], x[-1]]
+    edges = (
+        [x[0], *np.atleast_1d(ds.attrs["boundaries"]).tolist(), x[-1]] if ds.attrs["n_boundaries"] else [x[0], x[-1]]
+    )
     rattle = ds["rattle"].values.astype(bool)
     first = True
     for a, b in zip(edges[:-1], edges[1:]):
@@ -85,17 +87,27 @@ def criterion_study_plot(ds: xr.Dataset, ax=None, reference: float | None = None
     if ds.attrs["n_boundaries"]:
         for bnd in np.atleast_1d(ds.attrs["boundaries"]):
             ax.axvline(bnd, color="0.3", lw=0.9, ls=":")
-            ax.annotate(f"{bnd:.4g}", (bnd, 1.0), xycoords=("data", "axes fraction"), rotation=90,
-                        va="top", ha="right", fontsize=8, color="0.3")
+            ax.annotate(
+                f"{bnd:.4g}",
+                (bnd, 1.0),
+                xycoords=("data", "axes fraction"),
+                rotation=90,
+                va="top",
+                ha="right",
+                fontsize=8,
+                color="0.3",
+            )
     if reference is not None and x[0] <= reference <= x[-1]:
         ax.axvline(reference, color="C1", lw=1.0, ls="-.", label=f"reference {reference:g}")
     units = ds[par].attrs.get("units", "")
     ax.set_xlabel(f"{ds[par].attrs.get('long_name', par)}" + (f" [{units}]" if units and units != "1" else ""))
     ax.set_ylabel(r"$d_{53}$ from backlash centre [$\mu$m]")
-    ax.set_title(f"(a) clutch {ds.attrs['clutch']}, {ds.attrs['condition']}, "
-                 f"k_C = {ds.attrs['clutch_stiffness_N_m_per_rad']:.4g} N m/rad"
-                 + (f", {ds.attrs['rpm']:g} r/min" if not isinstance(ds.attrs["rpm"], str) else ""),
-                 fontsize=9)
+    ax.set_title(
+        f"(a) clutch {ds.attrs['clutch']}, {ds.attrs['condition']}, "
+        f"k_C = {ds.attrs['clutch_stiffness_N_m_per_rad']:.4g} N m/rad"
+        + (f", {ds.attrs['rpm']:g} r/min" if not isinstance(ds.attrs["rpm"], str) else ""),
+        fontsize=9,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     return fig
@@ -145,8 +157,12 @@ def criterion_time_history_plot(hist: xr.Dataset, ax=None, label: str = "(b)"):
     ax.set_ylim(min(d.min(), hb) - 0.15 * span, max(d.max(), hb) + 0.15 * span)
     verdict = "rattle" if hist.attrs["rattle"] else "no rattle"
     units = hist.attrs["parameter_units"]
-    ax.set_title(f"{label} {hist.attrs['parameter_long_name']} = {hist.attrs['value']:.4g}"
-                 + (f" {units}" if units != "1" else "") + f": {verdict}", fontsize=9)
+    ax.set_title(
+        f"{label} {hist.attrs['parameter_long_name']} = {hist.attrs['value']:.4g}"
+        + (f" {units}" if units != "1" else "")
+        + f": {verdict}",
+        fontsize=9,
+    )
     ax.set_xlabel("time [ms]")
     ax.set_ylabel(r"$d_{53}$ [$\mu$m]")
     ax.grid(True, alpha=0.3)
@@ -209,6 +225,7 @@ def criterion_figure(ds: xr.Dataset, histories: Sequence[xr.Dataset] = (), refer
         criterion_time_history_plot(h, ax=a, label=f"({chr(ord('b') + i)})")
         v = h.attrs["value"]
         top.axvline(v, color="C4", lw=0.8, ls="--")
-        top.annotate(f"({chr(ord('b') + i)})", (v, 0.02), xycoords=("data", "axes fraction"), fontsize=8,
-                     color="C4", ha="left")
+        top.annotate(
+            f"({chr(ord('b') + i)})", (v, 0.02), xycoords=("data", "axes fraction"), fontsize=8, color="C4", ha="left"
+        )
     return fig

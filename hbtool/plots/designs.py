@@ -44,8 +44,14 @@ def design_comparison_plot(ds):
     variants = list(dict.fromkeys(ds["variant"].values.tolist()))
     meshes = [m for m in ("unloaded", "engaged") if m in ds["mesh"].values]
     height = min(2.0 + 0.22 * len(variants), 9.0)
-    fig, axes = new_axes(len(meshes), len(conds), figsize=(5.0 * len(conds) + 1.5, 2.0 * height), squeeze=False,
-                         sharex=True, layout="constrained")
+    fig, axes = new_axes(
+        len(meshes),
+        len(conds),
+        figsize=(5.0 * len(conds) + 1.5, 2.0 * height),
+        squeeze=False,
+        sharex=True,
+        layout="constrained",
+    )
     cmap, norm = impact_colormap()
     rpm = ds["rpm"].values
     im = None

@@ -47,7 +47,9 @@ def frc_plot(ds: xr.Dataset):
         specials = []
         for kind, idx, val in zip(ds["special_kind"].values, ds["special_point"].values, ds["special_value"].values):
             j = int(idx)
-            frac = 0.0 if j + 1 >= omega.size or omega[j + 1] == omega[j] else (val - omega[j]) / (omega[j + 1] - omega[j])
+            frac = (
+                0.0 if j + 1 >= omega.size or omega[j + 1] == omega[j] else (val - omega[j]) / (omega[j + 1] - omega[j])
+            )
             yv = amp[j] + np.clip(frac, 0, 1) * ((amp[min(j + 1, amp.size - 1)]) - amp[j])
             specials.append((str(kind), float(val), float(yv)))
         branch_plot(omega, amp, stable, specials, ax=ax, label=str(name))

@@ -7,8 +7,11 @@ from numpy.typing import ArrayLike
 
 from hbtool.plots._style import figure_for
 
-LABELS = {"flywheel": r"$|Y_{ff}|$ flywheel", "clutch_hub": r"$|Y_{hf}|$ clutch hub",
-          "input_shaft": r"$|Y_{if}|$ input shaft"}
+LABELS = {
+    "flywheel": r"$|Y_{ff}|$ flywheel",
+    "clutch_hub": r"$|Y_{hf}|$ clutch hub",
+    "input_shaft": r"$|Y_{if}|$ input shaft",
+}
 
 
 def mobility_plot(frequency_hz: ArrayLike, mobilities: dict, natural_hz: ArrayLike = (), ax=None):
@@ -48,8 +51,16 @@ def mobility_plot(frequency_hz: ArrayLike, mobilities: dict, natural_hz: ArrayLi
     for f in natural_hz:
         if np.min(frequency_hz) <= f <= np.max(frequency_hz):
             ax.axvline(f, color="0.7", lw=0.8, ls=":")
-            ax.annotate(f"{f:.1f} Hz", (f, 1), xycoords=("data", "axes fraction"), rotation=90,
-                        va="top", ha="right", fontsize=8, color="0.4")
+            ax.annotate(
+                f"{f:.1f} Hz",
+                (f, 1),
+                xycoords=("data", "axes fraction"),
+                rotation=90,
+                va="top",
+                ha="right",
+                fontsize=8,
+                color="0.4",
+            )
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("mobility |Y| [rad/(N m s)]")
     ax.set_title("Torsional mobility, unit torque at the flywheel")

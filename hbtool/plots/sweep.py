@@ -91,17 +91,27 @@ def sweep_plot(ds, title: str | None = None):
     rpm = ds["rpm"].values
     seg = ds["segment"].values if "segment" in ds else np.zeros(rpm.size, int)
     stable = ds["stable"].values.astype(bool)
-    for ax, var, ylabel in ((axes[0], "pp_disp", "P-P mesh deflection [m]"),
-                            (axes[1], "pp_accel", "P-P mesh acceleration [m/s$^2$]")):
+    for ax, var, ylabel in (
+        (axes[0], "pp_disp", "P-P mesh deflection [m]"),
+        (axes[1], "pp_accel", "P-P mesh acceleration [m/s$^2$]"),
+    ):
         _shade_zones(ax, ds)
         for j, mesh in enumerate(ds["mesh"].values):
             y = ds[var].values[:, j]
             for k, s in enumerate(np.unique(seg)):
                 sel = seg == s
-                branch_plot(rpm[sel], y[sel], stable[sel], ax=ax, color=MESH_COLORS.get(str(mesh), f"C{j}"),
-                            label=str(mesh) if k == 0 else None)
+                branch_plot(
+                    rpm[sel],
+                    y[sel],
+                    stable[sel],
+                    ax=ax,
+                    color=MESH_COLORS.get(str(mesh), f"C{j}"),
+                    label=str(mesh) if k == 0 else None,
+                )
         if "special" in ds.dims and ds.sizes["special"]:
-            for kind, val, idx in zip(ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values):
+            for kind, val, idx in zip(
+                ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values
+            ):
                 i = int(np.clip(idx, 0, rpm.size - 1))
                 branch_plot([], [], specials=[(str(kind), float(val), float(ds[var].values[i, 1]))], ax=ax)
         ax.set_yscale("log")
@@ -113,9 +123,15 @@ def sweep_plot(ds, title: str | None = None):
     axes[1].set_xlabel("engine speed [r/min]")
     import textwrap
 
-    axes[0].set_title(textwrap.fill(title or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
-                                    f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}", 120),
-                      fontsize=8)
+    axes[0].set_title(
+        textwrap.fill(
+            title
+            or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
+            f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}",
+            120,
+        ),
+        fontsize=8,
+    )
     return fig
 
 
@@ -150,8 +166,14 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
     if ax is None:
         _, ax = new_axes(figsize=(8.0, 4.5))
     cmap, norm = impact_colormap()
-    im = ax.pcolormesh(np.asarray(rpm, float), np.asarray(values, float), np.asarray(codes, float), cmap=cmap,
-                       norm=norm, shading="nearest")
+    im = ax.pcolormesh(
+        np.asarray(rpm, float),
+        np.asarray(values, float),
+        np.asarray(codes, float),
+        cmap=cmap,
+        norm=norm,
+        shading="nearest",
+    )
     impact_colorbar(ax.figure, im, ax)
     ax.set_xlabel("engine speed [r/min]")
     ax.set_ylabel(parameter)

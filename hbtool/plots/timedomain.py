@@ -83,8 +83,13 @@ def timedomain_plot(
         pad = 0.15 * max(hi - lo, 1e-3)
         grid = np.linspace(lo - pad, hi + pad, 400)
         for sign, style in ((1.0, "C3:"), (-1.0, "C2:")):
-            a.plot(grid, clutch.law(grid, sign * np.ones_like(grid))[0], style, lw=0.8,
-                   label="loading branch" if sign > 0 else "unloading branch")
+            a.plot(
+                grid,
+                clutch.law(grid, sign * np.ones_like(grid))[0],
+                style,
+                lw=0.8,
+                label="loading branch" if sign > 0 else "unloading branch",
+            )
         a.legend(fontsize=8)
     a.set_xlabel(r"clutch deflection $d_1$ [rad]")
     a.set_ylabel(r"clutch torque $T_C$ [N m]")
@@ -93,8 +98,10 @@ def timedomain_plot(
     a = ax[0, 1]
     # the unloaded mesh carries ~1 % of the engaged force: give it its own axis
     twin = a.twinx()
-    for axis, name, dof, col in ((a, "engaged_mesh", ENGAGED_MESH_DOF, "C0"),
-                                 (twin, "unloaded_mesh", UNLOADED_MESH_DOF, "C1")):
+    for axis, name, dof, col in (
+        (a, "engaged_mesh", ENGAGED_MESH_DOF, "C0"),
+        (twin, "unloaded_mesh", UNLOADED_MESH_DOF, "C1"),
+    ):
         if name in names:
             axis.plot(result.q[dof] * 1e3, f[names.index(name)], col, lw=1.0, label=name.replace("_", " "))
             axis.set_ylabel(f"{name.replace('_', ' ')} force [N]", color=col)

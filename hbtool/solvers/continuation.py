@@ -191,7 +191,8 @@ class SpecialPoint:
     x: NDArray[np.float64] = field(repr=False)
     located: bool = True
     ends: tuple[tuple[NDArray[np.float64], float], tuple[NDArray[np.float64], float]] | None = field(
-        default=None, repr=False)
+        default=None, repr=False
+    )
 
 
 @dataclass(frozen=True)
@@ -333,8 +334,9 @@ def _tangent_from_lu(lu_piv: tuple[NDArray, NDArray], weight: float) -> tuple[ND
 CORRECTOR_STALL = 3
 
 
-def _corrector(fun: Residual, xp: NDArray, lp: float, t: NDArray, weight: float, tol: float,
-               max_iter: int) -> tuple[NDArray, float, int, float, bool, tuple | None]:
+def _corrector(
+    fun: Residual, xp: NDArray, lp: float, t: NDArray, weight: float, tol: float, max_iter: int
+) -> tuple[NDArray, float, int, float, bool, tuple | None]:
     """Newton on [R; t^T W (y - y_p)] = 0 from the predicted point (xp, lp).
 
     (A Krylov solve of the later iterations preconditioned by the first factorisation was
@@ -449,12 +451,20 @@ def continue_branch(
         n = len(lams)
         msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
         return ContinuationResult(
-            success=status == 0, status=status, message=msg,
+            success=status == 0,
+            status=status,
+            message=msg,
             x=np.array(xs).reshape(n, -1) if n else np.zeros((0, np.size(x0))),
-            lam=np.array(lams), arclength=np.array(arcs), tangent_lam=np.array(tls),
-            newton_iterations=np.array(its, dtype=np.int64), residual_norm=np.array(res_norms),
-            special_points=tuple(specials), monitors={k: np.array(v, dtype=float) for k, v in mon_vals.items()},
-            n_rejected=n_rejected, n_kinks=n_kinks, wall_time_s=time.perf_counter() - t_start,
+            lam=np.array(lams),
+            arclength=np.array(arcs),
+            tangent_lam=np.array(tls),
+            newton_iterations=np.array(its, dtype=np.int64),
+            residual_norm=np.array(res_norms),
+            special_points=tuple(specials),
+            monitors={k: np.array(v, dtype=float) for k, v in mon_vals.items()},
+            n_rejected=n_rejected,
+            n_kinks=n_kinks,
+            wall_time_s=time.perf_counter() - t_start,
         )
 
     try:
@@ -522,21 +532,45 @@ def continue_branch(
                 n_rejected += 1
                 ds *= 0.5
                 if ds < opt.ds_min:
-                    why = ("corrector failed" if not ok else f"tangent turned {turn:.2f} rad" if turn > opt.max_turn
-                           else f"corrector moved {corr:.2f} step lengths")
-                    return finish(-2, f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
-                                      "a looser newton_tol or more harmonics")
+                    why = (
+                        "corrector failed"
+                        if not ok
+                        else f"tangent turned {turn:.2f} rad"
+                        if turn > opt.max_turn
+                        else f"corrector moved {corr:.2f} step lengths"
+                    )
+                    return finish(
+                        -2,
+                        f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
+                        "a looser newton_tol or more harmonics",
+                    )
             # the end of the range: land exactly on lam_end
             if (ln - lam_end) * direction >= 0 and (lam - lam_end) * direction < 0:
                 frac = (lam_end - lam) / (ln - lam)
-                xe, ite, nre, oke = newton_fixed(fun, x + frac * (xn - x), lam_end, opt.newton_tol,
-                                                 2 * opt.newton_max_iter)
+                xe, ite, nre, oke = newton_fixed(
+                    fun, x + frac * (xn - x), lam_end, opt.newton_tol, 2 * opt.newton_max_iter
+                )
                 if oke:
                     _, jx, jl = fun(xe, lam_end)
                     te, de = _tangent(jx, jl, t, w)
                     seg = math.sqrt(float((xe - x) @ (xe - x)) + (w * (lam_end - lam)) ** 2)
-                    _detect(fun, opt, specials, monitors, x, lam, t, det_sign, xe, lam_end, te, de, len(lams) - 1,
-                            mon_vals, seg)
+                    _detect(
+                        fun,
+                        opt,
+                        specials,
+                        monitors,
+                        x,
+                        lam,
+                        t,
+                        det_sign,
+                        xe,
+                        lam_end,
+                        te,
+                        de,
+                        len(lams) - 1,
+                        mon_vals,
+                        seg,
+                    )
                     accept(xe, lam_end, te, ite, nre, de, seg)
                     return finish(0)
             seg = math.sqrt(float((xn - x) @ (xn - x)) + (w * (ln - lam)) ** 2)
@@ -566,14 +600,14 @@ def _detect(fun, opt, specials, monitors, x0, l0, t0, d0, x1, l1, t1, d1, index,
     tests: list[tuple[str, Callable[[NDArray, float, NDArray, float], float], float, float]] = []
     fold = opt.detect_folds and t0[-1] * t1[-1] < 0
     if fold:
-        tests.append(("fold", lambda x, l, t, d: t[-1], t0[-1], t1[-1]))
+        tests.append(("fold", lambda x, lam, t, d: t[-1], t0[-1], t1[-1]))
     if opt.detect_branch_points and d0 * d1 < 0 and not fold:
-        tests.append(("branch-point", lambda x, l, t, d: d, d0, d1))
+        tests.append(("branch-point", lambda x, lam, t, d: d, d0, d1))
     for name, f in monitors.items():
         v0 = mon_vals[name][-1] if mon_vals[name] else None
         v1 = f(x1, l1)
         if v0 is not None and _changed(v0, v1):
-            tests.append((name, lambda x, l, t, d, f=f: f(x, l), v0, v1))
+            tests.append((name, lambda x, lam, t, d, f=f: f(x, lam), v0, v1))
     for name, g, g0, g1 in tests:
         specials.append(_bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg))
 
@@ -598,11 +632,13 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
         if abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol:
             break
         m = 0.5 * (a + b)
-        xm, lm, _, _, ok, _ = _corrector(fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol,
-                                      opt.newton_max_iter)
+        xm, lm, _, _, ok, _ = _corrector(
+            fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol, opt.newton_max_iter
+        )
         if not ok:
-            return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False,
-                                ((xa, la), (xb, lb)))
+            return SpecialPoint(
+                name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False, ((xa, la), (xb, lb))
+            )
         _, jx, jl = fun(xm, lm)
         tm, dm = _tangent(jx, jl, t0, opt.param_weight)
         gm = g(xm, lm, tm, dm)
@@ -610,5 +646,12 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
             a, la, xa, g0 = m, lm, xm, gm
         else:
             b, lb, xb = m, lm, xm
-    return SpecialPoint(name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb),
-                        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol, ((xa, la), (xb, lb)))
+    return SpecialPoint(
+        name,
+        0.5 * (la + lb),
+        (min(la, lb), max(la, lb)),
+        index,
+        0.5 * (xa + xb),
+        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol,
+        ((xa, la), (xb, lb)),
+    )

@@ -60,21 +60,54 @@ from hbtool.model.vehicle import DrivelineCase, Vehicle
 
 #: 6DOF physical inputs of the generated functions, in argument order (spec sections 1, 7).
 SIX_DOF_PARAMETERS: tuple[str, ...] = (
-    "I_f", "I_h", "I_ie", "I_ou", "I_OG", "I_VE2",
-    "R_ie", "R_oe", "R_iu", "R_ou",
-    "k_C", "k_i", "k_g", "k_VE2",
-    "T_M", "T_Di", "T_Du", "T_Do", "T_DVE2",
+    "I_f",
+    "I_h",
+    "I_ie",
+    "I_ou",
+    "I_OG",
+    "I_VE2",
+    "R_ie",
+    "R_oe",
+    "R_iu",
+    "R_ou",
+    "k_C",
+    "k_i",
+    "k_g",
+    "k_VE2",
+    "T_M",
+    "T_Di",
+    "T_Du",
+    "T_Do",
+    "T_DVE2",
 )
-PARAMETER_UNITS: Mapping[str, str] = MappingProxyType({
-    **{n: "kg m^2" for n in ("I_f", "I_h", "I_ie", "I_ou", "I_OG", "I_VE2")},
-    **{n: "m" for n in ("R_ie", "R_oe", "R_iu", "R_ou")},
-    "k_C": "N m/rad", "k_i": "N m/rad", "k_g": "N/m", "k_VE2": "N m/rad",
-    **{n: "N m" for n in ("T_M", "T_Di", "T_Du", "T_Do", "T_DVE2")},
-})
+PARAMETER_UNITS: Mapping[str, str] = MappingProxyType(
+    {
+        **{n: "kg m^2" for n in ("I_f", "I_h", "I_ie", "I_ou", "I_OG", "I_VE2")},
+        **{n: "m" for n in ("R_ie", "R_oe", "R_iu", "R_ou")},
+        "k_C": "N m/rad",
+        "k_i": "N m/rad",
+        "k_g": "N/m",
+        "k_VE2": "N m/rad",
+        **{n: "N m" for n in ("T_M", "T_Di", "T_Du", "T_Do", "T_DVE2")},
+    }
+)
 #: Reduced (5DOF) parameters of spec section 9, in the order of eqs. 38-42.
 REDUCED_PARAMETERS: tuple[str, ...] = (
-    "I_f", "I_h", "I_ie2", "I_ou", "I_VE3", "R_iu", "R_ou",
-    "k_C", "k_i", "k_g", "k_VE3", "T_M", "T_D1", "T_D2", "T_D3",
+    "I_f",
+    "I_h",
+    "I_ie2",
+    "I_ou",
+    "I_VE3",
+    "R_iu",
+    "R_ou",
+    "k_C",
+    "k_i",
+    "k_g",
+    "k_VE3",
+    "T_M",
+    "T_D1",
+    "T_D2",
+    "T_D3",
 )
 #: Coordinates of the reduced model and its relative coordinates.
 COORDINATES: tuple[str, ...] = ("th_f", "th_h", "th_i", "th_u", "th_VE3")
@@ -82,22 +115,26 @@ RELATIVE_COORDINATES: tuple[str, ...] = ("d51", "d52", "d53", "d54")
 RELATIVE_UNITS: tuple[str, ...] = ("rad", "rad", "m", "rad")
 
 #: The parameters a study can vary: name -> (long name, units).
-STUDY_PARAMETERS: Mapping[str, tuple[str, str]] = MappingProxyType({
-    "rpm": ("engine speed", "r/min"),
-    "clutch_stiffness": ("effective clutch stiffness k_C", "N m/rad"),
-    "drag_ratio": ("unloaded-gear drag torque / T_Du", "1"),
-    "unloaded_inertia_ratio": ("unloaded-gear inertia / I_ou", "1"),
-    "flywheel_inertia_ratio": ("flywheel inertia / I_f", "1"),
-})
+STUDY_PARAMETERS: Mapping[str, tuple[str, str]] = MappingProxyType(
+    {
+        "rpm": ("engine speed", "r/min"),
+        "clutch_stiffness": ("effective clutch stiffness k_C", "N m/rad"),
+        "drag_ratio": ("unloaded-gear drag torque / T_Du", "1"),
+        "unloaded_inertia_ratio": ("unloaded-gear inertia / I_ou", "1"),
+        "flywheel_inertia_ratio": ("flywheel inertia / I_f", "1"),
+    }
+)
 
 #: Ranges of the five studies run by :func:`criterion_studies` (see docs/criterion.md).
-STUDY_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType({
-    "rpm": (600.0, 6000.0),
-    "clutch_stiffness": (10.0, 10000.0),
-    "drag_ratio": (0.0, 60.0),
-    "unloaded_inertia_ratio": (0.02, 2.0),
-    "flywheel_inertia_ratio": (0.1, 20.0),
-})
+STUDY_RANGES: Mapping[str, tuple[float, float]] = MappingProxyType(
+    {
+        "rpm": (600.0, 6000.0),
+        "clutch_stiffness": (10.0, 10000.0),
+        "drag_ratio": (0.0, 60.0),
+        "unloaded_inertia_ratio": (0.02, 2.0),
+        "flywheel_inertia_ratio": (0.1, 20.0),
+    }
+)
 
 
 # --------------------------------------------------------------------------------------------
@@ -229,13 +266,15 @@ def derive_reduced_model() -> ReducedModel:
     # 1. the 6DOF model, deformations from their definitions (eq. 7)
     th6 = sp.symbols("th_f th_h th_i th_u th_o th_VE2")
     th_f, th_h, th_i, th_u, th_o, th_ve2 = th6
-    d6 = sp.Matrix([
-        th_f - th_h,
-        th_h - th_i,
-        s["R_ie"] * th_i + s["R_oe"] * th_o,
-        s["R_iu"] * th_i + s["R_ou"] * th_u,
-        th_o - th_ve2,
-    ])
+    d6 = sp.Matrix(
+        [
+            th_f - th_h,
+            th_h - th_i,
+            s["R_ie"] * th_i + s["R_oe"] * th_o,
+            s["R_iu"] * th_i + s["R_ou"] * th_u,
+            th_o - th_ve2,
+        ]
+    )
     p6 = d6.jacobian(th6)
     m6 = sp.diag(*(s[n] for n in ("I_f", "I_h", "I_ie", "I_ou", "I_OG", "I_VE2")))
     k6 = p6.T * sp.diag(s["k_C"], s["k_i"], s["k_g"], s["k_g"], s["k_VE2"]) * p6
@@ -253,8 +292,12 @@ def derive_reduced_model() -> ReducedModel:
     f5_6 = (t_fold.T * f6).applyfunc(sp.cancel)
     # read the reduced parameters off the folded matrices (signs: drags as magnitudes)
     identified = {
-        "I_ie2": m5_6[2, 2], "I_VE3": m5_6[4, 4], "k_VE3": k5_6[4, 4],
-        "T_D1": -f5_6[2], "T_D2": f5_6[3], "T_D3": -f5_6[4],
+        "I_ie2": m5_6[2, 2],
+        "I_VE3": m5_6[4, 4],
+        "k_VE3": k5_6[4, 4],
+        "T_D1": -f5_6[2],
+        "T_D2": f5_6[3],
+        "T_D3": -f5_6[4],
     }
     fold: dict[str, sp.Expr] = {n: s[n] for n in REDUCED_PARAMETERS}
     fold.update(identified)
@@ -296,10 +339,20 @@ def derive_reduced_model() -> ReducedModel:
         raise RuntimeError("criterion derivation: the mean clutch torque depends on k_C")
 
     return ReducedModel(
-        symbols=MappingProxyType(syms), fold=MappingProxyType(fold), mass=m5, stiffness=k5,
-        mean_load=f5, deformation=p5, element_stiffness=element_stiffness, k_star=k_star,
-        t_mean=t_mean, t_force=t_force, d_mean=d_mean, d_alt_numerator=num,
-        d_alt_denominator=den, clutch_torque_mean=clutch_torque,
+        symbols=MappingProxyType(syms),
+        fold=MappingProxyType(fold),
+        mass=m5,
+        stiffness=k5,
+        mean_load=f5,
+        deformation=p5,
+        element_stiffness=element_stiffness,
+        k_star=k_star,
+        t_mean=t_mean,
+        t_force=t_force,
+        d_mean=d_mean,
+        d_alt_numerator=num,
+        d_alt_denominator=den,
+        clutch_torque_mean=clutch_torque,
         wall_time_s=time.perf_counter() - t0,
     )
 
@@ -499,14 +552,13 @@ class CriterionInputs:
 
     def shape(self) -> tuple[int, ...]:
         """The broadcast shape of all array inputs."""
-        return np.broadcast_shapes(*(np.shape(self.values[n]) for n in SIX_DOF_PARAMETERS),
-                                   np.shape(self.firing_omega))
+        return np.broadcast_shapes(*(np.shape(self.values[n]) for n in SIX_DOF_PARAMETERS), np.shape(self.firing_omega))
 
     def args(self) -> list[NDArray[np.float64]]:
         """The 6DOF parameters as float arrays in :data:`SIX_DOF_PARAMETERS` order."""
         return [np.asarray(self.values[n], dtype=float) for n in SIX_DOF_PARAMETERS]
 
-    def updated(self, **values: ArrayLike) -> "CriterionInputs":
+    def updated(self, **values: ArrayLike) -> CriterionInputs:
         """A copy with some 6DOF parameters replaced."""
         unknown = set(values) - set(SIX_DOF_PARAMETERS)
         if unknown:
@@ -571,8 +623,9 @@ def _stack(values: Sequence[Any], shape: tuple[int, ...], dtype=float) -> NDArra
     return out
 
 
-def _modal_response(fn: CriterionFunctions, args: list, omega: NDArray, shape: tuple[int, ...],
-                    zeta: float) -> NDArray[np.complex128]:
+def _modal_response(
+    fn: CriterionFunctions, args: list, omega: NDArray, shape: tuple[int, ...], zeta: float
+) -> NDArray[np.complex128]:
     """Damped unit-torque response (K5* + i w C5* - w^2 I)^-1 t_force with modal C5*.
 
     K5* = G D with G = P5 M5^-1 P5^T symmetric and D = diag(element stiffness), so
@@ -664,9 +717,9 @@ def _extremes(c: NDArray[np.complex128], samples: int) -> tuple[NDArray, NDArray
     # blocks keep the (points x samples) work array near 16 MB
     step = max(1, 2_000_000 // samples)
     for j in range(0, flat.shape[0], step):
-        x = (flat[j:j + step] @ e).real
-        hi[j:j + step] = x.max(axis=1)
-        lo[j:j + step] = x.min(axis=1)
+        x = (flat[j : j + step] @ e).real
+        hi[j : j + step] = x.max(axis=1)
+        lo[j : j + step] = x.min(axis=1)
     return hi.reshape(c.shape[:-1]), lo.reshape(c.shape[:-1])
 
 
@@ -693,12 +746,24 @@ def case_parameters(case: DrivelineCase) -> dict[str, float]:
     dl = case.driveline
     i, r, dr = dl.inertia, dl.radius, case.drags
     return {
-        "I_f": i.flywheel, "I_h": i.clutch_hub, "I_ie": i.input_shaft, "I_ou": i.unloaded_gear,
-        "I_OG": i.output_shaft, "I_VE2": i.vehicle,
-        "R_ie": r.engaged_input, "R_oe": r.engaged_output, "R_iu": r.unloaded_input, "R_ou": r.unloaded_gear,
-        "k_C": dl.clutch_stiffness, "k_i": dl.input_shaft_stiffness, "k_g": dl.mesh.stiffness,
+        "I_f": i.flywheel,
+        "I_h": i.clutch_hub,
+        "I_ie": i.input_shaft,
+        "I_ou": i.unloaded_gear,
+        "I_OG": i.output_shaft,
+        "I_VE2": i.vehicle,
+        "R_ie": r.engaged_input,
+        "R_oe": r.engaged_output,
+        "R_iu": r.unloaded_input,
+        "R_ou": r.unloaded_gear,
+        "k_C": dl.clutch_stiffness,
+        "k_i": dl.input_shaft_stiffness,
+        "k_g": dl.mesh.stiffness,
         "k_VE2": dl.axle_stiffness,
-        "T_M": case.torque.mean, "T_Di": dr.input_shaft, "T_Du": dr.unloaded_gear, "T_Do": dr.output_shaft,
+        "T_M": case.torque.mean,
+        "T_Di": dr.input_shaft,
+        "T_Du": dr.unloaded_gear,
+        "T_Do": dr.output_shaft,
         "T_DVE2": dr.vehicle,
     }
 
@@ -750,8 +815,10 @@ def effective_clutch_stiffness(case: DrivelineCase) -> tuple[float, str]:
     """
     t = mean_clutch_torque(case)
     k = case.clutch.mean_stage_stiffness(t)
-    return k, (f"stage stiffness of clutch {case.clutch.name} at the mean clutch torque "
-               f"{t:.2f} N m ({case.operating.condition})")
+    return k, (
+        f"stage stiffness of clutch {case.clutch.name} at the mean clutch torque "
+        f"{t:.2f} N m ({case.operating.condition})"
+    )
 
 
 def criterion_inputs(case: DrivelineCase, clutch_stiffness: float | None = None) -> CriterionInputs:
@@ -788,8 +855,14 @@ def criterion_inputs(case: DrivelineCase, clutch_stiffness: float | None = None)
             raise ModelError(f"clutch stiffness must be > 0 N m/rad, got {clutch_stiffness!r}")
         source = "given by the caller"
     p["k_C"] = k
-    return CriterionInputs(p, case.operating.firing_omega, case.torque.complex_amplitudes(),
-                           0.5 * case.driveline.mesh.backlash, source, case.operating.firing_order)
+    return CriterionInputs(
+        p,
+        case.operating.firing_omega,
+        case.torque.complex_amplitudes(),
+        0.5 * case.driveline.mesh.backlash,
+        source,
+        case.operating.firing_order,
+    )
 
 
 def check_parameter(parameter: str, values: ArrayLike) -> NDArray[np.float64]:
@@ -892,8 +965,9 @@ def _sign_changes(y: NDArray) -> NDArray[np.intp]:
     return np.flatnonzero(ok & ((a == 0) | (np.sign(a) * np.sign(b) < 0)))
 
 
-def find_roots(func: Callable[[float], float], grid: ArrayLike, values: ArrayLike | None = None,
-               xtol: float = 1e-12) -> list[float]:
+def find_roots(
+    func: Callable[[float], float], grid: ArrayLike, values: ArrayLike | None = None, xtol: float = 1e-12
+) -> list[float]:
     """Roots of a scalar function: bracket sign changes on a grid, refine with brentq.
 
     Parameters
@@ -943,15 +1017,16 @@ def find_roots(func: Callable[[float], float], grid: ArrayLike, values: ArrayLik
     return sorted(set(roots))
 
 
-def _margin_function(inputs: CriterionInputs, parameter: str,
-                     options: CriterionOptions) -> Callable[[ArrayLike], NDArray]:
+def _margin_function(
+    inputs: CriterionInputs, parameter: str, options: CriterionOptions
+) -> Callable[[ArrayLike], NDArray]:
     def margin(v: ArrayLike) -> NDArray:
         return evaluate_criterion(with_parameter(inputs, parameter, v), options).margin
+
     return margin
 
 
-def _critical_points(inputs: CriterionInputs, parameter: str, grid: NDArray,
-                     options: CriterionOptions) -> list[float]:
+def _critical_points(inputs: CriterionInputs, parameter: str, grid: NDArray, options: CriterionOptions) -> list[float]:
     """Resonances (det changes sign) and antiresonances of d~_P53 (numerator changes sign).
 
     The undamped margin is -inf at a resonance and jumps to d_M53 at an antiresonance; both
@@ -961,6 +1036,7 @@ def _critical_points(inputs: CriterionInputs, parameter: str, grid: NDArray,
     fn = criterion_functions()
     pts: list[float] = []
     for k in range(1, options.harmonics + 1):
+
         def parts(v: ArrayLike, k=k):
             inp = with_parameter(inputs, parameter, v)
             args = inp.args()
@@ -968,17 +1044,20 @@ def _critical_points(inputs: CriterionInputs, parameter: str, grid: NDArray,
             num = np.broadcast_to(np.asarray(fn.d_alt_numerator(*args, w)[2], float), inp.shape())
             den = np.broadcast_to(np.asarray(fn.d_alt_denominator(*args, w), float), inp.shape())
             return num, den
+
         num, den = parts(grid)
         for which, y in ((1, den), (0, num)):
+
             def f(v: float, which=which) -> float:
                 return float(parts(np.asarray(v))[which])
+
             pts += find_roots(f, grid, y)
     return pts
 
 
-def criterion_boundaries(inputs: CriterionInputs, parameter: str, grid: ArrayLike,
-                         options: CriterionOptions = CriterionOptions()
-                         ) -> tuple[list[float], NDArray[np.float64]]:
+def criterion_boundaries(
+    inputs: CriterionInputs, parameter: str, grid: ArrayLike, options: CriterionOptions = CriterionOptions()
+) -> tuple[list[float], NDArray[np.float64]]:
     """Rattle / no-rattle boundaries over a parameter range (zeros of the margin).
 
     Parameters
@@ -1022,8 +1101,9 @@ def criterion_boundaries(inputs: CriterionInputs, parameter: str, grid: ArrayLik
     return find_roots(lambda v: float(margin_fn(v)), xa, ma), m
 
 
-def rattle_regions(lo: float, hi: float, boundaries: Sequence[float],
-                   is_rattle: Callable[[float], bool]) -> tuple[list[dict], list[dict]]:
+def rattle_regions(
+    lo: float, hi: float, boundaries: Sequence[float], is_rattle: Callable[[float], bool]
+) -> tuple[list[dict], list[dict]]:
     """Split [lo, hi] at the boundaries and classify each interval at its midpoint.
 
     Parameters
@@ -1067,9 +1147,16 @@ def rattle_regions(lo: float, hi: float, boundaries: Sequence[float],
 # --------------------------------------------------------------------------------------------
 
 
-def criterion_study(case: DrivelineCase, parameter: str, lo: float, hi: float, *, points: int = 801,
-                    clutch_stiffness: float | None = None,
-                    options: CriterionOptions = CriterionOptions()) -> xr.Dataset:
+def criterion_study(
+    case: DrivelineCase,
+    parameter: str,
+    lo: float,
+    hi: float,
+    *,
+    points: int = 801,
+    clutch_stiffness: float | None = None,
+    options: CriterionOptions = CriterionOptions(),
+) -> xr.Dataset:
     """One parameter study: the criterion over [lo, hi] and its boundaries.
 
     Parameters
@@ -1120,13 +1207,29 @@ def criterion_study(case: DrivelineCase, parameter: str, lo: float, hi: float, *
     long_name, units = STUDY_PARAMETERS[parameter]
     ds = xr.Dataset(
         {
-            "d53_mean": (parameter, res.d53_mean, {"long_name": "mean unloaded-mesh deflection from the backlash centre d_M53t", "units": "m"}),
+            "d53_mean": (
+                parameter,
+                res.d53_mean,
+                {"long_name": "mean unloaded-mesh deflection from the backlash centre d_M53t", "units": "m"},
+            ),
             "d53_max": (parameter, res.d53_max, {"long_name": "|d53|max", "units": "m"}),
             "d53_min": (parameter, res.d53_min, {"long_name": "|d53|min", "units": "m"}),
-            "d53_alt": (parameter, 0.5 * (res.d53_max - res.d53_min), {"long_name": "alternating amplitude of d53 (|d~_P53| for one harmonic)", "units": "m"}),
+            "d53_alt": (
+                parameter,
+                0.5 * (res.d53_max - res.d53_min),
+                {"long_name": "alternating amplitude of d53 (|d~_P53| for one harmonic)", "units": "m"},
+            ),
             "margin": (parameter, res.margin, {"long_name": "|d53|min - b/2 (> 0: no impact predicted)", "units": "m"}),
-            "rattle": (parameter, res.rattle.astype(np.int8), {"long_name": "impact predicted (1) or not (0)", "units": "1"}),
-            "clutch_torque_mean": (parameter, res.clutch_torque_mean, {"long_name": "mean clutch torque", "units": "N m"}),
+            "rattle": (
+                parameter,
+                res.rattle.astype(np.int8),
+                {"long_name": "impact predicted (1) or not (0)", "units": "1"},
+            ),
+            "clutch_torque_mean": (
+                parameter,
+                res.clutch_torque_mean,
+                {"long_name": "mean clutch torque", "units": "N m"},
+            ),
         },
         coords={parameter: (parameter, grid, {"long_name": long_name, "units": units})},
     )
@@ -1139,6 +1242,7 @@ def criterion_study(case: DrivelineCase, parameter: str, lo: float, hi: float, *
 def _study_attrs(case, parameter, bounds, rattle, quiet, inputs, clutch_k, options) -> dict:
     def iv(items):
         return "; ".join(f"{float(r['from'])!r}:{float(r['to'])!r}" for r in items)
+
     return {
         "title": f"5DOF linear rattle criterion vs {STUDY_PARAMETERS[parameter][0]}",
         "parameter": parameter,
@@ -1152,7 +1256,8 @@ def _study_attrs(case, parameter, bounds, rattle, quiet, inputs, clutch_k, optio
         "rpm": float(case.operating.rpm) if parameter != "rpm" else "varied",
         "reference_rpm": float(case.operating.rpm),
         "clutch_stiffness_N_m_per_rad": clutch_k,
-        "clutch_stiffness_source": inputs.clutch_stiffness_source if parameter != "clutch_stiffness"
+        "clutch_stiffness_source": inputs.clutch_stiffness_source
+        if parameter != "clutch_stiffness"
         else f"varied (reference: {clutch_k:g} N m/rad, {inputs.clutch_stiffness_source})",
         "harmonics": int(options.harmonics),
         "damping_ratio": float(options.damping_ratio),
@@ -1182,10 +1287,12 @@ def study_summary(ds: xr.Dataset) -> dict:
     >>> s["parameter"], [round(b, 1) for b in s["boundaries"]], len(s["rattle"]), len(s["no_rattle"])
     ('rpm', [962.6, 2400.8], 1, 2)
     """
+
     def parse(text: str) -> list[dict]:
         if text == "none":
             return []
         return [{"from": float(a), "to": float(b)} for a, b in (p.split(":") for p in text.split("; "))]
+
     b = ds.attrs["boundaries"]
     return {
         "parameter": ds.attrs["parameter"],
@@ -1197,10 +1304,16 @@ def study_summary(ds: xr.Dataset) -> dict:
     }
 
 
-def criterion_time_history(case: DrivelineCase, parameter: str, value: float, *,
-                           clutch_stiffness: float | None = None,
-                           options: CriterionOptions = CriterionOptions(), periods: float = 2.0,
-                           samples: int = 400) -> xr.Dataset:
+def criterion_time_history(
+    case: DrivelineCase,
+    parameter: str,
+    value: float,
+    *,
+    clutch_stiffness: float | None = None,
+    options: CriterionOptions = CriterionOptions(),
+    periods: float = 2.0,
+    samples: int = 400,
+) -> xr.Dataset:
     """The criterion's d53(t) at one parameter value (the paper's panels b and c).
 
     d53(t) = d_M53t + Re sum_i d~_P53,i exp(i i w_p t) over ``periods`` firing periods.
@@ -1245,14 +1358,24 @@ def criterion_time_history(case: DrivelineCase, parameter: str, value: float, *,
         {"d53": ("time", d53, {"long_name": "unloaded-mesh deflection d53 from the backlash centre", "units": "m"})},
         coords={"time": ("time", t, {"long_name": "time", "units": "s"})},
     )
-    ds.attrs.update({
-        "parameter": parameter, "parameter_long_name": long_name, "parameter_units": units,
-        "value": float(value), "half_backlash_m": res.half_backlash,
-        "d53_mean_m": float(res.d53_mean), "d53_max_m": float(res.d53_max), "d53_min_m": float(res.d53_min),
-        "margin_m": float(res.margin), "rattle": int(bool(res.rattle)),
-        "firing_frequency_hz": w / (2 * np.pi),
-        "clutch_stiffness_N_m_per_rad": float(inp.values["k_C"]) if parameter != "clutch_stiffness" else float(value),
-    })
+    ds.attrs.update(
+        {
+            "parameter": parameter,
+            "parameter_long_name": long_name,
+            "parameter_units": units,
+            "value": float(value),
+            "half_backlash_m": res.half_backlash,
+            "d53_mean_m": float(res.d53_mean),
+            "d53_max_m": float(res.d53_max),
+            "d53_min_m": float(res.d53_min),
+            "margin_m": float(res.margin),
+            "rattle": int(bool(res.rattle)),
+            "firing_frequency_hz": w / (2 * np.pi),
+            "clutch_stiffness_N_m_per_rad": float(inp.values["k_C"])
+            if parameter != "clutch_stiffness"
+            else float(value),
+        }
+    )
     return ds
 
 
@@ -1323,11 +1446,18 @@ def default_time_history_values(ds: xr.Dataset) -> list[float]:
     return sorted(out)
 
 
-def criterion_studies(vehicle: Vehicle, out_dir: str | Path, *, clutch: str = "A", condition: str = "wot",
-                      rpm: float = 1800.0, clutch_stiffness: float | None = None,
-                      options: CriterionOptions = CriterionOptions(),
-                      ranges: Mapping[str, tuple[float, float]] = STUDY_RANGES,
-                      points: int = 801) -> list[dict]:
+def criterion_studies(
+    vehicle: Vehicle,
+    out_dir: str | Path,
+    *,
+    clutch: str = "A",
+    condition: str = "wot",
+    rpm: float = 1800.0,
+    clutch_stiffness: float | None = None,
+    options: CriterionOptions = CriterionOptions(),
+    ranges: Mapping[str, tuple[float, float]] = STUDY_RANGES,
+    points: int = 801,
+) -> list[dict]:
     """Run the five parameter studies and write their figures and NetCDF files.
 
     Parameters
@@ -1372,11 +1502,11 @@ def criterion_studies(vehicle: Vehicle, out_dir: str | Path, *, clutch: str = "A
     case = vehicle.case(clutch, condition, rpm)
     results = []
     for parameter, (lo, hi) in ranges.items():
-        ds = criterion_study(case, parameter, lo, hi, points=points, clutch_stiffness=clutch_stiffness,
-                             options=options)
+        ds = criterion_study(case, parameter, lo, hi, points=points, clutch_stiffness=clutch_stiffness, options=options)
         at = default_time_history_values(ds)
-        hist = [criterion_time_history(case, parameter, v, clutch_stiffness=clutch_stiffness, options=options)
-                for v in at]
+        hist = [
+            criterion_time_history(case, parameter, v, clutch_stiffness=clutch_stiffness, options=options) for v in at
+        ]
         png, nc = f"criterion_{parameter}.png", f"criterion_{parameter}.nc"
         save_figure(criterion_figure(ds, hist, reference=study_reference(ds)), out / png)
         ds.to_netcdf(out / nc)

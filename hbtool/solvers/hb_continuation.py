@@ -219,8 +219,9 @@ class HBBranch:
         return self.result.message
 
 
-def orbit_derivatives(problem: HBProblem, coefficients: NDArray, omega: float,
-                      basis: HarmonicBasis) -> tuple[NDArray, NDArray]:
+def orbit_derivatives(
+    problem: HBProblem, coefficients: NDArray, omega: float, basis: HarmonicBasis
+) -> tuple[NDArray, NDArray]:
     """Element stiffness and damping df/dz, df/dzdot at the N samples of ``basis``.
 
     ``coefficients`` (n, P') of any H' are truncated or padded to the basis.
@@ -258,8 +259,7 @@ def orbit_derivatives(problem: HBProblem, coefficients: NDArray, omega: float,
     return np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float,
-               harmonics: int | None = None) -> FloquetResult:
+def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float, harmonics: int | None = None) -> FloquetResult:
     """Hill's method on a solution, optionally on a shorter basis of ``harmonics``.
 
     The truncated basis keeps the orbit's derivatives sampled from the full solution at the
@@ -430,8 +430,10 @@ def continue_periodic(
     lam_ref = abs(lam_start) if lam_start else 1.0
     p0 = parameter.problem_at(lam_start)
     if p0.linear_solver != "direct":
-        raise ModelError("continuation factorises the bordered Jacobian densely: build the problem with "
-                         f"linear_solver='direct' (got {p0.linear_solver!r})")
+        raise ModelError(
+            "continuation factorises the bordered Jacobian densely: build the problem with "
+            f"linear_solver='direct' (got {p0.linear_solver!r})"
+        )
     xs = p0.scale
     fs = p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start))
 
@@ -439,8 +441,10 @@ def continue_periodic(
         lam = mu * lam_ref
         r, jx, jl = parameter.residual(u * xs, lam)
         if not isinstance(jx, np.ndarray):
-            raise ModelError("continuation factorises the bordered Jacobian densely: the problem at "
-                             f"lam={lam:g} was built with a matrix-free linear_solver")
+            raise ModelError(
+                "continuation factorises the bordered Jacobian densely: the problem at "
+                f"lam={lam:g} was built with a matrix-free linear_solver"
+            )
         # in place: the Jacobian is a fresh array of every call, and two temporaries of its
         # size per call were a tenth of a sweep's time
         jx *= xs[None, :]
@@ -463,22 +467,28 @@ def continue_periodic(
         monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))}
     cb = None
     if callback is not None or state_callback is not None:
+
         def cb(i, u, mu):
             stop = bool(callback(i, mu * lam_ref)) if callback is not None else False
             if state_callback is not None:
                 stop = bool(state_callback(i, mu * lam_ref, u * xs)) or stop
             return stop
+
     opt = options or ContinuationOptions()
     if opt.lam_bounds is not None:
         from dataclasses import replace
 
         opt = replace(opt, lam_bounds=(opt.lam_bounds[0] / lam_ref, opt.lam_bounds[1] / lam_ref))
-    res = continue_branch(scaled, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt,
-                          monitors=monitors, callback=cb)
+    res = continue_branch(
+        scaled, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt, monitors=monitors, callback=cb
+    )
     lam = res.lam * lam_ref
     om = np.array([parameter.omega(v) for v in lam])
-    coefs = np.array([parameter.problem_at(v).expand(u * xs, w) for v, u, w in zip(lam, res.x, om)]) \
-        if lam.size else np.zeros((0, p0.system.n_dof, p0.basis.n_coef))
+    coefs = (
+        np.array([parameter.problem_at(v).expand(u * xs, w) for v, u, w in zip(lam, res.x, om)])
+        if lam.size
+        else np.zeros((0, p0.system.n_dof, p0.basis.n_coef))
+    )
     fl: list[FloquetResult | None] = []
     for u, mu in zip(res.x, res.lam):
         fl.append(floquet_at(u, mu) if stability else None)
@@ -493,15 +503,18 @@ def continue_periodic(
                 kind = classify_change(floquet_at(*p.ends[0]), floquet_at(*p.ends[1]))
             else:
                 kind = classify_crossing(floquet_at(p.x, p.lam))
-            near_fold = any(q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1
-                            for q in res.special_points)
+            near_fold = any(
+                q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1 for q in res.special_points
+            )
             if kind == "fold" and near_fold:
                 continue
-        specials.append(SpecialPoint(kind, p.lam * lam_ref, (p.bracket[0] * lam_ref, p.bracket[1] * lam_ref),
-                                     p.index, p.x * xs, p.located))
+        specials.append(
+            SpecialPoint(
+                kind, p.lam * lam_ref, (p.bracket[0] * lam_ref, p.bracket[1] * lam_ref), p.index, p.x * xs, p.located
+            )
+        )
     specials = tuple(specials)
-    return HBBranch(res, lam, om, coefs, tuple(fl), stable, specials, p0.harmonics, p0.basis.samples,
-                    p0.subharmonic)
+    return HBBranch(res, lam, om, coefs, tuple(fl), stable, specials, p0.harmonics, p0.basis.samples, p0.subharmonic)
 
 
 def linear_guess(problem: HBProblem, omega: float) -> NDArray[np.float64]:

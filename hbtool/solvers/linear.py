@@ -108,8 +108,9 @@ def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) ->
     return ModalResult(omega[flex] / (2 * np.pi), np.asarray(zeta), phi[:, flex])
 
 
-def receptance(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, omega: ArrayLike,
-               drive: int) -> NDArray[np.complex128]:
+def receptance(
+    mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, omega: ArrayLike, drive: int
+) -> NDArray[np.complex128]:
     """Receptance H_j(w) = Q_j / F_drive of all coordinates, shape (n, len(omega)).
 
     Parameters

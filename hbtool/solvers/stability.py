@@ -106,8 +106,9 @@ def _sort_multipliers(mu: NDArray) -> NDArray:
     return mu[np.argsort(-np.abs(mu), kind="stable")]
 
 
-def hill_matrices(system: MechanicalSystem, basis: HarmonicBasis, fundamental: float,
-                  dfdz: ArrayLike, dfdzdot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
+def hill_matrices(
+    system: MechanicalSystem, basis: HarmonicBasis, fundamental: float, dfdz: ArrayLike, dfdzdot: ArrayLike
+) -> tuple[NDArray, NDArray, NDArray]:
     """The Hill matrices D0, D1, D2 (coordinate-major, size n P) of an orbit.
 
     Parameters
@@ -159,8 +160,9 @@ def hill_matrices(system: MechanicalSystem, basis: HarmonicBasis, fundamental: f
     return d0, d1, d2
 
 
-def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: float, dfdz: ArrayLike,
-                 dfdzdot: ArrayLike) -> FloquetResult:
+def hill_floquet(
+    system: MechanicalSystem, basis: HarmonicBasis, fundamental: float, dfdz: ArrayLike, dfdzdot: ArrayLike
+) -> FloquetResult:
     """Floquet exponents of an orbit by Hill's method (see the module docstring).
 
     Parameters
@@ -209,12 +211,20 @@ def hill_floquet(system: MechanicalSystem, basis: HarmonicBasis, fundamental: fl
     ex = ex.real + 1j * (np.mod(ex.imag + 0.5 * fundamental, fundamental) - 0.5 * fundamental)
     mu = _sort_multipliers(np.exp(ex * period))
     mmax = float(np.abs(mu[0]))
-    return FloquetResult(ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "hill",
-                         float(mean_index[chosen].max() / basis.harmonics))
+    return FloquetResult(
+        ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "hill", float(mean_index[chosen].max() / basis.harmonics)
+    )
 
 
-def monodromy_multipliers(system: MechanicalSystem, omega: float, q0: ArrayLike, qdot0: ArrayLike,
-                          periods: int = 1, rtol: float = 1e-10, method: str = "Radau") -> FloquetResult:
+def monodromy_multipliers(
+    system: MechanicalSystem,
+    omega: float,
+    q0: ArrayLike,
+    qdot0: ArrayLike,
+    periods: int = 1,
+    rtol: float = 1e-10,
+    method: str = "Radau",
+) -> FloquetResult:
     """Floquet multipliers from the monodromy matrix of the time-domain model.
 
     Integrates the state and the 2n x 2n variational equations over ``periods`` excitation
@@ -276,11 +286,19 @@ def monodromy_multipliers(system: MechanicalSystem, omega: float, q0: ArrayLike,
         with np.errstate(all="ignore"):
             sol = solve_ivp(rhs, (0.0, period), y0, method=method, rtol=rtol, atol=atol)
     except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-        return FloquetResult(nan, nan, math.nan, False, "monodromy", success=False,
-                             message=f"monodromy integration failed: {exc}")
+        return FloquetResult(
+            nan, nan, math.nan, False, "monodromy", success=False, message=f"monodromy integration failed: {exc}"
+        )
     if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
-        return FloquetResult(nan, nan, math.nan, False, "monodromy", success=False,
-                             message=f"monodromy integration failed: {sol.message or 'non-finite state'}")
+        return FloquetResult(
+            nan,
+            nan,
+            math.nan,
+            False,
+            "monodromy",
+            success=False,
+            message=f"monodromy integration failed: {sol.message or 'non-finite state'}",
+        )
     phi = sol.y[2 * n :, -1].reshape(2 * n, 2 * n)
     mu = _sort_multipliers(scipy.linalg.eigvals(phi))
     with np.errstate(divide="ignore"):

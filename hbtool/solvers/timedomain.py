@@ -28,15 +28,16 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import odeint, solve_ivp
 
-from hbtool.exceptions import ModelError
 from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
 from hbtool.results.metrics import detect_period, mesh_metrics
 
 METHODS = ("odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF")
@@ -418,8 +419,16 @@ def _integrate(
         with _quiet_fortran(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             y, info = odeint(
-                rhs, y0, t_grid, Dfun=rhs.jac, tfirst=True, rtol=rtol, atol=atol_vec,
-                full_output=True, mxstep=200000, hmax=max_step,
+                rhs,
+                y0,
+                t_grid,
+                Dfun=rhs.jac,
+                tfirst=True,
+                rtol=rtol,
+                atol=atol_vec,
+                full_output=True,
+                mxstep=200000,
+                hmax=max_step,
             )
         ok = info["message"] == "Integration successful." and np.all(np.isfinite(y))
         return y, bool(ok), str(info["message"])
@@ -448,11 +457,23 @@ def _window(
 def _result(system, rhs, t, y, omega, multiple, periods, errors, ok, status, message, wall, settings):
     q, qd, qdd = _window(system, rhs, t, y, omega)
     return TimeDomainResult(
-        t=t, q=q, qdot=qd, qddot=qdd, omega=float(omega), period_multiple=multiple,
-        periods_simulated=int(periods), periodicity_errors=np.asarray(errors, dtype=float),
-        success=bool(ok), status=status, message=message, wall_time_s=float(wall),
-        n_rhs=rhs.n_rhs, n_jac=rhs.n_jac, settings=dict(settings),
-        dof_names=tuple(system.dof_names), dof_units=tuple(system.dof_units),
+        t=t,
+        q=q,
+        qdot=qd,
+        qddot=qdd,
+        omega=float(omega),
+        period_multiple=multiple,
+        periods_simulated=int(periods),
+        periodicity_errors=np.asarray(errors, dtype=float),
+        success=bool(ok),
+        status=status,
+        message=message,
+        wall_time_s=float(wall),
+        n_rhs=rhs.n_rhs,
+        n_jac=rhs.n_jac,
+        settings=dict(settings),
+        dof_names=tuple(system.dof_names),
+        dof_units=tuple(system.dof_units),
     )
 
 
@@ -534,9 +555,15 @@ def simulate_steady_state(
     qd_init = _state(system, "qdot0", qdot0)
     q_init = static_solution(system) if q0 is None else _state(system, "q0", q0)
     settings = {
-        "method": method, "rtol": rtol, "atol": atol, "periodicity_tol": periodicity_tol,
-        "max_periods": max_periods, "max_period_multiple": mmax, "samples_per_period": n_s,
-        "chunk_periods": chunk, "start": "static solution" if q0 is None else "given state",
+        "method": method,
+        "rtol": rtol,
+        "atol": atol,
+        "periodicity_tol": periodicity_tol,
+        "max_periods": max_periods,
+        "max_period_multiple": mmax,
+        "samples_per_period": n_s,
+        "chunk_periods": chunk,
+        "start": "static solution" if q0 is None else "given state",
     }
     rhs = _FirstOrder(system, omega)
     scale = state_scale(system, omega)
@@ -557,11 +584,21 @@ def simulate_steady_state(
         ys, ok, msg = _integrate(rhs, grid, y, method, rtol, atol_vec, period / 4)
         if not ok:
             return _result(
-                system, rhs, np.zeros(0), np.zeros((0, 2 * n)), omega, None, done, errors, False,
-                STATUS_FAILED, f"integration failed after {done} periods ({method}): {msg}",
-                time.perf_counter() - start, settings,
+                system,
+                rhs,
+                np.zeros(0),
+                np.zeros((0, 2 * n)),
+                omega,
+                None,
+                done,
+                errors,
+                False,
+                STATUS_FAILED,
+                f"integration failed after {done} periods ({method}): {msg}",
+                time.perf_counter() - start,
+                settings,
             )
-        buf = np.vstack([buf, ys[1:]])[-(keep + 1):]
+        buf = np.vstack([buf, ys[1:]])[-(keep + 1) :]
         y = ys[-1].copy()
         t0 = grid[-1]
         # test at every period boundary of the chunk so the reported count is exact
@@ -572,14 +609,25 @@ def simulate_steady_state(
             if m_found is not None:
                 multiple, errors = m_found, errs
                 done += j
-                cut = buf[end - m_found * n_s - 1:end - 1]  # [t_b - m T, t_b), t_b the boundary
+                cut = buf[end - m_found * n_s - 1 : end - 1]  # [t_b - m T, t_b), t_b the boundary
                 t_w = t0 - (k - j) * period - m_found * period + dt * np.arange(m_found * n_s)
                 msg = f"periodic with {m_found} x T after {done} periods (e_{m_found} = {errs[m_found - 1]:.2e})"
                 if j < k:
                     msg += f"; integrated {k - j} periods beyond"
                 res = _result(
-                    system, rhs, t_w, cut, omega, multiple, done + (k - j), errors, True, STATUS_PERIODIC,
-                    msg, time.perf_counter() - start, settings,
+                    system,
+                    rhs,
+                    t_w,
+                    cut,
+                    omega,
+                    multiple,
+                    done + (k - j),
+                    errors,
+                    True,
+                    STATUS_PERIODIC,
+                    msg,
+                    time.perf_counter() - start,
+                    settings,
                 )
                 return _with_detected(res, done, hist)
         errors = errs
@@ -589,25 +637,46 @@ def simulate_steady_state(
     if m_found is not None:
         t_w = t0 - m_found * period + dt * np.arange(m_found * n_s)
         res = _result(
-            system, rhs, t_w, buf[-m_found * n_s - 1:-1], omega, m_found, done, errors, True, STATUS_PERIODIC,
+            system,
+            rhs,
+            t_w,
+            buf[-m_found * n_s - 1 : -1],
+            omega,
+            m_found,
+            done,
+            errors,
+            True,
+            STATUS_PERIODIC,
             f"periodic with {m_found} x T at the last period {done} (e_{m_found} = {errors[m_found - 1]:.2e}; "
             f"its divisors never failed by the separation factor, a weak subharmonic)",
-            time.perf_counter() - start, settings,
+            time.perf_counter() - start,
+            settings,
         )
         return _with_detected(res, done, hist)
     w = min(mmax * n_s, buf.shape[0] - 1)
     t_w = t0 - w * dt + dt * np.arange(w)
     res = _result(
-        system, rhs, t_w, buf[-w - 1:-1], omega, None, done, errors, True, STATUS_NOT_PERIODIC,
+        system,
+        rhs,
+        t_w,
+        buf[-w - 1 : -1],
+        omega,
+        None,
+        done,
+        errors,
+        True,
+        STATUS_NOT_PERIODIC,
         f"not periodic with any multiple 1..{mmax} of T after {done} periods "
         f"(e_1..e_{mmax} = {', '.join(f'{e:.1e}' for e in errors)}; tolerance {periodicity_tol:.0e})",
-        time.perf_counter() - start, settings,
+        time.perf_counter() - start,
+        settings,
     )
     return _with_detected(res, None, hist)
 
 
-def refine_steady_state(system: MechanicalSystem, result: TimeDomainResult, factor: float = 100.0,
-                        max_periods: int = 600) -> TimeDomainResult:
+def refine_steady_state(
+    system: MechanicalSystem, result: TimeDomainResult, factor: float = 100.0, max_periods: int = 600
+) -> TimeDomainResult:
     """Continue a periodic steady state with tolerances ``factor`` times tighter.
 
     Starts from the first state of ``result``'s window that lies on a period boundary (so the
@@ -656,10 +725,17 @@ def refine_steady_state(system: MechanicalSystem, result: TimeDomainResult, fact
     rtol = float(st["rtol"]) / factor
     atol = float(st["atol"] if st.get("atol") is not None else st["rtol"]) / factor
     return simulate_steady_state(
-        system, result.omega, q0=result.q[:, j], qdot0=result.qdot[:, j], rtol=max(rtol, 1.1e-13),
-        atol=max(atol, 1.1e-13), periodicity_tol=float(st["periodicity_tol"]) / 10.0, max_periods=int(max_periods),
+        system,
+        result.omega,
+        q0=result.q[:, j],
+        qdot0=result.qdot[:, j],
+        rtol=max(rtol, 1.1e-13),
+        atol=max(atol, 1.1e-13),
+        periodicity_tol=float(st["periodicity_tol"]) / 10.0,
+        max_periods=int(max_periods),
         max_period_multiple=int(st.get("max_period_multiple", 4)),
-        samples_per_period=int(st.get("samples_per_period", DEFAULT_SAMPLES)), method=str(st.get("method", "odeint")),
+        samples_per_period=int(st.get("samples_per_period", DEFAULT_SAMPLES)),
+        method=str(st.get("method", "odeint")),
     )
 
 
@@ -670,8 +746,9 @@ def _with_detected(res: TimeDomainResult, periods_to_periodic: int | None, hist:
     return replace(res, settings=s, error_history=h)
 
 
-def contact_metrics(system: MechanicalSystem, q: NDArray, qddot: NDArray, periods: float = 1.0,
-                    periodic: bool = True) -> dict[str, dict[str, Any]]:
+def contact_metrics(
+    system: MechanicalSystem, q: NDArray, qddot: NDArray, periods: float = 1.0, periodic: bool = True
+) -> dict[str, dict[str, Any]]:
     """:func:`~hbtool.results.metrics.mesh_metrics` of every two-sided clearance element.
 
     An element counts when it has a ``gap`` attribute and does not use the velocity (the
@@ -779,27 +856,54 @@ def validate_orbit(
     ys, ok, msg = _integrate(rhs, grid, y0, method, rtol, atol * scale, period / 4)
     wall = time.perf_counter() - start
     if not ok:
-        empty = _result(system, rhs, np.zeros(0), np.zeros((0, 2 * n)), omega, None, 0, [], False,
-                        STATUS_FAILED, msg, wall, settings)
-        return OrbitValidation(np.full(periods, np.inf), np.full(periods, np.inf), None, math.inf, empty, {},
-                               False, f"integration failed ({method}): {msg}")
+        empty = _result(
+            system,
+            rhs,
+            np.zeros(0),
+            np.zeros((0, 2 * n)),
+            omega,
+            None,
+            0,
+            [],
+            False,
+            STATUS_FAILED,
+            msg,
+            wall,
+            settings,
+        )
+        return OrbitValidation(
+            np.full(periods, np.inf),
+            np.full(periods, np.inf),
+            None,
+            math.inf,
+            empty,
+            {},
+            False,
+            f"integration failed ({method}): {msg}",
+        )
     drift = _orbit_drift(ys / scale, n_s, periods)
-    endpoint = np.max(np.abs(ys[mult * n_s::mult * n_s] - y0) / scale, axis=1)
+    endpoint = np.max(np.abs(ys[mult * n_s :: mult * n_s] - y0) / scale, axis=1)
     ref_drift = None
     if ref is not None:
         cycles = ys[:-1].reshape(periods, n_s, 2 * n) / scale
         ref_drift = np.max(np.abs(cycles - (ref / scale)[None]), axis=(1, 2))
     last = slice((periods - mult) * n_s, periods * n_s)
-    window = _result(system, rhs, grid[last], ys[last], omega, None, periods, [], True,
-                     "validated", msg, wall, settings)
+    window = _result(
+        system, rhs, grid[last], ys[last], omega, None, periods, [], True, "validated", msg, wall, settings
+    )
     parts = [np.max(drift), np.max(endpoint)] + ([np.max(ref_drift)] if ref_drift is not None else [])
     return OrbitValidation(
-        drift=drift, endpoint_drift=endpoint, reference_drift=ref_drift, max_drift=float(max(parts)),
-        window=window, contact_metrics=contact_metrics(system, window.q, window.qddot, float(mult)), success=True,
+        drift=drift,
+        endpoint_drift=endpoint,
+        reference_drift=ref_drift,
+        max_drift=float(max(parts)),
+        window=window,
+        contact_metrics=contact_metrics(system, window.q, window.qddot, float(mult)),
+        success=True,
         message=f"{periods} periods integrated ({method}); max scaled drift {max(parts):.2e}",
     )
 
 
 def _orbit_drift(z: NDArray, n_s: int, periods: int) -> NDArray:
     """d_k = max over t in [0, (P - k) T] of |z(t + k T) - z(t)|, k = 1..P (z scaled, (m, 2n))."""
-    return np.array([float(np.max(np.abs(z[k * n_s:] - z[: z.shape[0] - k * n_s]))) for k in range(1, periods + 1)])
+    return np.array([float(np.max(np.abs(z[k * n_s :] - z[: z.shape[0] - k * n_s]))) for k in range(1, periods + 1)])

@@ -6,14 +6,20 @@ from hbtool.cli.common import add_model_options, load_vehicle_from_args, print_j
 
 
 def register(sub) -> None:
-    p = sub.add_parser("clutch", help="clutch damper curves T_C(d1)",
-                       description="Clutch torque vs deflection, loading and unloading branches, for "
-                       "every clutch of the config (or those named).",
-                       epilog="example: hbtool clutch --plot clutch.png")
+    p = sub.add_parser(
+        "clutch",
+        help="clutch damper curves T_C(d1)",
+        description="Clutch torque vs deflection, loading and unloading branches, for "
+        "every clutch of the config (or those named).",
+        epilog="example: hbtool clutch --plot clutch.png",
+    )
     add_model_options(p)
     p.add_argument("names", nargs="*", help="clutch names (default: all)")
-    p.add_argument("--condition", default="coast",
-                   help="condition whose stopper use is shown (default: coast, which uses the stoppers)")
+    p.add_argument(
+        "--condition",
+        default="coast",
+        help="condition whose stopper use is shown (default: coast, which uses the stoppers)",
+    )
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="print the stage data as JSON")
     p.set_defaults(func=run)
@@ -29,10 +35,20 @@ def run(args) -> int:
 
         save_figure(clutch_curves_plot(clutches), args.plot)
     if args.json:
-        print_json({c.name: {"stiffness": c.stiffness, "hysteresis": c.hysteresis,
-                             "positive_angles": c.positive_angles, "negative_angles": c.negative_angles,
-                             "stopper_positive": c.stopper_positive, "stopper_negative": c.stopper_negative,
-                             "hysteresis_law": c.hysteresis_law} for c in clutches})
+        print_json(
+            {
+                c.name: {
+                    "stiffness": c.stiffness,
+                    "hysteresis": c.hysteresis,
+                    "positive_angles": c.positive_angles,
+                    "negative_angles": c.negative_angles,
+                    "stopper_positive": c.stopper_positive,
+                    "stopper_negative": c.stopper_negative,
+                    "hysteresis_law": c.hysteresis_law,
+                }
+                for c in clutches
+            }
+        )
     elif not args.plot:
         for c in clutches:
             print(f"clutch {c.name}: {c.n_stages} stages, k = {list(c.stiffness)} N m/rad")

@@ -6,13 +6,19 @@ from hbtool.cli.common import add_model_options, print_json
 
 
 def register(sub) -> None:
-    p = sub.add_parser("config", help="show the vehicle configuration",
-                       description="Print the configuration as TOML (or JSON): the built-in "
-                       "vehicle merged with --config and --set. Save it, edit it, pass it back with --config.")
+    p = sub.add_parser(
+        "config",
+        help="show the vehicle configuration",
+        description="Print the configuration as TOML (or JSON): the built-in "
+        "vehicle merged with --config and --set. Save it, edit it, pass it back with --config.",
+    )
     csub = p.add_subparsers(dest="action", metavar="ACTION")
     csub.required = True
-    show = csub.add_parser("show", help="print the configuration",
-                           description="Print the configuration (validated) as TOML or, with --json, JSON.")
+    show = csub.add_parser(
+        "show",
+        help="print the configuration",
+        description="Print the configuration (validated) as TOML or, with --json, JSON.",
+    )
     add_model_options(show)
     show.add_argument("--json", action="store_true", help="print JSON instead of TOML")
     show.set_defaults(func=run_show)

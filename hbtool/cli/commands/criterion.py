@@ -22,30 +22,53 @@ parameter, it is the reference value (the clutch's stage at the mean clutch torq
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "criterion", help="5DOF linear rattle criterion: rattle / no-rattle boundaries",
+        "criterion",
+        help="5DOF linear rattle criterion: rattle / no-rattle boundaries",
         description="Evaluate the paper's linear rattle criterion (no impact when |d53|min > b/2)\n"
         "over a range of one parameter and locate the rattle / no-rattle boundaries\n"
         "(grid bracketing + brentq). Undamped, first harmonic, torque held at the condition's\n"
         "reference values, as the paper; see --harmonics and --damping-ratio.",
-        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     add_model_options(p)
-    p.add_argument("--vary", required=True, metavar="PARAMETER",
-                   help="rpm | clutch_stiffness | drag_ratio | unloaded_inertia_ratio | flywheel_inertia_ratio")
+    p.add_argument(
+        "--vary",
+        required=True,
+        metavar="PARAMETER",
+        help="rpm | clutch_stiffness | drag_ratio | unloaded_inertia_ratio | flywheel_inertia_ratio",
+    )
     p.add_argument("--range", required=True, metavar="LO:HI", help="parameter range (LO < HI)")
-    p.add_argument("--rpm", type=float, default=1800.0,
-                   help="engine speed [r/min] of the studies that do not vary it (default 1800)")
-    p.add_argument("--clutch-stiffness", type=float, default=None, metavar="K",
-                   help="effective clutch stiffness [N m/rad] (default: the stiffness of the stage "
-                   "that the mean clutch torque sits in)")
+    p.add_argument(
+        "--rpm",
+        type=float,
+        default=1800.0,
+        help="engine speed [r/min] of the studies that do not vary it (default 1800)",
+    )
+    p.add_argument(
+        "--clutch-stiffness",
+        type=float,
+        default=None,
+        metavar="K",
+        help="effective clutch stiffness [N m/rad] (default: the stiffness of the stage "
+        "that the mean clutch torque sits in)",
+    )
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--points", type=int, default=801, help="grid points for bracketing (default 801)")
     p.add_argument("--harmonics", type=int, default=1, help="engine firing harmonics used (default 1, the paper)")
-    p.add_argument("--damping-ratio", type=float, default=0.0,
-                   help="modal damping ratio of the 5DOF model (default 0, the paper)")
-    p.add_argument("--at", type=float, action="append", default=None, metavar="VALUE",
-                   help="parameter value(s) of the time-history panels of --plot (repeatable; "
-                   "default: the middle of the widest rattle and no-rattle intervals)")
+    p.add_argument(
+        "--damping-ratio", type=float, default=0.0, help="modal damping ratio of the 5DOF model (default 0, the paper)"
+    )
+    p.add_argument(
+        "--at",
+        type=float,
+        action="append",
+        default=None,
+        metavar="VALUE",
+        help="parameter value(s) of the time-history panels of --plot (repeatable; "
+        "default: the middle of the widest rattle and no-rattle intervals)",
+    )
     p.add_argument("--plot", metavar="FILE.png", help="write the figure (panel a + time histories)")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     # argparse would take "--range -1:2" for an option; let a leading "-digit" be a value so the
@@ -79,28 +102,38 @@ def run(args) -> int:
         check_parameter(args.vary, args.at)
     options = CriterionOptions(harmonics=args.harmonics, damping_ratio=args.damping_ratio)
     case = load_vehicle_from_args(args).case(args.clutch, args.condition, args.rpm)
-    ds = criterion_study(case, args.vary, lo, hi, points=args.points, clutch_stiffness=args.clutch_stiffness,
-                         options=options)
+    ds = criterion_study(
+        case, args.vary, lo, hi, points=args.points, clutch_stiffness=args.clutch_stiffness, options=options
+    )
     summary = study_summary(ds)
     if args.plot:
         from hbtool.plots._style import save_figure
         from hbtool.plots.criterion import criterion_figure
 
         at = args.at if args.at is not None else default_time_history_values(ds)
-        hist = [criterion_time_history(case, args.vary, v, clutch_stiffness=args.clutch_stiffness, options=options)
-                for v in at]
+        hist = [
+            criterion_time_history(case, args.vary, v, clutch_stiffness=args.clutch_stiffness, options=options)
+            for v in at
+        ]
         save_figure(criterion_figure(ds, hist, reference=study_reference(ds)), ensure_parent(args.plot))
     summary["wall_time_s"] = time.perf_counter() - t0
     if args.json:
         print_json(summary)
         return 0
     units = ds[args.vary].attrs["units"]
-    print(f"criterion vs {args.vary} [{units}] over {lo:g}:{hi:g}; clutch {case.clutch.name}, {case.operating.condition}"
-          + ("" if args.vary == "rpm" else f", {args.rpm:g} r/min"))
-    print(f"effective clutch stiffness: {summary['clutch_stiffness']:.6g} N m/rad ({ds.attrs['clutch_stiffness_source']})")
+    print(
+        f"criterion vs {args.vary} [{units}] over {lo:g}:{hi:g}; clutch {case.clutch.name}, {case.operating.condition}"
+        + ("" if args.vary == "rpm" else f", {args.rpm:g} r/min")
+    )
+    print(
+        f"effective clutch stiffness: {summary['clutch_stiffness']:.6g} N m/rad ({ds.attrs['clutch_stiffness_source']})"
+    )
     print("boundaries: " + (", ".join(f"{b:.6g}" for b in summary["boundaries"]) or "none in range"))
     for kind in ("rattle", "no_rattle"):
-        print(f"{kind.replace('_', '-')}: " + (", ".join(f"{r['from']:.6g}..{r['to']:.6g}" for r in summary[kind]) or "none"))
+        print(
+            f"{kind.replace('_', '-')}: "
+            + (", ".join(f"{r['from']:.6g}..{r['to']:.6g}" for r in summary[kind]) or "none")
+        )
     if args.plot:
         print(f"figure: {args.plot}")
     return 0

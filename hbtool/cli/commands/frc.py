@@ -9,14 +9,21 @@ from hbtool.cli.common import ensure_parent, print_json
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "frc", help="frequency-response curve of any MDOF system given as TOML",
+        "frc",
+        help="frequency-response curve of any MDOF system given as TOML",
         description="Trace the periodic response of a generic system (TOML: [system], [[nonlinearity]], "
         "[forcing], [continuation]) by harmonic balance and pseudo-arc-length continuation in the "
         "excitation frequency, with Hill stability and bifurcation detection.",
-        epilog="example: hbtool frc examples/two_dof_unilateral.toml --plot frc.png --json")
+        epilog="example: hbtool frc examples/two_dof_unilateral.toml --plot frc.png --json",
+    )
     p.add_argument("problem", metavar="PROBLEM.toml", help="problem file (see docs/user-guide.md)")
-    p.add_argument("--contact-smoothing", type=float, default=None, metavar="REL",
-                   help="smoothing width of exact contact laws relative to their gap (default 3e-3)")
+    p.add_argument(
+        "--contact-smoothing",
+        type=float,
+        default=None,
+        metavar="REL",
+        help="smoothing width of exact contact laws relative to their gap (default 3e-3)",
+    )
     p.add_argument("--no-stability", action="store_true", help="skip Hill's method")
     p.add_argument("--out", metavar="FILE.nc", help="write the branch as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
@@ -45,8 +52,13 @@ def run(args) -> int:
             bar.refresh()
 
     try:
-        res = frequency_response(system, sweep, stability=not args.no_stability, progress=progress,
-                                 contact_smoothing=args.contact_smoothing or DEFAULT_CONTACT_SMOOTHING)
+        res = frequency_response(
+            system,
+            sweep,
+            stability=not args.no_stability,
+            progress=progress,
+            contact_smoothing=args.contact_smoothing or DEFAULT_CONTACT_SMOOTHING,
+        )
     finally:
         if bar is not None:
             bar.close()
@@ -60,16 +72,23 @@ def run(args) -> int:
         save_figure(frc_plot(ds), ensure_parent(args.plot))
     br = res.branch
     if args.json:
-        print_json({
-            "points": int(br.lam.size), "status": br.status, "message": br.message,
-            "omega": br.lam,
-            "dofs": [{k: ds[k].values[:, i] for k in ("amplitude_h1", "max", "min", "mean")}
-                     for i in range(system.n_dof)],
-            "stable": [bool(s) for s in br.stable],
-            "bifurcations": [{"type": p.kind, "omega": p.lam} for p in br.special_points],
-            "harmonics": br.harmonics, "time_samples": br.samples,
-            "contact_smoothing": res.contact_smoothing, "wall_time_s": res.wall_time_s,
-        })
+        print_json(
+            {
+                "points": int(br.lam.size),
+                "status": br.status,
+                "message": br.message,
+                "omega": br.lam,
+                "dofs": [
+                    {k: ds[k].values[:, i] for k in ("amplitude_h1", "max", "min", "mean")} for i in range(system.n_dof)
+                ],
+                "stable": [bool(s) for s in br.stable],
+                "bifurcations": [{"type": p.kind, "omega": p.lam} for p in br.special_points],
+                "harmonics": br.harmonics,
+                "time_samples": br.samples,
+                "contact_smoothing": res.contact_smoothing,
+                "wall_time_s": res.wall_time_s,
+            }
+        )
     else:
         print(f"{br.message}: {br.lam.size} points, H = {br.harmonics}, N = {br.samples}, {res.wall_time_s:.1f} s")
         for p in br.special_points:

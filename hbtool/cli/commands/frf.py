@@ -8,9 +8,12 @@ from hbtool.cli.common import add_model_options, load_vehicle_from_args, parse_r
 
 
 def register(sub) -> None:
-    p = sub.add_parser("frf", help="torsional mobilities Y_ff, Y_hf, Y_if",
-                       description="Mobility FRFs for a unit harmonic torque at the flywheel "
-                       "(log magnitude vs frequency).", epilog="example: hbtool frf --plot frf.png")
+    p = sub.add_parser(
+        "frf",
+        help="torsional mobilities Y_ff, Y_hf, Y_if",
+        description="Mobility FRFs for a unit harmonic torque at the flywheel (log magnitude vs frequency).",
+        epilog="example: hbtool frf --plot frf.png",
+    )
     add_model_options(p)
     p.add_argument("--range", default="1:1000", metavar="LO:HI", help="frequency range [Hz] (default 1:1000)")
     p.add_argument("--points", type=int, default=2000, help="number of log-spaced frequencies")

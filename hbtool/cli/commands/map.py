@@ -10,16 +10,19 @@ from hbtool.exceptions import ModelError
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "map", help="rattle map: engine speed x a design parameter",
+        "map",
+        help="rattle map: engine speed x a design parameter",
         description="Run one engine-speed sweep (as `hbtool sweep`) per value of a config key and map the "
         "impact type of the unloaded and engaged pairs over (engine speed, value).",
         epilog="example: hbtool map --clutch C --condition wot --rpm 2000:2600 "
-        "--vary clutch.C.stiffness[3] --range 400:850 --values 4 --plot map.png")
+        "--vary clutch.C.stiffness[3] --range 400:850 --values 4 --plot map.png",
+    )
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
-    p.add_argument("--vary", required=True, metavar="KEY", help="dotted config key (as for --set), e.g. "
-                   "driveline.inertia.flywheel")
+    p.add_argument(
+        "--vary", required=True, metavar="KEY", help="dotted config key (as for --set), e.g. driveline.inertia.flywheel"
+    )
     p.add_argument("--range", required=True, metavar="LO:HI", help="values of KEY")
     p.add_argument("--values", type=int, default=5, help="number of values of KEY (default 5)")
     add_model_options(p)
@@ -48,7 +51,8 @@ def run(args) -> int:
         from hbtool.config import load_vehicle
 
         return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
-            args.clutch, args.condition, lo)
+            args.clutch, args.condition, lo
+        )
 
     for v in values:  # every value must give a valid vehicle before any sweep runs
         build(v)
@@ -63,12 +67,24 @@ def run(args) -> int:
 
         fig, axes = new_axes(2, 1, figsize=(8.0, 7.0), sharex=True)
         for ax, j in zip(axes, (1, 0)):
-            rattle_map_plot(ds["rpm"].values, ds["value"].values, ds["impact"].values[:, :, j], args.vary,
-                            mesh=str(ds["mesh"].values[j]), ax=ax)
+            rattle_map_plot(
+                ds["rpm"].values,
+                ds["value"].values,
+                ds["impact"].values[:, :, j],
+                args.vary,
+                mesh=str(ds["mesh"].values[j]),
+                ax=ax,
+            )
         save_figure(fig, ensure_parent(args.plot))
-    summary = {"parameter": args.vary, "values": ds["value"].values, "rpm_min": lo, "rpm_max": hi,
-               "status": [str(s) for s in ds["sweep_status"].values],
-               "complete": bool(ds.attrs["complete"]), "wall_time_s": ds.attrs["wall_time_s"]}
+    summary = {
+        "parameter": args.vary,
+        "values": ds["value"].values,
+        "rpm_min": lo,
+        "rpm_max": hi,
+        "status": [str(s) for s in ds["sweep_status"].values],
+        "complete": bool(ds.attrs["complete"]),
+        "wall_time_s": ds.attrs["wall_time_s"],
+    }
     if args.json:
         print_json(summary)
     else:

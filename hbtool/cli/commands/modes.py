@@ -6,10 +6,13 @@ from hbtool.cli.common import add_model_options, load_vehicle_from_args, print_j
 
 
 def register(sub) -> None:
-    p = sub.add_parser("modes", help="natural frequencies of the linear driveline",
-                       description="Flexible-mode natural frequencies [Hz] and damping ratios of the "
-                       "linear driveline (linear clutch stiffness, meshes in contact).",
-                       epilog="example: hbtool modes --set driveline.stiffness.clutch=7352 --json")
+    p = sub.add_parser(
+        "modes",
+        help="natural frequencies of the linear driveline",
+        description="Flexible-mode natural frequencies [Hz] and damping ratios of the "
+        "linear driveline (linear clutch stiffness, meshes in contact).",
+        epilog="example: hbtool modes --set driveline.stiffness.clutch=7352 --json",
+    )
     add_model_options(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)

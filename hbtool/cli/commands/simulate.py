@@ -7,7 +7,6 @@ from typing import TYPE_CHECKING, Any
 
 from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
 
-
 if TYPE_CHECKING:
     from hbtool.eom.driveline import DrivelineModel
     from hbtool.model.vehicle import DrivelineCase
@@ -17,7 +16,8 @@ if TYPE_CHECKING:
 def register(sub: Any) -> None:
     """Add the ``simulate`` parser to the subcommands ``sub``."""
     p = sub.add_parser(
-        "simulate", help="time-domain steady state of one case (the validator)",
+        "simulate",
+        help="time-domain steady state of one case (the validator)",
         description="Integrate the nonlinear driveline from its static equilibrium until the response "
         "is periodic, then report the mesh metrics of the steady window (SI units: m, m/s^2).",
         epilog="example: hbtool simulate --clutch B --condition wot --rpm 1800 --json --plot b.png",
@@ -28,17 +28,25 @@ def register(sub: Any) -> None:
     p.add_argument("--plot", metavar="FILE.png", help="write the Figures 7-12 style plot")
     p.add_argument("--out", metavar="FILE.nc", help="write the steady window as NetCDF")
     p.add_argument("--rtol", type=float, default=None, help="integrator relative tolerance (default 1e-7)")
-    p.add_argument("--atol", type=float, default=None,
-                   help="absolute tolerance relative to the coordinate scales (default: rtol)")
-    p.add_argument("--periodicity-tol", type=float, default=None,
-                   help="scaled period-to-period difference that counts as periodic (default 1e-3)")
+    p.add_argument(
+        "--atol", type=float, default=None, help="absolute tolerance relative to the coordinate scales (default: rtol)"
+    )
+    p.add_argument(
+        "--periodicity-tol",
+        type=float,
+        default=None,
+        help="scaled period-to-period difference that counts as periodic (default 1e-3)",
+    )
     p.add_argument("--max-periods", type=int, default=600, help="give up after this many periods (default 600)")
     p.add_argument("--max-period-multiple", type=int, default=4, help="largest period multiple tried (default 4)")
     p.add_argument("--samples-per-period", type=int, default=None, help="output samples per period (default 2048)")
     p.add_argument("--method", default="odeint", help="odeint (LSODA, default), LSODA, DOP853, RK45, Radau, BDF")
-    p.add_argument("--check-tolerance", action="store_true",
-                   help="continue the steady state with 100x tighter tolerances until periodic again and report "
-                        "how much the metrics move (near-grazing orbits can be tolerance-sensitive)")
+    p.add_argument(
+        "--check-tolerance",
+        action="store_true",
+        help="continue the steady state with 100x tighter tolerances until periodic again and report "
+        "how much the metrics move (near-grazing orbits can be tolerance-sensitive)",
+    )
     p.set_defaults(func=run)
 
 
@@ -53,26 +61,39 @@ def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, An
     from hbtool.solvers.timedomain import refine_steady_state
 
     tight = refine_steady_state(model.system, res, factor=100.0, max_periods=max_periods)
-    out: dict[str, Any] = {"rtol": tight.settings["rtol"], "periodicity_tol": tight.settings["periodicity_tol"],
-                           "status": tight.status, "periods": tight.periods_simulated,
-                           "wall_time_s": tight.wall_time_s}
+    out: dict[str, Any] = {
+        "rtol": tight.settings["rtol"],
+        "periodicity_tol": tight.settings["periodicity_tol"],
+        "status": tight.status,
+        "periods": tight.periods_simulated,
+        "wall_time_s": tight.wall_time_s,
+    }
     if not (tight.success and tight.t.size and metrics):
         out["sensitive"] = None
         return out
-    m2 = driveline_mesh_metrics(tight.q, tight.qddot, 0.5 * case.driveline.mesh.backlash, tight.window_periods,
-                                periodic=tight.periodic)
-    change = {k: {q: abs(m2[k][q] / metrics[k][q] - 1.0) if metrics[k][q] else float("inf")
-                  for q in ("pp_disp", "pp_accel")} for k in m2}
+    m2 = driveline_mesh_metrics(
+        tight.q, tight.qddot, 0.5 * case.driveline.mesh.backlash, tight.window_periods, periodic=tight.periodic
+    )
+    change = {
+        k: {q: abs(m2[k][q] / metrics[k][q] - 1.0) if metrics[k][q] else float("inf") for q in ("pp_disp", "pp_accel")}
+        for k in m2
+    }
     same = all(m2[k]["impact"] == metrics[k]["impact"] for k in m2)
-    out.update({"engaged": m2["engaged"], "unloaded": m2["unloaded"], "relative_change": change,
-                "impact_types_same": same,
-                "sensitive": (not same) or any(v > SENSITIVE_CHANGE for c in change.values() for v in c.values())})
+    out.update(
+        {
+            "engaged": m2["engaged"],
+            "unloaded": m2["unloaded"],
+            "relative_change": change,
+            "impact_types_same": same,
+            "sensitive": (not same) or any(v > SENSITIVE_CHANGE for c in change.values() for v in c.values()),
+        }
+    )
     return out
 
 
 def simulate_case(
-    case: "DrivelineCase", args: argparse.Namespace
-) -> tuple["DrivelineModel", "TimeDomainResult", dict[str, dict[str, Any]]]:
+    case: DrivelineCase, args: argparse.Namespace
+) -> tuple[DrivelineModel, TimeDomainResult, dict[str, dict[str, Any]]]:
     """Run the steady-state simulation of ``case`` with the options of ``args``.
 
     Returns (model, result, metrics) where metrics is ``{"engaged": ..., "unloaded": ...}``
@@ -95,8 +116,9 @@ def simulate_case(
     res = td.simulate_steady_state(model.system, model.firing_omega, **kw)
     metrics = {}
     if res.success and res.t.size:
-        metrics = driveline_mesh_metrics(res.q, res.qddot, 0.5 * case.driveline.mesh.backlash,
-                                         res.window_periods, periodic=res.periodic)
+        metrics = driveline_mesh_metrics(
+            res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods, periodic=res.periodic
+        )
     return model, res, metrics
 
 
@@ -108,16 +130,21 @@ def run(args: argparse.Namespace) -> int:
     if args.out and res.t.size:
         from hbtool.results.timeseries import to_dataset, write_netcdf
 
-        ds = to_dataset(res, system=model.system, label=label, metrics=metrics,
-                        attrs={"clutch": case.clutch.name, "condition": case.operating.condition,
-                               "rpm": case.operating.rpm})
+        ds = to_dataset(
+            res,
+            system=model.system,
+            label=label,
+            metrics=metrics,
+            attrs={"clutch": case.clutch.name, "condition": case.operating.condition, "rpm": case.operating.rpm},
+        )
         write_netcdf(ds, ensure_parent(args.out))
     if args.plot:
         from hbtool.plots._style import save_figure
         from hbtool.plots.timedomain import timedomain_plot
 
-        fig = timedomain_plot(res, model.system, 0.5 * case.driveline.mesh.backlash,
-                              title=f"{label}: {res.status}", metrics=metrics)
+        fig = timedomain_plot(
+            res, model.system, 0.5 * case.driveline.mesh.backlash, title=f"{label}: {res.status}", metrics=metrics
+        )
         save_figure(fig, ensure_parent(args.plot))
     out = {
         "clutch": case.clutch.name,
@@ -139,11 +166,15 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"{label}: {res.message}; {res.periods_simulated} periods in {res.wall_time_s:.1f} s")
         if metrics:
-            print(f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
-                  f"{'max [m]':>11s}  impact (per period)")
+            print(
+                f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
+                f"{'max [m]':>11s}  impact (per period)"
+            )
             for name, m in metrics.items():
-                print(f"{name:9s} {m['pp_accel']:18.4g} {m['pp_disp']:13.4g} {m['min_disp']:11.4g} "
-                      f"{m['max_disp']:11.4g}  {m['impact']} ({m['impacts_per_period']:g})")
+                print(
+                    f"{name:9s} {m['pp_accel']:18.4g} {m['pp_disp']:13.4g} {m['min_disp']:11.4g} "
+                    f"{m['max_disp']:11.4g}  {m['impact']} ({m['impacts_per_period']:g})"
+                )
         tc = out.get("tolerance_check")
         if tc is not None:
             if tc["sensitive"] is None:
@@ -151,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
             else:
                 worst = max(v for c in tc["relative_change"].values() for v in c.values())
                 verdict = "SENSITIVE: trust the tighter run" if tc["sensitive"] else "insensitive"
-                print(f"tolerance check (rtol {tc['rtol']:.0e}, {tc['periods']} periods, {tc['wall_time_s']:.1f} s): "
-                      f"largest P-P change {100 * worst:.2f} %, {verdict}")
+                print(
+                    f"tolerance check (rtol {tc['rtol']:.0e}, {tc['periods']} periods, {tc['wall_time_s']:.1f} s): "
+                    f"largest P-P change {100 * worst:.2f} %, {verdict}"
+                )
     return 0 if res.success else 1

@@ -2,32 +2,51 @@
 
 from __future__ import annotations
 
-from hbtool.cli.common import (add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json,
-                               progress_bar)
+from hbtool.cli.common import (
+    add_model_options,
+    ensure_parent,
+    load_vehicle_from_args,
+    parse_range,
+    print_json,
+    progress_bar,
+)
 from hbtool.exceptions import ModelError
 
 
 def register(sub) -> None:
     p = sub.add_parser(
-        "sweep", help="engine-speed sweep: rattle zones, stability, bifurcations",
+        "sweep",
+        help="engine-speed sweep: rattle zones, stability, bifurcations",
         description="Trace the periodic response over engine speed by harmonic balance (AFT, exact contact "
         "laws) and pseudo-arc-length continuation, with Hill stability and bifurcation detection; report "
         "where each gear pair rattles. A sweep that stops early, or is interrupted (Ctrl-C), keeps and "
         "writes every point computed.",
-        epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc")
+        epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc",
+    )
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min] (default 1000:4000)")
     add_model_options(p)
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H of the firing frequency (default 128)")
     p.add_argument("--samples", type=int, default=None, help="AFT samples N (default 32 H)")
-    p.add_argument("--friction-rate", type=float, default=0.1,
-                   help="rate scale of the clutch friction switches (1 = the paper's s_C; default 0.1)")
-    p.add_argument("--contact-width", type=float, default=0.0, metavar="REL",
-                   help="softplus smoothing of both contact laws relative to b/2 (default 0: exact; smoothing "
-                   "changes the unloaded pair's impact type near grazing, see docs)")
+    p.add_argument(
+        "--friction-rate",
+        type=float,
+        default=0.1,
+        help="rate scale of the clutch friction switches (1 = the paper's s_C; default 0.1)",
+    )
+    p.add_argument(
+        "--contact-width",
+        type=float,
+        default=0.0,
+        metavar="REL",
+        help="softplus smoothing of both contact laws relative to b/2 (default 0: exact; smoothing "
+        "changes the unloaded pair's impact type near grazing, see docs)",
+    )
     p.add_argument("--no-stability", action="store_true", help="skip Hill's method and bifurcation detection")
-    p.add_argument("--check-points", type=int, default=4, help="points re-solved at 2H to check convergence (default 4)")
+    p.add_argument(
+        "--check-points", type=int, default=4, help="points re-solved at 2H to check convergence (default 4)"
+    )
     p.add_argument("--out", metavar="FILE.nc", help="write the sweep as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -42,9 +61,14 @@ def run(args) -> int:
     lo, hi = parse_range(args.rpm, "--rpm")
     if lo <= 0:
         raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
-    opt = SweepOptions(harmonics=args.harmonics, samples=args.samples, friction_rate=args.friction_rate,
-                       contact_width=args.contact_width,
-                       stability=not args.no_stability, check_points=args.check_points)
+    opt = SweepOptions(
+        harmonics=args.harmonics,
+        samples=args.samples,
+        friction_rate=args.friction_rate,
+        contact_width=args.contact_width,
+        stability=not args.no_stability,
+        check_points=args.check_points,
+    )
     vehicle = load_vehicle_from_args(args)
     case = vehicle.case(args.clutch, args.condition, lo)
     update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition}", args.no_progress)
@@ -64,14 +88,24 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
     else:
-        print(f"{args.clutch}-{args.condition} {lo:g}-{hi:g} r/min: {res.status} ({res.message}); "
-              f"{summary['points']} points, H = {summary['harmonics']}, {res.wall_time_s:.1f} s")
+        print(
+            f"{args.clutch}-{args.condition} {lo:g}-{hi:g} r/min: {res.status} ({res.message}); "
+            f"{summary['points']} points, H = {summary['harmonics']}, {res.wall_time_s:.1f} s"
+        )
         for mesh, bands in summary["rattle"].items():
-            text = ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min {b['impact']}" for b in bands) or "no impacts"
+            text = (
+                ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min {b['impact']}" for b in bands) or "no impacts"
+            )
             print(f"  {mesh:9s}: {text}")
         if ds.attrs.get("stability_method", "none") != "none":
-            text = ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min (|mu| <= {b['max_multiplier']:.2f}"
-                             f"{', marginal' if b['marginal'] else ''})" for b in summary["unstable"]) or "none"
+            text = (
+                ", ".join(
+                    f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min (|mu| <= {b['max_multiplier']:.2f}"
+                    f"{', marginal' if b['marginal'] else ''})"
+                    for b in summary["unstable"]
+                )
+                or "none"
+            )
             print(f"  unstable : {text}")
         for b in summary["bifurcations"]:
             print(f"  {b['type']:16s} at {b['rpm']:.1f} r/min")

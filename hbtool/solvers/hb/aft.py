@@ -16,8 +16,8 @@ function it solves.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -149,7 +149,8 @@ def sample_laws(
     >>> from hbtool.eom.elements import CubicSpring
     >>> from hbtool.solvers.hb.aft import sample_laws
     >>> from hbtool.solvers.hb.basis import HarmonicBasis
-    >>> zt, zdt, f, gz, gv = sample_laws([CubicSpring([1.0], 2.0)], HarmonicBasis(1, 4), np.array([[0.0, 1.0, 0.0]]), 1.0)
+    >>> cubic, basis = CubicSpring([1.0], 2.0), HarmonicBasis(1, 4)
+    >>> zt, zdt, f, gz, gv = sample_laws([cubic], basis, np.array([[0.0, 1.0, 0.0]]), 1.0)
     >>> (np.round(zt, 12) + 0.0).tolist(), (np.round(gz, 12) + 0.0).tolist()   # z = cos(tau), df/dz = 6 z^2
     ([[1.0, 0.0, -1.0, 0.0]], [[6.0, 0.0, 6.0, 0.0]])
     """

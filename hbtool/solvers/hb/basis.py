@@ -17,8 +17,8 @@ excitation frequency; excitation harmonic k then sits at basis harmonic k nu.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass, field
-from typing import Iterable
 
 import numpy as np
 import scipy.fft

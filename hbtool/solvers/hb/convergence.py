@@ -11,8 +11,9 @@ far more, so H is chosen per output rather than globally.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -147,10 +148,22 @@ def converge_harmonics(
         guess = sol.coefficients
         prev = val
         if np.isfinite(ch) and ch < rtol:
-            return ConvergenceResult(True, sol, tuple(tried), tuple(outs), tuple(changes),
-                                     f"output changed by {ch:.2e} < {rtol:.1e} from H={tried[-2]} to H={h}",
-                                     time.perf_counter() - t0)
+            return ConvergenceResult(
+                True,
+                sol,
+                tuple(tried),
+                tuple(outs),
+                tuple(changes),
+                f"output changed by {ch:.2e} < {rtol:.1e} from H={tried[-2]} to H={h}",
+                time.perf_counter() - t0,
+            )
     final = last_ok if last_ok is not None else sol
-    return ConvergenceResult(False, final, tuple(tried), tuple(outs), tuple(changes),
-                             f"no two consecutive levels within {rtol:.1e} up to H={tried[-1]}",
-                             time.perf_counter() - t0)
+    return ConvergenceResult(
+        False,
+        final,
+        tuple(tried),
+        tuple(outs),
+        tuple(changes),
+        f"no two consecutive levels within {rtol:.1e} up to H={tried[-1]}",
+        time.perf_counter() - t0,
+    )

@@ -93,14 +93,31 @@ def _settled_at_double_h(system, omega, sol, half_gap, disp_rtol, accel_rtol, re
     """Solve the orbit ``sol`` again at 2H (same subharmonic order, warm), record that level
     as a check, and say whether the P-P outputs and impact types stayed within tolerance."""
     h2 = 2 * sol.harmonics
-    chk = solve_periodic(system, omega, harmonics=h2, subharmonic=sol.subharmonic, initial=sol.coefficients,
-                         **{k: v for k, v in options.items() if k != "samples"})
+    chk = solve_periodic(
+        system,
+        omega,
+        harmonics=h2,
+        subharmonic=sol.subharmonic,
+        initial=sol.coefficients,
+        **{k: v for k, v in options.items() if k != "samples"},
+    )
     met = hb_metrics(sol, half_gap)
     mc = hb_metrics(chk, half_gap) if chk.success else {}
-    recs.append({"harmonics": h2, "samples": chk.samples, "status": chk.status, "success": chk.success,
-                 "start": chk.start, "coefficients": chk.coefficients, "iterations": chk.iterations,
-                 "wall_time_s": chk.wall_time_s, "metrics": mc, "subharmonic": sol.subharmonic,
-                 "check_only": True})
+    recs.append(
+        {
+            "harmonics": h2,
+            "samples": chk.samples,
+            "status": chk.status,
+            "success": chk.success,
+            "start": chk.start,
+            "coefficients": chk.coefficients,
+            "iterations": chk.iterations,
+            "wall_time_s": chk.wall_time_s,
+            "metrics": mc,
+            "subharmonic": sol.subharmonic,
+            "check_only": True,
+        }
+    )
     return bool(mc) and all(
         _rel(met[k]["pp_disp"], mc[k]["pp_disp"]) < disp_rtol
         and _rel(met[k]["pp_accel"], mc[k]["pp_accel"]) < accel_rtol
@@ -191,12 +208,29 @@ def solve_case(
         # have no nearby solution at coarse H), so the first of several levels tries the
         # static homotopy only
         first_start = "static" if (guess is None and start == "auto" and len(hs) > 1) else start
-        sol = solve_periodic(model.system, om, harmonics=h, initial=guess, start=first_start,
-                             validate=validate and (guess is None or last), **options)
+        sol = solve_periodic(
+            model.system,
+            om,
+            harmonics=h,
+            initial=guess,
+            start=first_start,
+            validate=validate and (guess is None or last),
+            **options,
+        )
         met = hb_metrics(sol, half_gap) if sol.success else {}
-        recs.append({"harmonics": h, "samples": sol.samples, "status": sol.status, "success": sol.success,
-                     "start": sol.start, "coefficients": sol.coefficients,
-                     "iterations": sol.iterations, "wall_time_s": sol.wall_time_s, "metrics": met})
+        recs.append(
+            {
+                "harmonics": h,
+                "samples": sol.samples,
+                "status": sol.status,
+                "success": sol.success,
+                "start": sol.start,
+                "coefficients": sol.coefficients,
+                "iterations": sol.iterations,
+                "wall_time_s": sol.wall_time_s,
+                "metrics": met,
+            }
+        )
         if not sol.success:
             if i == 0 and initial is None and start == "auto" and len(hs) > 1:
                 # impacting orbits need many harmonics: a coarse level may have no nearby
@@ -204,21 +238,39 @@ def solve_case(
                 # (started on the coarse homotopy orbit) and check convergence against the
                 # level below it instead.
                 t_fb = time.perf_counter()
-                top = solve_periodic(model.system, om, harmonics=hs[-1], start="auto", validate=validate,
-                                     **options)
+                top = solve_periodic(model.system, om, harmonics=hs[-1], start="auto", validate=validate, **options)
                 met = hb_metrics(top, half_gap) if top.success else {}
-                recs.append({"harmonics": hs[-1], "samples": top.samples, "status": top.status,
-                             "coefficients": top.coefficients,
-                             "success": top.success, "start": top.start, "iterations": top.iterations,
-                             "wall_time_s": time.perf_counter() - t_fb, "metrics": met})
+                recs.append(
+                    {
+                        "harmonics": hs[-1],
+                        "samples": top.samples,
+                        "status": top.status,
+                        "coefficients": top.coefficients,
+                        "success": top.success,
+                        "start": top.start,
+                        "iterations": top.iterations,
+                        "wall_time_s": time.perf_counter() - t_fb,
+                        "metrics": met,
+                    }
+                )
                 sol = top
                 if top.success:
                     below = solve_periodic(model.system, om, harmonics=hs[-2], initial=top.coefficients, **options)
                     mb = hb_metrics(below, half_gap) if below.success else {}
-                    recs.append({"harmonics": hs[-2], "samples": below.samples, "status": below.status,
-                                 "coefficients": below.coefficients,
-                                 "success": below.success, "start": below.start, "iterations": below.iterations,
-                                 "wall_time_s": below.wall_time_s, "metrics": mb, "check_only": True})
+                    recs.append(
+                        {
+                            "harmonics": hs[-2],
+                            "samples": below.samples,
+                            "status": below.status,
+                            "coefficients": below.coefficients,
+                            "success": below.success,
+                            "start": below.start,
+                            "iterations": below.iterations,
+                            "wall_time_s": below.wall_time_s,
+                            "metrics": mb,
+                            "check_only": True,
+                        }
+                    )
                     settled = bool(mb) and all(
                         _rel(met[k]["pp_disp"], mb[k]["pp_disp"]) < disp_rtol
                         and _rel(met[k]["pp_accel"], mb[k]["pp_accel"]) < accel_rtol
@@ -247,19 +299,29 @@ def solve_case(
         fl = sol.floquet(16)
         mu = doubling_multiplier(fl)
         if not fl.stable and mu > 1.0:
-            pd = solve_period_doubled(sol, max_multiplier=mu, validate=True,
-                                      **{k: v for k, v in options.items() if k != "samples"})
-            recs.append({"harmonics": pd.harmonics, "samples": pd.samples, "status": pd.status,
-                         "success": pd.success, "start": pd.start, "coefficients": pd.coefficients,
-                         "iterations": pd.iterations, "wall_time_s": pd.wall_time_s,
-                         "metrics": hb_metrics(pd, half_gap) if pd.success else {}, "subharmonic": 2})
+            pd = solve_period_doubled(
+                sol, max_multiplier=mu, validate=True, **{k: v for k, v in options.items() if k != "samples"}
+            )
+            recs.append(
+                {
+                    "harmonics": pd.harmonics,
+                    "samples": pd.samples,
+                    "status": pd.status,
+                    "success": pd.success,
+                    "start": pd.start,
+                    "coefficients": pd.coefficients,
+                    "iterations": pd.iterations,
+                    "wall_time_s": pd.wall_time_s,
+                    "metrics": hb_metrics(pd, half_gap) if pd.success else {},
+                    "subharmonic": 2,
+                }
+            )
             if pd.success:
                 unstable, sol = sol, pd
                 if levels:
                     # the T-orbit's convergence control says nothing about the period-2 orbit:
                     # check it against 2H of omega/2 (B-coast: its unloaded P-P acceleration
                     # still changes by several per cent there)
-                    settled = _settled_at_double_h(model.system, om, pd, half_gap, disp_rtol, accel_rtol, recs,
-                                                   options)
+                    settled = _settled_at_double_h(model.system, om, pd, half_gap, disp_rtol, accel_rtol, recs, options)
     metrics = hb_metrics(sol, half_gap) if sol is not None and sol.success else {}
     return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0, unstable)

@@ -98,7 +98,7 @@ class JacobianOperator:
     """
 
     n: int
-    problem: "HBProblem"
+    problem: HBProblem
     omega: float
     dfdz: NDArray[np.float64]
     dfdzdot: NDArray[np.float64]
@@ -113,11 +113,21 @@ class JacobianOperator:
     def shape(self) -> tuple[int, int]:
         return (self.n, self.n)
 
-    def scaled(self, xscale: NDArray[np.float64], fscale: NDArray[np.float64]) -> "JacobianOperator":
+    def scaled(self, xscale: NDArray[np.float64], fscale: NDArray[np.float64]) -> JacobianOperator:
         """The operator of the scaled system u = x / xscale, rho = R / fscale."""
-        return JacobianOperator(self.n, self.problem, self.omega, self.dfdz, self.dfdzdot, self.blocks_inv,
-                                self.coarse, self.coarse_lu, np.asarray(xscale, float), np.asarray(fscale, float),
-                                self.iterations)
+        return JacobianOperator(
+            self.n,
+            self.problem,
+            self.omega,
+            self.dfdz,
+            self.dfdzdot,
+            self.blocks_inv,
+            self.coarse,
+            self.coarse_lu,
+            np.asarray(xscale, float),
+            np.asarray(fscale, float),
+            self.iterations,
+        )
 
     def _apply(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
         p = self.problem
@@ -168,14 +178,26 @@ class JacobianOperator:
             self.iterations[0] += 1
 
         with np.errstate(all="ignore"):
-            d, info = scipy.sparse.linalg.gmres(a, np.asarray(rhs, float), rtol=rtol, restart=GMRES_RESTART,
-                                                maxiter=GMRES_MAX_RESTARTS, M=mp, callback=count,
-                                                callback_type="pr_norm")
+            d, info = scipy.sparse.linalg.gmres(
+                a,
+                np.asarray(rhs, float),
+                rtol=rtol,
+                restart=GMRES_RESTART,
+                maxiter=GMRES_MAX_RESTARTS,
+                M=mp,
+                callback=count,
+                callback_type="pr_norm",
+            )
         return d, int(info)
 
 
-def jacobian_operator(problem: "HBProblem", x: NDArray[np.float64], omega: float,
-                      slopes: tuple | None = None, coarse_harmonics: int | None = None) -> JacobianOperator:
+def jacobian_operator(
+    problem: HBProblem,
+    x: NDArray[np.float64],
+    omega: float,
+    slopes: tuple | None = None,
+    coarse_harmonics: int | None = None,
+) -> JacobianOperator:
     """The matrix-free Jacobian of ``problem`` at retained unknowns ``x`` (physical units) and
     excitation frequency ``omega`` [rad/s] (see the module docstring); ``slopes``: the
     sampled (dfdz, dfdzdot) at ``x`` when already computed (resolved ones for a
@@ -215,7 +237,7 @@ def jacobian_operator(problem: "HBProblem", x: NDArray[np.float64], omega: float
     return JacobianOperator(m * b.n_coef, problem, float(omega), gz, gv, inv, hc, lu)
 
 
-def _coarse_lu(problem: "HBProblem", omega: float, gz, gv, hc: int):
+def _coarse_lu(problem: HBProblem, omega: float, gz, gv, hc: int):
     """LU of the dense Jacobian restricted to harmonics <= hc: the same entries as the full
     dense Jacobian's (a product-matrix entry depends only on its two harmonics and N)."""
     from hbtool.solvers.hb.residual import add_element_jacobians, block_indices, linear_matrix

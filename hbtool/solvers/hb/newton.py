@@ -18,8 +18,8 @@ reuse rule.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import scipy.linalg
@@ -151,13 +151,16 @@ def newton(
 
     def done(status: str, message: str, u, rho, it, nj, hist) -> NewtonResult:
         res = float(np.max(np.abs(rho))) if np.all(np.isfinite(rho)) else float("inf")
-        return NewtonResult(status == "converged", status, message, it, nj, res, u * xs, tuple(hist),
-                            time.perf_counter() - t0, gmres[0])
+        return NewtonResult(
+            status == "converged", status, message, it, nj, res, u * xs, tuple(hist), time.perf_counter() - t0, gmres[0]
+        )
 
     try:
         rho, jac = evaluate(u, True)
     except (FloatingPointError, OverflowError, ValueError) as exc:  # numerical only
-        return done("non_finite", f"residual evaluation failed at the initial guess: {exc}", u, np.array([np.inf]), 0, 0, [])
+        return done(
+            "non_finite", f"residual evaluation failed at the initial guess: {exc}", u, np.array([np.inf]), 0, 0, []
+        )
     if not np.all(np.isfinite(rho)):
         return done("non_finite", "non-finite residual at the initial guess", u, rho, 0, 0, [float("inf")])
     nj = 0
@@ -173,10 +176,13 @@ def newton(
         if res <= tol:
             return done("converged", f"max scaled residual {res:.3e} <= {tol:.1e}", u, rho, it, nj, hist)
         if it >= max_iter:
-            return done("max_iterations", f"no convergence in {max_iter} iterations (residual {res:.3e})",
-                        u, rho, it, nj, hist)
+            return done(
+                "max_iterations", f"no convergence in {max_iter} iterations (residual {res:.3e})", u, rho, it, nj, hist
+            )
         if it - best_it >= stall_window:
-            return done("stalled", f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it, nj, hist)
+            return done(
+                "stalled", f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it, nj, hist
+            )
         if lu is None:
             if jac is None:
                 rho, jac = evaluate(u, True)
@@ -223,9 +229,16 @@ def newton(
             if not fresh:
                 lu = None  # a stale Jacobian may be to blame: rebuild once before giving up
                 continue
-            why = (f"; GMRES had not reached its tolerance (info {gmres_info})" if gmres_info else "")
-            return done("line_search_failed", f"no descent along the Newton direction (residual {res:.3e}){why}",
-                        u, rho, it, nj, hist)
+            why = f"; GMRES had not reached its tolerance (info {gmres_info})" if gmres_info else ""
+            return done(
+                "line_search_failed",
+                f"no descent along the Newton direction (residual {res:.3e}){why}",
+                u,
+                rho,
+                it,
+                nj,
+                hist,
+            )
         it += 1
         contraction = np.sqrt(n2 / norm2) if norm2 > 0 else 0.0
         u, rho, norm2 = un, rn, n2

@@ -21,8 +21,8 @@ is used whenever S_ll is invertible at the static harmonic (K_ll nonsingular).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -214,8 +214,7 @@ class HBProblem:
         for e in els:
             if np.asarray(e.direction).shape != (n,):
                 raise ModelError(
-                    f"element {e.name!r} acts on {np.asarray(e.direction).size} coordinates "
-                    f"but the system has {n}"
+                    f"element {e.name!r} acts on {np.asarray(e.direction).size} coordinates but the system has {n}"
                 )
         degrees = [e.degree for e in els]
         nmin = minimum_samples(int(h), degrees)
@@ -223,15 +222,19 @@ class HBProblem:
         if isinstance(ns, bool) or not isinstance(ns, (int, np.integer)):
             raise ModelError(f"time samples N must be an integer, got {ns!r}")
         if ns < nmin:
-            kinds = "polynomial degree " + str(max(d for d in degrees if d is not None)) if all(
-                d is not None for d in degrees
-            ) and degrees else "a nonsmooth law" if degrees else "exact transforms"
+            kinds = (
+                "polynomial degree " + str(max(d for d in degrees if d is not None))
+                if all(d is not None for d in degrees) and degrees
+                else "a nonsmooth law"
+                if degrees
+                else "exact transforms"
+            )
             raise ModelError(
                 f"time samples N = {ns} is below the minimum {nmin} for H = {h} with {kinds} "
                 "(anti-aliasing bound (m+1)H+1 for polynomial laws, 4H+1 for nonsmooth laws)"
             )
         hf = sysm.excitation.n_harmonics
-        if np.any(sysm.excitation.cos[(h // nu):] != 0) or np.any(sysm.excitation.sin[(h // nu):] != 0):
+        if np.any(sysm.excitation.cos[(h // nu) :] != 0) or np.any(sysm.excitation.sin[(h // nu) :] != 0):
             raise ModelError(
                 f"H = {h} cannot represent the excitation: it has harmonics up to {hf} of omega, "
                 f"which need H >= {hf * nu} with nu = {nu}"
@@ -256,9 +259,7 @@ class HBProblem:
             kll = sysm.stiffness[np.ix_(others, others)]
             can = np.linalg.matrix_rank(kll) == others.size
         if mode is True and not can:
-            raise ModelError(
-                "condensation needs linear coordinates with a nonsingular stiffness block K_ll"
-            )
+            raise ModelError("condensation needs linear coordinates with a nonsingular stiffness block K_ll")
         cond = bool(can) if mode == "auto" else bool(mode)
         ret = touched if cond else np.arange(n)
         object.__setattr__(self, "condensed", cond)
@@ -305,7 +306,11 @@ class HBProblem:
         sysm = self.system
         nu = self.subharmonic
         wk = (omega / nu) * np.arange(self.harmonics + 1)
-        s = sysm.stiffness[None] - (wk**2)[:, None, None] * sysm.mass[None] + 1j * wk[:, None, None] * sysm.damping[None]
+        s = (
+            sysm.stiffness[None]
+            - (wk**2)[:, None, None] * sysm.mass[None]
+            + 1j * wk[:, None, None] * sysm.damping[None]
+        )
         # d/domega of S_k, with k Omega = k omega / nu
         kn = np.arange(self.harmonics + 1) / nu
         ds = (-2.0 * wk * kn)[:, None, None] * sysm.mass[None] + 1j * kn[:, None, None] * sysm.damping[None]
@@ -325,7 +330,9 @@ class HBProblem:
             op = snn - snl @ x1
             rhs = pn - np.einsum("kij,kj->ki", snl, x2)
             # derivatives of the Schur complement: d(S_ll^-1) = -S_ll^-1 dS_ll S_ll^-1
-            y = np.linalg.solve(sll, np.concatenate([dln - dll @ x1, -np.einsum("kij,kj->ki", dll, x2)[:, :, None]], axis=2))
+            y = np.linalg.solve(
+                sll, np.concatenate([dln - dll @ x1, -np.einsum("kij,kj->ki", dll, x2)[:, :, None]], axis=2)
+            )
             y1, y2 = y[:, :, :-1], y[:, :, -1]
             dop = dnn - dnl @ x1 - snl @ y1
             drhs = -np.einsum("kij,kj->ki", dnl, x2) - np.einsum("kij,kj->ki", snl, y2)
@@ -370,8 +377,7 @@ class HBProblem:
             return self._residual_krylov(q, qc, r, lb, omega)
         if self.elements:
             z = self._w @ q
-            res = aft.evaluate(self.elements, b, z, om_b, jacobian=jacobian,
-                               resolved=self.jacobian == "resolved")
+            res = aft.evaluate(self.elements, b, z, om_b, jacobian=jacobian, resolved=self.jacobian == "resolved")
             r = r + self._w.T @ res.force
         if jacobian:
             jac = self._linear_matrix(lb.op)

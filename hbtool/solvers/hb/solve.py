@@ -27,8 +27,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -144,8 +145,7 @@ class HBSolution:
         """
         from hbtool.solvers.hb_continuation import floquet_of
 
-        problem = HBProblem(self.system, harmonics=self.harmonics, samples=self.samples,
-                            subharmonic=self.subharmonic)
+        problem = HBProblem(self.system, harmonics=self.harmonics, samples=self.samples, subharmonic=self.subharmonic)
         return floquet_of(problem, self.coefficients, self.omega, harmonics)
 
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -321,16 +321,30 @@ def warmup_guess(
     """
     from hbtool.solvers.timedomain import simulate_steady_state
 
-    res = simulate_steady_state(system, omega, q0=q0, qdot0=qdot0, max_periods=max(int(periods), 2),
-                                max_period_multiple=1, samples_per_period=1024, chunk_periods=max(int(periods), 2))
+    res = simulate_steady_state(
+        system,
+        omega,
+        q0=q0,
+        qdot0=qdot0,
+        max_periods=max(int(periods), 2),
+        max_period_multiple=1,
+        samples_per_period=1024,
+        chunk_periods=max(int(periods), 2),
+    )
     s = res.q.shape[1]
     per = 1024 if s >= 1024 else s
     return res.q[:, -per:], res
 
 
 def _stage(label: str, r: NewtonResult) -> dict[str, Any]:
-    out = {"stage": label, "status": r.status, "iterations": r.iterations, "jacobians": r.jacobians,
-           "residual": r.residual, "wall_time_s": r.wall_time_s}
+    out = {
+        "stage": label,
+        "status": r.status,
+        "iterations": r.iterations,
+        "jacobians": r.jacobians,
+        "residual": r.residual,
+        "wall_time_s": r.wall_time_s,
+    }
     if r.linear_iterations:
         out["gmres_iterations"] = r.linear_iterations
     return out
@@ -342,8 +356,17 @@ KRYLOV_MIN_UNKNOWNS = 7000
 LINEAR_SOLVERS = ("auto", "direct", "krylov")
 
 
-def _newton_auto(problem_args: dict, x0, omega, jacobian: str, tol: float, max_iter: int, stages: list, label: str,
-                 linear_solver: str = "direct"):
+def _newton_auto(
+    problem_args: dict,
+    x0,
+    omega,
+    jacobian: str,
+    tol: float,
+    max_iter: int,
+    stages: list,
+    label: str,
+    linear_solver: str = "direct",
+):
     """Newton on one homotopy stage with the Jacobian policy; returns (problem, NewtonResult).
 
     The residual scale is taken at the stage's starting point, so every stage reports its
@@ -361,7 +384,9 @@ def _newton_auto(problem_args: dict, x0, omega, jacobian: str, tol: float, max_i
     for mode in modes:
         prob = HBProblem(**problem_args, jacobian=mode, linear_solver=linear_solver)
         fs = prob.force_scale(x, omega)
-        r = newton(lambda v, j: prob.residual(v, omega, j)[:2], x, prob.scale, fs, tol=tol, max_iter=max_iter)
+        r = newton(
+            lambda v, j, prob=prob: prob.residual(v, omega, j)[:2], x, prob.scale, fs, tol=tol, max_iter=max_iter
+        )
         stages.append(_stage(f"{label}/{mode}", r))
         if best is None or r.residual < best[1].residual:
             best = (prob, r)
@@ -580,8 +605,12 @@ def solve_periodic(
         refinements = 0
         while todo:
             h, alpha, w = todo[0]
-            pa = dict(args, harmonics=h, samples=samples if h == harmonics else None,
-                      elements=_stage_elements(system, alpha, w))
+            pa = dict(
+                args,
+                harmonics=h,
+                samples=samples if h == harmonics else None,
+                elements=_stage_elements(system, alpha, w),
+            )
             label = f"H={h} alpha={alpha:g} width={w:g}"
             x0 = HBProblem(**pa).reduce(c)
             prob, r = _newton_auto(pa, x0, omega, jacobian, tol, max_iter, stages, label, linear_solver)
@@ -607,11 +636,21 @@ def solve_periodic(
             return None, r.success, r.status, r.message
         chk = orbit_check(system, c, omega, subharmonic, validate_periods, drift_tol, contact_rtol)
         if not chk.agree:
-            return chk.validation, False, "spurious", (
-                f"residual converged ({r.residual:.2e}) but the {validate_periods}-period "
-                "time-domain check disagrees: " + "; ".join(chk.problems))
-        return chk.validation, True, r.status, r.message + (f"; period-map drift {chk.drift:.1e}, "
-                                                            "contact status confirmed")
+            return (
+                chk.validation,
+                False,
+                "spurious",
+                (
+                    f"residual converged ({r.residual:.2e}) but the {validate_periods}-period "
+                    "time-domain check disagrees: " + "; ".join(chk.problems)
+                ),
+            )
+        return (
+            chk.validation,
+            True,
+            r.status,
+            r.message + (f"; period-map drift {chk.drift:.1e}, contact status confirmed"),
+        )
 
     def time_guess() -> NDArray:
         # start the warm-up on the last converged (possibly smoothed) HB orbit when there
@@ -641,11 +680,20 @@ def solve_periodic(
                 cs = c0
                 for om_k in np.linspace(float(initial_omega), float(omega), n_sub + 1)[1:]:
                     pa = dict(args, harmonics=harmonics, samples=samples)
-                    for alpha in ([a for a in WARM_RATE_PATH] if _rate_dependent(system) else [1.0]):
+                    for alpha in [a for a in WARM_RATE_PATH] if _rate_dependent(system) else [1.0]:
                         pa["elements"] = _stage_elements(system, alpha, 0.0)
                         x0 = HBProblem(**pa).reduce(cs)
-                        prob, r = _newton_auto(pa, x0, float(om_k), jacobian, tol, max_iter, stages,
-                                               f"H={harmonics} alpha={alpha:g} omega={om_k:.6g}", linear_solver)
+                        prob, r = _newton_auto(
+                            pa,
+                            x0,
+                            float(om_k),
+                            jacobian,
+                            tol,
+                            max_iter,
+                            stages,
+                            f"H={harmonics} alpha={alpha:g} omega={om_k:.6g}",
+                            linear_solver,
+                        )
                         if not r.success:
                             break
                         cs = prob.expand(r.x, float(om_k))
@@ -672,11 +720,24 @@ def solve_periodic(
         validation, success, status, message = check(prob, r, c)
     laws = "laws as given (exact)"
     return HBSolution(
-        success=bool(success), status=status, message=message, omega=float(omega), harmonics=prob.harmonics,
-        samples=prob.samples, subharmonic=prob.subharmonic, coefficients=prob.expand(r.x, omega),
-        residual=r.residual, iterations=sum(s["iterations"] for s in stages),
-        jacobians=sum(s["jacobians"] for s in stages), condensed=prob.condensed, start=how, laws=laws,
-        stages=tuple(stages), validation=validation, wall_time_s=time.perf_counter() - t0, system=system,
+        success=bool(success),
+        status=status,
+        message=message,
+        omega=float(omega),
+        harmonics=prob.harmonics,
+        samples=prob.samples,
+        subharmonic=prob.subharmonic,
+        coefficients=prob.expand(r.x, omega),
+        residual=r.residual,
+        iterations=sum(s["iterations"] for s in stages),
+        jacobians=sum(s["jacobians"] for s in stages),
+        condensed=prob.condensed,
+        start=how,
+        laws=laws,
+        stages=tuple(stages),
+        validation=validation,
+        wall_time_s=time.perf_counter() - t0,
+        system=system,
     )
 
 
@@ -768,8 +829,11 @@ def solve_period_doubled(
     if not max_multiplier > 1.0:
         raise ModelError(f"the base orbit is not unstable by period doubling (|mu| = {max_multiplier:.3g})")
     t0 = time.perf_counter()
-    n_td = warmup_periods if warmup_periods is not None else \
-        int(math.ceil(math.log(PD_GROWTH) / math.log(max_multiplier))) + PD_SETTLE_PERIODS
+    n_td = (
+        warmup_periods
+        if warmup_periods is not None
+        else int(math.ceil(math.log(PD_GROWTH) / math.log(max_multiplier))) + PD_SETTLE_PERIODS
+    )
     n_td += n_td % 2
     h = int(harmonics) if harmonics is not None else 2 * base.harmonics
     from hbtool.solvers.timedomain import simulate_steady_state
@@ -777,17 +841,34 @@ def solve_period_doubled(
     q0, v0 = base.state()
     spp = 1024
     # one chunk: no periodicity test on the way, the window is the last two periods
-    res = simulate_steady_state(base.system, base.omega, q0=q0, qdot0=v0, max_periods=n_td, max_period_multiple=2,
-                                samples_per_period=spp, chunk_periods=n_td)
+    res = simulate_steady_state(
+        base.system,
+        base.omega,
+        q0=q0,
+        qdot0=v0,
+        max_periods=n_td,
+        max_period_multiple=2,
+        samples_per_period=spp,
+        chunk_periods=n_td,
+    )
     if not res.success or res.q.shape[1] < 2 * spp:
-        return replace(base, success=False, status="failed", message=f"time-domain run failed: {res.message}",
-                       wall_time_s=time.perf_counter() - t0)
-    q2 = res.q[:, -2 * spp:]
+        return replace(
+            base,
+            success=False,
+            status="failed",
+            message=f"time-domain run failed: {res.message}",
+            wall_time_s=time.perf_counter() - t0,
+        )
+    q2 = res.q[:, -2 * spp :]
     guess = HarmonicBasis(min(h, spp - 1), 2 * spp).analyze(q2)
-    sol = solve_periodic(base.system, base.omega, harmonics=h, subharmonic=2, initial=guess, validate=validate,
-                         **options)
-    return replace(sol, start=f"period-2 from {n_td} time-domain periods off the unstable T-orbit",
-                   wall_time_s=time.perf_counter() - t0)
+    sol = solve_periodic(
+        base.system, base.omega, harmonics=h, subharmonic=2, initial=guess, validate=validate, **options
+    )
+    return replace(
+        sol,
+        start=f"period-2 from {n_td} time-domain periods off the unstable T-orbit",
+        wall_time_s=time.perf_counter() - t0,
+    )
 
 
 @dataclass(frozen=True)
@@ -829,8 +910,15 @@ class OrbitCheck:
     validation: Any = field(repr=False)
 
 
-def orbit_check(system: MechanicalSystem, coefficients: ArrayLike, omega: float, subharmonic: int = 1,
-                periods: int = 3, drift_tol: float = 5e-2, contact_rtol: float = 0.05) -> OrbitCheck:
+def orbit_check(
+    system: MechanicalSystem,
+    coefficients: ArrayLike,
+    omega: float,
+    subharmonic: int = 1,
+    periods: int = 3,
+    drift_tol: float = 5e-2,
+    contact_rtol: float = 0.05,
+) -> OrbitCheck:
     """Integrate ``periods`` periods from the HB state at t = 0 and compare with the HB orbit.
 
     The period-map drift is the test of the orbit: the in-period drift of an impacting orbit
