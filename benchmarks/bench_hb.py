@@ -31,13 +31,12 @@ from pathlib import Path  # noqa: E402
 
 from hbtool.analysis.sweep import SweepOptions, sweep_law_width, sweep_system  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.hb import DRIVELINE_LEVELS, solve_case  # noqa: E402
+from hbtool.driveline.metrics import orbit_mesh_metrics, steady_state_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
-from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
-from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, solve_case  # noqa: E402
-from hbtool.solvers.hb.post import orbit  # noqa: E402
+from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic  # noqa: E402
 from hbtool.solvers.hb.residual import HBProblem  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
-from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb.md"
@@ -73,8 +72,7 @@ def continuation_step(case, model, levels, tm) -> tuple:
     law = "impact law" if width > 0 else "exact contact"
     if not start.success:
         return (h, law, "-", "-", "-", "-", "-", "-", "-", "-", f"start on the sweep laws: {start.status}")
-    o = orbit(sysw, start.coefficients, om0, 1, opt.time_samples)
-    m = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    m = orbit_mesh_metrics(sysw, start.coefficients, om0, 1, opt.time_samples)
     errs = tuple(err(m[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
     same = all(m[k]["impact"] == tm[k]["impact"] for k in ("engaged", "unloaded"))
     # the speed-up counts only at the accuracy (as the warm H of the first table)
@@ -116,10 +114,9 @@ def main(cases) -> None:
         cl, co = label.split("-")
         case = v.case(cl, co)
         model = driveline_model(case)
-        hg = 0.5 * case.driveline.mesh.backlash
         # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
         td = simulate_steady_state(model.system, model.firing_omega, max_periods=2400)
-        tm = driveline_mesh_metrics(td.q, td.qddot, hg, td.window_periods, periodic=td.periodic) if td.success else {}
+        tm = steady_state_metrics(model.system, td)
         cold = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         sol = cold.solution
         # H chosen per output: the smallest solved level that meets the accuracy

@@ -131,8 +131,8 @@ def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
 def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
     """The paper's six Table-4 cases by harmonic balance (cold start, H = 128, orbit checked by a
     short time-domain run), side by side with the paper."""
+    from hbtool.driveline.hb import solve_case
     from hbtool.model.reference import TABLE4
-    from hbtool.solvers.hb.driveline import solve_case
 
     t0 = time.perf_counter()
     lines = [

@@ -11,8 +11,9 @@ from scipy.optimize import fsolve
 from hbtool.config.problem import load_problem
 from hbtool.solvers.continuation import ContinuationOptions
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+from hbtool.solvers.hb.guess import linear_guess
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
 from hbtool.solvers.stability import monodromy_multipliers
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"

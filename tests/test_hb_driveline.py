@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from hbtool.config import load_vehicle
+from hbtool.driveline.hb import hb_metrics, solve_case
+from hbtool.driveline.metrics import steady_state_metrics
 from hbtool.eom.driveline import driveline_model
-from hbtool.results.metrics import driveline_mesh_metrics
-from hbtool.solvers.hb.driveline import hb_metrics, solve_case
 from hbtool.solvers.hb.residual import HBProblem
 
 
@@ -61,10 +61,10 @@ def test_no_impact_cases_match_the_time_domain_steady_state():
         case = load_vehicle().case(clutch, cond)
         model = driveline_model(case)
         td = simulate_steady_state(model.system, model.firing_omega)
-        tm = driveline_mesh_metrics(td.q, td.qddot, 5e-5, td.window_periods, periodic=td.periodic)
+        tm = steady_state_metrics(model.system, td)
         res = solve_case(case, harmonics=128)
         assert res.solution.success
-        hm = hb_metrics(res.solution, 5e-5)
+        hm = hb_metrics(res.solution)
         for k in ("engaged", "unloaded"):
             assert hm[k]["impact"] == tm[k]["impact"]
             assert abs(hm[k]["pp_disp"] - tm[k]["pp_disp"]) < 0.02 * tm[k]["pp_disp"]
@@ -73,7 +73,7 @@ def test_no_impact_cases_match_the_time_domain_steady_state():
 
 def test_a_followed_orbit_is_checked_at_twice_its_harmonics():
     """The convergence check the period-2 follow-up gets: a solve at 2H, recorded as a check."""
-    from hbtool.solvers.hb.driveline import _settled_at_double_h, hb_metrics
+    from hbtool.driveline.hb import _settled_at_double_h, hb_metrics
     from hbtool.solvers.hb.solve import solve_periodic
 
     case = load_vehicle().case("B", "wot", 1800.0)
@@ -85,7 +85,7 @@ def test_a_followed_orbit_is_checked_at_twice_its_harmonics():
     # 12 -> 24 changes the P-P accelerations by more than 3 % (solve_case's docstring example)
     assert not _settled_at_double_h(model.system, model.firing_omega, sol, hg, 5e-3, 3e-2, recs, {})
     assert recs[-1]["harmonics"] == 24 and recs[-1]["check_only"] and recs[-1]["success"]
-    m, m2 = hb_metrics(sol, hg), recs[-1]["metrics"]
+    m, m2 = hb_metrics(sol), recs[-1]["metrics"]
     worst = max(abs(m[k]["pp_accel"] / m2[k]["pp_accel"] - 1) for k in m)
     assert worst > 3e-2
     assert _settled_at_double_h(model.system, model.firing_omega, sol, hg, 1.0, 2 * worst, recs, {})

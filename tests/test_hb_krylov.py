@@ -117,7 +117,7 @@ def test_linear_solver_is_validated():
 
 
 def test_continuation_asks_for_the_dense_solver():
-    from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic
+    from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
 
     sysm = _system([CubicSpring(np.eye(4)[0], 0.3)])
     p = HBProblem(sysm, 3, linear_solver="krylov")

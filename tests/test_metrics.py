@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from hbtool.exceptions import ModelError
-from hbtool.results import metrics as mt
+from hbtool.solvers import metrics as mt
 
 H = 5e-5  # half backlash b/2 [m]
 N = 256  # samples per period
@@ -89,14 +89,31 @@ def test_mesh_metrics_of_a_sinusoid():
     assert m["impact"] == "none" and m["impacts_per_period"] == 0.0
 
 
-def test_driveline_mesh_metrics_uses_d3_and_d4():
+def test_driveline_mesh_metrics_are_the_contact_metrics_of_the_mesh_elements(vehicle):
+    from hbtool.driveline.metrics import mesh_metrics
+    from hbtool.eom.driveline import driveline_model
+
+    system = driveline_model(vehicle.case("B", "wot")).system
     q = np.zeros((5, 4))
     q[2] = [6e-5, 7e-5, 6e-5, 7e-5]
     q[3] = [6e-5, -6e-5, 6e-5, -6e-5]
-    out = mt.driveline_mesh_metrics(q, np.zeros_like(q), H)
+    out = mesh_metrics(system, q, np.zeros_like(q))
     assert out["engaged"]["impact"] == "none"
     assert out["unloaded"]["impact"] == "double-sided"
-    assert mt.ENGAGED_MESH_DOF == 2 and mt.UNLOADED_MESH_DOF == 3
+    by_element = mt.contact_metrics(system, q, np.zeros_like(q))
+    assert out["engaged"] == by_element["engaged_mesh"] and out["unloaded"] == by_element["unloaded_mesh"]
+    with pytest.raises(ModelError, match="no contact element"):
+        mesh_metrics(
+            system.__class__(
+                mass=[[1.0]],
+                damping=[[0.0]],
+                stiffness=[[1.0]],
+                elements=(),
+                excitation=system.excitation.__class__([0.0], [[1.0]], [[0.0]]),
+            ),
+            np.zeros((1, 4)),
+            np.zeros((1, 4)),
+        )
 
 
 def test_bad_inputs_raise_model_error():

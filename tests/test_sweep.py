@@ -12,11 +12,10 @@ import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary, sweep_system
 from hbtool.config import load_vehicle
+from hbtool.driveline.metrics import orbit_mesh_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_CODES
-from hbtool.results.metrics import driveline_mesh_metrics
-from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.solve import solve_periodic
 
 FAST = SweepOptions(harmonics=32, stability=True, stability_harmonics=8, check_points=2)
@@ -47,8 +46,7 @@ def test_short_sweep_reaches_the_end_and_matches_direct_solves(vehicle, short_sw
     sysw = sweep_system(m, FAST)
     sol = solve_periodic(sysw, m.firing_omega, harmonics=32, samples=FAST.time_samples)
     assert sol.success
-    o = orbit(sysw, sol.coefficients, m.firing_omega, 1, None)
-    met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    met = orbit_mesh_metrics(sysw, sol.coefficients, m.firing_omega)
     for j, k in enumerate(("engaged", "unloaded")):
         assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
         assert ds["impact"].values[i, j] == IMPACT_CODES[met[k]["impact"]]
@@ -358,8 +356,7 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     m = driveline_model(case)
     sysw = sweep_system(m, opt)
     sol = real(sysw, m.firing_omega, harmonics=32, samples=2 * opt.time_samples)
-    o = orbit(sysw, sol.coefficients, m.firing_omega, 1, None)
-    met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash, periods=1.0, periodic=True)
+    met = orbit_mesh_metrics(sysw, sol.coefficients, m.firing_omega)
     for j, k in enumerate(("engaged", "unloaded")):
         assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
 

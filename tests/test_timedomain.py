@@ -241,13 +241,13 @@ def test_cli_bad_input_exit_3(capsys, argv, match):
 @pytest.mark.slow
 def test_clutch_b_wot_reaches_a_periodic_state_without_impacts():
     from hbtool.config import load_vehicle
+    from hbtool.driveline.metrics import steady_state_metrics
     from hbtool.eom.driveline import driveline_model
-    from hbtool.results.metrics import driveline_mesh_metrics
 
     model = driveline_model(load_vehicle().case("B", "wot"))
     res = td.simulate_steady_state(model.system, model.firing_omega)
     assert res.status == "periodic" and res.period_multiple == 1
-    m = driveline_mesh_metrics(res.q, res.qddot, 5e-5)
+    m = steady_state_metrics(model.system, res)
     assert m["engaged"]["impact"] == "none" and m["unloaded"]["impact"] == "none"  # paper, Table 4
     assert m["engaged"]["min_disp"] > 5e-5  # WOT: the engaged pair rests on its drive flank
 

@@ -26,11 +26,11 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.hb import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
+from hbtool.driveline.metrics import steady_state_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.model.reference import TABLE4  # noqa: E402
-from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
-from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 
@@ -50,8 +50,7 @@ def time_domain(case, label: str, cache: Path | None) -> dict:
     model = driveline_model(case)
     # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
     r = simulate_steady_state(model.system, model.firing_omega, max_periods=TD_MAX_PERIODS)
-    hg = 0.5 * case.driveline.mesh.backlash
-    met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
+    met = steady_state_metrics(model.system, r)
     d = {
         "status": r.status,
         "success": r.success,
@@ -104,8 +103,7 @@ def tight_time_domain(case, label: str, cache: Path | None) -> dict:
         periodicity_tol=TIGHT_PERIODICITY,
         max_periods=TD_MAX_PERIODS,
     )
-    hg = 0.5 * case.driveline.mesh.backlash
-    met = driveline_mesh_metrics(r.q, r.qddot, hg, r.window_periods, periodic=r.periodic) if r.success else {}
+    met = steady_state_metrics(model.system, r)
     d = {
         "status": r.status,
         "success": r.success,
@@ -145,7 +143,7 @@ def h_study(case, sol, tight: dict) -> list[tuple]:
             rows.append((h, STUDY_SAMPLES, s.status, f"{wall:.0f}", "-", "-", "-", "-", "-"))
             continue
         c = s.coefficients
-        m = hb_metrics(s, hg, samples=2 * STUDY_SAMPLES)
+        m = hb_metrics(s, samples=2 * STUDY_SAMPLES)
         rows.append(
             (
                 h,
@@ -243,7 +241,7 @@ def main() -> None:
                 model.system, model.firing_omega, harmonics=h2, subharmonic=2, initial=c2, validate=True
             )
             t2 = time.perf_counter() - t1
-            m2 = hb_metrics(s2, 0.5 * case.driveline.mesh.backlash) if np.all(np.isfinite(s2.coefficients)) else {}
+            m2 = hb_metrics(s2)
             txt = ", ".join(
                 f"{k}: P-P disp {m2[k]['pp_disp']:.4e} m ({rel(m2[k]['pp_disp'], tm[k]['pp_disp'])}), "
                 f"P-P accel {m2[k]['pp_accel']:.4g} ({rel(m2[k]['pp_accel'], tm[k]['pp_accel'])}), "

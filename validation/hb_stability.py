@@ -24,13 +24,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.metrics import orbit_mesh_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
-from hbtool.results.metrics import driveline_mesh_metrics  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
-from hbtool.solvers.hb.post import orbit  # noqa: E402
+from hbtool.solvers.hb.floquet import floquet_of  # noqa: E402
 from hbtool.solvers.hb.residual import HBProblem  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
-from hbtool.solvers.hb_continuation import floquet_of  # noqa: E402
 from hbtool.solvers.stability import monodromy_multipliers  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "hb_stability.md"
@@ -70,8 +69,7 @@ def main() -> None:
         t0 = time.perf_counter()
         mono = monodromy_multipliers(sysm, om, q0, v0, rtol=1e-9)
         t_mono = time.perf_counter() - t0
-        o = orbit(sysm, sol.coefficients, om, 1)
-        met = driveline_mesh_metrics(o.q, o.qddot, 0.5 * case.driveline.mesh.backlash)
+        met = orbit_mesh_metrics(sysm, sol.coefficients, om)
         mono_txt = top(mono.multipliers) if mono.success else f"failed ({mono.message})"
         if mono.success:
             verdict = "stable" if np.max(np.abs(mono.multipliers)) < 1 else "unstable"

@@ -25,9 +25,9 @@ import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
 from hbtool.config import load_vehicle
+from hbtool.driveline.metrics import steady_state_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.results.branch import IMPACT_NAMES
-from hbtool.results.metrics import driveline_mesh_metrics
 from hbtool.solvers import timedomain as td
 
 HERE = Path(__file__).resolve().parent / "results"
@@ -66,11 +66,7 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
     case = vehicle.case(clutch, cond).at_rpm(rpm)
     model = driveline_model(case)
     res = td.simulate_steady_state(model.system, model.firing_omega, max_periods=600, max_period_multiple=4)
-    met = {}
-    if res.success and res.t.size:
-        met = driveline_mesh_metrics(
-            res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods, periodic=res.periodic
-        )
+    met = steady_state_metrics(model.system, res)
     out = {
         "rpm": rpm,
         "status": res.status,

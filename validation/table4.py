@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from hbtool.config import load_vehicle
+from hbtool.driveline.metrics import steady_state_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.model.reference import TABLE4, TABLE4_CASES
-from hbtool.results.metrics import driveline_mesh_metrics, relative_change
 from hbtool.solvers import timedomain as td
+from hbtool.solvers.metrics import relative_change
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results"
@@ -182,9 +183,7 @@ def run_case(
         "periodicity_errors": [float(e) for e in res.periodicity_errors],
     }
     if res.success and res.t.size:
-        rec["metrics"] = driveline_mesh_metrics(
-            res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods, periodic=res.periodic
-        )
+        rec["metrics"] = steady_state_metrics(model.system, res)
         rec["d1_range"] = [float(res.q[0].min()), float(res.q[0].max())]
         rec["low_harmonic_pp_accel"] = low_harmonic_pp(res, LOW_HARMONICS)
         if figure is not None:

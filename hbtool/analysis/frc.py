@@ -26,8 +26,9 @@ from hbtool.exceptions import ModelError
 from hbtool.results.branch import branch_dataset
 from hbtool.solvers.continuation import ContinuationOptions
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.continuation import FrequencyParameter, HBBranch, continue_periodic
+from hbtool.solvers.hb.guess import linear_guess
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb_continuation import FrequencyParameter, HBBranch, continue_periodic, linear_guess
 
 DEFAULT_HARMONICS = 21
 DEFAULT_CONTACT_SMOOTHING = 3e-3
@@ -181,7 +182,8 @@ def truncation_residual(system: MechanicalSystem, elements, samples, branch: HBB
     >>> from hbtool.eom.elements import CubicSpring
     >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
     >>> from hbtool.solvers.hb.residual import HBProblem
-    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+    >>> from hbtool.solvers.hb.guess import linear_guess
     >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
     ...                            elements=(CubicSpring([1.0], 0.5),),
     ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
@@ -232,7 +234,8 @@ def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
     >>> from hbtool.analysis.frc import dof_statistics
     >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
     >>> from hbtool.solvers.hb.residual import HBProblem
-    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+    >>> from hbtool.solvers.hb.guess import linear_guess
     >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
     ...                        excitation=HarmonicExcitation([0.5], [[1.0]], [[0.0]]))
     >>> problem = HBProblem(osc, harmonics=1)
@@ -265,7 +268,8 @@ def frc_dataset(system: MechanicalSystem, branch: HBBranch, samples: int, smooth
     >>> from hbtool.eom.elements import CubicSpring
     >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
     >>> from hbtool.solvers.hb.residual import HBProblem
-    >>> from hbtool.solvers.hb_continuation import FrequencyParameter, continue_periodic, linear_guess
+    >>> from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+    >>> from hbtool.solvers.hb.guess import linear_guess
     >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
     ...                            elements=(CubicSpring([1.0], 0.5),),
     ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))

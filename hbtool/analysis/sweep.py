@@ -16,7 +16,7 @@ Method (what every result states in its attributes):
   clearly rattles (it leaves a flank it touches by > 5 % of b/2) that width is harmless and
   the exact law is what stalls the continuation: there the sweep switches to the smoothed
   impact law (``impact_width``) and back to the exact law by a Newton polish before grazing.
-- **Continuation.** Pseudo-arc-length in r/min (:func:`hbtool.solvers.hb_continuation.
+- **Continuation.** Pseudo-arc-length in r/min (:func:`hbtool.solvers.hb.continuation.
   continue_periodic`), kinks of the piecewise-smooth branch (contact onset) accepted.
 - **Bridging.** Where the step collapses (the exact contact law near grazing, or where
   impacts switch pattern) the sweep does not stop: the next speed a few r/min on is
@@ -44,24 +44,21 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics
 from hbtool.eom.driveline import DrivelineModel, driveline_model
 from hbtool.eom.elements import Backlash, smoothed_contacts
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
-from hbtool.results.metrics import driveline_mesh_metrics
 from hbtool.solvers.continuation import ContinuationOptions, SpecialPoint
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+from hbtool.solvers.hb.floquet import floquet_of
+from hbtool.solvers.hb.guess import warmup_guess
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb.solve import rate_scaled, solve_periodic, warmup_guess
-from hbtool.solvers.hb_continuation import (
-    FrequencyParameter,
-    continue_periodic,
-    floquet_of,
-)
+from hbtool.solvers.hb.solve import rate_scaled, solve_periodic
 from hbtool.solvers.stability import UNIT_CIRCLE_TOL
 
-MESHES = ("engaged", "unloaded")
 #: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
 #: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
 #: widths): drag-loaded contact stays within ~1e-7 m of the flank.
@@ -308,7 +305,7 @@ def _impacting(problem: HBProblem, x: np.ndarray, clearance: float) -> bool:
     orbits (the cases a smoothed law misclassifies) are not."""
     b = problem.basis
     q = np.asarray(x, float).reshape(problem.n_retained, b.n_coef)
-    z = b.synthesize(problem._w @ q)
+    z = b.synthesize(problem.element_directions @ q)
     for i, e in enumerate(problem.system.elements):
         if not isinstance(e, Backlash):
             continue
@@ -330,7 +327,7 @@ def sweep_law_width(model: DrivelineModel, options: SweepOptions, coefficients: 
     >>> from hbtool.analysis.sweep import SweepOptions, sweep_law_width
     >>> from hbtool.config import load_vehicle
     >>> from hbtool.eom.driveline import driveline_model
-    >>> from hbtool.solvers.hb.solve import static_guess
+    >>> from hbtool.solvers.hb.guess import static_guess
     >>> model = driveline_model(load_vehicle().case("B", "wot"))
     >>> at_rest = np.zeros((model.system.n_dof, 25))
     >>> at_rest[:, 0] = static_guess(model.system)       # static state: both pairs on a flank, no rattle
@@ -350,11 +347,8 @@ def sweep_law_width(model: DrivelineModel, options: SweepOptions, coefficients: 
 
 def _mesh_metrics(system, coefficients, omega, half_gap, samples):
     o = orbit(system, coefficients, omega, 1, samples)
-    met = driveline_mesh_metrics(o.q, o.qddot, half_gap, periods=1.0, periodic=True)
-    clutch = next(e for e in system.elements if e.name == "clutch")
-    d = np.asarray(clutch.direction)
-    torque, _, _ = clutch.law(d @ o.q, d @ o.qdot)
-    met["clutch_torque"] = (float(np.min(torque)), float(np.max(torque)))
+    met = mesh_metrics(system, o.q, o.qddot, periods=1.0, periodic=True)
+    met["clutch_torque"] = clutch_torque_range(system, o)
     return met
 
 

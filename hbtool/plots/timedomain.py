@@ -11,9 +11,10 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
+from hbtool.eom.driveline import ENGAGED as ENGAGED_MESH_DOF
+from hbtool.eom.driveline import UNLOADED as UNLOADED_MESH_DOF
 from hbtool.eom.system import MechanicalSystem
 from hbtool.plots._style import new_axes
-from hbtool.results.metrics import ENGAGED_MESH_DOF, UNLOADED_MESH_DOF
 from hbtool.solvers.timedomain import TimeDomainResult
 
 _CLUTCH_DOF = 0

@@ -38,7 +38,7 @@ from scipy.integrate import odeint, solve_ivp
 
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
-from hbtool.results.metrics import detect_period, mesh_metrics
+from hbtool.solvers.metrics import contact_metrics, detect_period
 
 METHODS = ("odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF")
 STATUS_PERIODIC, STATUS_NOT_PERIODIC, STATUS_FAILED = "periodic", "not periodic", "failed"
@@ -744,37 +744,6 @@ def _with_detected(res: TimeDomainResult, periods_to_periodic: int | None, hist:
     s["periods_to_periodic"] = periods_to_periodic
     h = np.array(hist, dtype=float).reshape(len(hist), -1)
     return replace(res, settings=s, error_history=h)
-
-
-def contact_metrics(
-    system: MechanicalSystem, q: NDArray, qddot: NDArray, periods: float = 1.0, periodic: bool = True
-) -> dict[str, dict[str, Any]]:
-    """:func:`~hbtool.results.metrics.mesh_metrics` of every two-sided clearance element.
-
-    An element counts when it has a ``gap`` attribute and does not use the velocity (the
-    backlash laws); its deflection is z = w^T q.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from hbtool.eom.elements import Backlash
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.timedomain import contact_metrics
-    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]],
-    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
-    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
-    >>> q = np.array([[0.6, 0.0, -0.6, 0.0]])             # flank to flank
-    >>> m = contact_metrics(osc, q, -q)["backlash"]
-    >>> m["impact"], round(m["pp_disp"], 6), m["impacts_per_period"]
-    ('double-sided', 1.2, 2.0)
-    """
-    out = {}
-    for e in system.elements:
-        if hasattr(e, "gap") and not e.uses_velocity and q.shape[1]:
-            z = e.direction @ q
-            zdd = e.direction @ qddot
-            out[e.name] = mesh_metrics(z, zdd, float(e.gap), periods, periodic)
-    return out
 
 
 def validate_orbit(

@@ -68,7 +68,7 @@ def _validation_json(val: Any, hb_metrics: dict) -> dict | None:
 
 
 def _stability_json(sol) -> dict:
-    from hbtool.solvers.hb_continuation import classify_crossing
+    from hbtool.solvers.hb.floquet import classify_crossing
 
     fl = sol.floquet(STABILITY_HARMONICS)
     out = {
@@ -87,7 +87,7 @@ STABILITY_HARMONICS = 16
 
 
 def run(args) -> int:
-    from hbtool.solvers.hb.driveline import DRIVELINE_LEVELS, solve_case
+    from hbtool.driveline.hb import DRIVELINE_LEVELS, solve_case
 
     if args.harmonics < 1:
         raise ModelError(f"harmonics must be >= 1, got {args.harmonics}")
@@ -141,10 +141,10 @@ def run(args) -> int:
     }
     out["stability"] = _stability_json(sol) if sol.success else None
     if res.unstable_orbit is not None:
-        from hbtool.solvers.hb.driveline import hb_metrics
+        from hbtool.driveline.hb import hb_metrics
 
         u = res.unstable_orbit
-        um = hb_metrics(u, 0.5 * case.driveline.mesh.backlash)
+        um = hb_metrics(u)
         out["unstable_t_orbit"] = {
             "harmonics": u.harmonics,
             "stability": _stability_json(u),

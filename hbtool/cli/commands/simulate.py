@@ -57,7 +57,7 @@ SENSITIVE_CHANGE = 0.05
 
 def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, Any]:
     """The ``"tolerance_check"`` object of ``hbtool simulate --check-tolerance``."""
-    from hbtool.results.metrics import driveline_mesh_metrics
+    from hbtool.driveline.metrics import steady_state_metrics
     from hbtool.solvers.timedomain import refine_steady_state
 
     tight = refine_steady_state(model.system, res, factor=100.0, max_periods=max_periods)
@@ -71,9 +71,7 @@ def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, An
     if not (tight.success and tight.t.size and metrics):
         out["sensitive"] = None
         return out
-    m2 = driveline_mesh_metrics(
-        tight.q, tight.qddot, 0.5 * case.driveline.mesh.backlash, tight.window_periods, periodic=tight.periodic
-    )
+    m2 = steady_state_metrics(model.system, tight)
     change = {
         k: {q: abs(m2[k][q] / metrics[k][q] - 1.0) if metrics[k][q] else float("inf") for q in ("pp_disp", "pp_accel")}
         for k in m2
@@ -99,8 +97,8 @@ def simulate_case(
     Returns (model, result, metrics) where metrics is ``{"engaged": ..., "unloaded": ...}``
     or ``{}`` when the integration failed.
     """
+    from hbtool.driveline.metrics import steady_state_metrics
     from hbtool.eom.driveline import driveline_model
-    from hbtool.results.metrics import driveline_mesh_metrics
     from hbtool.solvers import timedomain as td
 
     kw = {
@@ -114,12 +112,7 @@ def simulate_case(
     }
     model = driveline_model(case)
     res = td.simulate_steady_state(model.system, model.firing_omega, **kw)
-    metrics = {}
-    if res.success and res.t.size:
-        metrics = driveline_mesh_metrics(
-            res.q, res.qddot, 0.5 * case.driveline.mesh.backlash, res.window_periods, periodic=res.periodic
-        )
-    return model, res, metrics
+    return model, res, steady_state_metrics(model.system, res)
 
 
 def run(args: argparse.Namespace) -> int:

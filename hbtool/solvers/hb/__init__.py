@@ -13,7 +13,7 @@ See ``docs/harmonic-balance.md``.
 from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples
 from hbtool.solvers.hb.convergence import ConvergenceResult, converge_harmonics
 from hbtool.solvers.hb.newton import NewtonResult, newton
-from hbtool.solvers.hb.post import Orbit, orbit, orbit_mesh_metrics
+from hbtool.solvers.hb.post import Orbit, orbit
 from hbtool.solvers.hb.residual import HBProblem, LinearBlocks
 from hbtool.solvers.hb.solve import HBSolution, RateScaled, homotopy_path, solve_periodic
 
@@ -32,6 +32,5 @@ __all__ = [
     "minimum_samples",
     "newton",
     "orbit",
-    "orbit_mesh_metrics",
     "solve_periodic",
 ]

@@ -27,7 +27,7 @@ the line search decides whether a step is good enough.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.linalg
@@ -36,10 +36,28 @@ from numpy.typing import NDArray
 
 from hbtool.solvers.hb import aft
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.blocks import add_element_jacobians, block_indices, linear_matrix
 from hbtool.solvers.hb.linalg import lu_factor_shifted
 
-if TYPE_CHECKING:  # pragma: no cover
-    from hbtool.solvers.hb.residual import HBProblem
+
+class HBProblem(Protocol):
+    """What the matrix-free operator reads of an HB problem
+    (:class:`hbtool.solvers.hb.residual.HBProblem` is one); a protocol, so that this module
+    does not import the residual that builds its operators."""
+
+    basis: HarmonicBasis
+    elements: Any
+    subharmonic: int
+    jacobian: str
+
+    @property
+    def n_retained(self) -> int: ...
+
+    @property
+    def element_directions(self) -> NDArray[np.float64]: ...
+
+    def linear_blocks(self, omega: float) -> Any: ...
+
 
 #: Relative residual at which GMRES stops on a Newton step (an inexact Newton step).
 GMRES_RTOL = 1e-6
@@ -138,10 +156,10 @@ class JacobianOperator:
         out = b.from_complex(np.einsum("kij,jk->ik", lb.op, b.to_complex(q)))
         if p.elements:
             om_b = self.omega / p.subharmonic
-            z = p._w @ q
+            z = p.element_directions @ q
             zt = b.synthesize(z)
             zdt = b.synthesize(b.derivative(z, om_b))
-            out += p._w.T @ b.analyze(self.dfdz * zt + self.dfdzdot * zdt)
+            out += p.element_directions.T @ b.analyze(self.dfdz * zt + self.dfdzdot * zdt)
         return out.ravel()
 
     def matvec(self, v: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -213,7 +231,7 @@ def jacobian_operator(
     if n_el and slopes is not None:
         gz, gv = slopes
     elif n_el:
-        zt, zdt, _, gz, gv = aft.sample_laws(problem.elements, b, problem._w @ q, om_b)
+        zt, zdt, _, gz, gv = aft.sample_laws(problem.elements, b, problem.element_directions @ q, om_b)
         if problem.jacobian == "resolved":
             gz, gv = aft.resolved_slopes(problem.elements, zt, zdt, gz, gv)
     else:
@@ -221,7 +239,7 @@ def jacobian_operator(
     k = np.arange(b.harmonics + 1)
     blocks = lb.op.copy()
     if n_el:
-        w = problem._w  # (n_el, m)
+        w = problem.element_directions  # (n_el, m)
         g = gz.mean(axis=1)[None, :] + 1j * (k * om_b)[:, None] * gv.mean(axis=1)[None, :]  # (H+1, n_el)
         blocks += np.einsum("ei,ke,ej->kij", w, g, w)
     with np.errstate(all="ignore"):
@@ -240,7 +258,6 @@ def jacobian_operator(
 def _coarse_lu(problem: HBProblem, omega: float, gz, gv, hc: int):
     """LU of the dense Jacobian restricted to harmonics <= hc: the same entries as the full
     dense Jacobian's (a product-matrix entry depends only on its two harmonics and N)."""
-    from hbtool.solvers.hb.residual import add_element_jacobians, block_indices, linear_matrix
 
     bc = HarmonicBasis(hc, problem.basis.samples)
     jc = linear_matrix(problem.linear_blocks(omega).op, *block_indices(hc, problem.n_retained))
@@ -251,6 +268,6 @@ def _coarse_lu(problem: HBProblem, omega: float, gz, gv, hc: int):
         if el.uses_velocity:
             je = je + aft.apply_derivative_right(bc.product_matrix(gv[e]), bc, om_b)
         jes.append(je)
-    add_element_jacobians(jc, problem._w, jes)
+    add_element_jacobians(jc, problem.element_directions, jes)
     # shifted when singular (a mean position no force fixes), as the dense Newton does
     return lu_factor_shifted(jc)

@@ -1,4 +1,4 @@
-"""Post-processing of harmonic-balance solutions: time histories and mesh metrics.
+"""Post-processing of harmonic-balance solutions: time histories over one period.
 
 Accelerations are taken from the equation of motion evaluated on the HB orbit
 (q, q' synthesised from the harmonics, element forces from the laws, then
@@ -15,7 +15,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hbtool.eom.system import MechanicalSystem
-from hbtool.results.metrics import mesh_metrics
 from hbtool.solvers.hb.basis import HarmonicBasis
 
 
@@ -103,38 +102,3 @@ def orbit(
     qdd_s = b.synthesize(b.derivative(dq, om))
     qdd = system.acceleration(t, q, qd, omega)
     return Orbit(t, q, qd, qdd, qdd_s)
-
-
-def orbit_mesh_metrics(orb: Orbit, meshes: dict[str, int], half_gap: float, subharmonic: int = 1) -> dict[str, dict]:
-    """Mesh metrics (:func:`hbtool.results.metrics.mesh_metrics`, the time-domain validator's
-    definitions) of selected coordinates of an HB orbit.
-
-    Parameters
-    ----------
-    orb : Orbit
-    meshes : dict of str to int
-        Mesh name -> coordinate index (the driveline: engaged 2, unloaded 3).
-    half_gap : float
-        b/2 [m].
-    subharmonic : int
-        Excitation periods spanned by the orbit (impacts are counted per excitation period).
-
-    Returns
-    -------
-    dict of str to dict
-
-    Examples
-    --------
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.hb.post import orbit, orbit_mesh_metrics
-    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]], elements=(),
-    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
-    >>> orb = orbit(osc, [[0.0, 1.0 / 3.0, 0.0]], omega=1.0, samples=4)
-    >>> m = orbit_mesh_metrics(orb, {"x": 0}, half_gap=0.2)["x"]
-    >>> m["impact"], m["impacts_per_period"], round(m["pp_accel"], 4)
-    ('double-sided', 2.0, 0.6667)
-    """
-    return {
-        name: mesh_metrics(orb.q[i], orb.qddot[i], half_gap, periods=float(subharmonic), periodic=True)
-        for name, i in meshes.items()
-    }

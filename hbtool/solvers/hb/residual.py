@@ -32,56 +32,8 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb import aft
 from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples
-
-
-def block_indices(harmonics: int, m: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """Row and column indices (H, m, m) of the cos-cos entry of the real 2 x 2 block of
-    harmonic k and coordinates (i, j) in a coordinate-major m P x m P matrix."""
-    p = 2 * harmonics + 1
-    k = np.arange(1, harmonics + 1)
-    i = np.arange(m)
-    rc = (i[None, :, None] * p + 2 * k[:, None, None] - 1) + 0 * i[None, None, :]
-    cc = (i[None, None, :] * p + 2 * k[:, None, None] - 1) + 0 * i[None, :, None]
-    return rc, cc
-
-
-def linear_matrix(op: NDArray[np.complex128], rc: NDArray[np.int64], cc: NDArray[np.int64]) -> NDArray[np.float64]:
-    """The real m P x m P matrix of the per-harmonic complex blocks ``op`` (H+1, m, m) (or its
-    first H+1 of more), with the indices of :func:`block_indices` for H and m.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from hbtool.solvers.hb.residual import block_indices, linear_matrix
-    >>> op = np.array([[[4.0 + 0j]], [[3.0 + 0.2j]]])     # S_0 = 4, S_1 = 3 + 0.2i, one coordinate
-    >>> linear_matrix(op, *block_indices(1, 1)).tolist()
-    [[4.0, 0.0, 0.0], [0.0, 3.0, 0.2], [0.0, -0.2, 3.0]]
-    """
-    h, m = rc.shape[0], op.shape[1]
-    p = 2 * h + 1
-    j = np.zeros((m * p, m * p))
-    i = np.arange(m)
-    j[np.ix_(i * p, i * p)] = op[0].real
-    a, b = op[1 : h + 1].real, op[1 : h + 1].imag
-    j[rc, cc] = a
-    j[rc, cc + 1] = b
-    j[rc + 1, cc] = -b
-    j[rc + 1, cc + 1] = a
-    return j
-
-
-def add_element_jacobians(jac: NDArray[np.float64], w: NDArray[np.float64], element_jacobians) -> None:
-    """jac += sum_e (w_e w_e^T) kron J_e in place (coordinate-major, P x P blocks J_e), block by
-    block over the nonzero direction pairs (one block per element for unit directions, as on
-    the driveline)."""
-    m = w.shape[1]
-    p = jac.shape[0] // m
-    blocks = jac.reshape(m, p, m, p)
-    for e, we in enumerate(w):
-        nz = np.flatnonzero(we)
-        for i in nz:
-            for j in nz:
-                blocks[i, :, j, :] += (we[i] * we[j]) * element_jacobians[e]
+from hbtool.solvers.hb.blocks import add_element_jacobians, block_indices, linear_matrix
+from hbtool.solvers.hb.krylov import jacobian_operator
 
 
 @dataclass(frozen=True, eq=False)
@@ -283,6 +235,12 @@ class HBProblem:
         return self.n_retained * self.basis.n_coef
 
     @property
+    def element_directions(self) -> NDArray[np.float64]:
+        """Directions w of the elements restricted to the retained coordinates, shape (n_el, m):
+        element e's coordinate is z_e = w_e^T q_retained."""
+        return self._w
+
+    @property
     def scale(self) -> NDArray[np.float64]:
         """Scale of every unknown (dof_scale of its coordinate), shape (m P,)."""
         return np.repeat(self.system.dof_scale[self.retained], self.basis.n_coef)
@@ -389,8 +347,6 @@ class HBProblem:
 
     def _residual_krylov(self, q, qc, r_lin, lb, omega):
         """Residual, matrix-free dR/dx and dR/domega from one sampling of the laws."""
-        from hbtool.solvers.hb.krylov import jacobian_operator
-
         b = self.basis
         om_b = omega / self.subharmonic
         dom = b.from_complex(np.einsum("kij,jk->ik", lb.dop, qc) - lb.drhs.T)

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -38,6 +37,7 @@ from hbtool.eom.elements import Backlash, NonlinearElement
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.guess import static_guess, warmup_guess
 from hbtool.solvers.hb.newton import NewtonResult, newton
 from hbtool.solvers.hb.post import Orbit, orbit
 from hbtool.solvers.hb.residual import HBProblem
@@ -123,7 +123,7 @@ class HBSolution:
 
     def floquet(self, harmonics: int | None = 16):
         """Stability of the orbit by Hill's method on a perturbation basis of ``harmonics``
-        harmonics (None: all H); see :func:`hbtool.solvers.hb_continuation.floquet_of`.
+        harmonics (None: all H); see :func:`hbtool.solvers.hb.floquet.floquet_of`.
 
         Returns
         -------
@@ -143,7 +143,7 @@ class HBSolution:
         >>> fl.method, fl.stable, round(fl.max_multiplier, 3)
         ('hill', True, 0.675)
         """
-        from hbtool.solvers.hb_continuation import floquet_of
+        from hbtool.solvers.hb.floquet import floquet_of
 
         problem = HBProblem(self.system, harmonics=self.harmonics, samples=self.samples, subharmonic=self.subharmonic)
         return floquet_of(problem, self.coefficients, self.omega, harmonics)
@@ -257,83 +257,6 @@ def smoothed_backlash(elements: Sequence[NonlinearElement], width: float) -> tup
             e = Backlash(e.direction, e.stiffness, e.gap, "tanh", 1.0 / width, name=e.name)
         out.append(e)
     return tuple(out)
-
-
-def static_guess(system: MechanicalSystem) -> NDArray[np.float64]:
-    """The static equilibrium (:func:`hbtool.solvers.timedomain.static_solution`), shape (n,).
-
-    Its non-convergence warning is silenced: it is only a starting point for Newton.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> from hbtool.eom.elements import CubicSpring
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.hb.solve import static_guess
-    >>> # q + q^3 = 2 under the mean force: q = 1
-    >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
-    ...                            elements=(CubicSpring([1.0], 1.0),),
-    ...                            excitation=HarmonicExcitation([2.0], [[0.2]], [[0.0]]))
-    >>> np.round(static_guess(duffing), 9).tolist()
-    [1.0]
-    """
-    from hbtool.solvers.timedomain import static_solution
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return static_solution(system)
-
-
-def warmup_guess(
-    system: MechanicalSystem,
-    omega: float,
-    periods: int,
-    q0: ArrayLike | None = None,
-    qdot0: ArrayLike | None = None,
-) -> tuple[NDArray[np.float64], Any]:
-    """The last period of a time-domain run of ``periods`` excitation periods.
-
-    Parameters
-    ----------
-    system : MechanicalSystem
-    omega : float
-        Excitation angular frequency [rad/s].
-    periods : int
-        Periods to integrate (the run stops earlier if it is already periodic).
-    q0, qdot0 : array_like, shape (n,), optional
-        Initial state (default: the static state at rest).
-
-    Returns
-    -------
-    q : ndarray, shape (n, 1024)
-        Coordinates over the last period, uniformly sampled from phase 0.
-    result : TimeDomainResult
-
-    Examples
-    --------
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.hb.solve import warmup_guess
-    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
-    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
-    >>> q, res = warmup_guess(osc, 1.0, periods=3)
-    >>> q.shape, res.periods_simulated, res.status
-    ((1, 1024), 3, 'not periodic')
-    """
-    from hbtool.solvers.timedomain import simulate_steady_state
-
-    res = simulate_steady_state(
-        system,
-        omega,
-        q0=q0,
-        qdot0=qdot0,
-        max_periods=max(int(periods), 2),
-        max_period_multiple=1,
-        samples_per_period=1024,
-        chunk_periods=max(int(periods), 2),
-    )
-    s = res.q.shape[1]
-    per = 1024 if s >= 1024 else s
-    return res.q[:, -per:], res
 
 
 def _stage(label: str, r: NewtonResult) -> dict[str, Any]:
@@ -957,7 +880,7 @@ def orbit_check(
     >>> bad.agree, bad.problems
     (False, ('period-map drift 1.75e+00 > 5.0e-02', 'backlash: P-P deflection 3.077e-01 (HB) vs 6.284e-01'))
     """
-    from hbtool.results.metrics import mesh_metrics
+    from hbtool.solvers.metrics import mesh_metrics
     from hbtool.solvers.timedomain import validate_orbit
 
     c = np.asarray(coefficients, dtype=float)

@@ -12,11 +12,10 @@ import time
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
 from numpy.typing import ArrayLike
 
+from hbtool.driveline.metrics import orbit_mesh_metrics
 from hbtool.eom.driveline import DrivelineModel, driveline_model
-from hbtool.results.metrics import driveline_mesh_metrics
 from hbtool.solvers.hb.solve import HBSolution, doubling_multiplier, solve_period_doubled, solve_periodic
 
 #: Default H levels of the driveline convergence control.
@@ -48,7 +47,7 @@ class DrivelineHB:
     Examples
     --------
     >>> from hbtool.config import load_vehicle
-    >>> from hbtool.solvers.hb.driveline import solve_case
+    >>> from hbtool.driveline.hb import solve_case
     >>> case = load_vehicle().case("B", "wot", 1800.0)
     >>> res = solve_case(case, harmonics=12, start="static")
     >>> type(res.model).__name__, res.solution.success, res.converged_in_h, len(res.levels)
@@ -66,23 +65,20 @@ class DrivelineHB:
     unstable_orbit: HBSolution | None = None
 
 
-def hb_metrics(sol: HBSolution, half_gap: float, samples: int | None = None) -> dict[str, dict[str, Any]]:
+def hb_metrics(sol: HBSolution, samples: int | None = None) -> dict[str, dict[str, Any]]:
     """Mesh metrics of an HB solution (EOM accelerations on the orbit).
 
     Examples
     --------
     >>> from hbtool.config import load_vehicle
-    >>> from hbtool.solvers.hb.driveline import hb_metrics, solve_case
+    >>> from hbtool.driveline.hb import hb_metrics, solve_case
     >>> case = load_vehicle().case("B", "wot", 1800.0)
     >>> sol = solve_case(case, harmonics=12, start="static").solution
-    >>> m = hb_metrics(sol, 0.5 * case.driveline.mesh.backlash, samples=256)
+    >>> m = hb_metrics(sol, samples=256)
     >>> m["engaged"]["impact"], m["unloaded"]["impact"], round(m["engaged"]["pp_disp"] * 1e6, 2)   # P-P in um
     ('none', 'none', 1.65)
     """
-    if not np.all(np.isfinite(sol.coefficients)):
-        return {}
-    o = sol.orbit(samples)
-    return driveline_mesh_metrics(o.q, o.qddot, half_gap, periods=float(sol.subharmonic), periodic=True)
+    return orbit_mesh_metrics(sol.system, sol.coefficients, sol.omega, sol.subharmonic, samples)
 
 
 def _rel(a: float, b: float) -> float:
@@ -101,8 +97,8 @@ def _settled_at_double_h(system, omega, sol, half_gap, disp_rtol, accel_rtol, re
         initial=sol.coefficients,
         **{k: v for k, v in options.items() if k != "samples"},
     )
-    met = hb_metrics(sol, half_gap)
-    mc = hb_metrics(chk, half_gap) if chk.success else {}
+    met = hb_metrics(sol)
+    mc = hb_metrics(chk) if chk.success else {}
     recs.append(
         {
             "harmonics": h2,
@@ -179,7 +175,7 @@ def solve_case(
     Examples
     --------
     >>> from hbtool.config import load_vehicle
-    >>> from hbtool.solvers.hb.driveline import solve_case
+    >>> from hbtool.driveline.hb import solve_case
     >>> case = load_vehicle().case("B", "wot", 1800.0)
     >>> res = solve_case(case, levels=(12, 24), start="static")     # convergence control over two levels
     >>> # both levels solve, but the P-P outputs still change by more than 0.5 % / 3 % from H = 12 to 24
@@ -217,7 +213,7 @@ def solve_case(
             validate=validate and (guess is None or last),
             **options,
         )
-        met = hb_metrics(sol, half_gap) if sol.success else {}
+        met = hb_metrics(sol) if sol.success else {}
         recs.append(
             {
                 "harmonics": h,
@@ -239,7 +235,7 @@ def solve_case(
                 # level below it instead.
                 t_fb = time.perf_counter()
                 top = solve_periodic(model.system, om, harmonics=hs[-1], start="auto", validate=validate, **options)
-                met = hb_metrics(top, half_gap) if top.success else {}
+                met = hb_metrics(top) if top.success else {}
                 recs.append(
                     {
                         "harmonics": hs[-1],
@@ -256,7 +252,7 @@ def solve_case(
                 sol = top
                 if top.success:
                     below = solve_periodic(model.system, om, harmonics=hs[-2], initial=top.coefficients, **options)
-                    mb = hb_metrics(below, half_gap) if below.success else {}
+                    mb = hb_metrics(below) if below.success else {}
                     recs.append(
                         {
                             "harmonics": hs[-2],
@@ -312,7 +308,7 @@ def solve_case(
                     "coefficients": pd.coefficients,
                     "iterations": pd.iterations,
                     "wall_time_s": pd.wall_time_s,
-                    "metrics": hb_metrics(pd, half_gap) if pd.success else {},
+                    "metrics": hb_metrics(pd) if pd.success else {},
                     "subharmonic": 2,
                 }
             )
@@ -323,5 +319,5 @@ def solve_case(
                     # check it against 2H of omega/2 (B-coast: its unloaded P-P acceleration
                     # still changes by several per cent there)
                     settled = _settled_at_double_h(model.system, om, pd, half_gap, disp_rtol, accel_rtol, recs, options)
-    metrics = hb_metrics(sol, half_gap) if sol is not None and sol.success else {}
+    metrics = hb_metrics(sol) if sol is not None and sol.success else {}
     return DrivelineHB(model, sol, metrics, tuple(recs), settled, time.perf_counter() - t0, unstable)

@@ -1,6 +1,7 @@
 """Metrics of sampled responses: periodicity, impact type and mesh figures of merit.
 
-Pure functions on arrays, shared by the time-domain and the harmonic-balance solvers.
+Pure functions on arrays, shared by the time-domain and the harmonic-balance solvers (generic: any
+system with clearance elements).
 Every signal is sampled on a uniform time grid; "a period" is a whole number of samples.
 
 Impact types of a gear mesh follow spec section 4: from the mesh deflection r over one
@@ -26,14 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
-
-#: Index of the engaged-mesh deflection d3 in the driveline coordinates d.
-ENGAGED_MESH_DOF = 2
-#: Index of the unloaded-mesh deflection d4 in the driveline coordinates d.
-UNLOADED_MESH_DOF = 3
-#: Mesh name -> DOF index of the driveline's relative coordinates.
-DRIVELINE_MESHES = {"engaged": ENGAGED_MESH_DOF, "unloaded": UNLOADED_MESH_DOF}
 
 IMPACT_TYPES = ("none", "single-sided", "double-sided")
 MESH_METRIC_KEYS = ("pp_accel", "pp_disp", "min_disp", "max_disp", "impact", "impacts_per_period")
@@ -96,7 +91,7 @@ def period_errors(
         if m < 1 or a.shape[1] < 2 * lag:
             out.append(np.inf)
             continue
-        d = np.abs(a[:, -lag:] - a[:, -2 * lag:-lag]) / s
+        d = np.abs(a[:, -lag:] - a[:, -2 * lag : -lag]) / s
         out.append(float(d.max()))
     return np.array(out)
 
@@ -149,7 +144,7 @@ def detect_period(
     Examples
     --------
     >>> import numpy as np
-    >>> from hbtool.results.metrics import detect_period
+    >>> from hbtool.solvers.metrics import detect_period
     >>> t = np.arange(400) / 100.0
     >>> x = np.sin(2 * np.pi * t) + 0.5 * np.sin(np.pi * t)
     >>> multiple, errors = detect_period(x, 100, tol=1e-9)
@@ -178,7 +173,7 @@ def flank_contact(r: ArrayLike, half_gap: float) -> tuple[NDArray[np.bool_], NDA
 
     Examples
     --------
-    >>> from hbtool.results.metrics import flank_contact
+    >>> from hbtool.solvers.metrics import flank_contact
     >>> drive, coast = flank_contact([6e-5, 0.0, -6e-5], 5e-5)
     >>> drive.tolist(), coast.tolist()
     ([True, False, False], [False, False, True])
@@ -263,7 +258,7 @@ def peak_to_peak(x: ArrayLike, axis: int = -1) -> NDArray[np.float64] | float:
 
     Examples
     --------
-    >>> from hbtool.results.metrics import peak_to_peak
+    >>> from hbtool.solvers.metrics import peak_to_peak
     >>> float(peak_to_peak([1.0, -2.0, 3.0]))
     5.0
     >>> peak_to_peak([[0.0, 1.0], [2.0, 5.0]], axis=1).tolist()
@@ -299,7 +294,7 @@ def mesh_metrics(
 
     Examples
     --------
-    >>> from hbtool.results.metrics import mesh_metrics
+    >>> from hbtool.solvers.metrics import mesh_metrics
     >>> m = mesh_metrics([6e-5, 4e-5, 6e-5, 4e-5], [1.0, -1.0, 2.0, 0.0], 5e-5)
     >>> m["pp_accel"], m["impact"], m["impacts_per_period"]
     (3.0, 'single-sided', 2.0)
@@ -320,44 +315,52 @@ def mesh_metrics(
     }
 
 
-def driveline_mesh_metrics(
-    q: ArrayLike, qddot: ArrayLike, half_gap: float, periods: float = 1.0, periodic: bool = True
+def contact_metrics(
+    system: MechanicalSystem, q: ArrayLike, qddot: ArrayLike, periods: float = 1.0, periodic: bool = True
 ) -> dict[str, dict[str, Any]]:
-    """:func:`mesh_metrics` of the engaged (d3) and unloaded (d4) meshes of the driveline.
+    """:func:`mesh_metrics` of every two-sided clearance element of ``system``, by element name.
+
+    An element counts when it has a ``gap`` attribute and does not use the velocity (the
+    backlash laws, exact or smoothed); its deflection is z = w^T q and b/2 is its ``gap``.
+    This is the one definition of the contact figures of merit: the time-domain validator,
+    the HB post-processing and the driveline's mesh metrics all call it.
 
     Parameters
     ----------
-    q, qddot : array_like, shape (5, n_samples)
-        Driveline relative coordinates d and their second derivatives over the window.
-    half_gap : float
-        b/2 [m].
+    system : MechanicalSystem
+    q, qddot : array_like, shape (n, n_samples)
+        Coordinates and their second derivatives over the window.
     periods, periodic
         As in :func:`mesh_metrics`.
 
     Returns
     -------
-    dict
-        ``{"engaged": {...}, "unloaded": {...}}``.
+    dict of str to dict
+        Element name -> :func:`mesh_metrics` (empty for a window without samples).
 
     Examples
     --------
     >>> import numpy as np
-    >>> from hbtool.results.metrics import driveline_mesh_metrics
-    >>> q, qddot = np.zeros((5, 4)), np.zeros((5, 4))
-    >>> q[2] = 7e-5                              # engaged mesh: always on the drive flank
-    >>> q[3] = [6e-5, -6e-5, 6e-5, -6e-5]        # unloaded mesh: flank to flank
-    >>> qddot[3] = [10.0, -10.0, 10.0, -10.0]
-    >>> m = driveline_mesh_metrics(q, qddot, 5e-5)
-    >>> m["engaged"]["impact"], m["unloaded"]["impact"], m["unloaded"]["pp_accel"]
-    ('none', 'double-sided', 20.0)
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.metrics import contact_metrics
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[4.0]],
+    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> q = np.array([[0.6, 0.0, -0.6, 0.0]])             # flank to flank
+    >>> m = contact_metrics(osc, q, -q)["backlash"]
+    >>> m["impact"], round(m["pp_disp"], 6), m["impacts_per_period"]
+    ('double-sided', 1.2, 2.0)
     """
-    qa = np.asarray(q, dtype=float)
-    qdd = np.asarray(qddot, dtype=float)
-    if qa.ndim != 2 or qa.shape[0] <= UNLOADED_MESH_DOF or qa.shape != qdd.shape:
-        raise ModelError(f"q and qddot must be (5, n_samples) arrays, got {qa.shape} and {qdd.shape}")
-    return {
-        name: mesh_metrics(qa[i], qdd[i], half_gap, periods, periodic) for name, i in DRIVELINE_MESHES.items()
-    }
+    qa, qdd = np.asarray(q, dtype=float), np.asarray(qddot, dtype=float)
+    if qa.ndim != 2 or qa.shape != qdd.shape or qa.shape[0] != system.n_dof:
+        raise ModelError(f"q and qddot must be ({system.n_dof}, n_samples) arrays, got {qa.shape} and {qdd.shape}")
+    out = {}
+    for e in system.elements:
+        if hasattr(e, "gap") and not e.uses_velocity and qa.shape[1]:
+            d = np.asarray(e.direction, dtype=float)
+            out[e.name] = mesh_metrics(d @ qa, d @ qdd, float(e.gap), periods, periodic)
+    return out
 
 
 def relative_change(new: dict[str, Any], old: dict[str, Any]) -> dict[str, float]:
@@ -367,7 +370,7 @@ def relative_change(new: dict[str, Any], old: dict[str, Any]) -> dict[str, float
 
     Examples
     --------
-    >>> from hbtool.results.metrics import relative_change
+    >>> from hbtool.solvers.metrics import relative_change
     >>> relative_change({"pp_accel": 110.0, "impact": "none"}, {"pp_accel": 100.0, "impact": "none"})
     {'pp_accel': 0.1}
     >>> relative_change({"pp_accel": 1.0}, {"pp_accel": 0.0})
