@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from hbtool.model.vehicle import Vehicle
+from hbtool.results.timeseries import write_netcdf
 
 
 @dataclass(frozen=True)
@@ -55,9 +56,9 @@ def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
     >>> r.lines[2]
     '| 1 | 7.6 | 7.6 |'
     """
+    from hbtool.driveline.linear import driveline_mobility, driveline_modes
     from hbtool.plots._style import save_figure
     from hbtool.plots.linear import mobility_plot
-    from hbtool.solvers.linear import driveline_mobility, driveline_modes
 
     t0 = time.perf_counter()
     modes = driveline_modes(vehicle.driveline, vehicle.damping)
@@ -108,23 +109,31 @@ def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
 
 
 def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
-    """The five linear rattle-criterion studies (clutch A, WOT 1800 r/min, undamped, first harmonic)."""
-    from hbtool.solvers.criterion import criterion_studies
+    """The five linear rattle-criterion studies (clutch A, WOT 1800 r/min, undamped, first
+    harmonic): ``criterion_<parameter>.png`` and ``.nc`` per study."""
+    from hbtool.driveline.criterion import criterion_studies
+    from hbtool.plots._style import save_figure
+    from hbtool.plots.criterion import criterion_figure
 
     t0 = time.perf_counter()
-    studies = criterion_studies(vehicle, out)
+    studies = criterion_studies(vehicle)
+    clutch_k = studies[0].summary["clutch_stiffness"]
     lines = [
         "Linear 5DOF criterion (clutch A, WOT 1800 r/min, effective clutch stiffness "
-        f"{studies[0]['clutch_stiffness']:g} N m/rad, undamped, first harmonic):",
+        f"{clutch_k:g} N m/rad, undamped, first harmonic):",
         "",
         "| parameter | boundaries | rattle |",
         "|---|---|---|",
     ]
     files: list[str] = []
     for st in studies:
-        bands = ", ".join(f"{b['from']:.4g}-{b['to']:.4g}" for b in st["rattle"]) or "none"
-        lines.append(f"| {st['parameter']} | {', '.join(f'{b:.4g}' for b in st['boundaries']) or 'none'} | {bands} |")
-        files += st["files"]
+        sm = st.summary
+        png, nc = f"criterion_{st.parameter}.png", f"criterion_{st.parameter}.nc"
+        save_figure(criterion_figure(st.dataset, list(st.time_histories), reference=st.reference), out / png)
+        write_netcdf(st.dataset, out / nc)
+        bands = ", ".join(f"{b['from']:.4g}-{b['to']:.4g}" for b in sm["rattle"]) or "none"
+        lines.append(f"| {st.parameter} | {', '.join(f'{b:.4g}' for b in sm['boundaries']) or 'none'} | {bands} |")
+        files += [png, nc]
     return StepResult("Linear rattle criterion", tuple(lines), tuple(files), time.perf_counter() - t0)
 
 

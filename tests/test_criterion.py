@@ -16,11 +16,12 @@ import sympy as sp
 
 from hbtool.cli import main
 from hbtool.config import load_vehicle
+from hbtool.driveline import criterion as dcrit
+from hbtool.driveline.linear import driveline_modes
 from hbtool.eom.damping import modal_damping_matrix
 from hbtool.eom.driveline import body_torques, mass_matrix, stiffness_matrix
 from hbtool.exceptions import ModelError
 from hbtool.solvers import criterion as crit
-from hbtool.solvers.linear import driveline_modes
 
 
 @pytest.fixture(scope="module")
@@ -115,7 +116,7 @@ def test_equations_of_motion_match_spec_eqs_38_42():
 @pytest.mark.parametrize("k_c", [10.1, 1838.0, 7352.0])
 def test_kstar_equals_numerical_reduction_of_6dof(vehicle, fn, k_c):
     for case in cases(vehicle):
-        p = crit.case_parameters(case)
+        p = dcrit.case_parameters(case)
         p["k_C"] = k_c
         args = [p[n] for n in crit.SIX_DOF_PARAMETERS]
         kstar, tm5, b, *_ = numeric_reduction(case, k_c)
@@ -135,7 +136,7 @@ def mp_responses(case, k_c, omega, dps=40):
     import mpmath as mp
 
     mp.mp.dps = dps
-    p = crit.case_parameters(case)
+    p = dcrit.case_parameters(case)
     p["k_C"] = k_c
     q = {k: mp.mpf(v) for k, v in p.items()}
     re = q["R_ie"] / q["R_oe"]
@@ -169,7 +170,7 @@ def mp_responses(case, k_c, omega, dps=40):
 
 def test_responses_match_independent_solves(vehicle, fn):
     for case in cases(vehicle):
-        inp = crit.criterion_inputs(case)
+        inp = dcrit.criterion_inputs(case)
         k_c = float(inp.values["k_C"])
         w = case.operating.firing_omega
         d_mean, unit = mp_responses(case, k_c, w)
@@ -194,7 +195,7 @@ def test_5dof_frequencies_approximate_6dof(vehicle, fn):
     for k_c in (100.0, 1838.0, 7352.0):
         dl = replace(vehicle.driveline, clutch_stiffness=k_c)
         f6 = driveline_modes(dl, vehicle.damping).frequencies_hz[:3]
-        p = crit.case_parameters(vehicle.case("A", "wot"))
+        p = dcrit.case_parameters(vehicle.case("A", "wot"))
         p["k_C"] = k_c
         ks = np.array(fn.k_star(*(p[n] for n in crit.SIX_DOF_PARAMETERS)), float).reshape(4, 4)
         f5 = np.sort(np.sqrt(np.linalg.eigvals(ks).real)) / (2 * np.pi)
@@ -216,7 +217,7 @@ def test_rederived_model_matches_cached_functions(fn):
     assert (fresh.t_mean - cached.t_mean).applyfunc(sp.cancel).is_zero_matrix
     new = crit.lambdify_model(fresh)
     rng = np.random.default_rng(7)
-    base = crit.case_parameters(load_vehicle().case("A", "wot"))
+    base = dcrit.case_parameters(load_vehicle().case("A", "wot"))
     args = [base[n] * rng.uniform(0.5, 2.0, 50) for n in crit.SIX_DOF_PARAMETERS]
     w = rng.uniform(50.0, 800.0, 50)
 
@@ -247,7 +248,7 @@ def test_sign_conventions_wot_statics(vehicle):
         case.torque.mean - dr.input_shaft - re * dr.output_shaft - ru * dr.unloaded_gear - re * dr.vehicle
         == pytest.approx(0.0, abs=1e-9)
     )
-    res = crit.evaluate_criterion(crit.criterion_inputs(case))
+    res = crit.evaluate_criterion(dcrit.criterion_inputs(case))
     k_c = 1838.0
     expected = [
         case.torque.mean / k_c,
@@ -264,7 +265,7 @@ def test_sign_conventions_wot_statics(vehicle):
 def test_sign_conventions_coast(vehicle):
     """Coast: the clutch winds up negatively; the unloaded gear stays on its drive flank."""
     case = vehicle.case("A", "coast")
-    res = crit.evaluate_criterion(crit.criterion_inputs(case))
+    res = crit.evaluate_criterion(dcrit.criterion_inputs(case))
     assert res.d_mean[0] < 0
     assert res.d_mean[2] > 0
     assert float(res.clutch_torque_mean) < 0
@@ -273,7 +274,7 @@ def test_sign_conventions_coast(vehicle):
 def test_drag_moves_unloaded_mesh_to_drive_side(vehicle):
     """(d_M5)_3 grows with the unloaded-gear drag and is zero without it (balanced case)."""
     case = vehicle.case("B", "wot")
-    inp = crit.criterion_inputs(case)
+    inp = dcrit.criterion_inputs(case)
     base = dict(inp.values)
     t_du = base["T_Du"]
     ru = case.driveline.unloaded_ratio
@@ -287,19 +288,19 @@ def test_drag_moves_unloaded_mesh_to_drive_side(vehicle):
 def test_effective_clutch_stiffness_defaults(vehicle):
     """Stage of the mean clutch torque (hand-computed stage end torques in the comments)."""
     # A: stage 3 ends at 0.30 rad with 0.505 + 6.80 + 83.4 = 90.7 N m < 168.9 -> k_4
-    assert crit.effective_clutch_stiffness(vehicle.case("A", "wot"))[0] == 1838.0
+    assert dcrit.effective_clutch_stiffness(vehicle.case("A", "wot"))[0] == 1838.0
     # B: pre-load 7.65 + 500.2 * 0.236 = 125.7 N m < 168.9 -> k_2
-    assert crit.effective_clutch_stiffness(vehicle.case("B", "wot"))[0] == 854.3
+    assert dcrit.effective_clutch_stiffness(vehicle.case("B", "wot"))[0] == 854.3
     # C: 28.1-stage ends at 0.26 rad with 5.2 N m -> k_4
-    assert crit.effective_clutch_stiffness(vehicle.case("C", "wot"))[0] == 567.7
+    assert dcrit.effective_clutch_stiffness(vehicle.case("C", "wot"))[0] == 567.7
     # A coast: -134.9 N m at -0.15 rad, the mean clutch torque is beyond -> the stopper
-    k, source = crit.effective_clutch_stiffness(vehicle.case("A", "coast"))
+    k, source = dcrit.effective_clutch_stiffness(vehicle.case("A", "coast"))
     assert k == 7352.0 and "clutch A" in source
 
 
 def test_wot_impact_types_agree_with_paper_table_4(vehicle):
     """At WOT 1800 r/min the paper finds double-sided impacts for A, none for B and C."""
-    got = {c: bool(crit.evaluate_criterion(crit.criterion_inputs(vehicle.case(c, "wot"))).rattle) for c in "ABC"}
+    got = {c: bool(crit.evaluate_criterion(dcrit.criterion_inputs(vehicle.case(c, "wot"))).rattle) for c in "ABC"}
     assert got == {"A": True, "B": False, "C": False}
 
 
@@ -310,7 +311,7 @@ def test_modal_damping_matches_direct_solve(vehicle):
     """Damped response vs the relative system G^-1 d'' + C d' + D d = ... with hbtool.eom's
     modal damping matrix (an independent implementation)."""
     case = vehicle.case("A", "wot")
-    inp = crit.criterion_inputs(case)
+    inp = dcrit.criterion_inputs(case)
     kstar, tm5, b, m5, k5, p5 = numeric_reduction(case, 1838.0)
     g = p5 @ np.linalg.inv(m5) @ p5.T
     mr = np.linalg.inv(g)
@@ -328,7 +329,7 @@ def test_modal_damping_matches_direct_solve(vehicle):
 def test_multi_harmonic_extremes_against_dense_sampling(vehicle):
     case = vehicle.case("A", "wot", 2600)
     opt = crit.CriterionOptions(harmonics=3, samples=512)
-    res = crit.evaluate_criterion(crit.criterion_inputs(case), opt)
+    res = crit.evaluate_criterion(dcrit.criterion_inputs(case), opt)
     c = res.d_alt[:, 2]
     theta = np.linspace(0, 2 * np.pi, 200001)
     x = sum((c[k] * np.exp(1j * (k + 1) * theta)).real for k in range(3))
@@ -359,33 +360,33 @@ def test_drag_ratio_boundary_known_case(vehicle):
     w = case.operating.firing_omega
     amp = abs(np.linalg.solve(k5 - w**2 * m5, np.eye(5)[0] * case.torque.complex_amplitudes()[0]) @ p5[2])
     expected = (amp - d0) / (d1 - d0)
-    ds = crit.criterion_study(case, "drag_ratio", 0.0, 60.0, points=101)
-    assert crit.study_summary(ds)["boundaries"] == pytest.approx([expected], rel=1e-9)
-    s = crit.study_summary(ds)
+    ds = dcrit.criterion_study(case, "drag_ratio", 0.0, 60.0, points=101)
+    assert dcrit.study_summary(ds)["boundaries"] == pytest.approx([expected], rel=1e-9)
+    s = dcrit.study_summary(ds)
     assert s["rattle"] == [{"from": 0.0, "to": pytest.approx(expected, rel=1e-9)}]
 
 
 def test_boundaries_found_on_a_coarse_grid(vehicle):
     """A resonance between grid points (all three grid margins positive) is still resolved."""
     case = vehicle.case("A", "wot")
-    fine = crit.study_summary(crit.criterion_study(case, "rpm", 600.0, 6000.0, points=4001))["boundaries"]
-    ds = crit.criterion_study(case, "rpm", 600.0, 6000.0, points=3)
+    fine = dcrit.study_summary(dcrit.criterion_study(case, "rpm", 600.0, 6000.0, points=4001))["boundaries"]
+    ds = dcrit.criterion_study(case, "rpm", 600.0, 6000.0, points=3)
     assert np.all(ds["margin"].values > 0)
-    coarse = crit.study_summary(ds)["boundaries"]
+    coarse = dcrit.study_summary(ds)["boundaries"]
     assert len(fine) == 2
     np.testing.assert_allclose(coarse, fine, rtol=1e-10)
 
 
-@pytest.mark.parametrize("parameter", list(crit.STUDY_RANGES))
+@pytest.mark.parametrize("parameter", list(dcrit.STUDY_RANGES))
 def test_margin_changes_sign_at_each_boundary(vehicle, parameter):
     case = vehicle.case("A", "wot", 1800)
-    lo, hi = crit.STUDY_RANGES[parameter]
-    ds = crit.criterion_study(case, parameter, lo, hi, points=401)
-    bounds = crit.study_summary(ds)["boundaries"]
+    lo, hi = dcrit.STUDY_RANGES[parameter]
+    ds = dcrit.criterion_study(case, parameter, lo, hi, points=401)
+    bounds = dcrit.study_summary(ds)["boundaries"]
     assert bounds, "the study ranges are chosen to contain a boundary"
     for bnd in bounds:
         near = np.array([bnd * (1 - 1e-6), bnd, bnd * (1 + 1e-6)])
-        res = crit.evaluate_criterion(crit.with_parameter(crit.criterion_inputs(case), parameter, near))
+        res = crit.evaluate_criterion(crit.with_parameter(dcrit.criterion_inputs(case), parameter, near))
         amp = float(res.d53_max[1] - res.d53_mean[1])
         assert abs(res.margin[1]) <= 1e-8 * amp
         assert res.rattle[0] != res.rattle[2]
@@ -397,7 +398,7 @@ def test_margin_changes_sign_at_each_boundary(vehicle, parameter):
 def test_study_dataset_attrs_and_netcdf(vehicle, tmp_path):
     case = vehicle.case("B", "wot")
     for lo, hi in ((1000.0, 1500.0), (600.0, 6000.0)):  # without and with boundaries
-        ds = crit.criterion_study(case, "rpm", lo, hi, points=51)
+        ds = dcrit.criterion_study(case, "rpm", lo, hi, points=51)
         for name in ("d53_mean", "d53_max", "d53_min", "margin", "rpm"):
             assert ds[name].attrs["units"] and ds[name].attrs["long_name"]
         assert ds.attrs["clutch_stiffness_N_m_per_rad"] == 854.3
@@ -405,13 +406,13 @@ def test_study_dataset_attrs_and_netcdf(vehicle, tmp_path):
         import xarray as xr
 
         back = xr.open_dataset(tmp_path / "s.nc")
-        assert crit.study_summary(back)["boundaries"] == pytest.approx(crit.study_summary(ds)["boundaries"])
+        assert dcrit.study_summary(back)["boundaries"] == pytest.approx(dcrit.study_summary(ds)["boundaries"])
         back.close()
 
 
 def test_time_history_matches_criterion(vehicle):
     case = vehicle.case("A", "wot")
-    h = crit.criterion_time_history(case, "clutch_stiffness", 500.0, samples=4001, periods=1.0)
+    h = dcrit.criterion_time_history(case, "clutch_stiffness", 500.0, samples=4001, periods=1.0)
     assert h["d53"].max() == pytest.approx(h.attrs["d53_max_m"], rel=1e-9)
     assert h["d53"].min() == pytest.approx(h.attrs["d53_min_m"], rel=1e-9)
     assert h.attrs["rattle"] == 0 and h.attrs["margin_m"] > 0
@@ -422,8 +423,8 @@ def test_plots_write(vehicle, tmp_path):
     from hbtool.plots.criterion import criterion_figure
 
     case = vehicle.case("A", "wot")
-    ds = crit.criterion_study(case, "drag_ratio", 0.0, 60.0, points=51)
-    hist = [crit.criterion_time_history(case, "drag_ratio", v) for v in crit.default_time_history_values(ds)]
+    ds = dcrit.criterion_study(case, "drag_ratio", 0.0, 60.0, points=51)
+    hist = [dcrit.criterion_time_history(case, "drag_ratio", v) for v in dcrit.default_time_history_values(ds)]
     p = save_figure(criterion_figure(ds, hist, reference=1.0), tmp_path / "c.png")
     assert p.stat().st_size > 10_000
 
@@ -434,21 +435,21 @@ def test_plots_write(vehicle, tmp_path):
 def test_bad_input_raises(vehicle):
     case = vehicle.case("A", "wot")
     with pytest.raises(ModelError, match="LO < HI"):
-        crit.criterion_study(case, "rpm", 3000.0, 3000.0)
+        dcrit.criterion_study(case, "rpm", 3000.0, 3000.0)
     with pytest.raises(ModelError, match="unknown criterion parameter 'speed'"):
-        crit.criterion_study(case, "speed", 1.0, 2.0)
+        dcrit.criterion_study(case, "speed", 1.0, 2.0)
     with pytest.raises(ModelError, match="drag_ratio"):
-        crit.criterion_study(case, "drag_ratio", -1.0, 2.0)
+        dcrit.criterion_study(case, "drag_ratio", -1.0, 2.0)
     with pytest.raises(ModelError, match="unloaded_inertia_ratio multiple must be > 0"):
-        crit.criterion_study(case, "unloaded_inertia_ratio", -0.5, 2.0)
+        dcrit.criterion_study(case, "unloaded_inertia_ratio", -0.5, 2.0)
     with pytest.raises(ModelError, match="flywheel_inertia_ratio multiple must be > 0"):
-        crit.criterion_study(case, "flywheel_inertia_ratio", 0.0, 2.0)
+        dcrit.criterion_study(case, "flywheel_inertia_ratio", 0.0, 2.0)
     with pytest.raises(ModelError, match="clutch stiffness"):
-        crit.criterion_inputs(case, clutch_stiffness=-5.0)
+        dcrit.criterion_inputs(case, clutch_stiffness=-5.0)
     with pytest.raises(ModelError, match="harmonics"):
         crit.CriterionOptions(harmonics=0)
     with pytest.raises(ModelError, match="harmonics requested"):
-        crit.evaluate_criterion(crit.criterion_inputs(case), crit.CriterionOptions(harmonics=9))
+        crit.evaluate_criterion(dcrit.criterion_inputs(case), crit.CriterionOptions(harmonics=9))
 
 
 @pytest.mark.parametrize(

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
+from hbtool.driveline.linear import driveline_mobility, driveline_modes
 from hbtool.eom.damping import undamped_modes
 from hbtool.eom.driveline import damping_matrix, mass_matrix, rigid_body_mode, stiffness_matrix
-from hbtool.solvers.linear import driveline_mobility, driveline_modes, modal_analysis, receptance
+from hbtool.solvers.linear import modal_analysis, receptance
 
 
 def test_published_natural_frequencies(vehicle):

@@ -32,9 +32,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.criterion import STUDY_RANGES, criterion_inputs, criterion_study
 from hbtool.driveline.hb import solve_case  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
-from hbtool.solvers.criterion import STUDY_RANGES, criterion_inputs, criterion_study, evaluate_criterion, with_parameter  # noqa: E402
+from hbtool.solvers.criterion.evaluation import evaluate_criterion, with_parameter  # noqa: E402
 from hbtool.solvers.metrics import contact_metrics
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 

@@ -30,7 +30,7 @@ def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
     (5, [7.6, 60.6, 272.8, 1846.5, 4487.1], 'Hz')
     """
     from hbtool.config import vehicle_from_config
-    from hbtool.solvers.linear import driveline_modes
+    from hbtool.driveline.linear import driveline_modes
 
     if fail:
         raise RuntimeError("failing on purpose")

@@ -79,16 +79,15 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hbtool.exceptions import ModelError
-    from hbtool.solvers.criterion import (
-        CriterionOptions,
-        check_parameter,
+    from hbtool.driveline.criterion import (
         criterion_study,
         criterion_time_history,
         default_time_history_values,
         study_reference,
         study_summary,
     )
+    from hbtool.exceptions import ModelError
+    from hbtool.solvers.criterion.evaluation import CriterionOptions, check_parameter
 
     t0 = time.perf_counter()
     check_parameter(args.vary, [])

@@ -23,8 +23,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from hbtool.driveline.linear import driveline_mobility, driveline_modes
     from hbtool.exceptions import ModelError
-    from hbtool.solvers.linear import driveline_mobility, driveline_modes
 
     lo, hi = parse_range(args.range, "--range")
     if lo <= 0:

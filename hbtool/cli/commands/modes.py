@@ -19,7 +19,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hbtool.solvers.linear import driveline_modes
+    from hbtool.driveline.linear import driveline_modes
 
     v = load_vehicle_from_args(args)
     res = driveline_modes(v.driveline, v.damping)
