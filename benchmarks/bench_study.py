@@ -22,8 +22,8 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
-from hbtool.analysis.designs import load_study  # noqa: E402
-from hbtool.study import run_design_study  # noqa: E402
+from hbtool.study.run import run_design_study  # noqa: E402
+from hbtool.study.spec import load_study  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "results" / "study.md"
@@ -80,7 +80,7 @@ def main() -> None:
         "Ranking (best five, local run):",
         "",
     ]
-    from hbtool.analysis.designs import ranking_markdown
+    from hbtool.study.ranking import ranking_markdown
 
     lines += ranking_markdown(local.ranking[:5], study.conditions).splitlines()
     OUT.parent.mkdir(parents=True, exist_ok=True)

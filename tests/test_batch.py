@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from hbtool.analysis.batch import Task, combine, run_batch
-from hbtool.analysis.tasks import modes_task
 from hbtool.config import apply_override, default_config
+from hbtool.study.batch import Task, combine, run_batch
+from hbtool.study.tasks import modes_task
 
 
 def variant_tasks(n=4, failing=()):

@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from hbtool.analysis.designs import _free_length, default_study, load_study, parse_study, ranking
 from hbtool.exceptions import ConfigError
+from hbtool.study.ranking import _free_length, ranking
+from hbtool.study.spec import default_study, load_study, parse_study
 
 DATA = Path(__file__).parent / "data"
 
@@ -86,7 +87,7 @@ def test_free_length_counts_only_intervals_rattle_free_on_both_meshes():
 
 @pytest.fixture(scope="module")
 def tiny_local(tmp_path_factory):
-    from hbtool.study import run_design_study
+    from hbtool.study.run import run_design_study
 
     out = tmp_path_factory.mktemp("tiny_local")
     return out, run_design_study(load_study(DATA / "tiny_study.toml"), out, workers=1)
@@ -114,7 +115,7 @@ def test_study_combines_cases_and_ranks_them(tiny_local):
 
 def test_study_on_a_local_dask_cluster_gives_the_local_results(tiny_local, tmp_path):
     distributed = pytest.importorskip("dask.distributed")
-    from hbtool.study import run_design_study
+    from hbtool.study.run import run_design_study
 
     _, local = tiny_local
     with distributed.Client(processes=False, n_workers=1, threads_per_worker=2, dashboard_address=None) as client:

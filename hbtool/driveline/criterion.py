@@ -220,7 +220,7 @@ def criterion_study(
     xarray.Dataset
         Along the parameter: ``d53_mean`` (d_M53t), ``d53_max``, ``d53_min``, ``d53_alt``
         (half the peak-to-peak of the alternating part), ``margin``, ``rattle`` (1/0); attrs:
-        the boundaries, the rattle / no-rattle intervals (as ``"a:b"`` strings), b/2, the
+        the boundaries, the rattle / no-rattle intervals (JSON lists of ``{"from", "to"}``), b/2, the
         clutch stiffness and its source, and the options.
 
     Examples

@@ -15,7 +15,7 @@ def design_comparison_plot(ds):
     Parameters
     ----------
     ds : xarray.Dataset
-        A study dataset (:func:`hbtool.analysis.designs.study_dataset`).
+        A study dataset (:func:`hbtool.study.ranking.study_dataset`).
 
     Returns
     -------

@@ -32,10 +32,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hbtool.analysis.designs import default_study, load_study
     from hbtool.config import load_config
     from hbtool.exceptions import ModelError
-    from hbtool.study import run_study
+    from hbtool.study.run import run_study
+    from hbtool.study.spec import default_study, load_study
 
     if args.workers is not None and args.workers < 1:
         raise ModelError(f"--workers must be >= 1, got {args.workers}")

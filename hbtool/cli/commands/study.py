@@ -32,9 +32,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from hbtool.analysis.designs import load_study
     from hbtool.exceptions import ModelError
-    from hbtool.study import run_design_study
+    from hbtool.study.run import run_design_study
+    from hbtool.study.spec import load_study
 
     study = load_study(args.file)
     if args.workers is not None and args.workers < 1:

@@ -1,4 +1,4 @@
-"""Module-level task functions for :mod:`hbtool.analysis.batch` (picklable by reference).
+"""Module-level task functions for :mod:`hbtool.study.batch` (picklable by reference).
 
 Each takes a configuration dictionary (so that the case's full description is its cache key)
 and returns an xarray Dataset.
@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 import xarray as xr
+
+from hbtool.study.batch import Task
+from hbtool.study.spec import SWEEP_KEYS, Study
 
 
 def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
@@ -23,7 +26,7 @@ def modes_task(config: dict, fail: bool = False) -> xr.Dataset:
     Examples
     --------
     >>> import numpy as np
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> ds = modes_task(default_config())
     >>> ds.sizes["mode"], np.round(ds["natural_frequency"].values, 1).tolist(), ds["natural_frequency"].attrs["units"]
@@ -74,7 +77,7 @@ def sweep_task(
 
     Examples
     --------
-    >>> from hbtool.analysis.tasks import sweep_task
+    >>> from hbtool.study.tasks import sweep_task
     >>> from hbtool.config import default_config
     >>> # a short, coarse sweep (H = 12, no convergence check in H) of clutch B under WOT
     >>> ds = sweep_task(default_config(), "B", "wot", 1800.0, 1850.0,
@@ -84,9 +87,9 @@ def sweep_task(
     >>> round(float(ds["rpm"].min()), 6), round(float(ds["rpm"].max()), 6), int(ds["impact"].max())   # no impacts
     (1800.0, 1850.0, 0)
     """
-    from hbtool.analysis.designs import sweep_options
     from hbtool.analysis.sweep import sweep_case
     from hbtool.config import vehicle_from_config
+    from hbtool.study.spec import sweep_options
 
     case = vehicle_from_config(config).case(clutch, condition, float(rpm_start))
     res = sweep_case(
@@ -97,3 +100,38 @@ def sweep_task(
         labels={"clutch": clutch, "condition": condition, **(labels or {})},
     )
     return res.dataset
+
+
+def study_tasks(study: Study) -> list[Task]:
+    """One batch task per case; the key is the case's full configuration and sweep options.
+
+    Examples
+    --------
+    >>> from hbtool.study.spec import parse_study
+    >>> from hbtool.study.tasks import study_tasks
+    >>> s = parse_study({"variant": [{"name": "A", "clutch": "A"}, {"name": "B", "clutch": "B"}]})
+    >>> tasks = study_tasks(s)
+    >>> [t.name for t in tasks], len({t.key for t in tasks}), tasks[0].kwargs["options"]["harmonics"]
+    (['A/wot', 'A/coast', 'B/wot', 'B/coast'], 4, 128)
+    """
+    from hbtool.study.tasks import sweep_task
+
+    # every option spelled out (defaults included), so that the key changes with them
+    opt = study.sweep_options()
+    options = {k: getattr(opt, k) for k in SWEEP_KEYS}
+    return [
+        Task(
+            c.name,
+            sweep_task,
+            {
+                "config": c.config,
+                "clutch": c.clutch,
+                "condition": c.condition,
+                "rpm_start": study.rpm[0],
+                "rpm_end": study.rpm[1],
+                "options": options,
+                "labels": {"variant": c.variant},
+            },
+        )
+        for c in study.cases
+    ]

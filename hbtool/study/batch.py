@@ -37,7 +37,7 @@ def case_key(description: Any) -> str:
 
     Examples
     --------
-    >>> from hbtool.analysis.batch import case_key
+    >>> from hbtool.study.batch import case_key
     >>> key = case_key({"clutch": "A", "rpm": 1800.0})
     >>> len(key), key == case_key({"rpm": 1800.0, "clutch": "A"}), key == case_key({"clutch": "B", "rpm": 1800.0})
     (16, True, False)
@@ -63,11 +63,11 @@ class Task:
 
     Examples
     --------
-    >>> from hbtool.analysis.batch import Task, case_key
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.batch import Task, case_key
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> task = Task("base", modes_task, {"config": default_config()})
-    >>> task.name, task.key == case_key(["base", "hbtool.analysis.tasks.modes_task", task.kwargs])
+    >>> task.name, task.key == case_key(["base", "hbtool.study.tasks.modes_task", task.kwargs])
     ('base', True)
     >>> Task("mine", modes_task, key="my-key").key
     'my-key'
@@ -103,8 +103,8 @@ class TaskResult:
     Examples
     --------
     >>> import tempfile
-    >>> from hbtool.analysis.batch import Task, run_batch
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.batch import Task, run_batch
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> with tempfile.TemporaryDirectory() as tmp:
     ...     res, = run_batch([Task("broken", modes_task, {"config": default_config(), "fail": True})],
@@ -141,8 +141,8 @@ def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset |
 
     Examples
     --------
-    >>> from hbtool.analysis.batch import execute
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.batch import execute
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> ds, error, seconds = execute(modes_task, {"config": default_config()})
     >>> ds.sizes["mode"], error, seconds > 0
@@ -196,8 +196,8 @@ def run_batch(
     Examples
     --------
     >>> import os, tempfile
-    >>> from hbtool.analysis.batch import Task, run_batch
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.batch import Task, run_batch
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> cfg = default_config()
     >>> tasks = [Task("base", modes_task, {"config": cfg}), Task("broken", modes_task, {"config": cfg, "fail": True})]
@@ -290,8 +290,8 @@ def combine(results: Sequence[TaskResult], dim: str = "case") -> xr.Dataset:
     Examples
     --------
     >>> import numpy as np
-    >>> from hbtool.analysis.batch import Task, combine, run_batch
-    >>> from hbtool.analysis.tasks import modes_task
+    >>> from hbtool.study.batch import Task, combine, run_batch
+    >>> from hbtool.study.tasks import modes_task
     >>> from hbtool.config import default_config
     >>> cfg = default_config()
     >>> results = run_batch([Task("base", modes_task, {"config": cfg}),
