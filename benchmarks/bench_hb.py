@@ -32,7 +32,7 @@ from pathlib import Path  # noqa: E402
 from hbtool.analysis.sweep import SweepOptions, sweep_law_width, sweep_system  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.driveline.hb import DRIVELINE_LEVELS, solve_case  # noqa: E402
-from hbtool.driveline.metrics import orbit_mesh_metrics, steady_state_metrics  # noqa: E402
+from hbtool.driveline.metrics import orbit_mesh_metrics, window_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic  # noqa: E402
 from hbtool.solvers.hb.residual import HBProblem  # noqa: E402
@@ -53,10 +53,10 @@ def continuation_step(case, model, levels, tm) -> tuple:
     the start orbit against the time domain, points, wall time [s], status)."""
     opt = SweepOptions()
     h = int(opt.harmonics)
-    lv = next((r for r in levels if r["success"] and r["harmonics"] == h and r.get("subharmonic", 1) == 1), None)
+    lv = next((r for r in levels if r.success and r.harmonics == h and r.result.subharmonic == 1), None)
     if lv is None or not tm:
         return (h, "-", "-", "-", "-", "-", "-", "-", "-", "-", "no T-periodic solution at this H")
-    width = sweep_law_width(model, opt, lv["coefficients"])
+    width = sweep_law_width(model, opt, lv.result.coefficients)
     sysw = sweep_system(model, opt, width)
     rpm0 = float(case.operating.rpm)
     om0 = model.firing_omega
@@ -65,7 +65,7 @@ def continuation_step(case, model, levels, tm) -> tuple:
         om0,
         harmonics=h,
         samples=opt.time_samples,
-        initial=lv["coefficients"],
+        initial=lv.result.coefficients,
         tol=opt.continuation.newton_tol,
         jacobian="auto",
     )
@@ -116,15 +116,15 @@ def main(cases) -> None:
         model = driveline_model(case)
         # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
         td = simulate_steady_state(model.system, model.firing_omega, max_periods=2400)
-        tm = steady_state_metrics(model.system, td)
+        tm = window_metrics(model.system, td)
         cold = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         sol = cold.solution
         # H chosen per output: the smallest solved level that meets the issue's accuracy
         # (P-P deflections within 2 %, accelerations within 10 % of the time domain, same
         # impact types); the warm start runs at that H
         pick = None
-        for lv in sorted((r for r in cold.levels if r["success"] and r["metrics"]), key=lambda r: r["harmonics"]):
-            m = lv["metrics"]
+        for lv in sorted((r for r in cold.levels if r.success and r.outputs), key=lambda r: r.harmonics):
+            m = lv.outputs
             if tm and all(
                 m[k]["impact"] == tm[k]["impact"]
                 and abs(m[k]["pp_disp"] / tm[k]["pp_disp"] - 1) < 0.02
@@ -140,21 +140,21 @@ def main(cases) -> None:
             # time of the failed attempt is included)
             t0 = time.perf_counter()
             for lv in sorted(
-                (r for r in cold.levels if r["success"] and r["harmonics"] >= pick["harmonics"]),
-                key=lambda r: r["harmonics"],
+                (r for r in cold.levels if r.success and r.harmonics >= pick.harmonics),
+                key=lambda r: r.harmonics,
             ):
                 warm = solve_case(
                     case.at_rpm(1.01 * case.operating.rpm),
-                    harmonics=lv["harmonics"],
-                    initial=lv["coefficients"],
+                    harmonics=lv.harmonics,
+                    initial=lv.result.coefficients,
                     initial_omega=model.firing_omega,
-                    subharmonic=lv.get("subharmonic", 1),
+                    subharmonic=lv.result.subharmonic,
                 )
                 if warm.solution.success:
-                    warm_ok, h_warm = True, lv["harmonics"]
+                    warm_ok, h_warm = True, lv.harmonics
                     break
             t_warm = time.perf_counter() - t0
-        hm = pick["metrics"] if pick is not None else cold.metrics
+        hm = pick.outputs if pick is not None else cold.metrics
         acc = ("-",) * 4
         if tm and hm:
             acc = tuple(err(hm[k][q], tm[k][q]) for q in ("pp_disp", "pp_accel") for k in ("engaged", "unloaded"))
@@ -162,9 +162,9 @@ def main(cases) -> None:
             "-"
             if pick is None
             else (
-                f"{pick['harmonics']}"
-                if h_warm in (None, pick["harmonics"])
-                else f"{pick['harmonics']} (warm at {h_warm})"
+                f"{pick.harmonics}"
+                if h_warm in (None, pick.harmonics)
+                else f"{pick.harmonics} (warm at {h_warm})"
             )
         )
         rows.append(

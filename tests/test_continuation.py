@@ -29,7 +29,7 @@ def circle(x, lam):
 
 def test_passes_both_folds_of_an_s_curve_and_locates_them():
     res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, ContinuationOptions(locate_tol=1e-7))
-    assert res.success and res.status == 0
+    assert res.success and res.status == "complete"
     assert res.lam[-1] == pytest.approx(1.0, abs=1e-12)
     folds = [p for p in res.special_points if p.kind == "fold"]
     assert len(folds) == 2
@@ -55,7 +55,7 @@ def test_leaving_the_bounds_stops_with_status_and_keeps_the_points():
     res = continue_branch(
         circle, np.array([math.sqrt(0.75)]), -0.5, 2.0, ContinuationOptions(lam_bounds=(-0.6, 2.0), max_steps=2000)
     )
-    assert not res.success and res.status == 2
+    assert not res.success and res.status == "out_of_bounds"
     assert "outside" in res.message
     assert res.lam.max() == pytest.approx(1.0, abs=1e-3)
     assert res.n_points > 10
@@ -64,7 +64,7 @@ def test_leaving_the_bounds_stops_with_status_and_keeps_the_points():
 
 def test_first_point_failure_is_reported_not_raised():
     res = continue_branch(circle, np.array([0.5]), 2.0, 3.0)  # no real solution
-    assert not res.success and res.status == -1 and res.n_points == 0
+    assert not res.success and res.status == "start_failed" and res.n_points == 0
     assert "did not converge" in res.message
 
 
@@ -80,16 +80,16 @@ def test_step_below_minimum_stops_with_a_message():
         return (r if lam < 0.5 else r * np.nan), jx, jl
 
     res = continue_branch(broken, np.array([1.0]), 0.0, 0.9, opts)
-    assert res.status == -2 and "ds_min" in res.message
+    assert res.status == "step_too_small" and "ds_min" in res.message
     assert res.lam.max() < 0.5 and res.n_points > 3
 
 
 def test_max_steps_and_callback_stop():
     res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, ContinuationOptions(max_steps=3))
-    assert res.status == 1 and res.n_points == 4
+    assert res.status == "max_steps" and res.n_points == 4
     seen = []
     res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, callback=lambda i, x, lam: seen.append(i) or i >= 2)
-    assert res.status == -4 and seen == [0, 1, 2]
+    assert res.status == "stopped" and seen == [0, 1, 2]
 
 
 def test_keyboard_interrupt_keeps_the_points():
@@ -98,7 +98,7 @@ def test_keyboard_interrupt_keeps_the_points():
             raise KeyboardInterrupt
 
     res = continue_branch(s_curve, np.array([-1.3]), -1.0, 1.0, callback=interrupted)
-    assert res.status == -3 and res.n_points == 4  # point 3 had converged before the interrupt
+    assert res.status == "interrupted" and res.n_points == 4  # point 3 had converged before the interrupt
 
 
 def test_monitor_sign_change_is_located():
@@ -131,7 +131,7 @@ def test_invalid_options(kw):
 
 def test_a_branch_that_keeps_turning_back_at_one_parameter_value_ends_with_status():
     """lam = 1e-7 sin(50 x): the branch folds back and forth within 1e-7 of lam = 0 and never
-    reaches lam_end; the run stops after STUCK_FOLDS folds in a row (status -6), keeping its
+    reaches lam_end; the run stops after STUCK_FOLDS folds in a row (status stuck), keeping its
     points, instead of using up max_steps."""
     from hbtool.solvers.continuation import STUCK_FOLDS
 
@@ -149,7 +149,7 @@ def test_a_branch_that_keeps_turning_back_at_one_parameter_value_ends_with_statu
         1.0,
         ContinuationOptions(ds=0.01, ds_max=0.02, max_steps=5000, lam_bounds=(-1.0, 1.0)),
     )
-    assert res.status == -6 and not res.success
+    assert res.status == "stuck" and not res.success
     assert "turning back" in res.message
     assert [p.kind for p in res.special_points][-STUCK_FOLDS:] == ["fold"] * STUCK_FOLDS
     assert res.lam.size > STUCK_FOLDS and np.abs(res.lam).max() <= 1.1e-7

@@ -128,7 +128,7 @@ def test_frc_convergence_control_in_h_when_the_problem_does_not_fix_it(duffing):
 
 
 def test_state_callback_stops_the_branch_where_the_solution_leaves_a_regime(duffing):
-    """The callback sees each point's unknowns; True ends the run (status -4) with the points kept."""
+    """The callback sees each point's unknowns; True ends the run (status stopped) with the points kept."""
     prob = HBProblem(duffing, 5)
     b = prob.basis
 
@@ -150,7 +150,7 @@ def test_state_callback_stops_the_branch_where_the_solution_leaves_a_regime(duff
         stability=False,
         state_callback=leave,
     )
-    assert br.status == -4 and "callback" in br.message
+    assert br.status == "stopped" and "callback" in br.message
     assert len(seen) == br.lam.size
     amps = [amplitude(prob.reduce(c)) for c in br.coefficients]
     assert amps[-1] > 1.0 and max(amps[:-1]) <= 1.0

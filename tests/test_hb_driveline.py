@@ -7,7 +7,7 @@ import pytest
 
 from hbtool.config import load_vehicle
 from hbtool.driveline.hb import hb_metrics, solve_case
-from hbtool.driveline.metrics import steady_state_metrics
+from hbtool.driveline.metrics import window_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.solvers.hb.residual import HBProblem
 
@@ -61,7 +61,7 @@ def test_no_impact_cases_match_the_time_domain_steady_state():
         case = load_vehicle().case(clutch, cond)
         model = driveline_model(case)
         td = simulate_steady_state(model.system, model.firing_omega)
-        tm = steady_state_metrics(model.system, td)
+        tm = window_metrics(model.system, td)
         res = solve_case(case, harmonics=128)
         assert res.solution.success
         hm = hb_metrics(res.solution)
@@ -73,19 +73,19 @@ def test_no_impact_cases_match_the_time_domain_steady_state():
 
 def test_a_followed_orbit_is_checked_at_twice_its_harmonics():
     """The convergence check the period-2 follow-up gets: a solve at 2H, recorded as a check."""
-    from hbtool.driveline.hb import _settled_at_double_h, hb_metrics
+    from hbtool.driveline.hb import check_at_double_h, hb_metrics
     from hbtool.solvers.hb.solve import solve_periodic
 
     case = load_vehicle().case("B", "wot", 1800.0)
     model = driveline_model(case)
-    hg = 0.5 * case.driveline.mesh.backlash
     sol = solve_periodic(model.system, model.firing_omega, harmonics=12, start="static")
     assert sol.success
-    recs: list = []
     # 12 -> 24 changes the P-P accelerations by more than 3 % (solve_case's docstring example)
-    assert not _settled_at_double_h(model.system, model.firing_omega, sol, hg, 5e-3, 3e-2, recs, {})
-    assert recs[-1]["harmonics"] == 24 and recs[-1]["check_only"] and recs[-1]["success"]
-    m, m2 = hb_metrics(sol), recs[-1]["metrics"]
-    worst = max(abs(m[k]["pp_accel"] / m2[k]["pp_accel"] - 1) for k in m)
-    assert worst > 3e-2
-    assert _settled_at_double_h(model.system, model.firing_omega, sol, hg, 1.0, 2 * worst, recs, {})
+    chk = check_at_double_h(sol, {"pp_disp": 5e-3, "pp_accel": 3e-2})
+    assert not chk.success and chk.status == "not_settled"
+    top = chk.levels[-1]
+    assert top.harmonics == 24 and top.role == "check" and top.success and chk.solution is sol
+    m, m2 = hb_metrics(sol), top.outputs
+    worst = max(abs(m2[k]["pp_accel"] / m[k]["pp_accel"] - 1) for k in m)
+    assert worst > 3e-2 and top.change == pytest.approx(worst, rel=1e-12)
+    assert check_at_double_h(sol, {"pp_disp": 1.0, "pp_accel": 2 * worst}).success

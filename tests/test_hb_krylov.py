@@ -65,7 +65,7 @@ def test_newton_krylov_finds_the_dense_newton_solution(monkeypatch):
     direct = solve_periodic(sysm, 1.1, linear_solver="direct", **kw)
     free = solve_periodic(sysm, 1.1, linear_solver="krylov", **kw)
     assert direct.success and free.success, (direct.message, free.message)
-    assert all("krylov" in st["stage"] for st in free.stages)
+    assert all("krylov" in st.label for st in free.stages)
     np.testing.assert_allclose(
         free.coefficients, direct.coefficients, rtol=0, atol=1e-8 * np.abs(direct.coefficients).max()
     )
@@ -76,16 +76,16 @@ def test_newton_krylov_records_gmres_work_and_auto_switches_by_size(monkeypatch)
     sysm = _system([_element_cases()["backlash_tanh"], CubicSpring(np.eye(4)[2], 0.2)])
     kw = dict(harmonics=9, samples=256, tol=1e-10)
     free = solve_periodic(sysm, 1.1, linear_solver="krylov", **kw)
-    assert free.success and all(st.get("gmres_iterations", 0) > 0 for st in free.stages)
-    from hbtool.solvers.hb import solve as solve_module
+    assert free.success and all(st.gmres_iterations > 0 for st in free.stages)
+    from hbtool.solvers.hb import homotopy as solve_module
 
     n = HBProblem(sysm, 9, 256).n_unknowns
     monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n)  # this problem is "large"
     auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
-    assert auto.success and all("krylov" in st["stage"] for st in auto.stages)
+    assert auto.success and all("krylov" in st.label for st in auto.stages)
     monkeypatch.setattr(solve_module, "KRYLOV_MIN_UNKNOWNS", n + 1)  # now it is not
     auto = solve_periodic(sysm, 1.1, linear_solver="auto", **kw)
-    assert auto.success and not any("krylov" in st["stage"] for st in auto.stages)
+    assert auto.success and not any("krylov" in st.label for st in auto.stages)
 
 
 def test_newton_krylov_takes_the_least_norm_step_on_a_free_mean_position():

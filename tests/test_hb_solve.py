@@ -14,7 +14,9 @@ from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.convergence import converge_harmonics
-from hbtool.solvers.hb.solve import RateScaled, homotopy_path, rate_scaled, solve_periodic
+from hbtool.solvers.hb.homotopy import homotopy_path
+from hbtool.solvers.hb.laws import RateScaled, rate_scaled
+from hbtool.solvers.hb.solve import solve_periodic
 
 
 def _sdof(c, k, element, f):
@@ -67,7 +69,7 @@ def test_failure_is_reported_not_raised():
     sol = solve_periodic(sysm, 1.2, harmonics=9, initial=np.array([[0.0, 3.0, 0.0]]), max_iter=1)
     assert not sol.success
     assert sol.status == "max_iterations" and sol.message
-    assert sol.stages and sol.stages[-1]["iterations"] == 1
+    assert sol.stages and sol.stages[-1].iterations == 1
 
 
 def test_bad_arguments_raise_model_error():
@@ -102,7 +104,7 @@ def test_convergence_control_reports_the_harmonics_it_needed():
         harmonics=(4, 8, 16, 32),
         initial=np.array([[0.0, 0.5, 0.0]]),
     )
-    assert res.converged, res.message
+    assert res.success and res.status == "settled", res.message
     assert res.solution.harmonics == res.harmonics_tried[-1]
     assert res.changes[-1] < 1e-3 and (len(res.changes) < 2 or not res.changes[-2] < 1e-3)
 

@@ -340,7 +340,7 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     def fails_at_16(system, omega, **kw):
         sol = real(system, omega, **kw)
         if kw.get("harmonics") == 16:
-            return replace(sol, success=False, status="forced_failure", message="H = 16 made to fail")
+            return replace(sol, status="failed", message="H = 16 made to fail")
         return sol
 
     monkeypatch.setattr(sweep_module, "solve_periodic", fails_at_16)
@@ -376,7 +376,7 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
         calls.append((lam_start, lam_end))
         if len(calls) == 1:
             br = real(param, x0, lam_start, 1730.0, *args, **kw)
-            return replace(br, result=replace(br.result, success=False, status=-2, message="made to stop"))
+            return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
         return real(param, x0, lam_start, lam_end, *args, **kw)
 
     monkeypatch.setattr(sweep_module, "continue_periodic", stops_at_1730_once)

@@ -193,7 +193,8 @@ def _cli(capsys, *argv):
 
 def test_cli_simulate_json_keys(capsys, tmp_path):
     # a short, loose run of clutch B at WOT (no impacts in the steady state): checks the
-    # interface, not the physics (too few periods to be periodic)
+    # interface, not the physics. Too few periods to be periodic: exit 1, and the metrics
+    # are labelled as those of the transient, not presented as the steady state
     code, out = _cli(
         capsys,
         "--clutch",
@@ -212,8 +213,9 @@ def test_cli_simulate_json_keys(capsys, tmp_path):
         "--out",
         str(tmp_path / "b.nc"),
     )
-    assert code == 0
+    assert code == 1
     data = json.loads(out.out)
+    assert data["status"] == "not_periodic" and data["window"] == "transient"
     assert ISSUE_KEYS <= set(data)
     assert set(data["engaged"]) == MESH_KEYS and set(data["unloaded"]) == MESH_KEYS
     assert data["clutch"] == "B" and data["condition"] == "wot" and data["rpm"] == 1800
@@ -241,13 +243,13 @@ def test_cli_bad_input_exit_3(capsys, argv, match):
 @pytest.mark.slow
 def test_clutch_b_wot_reaches_a_periodic_state_without_impacts():
     from hbtool.config import load_vehicle
-    from hbtool.driveline.metrics import steady_state_metrics
+    from hbtool.driveline.metrics import window_metrics
     from hbtool.eom.driveline import driveline_model
 
     model = driveline_model(load_vehicle().case("B", "wot"))
     res = td.simulate_steady_state(model.system, model.firing_omega)
     assert res.status == "periodic" and res.period_multiple == 1
-    m = steady_state_metrics(model.system, res)
+    m = window_metrics(model.system, res)
     assert m["engaged"]["impact"] == "none" and m["unloaded"]["impact"] == "none"  # paper, Table 4
     assert m["engaged"]["min_disp"] > 5e-5  # WOT: the engaged pair rests on its drive flank
 

@@ -3,7 +3,7 @@
 Writes ``validation/results/hb_vs_td.md``. Per case: the time-domain steady state
 (:func:`hbtool.solvers.timedomain.simulate_steady_state`, default settings: LSODA with the
 exact Jacobian, periodicity 1e-4), and HB from a cold start with convergence control in H
-(:func:`hbtool.solvers.hb.driveline.solve_case`, levels 32, 64, 128, 256; P-P deflections within
+(:func:`hbtool.driveline.hb.solve_case`, levels 32, 64, 128, 256; P-P deflections within
 0.5 % and P-P accelerations within 3 % between two levels, same impact types), validated by
 a 3-period time-domain run on the HB orbit. Both wall times are measured in this run.
 
@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.driveline.hb import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa: E402
-from hbtool.driveline.metrics import steady_state_metrics  # noqa: E402
+from hbtool.driveline.metrics import window_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.model.reference import TABLE4  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
@@ -50,7 +50,7 @@ def time_domain(case, label: str, cache: Path | None) -> dict:
     model = driveline_model(case)
     # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
     r = simulate_steady_state(model.system, model.firing_omega, max_periods=TD_MAX_PERIODS)
-    met = steady_state_metrics(model.system, r)
+    met = window_metrics(model.system, r)
     d = {
         "status": r.status,
         "success": r.success,
@@ -103,7 +103,7 @@ def tight_time_domain(case, label: str, cache: Path | None) -> dict:
         periodicity_tol=TIGHT_PERIODICITY,
         max_periods=TD_MAX_PERIODS,
     )
-    met = steady_state_metrics(model.system, r)
+    met = window_metrics(model.system, r)
     d = {
         "status": r.status,
         "success": r.success,
@@ -250,7 +250,7 @@ def main() -> None:
             )
             sub_notes.append(
                 f"- **{label}**, period-2 HB (nu = 2, H = {h2} of omega/2) from the last two periods of the "
-                f"time-domain window: Newton {s2.stages[-1]['status']} (residual {s2.residual:.1e}); "
+                f"time-domain window: Newton {s2.stages[-1].status} (residual {s2.residual:.1e}); "
                 f"guard: {s2.status} ({s2.message}); {txt}; {t2:.1f} s."
             )
         tt = tight.get("metrics", {})
@@ -273,11 +273,12 @@ def main() -> None:
             if any(abs(hm[k]["pp_accel"] / tt[k]["pp_accel"] - 1.0) > 0.10 for k in ("engaged", "unloaded")):
                 study_rows += [(label, *r) for r in h_study(case, sol, tight)]
         lv = "; ".join(
-            f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s" for r in hb.levels
+            f"H={r['harmonics']}: {r['status']} (start {r['start']}), {r['wall_time_s']:.1f} s"
+            for r in (lv.record() for lv in hb.levels)
         )
-        for r in hb.levels:
-            if r["metrics"] and tm:
-                lm = r["metrics"]
+        for r in (lv.record() for lv in hb.levels):
+            if r["outputs"] and tm:
+                lm = r["outputs"]
                 level_rows.append(
                     (
                         label,

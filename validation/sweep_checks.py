@@ -25,7 +25,7 @@ import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
 from hbtool.config import load_vehicle
-from hbtool.driveline.metrics import steady_state_metrics
+from hbtool.driveline.metrics import window_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.results.branch import IMPACT_NAMES
 from hbtool.solvers import timedomain as td
@@ -66,7 +66,7 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
     case = vehicle.case(clutch, cond).at_rpm(rpm)
     model = driveline_model(case)
     res = td.simulate_steady_state(model.system, model.firing_omega, max_periods=600, max_period_multiple=4)
-    met = steady_state_metrics(model.system, res)
+    met = window_metrics(model.system, res)
     out = {
         "rpm": rpm,
         "status": res.status,

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from hbtool.config import load_vehicle
-from hbtool.driveline.metrics import steady_state_metrics
+from hbtool.driveline.metrics import window_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.model.reference import TABLE4, TABLE4_CASES
 from hbtool.solvers import timedomain as td
@@ -182,8 +182,8 @@ def run_case(
         "n_jac": res.n_jac,
         "periodicity_errors": [float(e) for e in res.periodicity_errors],
     }
-    if res.success and res.t.size:
-        rec["metrics"] = steady_state_metrics(model.system, res)
+    if res.integrated and res.t.size:
+        rec["metrics"] = window_metrics(model.system, res)
         rec["d1_range"] = [float(res.q[0].min()), float(res.q[0].max())]
         rec["low_harmonic_pp_accel"] = low_harmonic_pp(res, LOW_HARMONICS)
         if figure is not None:

@@ -20,7 +20,7 @@ Method (what every result states in its attributes):
   continue_periodic`), kinks of the piecewise-smooth branch (contact onset) accepted.
 - **Bridging.** Where the step collapses (the exact contact law near grazing, or where
   impacts switch pattern) the sweep does not stop: the next speed a few r/min on is
-  solved directly from the last point (:func:`hbtool.solvers.hb.solve.solve_periodic`
+  solved directly from the last point (:func:`hbtool.solvers.hb.check.solve_periodic`
   with its smoothing homotopy and speed sub-stepping) and a new continuation segment
   starts there. The gap is recorded (``segment`` per point, ``gaps`` attribute); a fold
   inside a gap is not located.
@@ -54,10 +54,12 @@ from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
 from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.guess import warmup_guess
+from hbtool.solvers.hb.laws import rate_scaled
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb.solve import rate_scaled, solve_periodic
+from hbtool.solvers.hb.solve import solve_periodic
 from hbtool.solvers.stability import UNIT_CIRCLE_TOL
+from hbtool.status import Status
 
 #: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
 #: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
@@ -115,7 +117,7 @@ class SweepOptions:
     check_points : int
         Points re-solved at 2H for the convergence check in H (0: none).
     spot_checks : int
-        Time-domain spot checks: the short validator (:func:`hbtool.solvers.hb.solve.
+        Time-domain spot checks: the short validator (:func:`hbtool.solvers.hb.check.
         orbit_check`, ``spot_check_periods`` periods on the paper's laws, started on the HB
         orbit) at the middle of every rattle band of either pair and at this many points
         spread over the sweep (0: none).
@@ -713,7 +715,7 @@ def _trace(
         )
         if br.lam.size:
             acc.add_branch(br, law.width)
-        if br.status == -3:
+        if br.status == Status.INTERRUPTED:
             return "interrupted", f"interrupted at {acc.rpm[-1][-1]:.1f} r/min" if acc.rpm else "interrupted"
         if br.success:
             return "complete", "reached the end of the range"
@@ -726,7 +728,7 @@ def _trace(
             last_rpm, last_coef = float(br.lam[idx]), br.coefficients[idx]
         else:
             last_rpm, last_coef = rpm, coef
-        if on_smooth and br.status == -4:
+        if on_smooth and br.status == Status.STOPPED:
             # left the double-sided regime: back to the exact law by a Newton polish
             s = solve_periodic(exact.system, factor * last_rpm, harmonics=h, samples=n, initial=last_coef, tol=tol)
             if s.success:
@@ -817,7 +819,7 @@ def _trace(
                     acc.gaps.append((min(last_rpm, far), max(last_rpm, far)))
                 # a back-trace that reached the previous segment ends on its last point: not twice
                 acc.add_branch_reversed(back, law.width, skip_first=back.success)
-                if back.status == -3:
+                if back.status == Status.INTERRUPTED:
                     return "interrupted", f"interrupted at {rpm:.1f} r/min"
                 if time.perf_counter() >= deadline:
                     return out_of_time()
@@ -959,7 +961,7 @@ def _spot_indices(rpm: np.ndarray, impact: np.ndarray, spread: int) -> list[int]
 
 def _spot_checks(system, opt, rpm, coef, mets, factor) -> list[dict[str, Any]]:
     """Short time-domain runs on the paper's laws from the HB orbits of a few points."""
-    from hbtool.solvers.hb.solve import orbit_check
+    from hbtool.solvers.hb.check import orbit_check
 
     impact = np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], dtype=np.int8)
     out = []

@@ -134,21 +134,24 @@ def clutch_torque_range(system: MechanicalSystem, orb: Orbit) -> tuple[float, fl
     return float(np.min(torque)), float(np.max(torque))
 
 
-def steady_state_metrics(system: MechanicalSystem, result: TimeDomainResult) -> dict[str, dict[str, Any]]:
-    """:func:`mesh_metrics` of the steady window of a time-domain run (empty when the run
-    failed or has no window).
+def window_metrics(system: MechanicalSystem, result: TimeDomainResult) -> dict[str, dict[str, Any]]:
+    """:func:`mesh_metrics` of the window a time-domain run returned (empty when the
+    integration failed or left no window).
+
+    The window is the steady state when ``result.periodic``; otherwise it is the end of a
+    transient (``status="not_periodic"``) and its metrics must be labelled as such.
 
     Examples
     --------
     >>> from hbtool.config import load_vehicle
-    >>> from hbtool.driveline.metrics import steady_state_metrics
+    >>> from hbtool.driveline.metrics import window_metrics
     >>> from hbtool.eom.driveline import driveline_model
     >>> from hbtool.solvers.timedomain import simulate_steady_state
     >>> model = driveline_model(load_vehicle().case("B", "wot", 1800.0))
     >>> res = simulate_steady_state(model.system, model.firing_omega, max_periods=4)
-    >>> sorted(steady_state_metrics(model.system, res))
+    >>> sorted(window_metrics(model.system, res))
     ['engaged', 'unloaded']
     """
-    if not (result.success and result.t.size):
+    if not (result.integrated and result.t.size):
         return {}
     return mesh_metrics(system, result.q, result.qddot, result.window_periods, periodic=result.periodic)

@@ -73,7 +73,7 @@ def to_dataset(
     >>> q = np.cos(t)[None, :]
     >>> result = TimeDomainResult(
     ...     t=t, q=q, qdot=-np.sin(t)[None, :], qddot=-q, omega=1.0, period_multiple=1,
-    ...     periods_simulated=3, periodicity_errors=np.zeros(1), success=True, status="periodic",
+    ...     periods_simulated=3, periodicity_errors=np.zeros(1), status="periodic",
     ...     message="", wall_time_s=0.0, n_rhs=0, n_jac=0, dof_names=("x",), dof_units=("m",))
     >>> ds = to_dataset(result, label="demo", metrics={"engaged": {"pp_accel": 2.0, "impact": "none"}})
     >>> dict(ds.sizes), ds.attrs["case"], ds.attrs["period_multiple"]
@@ -111,7 +111,7 @@ def to_dataset(
     global_attrs = {
         "title": "hbtool time-domain steady state",
         "case": label,
-        "status": result.status,
+        "status": str(result.status),
         "success": np.int8(result.success),
         "message": result.message,
         "omega_rad_s": float(result.omega),

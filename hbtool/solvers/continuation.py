@@ -34,22 +34,24 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from hbtool.exceptions import ModelError
+from hbtool.status import Status
 
 Residual = Callable[[NDArray, float], tuple[NDArray, NDArray, NDArray]]
 
+#: The sentence that starts the message of each way a run can end.
 STATUS_MESSAGES = {
-    0: "reached the end of the parameter range",
-    1: "reached the maximum number of steps",
-    2: "left the parameter bounds",
-    -1: "the first point did not converge",
-    -2: "the step size fell below ds_min",
-    -3: "interrupted",
-    -4: "stopped by the callback",
-    -5: "the wall-time budget was used up",
-    -6: "the branch keeps turning back at one parameter value",
+    Status.COMPLETE: "reached the end of the parameter range",
+    Status.MAX_STEPS: "reached the maximum number of steps",
+    Status.OUT_OF_BOUNDS: "left the parameter bounds",
+    Status.START_FAILED: "the first point did not converge",
+    Status.STEP_TOO_SMALL: "the step size fell below ds_min",
+    Status.INTERRUPTED: "interrupted",
+    Status.STOPPED: "stopped by the callback",
+    Status.TIMEOUT: "the wall-time budget was used up",
+    Status.STUCK: "the branch keeps turning back at one parameter value",
 }
 
-#: A run ends with status -6 when this many special points in a row are folds located within
+#: A run ends with status ``stuck`` when this many special points in a row are folds located within
 #: :data:`STUCK_LAM` (relative) of each other: at a corner of a nearly nonsmooth branch the
 #: corrector can accept a kink at ds_min, the tangent flips, and the branch is traced back and
 #: forth over the same point (C-coast, exact contact law, from 1600 r/min down: 404 folds
@@ -201,10 +203,9 @@ class ContinuationResult:
 
     Attributes
     ----------
-    success : bool
-        True if the run reached the end of the range (status 0).
-    status : int
-        See :data:`STATUS_MESSAGES`.
+    status : Status
+        How the run ended (:data:`STATUS_MESSAGES`); ``success`` is True when it reached the
+        end of the range (``complete``).
     message : str
     x : ndarray, shape (n_points, n)
     lam : ndarray, shape (n_points,)
@@ -234,13 +235,12 @@ class ContinuationResult:
     >>> # R = x - lam: the straight branch x = lam
     >>> res = continue_branch(lambda x, l: (x - l, np.eye(1), -np.ones(1)), np.zeros(1), 0.0, 1.0)
     >>> res.success, res.status, res.message
-    (True, 0, 'reached the end of the parameter range')
+    (True, 'complete', 'reached the end of the parameter range')
     >>> res.n_points == res.lam.size, float(res.lam[-1]), bool(np.allclose(res.x[:, 0], res.lam))
     (True, 1.0, True)
     """
 
-    success: bool
-    status: int
+    status: Status
     message: str
     x: NDArray[np.float64]
     lam: NDArray[np.float64]
@@ -253,6 +253,14 @@ class ContinuationResult:
     n_rejected: int
     n_kinks: int
     wall_time_s: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def success(self) -> bool:
+        """True if the run reached the end of the range."""
+        return self.status.success
 
     @property
     def n_points(self) -> int:
@@ -413,12 +421,12 @@ def continue_branch(
         is located by bisection and reported as a special point of kind ``name``.
     callback : callable, optional
         ``callback(index, x, lam)`` after every accepted point; returning True stops the run
-        (status -4).
+        (status ``stopped``).
 
     Returns
     -------
     ContinuationResult
-        Never raises on numerical failure; KeyboardInterrupt ends the run with status -3
+        Never raises on numerical failure; KeyboardInterrupt ends the run with status ``interrupted``
         and the points traced so far.
 
     Examples
@@ -447,11 +455,10 @@ def continue_branch(
     n_rejected = 0
     n_kinks = 0
 
-    def finish(status: int, detail: str = "") -> ContinuationResult:
+    def finish(status: Status, detail: str = "") -> ContinuationResult:
         n = len(lams)
         msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
         return ContinuationResult(
-            success=status == 0,
             status=status,
             message=msg,
             x=np.array(xs).reshape(n, -1) if n else np.zeros((0, np.size(x0))),
@@ -470,7 +477,7 @@ def continue_branch(
     try:
         x, it, nr, ok = newton_fixed(fun, np.asarray(x0, float), lam_start, opt.newton_tol, 4 * opt.newton_max_iter)
         if not ok:
-            return finish(-1, f"residual {nr:.3e} after {it} Newton iterations at lam={lam_start:g}")
+            return finish(Status.START_FAILED, f"residual {nr:.3e} after {it} Newton iterations at lam={lam_start:g}")
         n = x.size
         _, jx, jl = fun(x, lam_start)
         prev = np.zeros(n + 1)
@@ -492,12 +499,12 @@ def continue_branch(
             return False
 
         if accept(x, lam_start, t, it, nr, det_sign, 0.0):
-            return finish(-4)
+            return finish(Status.STOPPED)
         lam = lam_start
         ds = opt.ds
         for _step in range(opt.max_steps):
             if time.perf_counter() - t_start > opt.max_wall_time:
-                return finish(-5, f"after {len(lams)} points at lam={lam:g}")
+                return finish(Status.TIMEOUT, f"after {len(lams)} points at lam={lam:g}")
             turn_rejected = math.inf  # turn of the last step rejected for its turn alone
             while True:
                 xp = x + ds * t[:n]
@@ -540,7 +547,7 @@ def continue_branch(
                         else f"corrector moved {corr:.2f} step lengths"
                     )
                     return finish(
-                        -2,
+                        Status.STEP_TOO_SMALL,
                         f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
                         "a looser newton_tol or more harmonics",
                     )
@@ -572,27 +579,27 @@ def continue_branch(
                         seg,
                     )
                     accept(xe, lam_end, te, ite, nre, de, seg)
-                    return finish(0)
+                    return finish(Status.COMPLETE)
             seg = math.sqrt(float((xn - x) @ (xn - x)) + (w * (ln - lam)) ** 2)
             _detect(fun, opt, specials, monitors, x, lam, t, det_sign, xn, ln, tn, det_n, len(lams) - 1, mon_vals, seg)
             stop = accept(xn, ln, tn, itn, nrn, det_n, seg)
             x, lam, t, det_sign = xn, ln, tn, det_n
             if stop:
-                return finish(-4)
+                return finish(Status.STOPPED)
             last = specials[-STUCK_FOLDS:]
             if len(last) == STUCK_FOLDS and all(p.kind == "fold" for p in last):
                 span = max(p.lam for p in last) - min(p.lam for p in last)
                 if span <= STUCK_LAM * max(1.0, abs(lam)):
-                    return finish(-6, f"{STUCK_FOLDS} folds in a row within {span:.1e} of lam={lam:g}")
+                    return finish(Status.STUCK, f"{STUCK_FOLDS} folds in a row within {span:.1e} of lam={lam:g}")
             if not lo - 1e-12 * max(1.0, abs(lo)) <= lam <= hi + 1e-12 * max(1.0, abs(hi)):
-                return finish(2, f"lam={lam:g} outside [{lo:g}, {hi:g}]")
+                return finish(Status.OUT_OF_BOUNDS, f"lam={lam:g} outside [{lo:g}, {hi:g}]")
             factor = opt.target_iterations / max(itn, 1)
             if turn > 0:
                 factor = min(factor, 0.5 * opt.max_turn / turn)
             ds = min(opt.ds_max, ds * min(opt.growth, max(0.5, factor)))
-        return finish(1, f"{opt.max_steps} steps, last lam={lam:g}")
+        return finish(Status.MAX_STEPS, f"{opt.max_steps} steps, last lam={lam:g}")
     except KeyboardInterrupt:
-        return finish(-3, f"after {len(lams)} points")
+        return finish(Status.INTERRUPTED, f"after {len(lams)} points")
 
 
 def _detect(fun, opt, specials, monitors, x0, l0, t0, d0, x1, l1, t1, d1, index, mon_vals, seg) -> None:

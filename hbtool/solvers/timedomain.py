@@ -39,9 +39,9 @@ from scipy.integrate import odeint, solve_ivp
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.metrics import contact_metrics, detect_period
+from hbtool.status import Status
 
 METHODS = ("odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF")
-STATUS_PERIODIC, STATUS_NOT_PERIODIC, STATUS_FAILED = "periodic", "not periodic", "failed"
 
 DEFAULT_RTOL = 1e-7
 DEFAULT_PERIODICITY_TOL = 1e-3
@@ -69,10 +69,11 @@ class TimeDomainResult:
         Excitation periods integrated in total.
     periodicity_errors : ndarray, shape (max_period_multiple,)
         Scaled period-to-period differences e_m at the end of the run.
-    success : bool
-        False only when the integration failed numerically.
-    status : str
-        ``"periodic"``, ``"not periodic"`` or ``"failed"``.
+    status : Status
+        ``periodic`` (``success``), ``not_periodic`` (no period within the budget: the window
+        is the end of a transient, not a steady state), ``failed`` (the integration failed
+        numerically: no window), or ``complete`` (a fixed-length run that was not asked to
+        be periodic, e.g. the window of :func:`validate_orbit`).
     message : str
     wall_time_s : float
     n_rhs, n_jac : int
@@ -105,8 +106,7 @@ class TimeDomainResult:
     period_multiple: int | None
     periods_simulated: int
     periodicity_errors: NDArray[np.float64]
-    success: bool
-    status: str
+    status: Status
     message: str
     wall_time_s: float
     n_rhs: int
@@ -115,6 +115,19 @@ class TimeDomainResult:
     dof_names: tuple[str, ...] = ()
     dof_units: tuple[str, ...] = ()
     error_history: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 0)))
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def success(self) -> bool:
+        """True for a periodic steady state (or a completed fixed-length run)."""
+        return self.status.success
+
+    @property
+    def integrated(self) -> bool:
+        """True when the integration succeeded, whether or not the response is periodic."""
+        return self.status != Status.FAILED
 
     @property
     def periodic(self) -> bool:
@@ -151,9 +164,9 @@ class OrbitValidation:
     window : TimeDomainResult
         The last simulated period (with q'' from the equation of motion).
     contact_metrics : dict
-        :func:`~hbtool.results.metrics.mesh_metrics` of the last period for every backlash
-        element of the system (keyed by element name), deflection z = w^T q.
-    success : bool
+        :func:`~hbtool.solvers.metrics.contact_metrics` of the last period (by element name).
+    status : Status
+        ``complete`` (``success``) or ``failed`` (the integration failed).
     message : str
 
     Examples
@@ -173,8 +186,13 @@ class OrbitValidation:
     max_drift: float
     window: TimeDomainResult
     contact_metrics: dict[str, dict[str, Any]]
-    success: bool
+    status: Status
     message: str
+
+    @property
+    def success(self) -> bool:
+        """True when the periods were integrated."""
+        return self.status.success
 
 
 # --------------------------------------------------------------------------- right-hand side
@@ -454,7 +472,7 @@ def _window(
     return q, qd, qdd
 
 
-def _result(system, rhs, t, y, omega, multiple, periods, errors, ok, status, message, wall, settings):
+def _result(system, rhs, t, y, omega, multiple, periods, errors, status, message, wall, settings):
     q, qd, qdd = _window(system, rhs, t, y, omega)
     return TimeDomainResult(
         t=t,
@@ -465,7 +483,6 @@ def _result(system, rhs, t, y, omega, multiple, periods, errors, ok, status, mes
         period_multiple=multiple,
         periods_simulated=int(periods),
         periodicity_errors=np.asarray(errors, dtype=float),
-        success=bool(ok),
         status=status,
         message=message,
         wall_time_s=float(wall),
@@ -525,7 +542,7 @@ def simulate_steady_state(
     -------
     TimeDomainResult
         Window: the last ``period_multiple`` periods when periodic, else the last
-        ``max_period_multiple`` periods. Numerical failure gives ``success=False`` and
+        ``max_period_multiple`` periods. Numerical failure gives
         ``status="failed"`` (never an exception); bad arguments raise ``ModelError``.
 
     Examples
@@ -545,133 +562,123 @@ def simulate_steady_state(
     start = time.perf_counter()
     omega = _check_positive("omega", omega)
     rtol, atol = _check_tolerances(rtol, atol)
-    periodicity_tol = _check_positive("periodicity_tol", periodicity_tol, 1.0)
-    max_periods = _check_int("max_periods", max_periods, 2)
-    mmax = _check_int("max_period_multiple", max_period_multiple, 1)
-    n_s = _check_int("samples_per_period", samples_per_period, 16)
-    chunk = _check_int("chunk_periods", chunk_periods, 1)
-    method = _check_method(method)
-    n = system.n_dof
-    qd_init = _state(system, "qdot0", qdot0)
-    q_init = static_solution(system) if q0 is None else _state(system, "q0", q0)
     settings = {
-        "method": method,
+        "method": _check_method(method),
         "rtol": rtol,
         "atol": atol,
-        "periodicity_tol": periodicity_tol,
-        "max_periods": max_periods,
-        "max_period_multiple": mmax,
-        "samples_per_period": n_s,
-        "chunk_periods": chunk,
+        "periodicity_tol": _check_positive("periodicity_tol", periodicity_tol, 1.0),
+        "max_periods": _check_int("max_periods", max_periods, 2),
+        "max_period_multiple": _check_int("max_period_multiple", max_period_multiple, 1),
+        "samples_per_period": _check_int("samples_per_period", samples_per_period, 16),
+        "chunk_periods": _check_int("chunk_periods", chunk_periods, 1),
         "start": "static solution" if q0 is None else "given state",
     }
-    rhs = _FirstOrder(system, omega)
-    scale = state_scale(system, omega)
-    atol_vec = atol * scale
-    period = 2.0 * math.pi / omega
-    dt = period / n_s
-    keep = (2 * mmax + chunk) * n_s  # samples needed to test every multiple at every boundary of a chunk
-    y = np.concatenate([q_init, qd_init])
-    buf = y[None, :]
-    t0 = 0.0
-    done = 0
-    errors = np.full(mmax, np.inf)
-    multiple: int | None = None
-    hist: list[NDArray] = []
-    while done < max_periods:
-        k = min(chunk, max_periods - done)
-        grid = t0 + dt * np.arange(k * n_s + 1)
-        ys, ok, msg = _integrate(rhs, grid, y, method, rtol, atol_vec, period / 4)
+    qd_init = _state(system, "qdot0", qdot0)
+    q_init = static_solution(system) if q0 is None else _state(system, "q0", q0)
+    run = _SteadyRun(system, omega, settings, np.concatenate([q_init, qd_init]))
+    while run.done < settings["max_periods"]:
+        found = run.advance()
+        if found is not None:
+            return run.result(*found, time.perf_counter() - start)
+    return run.result(*run.last_chance(), time.perf_counter() - start)
+
+
+class _SteadyRun:
+    """The state of :func:`simulate_steady_state`: chunks integrated so far, the last samples
+    kept for the periodicity test, and the test history."""
+
+    def __init__(self, system: MechanicalSystem, omega: float, settings: dict, y0: NDArray) -> None:
+        self.system, self.omega, self.settings = system, omega, settings
+        self.rhs = _FirstOrder(system, omega)
+        self.scale = state_scale(system, omega)
+        self.n_s, self.mmax = settings["samples_per_period"], settings["max_period_multiple"]
+        self.period = 2.0 * math.pi / omega
+        self.dt = self.period / self.n_s
+        # samples needed to test every multiple at every boundary of a chunk
+        self.keep = (2 * self.mmax + settings["chunk_periods"]) * self.n_s
+        self.y, self.buf, self.t0, self.done = y0, y0[None, :], 0.0, 0
+        self.errors = np.full(self.mmax, np.inf)
+        self.hist: list[NDArray] = []
+        self.beyond = 0  # periods integrated past the boundary where the period was found
+
+    def advance(self):
+        """Integrate one chunk and test periodicity at each of its period boundaries.
+
+        Returns None to go on, or the arguments of :meth:`result` (periodic or failed)."""
+        st, n_s = self.settings, self.n_s
+        k = min(st["chunk_periods"], st["max_periods"] - self.done)
+        grid = self.t0 + self.dt * np.arange(k * n_s + 1)
+        ys, ok, msg = _integrate(
+            self.rhs, grid, self.y, st["method"], st["rtol"], st["atol"] * self.scale, self.period / 4
+        )
         if not ok:
-            return _result(
-                system,
-                rhs,
-                np.zeros(0),
-                np.zeros((0, 2 * n)),
-                omega,
+            empty = (np.zeros(0), np.zeros((0, 2 * self.system.n_dof)))
+            return (
+                *empty,
                 None,
-                done,
-                errors,
-                False,
-                STATUS_FAILED,
-                f"integration failed after {done} periods ({method}): {msg}",
-                time.perf_counter() - start,
-                settings,
+                Status.FAILED,
+                f"integration failed after {self.done} periods ({st['method']}): {msg}",
             )
-        buf = np.vstack([buf, ys[1:]])[-(keep + 1) :]
-        y = ys[-1].copy()
-        t0 = grid[-1]
+        self.buf = np.vstack([self.buf, ys[1:]])[-(self.keep + 1) :]
+        self.y, self.t0 = ys[-1].copy(), grid[-1]
         # test at every period boundary of the chunk so the reported count is exact
         for j in range(1, k + 1):
-            end = buf.shape[0] - (k - j) * n_s
-            m_found, errs = detect_period(buf[:end].T, n_s, periodicity_tol, mmax, scale)
-            hist.append(errs)
-            if m_found is not None:
-                multiple, errors = m_found, errs
-                done += j
-                cut = buf[end - m_found * n_s - 1 : end - 1]  # [t_b - m T, t_b), t_b the boundary
-                t_w = t0 - (k - j) * period - m_found * period + dt * np.arange(m_found * n_s)
-                msg = f"periodic with {m_found} x T after {done} periods (e_{m_found} = {errs[m_found - 1]:.2e})"
+            end = self.buf.shape[0] - (k - j) * n_s
+            m, errs = detect_period(self.buf[:end].T, n_s, st["periodicity_tol"], self.mmax, self.scale)
+            self.hist.append(errs)
+            self.errors = errs
+            if m is not None:
+                self.done += j
+                cut = self.buf[end - m * n_s - 1 : end - 1]  # [t_b - m T, t_b), t_b the boundary
+                t_w = self.t0 - (k - j) * self.period - m * self.period + self.dt * np.arange(m * n_s)
+                msg = f"periodic with {m} x T after {self.done} periods (e_{m} = {errs[m - 1]:.2e})"
                 if j < k:
                     msg += f"; integrated {k - j} periods beyond"
-                res = _result(
-                    system,
-                    rhs,
-                    t_w,
-                    cut,
-                    omega,
-                    multiple,
-                    done + (k - j),
-                    errors,
-                    True,
-                    STATUS_PERIODIC,
-                    msg,
-                    time.perf_counter() - start,
-                    settings,
-                )
-                return _with_detected(res, done, hist)
-        errors = errs
-        done += k
-    # last chance: a weak subharmonic never separates clearly from its divisors
-    m_found, errors = detect_period(buf.T, n_s, periodicity_tol, mmax, scale, separation=1.0)
-    if m_found is not None:
-        t_w = t0 - m_found * period + dt * np.arange(m_found * n_s)
-        res = _result(
-            system,
-            rhs,
-            t_w,
-            buf[-m_found * n_s - 1 : -1],
-            omega,
-            m_found,
-            done,
-            errors,
-            True,
-            STATUS_PERIODIC,
-            f"periodic with {m_found} x T at the last period {done} (e_{m_found} = {errors[m_found - 1]:.2e}; "
-            f"its divisors never failed by the separation factor, a weak subharmonic)",
-            time.perf_counter() - start,
-            settings,
+                self.beyond = k - j
+                return t_w, cut, m, Status.PERIODIC, msg
+        self.done += k
+        return None
+
+    def last_chance(self):
+        """After the budget: a weak subharmonic never separates clearly from its divisors;
+        else the last periods, not periodic."""
+        st, n_s = self.settings, self.n_s
+        m, self.errors = detect_period(self.buf.T, n_s, st["periodicity_tol"], self.mmax, self.scale, separation=1.0)
+        if m is not None:
+            t_w = self.t0 - m * self.period + self.dt * np.arange(m * n_s)
+            msg = (
+                f"periodic with {m} x T at the last period {self.done} (e_{m} = {self.errors[m - 1]:.2e}; "
+                "its divisors never failed by the separation factor, a weak subharmonic)"
+            )
+            return t_w, self.buf[-m * n_s - 1 : -1], m, Status.PERIODIC, msg
+        w = min(self.mmax * n_s, self.buf.shape[0] - 1)
+        t_w = self.t0 - w * self.dt + self.dt * np.arange(w)
+        msg = (
+            f"not periodic with any multiple 1..{self.mmax} of T after {self.done} periods "
+            f"(e_1..e_{self.mmax} = {', '.join(f'{e:.1e}' for e in self.errors)}; "
+            f"tolerance {st['periodicity_tol']:.0e})"
         )
-        return _with_detected(res, done, hist)
-    w = min(mmax * n_s, buf.shape[0] - 1)
-    t_w = t0 - w * dt + dt * np.arange(w)
-    res = _result(
-        system,
-        rhs,
-        t_w,
-        buf[-w - 1 : -1],
-        omega,
-        None,
-        done,
-        errors,
-        True,
-        STATUS_NOT_PERIODIC,
-        f"not periodic with any multiple 1..{mmax} of T after {done} periods "
-        f"(e_1..e_{mmax} = {', '.join(f'{e:.1e}' for e in errors)}; tolerance {periodicity_tol:.0e})",
-        time.perf_counter() - start,
-        settings,
-    )
-    return _with_detected(res, None, hist)
+        return t_w, self.buf[-w - 1 : -1], None, Status.NOT_PERIODIC, msg
+
+    def result(self, t, y, multiple, status, message, wall) -> TimeDomainResult:
+        periods = self.done + self.beyond
+        res = _result(
+            self.system,
+            self.rhs,
+            t,
+            y,
+            self.omega,
+            multiple,
+            periods,
+            self.errors,
+            status,
+            message,
+            wall,
+            self.settings,
+        )
+        if status == Status.FAILED:
+            return res
+        return _with_detected(res, self.done if multiple is not None else None, self.hist)
 
 
 def refine_steady_state(
@@ -808,15 +815,8 @@ def validate_orbit(
         raise ModelError(f"period_multiple = {mult} exceeds the {periods} periods integrated")
     n_s = _check_int("samples_per_period", samples_per_period, 16)
     method = _check_method(method)
-    n = system.n_dof
     y0 = np.concatenate([_state(system, "q0", q0), _state(system, "qdot0", qdot0)])
-    ref = None
-    if reference is not None:
-        qr = np.asarray(reference[0], dtype=float)
-        qdr = np.asarray(reference[1], dtype=float)
-        if qr.shape != (n, n_s) or qdr.shape != (n, n_s):
-            raise ModelError(f"reference must be two ({n}, {n_s}) arrays, got {qr.shape} and {qdr.shape}")
-        ref = np.vstack([qr, qdr]).T
+    ref = _reference_states(system, reference, n_s)
     settings = {"method": method, "rtol": rtol, "atol": atol, "samples_per_period": n_s, "periods": periods}
     rhs = _FirstOrder(system, omega)
     scale = state_scale(system, omega)
@@ -825,41 +825,20 @@ def validate_orbit(
     ys, ok, msg = _integrate(rhs, grid, y0, method, rtol, atol * scale, period / 4)
     wall = time.perf_counter() - start
     if not ok:
-        empty = _result(
-            system,
-            rhs,
-            np.zeros(0),
-            np.zeros((0, 2 * n)),
-            omega,
-            None,
-            0,
-            [],
-            False,
-            STATUS_FAILED,
-            msg,
-            wall,
-            settings,
-        )
+        no_window = (np.zeros(0), np.zeros((0, 2 * system.n_dof)))
+        empty = _result(system, rhs, *no_window, omega, None, 0, [], Status.FAILED, msg, wall, settings)
+        inf = np.full(periods, np.inf)
         return OrbitValidation(
-            np.full(periods, np.inf),
-            np.full(periods, np.inf),
-            None,
-            math.inf,
-            empty,
-            {},
-            False,
-            f"integration failed ({method}): {msg}",
+            inf, inf, None, math.inf, empty, {}, Status.FAILED, f"integration failed ({method}): {msg}"
         )
     drift = _orbit_drift(ys / scale, n_s, periods)
     endpoint = np.max(np.abs(ys[mult * n_s :: mult * n_s] - y0) / scale, axis=1)
     ref_drift = None
     if ref is not None:
-        cycles = ys[:-1].reshape(periods, n_s, 2 * n) / scale
+        cycles = ys[:-1].reshape(periods, n_s, 2 * system.n_dof) / scale
         ref_drift = np.max(np.abs(cycles - (ref / scale)[None]), axis=(1, 2))
     last = slice((periods - mult) * n_s, periods * n_s)
-    window = _result(
-        system, rhs, grid[last], ys[last], omega, None, periods, [], True, "validated", msg, wall, settings
-    )
+    window = _result(system, rhs, grid[last], ys[last], omega, None, periods, [], Status.COMPLETE, msg, wall, settings)
     parts = [np.max(drift), np.max(endpoint)] + ([np.max(ref_drift)] if ref_drift is not None else [])
     return OrbitValidation(
         drift=drift,
@@ -868,9 +847,21 @@ def validate_orbit(
         max_drift=float(max(parts)),
         window=window,
         contact_metrics=contact_metrics(system, window.q, window.qddot, float(mult)),
-        success=True,
+        status=Status.COMPLETE,
         message=f"{periods} periods integrated ({method}); max scaled drift {max(parts):.2e}",
     )
+
+
+def _reference_states(system: MechanicalSystem, reference, n_s: int) -> NDArray | None:
+    """The claimed orbit's states (n_s, 2n) from (q_ref, qdot_ref), each (n, n_s)."""
+    if reference is None:
+        return None
+    n = system.n_dof
+    qr = np.asarray(reference[0], dtype=float)
+    qdr = np.asarray(reference[1], dtype=float)
+    if qr.shape != (n, n_s) or qdr.shape != (n, n_s):
+        raise ModelError(f"reference must be two ({n}, {n_s}) arrays, got {qr.shape} and {qdr.shape}")
+    return np.vstack([qr, qdr]).T
 
 
 def _orbit_drift(z: NDArray, n_s: int, periods: int) -> NDArray:

@@ -124,7 +124,8 @@ def run(args) -> int:
         "clutch": case.clutch.name,
         "condition": case.operating.condition,
         "rpm": case.operating.rpm,
-        "periodic": True,
+        # a periodic orbit only where HB converged (and, with --validate, was confirmed)
+        "periodic": sol.success,
         "period_multiple": sol.subharmonic,
         "engaged": m.get("engaged"),
         "unloaded": m.get("unloaded"),
@@ -137,7 +138,6 @@ def run(args) -> int:
         "status": sol.status,
         "message": sol.message,
         "start": sol.start,
-        "laws": sol.laws,
     }
     out["stability"] = _stability_json(sol) if sol.success else None
     if res.unstable_orbit is not None:
@@ -153,7 +153,7 @@ def run(args) -> int:
         }
     if args.converge:
         out["harmonics_settled"] = res.converged_in_h
-        out["levels"] = [{k: v for k, v in lv.items() if k not in ("metrics", "coefficients")} for lv in res.levels]
+        out["levels"] = [{k: v for k, v in lv.record().items() if k != "outputs"} for lv in res.levels]
     if args.validate:
         out["validation"] = _validation_json(sol.validation, m)
     if args.json:

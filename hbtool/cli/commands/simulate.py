@@ -57,7 +57,7 @@ SENSITIVE_CHANGE = 0.05
 
 def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, Any]:
     """The ``"tolerance_check"`` object of ``hbtool simulate --check-tolerance``."""
-    from hbtool.driveline.metrics import steady_state_metrics
+    from hbtool.driveline.metrics import window_metrics
     from hbtool.solvers.timedomain import refine_steady_state
 
     tight = refine_steady_state(model.system, res, factor=100.0, max_periods=max_periods)
@@ -71,7 +71,7 @@ def tolerance_check(case, model, res, metrics, max_periods: int) -> dict[str, An
     if not (tight.success and tight.t.size and metrics):
         out["sensitive"] = None
         return out
-    m2 = steady_state_metrics(model.system, tight)
+    m2 = window_metrics(model.system, tight)
     change = {
         k: {q: abs(m2[k][q] / metrics[k][q] - 1.0) if metrics[k][q] else float("inf") for q in ("pp_disp", "pp_accel")}
         for k in m2
@@ -97,7 +97,7 @@ def simulate_case(
     Returns (model, result, metrics) where metrics is ``{"engaged": ..., "unloaded": ...}``
     or ``{}`` when the integration failed.
     """
-    from hbtool.driveline.metrics import steady_state_metrics
+    from hbtool.driveline.metrics import window_metrics
     from hbtool.eom.driveline import driveline_model
     from hbtool.solvers import timedomain as td
 
@@ -112,11 +112,13 @@ def simulate_case(
     }
     model = driveline_model(case)
     res = td.simulate_steady_state(model.system, model.firing_omega, **kw)
-    return model, res, steady_state_metrics(model.system, res)
+    return model, res, window_metrics(model.system, res)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Handler of ``hbtool simulate``; exit code 0, or 1 when the integration failed."""
+    """Handler of ``hbtool simulate``; exit code 0 for a periodic steady state, 1 when the
+    integration failed or no period was found (the metrics are then of the transient's last
+    periods, and say so: ``"window": "transient"``)."""
     case = case_from_args(args)
     model, res, metrics = simulate_case(case, args)
     label = case.label
@@ -145,6 +147,8 @@ def run(args: argparse.Namespace) -> int:
         "rpm": case.operating.rpm,
         "periodic": res.periodic,
         "period_multiple": res.period_multiple,
+        # what the metrics describe: the steady state, or the last periods of a transient
+        "window": "steady" if res.periodic else ("transient" if metrics else None),
         "engaged": metrics.get("engaged"),
         "unloaded": metrics.get("unloaded"),
         "periods_simulated": res.periods_simulated,
@@ -158,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
         print_json(out)
     else:
         print(f"{label}: {res.message}; {res.periods_simulated} periods in {res.wall_time_s:.1f} s")
+        if metrics and not res.periodic:
+            print("NOT a steady state: the metrics below are of the transient's last periods")
         if metrics:
             print(
                 f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "

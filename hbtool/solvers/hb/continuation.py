@@ -43,6 +43,7 @@ from hbtool.solvers.continuation import (
 from hbtool.solvers.hb.floquet import classify_change, classify_crossing, floquet_of, n_unstable
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.stability import FloquetResult
+from hbtool.status import Status
 
 
 @dataclass(frozen=True, eq=False)
@@ -180,7 +181,7 @@ class HBBranch:
     >>> problem = HBProblem(duffing, harmonics=3)
     >>> branch = continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.8), 0.8, 1.4, stability=False)
     >>> branch.success, branch.status, branch.message
-    (True, 0, 'reached the end of the parameter range')
+    (True, 'complete', 'reached the end of the parameter range')
     >>> branch.coefficients.shape[1:], branch.harmonics, branch.samples, branch.floquet[0] is None
     ((1, 7), 3, 15, True)
     """
@@ -202,7 +203,7 @@ class HBBranch:
         return self.result.success
 
     @property
-    def status(self) -> int:
+    def status(self) -> Status:
         """Driver status (see :data:`hbtool.solvers.continuation.STATUS_MESSAGES`)."""
         return self.result.status
 
@@ -241,7 +242,7 @@ def continue_periodic(
         ``callback(index, lam)`` after each accepted point; True stops the run.
     state_callback : callable, optional
         ``state_callback(index, lam, x)`` with the point's retained unknowns (physical
-        units); True stops the run (status -4), e.g. when the solution leaves a regime.
+        units); True stops the run (status ``stopped``), e.g. when the solution leaves a regime.
 
     Returns
     -------

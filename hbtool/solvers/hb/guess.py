@@ -74,7 +74,7 @@ def warmup_guess(
     ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
     >>> q, res = warmup_guess(osc, 1.0, periods=3)
     >>> q.shape, res.periods_simulated, res.status
-    ((1, 1024), 3, 'not periodic')
+    ((1, 1024), 3, 'not_periodic')
     """
     res = simulate_steady_state(
         system,

@@ -27,10 +27,19 @@ from numpy.typing import NDArray
 
 from hbtool.solvers.hb.krylov import JacobianOperator
 from hbtool.solvers.hb.linalg import lu_factor_shifted
+from hbtool.status import Status
 
 Residual = Callable[[NDArray[np.float64], bool], tuple[NDArray[np.float64], NDArray[np.float64] | None]]
 
-STATUSES = ("converged", "max_iterations", "line_search_failed", "stalled", "non_finite", "singular")
+#: The ways a Newton solve can end.
+STATUSES = (
+    Status.CONVERGED,
+    Status.MAX_ITERATIONS,
+    Status.LINE_SEARCH_FAILED,
+    Status.STALLED,
+    Status.NON_FINITE,
+    Status.SINGULAR,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -39,10 +48,8 @@ class NewtonResult:
 
     Attributes
     ----------
-    success : bool
-        True iff ``status == "converged"``.
-    status : str
-        One of :data:`STATUSES`.
+    status : Status
+        One of :data:`STATUSES`; ``success`` is True iff ``converged``.
     message : str
     iterations : int
         Newton iterations taken.
@@ -62,14 +69,13 @@ class NewtonResult:
     --------
     >>> import numpy as np
     >>> from hbtool.solvers.hb.newton import NewtonResult
-    >>> res = NewtonResult(success=True, status="converged", message="", iterations=3, jacobians=1,
+    >>> res = NewtonResult(status="converged", message="", iterations=3, jacobians=1,
     ...                    residual=1e-12, x=np.array([1.0]), history=(1.0, 1e-12), wall_time_s=0.0)
-    >>> res.success, res.history[-1]
-    (True, 1e-12)
+    >>> res.success, res.status, res.history[-1]
+    (True, 'converged', 1e-12)
     """
 
-    success: bool
-    status: str
+    status: Status
     message: str
     iterations: int
     jacobians: int
@@ -78,6 +84,72 @@ class NewtonResult:
     history: tuple[float, ...]
     wall_time_s: float
     linear_iterations: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def success(self) -> bool:
+        """True iff the residual met the tolerance."""
+        return self.status.success
+
+
+class _Scaled:
+    """fun in the scaled variables u = x / s, rho = R / f."""
+
+    def __init__(self, fun: Residual, xs: NDArray, fs: NDArray) -> None:
+        self.fun, self.xs, self.fs = fun, xs, fs
+
+    def __call__(self, u: NDArray, jac: bool):
+        r, j = self.fun(u * self.xs, jac)
+        rho = r / self.fs
+        if isinstance(j, JacobianOperator):
+            j = j.scaled(self.xs, self.fs)
+        elif j is not None:
+            j = j * self.xs[None, :] / self.fs[:, None]
+        return rho, j
+
+
+def _factorise(jac) -> tuple[object | None, str]:
+    """LU factors of a dense Jacobian (a matrix-free operator is its own "factorisation": its
+    preconditioner is built with it); (None, why) when that fails."""
+    if isinstance(jac, JacobianOperator):
+        if not (np.all(np.isfinite(jac.dfdz)) and np.all(np.isfinite(jac.dfdzdot))):
+            return None, "non-finite Jacobian"
+        return jac, ""
+    if not np.all(np.isfinite(jac)):
+        return None, "non-finite Jacobian"
+    lu = lu_factor_shifted(jac)
+    return lu, "" if lu is not None else "Jacobian factorisation failed"
+
+
+def _direction(lu, rho: NDArray) -> tuple[NDArray, int, int]:
+    """Newton direction d = -J^-1 rho; (d, GMRES info, GMRES iterations)."""
+    if isinstance(lu, JacobianOperator):
+        before = lu.iterations[0]
+        d, info = lu.solve(-rho)
+        return d, info, lu.iterations[0] - before
+    return scipy.linalg.lu_solve(lu, -rho, check_finite=False), 0, 0
+
+
+def _line_search(evaluate: _Scaled, u: NDArray, d: NDArray, norm2: float, min_step: float):
+    """Backtracking on ||rho||^2 (sufficient decrease, safeguarded quadratic model); returns
+    (u_new, rho_new, ||rho_new||^2) or None when no step of at least ``min_step`` descends."""
+    t = 1.0
+    while t >= min_step:
+        un = u + t * d
+        rn, _ = evaluate(un, False)
+        if np.all(np.isfinite(rn)):
+            n2 = float(np.dot(rn, rn))
+            if n2 <= (1.0 - 1e-4 * t) * norm2:
+                return un, rn, n2
+            # quadratic model of ||rho||^2 along the step, safeguarded to [0.1 t, 0.5 t]
+            den = n2 + norm2 * (2.0 * t - 1.0)
+            tq = t * t * norm2 / den if den > 0 else 0.5 * t
+            t = min(max(tq, 0.1 * t), 0.5 * t)
+        else:
+            t *= 0.25
+    return None
 
 
 def newton(
@@ -135,111 +207,57 @@ def newton(
     """
     t0 = time.perf_counter()
     xs = np.asarray(xscale, float)
-    fs = np.asarray(fscale, float)
+    evaluate = _Scaled(fun, xs, np.asarray(fscale, float))
     u = np.asarray(x0, float) / xs
+    counts = {"jacobians": 0, "gmres": 0}
+    hist: list[float] = []
 
-    def evaluate(u: NDArray, jac: bool):
-        r, j = fun(u * xs, jac)
-        rho = r / fs
-        if isinstance(j, JacobianOperator):
-            j = j.scaled(xs, fs)
-        elif j is not None:
-            j = j * xs[None, :] / fs[:, None]
-        return rho, j
-
-    gmres = [0]
-
-    def done(status: str, message: str, u, rho, it, nj, hist) -> NewtonResult:
+    def done(status: Status, message: str, u, rho, it) -> NewtonResult:
         res = float(np.max(np.abs(rho))) if np.all(np.isfinite(rho)) else float("inf")
-        return NewtonResult(
-            status == "converged", status, message, it, nj, res, u * xs, tuple(hist), time.perf_counter() - t0, gmres[0]
-        )
+        wall = time.perf_counter() - t0
+        return NewtonResult(status, message, it, counts["jacobians"], res, u * xs, tuple(hist), wall, counts["gmres"])
 
     try:
         rho, jac = evaluate(u, True)
     except (FloatingPointError, OverflowError, ValueError) as exc:  # numerical only
-        return done(
-            "non_finite", f"residual evaluation failed at the initial guess: {exc}", u, np.array([np.inf]), 0, 0, []
-        )
+        return done(Status.NON_FINITE, f"residual evaluation failed at the initial guess: {exc}", u, [np.inf], 0)
+    hist.append(float(np.max(np.abs(rho))) if np.all(np.isfinite(rho)) else float("inf"))
     if not np.all(np.isfinite(rho)):
-        return done("non_finite", "non-finite residual at the initial guess", u, rho, 0, 0, [float("inf")])
-    nj = 0
-    lu = None
-    fresh = True
-    norm2 = float(np.dot(rho, rho))
-    hist = [float(np.max(np.abs(rho)))]
-    best = hist[0]
-    best_it = 0
-    it = 0
+        return done(Status.NON_FINITE, "non-finite residual at the initial guess", u, rho, 0)
+    lu, fresh, norm2 = None, True, float(np.dot(rho, rho))
+    best, best_it, it = hist[0], 0, 0
     while True:
         res = hist[-1]
         if res <= tol:
-            return done("converged", f"max scaled residual {res:.3e} <= {tol:.1e}", u, rho, it, nj, hist)
+            return done(Status.CONVERGED, f"max scaled residual {res:.3e} <= {tol:.1e}", u, rho, it)
         if it >= max_iter:
             return done(
-                "max_iterations", f"no convergence in {max_iter} iterations (residual {res:.3e})", u, rho, it, nj, hist
+                Status.MAX_ITERATIONS, f"no convergence in {max_iter} iterations (residual {res:.3e})", u, rho, it
             )
         if it - best_it >= stall_window:
-            return done(
-                "stalled", f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it, nj, hist
-            )
+            return done(Status.STALLED, f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it)
         if lu is None:
             if jac is None:
                 rho, jac = evaluate(u, True)
-            if isinstance(jac, JacobianOperator):
-                # matrix-free: the operator itself is the "factorisation" (its preconditioner
-                # is built with it); each step is a GMRES solve
-                if not (np.all(np.isfinite(jac.dfdz)) and np.all(np.isfinite(jac.dfdzdot))):
-                    return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
-                lu = jac
-            else:
-                if not np.all(np.isfinite(jac)):
-                    return done("non_finite", "non-finite Jacobian", u, rho, it, nj, hist)
-                lu = lu_factor_shifted(jac)
-                if lu is None:
-                    return done("singular", "Jacobian factorisation failed", u, rho, it, nj, hist)
-            nj += 1
-            fresh = True
-            jac = None
-        gmres_info = 0
-        if isinstance(lu, JacobianOperator):
-            before = lu.iterations[0]
-            d, gmres_info = lu.solve(-rho)
-            gmres[0] += lu.iterations[0] - before
-        else:
-            d = scipy.linalg.lu_solve(lu, -rho, check_finite=False)
+            lu, why = _factorise(jac)
+            if lu is None:
+                return done(Status.NON_FINITE if "non-finite" in why else Status.SINGULAR, why, u, rho, it)
+            counts["jacobians"] += 1
+            fresh, jac = True, None
+        d, gmres_info, n_gmres = _direction(lu, rho)
+        counts["gmres"] += n_gmres
         if not np.all(np.isfinite(d)):
-            return done("singular", "Newton step is not finite (singular Jacobian)", u, rho, it, nj, hist)
-        t = 1.0
-        accepted = False
-        while t >= min_step:
-            un = u + t * d
-            rn, _ = evaluate(un, False)
-            if np.all(np.isfinite(rn)):
-                n2 = float(np.dot(rn, rn))
-                if n2 <= (1.0 - 1e-4 * t) * norm2:
-                    accepted = True
-                    break
-                # quadratic model of ||rho||^2 along the step, safeguarded to [0.1 t, 0.5 t]
-                tq = t * t * norm2 / (n2 + norm2 * (2.0 * t - 1.0)) if n2 + norm2 * (2.0 * t - 1.0) > 0 else 0.5 * t
-                t = min(max(tq, 0.1 * t), 0.5 * t)
-            else:
-                t *= 0.25
-        if not accepted:
+            return done(Status.SINGULAR, "Newton step is not finite (singular Jacobian)", u, rho, it)
+        step = _line_search(evaluate, u, d, norm2, min_step)
+        if step is None:
             if not fresh:
                 lu = None  # a stale Jacobian may be to blame: rebuild once before giving up
                 continue
             why = f"; GMRES had not reached its tolerance (info {gmres_info})" if gmres_info else ""
-            return done(
-                "line_search_failed",
-                f"no descent along the Newton direction (residual {res:.3e}){why}",
-                u,
-                rho,
-                it,
-                nj,
-                hist,
-            )
+            msg = f"no descent along the Newton direction (residual {res:.3e}){why}"
+            return done(Status.LINE_SEARCH_FAILED, msg, u, rho, it)
         it += 1
+        un, rn, n2 = step
         contraction = np.sqrt(n2 / norm2) if norm2 > 0 else 0.0
         u, rho, norm2 = un, rn, n2
         hist.append(float(np.max(np.abs(rho))))
