@@ -161,11 +161,7 @@ def main(cases) -> None:
         h_txt = (
             "-"
             if pick is None
-            else (
-                f"{pick.harmonics}"
-                if h_warm in (None, pick.harmonics)
-                else f"{pick.harmonics} (warm at {h_warm})"
-            )
+            else (f"{pick.harmonics}" if h_warm in (None, pick.harmonics) else f"{pick.harmonics} (warm at {h_warm})")
         )
         rows.append(
             (
