@@ -57,8 +57,18 @@ def test_sweep_dataset_schema_and_netcdf_round_trip(short_sweep, tmp_path):
     for name in ("pp_disp", "pp_accel", "min_disp", "max_disp", "impact", "impacts_per_period"):
         assert ds[name].dims == ("point", "mesh")
         assert "units" in ds[name].attrs and "long_name" in ds[name].attrs
-    for name in ("converged", "stable", "residual", "truncation_residual", "clutch_torque_min", "clutch_torque_max"):
+    for name in (
+        "contact_width",
+        "stable",
+        "residual",
+        "truncation_residual",
+        "clutch_torque_min",
+        "clutch_torque_max",
+    ):
         assert ds[name].dims == ("point",)
+    # only converged points are stored, each to the corrector's tolerance; nothing failed here
+    assert np.all(ds["residual"].values <= SweepOptions().continuation.newton_tol)
+    assert json.loads(ds.attrs["failed_attempts"]) == [] and "converged points only" in ds.attrs["points_stored"]
     assert list(ds["mesh"].values) == ["engaged", "unloaded"]
     assert ds["rpm"].attrs["units"] == "r/min"
     assert np.all(ds["clutch_torque_max"].values > ds["clutch_torque_min"].values)
@@ -78,7 +88,7 @@ def test_summary_keys(short_sweep):
         "points",
         "rpm_min",
         "rpm_max",
-        "converged_fraction",
+        "failed_attempts",
         "status",
         "message",
         "bifurcations",
@@ -105,7 +115,6 @@ def test_unstable_bands_follow_the_branch_past_a_fold():
         {
             "max_multiplier": ("point", mu),
             "stable": ("point", mu < 1.0 + 1e-6),
-            "converged": ("point", np.ones(mu.size, bool)),
         },
         coords={"rpm": ("point", rpm)},
     )
@@ -184,8 +193,9 @@ def test_cli_sweep_json_plot_and_netcdf(tmp_path):
     )
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
-    assert s["status"] == "complete" and s["points"] >= 2 and s["converged_fraction"] == 1.0
-    assert s["rattle"]["engaged"] == [] or all("rpm_from" in b for b in s["rattle"]["engaged"])
+    assert s["status"] == "complete" and s["points"] >= 2 and s["failed_attempts"] == 0
+    # C-WOT 1750-1800 r/min: no impacts on either pair (table4.md: C-WOT at 1800 r/min, none/none)
+    assert s["rattle"] == {"engaged": [], "unloaded": []}
     assert out.stat().st_size > 0 and png.stat().st_size > 0
 
 
@@ -215,7 +225,7 @@ def test_sweep_that_stops_early_keeps_and_saves_its_points(vehicle, tmp_path):
     assert "segments used up" in res.message
     ds = res.dataset
     assert ds.sizes["point"] == 3 and ds["rpm"].values.max() < 1800.0
-    assert np.all(ds["converged"].values == 1)
+    assert np.all(ds["residual"].values <= opt.continuation.newton_tol)
     path = tmp_path / "partial.nc"
     ds.to_netcdf(path, engine="scipy")
     back = xr.load_dataset(path, engine="scipy")
@@ -285,7 +295,8 @@ def test_cli_map_bad_input_before_any_sweep(args):
 def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
     """Only orbits that leave a flank they touch by more than the clearance count as rattling
     (where the smoothed impact law is harmless); drag-loaded and grazing orbits do not."""
-    from hbtool.analysis.sweep import IMPACT_LAW_CLEARANCE, _impacting
+    from hbtool.analysis.sweep.laws import impacting as _impacting
+    from hbtool.analysis.sweep.options import IMPACT_LAW_CLEARANCE
     from hbtool.eom.elements import Backlash
     from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
     from hbtool.solvers.hb.residual import HBProblem
@@ -315,7 +326,7 @@ def test_impacting_regime_test_separates_rattle_from_drag_loaded_contact():
 
 
 def test_spot_checks_spread_over_engine_speed_not_over_points():
-    from hbtool.analysis.sweep import _spot_indices
+    from hbtool.analysis.sweep.dataset import spot_indices as _spot_indices
 
     rpm = np.concatenate([np.linspace(1000.0, 1100.0, 90), np.linspace(1200.0, 4000.0, 10)])
     impact = np.zeros((rpm.size, 2), np.int8)
@@ -333,9 +344,9 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     runs there; every point says its H and its metrics are those of a direct 2H solve."""
     from dataclasses import replace
 
-    import hbtool.analysis.sweep as sweep_module
+    from hbtool.analysis.sweep import dataset, run, tracer
 
-    real = sweep_module.solve_periodic
+    real = tracer.solve_periodic
 
     def fails_at_16(system, omega, **kw):
         sol = real(system, omega, **kw)
@@ -343,8 +354,9 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
             return replace(sol, status="failed", message="H = 16 made to fail")
         return sol
 
-    monkeypatch.setattr(sweep_module, "solve_periodic", fails_at_16)
-    monkeypatch.setattr(sweep_module, "LONG_WARMUP_PERIODS", 40)
+    for module in (run, tracer, dataset):  # every place a sweep solves directly
+        monkeypatch.setattr(module, "solve_periodic", fails_at_16)
+    monkeypatch.setattr(tracer, "LONG_WARMUP_PERIODS", 40)
     opt = SweepOptions(harmonics=16, stability=False, check_points=1)
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
     assert res.success, res.message
@@ -367,9 +379,9 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
     remain."""
     from dataclasses import replace
 
-    import hbtool.analysis.sweep as sweep_module
+    from hbtool.analysis.sweep import tracer
 
-    real = sweep_module.continue_periodic
+    real = tracer.continue_periodic
     calls = []
 
     def stops_at_1730_once(param, x0, lam_start, lam_end, *args, **kw):
@@ -379,7 +391,7 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
             return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
         return real(param, x0, lam_start, lam_end, *args, **kw)
 
-    monkeypatch.setattr(sweep_module, "continue_periodic", stops_at_1730_once)
+    monkeypatch.setattr(tracer, "continue_periodic", stops_at_1730_once)
     opt = SweepOptions(harmonics=16, stability=False, check_points=0, bridge_steps=(50.0,))
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
     assert res.success, res.message
@@ -410,20 +422,42 @@ def test_a_segment_starting_at_the_last_speed_held_does_not_repeat_it():
     """A law switch starts the next segment at the speed where the last one stopped: the
     sweep holds that speed once, the arc length runs on over the new segment's first step,
     and the new segment's special points keep pointing at the right points."""
-    from hbtool.analysis.sweep import _Trace
+    from hbtool.analysis.sweep.trace import Trace
     from hbtool.solvers.continuation import SpecialPoint
 
-    acc = _Trace()
-    acc.add_branch(_fake_branch([1000.0, 1010.0, 1020.0], [0.0, 1.0, 2.0]))
+    acc = Trace()
+    acc.add_branch(_fake_branch([1000.0, 1010.0, 1020.0], [0.0, 1.0, 2.0]), 0.0, "first")
     sp = SpecialPoint("fold", 1025.0, (1020.0, 1030.0), 0, np.zeros(1), True, ())
-    acc.add_branch(_fake_branch([1020.0, 1030.0, 1040.0], [5.0, 5.5, 6.0], [sp]), width=1e-8)
-    rpm = np.concatenate(acc.rpm)
-    assert rpm.tolist() == [1000.0, 1010.0, 1020.0, 1030.0, 1040.0]
-    assert np.concatenate(acc.arc).tolist() == [0.0, 1.0, 2.0, 2.5, 3.0]
-    assert acc.specials[0].index == 2 and rpm[acc.specials[0].index] == 1020.0  # bracket 1020-1030
+    acc.add_branch(_fake_branch([1020.0, 1030.0, 1040.0], [5.0, 5.5, 6.0], [sp]), 1e-8, "second")
+    pts = acc.concatenated()
+    assert pts["rpm"].tolist() == [1000.0, 1010.0, 1020.0, 1030.0, 1040.0]
+    assert pts["arc"].tolist() == [0.0, 1.0, 2.0, 2.5, 3.0]
+    assert pts["width"].tolist() == [0.0, 0.0, 0.0, 1e-8, 1e-8] and pts["segment"].tolist() == [0, 0, 0, 1, 1]
+    assert acc.specials[0].index == 2 and pts["rpm"][acc.specials[0].index] == 1020.0  # bracket 1020-1030
     # a bridge's new segment (a different speed) keeps its first point
-    acc.add_branch(_fake_branch([1050.0, 1060.0], [0.0, 1.0]))
-    assert np.concatenate(acc.rpm).tolist()[-2:] == [1050.0, 1060.0]
+    acc.add_branch(_fake_branch([1050.0, 1060.0], [0.0, 1.0]), 0.0, "third")
+    assert acc.concatenated()["rpm"].tolist()[-2:] == [1050.0, 1060.0] and acc.messages == ["first", "second", "third"]
+
+
+def test_a_trace_extended_in_reverse_keeps_its_points_and_special_points_in_sweep_order():
+    """The back-trace from a start point to the range start is appended reversed: points in
+    increasing sweep order, arc lengths increasing, a fold's index mirrored onto its points."""
+    from hbtool.analysis.sweep.trace import Trace
+    from hbtool.solvers.continuation import SpecialPoint
+
+    back = Trace()
+    sp = SpecialPoint("fold", 1015.0, (1010.0, 1020.0), 1, np.zeros(1), True, ())  # between 1020 and 1010
+    back.add_branch(_fake_branch([1030.0, 1020.0, 1010.0, 1000.0], [0.0, 1.0, 2.0, 3.0], [sp]), 0.0, "back")
+    fwd = Trace()
+    fwd.add_branch(_fake_branch([1030.0, 1040.0], [0.0, 1.0]), 0.0, "forward")
+    acc = Trace()
+    acc.extend(back, reverse=True)
+    acc.extend(fwd, skip_first=True)
+    pts = acc.concatenated()
+    assert pts["rpm"].tolist() == [1000.0, 1010.0, 1020.0, 1030.0, 1040.0]
+    assert np.all(np.diff(pts["arc"]) > 0)
+    p = acc.specials[0]
+    assert pts["rpm"][p.index] == 1010.0 and pts["rpm"][p.index + 1] == 1020.0
 
 
 def test_unstable_bands_do_not_run_across_gaps_or_dropped_points():

@@ -148,23 +148,7 @@ class Study:
 
     def sweep_options(self) -> SweepOptions:
         """The :class:`SweepOptions` of every sweep."""
-        return sweep_options(self.sweep)
-
-
-def sweep_options(values: dict) -> SweepOptions:
-    """:class:`SweepOptions` from a ``[sweep]`` table (``max_wall_time`` [s] per sweep).
-
-    Examples
-    --------
-    >>> from hbtool.study.spec import sweep_options
-    >>> o = sweep_options({"harmonics": 64, "bridge_steps": [2.0, 10.0], "max_wall_time": 60.0})
-    >>> o.harmonics, o.time_samples, o.bridge_steps, o.max_wall_time
-    (64, 2048, (2.0, 10.0), 60.0)
-    """
-    kw = dict(values)
-    if "bridge_steps" in kw:
-        kw["bridge_steps"] = tuple(kw["bridge_steps"])
-    return SweepOptions(**kw)
+        return SweepOptions.from_table(self.sweep)
 
 
 def _unknown(errors: list[str], where: str, table: dict, allowed: tuple[str, ...]) -> None:
@@ -300,8 +284,8 @@ def parse_study(
         steps = list(MAIN_STEPS)
     sweep_kw = {k: v for k, v in sw.items() if k in SWEEP_KEYS}
     try:
-        sweep_options(sweep_kw)
-    except (ValueError, TypeError) as exc:
+        SweepOptions.from_table(sweep_kw)
+    except ValueError as exc:
         errors.append(f"[sweep]: {exc}")
 
     base = None

@@ -68,7 +68,7 @@ def sweep_task(
     rpm_start, rpm_end : float
         Engine-speed range [r/min].
     options : dict, optional
-        A ``[sweep]`` table (see :func:`hbtool.analysis.designs.sweep_options`).
+        A ``[sweep]`` table (see :meth:`hbtool.analysis.sweep.SweepOptions.from_table`).
     labels : dict, optional
         Extra dataset attributes.
 
@@ -87,16 +87,15 @@ def sweep_task(
     >>> round(float(ds["rpm"].min()), 6), round(float(ds["rpm"].max()), 6), int(ds["impact"].max())   # no impacts
     (1800.0, 1850.0, 0)
     """
-    from hbtool.analysis.sweep import sweep_case
+    from hbtool.analysis.sweep import SweepOptions, sweep_case
     from hbtool.config import vehicle_from_config
-    from hbtool.study.spec import sweep_options
 
     case = vehicle_from_config(config).case(clutch, condition, float(rpm_start))
     res = sweep_case(
         case,
         float(rpm_start),
         float(rpm_end),
-        sweep_options(options or {}),
+        SweepOptions.from_table(options or {}),
         labels={"clutch": clutch, "condition": condition, **(labels or {})},
     )
     return res.dataset

@@ -1,0 +1,430 @@
+"""The sweep as an xarray Dataset: per-point metrics, the truncation residual, the check in H and
+the time-domain spot checks.
+
+Only converged points are stored (continuation and direct solves keep a point only when its
+corrector converged); the attempts that failed are listed in the ``failed_attempts``
+attribute, and every point carries its residual and truncation residual.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from hbtool.analysis.sweep.laws import samples_at, sweep_system
+from hbtool.analysis.sweep.options import SweepOptions
+from hbtool.analysis.sweep.trace import Trace
+from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics
+from hbtool.eom.driveline import DrivelineModel
+from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
+from hbtool.solvers.hb.check import orbit_check
+from hbtool.solvers.hb.convergence import converge_levels, output_changes, truncation_residual
+from hbtool.solvers.hb.post import orbit
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.hb.solve import solve_periodic
+from hbtool.status import Status
+
+
+@dataclass(frozen=True, eq=False)
+class SweepResult:
+    """An engine-speed sweep.
+
+    Attributes
+    ----------
+    dataset : xarray.Dataset
+        Dims ``point`` (sweep order) and ``mesh``; see :func:`sweep_dataset`.
+    status : Status
+        ``complete`` (``success``: the whole range, possibly with bridged gaps), ``partial``
+        (stopped early: see message), ``timeout`` (the wall-time budget ran out),
+        ``interrupted`` or ``failed`` (no point at all). Every point computed is kept.
+    message : str
+    wall_time_s : float
+
+    Examples
+    --------
+    A short sweep of clutch B at WOT (H = 12 only, to keep the example fast; the default
+    H = 128 is what the impact types need):
+
+    >>> from hbtool.analysis.sweep import SweepOptions, rattle_bands, sweep_case, sweep_summary
+    >>> from hbtool.config import load_vehicle
+    >>> res = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                  SweepOptions(harmonics=12, stability=False, check_points=0))
+    >>> res.status, res.success, res.dataset.sizes["point"] > 2, res.dataset["impact"].dims
+    ('complete', True, True, ('point', 'mesh'))
+    """
+
+    dataset: xr.Dataset
+    status: Status
+    message: str
+    wall_time_s: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", Status(self.status))
+
+    @property
+    def success(self) -> bool:
+        """True when the whole range was covered."""
+        return self.status.success
+
+
+@dataclass(frozen=True, eq=False)
+class SweepRun:
+    """Everything the post-processing of a traced sweep needs."""
+
+    case: Any
+    opt: SweepOptions
+    model: DrivelineModel
+    factor: float  # firing angular frequency per r/min
+    trace: Trace
+    status: Status
+    message: str
+    t0: float
+    labels: dict | None = None
+
+
+def point_metrics(system, coefficients, omega: float, samples: int) -> dict[str, Any]:
+    """Mesh metrics of both pairs on an orbit (EOM accelerations), and the clutch torque range."""
+    o = orbit(system, coefficients, omega, 1, samples)
+    met = mesh_metrics(system, o.q, o.qddot, periods=1.0, periodic=True)
+    met["clutch_torque"] = clutch_torque_range(system, o)
+    return met
+
+
+class _Systems:
+    """The sweep's system per (contact width [m], H), and its 2H problem, built once."""
+
+    def __init__(self, run: SweepRun) -> None:
+        self.run, self.cache = run, {}
+
+    def at(self, width: float, harmonics: int) -> tuple[Any, HBProblem]:
+        key = (float(width), int(harmonics))
+        if key not in self.cache:
+            sw = sweep_system(self.run.model, self.run.opt, key[0])
+            p2 = HBProblem(sw, harmonics=2 * key[1], samples=2 * samples_at(self.run.opt, key[1]))
+            self.cache[key] = (sw, p2)
+        return self.cache[key]
+
+
+def finish(run: SweepRun) -> SweepResult:
+    """Metrics of every point, the check in H, the spot checks, and the dataset."""
+    opt, pts = run.opt, run.trace.concatenated()
+    systems = _Systems(run)
+    status, message = run.status, run.message
+    mets, trunc = [], []
+    n_pts = int(pts["rpm"].size) if pts else 0
+    try:
+        for i in range(n_pts):
+            sw, problem2 = systems.at(pts["width"][i], pts["harmonics"][i])
+            ci = pts["coefficients"][i][:, : 2 * pts["harmonics"][i] + 1]
+            om = run.factor * pts["rpm"][i]
+            mets.append(point_metrics(sw, ci, om, samples_at(opt, pts["harmonics"][i])))
+            trunc.append(truncation_residual(problem2, ci, om))
+    except KeyboardInterrupt:
+        status = Status.INTERRUPTED
+        pts = {k: v[: len(mets)] for k, v in pts.items()}
+    interrupted = status == Status.INTERRUPTED
+    n_pts = len(mets)
+    checks = check_in_h(run, pts, mets, systems) if (n_pts and opt.check_points and not interrupted) else []
+    spots = spot_checks(run, pts, mets) if (n_pts and opt.spot_checks and not interrupted) else []
+    ds = sweep_dataset(run, pts, mets, np.asarray(trunc, float), checks, status, message)
+    ds = with_spot_checks(ds, spots)
+    return SweepResult(ds, status, message, time.perf_counter() - run.t0)
+
+
+class _Point:
+    """A sweep point as the first level of a check in H."""
+
+    status, message, success = Status.CONVERGED, "sweep point", True
+
+    def __init__(self, coefficients: np.ndarray) -> None:
+        self.coefficients = coefficients
+
+
+def check_in_h(run: SweepRun, pts: dict, mets: list, systems: _Systems) -> list[dict[str, Any]]:
+    """Re-solve ``check_points`` points spread over the sweep at twice their H (the generic
+    level loop with the point as its first level); compare P-P deflections and impact types."""
+    opt = run.opt
+    n_pts = len(mets)
+    idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
+    out = []
+    for i in idx:
+        h = int(pts["harmonics"][i])
+        h2, n2 = 2 * h, 2 * samples_at(opt, h)
+        om = run.factor * pts["rpm"][i]
+        sysw = systems.at(pts["width"][i], h)[0]
+
+        def solve(hh: int, prev, sysw=sysw, om=om, n2=n2):
+            return solve_periodic(
+                sysw, om, harmonics=hh, samples=n2, initial=prev.coefficients, tol=opt.continuation.newton_tol
+            )
+
+        def outputs(res, sysw=sysw, om=om, n2=n2, i=i):
+            return mets[i] if isinstance(res, _Point) else point_metrics(sysw, res.coefficients, om, n2)
+
+        study = converge_levels(
+            (h, h2),
+            solve,
+            outputs,
+            lambda new, old: (False, math.nan),
+            first=_Point(pts["coefficients"][i][:, : 2 * h + 1]),
+            roles=("level", "check"),
+        )
+        top = study.levels[-1]
+        rec: dict[str, Any] = {"rpm": float(pts["rpm"][i]), "harmonics": h2, "converged": top.success}
+        if top.success:
+            for k in MESHES:
+                _, ch = output_changes(
+                    {"pp_disp": top.outputs[k]["pp_disp"]}, {"pp_disp": mets[i][k]["pp_disp"]}, math.inf
+                )
+                rec[f"{k}_pp_disp_change"] = ch
+                rec[f"{k}_impact_same"] = mets[i][k]["impact"] == top.outputs[k]["impact"]
+        out.append(rec)
+    return out
+
+
+def spot_indices(rpm: np.ndarray, impact: np.ndarray, spread: int) -> list[int]:
+    """Point indices: the middle of every rattle band of either mesh, then the points nearest
+    to ``spread`` engine speeds evenly over the sweep's range, without repeats."""
+    order = np.argsort(rpm, kind="stable")
+    out: list[int] = []
+    for j in range(impact.shape[1]):
+        for b in bands(rpm[order], impact[order, j]):
+            out.append(int(np.argmin(np.abs(rpm - 0.5 * (b["from"] + b["to"])))))
+    # spread in engine speed, not in point index: the points crowd where the branch is hard
+    for target in np.linspace(rpm.min(), rpm.max(), min(spread, rpm.size)) if spread else ():
+        out.append(int(np.argmin(np.abs(rpm - target))))
+    return list(dict.fromkeys(out))
+
+
+def _impact_codes(mets: list) -> np.ndarray:
+    return np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], dtype=np.int8).reshape(
+        len(mets), len(MESHES)
+    )
+
+
+def spot_checks(run: SweepRun, pts: dict, mets: list) -> list[dict[str, Any]]:
+    """Short time-domain runs on the paper's laws from the HB orbits of a few points."""
+    opt, impact, out = run.opt, _impact_codes(mets), []
+    rpm, coef = pts["rpm"], pts["coefficients"]
+    for i in spot_indices(rpm, impact, opt.spot_checks):
+        t0 = time.perf_counter()
+        chk = orbit_check(run.model.system, coef[i], run.factor * rpm[i], periods=opt.spot_check_periods)
+        td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
+        td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
+        hb_codes = [int(impact[i, j]) for j in range(len(MESHES))]
+        out.append(
+            {
+                "rpm": float(rpm[i]),
+                "point": int(i),
+                "agree": chk.agree,
+                "drift": chk.drift,
+                "impact_agree": td_codes == hb_codes,
+                "hb_impact": hb_codes,
+                "td_impact": td_codes,
+                "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
+                "problems": "; ".join(chk.problems),
+                "periods": opt.spot_check_periods,
+                "wall_time_s": time.perf_counter() - t0,
+            }
+        )
+    return out
+
+
+def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
+    """The dataset with the spot checks along a ``check`` dimension (unchanged without any)."""
+    if not spots:
+        return ds
+    flags = {
+        "flag_values": np.array([-1, 0, 1, 2], np.int8),
+        "flag_meanings": "no_result none single-sided double-sided",
+    }
+
+    def col(key, dtype=None):
+        return np.array([c[key] for c in spots], dtype=dtype)
+
+    ds = ds.assign(
+        {
+            "check_rpm": (("check",), col("rpm"), {"units": "r/min", "long_name": "spot-check engine speed"}),
+            "check_point": (
+                ("check",),
+                col("point", np.int32),
+                {"units": "1", "long_name": "sweep point of the spot check"},
+            ),
+            "check_agree": (
+                ("check",),
+                col("agree", np.int8),
+                {"units": "1", "long_name": "time domain agrees (drift, impact types, P-P deflections)"},
+            ),
+            "check_impact_agree": (
+                ("check",),
+                col("impact_agree", np.int8),
+                {"units": "1", "long_name": "time domain has the same impact types on both pairs"},
+            ),
+            "check_drift": (
+                ("check",),
+                col("drift"),
+                {"units": "1", "long_name": "scaled period-map drift of the time-domain run"},
+            ),
+            "check_hb_impact": (
+                ("check", "mesh"),
+                col("hb_impact", np.int8),
+                {"units": "1", "long_name": "impact type, HB", **flags},
+            ),
+            "check_td_impact": (
+                ("check", "mesh"),
+                col("td_impact", np.int8),
+                {"units": "1", "long_name": "impact type, time domain", **flags},
+            ),
+            "check_td_pp_disp": (
+                ("check", "mesh"),
+                col("td_pp_disp"),
+                {"units": "m", "long_name": "peak-to-peak mesh deflection, time domain"},
+            ),
+            "check_problems": (
+                ("check",),
+                col("problems", str),
+                {"units": "1", "long_name": "what the time domain disagrees on"},
+            ),
+        }
+    )
+    ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
+    ds.attrs["spot_checks_impact_agree"] = f"{sum(c['impact_agree'] for c in spots)} of {len(spots)}"
+    ds.attrs["spot_check_method"] = (
+        f"time-domain validator (paper's laws) started on the HB orbit, {spots[0]['periods']} periods"
+    )
+    return ds
+
+
+def _point_variables(pts: dict, mets: list, trunc: np.ndarray) -> dict[str, tuple]:
+    n_pts = len(mets)
+
+    def per_mesh(key):
+        return np.array([[m[k][key] for k in MESHES] for m in mets], dtype=float).reshape(n_pts, len(MESHES))
+
+    def per_point(name, dtype=float):
+        return np.asarray(pts[name], dtype) if pts else np.zeros(0, dtype)
+
+    ct = np.array([m["clutch_torque"] for m in mets], dtype=float).reshape(n_pts, 2)
+    pm = ("point", "mesh")
+    return {
+        "pp_disp": (pm, per_mesh("pp_disp"), {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
+        "pp_accel": (
+            pm,
+            per_mesh("pp_accel"),
+            {"units": "m s-2", "long_name": "peak-to-peak mesh acceleration (equation of motion on the orbit)"},
+        ),
+        "min_disp": (pm, per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
+        "max_disp": (pm, per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
+        "impact": (pm, _impact_codes(mets), {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
+        "impacts_per_period": (
+            pm,
+            per_mesh("impacts_per_period"),
+            {"units": "1", "long_name": "impacts per firing period"},
+        ),
+        "clutch_torque_min": (("point",), ct[:, 0], {"units": "N m", "long_name": "minimum clutch torque"}),
+        "clutch_torque_max": (("point",), ct[:, 1], {"units": "N m", "long_name": "maximum clutch torque"}),
+        "stable": (("point",), per_point("stable", bool), {"units": "1", "long_name": "stable (Hill's method)"}),
+        "max_multiplier": (
+            ("point",),
+            per_point("max_multiplier"),
+            {"units": "1", "long_name": "largest Floquet multiplier modulus"},
+        ),
+        "residual": (("point",), per_point("residual"), {"units": "1", "long_name": "scaled HB residual max-norm"}),
+        "truncation_residual": (
+            ("point",),
+            trunc,
+            {"units": "1", "long_name": "scaled residual of the solution padded to 2H in the 2H equations"},
+        ),
+        "segment": (("point",), per_point("segment", np.int32), {"units": "1", "long_name": "continuation segment"}),
+        "harmonics": (("point",), per_point("harmonics", np.int32), {"units": "1", "long_name": "harmonics H"}),
+        "contact_width": (
+            ("point",),
+            per_point("width"),
+            {"units": "m", "long_name": "softplus width of the contact laws at this point (0: the exact law)"},
+        ),
+    }
+
+
+def _laws_text(opt: SweepOptions) -> str:
+    smooth = (
+        f" (softplus of width {opt.impact_width:g} b/2 where a pair clearly rattles)"
+        if opt.contact_width == 0 and opt.impact_width > 0
+        else ""
+    )
+    contact = "exact" if opt.contact_width == 0 else f"softplus of width {opt.contact_width:g} b/2"
+    return f"clutch friction switches at rate scale {opt.friction_rate:g}; contact laws {contact}{smooth}"
+
+
+def _h_check_attrs(checks: list[dict]) -> dict[str, Any]:
+    if not checks:
+        return {}
+    ok = [c for c in checks if c["converged"]]
+    worst = [max(c[f"{k}_pp_disp_change"] for k in MESHES) for c in ok]
+    same = all(all(c[f"{k}_impact_same"] for k in MESHES) for c in ok) and len(ok) == len(checks)
+    return {"h_check_max_pp_disp_change": max(worst, default=math.nan), "h_check_impacts_same": same}
+
+
+def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: Status, message: str) -> xr.Dataset:
+    """The sweep as a Dataset (dims ``point``, ``mesh``); called by :func:`sweep_case`.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions, sweep_case
+    >>> from hbtool.config import load_vehicle
+    >>> ds = sweep_case(load_vehicle().case("B", "wot"), 1800.0, 1850.0,
+    ...                 SweepOptions(harmonics=12, stability=False, check_points=0)).dataset
+    >>> ds["pp_disp"].attrs["units"], ds["impact"].attrs["flag_meanings"], ds.attrs["status"]
+    ('m', 'none single-sided double-sided', 'complete')
+    >>> ds.attrs["points_stored"], ds.attrs["failed_attempts"]
+    ('converged points only (failed attempts: failed_attempts)', '[]')
+    """
+    opt, trace = run.opt, run.trace
+    sp = [
+        {"kind": p.kind, "value": p.lam, "lo": p.bracket[0], "hi": p.bracket[1], "index": p.index}
+        for p in trace.specials
+    ]
+    attrs = {
+        "status": str(status),
+        "message": message,
+        "success": status.success,
+        **(run.labels or {}),
+        "condition": run.case.operating.condition,
+        "harmonics": opt.harmonics,
+        "time_samples": opt.time_samples,
+        "friction_rate": opt.friction_rate,
+        "contact_width_rel": opt.contact_width,
+        "laws": _laws_text(opt),
+        "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)"
+        if opt.stability
+        else "none",
+        "gaps_rpm": [list(g) for g in trace.gaps],
+        "segments": trace.messages,
+        "points_stored": "converged points only (failed attempts: failed_attempts)",
+        "failed_attempts": json.dumps(trace.failed, default=float),
+        "law_switches": json.dumps(trace.law_switches, default=float),
+        "h_checks": checks,
+        **_h_check_attrs(checks),
+        "options": {k: v for k, v in asdict(opt).items() if k != "continuation"},
+        "continuation_options": asdict(opt.continuation),
+        "wall_time_s": time.perf_counter() - run.t0,
+        "case": repr(run.case),
+    }
+    rpm = np.asarray(pts["rpm"], float) if pts else np.zeros(0)
+    arc = np.asarray(pts["arc"], float) if pts else np.zeros(0)
+    return branch_dataset(
+        "rpm",
+        rpm,
+        "r/min",
+        "engine speed",
+        arc,
+        _point_variables(pts, mets, trunc),
+        sp,
+        coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
+        attrs=attrs,
+    )

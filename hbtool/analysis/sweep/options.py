@@ -1,0 +1,193 @@
+"""Options of an engine-speed sweep (:class:`SweepOptions`), validated where they are built."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+from hbtool.exceptions import ModelError
+from hbtool.solvers.continuation import ContinuationOptions
+
+#: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
+#: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
+#: widths): drag-loaded contact stays within ~1e-7 m of the flank.
+IMPACT_LAW_CLEARANCE = 0.05
+
+
+#: Time-domain warm-up [periods] of the last-resort cold start of a bridge.
+LONG_WARMUP_PERIODS = 200
+
+
+#: Continuation options of a sweep, in the scaled variables of :func:`continue_periodic`
+#: (unknowns / coordinate scales, r/min / start speed); chosen on B-WOT at H = 128.
+SWEEP_CONTINUATION = ContinuationOptions(
+    ds=0.01,
+    ds_min=1e-4,
+    ds_max=0.5,
+    max_steps=3000,
+    newton_tol=1e-7,
+    newton_max_iter=15,
+    target_iterations=6,
+    max_correction=0.5,
+)
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """Options of :func:`sweep_case` (validated at construction).
+
+    Parameters
+    ----------
+    harmonics : int
+        H of the continuation (of the firing frequency).
+    samples : int, optional
+        AFT samples N (default 32 H: impacting orbits of the unloaded gear need far more
+        samples than harmonics, and the Jacobian cost grows only like N log N).
+    friction_rate : float
+        Rate scale alpha of the clutch friction switches (1: the paper's s_C).
+    contact_width : float
+        Softplus width of both contact laws relative to the half backlash (0: exact).
+    impact_width : float
+        Softplus width (relative to b/2) of both contact laws on stretches where a pair
+        clearly rattles (0: the exact law there too). Where a continuation segment on the
+        exact law stops at an orbit that leaves a flank it touches by more than
+        :data:`IMPACT_LAW_CLEARANCE` b/2, the sweep continues on this smoothed law while
+        that holds, then returns to the exact law by a Newton polish (:func:`solve_periodic`
+        from the smoothed orbit) and records how much the polish changed the P-P
+        deflections (``law_switches`` attribute); every point says its law
+        (``contact_width`` variable). Band edges (grazing) are always on the exact law.
+    stability : bool
+        Hill's method at every point, period-doubling / Neimark-Sacker detection.
+    stability_harmonics : int
+        Harmonics of the Hill perturbation basis.
+    bridge_steps : tuple of float
+        Speed offsets [r/min] tried in turn when a continuation segment stops early.
+    max_segments : int
+        Continuation segments at most (bridges + 1).
+    check_points : int
+        Points re-solved at 2H for the convergence check in H (0: none).
+    spot_checks : int
+        Time-domain spot checks: the short validator (:func:`hbtool.solvers.hb.check.
+        orbit_check`, ``spot_check_periods`` periods on the paper's laws, started on the HB
+        orbit) at the middle of every rattle band of either pair and at this many points
+        spread over the sweep (0: none).
+    spot_check_periods : int
+        Periods of each spot check's time-domain run.
+    max_wall_time : float
+        Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
+        points is not cut): beyond it the sweep ends "partial" with every point traced.
+    escalate_harmonics : bool
+        Where neither a bridge nor a cold start at H converges, try the cold start at 2H
+        and trace on at 2H from there (the double-sided rattle of the coast cases near
+        1000 r/min: H = 128 spans only 4.3 kHz at the 33 Hz firing frequency there, and its
+        orbit fails the time-domain guard, while H = 256 passes it). Every point says its
+        H (``harmonics`` variable).
+    continuation : ContinuationOptions
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep import SweepOptions
+    >>> o = SweepOptions(harmonics=64)
+    >>> o.time_samples, o.impact_width, o.friction_rate
+    (2048, 0.001, 0.1)
+    >>> try:
+    ...     SweepOptions(harmonics=0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    harmonics must be an integer >= 1, got 0
+    """
+
+    harmonics: int = 128
+    samples: int | None = None
+    friction_rate: float = 0.1
+    contact_width: float = 0.0
+    impact_width: float = 1e-3
+    stability: bool = True
+    stability_harmonics: int = 16
+    bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
+    max_segments: int = 200
+    check_points: int = 4
+    spot_checks: int = 0
+    spot_check_periods: int = 3
+    max_wall_time: float = math.inf
+    escalate_harmonics: bool = True
+    continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
+
+    def __post_init__(self) -> None:
+        def integer(name: str, minimum: int) -> None:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < minimum:
+                raise ModelError(f"{name} must be an integer >= {minimum}, got {v!r}")
+
+        def number(name: str) -> float:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)):
+                raise ModelError(f"{name} must be a number, got {v!r}")
+            return float(v)
+
+        integer("harmonics", 1)
+        if self.samples is not None:
+            integer("samples", 2 * int(self.harmonics) + 1)
+        if not (math.isfinite(number("friction_rate")) and 0 < self.friction_rate <= 1):
+            raise ModelError(f"friction_rate must be in (0, 1], got {self.friction_rate!r}")
+        for name in ("contact_width", "impact_width"):
+            v = number(name)
+            if not (math.isfinite(v) and 0 <= v < 1):
+                raise ModelError(f"{name} must be in [0, 1) (relative to b/2), got {v!r}")
+        for name in ("stability", "escalate_harmonics"):
+            if not isinstance(getattr(self, name), bool):
+                raise ModelError(f"{name} must be true or false, got {getattr(self, name)!r}")
+        integer("stability_harmonics", 1)
+        steps = self.bridge_steps
+        if (
+            not isinstance(steps, tuple)
+            or not steps
+            or any(
+                isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0)
+                for s in steps
+            )
+        ):
+            raise ModelError(f"bridge_steps must be a tuple of positive speeds [r/min], got {steps!r}")
+        integer("max_segments", 1)
+        integer("check_points", 0)
+        integer("spot_checks", 0)
+        integer("spot_check_periods", 1)
+        if not (number("max_wall_time") > 0):
+            raise ModelError(f"max_wall_time must be > 0 [s], got {self.max_wall_time!r}")
+        if not isinstance(self.continuation, ContinuationOptions):
+            raise ModelError(f"continuation must be a ContinuationOptions, got {type(self.continuation).__name__}")
+
+    @classmethod
+    def from_table(cls, table: dict) -> SweepOptions:
+        """Options from a ``[sweep]`` table (TOML: lists for tuples); an unknown key is a
+        clear error naming the valid ones.
+
+        Examples
+        --------
+        >>> from hbtool.analysis.sweep.options import SweepOptions
+        >>> o = SweepOptions.from_table({"harmonics": 64, "bridge_steps": [2.0, 10.0], "max_wall_time": 60.0})
+        >>> o.harmonics, o.time_samples, o.bridge_steps, o.max_wall_time
+        (64, 2048, (2.0, 10.0), 60.0)
+        >>> try:
+        ...     SweepOptions.from_table({"harmonic": 64})
+        ... except ValueError as exc:
+        ...     print(str(exc)[:60])
+        unknown sweep option 'harmonic'; valid: harmonics, samples,
+        """
+        if not isinstance(table, dict):
+            raise ModelError(f"a [sweep] table must be a table of options, got {type(table).__name__}")
+        names = [f.name for f in fields(cls) if f.name != "continuation"]
+        for k in table:
+            if k not in names:
+                raise ModelError(f"unknown sweep option {k!r}; valid: {', '.join(names)}")
+        kw = dict(table)
+        if isinstance(kw.get("bridge_steps"), list):
+            kw["bridge_steps"] = tuple(kw["bridge_steps"])
+        return cls(**kw)
+
+    @property
+    def time_samples(self) -> int:
+        """N actually used."""
+        return int(self.samples) if self.samples is not None else 32 * int(self.harmonics)

@@ -1,0 +1,356 @@
+"""The tracer of a sweep: continuation segments from one speed towards the end of the range, and
+the restart policies that keep it going where a segment stops.
+
+:class:`Tracer` runs a continuation segment from its cursor; when one stops early it asks the
+restart policies in turn (:data:`RESTART_POLICIES`), each a small function
+``policy(tracer, branch, stop) -> Restart | None`` that either says where and how to go on or
+passes:
+
+1. :func:`back_to_exact_law` -- a segment on the smoothed impact law that left the rattling
+   regime: a Newton polish onto the exact law there;
+2. :func:`to_impact_law` -- the exact law stopped where a pair clearly rattles: go on from
+   there on the smoothed impact law;
+3. :func:`bridge` -- direct warm solves a few r/min further (``bridge_steps``);
+4. :func:`cold_restart` -- a cold start further on, then a long time-domain warm-up at H and
+   2H (``escalate_harmonics``: the sweep then runs at the H that converged).
+
+After a bridge that landed on the end of the range, :func:`back_trace` traces back towards the
+point where the segment stopped, so that the gap is covered.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+
+from hbtool.analysis.sweep.laws import SweepLaw, SweepLaws, impacting, samples_at
+from hbtool.analysis.sweep.options import IMPACT_LAW_CLEARANCE, LONG_WARMUP_PERIODS, SweepOptions
+from hbtool.analysis.sweep.trace import Segment, Trace
+from hbtool.driveline.metrics import MESHES, orbit_mesh_metrics
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.continuation import HBBranch, continue_periodic
+from hbtool.solvers.hb.floquet import floquet_of
+from hbtool.solvers.hb.guess import warmup_guess
+from hbtool.solvers.hb.solve import HBSolution, solve_periodic
+from hbtool.status import Status
+
+
+@dataclass(frozen=True)
+class Restart:
+    """Where and how the tracer goes on after a segment stopped.
+
+    Attributes
+    ----------
+    rpm : float
+        Speed of the next segment's first point [r/min].
+    coefficients : ndarray, shape (n, 2H+1)
+    law : SweepLaw
+    gap : (float, float) or None
+        The speed range bridged by a direct solve (no points inside).
+    residual : float
+        Scaled residual of the restart's solve.
+    """
+
+    rpm: float
+    coefficients: np.ndarray
+    law: SweepLaw
+    gap: tuple[float, float] | None = None
+    residual: float = 0.0
+
+
+@dataclass(frozen=True)
+class Stop:
+    """Where a segment stopped: the farthest point it reached (a branch may turn back)."""
+
+    rpm: float
+    coefficients: np.ndarray
+
+
+def escalation(opt: SweepOptions, harmonics: int) -> tuple[int, ...]:
+    """The H tried by the last resort: H, and 2 x the options' H once (never beyond).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.options import SweepOptions
+    >>> from hbtool.analysis.sweep.tracer import escalation
+    >>> escalation(SweepOptions(harmonics=64), 64), escalation(SweepOptions(harmonics=64), 128)
+    ((64, 128), (128,))
+    """
+    h = int(harmonics)
+    return (h, 2 * h) if opt.escalate_harmonics and h == int(opt.harmonics) else (h,)
+
+
+def long_warmup_start(
+    laws: SweepLaws, opt: SweepOptions, omega: float, harmonics: int, tol: float, deadline: float = math.inf
+) -> HBSolution:
+    """Last-resort cold start: HB from the last period of a long time-domain run, at H and
+    then (``escalate_harmonics``, once) at 2H, each with the time-domain guard."""
+    q, _ = warmup_guess(laws.at(harmonics)[0].system, omega, LONG_WARMUP_PERIODS)
+    s = None
+    for h in escalation(opt, harmonics):
+        if s is not None and time.perf_counter() >= deadline:
+            break
+        guess = HarmonicBasis(min(h, (q.shape[1] - 1) // 2), q.shape[1]).analyze(q)
+        s = solve_periodic(
+            laws.at(h)[0].system, omega, harmonics=h, samples=samples_at(opt, h), initial=guess, validate=True, tol=tol
+        )
+        if s.success:
+            break
+    return s
+
+
+class Tracer:
+    """Continuation segments from ``rpm0`` towards ``rpm_end``, restarted by the policies.
+
+    Parameters
+    ----------
+    laws : SweepLaws
+    opt : SweepOptions
+    rpm_end : float
+        The end of the range [r/min].
+    deadline : float
+        ``time.perf_counter()`` value at which the sweep's budget ends.
+    progress : callable or None
+        ``progress(rpm)`` after every accepted point.
+    """
+
+    def __init__(self, laws: SweepLaws, opt: SweepOptions, rpm_end: float, deadline: float, progress=None) -> None:
+        self.laws, self.opt, self.rpm_end, self.deadline = laws, opt, float(rpm_end), deadline
+        self.factor = laws.factor
+        self.tol = opt.continuation.newton_tol  # direct solves to the corrector's tolerance
+        self.progress = progress
+        self.trace = Trace()
+
+    # ------------------------------------------------------------------ state
+    def start(self, rpm0: float, coefficients: np.ndarray, harmonics: int) -> None:
+        """Put the cursor at a converged point on the exact law at H."""
+        self.rpm, self.coef = float(rpm0), coefficients
+        self.set_harmonics(harmonics)
+        self.law = self.exact
+        self.direction = 1.0 if self.rpm_end > self.rpm else -1.0
+
+    def set_harmonics(self, harmonics: int) -> None:
+        """Trace on at H (after an escalated cold start)."""
+        self.h = int(harmonics)
+        self.exact, self.smooth = self.laws.at(self.h)
+        self.n = samples_at(self.opt, self.h)
+
+    @property
+    def on_smooth(self) -> bool:
+        """The cursor is on the smoothed impact law."""
+        return self.smooth is not None and self.law is self.smooth
+
+    def left(self) -> float:
+        """Seconds left of the budget."""
+        return self.deadline - time.perf_counter()
+
+    def clipped(self, target: float) -> float:
+        """``target`` not beyond the end of the range."""
+        return float(self.rpm_end) if (target - self.rpm_end) * self.direction > 0 else float(target)
+
+    def solve(self, system, rpm: float, what: str, **kw: Any) -> HBSolution:
+        """A direct HB solve at ``rpm`` at the tracer's H and N; a failure is recorded as ``what``."""
+        s = solve_periodic(system, self.factor * rpm, harmonics=self.h, samples=self.n, tol=self.tol, **kw)
+        if not s.success:
+            self.trace.failed.append({"rpm": float(rpm), "what": what, "status": str(s.status)})
+        return s
+
+    # ------------------------------------------------------------------ segments
+    def continuation(self, rpm_to: float, state_callback=None) -> HBBranch:
+        """A continuation segment from the cursor to ``rpm_to`` on the cursor's law."""
+        left = self.left()
+        cont = self.opt.continuation
+        if math.isfinite(left):
+            cont = replace(cont, max_wall_time=min(cont.max_wall_time, left))
+        cb = None if self.progress is None else (lambda i, lam: self.progress(lam))
+        return continue_periodic(
+            self.law.param,
+            self.law.problem.reduce(self.coef),
+            self.rpm,
+            rpm_to,
+            cont,
+            stability=self.opt.stability,
+            stability_harmonics=self.opt.stability_harmonics,
+            callback=cb,
+            state_callback=state_callback,
+        )
+
+    def segment(self) -> HBBranch:
+        """The next segment towards the end of the range, recorded in the trace."""
+        law = self.segment_law = self.law
+
+        def stopped_impacting(i: int, lam: float, x: np.ndarray) -> bool:
+            # back to the exact law while the orbit is still clear of grazing: the polish at a
+            # grazing point fails like the exact continuation there
+            return i > 0 and not impacting(law.problem, x, IMPACT_LAW_CLEARANCE)
+
+        br = self.continuation(self.rpm_end, stopped_impacting if self.on_smooth else None)
+        if br.lam.size:
+            label = "exact law" if law.width == 0 else f"contact law smoothed over {law.width:.2g} m"
+            self.trace.add_branch(br, law.width, f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({label}): {br.message}")
+        return br
+
+    def stop_of(self, br: HBBranch) -> Stop:
+        """The farthest point the segment reached (the cursor when it has none)."""
+        if not br.lam.size:
+            return Stop(self.rpm, self.coef)
+        idx = int(np.argmax(br.lam * self.direction))
+        return Stop(float(br.lam[idx]), br.coefficients[idx])
+
+    def out_of_time(self) -> tuple[Status, str]:
+        """The timeout outcome, with the last speed held."""
+        last = self.trace.last_rpm
+        at = f" at {last:.1f} r/min" if last is not None else ""
+        return Status.TIMEOUT, f"the sweep's wall-time budget of {self.opt.max_wall_time:g} s was used up{at}"
+
+    # ------------------------------------------------------------------ the loop
+    def run(self) -> tuple[Status, str]:
+        """Trace to the end of the range; returns (status, message) (every point is kept)."""
+        for _ in range(self.opt.max_segments):
+            if self.left() <= 0:
+                return self.out_of_time()
+            br = self.segment()
+            if br.status == Status.INTERRUPTED:
+                last = self.trace.last_rpm
+                return Status.INTERRUPTED, f"interrupted at {last:.1f} r/min" if last is not None else "interrupted"
+            if br.success:
+                return Status.COMPLETE, "reached the end of the range"
+            if self.left() <= 0:
+                return self.out_of_time()
+            stop = self.stop_of(br)
+            restart = next((r for policy in RESTART_POLICIES if (r := policy(self, br, stop)) is not None), None)
+            if restart is None:
+                return Status.PARTIAL, (
+                    f"continuation stopped at {stop.rpm:.1f} r/min ({br.message}) and neither a direct "
+                    f"solve up to {max(self.opt.bridge_steps):g} r/min further nor a cold start there (also "
+                    f"after {LONG_WARMUP_PERIODS} time-domain periods, at H = "
+                    f"{' and '.join(str(x) for x in escalation(self.opt, self.h))}) converged"
+                )
+            if restart.gap is not None:
+                self.trace.gaps.append(restart.gap)
+            self.rpm, self.coef, self.law = restart.rpm, restart.coefficients, restart.law
+            if restart.gap is not None and restart.rpm == self.rpm_end:
+                return back_trace(self, stop, restart)
+        return Status.PARTIAL, f"{self.opt.max_segments} continuation segments used up"
+
+
+# ---------------------------------------------------------------------- restart policies
+
+
+def back_to_exact_law(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """On the impact law, the segment left the double-sided regime (the callback stopped it):
+    back to the exact law by a Newton polish, recording how much the metrics moved. A failed
+    polish puts the cursor on the exact law and passes (the next policies bridge on it)."""
+    if not (t.smooth is not None and t.segment_law is t.smooth and br.status == Status.STOPPED):
+        return None
+    s = t.solve(t.exact.system, stop.rpm, "polish onto the exact law", initial=stop.coefficients)
+    if not s.success:
+        t.law = t.exact
+        return None
+    t.trace.law_switches.append(switch_record(t.smooth, t.exact, stop.coefficients, s.coefficients, t.factor, stop.rpm))
+    return Restart(stop.rpm, s.coefficients, t.exact, residual=s.residual)
+
+
+def to_impact_law(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """The exact law stopped where a pair clearly rattles: go on with the smoothed impact law."""
+    if not (t.segment_law is t.exact and t.smooth is not None and br.lam.size):
+        return None
+    if not impacting(t.exact.problem, t.exact.problem.reduce(stop.coefficients), IMPACT_LAW_CLEARANCE):
+        return None
+    t.trace.law_switches.append({"rpm": stop.rpm, "to": "smoothed", "width_m": t.smooth.width})
+    return Restart(stop.rpm, stop.coefficients, t.smooth)
+
+
+def bridge(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """Direct solves ``bridge_steps`` r/min further, warm from the stop (with speed sub-steps)."""
+    for step in t.opt.bridge_steps:
+        target = t.clipped(stop.rpm + t.direction * step)
+        s = t.solve(t.law.system, target, "bridge", initial=stop.coefficients, initial_omega=t.factor * stop.rpm)
+        if s.success:
+            gap = (min(stop.rpm, target), max(stop.rpm, target))
+            return Restart(target, s.coefficients, t.law, gap, s.residual)
+    return None
+
+
+def cold_restart(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """A cold start (homotopy, time-domain fallback, guard) the largest bridge step further on;
+    failing that, let the time domain settle first (the double-sided rattle of the coast cases
+    at 1000 r/min is T-periodic after 112-162 periods from rest, beyond the short warm-up of
+    the cold start), then HB at H and 2H."""
+    target = t.clipped(stop.rpm + t.direction * max(t.opt.bridge_steps))
+    s = t.solve(t.exact.system, target, "cold start", validate=True)
+    if not s.success and t.left() > 0:
+        s = long_warmup_start(t.laws, t.opt, t.factor * target, t.h, t.tol, t.deadline)
+        if not s.success:
+            t.trace.failed.append({"rpm": target, "what": "long warm-up start", "status": str(s.status)})
+    if not s.success:
+        return None
+    if s.harmonics != t.h:
+        t.set_harmonics(s.harmonics)
+    return Restart(target, s.coefficients, t.exact, (min(stop.rpm, target), max(stop.rpm, target)), s.residual)
+
+
+#: The restart policies, asked in this order when a segment stops early.
+RESTART_POLICIES: tuple[Callable[[Tracer, HBBranch, Stop], Restart | None], ...] = (
+    back_to_exact_law,
+    to_impact_law,
+    bridge,
+    cold_restart,
+)
+
+
+def back_trace(t: Tracer, stop: Stop, restart: Restart) -> tuple[Status, str]:
+    """The bridge landed on the end of the range: trace back from there towards the point where
+    the segment stopped, so that the gap is covered (a single direct point when that fails)."""
+    back = t.continuation(stop.rpm) if t.left() > 0 else None
+    law = t.law
+    if back is not None and back.lam.size > 1:
+        t.trace.gaps.pop()
+        if not back.success:
+            far = float(back.lam[int(np.argmax(np.abs(back.lam - t.rpm)))])
+            t.trace.gaps.append((min(stop.rpm, far), max(stop.rpm, far)))
+        label = "exact law" if law.width == 0 else f"contact law smoothed over {law.width:.2g} m"
+        msg = (
+            f"{back.lam[-1]:.1f}-{back.lam[0]:.1f} r/min ({label}, traced from the end of the range back to the "
+            f"previous segment): {back.message}"
+        )
+        # a back-trace that reached the previous segment ends on its last point: not twice
+        t.trace.add_branch(back, law.width, msg, reverse=True, skip_first=back.success)
+        if back.status == Status.INTERRUPTED:
+            return Status.INTERRUPTED, f"interrupted at {t.rpm:.1f} r/min"
+        if t.left() <= 0:
+            return t.out_of_time()
+    else:
+        fl = floquet_of(law.problem, t.coef, t.factor * t.rpm, t.opt.stability_harmonics) if t.opt.stability else None
+        t.trace.add(
+            Segment.of(
+                [t.rpm],
+                t.coef[None],
+                [fl.stable if fl is not None else False],
+                [fl.max_multiplier if fl is not None else np.nan],
+                [restart.residual],
+                [0.0],
+                law.width,
+                f"{t.rpm:.1f} r/min: direct solve at the end of the range",
+            )
+        )
+    if t.progress is not None:
+        t.progress(t.rpm)
+    return Status.COMPLETE, "reached the end of the range"
+
+
+def switch_record(smooth: SweepLaw, exact: SweepLaw, coef_s, coef_e, factor: float, rpm: float) -> dict[str, Any]:
+    """How much the polish from the smoothed to the exact law changed the mesh metrics."""
+    n = smooth.problem.basis.samples
+    ms = orbit_mesh_metrics(smooth.system, coef_s, factor * rpm, samples=n)
+    me = orbit_mesh_metrics(exact.system, coef_e, factor * rpm, samples=n)
+    rec: dict[str, Any] = {"rpm": rpm, "to": "exact", "width_m": smooth.width}
+    for k in MESHES:
+        rec[f"{k}_pp_disp_change"] = abs(ms[k]["pp_disp"] / me[k]["pp_disp"] - 1.0)
+        rec[f"{k}_impact_same"] = ms[k]["impact"] == me[k]["impact"]
+    return rec
