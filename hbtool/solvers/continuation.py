@@ -438,185 +438,207 @@ def continue_branch(
     (True, ['fold', 'fold'])
     """
     opt = options or ContinuationOptions()
-    monitors = dict(monitors or {})
-    t_start = time.perf_counter()
+    run = _Run(opt, dict(monitors or {}), callback, np.size(x0))
     direction = 1.0 if lam_end >= lam_start else -1.0
     lo, hi = opt.lam_bounds if opt.lam_bounds is not None else (min(lam_start, lam_end), max(lam_start, lam_end))
-    w = opt.param_weight
-    xs: list[NDArray] = []
-    lams: list[float] = []
-    arcs: list[float] = []
-    tls: list[float] = []
-    its: list[int] = []
-    res_norms: list[float] = []
-    mon_vals: dict[str, list[float]] = {k: [] for k in monitors}
-    dets: list[float] = []
-    specials: list[SpecialPoint] = []
-    n_rejected = 0
-    n_kinks = 0
-
-    def finish(status: Status, detail: str = "") -> ContinuationResult:
-        n = len(lams)
-        msg = STATUS_MESSAGES[status] + (f": {detail}" if detail else "")
-        return ContinuationResult(
-            status=status,
-            message=msg,
-            x=np.array(xs).reshape(n, -1) if n else np.zeros((0, np.size(x0))),
-            lam=np.array(lams),
-            arclength=np.array(arcs),
-            tangent_lam=np.array(tls),
-            newton_iterations=np.array(its, dtype=np.int64),
-            residual_norm=np.array(res_norms),
-            special_points=tuple(specials),
-            monitors={k: np.array(v, dtype=float) for k, v in mon_vals.items()},
-            n_rejected=n_rejected,
-            n_kinks=n_kinks,
-            wall_time_s=time.perf_counter() - t_start,
-        )
-
     try:
         x, it, nr, ok = newton_fixed(fun, np.asarray(x0, float), lam_start, opt.newton_tol, 4 * opt.newton_max_iter)
         if not ok:
-            return finish(Status.START_FAILED, f"residual {nr:.3e} after {it} Newton iterations at lam={lam_start:g}")
-        n = x.size
+            return run.finish(
+                Status.START_FAILED, f"residual {nr:.3e} after {it} Newton iterations at lam={lam_start:g}"
+            )
         _, jx, jl = fun(x, lam_start)
-        prev = np.zeros(n + 1)
-        prev[n] = direction
-        t, det_sign = _tangent(jx, jl, prev, w)
-
-        def accept(x, lam, t, it, nr, det_sign, ds):
-            xs.append(x)
-            lams.append(lam)
-            arcs.append(arcs[-1] + ds if arcs else 0.0)
-            tls.append(float(t[-1]))
-            its.append(it)
-            res_norms.append(nr)
-            dets.append(det_sign)
-            for k, f in monitors.items():
-                mon_vals[k].append(f(x, lam))
-            if callback is not None and callback(len(lams) - 1, x, lam):
-                return True
-            return False
-
-        if accept(x, lam_start, t, it, nr, det_sign, 0.0):
-            return finish(Status.STOPPED)
-        lam = lam_start
+        prev = np.zeros(x.size + 1)
+        prev[-1] = direction
+        p = _Point(x, lam_start, *_tangent(jx, jl, prev, opt.param_weight))
+        if run.accept(p, it, nr, 0.0):
+            return run.finish(Status.STOPPED)
         ds = opt.ds
-        for _step in range(opt.max_steps):
-            if time.perf_counter() - t_start > opt.max_wall_time:
-                return finish(Status.TIMEOUT, f"after {len(lams)} points at lam={lam:g}")
-            turn_rejected = math.inf  # turn of the last step rejected for its turn alone
-            while True:
-                xp = x + ds * t[:n]
-                lp = lam + ds * t[n]
-                xn, ln, itn, nrn, ok, lu = _corrector(fun, xp, lp, t, w, opt.newton_tol, opt.newton_max_iter)
-                turn = math.inf
-                corr = math.inf
-                if ok:
-                    if lu is not None:
-                        tn, det_n = _tangent_from_lu(lu, w)
-                    else:
-                        _, jx, jl = fun(xn, ln)
-                        tn, det_n = _tangent(jx, jl, t, w)
-                    cosang = float(tn[:n] @ t[:n] + w**2 * tn[n] * t[n])
-                    turn = math.acos(max(-1.0, min(1.0, cosang)))
-                    corr = math.sqrt(float((xn - xp) @ (xn - xp)) + (w * (ln - lp)) ** 2) / ds
-                if ok and turn <= opt.max_turn and corr <= opt.max_correction:
-                    break
-                if ok and corr <= opt.max_correction and turn > 0.7 * turn_rejected:
-                    # the turn did not shrink with the step: a kink of a piecewise-smooth
-                    # branch (contact onset, grazing), not curvature. Accept it.
-                    n_kinks += 1
-                    break
-                if ok and corr <= opt.max_correction and 0.5 * ds < opt.ds_min:
-                    # still turning at the smallest step: a corner sharper than ds_min
-                    # (a nearly nonsmooth law); the corrector converged close to the
-                    # predictor, so the point is on the branch. Accept it as a kink.
-                    n_kinks += 1
-                    break
-                if ok and corr <= opt.max_correction:
-                    turn_rejected = turn
-                n_rejected += 1
-                ds *= 0.5
-                if ds < opt.ds_min:
-                    why = (
-                        "corrector failed"
-                        if not ok
-                        else f"tangent turned {turn:.2f} rad"
-                        if turn > opt.max_turn
-                        else f"corrector moved {corr:.2f} step lengths"
-                    )
-                    return finish(
-                        Status.STEP_TOO_SMALL,
-                        f"{why} at lam={lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
-                        "a looser newton_tol or more harmonics",
-                    )
+        for _ in range(opt.max_steps):
+            if run.elapsed() > opt.max_wall_time:
+                return run.finish(Status.TIMEOUT, f"after {run.n_points} points at lam={p.lam:g}")
+            step = _step(fun, opt, p, ds, run)
+            if isinstance(step, str):
+                return run.finish(Status.STEP_TOO_SMALL, step)
+            pn, itn, nrn, turn, ds = step
             # the end of the range: land exactly on lam_end
-            if (ln - lam_end) * direction >= 0 and (lam - lam_end) * direction < 0:
-                frac = (lam_end - lam) / (ln - lam)
-                xe, ite, nre, oke = newton_fixed(
-                    fun, x + frac * (xn - x), lam_end, opt.newton_tol, 2 * opt.newton_max_iter
-                )
-                if oke:
-                    _, jx, jl = fun(xe, lam_end)
-                    te, de = _tangent(jx, jl, t, w)
-                    seg = math.sqrt(float((xe - x) @ (xe - x)) + (w * (lam_end - lam)) ** 2)
-                    _detect(
-                        fun,
-                        opt,
-                        specials,
-                        monitors,
-                        x,
-                        lam,
-                        t,
-                        det_sign,
-                        xe,
-                        lam_end,
-                        te,
-                        de,
-                        len(lams) - 1,
-                        mon_vals,
-                        seg,
-                    )
-                    accept(xe, lam_end, te, ite, nre, de, seg)
-                    return finish(Status.COMPLETE)
-            seg = math.sqrt(float((xn - x) @ (xn - x)) + (w * (ln - lam)) ** 2)
-            _detect(fun, opt, specials, monitors, x, lam, t, det_sign, xn, ln, tn, det_n, len(lams) - 1, mon_vals, seg)
-            stop = accept(xn, ln, tn, itn, nrn, det_n, seg)
-            x, lam, t, det_sign = xn, ln, tn, det_n
+            if (pn.lam - lam_end) * direction >= 0 and (p.lam - lam_end) * direction < 0:
+                landed = _land(fun, opt, p, pn, lam_end)
+                if landed is not None:
+                    pe, ite, nre = landed
+                    seg = _distance(p, pe, opt.param_weight)
+                    _detect(fun, opt, run, p, pe, seg)
+                    run.accept(pe, ite, nre, seg)
+                    return run.finish(Status.COMPLETE)
+            seg = _distance(p, pn, opt.param_weight)
+            _detect(fun, opt, run, p, pn, seg)
+            stop = run.accept(pn, itn, nrn, seg)
+            p = pn
             if stop:
-                return finish(Status.STOPPED)
-            last = specials[-STUCK_FOLDS:]
-            if len(last) == STUCK_FOLDS and all(p.kind == "fold" for p in last):
-                span = max(p.lam for p in last) - min(p.lam for p in last)
-                if span <= STUCK_LAM * max(1.0, abs(lam)):
-                    return finish(Status.STUCK, f"{STUCK_FOLDS} folds in a row within {span:.1e} of lam={lam:g}")
-            if not lo - 1e-12 * max(1.0, abs(lo)) <= lam <= hi + 1e-12 * max(1.0, abs(hi)):
-                return finish(Status.OUT_OF_BOUNDS, f"lam={lam:g} outside [{lo:g}, {hi:g}]")
+                return run.finish(Status.STOPPED)
+            stuck = _stuck(run.specials, p.lam)
+            if stuck:
+                return run.finish(Status.STUCK, stuck)
+            if not lo - 1e-12 * max(1.0, abs(lo)) <= p.lam <= hi + 1e-12 * max(1.0, abs(hi)):
+                return run.finish(Status.OUT_OF_BOUNDS, f"lam={p.lam:g} outside [{lo:g}, {hi:g}]")
             factor = opt.target_iterations / max(itn, 1)
             if turn > 0:
                 factor = min(factor, 0.5 * opt.max_turn / turn)
             ds = min(opt.ds_max, ds * min(opt.growth, max(0.5, factor)))
-        return finish(Status.MAX_STEPS, f"{opt.max_steps} steps, last lam={lam:g}")
+        return run.finish(Status.MAX_STEPS, f"{opt.max_steps} steps, last lam={p.lam:g}")
     except KeyboardInterrupt:
-        return finish(Status.INTERRUPTED, f"after {len(lams)} points")
+        return run.finish(Status.INTERRUPTED, f"after {run.n_points} points")
 
 
-def _detect(fun, opt, specials, monitors, x0, l0, t0, d0, x1, l1, t1, d1, index, mon_vals, seg) -> None:
+@dataclass(frozen=True, eq=False)
+class _Point:
+    """A point on the branch: state, parameter, unit tangent, and sign(det) of the bordered matrix."""
+
+    x: NDArray[np.float64]
+    lam: float
+    t: NDArray[np.float64]
+    det: float
+
+
+def _distance(a: _Point, b: _Point, weight: float) -> float:
+    return math.sqrt(float((b.x - a.x) @ (b.x - a.x)) + (weight * (b.lam - a.lam)) ** 2)
+
+
+class _Run:
+    """The record of a continuation run: every accepted point, the monitors, the special points."""
+
+    def __init__(self, opt: ContinuationOptions, monitors: dict, callback, n: int) -> None:
+        self.opt, self.monitors, self.callback, self.n = opt, monitors, callback, n
+        self.t_start = time.perf_counter()
+        self.xs, self.lams, self.arcs, self.tls, self.its, self.res = [], [], [], [], [], []
+        self.mon_vals: dict[str, list] = {k: [] for k in monitors}
+        self.specials: list[SpecialPoint] = []
+        self.n_rejected = self.n_kinks = 0
+
+    @property
+    def n_points(self) -> int:
+        return len(self.lams)
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t_start
+
+    def accept(self, p: _Point, it: int, nr: float, ds: float) -> bool:
+        """Record an accepted point; True when the callback asks to stop."""
+        self.xs.append(p.x)
+        self.lams.append(p.lam)
+        self.arcs.append(self.arcs[-1] + ds if self.arcs else 0.0)
+        self.tls.append(float(p.t[-1]))
+        self.its.append(it)
+        self.res.append(nr)
+        for k, f in self.monitors.items():
+            self.mon_vals[k].append(f(p.x, p.lam))
+        return bool(self.callback is not None and self.callback(self.n_points - 1, p.x, p.lam))
+
+    def finish(self, status: Status, detail: str = "") -> ContinuationResult:
+        n = self.n_points
+        return ContinuationResult(
+            status=status,
+            message=STATUS_MESSAGES[status] + (f": {detail}" if detail else ""),
+            x=np.array(self.xs).reshape(n, -1) if n else np.zeros((0, self.n)),
+            lam=np.array(self.lams),
+            arclength=np.array(self.arcs),
+            tangent_lam=np.array(self.tls),
+            newton_iterations=np.array(self.its, dtype=np.int64),
+            residual_norm=np.array(self.res),
+            special_points=tuple(self.specials),
+            monitors={k: np.array(v, dtype=float) for k, v in self.mon_vals.items()},
+            n_rejected=self.n_rejected,
+            n_kinks=self.n_kinks,
+            wall_time_s=self.elapsed(),
+        )
+
+
+def _step(fun: Residual, opt: ContinuationOptions, p: _Point, ds: float, run: _Run):
+    """One predictor-corrector step from ``p`` with step-size control.
+
+    The step is halved while the corrector fails, jumps (moves more than ``max_correction``
+    step lengths) or the tangent turns by more than ``max_turn``; a turn that does not shrink
+    with the step, or persists at ``ds_min``, is accepted as a kink of a piecewise-smooth
+    branch. Returns (point, iterations, residual, turn, ds), or the reason (str) when the
+    step fell below ``ds_min``."""
+    n, w = p.x.size, opt.param_weight
+    turn_rejected = math.inf  # turn of the last step rejected for its turn alone
+    while True:
+        xp, lp = p.x + ds * p.t[:n], p.lam + ds * p.t[n]
+        xn, ln, itn, nrn, ok, lu = _corrector(fun, xp, lp, p.t, w, opt.newton_tol, opt.newton_max_iter)
+        turn = corr = math.inf
+        if ok:
+            if lu is not None:
+                tn, det_n = _tangent_from_lu(lu, w)
+            else:
+                _, jx, jl = fun(xn, ln)
+                tn, det_n = _tangent(jx, jl, p.t, w)
+            cosang = float(tn[:n] @ p.t[:n] + w**2 * tn[n] * p.t[n])
+            turn = math.acos(max(-1.0, min(1.0, cosang)))
+            corr = math.sqrt(float((xn - xp) @ (xn - xp)) + (w * (ln - lp)) ** 2) / ds
+        close = ok and corr <= opt.max_correction
+        if close and turn <= opt.max_turn:
+            return _Point(xn, ln, tn, det_n), itn, nrn, turn, ds
+        # the turn did not shrink with the step: a kink of a piecewise-smooth branch (contact
+        # onset, grazing), not curvature; or still turning at the smallest step: a corner
+        # sharper than ds_min (a nearly nonsmooth law) with the corrector converged close to
+        # the predictor, so the point is on the branch. Either is accepted as a kink.
+        if close and (turn > 0.7 * turn_rejected or 0.5 * ds < opt.ds_min):
+            run.n_kinks += 1
+            return _Point(xn, ln, tn, det_n), itn, nrn, turn, ds
+        if close:
+            turn_rejected = turn
+        run.n_rejected += 1
+        ds *= 0.5
+        if ds < opt.ds_min:
+            if not ok:
+                why = "corrector failed"
+            elif turn > opt.max_turn:
+                why = f"tangent turned {turn:.2f} rad"
+            else:
+                why = f"corrector moved {corr:.2f} step lengths"
+            return (
+                f"{why} at lam={p.lam:g} (ds_min={opt.ds_min:g}); try a smaller ds_min, "
+                "a looser newton_tol or more harmonics"
+            )
+
+
+def _land(fun: Residual, opt: ContinuationOptions, p: _Point, pn: _Point, lam_end: float):
+    """The point at exactly ``lam_end`` between ``p`` and ``pn`` (Newton at fixed lam from the
+    linear interpolation); (point, iterations, residual) or None when it does not converge."""
+    frac = (lam_end - p.lam) / (pn.lam - p.lam)
+    xe, ite, nre, oke = newton_fixed(fun, p.x + frac * (pn.x - p.x), lam_end, opt.newton_tol, 2 * opt.newton_max_iter)
+    if not oke:
+        return None
+    _, jx, jl = fun(xe, lam_end)
+    return _Point(xe, lam_end, *_tangent(jx, jl, p.t, opt.param_weight)), ite, nre
+
+
+def _stuck(specials: list[SpecialPoint], lam: float) -> str:
+    """Why the run is stuck (STUCK_FOLDS folds in a row within STUCK_LAM), or ""."""
+    last = specials[-STUCK_FOLDS:]
+    if len(last) == STUCK_FOLDS and all(q.kind == "fold" for q in last):
+        span = max(q.lam for q in last) - min(q.lam for q in last)
+        if span <= STUCK_LAM * max(1.0, abs(lam)):
+            return f"{STUCK_FOLDS} folds in a row within {span:.1e} of lam={lam:g}"
+    return ""
+
+
+def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: _Point, seg: float) -> None:
     """Check the test functions between two accepted points and locate each sign change."""
     tests: list[tuple[str, Callable[[NDArray, float, NDArray, float], float], float, float]] = []
-    fold = opt.detect_folds and t0[-1] * t1[-1] < 0
+    fold = opt.detect_folds and p0.t[-1] * p1.t[-1] < 0
     if fold:
-        tests.append(("fold", lambda x, lam, t, d: t[-1], t0[-1], t1[-1]))
-    if opt.detect_branch_points and d0 * d1 < 0 and not fold:
-        tests.append(("branch-point", lambda x, lam, t, d: d, d0, d1))
-    for name, f in monitors.items():
-        v0 = mon_vals[name][-1] if mon_vals[name] else None
-        v1 = f(x1, l1)
+        tests.append(("fold", lambda x, lam, t, d: t[-1], p0.t[-1], p1.t[-1]))
+    if opt.detect_branch_points and p0.det * p1.det < 0 and not fold:
+        tests.append(("branch-point", lambda x, lam, t, d: d, p0.det, p1.det))
+    for name, f in run.monitors.items():
+        v0 = run.mon_vals[name][-1] if run.mon_vals[name] else None
+        v1 = f(p1.x, p1.lam)
         if v0 is not None and _changed(v0, v1):
             tests.append((name, lambda x, lam, t, d, f=f: f(x, lam), v0, v1))
     for name, g, g0, g1 in tests:
-        specials.append(_bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg))
+        run.specials.append(_bisect(fun, opt, name, g, (p0, g0), (p1, g1), run.n_points - 1, seg))
 
 
 def _changed(a: float, b: float) -> bool:
@@ -627,12 +649,19 @@ def _changed(a: float, b: float) -> bool:
     return float(a) * float(b) < 0
 
 
-def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> SpecialPoint:
-    """Bisection in the step length from (x0, l0) along t0 until the parameter bracket is small."""
+def _bisect(fun, opt: ContinuationOptions, name: str, g, start, end, index: int, seg: float) -> SpecialPoint:
+    """Bisection in the step length from ``start`` along its tangent until the parameter bracket
+    is small; ``start`` and ``end`` are (point, test value)."""
+    (p0, g0), (p1, _) = start, end
     a, b = 0.0, seg
-    la, lb = l0, l1
-    xa, xb = x0, x1
-    n = x0.size
+    la, lb, xa, xb = p0.lam, p1.lam, p0.x, p1.x
+    n = p0.x.size
+
+    def special(located: bool) -> SpecialPoint:
+        return SpecialPoint(
+            name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), located, ((xa, la), (xb, lb))
+        )
+
     for _ in range(60):
         # both brackets must be small: near a fold lam(s) is flat, so only the arc length
         # bracket says how far the located point is from it
@@ -640,25 +669,15 @@ def _bisect(fun, opt, name, g, x0, l0, t0, g0, x1, l1, g1, index, seg) -> Specia
             break
         m = 0.5 * (a + b)
         xm, lm, _, _, ok, _ = _corrector(
-            fun, x0 + m * t0[:n], l0 + m * t0[n], t0, opt.param_weight, opt.newton_tol, opt.newton_max_iter
+            fun, p0.x + m * p0.t[:n], p0.lam + m * p0.t[n], p0.t, opt.param_weight, opt.newton_tol, opt.newton_max_iter
         )
         if not ok:
-            return SpecialPoint(
-                name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), False, ((xa, la), (xb, lb))
-            )
+            return special(False)
         _, jx, jl = fun(xm, lm)
-        tm, dm = _tangent(jx, jl, t0, opt.param_weight)
+        tm, dm = _tangent(jx, jl, p0.t, opt.param_weight)
         gm = g(xm, lm, tm, dm)
         if not _changed(g0, gm):
             a, la, xa, g0 = m, lm, xm, gm
         else:
             b, lb, xb = m, lm, xm
-    return SpecialPoint(
-        name,
-        0.5 * (la + lb),
-        (min(la, lb), max(la, lb)),
-        index,
-        0.5 * (xa + xb),
-        abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol,
-        ((xa, la), (xb, lb)),
-    )
+    return special(abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol)

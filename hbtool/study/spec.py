@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from hbtool.analysis.sweep import SweepOptions
+from hbtool.config import apply_override, load_config, read_toml, vehicle_from_config
 from hbtool.exceptions import ConfigError, ModelError
 
 CONDITIONS = ("wot", "coast")
@@ -240,23 +241,57 @@ def parse_study(
       - [[variant]] #1: unknown key 'colour' (allowed: name, clutch, set)
       - variant 'Z': unknown clutch 'Z'; this vehicle has A, B, C
     """
-    from hbtool.config import apply_override, load_config, vehicle_from_config
-
-    errors: list[str] = []
     if not isinstance(data, dict):
         raise ConfigError(f"{source}: expected a TOML table")
+    errors: list[str] = []
     _unknown(errors, source, data, TOP_KEYS)
-    st = data.get("study", {})
-    sw = data.get("sweep", {})
-    if not isinstance(st, dict):
-        errors.append("[study] must be a table")
-        st = {}
-    if not isinstance(sw, dict):
-        errors.append("[sweep] must be a table")
-        sw = {}
-    _unknown(errors, "[study]", st, STUDY_KEYS)
-    _unknown(errors, "[sweep]", sw, SWEEP_KEYS)
+    st, sw = _table(errors, data, "study", STUDY_KEYS), _table(errors, data, "sweep", SWEEP_KEYS)
+    head = _study_keys(errors, st, source)
+    sweep_kw = {k: v for k, v in sw.items() if k in SWEEP_KEYS}
+    try:
+        SweepOptions.from_table(sweep_kw)
+    except ValueError as exc:
+        errors.append(f"[sweep]: {exc}")
+    base = _base_config(errors, st, base_dir, base_config)
+    variants, grids = data.get("variant", []), data.get("grid", [])
+    if not isinstance(variants, list) or not isinstance(grids, list):
+        errors.append("[[variant]] and [[grid]] must be arrays of tables")
+        variants, grids = [], []
+    if not variants and not grids:
+        errors.append(f"{source}: no [[variant]] or [[grid]]: nothing to run")
+    raw = _variants(errors, variants) + _grids(errors, grids)
+    names, cases = _cases(errors, raw, base, head["conditions"], head["rpm"][0])
+    if errors:
+        raise ConfigError(
+            f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
+            + "\n".join(f"  - {e}" for e in errors)
+        )
+    return Study(
+        head["name"],
+        (float(head["rpm"][0]), float(head["rpm"][1])),
+        int(head["rpm_points"]),
+        tuple(head["conditions"]),
+        sweep_kw,
+        tuple(names),
+        tuple(cases),
+        base,
+        tuple(x for x in MAIN_STEPS if x in head["steps"]),
+    )
 
+
+def _table(errors: list[str], data: dict, key: str, allowed: tuple[str, ...]) -> dict:
+    """The ``[key]`` table of a study file (empty, with an error, when it is not a table)."""
+    t = data.get(key, {})
+    if not isinstance(t, dict):
+        errors.append(f"[{key}] must be a table")
+        return {}
+    _unknown(errors, f"[{key}]", t, allowed)
+    return t
+
+
+def _study_keys(errors: list[str], st: dict, source: str) -> dict[str, Any]:
+    """name, conditions, rpm, rpm_points and steps of the ``[study]`` table (defaults where a
+    value is bad, with the problem recorded)."""
     name = st.get("name", Path(source).stem)
     if not isinstance(name, str) or not name:
         errors.append(f"[study] name must be a non-empty string, got {name!r}")
@@ -282,13 +317,13 @@ def parse_study(
     if not (isinstance(steps, list) and steps and all(x in MAIN_STEPS for x in steps)):
         errors.append(f"[study] steps must be a non-empty list from {list(MAIN_STEPS)}, got {steps!r}")
         steps = list(MAIN_STEPS)
-    sweep_kw = {k: v for k, v in sw.items() if k in SWEEP_KEYS}
-    try:
-        SweepOptions.from_table(sweep_kw)
-    except ValueError as exc:
-        errors.append(f"[sweep]: {exc}")
+    return {"name": name, "conditions": conds, "rpm": rpm, "rpm_points": npts, "steps": steps}
 
-    base = None
+
+def _base_config(errors: list[str], st: dict, base_dir, base_config: dict | None) -> dict | None:
+    """The base vehicle's configuration: the study's ``config`` file (relative to the study
+    file) or the given / built-in one, with the study's ``set`` overrides (None on error)."""
+
     cfg_path = st.get("config")
     try:
         if cfg_path is not None:
@@ -301,48 +336,51 @@ def parse_study(
         base = load_config(cfg_path) if cfg_path is not None or base_config is None else base_config
         for item in _overrides(errors, "[study]", st.get("set")):
             base = apply_override(base, item)
+        return base
     except ModelError as exc:
         errors.append(f"[study]: {exc}")
-        base = None
+        return None
 
-    # variants: (name, clutch, overrides, parameters, where)
-    raw: list[tuple[str, str, list[str], dict, str]] = []
-    variants = data.get("variant", [])
-    grids = data.get("grid", [])
-    if not isinstance(variants, list) or not isinstance(grids, list):
-        errors.append("[[variant]] and [[grid]] must be arrays of tables")
-        variants, grids = [], []
-    if not variants and not grids:
-        errors.append(f"{source}: no [[variant]] or [[grid]]: nothing to run")
+
+#: A variant before its vehicle is built: (name, clutch, overrides, grid parameters, where).
+RawVariant = tuple[str, str, list[str], dict, str]
+
+
+def _named(errors: list[str], where: str, t: Any, allowed: tuple[str, ...], kind: str) -> tuple[str, str] | None:
+    """(name, clutch) of a ``[[variant]]`` or ``[[grid]]`` table, or None (problem recorded)."""
+    if not isinstance(t, dict):
+        errors.append(f"{where} must be a table")
+        return None
+    _unknown(errors, where, t, allowed)
+    name, clutch = t.get("name"), t.get("clutch")
+    if not isinstance(name, str) or not name:
+        errors.append(f"{where}: name must be a non-empty string, got {name!r}")
+        return None
+    if not isinstance(clutch, str):
+        errors.append(f"{kind} {name!r}: clutch must be a clutch name, got {clutch!r}")
+        return None
+    return name, clutch
+
+
+def _variants(errors: list[str], variants: list) -> list[RawVariant]:
+    out = []
     for i, v in enumerate(variants):
-        where = f"[[variant]] #{i + 1}"
-        if not isinstance(v, dict):
-            errors.append(f"{where} must be a table")
-            continue
-        _unknown(errors, where, v, VARIANT_KEYS)
-        vname, clutch = v.get("name"), v.get("clutch")
-        if not isinstance(vname, str) or not vname:
-            errors.append(f"{where}: name must be a non-empty string, got {vname!r}")
-            continue
-        where = f"variant {vname!r}"
-        if not isinstance(clutch, str):
-            errors.append(f"{where}: clutch must be a clutch name, got {clutch!r}")
-            continue
-        raw.append((vname, clutch, _overrides(errors, where, v.get("set")), {}, where))
+        named = _named(errors, f"[[variant]] #{i + 1}", v, VARIANT_KEYS, "variant")
+        if named is not None:
+            where = f"variant {named[0]!r}"
+            out.append((named[0], named[1], _overrides(errors, where, v.get("set")), {}, where))
+    return out
+
+
+def _grids(errors: list[str], grids: list) -> list[RawVariant]:
+    """One variant per point of each grid's cartesian product."""
+    out = []
     for i, g in enumerate(grids):
-        where = f"[[grid]] #{i + 1}"
-        if not isinstance(g, dict):
-            errors.append(f"{where} must be a table")
+        named = _named(errors, f"[[grid]] #{i + 1}", g, GRID_KEYS, "grid")
+        if named is None:
             continue
-        _unknown(errors, where, g, GRID_KEYS)
-        gname, clutch, vary = g.get("name"), g.get("clutch"), g.get("vary")
-        if not isinstance(gname, str) or not gname:
-            errors.append(f"{where}: name must be a non-empty string, got {gname!r}")
-            continue
-        where = f"grid {gname!r}"
-        if not isinstance(clutch, str):
-            errors.append(f"{where}: clutch must be a clutch name, got {clutch!r}")
-            continue
+        gname, clutch = named
+        where, vary = f"grid {gname!r}", g.get("vary")
         if not isinstance(vary, dict) or not vary:
             errors.append(f"{where}: vary must be a table of config key -> values")
             continue
@@ -353,15 +391,13 @@ def parse_study(
         for combo in itertools.product(*(vals for _, vals in axes)):
             params = {k: val for (k, _), val in zip(axes, combo)}
             label = ",".join(f"{_short(k)}={val:g}" for k, val in params.items())
-            raw.append(
-                (
-                    f"{gname}[{label}]",
-                    clutch,
-                    extra + [f"{k}={val!r}" for k, val in params.items()],
-                    params,
-                    f"{where} at {label}",
-                )
-            )
+            sets = extra + [f"{k}={val!r}" for k, val in params.items()]
+            out.append((f"{gname}[{label}]", clutch, sets, params, f"{where} at {label}"))
+    return out
+
+
+def _cases(errors: list[str], raw: list[RawVariant], base: dict | None, conds, rpm0: float):
+    """Variant names and the cases (variants x conditions) whose vehicle builds."""
 
     seen: set[str] = set()
     cases: list[DesignCase] = []
@@ -379,28 +415,13 @@ def parse_study(
                 cfg = apply_override(cfg, item)
             vehicle = vehicle_from_config(cfg)
             for cond in conds:
-                vehicle.case(clutch, cond, float(rpm[0]))
+                vehicle.case(clutch, cond, float(rpm0))
         except ModelError as exc:
             errors.append(f"{where}: {exc}")
             continue
         names.append(vname)
         cases += [DesignCase(f"{vname}/{cond}", vname, cond, clutch, cfg, params) for cond in conds]
-    if errors:
-        raise ConfigError(
-            f"{source}: {len(errors)} problem{'s' if len(errors) > 1 else ''}:\n"
-            + "\n".join(f"  - {e}" for e in errors)
-        )
-    return Study(
-        name,
-        (float(rpm[0]), float(rpm[1])),
-        int(npts),
-        tuple(conds),
-        sweep_kw,
-        tuple(names),
-        tuple(cases),
-        base,
-        tuple(x for x in MAIN_STEPS if x in steps),
-    )
+    return names, cases
 
 
 def load_study(path: str | Path, base_config: dict | None = None) -> Study:
@@ -417,7 +438,6 @@ def load_study(path: str | Path, base_config: dict | None = None) -> Study:
     ...     load_study(path).cases[0].name
     'B/wot'
     """
-    from hbtool.config import read_toml
 
     p = Path(path)
     return parse_study(read_toml(p, "study file"), p.parent, str(p), base_config)

@@ -104,22 +104,39 @@ def run(args) -> int:
     sol = res.solution
     m = res.metrics
     if args.plot and m:
-        from hbtool.plots._style import new_axes, save_figure
+        _plot(case, sol, ensure_parent(args.plot))
+    out = _summary(case, res, args)
+    if args.json:
+        print_json(out)
+    else:
+        _print_text(case, res, out, args)
+    return 0 if sol.success else 1
 
-        o = sol.orbit()
-        fig, ax = new_axes(2, 1, figsize=(7.0, 6.0), sharex=True)
-        hg = 0.5 * case.driveline.mesh.backlash
-        for i, name in ((2, "engaged"), (3, "unloaded")):
-            ax[0].plot(o.t * 1e3, o.q[i] * 1e6, label=name)
-            ax[1].plot(o.t * 1e3, o.qddot[i], label=name)
-        for y in (hg, -hg):
-            ax[0].axhline(y * 1e6, color="k", lw=0.6, ls="--")
-        ax[0].set_ylabel("mesh deflection [um]")
-        ax[1].set_ylabel("mesh acceleration [m/s^2]")
-        ax[1].set_xlabel("time [ms]")
-        ax[0].legend()
-        ax[0].set_title(f"{case.label}: HB H={sol.harmonics} ({sol.status})")
-        save_figure(fig, ensure_parent(args.plot))
+
+def _plot(case, sol, path) -> None:
+    """Mesh deflections and accelerations over one period of the HB orbit."""
+    from hbtool.eom.driveline import ENGAGED, UNLOADED
+    from hbtool.plots._style import new_axes, save_figure
+
+    o = sol.orbit()
+    fig, ax = new_axes(2, 1, figsize=(7.0, 6.0), sharex=True)
+    hg = 0.5 * case.driveline.mesh.backlash
+    for i, name in ((ENGAGED, "engaged"), (UNLOADED, "unloaded")):
+        ax[0].plot(o.t * 1e3, o.q[i] * 1e6, label=name)
+        ax[1].plot(o.t * 1e3, o.qddot[i], label=name)
+    for y in (hg, -hg):
+        ax[0].axhline(y * 1e6, color="k", lw=0.6, ls="--")
+    ax[0].set_ylabel("mesh deflection [um]")
+    ax[1].set_ylabel("mesh acceleration [m/s^2]")
+    ax[1].set_xlabel("time [ms]")
+    ax[0].legend()
+    ax[0].set_title(f"{case.label}: HB H={sol.harmonics} ({sol.status})")
+    save_figure(fig, path)
+
+
+def _summary(case, res, args) -> dict:
+    """The ``--json`` object."""
+    sol, m = res.solution, res.metrics
     out = {
         "clutch": case.clutch.name,
         "condition": case.operating.condition,
@@ -156,43 +173,45 @@ def run(args) -> int:
         out["levels"] = [{k: v for k, v in lv.record().items() if k != "outputs"} for lv in res.levels]
     if args.validate:
         out["validation"] = _validation_json(sol.validation, m)
-    if args.json:
-        print_json(out)
-    else:
-        basis = f"H={sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else "")
+    return out
+
+
+def _print_text(case, res, out: dict, args) -> None:
+    """The text report."""
+    sol, m = res.solution, res.metrics
+    basis = f"H={sol.harmonics}" + (f" of omega/{sol.subharmonic}" if sol.subharmonic > 1 else "")
+    print(
+        f"{case.label}: HB {basis} N={sol.samples}: {sol.status} ({sol.message}); "
+        f"{sol.iterations} iterations, {res.wall_time_s:.2f} s, start {sol.start}"
+    )
+    if m:
         print(
-            f"{case.label}: HB {basis} N={sol.samples}: {sol.status} ({sol.message}); "
-            f"{sol.iterations} iterations, {res.wall_time_s:.2f} s, start {sol.start}"
+            f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
+            f"{'max [m]':>11s}  impact (per period)"
         )
-        if m:
+        for name, mm in m.items():
             print(
-                f"{'mesh':9s} {'P-P accel [m/s^2]':>18s} {'P-P disp [m]':>13s} {'min [m]':>11s} "
-                f"{'max [m]':>11s}  impact (per period)"
+                f"{name:9s} {mm['pp_accel']:18.4g} {mm['pp_disp']:13.4g} {mm['min_disp']:11.4g} "
+                f"{mm['max_disp']:11.4g}  {mm['impact']} ({mm['impacts_per_period']:g})"
             )
-            for name, mm in m.items():
-                print(
-                    f"{name:9s} {mm['pp_accel']:18.4g} {mm['pp_disp']:13.4g} {mm['min_disp']:11.4g} "
-                    f"{mm['max_disp']:11.4g}  {mm['impact']} ({mm['impacts_per_period']:g})"
-                )
-        if "unstable_t_orbit" in out:
-            ut = out["unstable_t_orbit"]
-            print(
-                f"the T-periodic orbit (impacts {ut['engaged']['impact']} / {ut['unloaded']['impact']}) is unstable "
-                f"(multiplier {ut['stability']['max_multiplier']:.3f}, period doubling); shown: the period-2 orbit "
-                f"({sol.start})"
+    if "unstable_t_orbit" in out:
+        ut = out["unstable_t_orbit"]
+        print(
+            f"the T-periodic orbit (impacts {ut['engaged']['impact']} / {ut['unloaded']['impact']}) is unstable "
+            f"(multiplier {ut['stability']['max_multiplier']:.3f}, period doubling); shown: the period-2 orbit "
+            f"({sol.start})"
+        )
+    st = out["stability"]
+    if st is not None:
+        print(
+            f"stability (Hill, {st['harmonics']} harmonics): "
+            + (
+                f"stable, max |multiplier| {st['max_multiplier']:.3f}"
+                if st["stable"]
+                else f"UNSTABLE, max |multiplier| {st['max_multiplier']:.3f} ({st['instability']}): this orbit "
+                "is not the steady response; `hbtool simulate` shows what the driveline does"
             )
-        st = out["stability"]
-        if st is not None:
-            print(
-                f"stability (Hill, {st['harmonics']} harmonics): "
-                + (
-                    f"stable, max |multiplier| {st['max_multiplier']:.3f}"
-                    if st["stable"]
-                    else f"UNSTABLE, max |multiplier| {st['max_multiplier']:.3f} ({st['instability']}): this orbit "
-                    "is not the steady response; `hbtool simulate` shows what the driveline does"
-                )
-            )
-        if args.validate and out["validation"]:
-            v = out["validation"]
-            print(f"validation: drift {v['max_drift']:.2e}; impact types agree: {v['impact_types_agree']}")
-    return 0 if sol.success else 1
+        )
+    if args.validate and out["validation"]:
+        v = out["validation"]
+        print(f"validation: drift {v['max_drift']:.2e}; impact types agree: {v['impact_types_agree']}")
