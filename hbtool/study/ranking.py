@@ -23,6 +23,42 @@ def _free_length(codes: np.ndarray, grid: np.ndarray) -> float:
     return float(np.sum(np.diff(grid)[both]))
 
 
+def _per_case(study: Study, results: list[TaskResult], grid: np.ndarray) -> dict[str, Any]:
+    """Each case's impact codes on the grid, largest P-P values, rattle-free length, status."""
+    by_name = {r.name: r for r in results}
+    nc, nm = len(study.cases), len(MESHES)
+    out: dict[str, Any] = {
+        "impact": np.full((nc, grid.size, nm), NO_SOLUTION, np.int8),
+        "pp_accel": np.full((nc, nm), np.nan),
+        "pp_disp": np.full((nc, nm), np.nan),
+        "free": np.zeros(nc),
+        "points": np.zeros(nc, np.int32),
+        "wall": np.zeros(nc),
+        "status": [],
+        "message": [],
+        "error": [],
+    }
+    for i, c in enumerate(study.cases):
+        r = by_name.get(c.name)
+        if r is None or not r.ok:
+            out["status"].append("failed" if r is not None else "not run")
+            out["message"].append("")
+            out["error"].append(r.error if r is not None else "not run")
+            continue
+        ds = r.dataset
+        out["impact"][i] = grid_codes(ds, grid)
+        if ds.sizes.get("point", 0):
+            out["pp_accel"][i] = np.nanmax(ds["pp_accel"].values, axis=0)
+            out["pp_disp"][i] = np.nanmax(ds["pp_disp"].values, axis=0)
+        out["free"][i] = _free_length(out["impact"][i], grid)
+        out["status"].append(str(ds.attrs.get("status", "")))
+        out["message"].append(str(ds.attrs.get("message", "")))
+        out["error"].append("")
+        out["points"][i] = ds.sizes.get("point", 0)
+        out["wall"][i] = float(ds.attrs.get("wall_time_s", r.wall_time_s))
+    return out
+
+
 def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
     """The finished sweeps combined along ``case`` on the study's engine-speed grid.
 
@@ -59,33 +95,9 @@ def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
     ([1.0, 40.0], ['complete', 'complete'])
     """
     grid = study.rpm_grid
-    by_name = {r.name: r for r in results}
-    nc, nm = len(study.cases), len(MESHES)
-    impact = np.full((nc, grid.size, nm), NO_SOLUTION, np.int8)
-    ppa = np.full((nc, nm), np.nan)
-    ppd = np.full((nc, nm), np.nan)
-    free = np.zeros(nc)
-    status, message, error = [], [], []
-    points = np.zeros(nc, np.int32)
-    wall = np.zeros(nc)
-    for i, c in enumerate(study.cases):
-        r = by_name.get(c.name)
-        if r is None or not r.ok:
-            status.append("failed" if r is not None else "not run")
-            message.append("")
-            error.append(r.error if r is not None else "not run")
-            continue
-        ds = r.dataset
-        impact[i] = grid_codes(ds, grid)
-        if ds.sizes.get("point", 0):
-            ppa[i] = np.nanmax(ds["pp_accel"].values, axis=0)
-            ppd[i] = np.nanmax(ds["pp_disp"].values, axis=0)
-        free[i] = _free_length(impact[i], grid)
-        status.append(str(ds.attrs.get("status", "")))
-        message.append(str(ds.attrs.get("message", "")))
-        error.append("")
-        points[i] = ds.sizes.get("point", 0)
-        wall[i] = float(ds.attrs.get("wall_time_s", r.wall_time_s))
+    per = _per_case(study, results, grid)
+    impact, ppa, ppd, free = per["impact"], per["pp_accel"], per["pp_disp"], per["free"]
+    status, message, error, points, wall = (per[k] for k in ("status", "message", "error", "points", "wall"))
     keys = sorted({k for c in study.cases for k in c.parameters})
     coords: dict[str, Any] = {
         "case": ("case", [c.name for c in study.cases], {"long_name": "variant/condition", "units": "1"}),

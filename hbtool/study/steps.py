@@ -211,13 +211,9 @@ def step_sweeps(study, design, out: Path) -> StepResult:
     >>> [f for f in r.files if f.startswith("sweep_")], r.lines[4].split(" | ")[:2]
     (['sweep_B-wot.nc', 'sweep_B-wot.png'], ['| B/wot', 'complete'])
     """
-    from hbtool.analysis.rattle_map import grid_codes
     from hbtool.analysis.sweep import sweep_summary
-    from hbtool.model.reference import TABLE4
     from hbtool.plots._style import save_figure
     from hbtool.plots.sweep import sweep_plot
-    from hbtool.results.branch import IMPACT_NAMES
-    from hbtool.results.timeseries import write_netcdf
 
     t0 = time.perf_counter()
     res = design
@@ -238,7 +234,7 @@ def step_sweeps(study, design, out: Path) -> StepResult:
         f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
         "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
         "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
-        "early keeps its points (status partial, the reason in the message).",
+        "early keeps its points (status partial or timeout, the reason in the message).",
         "",
         "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
         "bifurcations [r/min] | unstable [r/min] | spot checks: impact types / whole orbit agree | "
@@ -259,44 +255,50 @@ def step_sweeps(study, design, out: Path) -> StepResult:
             save_figure(sweep_plot(ds), out / f"sweep_{tag}.png")
             files.append(f"sweep_{tag}.png")
         sm = sweep_summary(ds)
-
-        def fmt(bands):
-            return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
-
-        bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
-        ub = sm["unstable"]
-        unstable = (
-            f"{len(ub)} bands in {min(b['rpm_from'] for b in ub):.0f}-{max(b['rpm_to'] for b in ub):.0f}"
-            if len(ub) > 4
-            else ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f}{' (marginal)' if b['marginal'] else ''}" for b in ub)
-            or "none"
-        )
-        spots = sm["spot_checks"]
-        agree = (
-            f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}"
-            if spots
-            else "-"
-        )
-        paper = "-"
-        ref = TABLE4.get((case.clutch, case.condition))
-        if ref is not None and sm["points"]:
-            rpm_ref = 1800.0 if case.condition == "wot" else 3000.0
-            code = int(grid_codes(ds, np.array([rpm_ref]))[0, list(ds["mesh"].values).index("unloaded")])
-            ours = IMPACT_NAMES.get(code, "not reached")
-            paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
-        lines.append(
-            f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
-            f"{fmt(sm['rattle']['engaged'])} | {bif} | {unstable} | {agree} | {paper} | {sm['wall_time_s']:.0f} |"
-        )
+        lines.append(_sweep_row(case, ds, sm))
         if sm["status"] != "complete":
             notes.append(f"- {case.name}: {sm['message']}")
-        for c in spots:
+        for c in sm["spot_checks"]:
             if not c["agree"]:
                 notes.append(f"- {case.name} at {c['rpm']:.0f} r/min, time domain: {c['problems']}")
     if notes:
         lines += ["", "Notes:", *notes]
     lines += ["", "Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
     return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
+
+
+def _sweep_row(case, ds, sm: dict) -> str:
+    """The report row of one sweep (its summary ``sm``)."""
+    from hbtool.analysis.rattle_map import grid_codes
+    from hbtool.model.reference import TABLE4
+    from hbtool.results.branch import IMPACT_NAMES
+
+    def fmt(bands):
+        return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
+
+    bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
+    ub = sm["unstable"]
+    unstable = (
+        f"{len(ub)} bands in {min(b['rpm_from'] for b in ub):.0f}-{max(b['rpm_to'] for b in ub):.0f}"
+        if len(ub) > 4
+        else ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f}{' (marginal)' if b['marginal'] else ''}" for b in ub)
+        or "none"
+    )
+    spots = sm["spot_checks"]
+    agree = (
+        f"{sum(c['impact_agree'] for c in spots)} / {sum(c['agree'] for c in spots)} of {len(spots)}" if spots else "-"
+    )
+    paper = "-"
+    ref = TABLE4.get((case.clutch, case.condition))
+    if ref is not None and sm["points"]:
+        rpm_ref = 1800.0 if case.condition == "wot" else 3000.0
+        code = int(grid_codes(ds, np.array([rpm_ref]))[0, list(ds["mesh"].values).index("unloaded")])
+        ours = IMPACT_NAMES.get(code, "not reached")
+        paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
+    return (
+        f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "
+        f"{fmt(sm['rattle']['engaged'])} | {bif} | {unstable} | {agree} | {paper} | {sm['wall_time_s']:.0f} |"
+    )
 
 
 def _grouped(bifurcations: list[dict], within: float = 50.0) -> list[str]:

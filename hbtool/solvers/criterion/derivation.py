@@ -222,16 +222,45 @@ def derive_reduced_model() -> ReducedModel:
     R_ie**2*k_VE2/R_oe**2
     """
     t0 = time.perf_counter()
+    s = _symbols()
+    d6, p6, m6, k6, f6 = _six_dof(s)
+    q = sp.symbols(COORDINATES)
+    fold, m5, k5, f5 = _fold(s, q, d6, p6, m6, k6, f6)
+    p5, k_star, element_stiffness, t_mean, t_force = _relative(s, q, m5, k5, f5)
+    d_mean, num, den, clutch_torque = _responses(s, k_star, t_mean, t_force)
+    return ReducedModel(
+        symbols=MappingProxyType(s),
+        fold=MappingProxyType(fold),
+        mass=m5,
+        stiffness=k5,
+        mean_load=f5,
+        deformation=p5,
+        element_stiffness=element_stiffness,
+        k_star=k_star,
+        t_mean=t_mean,
+        t_force=t_force,
+        d_mean=d_mean,
+        d_alt_numerator=num,
+        d_alt_denominator=den,
+        clutch_torque_mean=clutch_torque,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def _symbols() -> dict[str, sp.Symbol]:
+    """Every parameter as a sympy symbol: torques real (they may be negative, coast), every
+    other physical constant positive; and omega."""
     pos = {"positive": True}
     syms: dict[str, sp.Symbol] = {}
     for name in SIX_DOF_PARAMETERS + REDUCED_PARAMETERS:
         if name not in syms:
-            # torques may be negative (coast); everything else is a positive physical constant
             syms[name] = sp.Symbol(name, real=True) if name.startswith("T_") else sp.Symbol(name, **pos)
     syms["omega"] = sp.Symbol("omega", **pos)
-    s = syms
+    return syms
 
-    # 1. the 6DOF model, deformations from their definitions (eq. 7)
+
+def _six_dof(s: dict):
+    """Step 1: the 6DOF model, deformations from their definitions (eq. 7): d6, P6, M6, K6, F6."""
     th6 = sp.symbols("th_f th_h th_i th_u th_o th_VE2")
     th_f, th_h, th_i, th_u, th_o, th_ve2 = th6
     d6 = sp.Matrix(
@@ -247,9 +276,14 @@ def derive_reduced_model() -> ReducedModel:
     m6 = sp.diag(*(s[n] for n in ("I_f", "I_h", "I_ie", "I_ou", "I_OG", "I_VE2")))
     k6 = p6.T * sp.diag(s["k_C"], s["k_i"], s["k_g"], s["k_g"], s["k_VE2"]) * p6
     f6 = sp.Matrix([s["T_M"], 0, -s["T_Di"], s["T_Du"], s["T_Do"], s["T_DVE2"]])
+    return d6, p6, m6, k6, f6
 
-    # 2. fold: engaged pair rigid, vehicle referred to the input side with the same ratio
-    q = sp.symbols(COORDINATES)
+
+def _fold(s: dict, q, d6, p6, m6, k6, f6):
+    """Step 2: the engaged pair rigid, the vehicle referred to the input side with the same
+    ratio; the reduced parameters read off the folded matrices (drags as magnitudes) and the
+    matrices re-expressed in them. Returns (fold map, M5, K5, F5)."""
+    th_i, th_o = sp.Symbol("th_i"), sp.Symbol("th_o")
     th_o_folded = sp.solve(sp.Eq(d6[2], 0), th_o)[0]
     ratio = sp.simplify(th_o_folded / th_i)
     theta_of_q = sp.Matrix([q[0], q[1], q[2], q[3], ratio * q[2], ratio * q[4]])
@@ -258,7 +292,6 @@ def derive_reduced_model() -> ReducedModel:
     m5_6 = (t_fold.T * m6 * t_fold).applyfunc(sp.cancel)
     k5_6 = (t_fold.T * k6 * t_fold).applyfunc(sp.cancel)
     f5_6 = (t_fold.T * f6).applyfunc(sp.cancel)
-    # read the reduced parameters off the folded matrices (signs: drags as magnitudes)
     identified = {
         "I_ie2": m5_6[2, 2],
         "I_VE3": m5_6[4, 4],
@@ -278,8 +311,12 @@ def derive_reduced_model() -> ReducedModel:
         left = mat.free_symbols & {s["R_ie"], s["R_oe"], s["I_ie"], s["T_Do"], *(s[n] for n in eliminated)}
         if left:
             raise RuntimeError(f"criterion derivation: {what} still depends on {left}")
+    return fold, m5, k5, f5
 
-    # 3. relative coordinates
+
+def _relative(s: dict, q, m5, k5, f5):
+    """Step 3: relative coordinates d5 = P5 q; K5* = P5 M5^-1 K5 P5^+, the element stiffnesses,
+    T_M5 and the unit-torque load. Returns (P5, K5*, element stiffness, T_M5, T_P5 per N m)."""
     d5 = sp.Matrix([q[0] - q[1], q[1] - q[2], s["R_iu"] * q[2] + s["R_ou"] * q[3], q[2] - q[4]])
     p5 = d5.jacobian(q)
     rigid = p5.nullspace()[0]
@@ -294,8 +331,12 @@ def derive_reduced_model() -> ReducedModel:
     element_stiffness = sp.Matrix([elem[i, i] for i in range(4)])
     t_mean = (p5 * m5_inv * f5).applyfunc(sp.cancel)
     t_force = (p5 * m5_inv * sp.Matrix([1, 0, 0, 0, 0])).applyfunc(sp.cancel)
+    return p5, k_star, element_stiffness, t_mean, t_force
 
-    # 4. responses
+
+def _responses(s: dict, k_star, t_mean, t_force):
+    """Step 4: d_M5 = (K5*)^-1 T_M5 and x(w) = adj(A) b / det(A) with A = K5* - w^2 I, and the
+    mean clutch torque (which must not depend on k_C)."""
     d_mean = k_star.LUsolve(t_mean).applyfunc(sp.factor)
     w = s["omega"]
     a = k_star - w**2 * sp.eye(4)
@@ -305,24 +346,7 @@ def derive_reduced_model() -> ReducedModel:
     clutch_torque = sp.factor(s["k_C"] * d_mean[0])
     if s["k_C"] in clutch_torque.free_symbols:
         raise RuntimeError("criterion derivation: the mean clutch torque depends on k_C")
-
-    return ReducedModel(
-        symbols=MappingProxyType(syms),
-        fold=MappingProxyType(fold),
-        mass=m5,
-        stiffness=k5,
-        mean_load=f5,
-        deformation=p5,
-        element_stiffness=element_stiffness,
-        k_star=k_star,
-        t_mean=t_mean,
-        t_force=t_force,
-        d_mean=d_mean,
-        d_alt_numerator=num,
-        d_alt_denominator=den,
-        clutch_torque_mean=clutch_torque,
-        wall_time_s=time.perf_counter() - t0,
-    )
+    return d_mean, num, den, clutch_torque
 
 
 @lru_cache(maxsize=1)

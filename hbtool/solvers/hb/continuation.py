@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -276,37 +276,10 @@ def continue_periodic(
             "continuation factorises the bordered Jacobian densely: build the problem with "
             f"linear_solver='direct' (got {p0.linear_solver!r})"
         )
-    xs = p0.scale
-    fs = p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start))
-
-    def scaled(u, mu):
-        lam = mu * lam_ref
-        r, jx, jl = parameter.residual(u * xs, lam)
-        if not isinstance(jx, np.ndarray):
-            raise ModelError(
-                "continuation factorises the bordered Jacobian densely: the problem at "
-                f"lam={lam:g} was built with a matrix-free linear_solver"
-            )
-        # in place: the Jacobian is a fresh array of every call, and two temporaries of its
-        # size per call were a tenth of a sweep's time
-        jx *= xs[None, :]
-        jx /= fs[:, None]
-        return r / fs, jx, jl * lam_ref / fs
-
-    computed: dict = {}  # every Floquet result of the run, so accepted points are not recomputed
-
-    def floquet_at(u, mu) -> FloquetResult:
-        key = (float(mu), u.tobytes())
-        if key not in computed:
-            lam = mu * lam_ref
-            prob = parameter.problem_at(lam)
-            om = parameter.omega(lam)
-            computed[key] = floquet_of(prob, prob.expand(u * xs, om), om, stability_harmonics)
-        return computed[key]
-
-    monitors = {}
-    if stability:
-        monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))}
+    scaling = _Scaling(parameter, p0.scale, p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start)), lam_ref)
+    floquet_at = _FloquetCache(scaling, stability_harmonics)
+    xs = scaling.xs
+    monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))} if stability else {}
     cb = None
     if callback is not None or state_callback is not None:
 
@@ -318,11 +291,9 @@ def continue_periodic(
 
     opt = options or ContinuationOptions()
     if opt.lam_bounds is not None:
-        from dataclasses import replace
-
         opt = replace(opt, lam_bounds=(opt.lam_bounds[0] / lam_ref, opt.lam_bounds[1] / lam_ref))
     res = continue_branch(
-        scaled, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt, monitors=monitors, callback=cb
+        scaling, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt, monitors=monitors, callback=cb
     )
     lam = res.lam * lam_ref
     om = np.array([parameter.omega(v) for v in lam])
@@ -331,12 +302,57 @@ def continue_periodic(
         if lam.size
         else np.zeros((0, p0.system.n_dof, p0.basis.n_coef))
     )
-    fl: list[FloquetResult | None] = []
-    for u, mu in zip(res.x, res.lam):
-        fl.append(floquet_at(u, mu) if stability else None)
+    fl = tuple(floquet_at(u, mu) if stability else None for u, mu in zip(res.x, res.lam))
     stable = np.array([f.stable if f is not None else False for f in fl], dtype=bool)
-    specials = []
-    for p in sorted(res.special_points, key=lambda p: p.index):
+    specials = _classified(res.special_points, floquet_at, lam_ref, xs)
+    return HBBranch(res, lam, om, coefs, fl, stable, specials, p0.harmonics, p0.basis.samples, p0.subharmonic)
+
+
+class _Scaling:
+    """The residual in the continuation's scaled variables: u = x / s, R / f, lam / |lam_start|
+    (f fixed along the run, so that the corrector solves one function)."""
+
+    def __init__(self, parameter, xs: NDArray, fs: NDArray, lam_ref: float) -> None:
+        self.parameter, self.xs, self.fs, self.lam_ref = parameter, xs, fs, lam_ref
+
+    def __call__(self, u: NDArray, mu: float):
+        lam = mu * self.lam_ref
+        r, jx, jl = self.parameter.residual(u * self.xs, lam)
+        if not isinstance(jx, np.ndarray):
+            raise ModelError(
+                "continuation factorises the bordered Jacobian densely: the problem at "
+                f"lam={lam:g} was built with a matrix-free linear_solver"
+            )
+        # in place: the Jacobian is a fresh array of every call, and two temporaries of its
+        # size per call were a tenth of a sweep's time
+        jx *= self.xs[None, :]
+        jx /= self.fs[:, None]
+        return r / self.fs, jx, jl * self.lam_ref / self.fs
+
+
+class _FloquetCache:
+    """Hill's method at scaled points, every result of the run kept (accepted points and the
+    ends of located brackets are not recomputed)."""
+
+    def __init__(self, scaling: _Scaling, harmonics: int | None) -> None:
+        self.scaling, self.harmonics, self.computed = scaling, harmonics, {}
+
+    def __call__(self, u: NDArray, mu: float) -> FloquetResult:
+        key = (float(mu), u.tobytes())
+        if key not in self.computed:
+            sc = self.scaling
+            lam = mu * sc.lam_ref
+            prob = sc.parameter.problem_at(lam)
+            om = sc.parameter.omega(lam)
+            self.computed[key] = floquet_of(prob, prob.expand(u * sc.xs, om), om, self.harmonics)
+        return self.computed[key]
+
+
+def _classified(points, floquet_at: _FloquetCache, lam_ref: float, xs: NDArray) -> tuple[SpecialPoint, ...]:
+    """The driver's special points in physical units, stability changes classified by the
+    multiplier that crossed (a real positive one next to a located fold is that fold)."""
+    out = []
+    for p in sorted(points, key=lambda p: p.index):
         kind = p.kind
         if kind == "stability":
             if not p.located:
@@ -345,15 +361,9 @@ def continue_periodic(
                 kind = classify_change(floquet_at(*p.ends[0]), floquet_at(*p.ends[1]))
             else:
                 kind = classify_crossing(floquet_at(p.x, p.lam))
-            near_fold = any(
-                q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1 for q in res.special_points
-            )
+            near_fold = any(q.kind in ("fold", "branch-point") and abs(q.index - p.index) <= 1 for q in points)
             if kind == "fold" and near_fold:
                 continue
-        specials.append(
-            SpecialPoint(
-                kind, p.lam * lam_ref, (p.bracket[0] * lam_ref, p.bracket[1] * lam_ref), p.index, p.x * xs, p.located
-            )
-        )
-    specials = tuple(specials)
-    return HBBranch(res, lam, om, coefs, tuple(fl), stable, specials, p0.harmonics, p0.basis.samples, p0.subharmonic)
+        bracket = (p.bracket[0] * lam_ref, p.bracket[1] * lam_ref)
+        out.append(SpecialPoint(kind, p.lam * lam_ref, bracket, p.index, p.x * xs, p.located))
+    return tuple(out)
