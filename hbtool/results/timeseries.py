@@ -19,6 +19,8 @@ import xarray as xr
 from hbtool.eom.system import MechanicalSystem
 from hbtool.solvers.timedomain import TimeDomainResult
 
+from hbtool.provenance import stamp
+
 
 def _attr(v: Any) -> Any:
     """A NetCDF-safe attribute value (str, int, float or a 1-D numeric array)."""
@@ -131,7 +133,8 @@ def to_dataset(
 
 
 def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
-    """Write ``ds`` as NetCDF3 with the scipy engine (parent folders created).
+    """Write ``ds`` as NetCDF3 with the scipy engine (parent folders created), with the
+    provenance attributes of :func:`hbtool.provenance.stamp` (kept if it has them).
 
     Examples
     --------
@@ -147,5 +150,5 @@ def write_netcdf(ds: xr.Dataset, path: str | Path) -> Path:
     """
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    ds.to_netcdf(p, engine="scipy")
+    stamp(ds).to_netcdf(p, engine="scipy")
     return p

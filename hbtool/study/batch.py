@@ -29,11 +29,13 @@ import xarray as xr
 
 from hbtool import __version__
 from hbtool.exceptions import ModelError
+from hbtool.provenance import source_hash
 from hbtool.runtime import single_threaded_blas
 
 
 def case_key(description: Any) -> str:
-    """SHA-256 (hex, 16 chars) of the canonical JSON of ``description`` and the hbtool version.
+    """SHA-256 (hex, 16 chars) of the canonical JSON of ``description``, the hbtool version and
+    the hash of the package source (:func:`hbtool.provenance.source_hash`).
 
     Examples
     --------
@@ -42,7 +44,9 @@ def case_key(description: Any) -> str:
     >>> len(key), key == case_key({"rpm": 1800.0, "clutch": "A"}), key == case_key({"clutch": "B", "rpm": 1800.0})
     (16, True, False)
     """
-    text = json.dumps({"hbtool": __version__, "case": description}, sort_keys=True, default=str)
+    # the source hash: a cached result of older code is never reused
+    key = {"hbtool": __version__, "source": source_hash(), "case": description}
+    text = json.dumps(key, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -9,6 +9,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+from hbtool.provenance import provenance, provenance_line
 from hbtool.study.steps import VEHICLE_STEPS, StepResult, step_sweeps
 
 
@@ -107,6 +108,8 @@ def run_study(
         f"{', '.join(study.conditions)}. Written by `hbtool run` in {time.perf_counter() - t0:.1f} s"
         + (f" (reused from the cache: {', '.join(reused)})" if reused else "")
         + ".",
+        "",
+        provenance_line({"study": study.name, "sweep": study.sweep}),
         "",
     ]
     for r in results:
@@ -213,7 +216,8 @@ def run_design_study(
     ds = study_dataset(study, results)
     write_netcdf(ds, out / "study.nc")
     rows = ranking(ds)
-    (out / "ranking.json").write_text(json.dumps(rows, indent=2, default=float))
+    record = {"provenance": provenance({"study": study.name, "sweep": study.sweep}), "ranking": rows}
+    (out / "ranking.json").write_text(json.dumps(record, indent=2, default=float))
     (out / "ranking.md").write_text(
         f"# {study.name}: design ranking\n\n"
         "Best first: longest engine-speed range without impacts on either gear pair "

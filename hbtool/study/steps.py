@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from hbtool.model.vehicle import Vehicle
+from hbtool.provenance import provenance
 from hbtool.results.timeseries import write_netcdf
 
 
@@ -62,7 +63,11 @@ def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
     modes = driveline_modes(vehicle.driveline, vehicle.damping)
     (out / "modes.json").write_text(
         json.dumps(
-            {"natural_frequencies_hz": modes.frequencies_hz.tolist(), "damping_ratios": modes.damping_ratios.tolist()},
+            {
+                "natural_frequencies_hz": modes.frequencies_hz.tolist(),
+                "damping_ratios": modes.damping_ratios.tolist(),
+                "provenance": provenance(),
+            },
             indent=2,
         )
     )
@@ -172,7 +177,8 @@ def step_table4_hb(vehicle: Vehicle, out: Path) -> StepResult:
             }
         )
         lines.append(row + f"{res.solution.status} | {res.wall_time_s:.1f} |")
-    (out / "table4_hb.json").write_text(json.dumps(rows, indent=2, default=str))
+    record = {"provenance": provenance({"harmonics": 128, "validate": True}), "cases": rows}
+    (out / "table4_hb.json").write_text(json.dumps(record, indent=2, default=str))
     return StepResult("Table 4 by harmonic balance", tuple(lines), ("table4_hb.json",), time.perf_counter() - t0)
 
 

@@ -22,6 +22,7 @@ from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.trace import Trace
 from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics
 from hbtool.eom.driveline import DrivelineModel
+from hbtool.provenance import stamp
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
 from hbtool.solvers.hb.check import orbit_check
 from hbtool.solvers.hb.convergence import converge_levels, output_changes, truncation_residual
@@ -417,7 +418,7 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
     }
     rpm = np.asarray(pts["rpm"], float) if pts else np.zeros(0)
     arc = np.asarray(pts["arc"], float) if pts else np.zeros(0)
-    return branch_dataset(
+    ds = branch_dataset(
         "rpm",
         rpm,
         "r/min",
@@ -428,3 +429,4 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
         attrs=attrs,
     )
+    return stamp(ds, opt)
