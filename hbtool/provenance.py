@@ -42,11 +42,28 @@ def source_hash(root: str | Path | None = None) -> str:
     return _source_hash(str(Path(root).resolve() if root is not None else PACKAGE_DIR))
 
 
-@lru_cache(maxsize=8)
-def _source_hash(root: str) -> str:
+def code_hash(*parts: str) -> str:
+    """SHA-256 (hex, 16 characters) of the package files under the given relative paths (files
+    or folders, e.g. ``"solvers/timedomain.py", "eom", "model"``): the key of a cache whose
+    results depend on those modules only.
+
+    Examples
+    --------
+    >>> from hbtool.provenance import code_hash
+    >>> len(code_hash("solvers/timedomain.py", "eom")), code_hash("eom") == code_hash("eom")
+    (16, True)
+    """
+    return _source_hash(str(PACKAGE_DIR), tuple(parts))
+
+
+@lru_cache(maxsize=32)
+def _source_hash(root: str, parts: tuple[str, ...] = ()) -> str:
     base = Path(root)
     h = hashlib.sha256()
-    for p in sorted(q for q in base.rglob("*") if q.suffix in SOURCE_SUFFIXES and "__pycache__" not in q.parts):
+    files = [q for q in base.rglob("*") if q.suffix in SOURCE_SUFFIXES and "__pycache__" not in q.parts]
+    if parts:
+        files = [q for q in files if any(q.relative_to(base).as_posix().startswith(p) for p in parts)]
+    for p in sorted(files):
         h.update(p.relative_to(base).as_posix().encode())
         h.update(b"\0")
         h.update(p.read_bytes())
