@@ -419,8 +419,8 @@ def test_time_history_matches_criterion(vehicle):
 
 
 def test_plots_write(vehicle, tmp_path):
-    from hbtool.plots._style import save_figure
     from hbtool.plots.criterion import criterion_figure
+    from hbtool.plots.style import save_figure
 
     case = vehicle.case("A", "wot")
     ds = dcrit.criterion_study(case, "drag_ratio", 0.0, 60.0, points=51)

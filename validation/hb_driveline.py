@@ -9,7 +9,10 @@ a 3-period time-domain run on the HB orbit. Both wall times are measured in this
 
 Usage: ``.venv/bin/python validation/hb_driveline.py [--td-cache DIR] [CASE ...]`` with
 CASE like ``A-wot``. The cache (npz + json per case) only avoids recomputing the time-domain
-references between runs; delete it to remeasure.
+references between runs; its files are keyed by the case and the hash of the code that
+computes them (``<case>_<hash>.json``), so a change to that code recomputes them, and each
+JSON records its provenance (a record made with other settings is recomputed too). Delete it
+to remeasure.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from hbtool.driveline.hb import DRIVELINE_LEVELS, hb_metrics, solve_case  # noqa
 from hbtool.driveline.metrics import window_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.model.reference import TABLE4  # noqa: E402
+from hbtool.provenance import code_hash, provenance, provenance_line  # noqa: E402
 from hbtool.solvers.hb.basis import HarmonicBasis  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
@@ -40,16 +44,39 @@ PAPER = {f"{c}-{k}": v for (c, k), v in TABLE4.items()}
 
 
 TD_MAX_PERIODS = 2400
+#: the package modules the time-domain references depend on: their hash is part of the cache
+#: key, so a change to the solver, the model or the configuration recomputes them (a change
+#: to HB does not: they are the independent reference)
+TD_CODE = ("solvers/timedomain.py", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
+
+
+def cache_file(cache: Path, label: str, suffix: str) -> Path:
+    """The cache file of case ``label`` (``suffix``: ``".json"``, ``".npz"``, ``"_tight.json"``),
+    named by the hash of the code in TD_CODE."""
+    return cache / f"{label}_{code_hash(*TD_CODE)}{suffix}"
+
+
+def cached(path: Path, settings: dict) -> dict | None:
+    """The record at ``path`` when it was computed with ``settings`` (the file name holds the
+    case and the code hash, not the script's settings: those are checked against the record)."""
+    if not path.exists():
+        return None
+    d = json.loads(path.read_text())
+    options = (d.get("provenance") or {}).get("options") or {}
+    if any(options.get(k) != v for k, v in settings.items()):
+        return None
+    d["cached"] = True
+    return d
 
 
 def time_domain(case, label: str, cache: Path | None) -> dict:
-    if cache is not None and (cache / f"{label}.json").exists():
-        d = json.loads((cache / f"{label}.json").read_text())
-        d["cached"] = True
+    settings = {"max_periods": TD_MAX_PERIODS}
+    d = cached(cache_file(cache, label, ".json"), settings) if cache is not None else None
+    if d is not None:
         return d
     model = driveline_model(case)
     # up to 2400 periods: B-coast settles on its period-2 orbit only after ~1000
-    r = simulate_steady_state(model.system, model.firing_omega, max_periods=TD_MAX_PERIODS)
+    r = simulate_steady_state(model.system, model.firing_omega, **settings)
     met = window_metrics(model.system, r)
     d = {
         "status": r.status,
@@ -60,11 +87,12 @@ def time_domain(case, label: str, cache: Path | None) -> dict:
         "wall": r.wall_time_s,
         "metrics": met,
         "cached": False,
+        "provenance": provenance({"case": label, **settings}),
     }
     if cache is not None:
         cache.mkdir(parents=True, exist_ok=True)
-        np.savez(cache / f"{label}.npz", t=r.t, q=r.q, qdot=r.qdot, qddot=r.qddot)
-        (cache / f"{label}.json").write_text(json.dumps(d, indent=1))
+        np.savez(cache_file(cache, label, ".npz"), t=r.t, q=r.q, qdot=r.qdot, qddot=r.qddot)
+        cache_file(cache, label, ".json").write_text(json.dumps(d, indent=1))
     return d
 
 
@@ -83,14 +111,14 @@ STUDY_SAMPLES = 65536
 def tight_time_domain(case, label: str, cache: Path | None) -> dict:
     """The validator's steady state continued with tight tolerances (independent of HB: it
     starts from the validator's own end state at a period boundary)."""
-    if cache is not None and (cache / f"{label}_tight.json").exists():
-        d = json.loads((cache / f"{label}_tight.json").read_text())
-        d["cached"] = True
+    settings = {"rtol": TIGHT_RTOL, "periodicity_tol": TIGHT_PERIODICITY, "max_periods": TD_MAX_PERIODS}
+    d = cached(cache_file(cache, label, "_tight.json"), settings) if cache is not None else None
+    if d is not None:
         return d
-    if cache is None or not (cache / f"{label}.npz").exists():
+    if cache is None or not cache_file(cache, label, ".npz").exists():
         return {}
     model = driveline_model(case)
-    z = np.load(cache / f"{label}.npz")
+    z = np.load(cache_file(cache, label, ".npz"))
     period = 2.0 * np.pi / model.firing_omega
     phase = np.mod(z["t"] / period + 1e-9, 1.0)
     j = int(np.argmin(phase))  # first sample of a period in the window
@@ -99,9 +127,7 @@ def tight_time_domain(case, label: str, cache: Path | None) -> dict:
         model.firing_omega,
         q0=z["q"][:, j],
         qdot0=z["qdot"][:, j],
-        rtol=TIGHT_RTOL,
-        periodicity_tol=TIGHT_PERIODICITY,
-        max_periods=TD_MAX_PERIODS,
+        **settings,
     )
     met = window_metrics(model.system, r)
     d = {
@@ -113,8 +139,9 @@ def tight_time_domain(case, label: str, cache: Path | None) -> dict:
         "wall": r.wall_time_s,
         "metrics": met,
         "cached": False,
+        "provenance": provenance({"case": label, "start": "end state of the validator's run", **settings}),
     }
-    (cache / f"{label}_tight.json").write_text(json.dumps(d, indent=1))
+    cache_file(cache, label, "_tight.json").write_text(json.dumps(d, indent=1))
     return d
 
 
@@ -228,10 +255,10 @@ def main() -> None:
                     td["status"],
                 )
             )
-        if tm and hm and not same and cache is not None and (cache / f"{label}.npz").exists():
+        if tm and hm and not same and cache is not None and cache_file(cache, label, ".npz").exists():
             # the time-domain response is not T-periodic here: look for a period-2 orbit from the
             # last two periods of the time-domain window (nu = 2, same harmonic density)
-            q_td = np.load(cache / f"{label}.npz")["q"]
+            q_td = np.load(cache_file(cache, label, ".npz"))["q"]
             spp = q_td.shape[1] // 4
             h2 = 2 * sol.harmonics
             c2 = HarmonicBasis(h2, 2 * spp).analyze(q_td[:, -2 * spp :])
@@ -312,8 +339,18 @@ def main() -> None:
         "TD wall [s]",
         "TD status",
     ]
+    options = {
+        "cases": list(a.cases),
+        "levels": list(DRIVELINE_LEVELS),
+        "td_max_periods": TD_MAX_PERIODS,
+        "tight": {"rtol": TIGHT_RTOL, "periodicity_tol": TIGHT_PERIODICITY},
+        "study": {"factors": list(STUDY_FACTORS), "samples": STUDY_SAMPLES},
+        "td_cache": a.td_cache,
+    }
     lines = [
         "# HB versus the time-domain validator, six driveline cases",
+        "",
+        provenance_line(options),
         "",
         "Generated by `validation/hb_driveline.py`. HB: cold start of `solve_periodic(start='auto')` "
         "(homotopy from the static state, time-domain warm-up fallback), convergence control over "

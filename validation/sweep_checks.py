@@ -1,9 +1,10 @@
 """Time-domain spot checks of the engine-speed sweeps -> validation/results/sweep_checks.md.
 
 For each case (clutch-condition) the sweep 1000-4000 r/min is computed (or read from
-``validation/results/sweeps/<case>.nc``), ``--points`` engine speeds spread evenly over the
-range are taken at the nearest sweep points, and the time-domain validator is run at each
-from the static equilibrium (the independent baseline, cached per speed in
+``validation/results/sweeps/<case>.nc`` when the current package source made it),
+``--points`` engine speeds spread evenly over the range are taken at the nearest sweep
+points, and the time-domain validator is run at each from the static equilibrium (the
+independent baseline, cached per speed and per hash of the code that computes it in
 ``validation/results/cache/``). The table compares impact types and P-P deflections;
 a figure per case overlays the time-domain points on the HB curves.
 
@@ -27,7 +28,9 @@ from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
 from hbtool.config import load_vehicle
 from hbtool.driveline.metrics import window_metrics
 from hbtool.eom.driveline import driveline_model
+from hbtool.provenance import code_hash, provenance, provenance_line, source_hash
 from hbtool.results.branch import IMPACT_NAMES
+from hbtool.results.timeseries import write_netcdf
 from hbtool.solvers import timedomain as td
 
 HERE = Path(__file__).resolve().parent / "results"
@@ -39,33 +42,50 @@ GRAZING_M = 1e-9
 ORBIT_PERIODS = 20
 SWEEPS = HERE / "sweeps"
 CACHE = HERE / "cache"
+#: settings of the time-domain runs from rest (recorded in each cached run and checked on reading)
+TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
+#: the package modules a time-domain run depends on: their hash is part of the cache key, so a
+#: change to the solver, the model or the configuration recomputes the cached runs (a change
+#: elsewhere, e.g. to HB, does not: these runs are the independent baseline)
+TD_CODE = ("solvers/timedomain.py", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
 def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0) -> xr.Dataset:
-    """The sweep of ``name`` ("B-wot"), computed once and cached as NetCDF; with
-    ``orbit_points`` its own time-domain spot checks (ORBIT_PERIODS periods from the HB
-    orbit) at that many spread speeds and every rattle band's middle."""
+    """The sweep of ``name`` ("B-wot"), cached as NetCDF and recomputed when the package
+    source changes (the file's ``provenance_source_hash`` is not the current
+    :func:`~hbtool.provenance.source_hash`, or it has none); with ``orbit_points`` its own
+    time-domain spot checks (ORBIT_PERIODS periods from the HB orbit) at that many spread
+    speeds and every rattle band's middle."""
     SWEEPS.mkdir(parents=True, exist_ok=True)
     path = SWEEPS / f"{name}.nc"
     if path.exists():
-        return xr.load_dataset(path, engine="scipy")
+        ds = xr.load_dataset(path, engine="scipy")
+        if ds.attrs.get("provenance_source_hash") == source_hash():
+            return ds
+        print(f"{name}: the cached sweep was not made by the current source, recomputing", flush=True)
     clutch, cond = name.split("-")
     opt = SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
     res = sweep_case(vehicle.case(clutch, cond), *rpm_range, opt, labels={"clutch": clutch})
-    res.dataset.to_netcdf(path, engine="scipy")
+    # written with the provenance attributes (sweep_case stamps its options already)
+    write_netcdf(res.dataset, path)
     return res.dataset
 
 
 def td_point(vehicle, name: str, rpm: float) -> dict:
-    """Time-domain steady state at ``rpm`` (cached JSON)."""
+    """Time-domain steady state at ``rpm`` (cached JSON, keyed by the case, the speed and the
+    hash of the code in TD_CODE; a cached run made with other TD_SETTINGS is recomputed)."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"td_sweep_{name}_{rpm:.2f}.json"
+    path = CACHE / f"td_sweep_{name}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
     if path.exists():
-        return json.loads(path.read_text())
+        out = json.loads(path.read_text())
+        # the file name does not hold the settings: they are checked against the record
+        options = (out.get("provenance") or {}).get("options") or {}
+        if all(options.get(k) == v for k, v in TD_SETTINGS.items()):
+            return out
     clutch, cond = name.split("-")
     case = vehicle.case(clutch, cond).at_rpm(rpm)
     model = driveline_model(case)
-    res = td.simulate_steady_state(model.system, model.firing_omega, max_periods=600, max_period_multiple=4)
+    res = td.simulate_steady_state(model.system, model.firing_omega, **TD_SETTINGS)
     met = window_metrics(model.system, res)
     out = {
         "rpm": rpm,
@@ -75,6 +95,7 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
         "periodic": bool(res.periodic),
         "wall_time_s": res.wall_time_s,
         "metrics": met,
+        "provenance": provenance({"case": name, "rpm": rpm, **TD_SETTINGS}),
     }
     path.write_text(json.dumps(out, indent=1, default=float))
     return out
@@ -224,17 +245,25 @@ def figure(res: dict, path: Path) -> None:
     plt.close(fig)
 
 
-def write_report(results: list[dict]) -> None:
+def write_report(results: list[dict], options: dict) -> None:
+    """Write sweep_checks.md; ``options``: the settings of this run (its provenance line)."""
     lines = [
         "# Engine-speed sweeps: time-domain spot checks",
+        "",
+        provenance_line(options),
         "",
         "Generated by `validation/sweep_checks.py`. Sweep: `hbtool.analysis.sweep.sweep_case` with the default "
         "`SweepOptions` (H = 128, N = 4096, exact contact laws, clutch friction switches at rate scale 0.1, "
         "Hill stability on 16 harmonics). Time domain: `simulate_steady_state` from the static equilibrium "
-        "(LSODA, up to 600 periods, period multiples 1-4), the paper's laws exactly. "
+        f"(LSODA, up to {TD_SETTINGS['max_periods']} periods, period multiples 1-{TD_SETTINGS['max_period_multiple']}), "
+        "the paper's laws exactly. "
         "Unloaded margin: smallest unloaded-mesh deflection minus b/2 on the HB orbit (negative: the "
-        "drive flank separates). The sweeps are cached in `validation/results/sweeps/` (delete a file to "
-        "recompute it); the speeds are the sweep points nearest to evenly spread targets, each used once. "
+        "drive flank separates). The sweeps are cached in `validation/results/sweeps/` and recomputed when "
+        "the package source changes (a file whose `provenance_source_hash` attribute is not the current "
+        "source hash; delete a file to recompute it anyway); the time-domain runs from rest are cached per "
+        "speed in `validation/results/cache/`, keyed by the hash of the code that computes them (time-domain "
+        "solver, equations of motion, model, configuration, metrics). The speeds are the sweep points "
+        "nearest to evenly spread targets, each used once. "
         f"Verdict *grazing*: the impact types differ and an extreme of the HB orbit's unloaded-pair "
         f"deflection is within {GRAZING_M:g} m of a flank threshold (+-b/2), i.e. at grazing, where "
         "neither solver resolves the type. *same impacts, ...*: the impact types agree, another part of "
@@ -320,15 +349,23 @@ def main() -> None:
     vehicle = load_vehicle()
     results = []
     names = a.cases.split(",")
-    # cases computed before (cached sweep) stay in the report
+    # cases computed before (cached sweep) stay in the report (recomputed if the source changed since)
     names += [p.stem for p in sorted(SWEEPS.glob("*.nc")) if p.stem not in names]
+    # the settings that make the numbers (the sweeps' own options are in their NetCDF files)
+    options = {
+        "cases": names,
+        "points": a.points,
+        "method": a.method,
+        "orbit_periods": ORBIT_PERIODS,
+        "td": TD_SETTINGS,
+    }
     for name in names:
         t0 = time.perf_counter()
         res = check_case(vehicle, name, a.points, a.method)
         figure(res, HERE / f"sweep_{name}.png")
         results.append(res)
         print(f"{name}: done in {time.perf_counter() - t0:.0f} s", flush=True)
-        write_report(results)
+        write_report(results, options)
 
 
 if __name__ == "__main__":

@@ -16,10 +16,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from hbtool.exceptions import ModelError
-from hbtool.model import _validate as v
-from hbtool.model._smooth import smooth_sign
+from hbtool.model import validate as v
 from hbtool.model.backlash import mesh_force
 from hbtool.model.clutch import ClutchDamper, clutch_torque
+from hbtool.model.smooth import smooth_sign
 
 Law = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
 

@@ -11,8 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hbtool.model import _validate as v
-from hbtool.model._smooth import smooth_sign
+from hbtool.model import validate as v
+from hbtool.model.smooth import smooth_sign
 
 MESH_LAWS = ("exact", "tanh", "softplus")
 

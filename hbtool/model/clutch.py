@@ -18,8 +18,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hbtool.exceptions import ModelError
-from hbtool.model import _validate as v
-from hbtool.model._smooth import smooth_sign
+from hbtool.model import validate as v
+from hbtool.model.smooth import smooth_sign
 
 HYSTERESIS_LAWS = ("paper", "symmetric")
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hbtool.exceptions import ModelError
-from hbtool.model import _validate as v
+from hbtool.model import validate as v
 from hbtool.model.driveline import Driveline
 
 COAST_DRAG_MODES = ("unloaded_only", "literal")

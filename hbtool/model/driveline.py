@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from hbtool.model import _validate as v
+from hbtool.model import validate as v
 from hbtool.model.backlash import GearMesh
 
 BODY_NAMES = ("flywheel", "clutch_hub", "input_shaft", "unloaded_gear", "output_shaft", "vehicle")

@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hbtool.exceptions import ModelError
-from hbtool.model import _validate as v
+from hbtool.model import validate as v
 
 CONDITIONS = ("wot", "coast")
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
 from hbtool.exceptions import ModelError
-from hbtool.model import _validate as v
+from hbtool.model import validate as v
 from hbtool.model.clutch import ClutchDamper
 from hbtool.model.drag import COAST_DRAG_MODES, DragTorques, VehicleLoad, wot_drag_torques
 from hbtool.model.driveline import ELEMENT_NAMES, Driveline

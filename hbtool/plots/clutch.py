@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hbtool.model.clutch import ClutchDamper, clutch_torque
-from hbtool.plots._style import new_axes
+from hbtool.plots.style import new_axes
 
 
 def clutch_curve(clutch: ClutchDamper, n: int = 2001, margin: float = 0.05):

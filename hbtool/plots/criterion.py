@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import xarray as xr
 
-from hbtool.plots._style import figure_for, new_axes
+from hbtool.plots.style import figure_for, new_axes
 
 UM = 1e6  # plotted in micrometres: b/2 = 50 um, deflection offsets are fractions of a um
 

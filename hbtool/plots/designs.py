@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.plots._style import new_axes
+from hbtool.plots.style import new_axes
 from hbtool.plots.sweep import impact_colorbar, impact_colormap
 
 

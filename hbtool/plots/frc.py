@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from hbtool.plots._style import new_axes
 from hbtool.plots.branch import branch_plot
+from hbtool.plots.style import new_axes
 
 
 def frc_plot(ds: xr.Dataset):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from hbtool.plots._style import figure_for
+from hbtool.plots.style import figure_for
 
 LABELS = {
     "flywheel": r"$|Y_{ff}|$ flywheel",

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.plots._style import new_axes
 from hbtool.plots.branch import branch_plot
+from hbtool.plots.style import new_axes
 
 MESH_COLORS = {"engaged": "C0", "unloaded": "C3"}
 ZONE_COLORS = {"single-sided": "#f6c9a0", "double-sided": "#e88a8a"}

@@ -14,7 +14,7 @@ from matplotlib.figure import Figure
 from hbtool.eom.driveline import ENGAGED as ENGAGED_MESH_DOF
 from hbtool.eom.driveline import UNLOADED as UNLOADED_MESH_DOF
 from hbtool.eom.system import MechanicalSystem
-from hbtool.plots._style import new_axes
+from hbtool.plots.style import new_axes
 from hbtool.solvers.timedomain import TimeDomainResult
 
 _CLUTCH_DOF = 0

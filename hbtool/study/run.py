@@ -200,8 +200,8 @@ def run_design_study(
     >>> [r.cached for r in first.results], [r.cached for r in again.results]
     ([False], [True])
     """
-    from hbtool.plots._style import save_figure
     from hbtool.plots.designs import design_comparison_plot
+    from hbtool.plots.style import save_figure
     from hbtool.results.timeseries import write_netcdf
     from hbtool.study.batch import run_batch
     from hbtool.study.ranking import ranking, ranking_markdown, study_dataset

@@ -56,8 +56,8 @@ def step_linear(vehicle: Vehicle, out: Path) -> StepResult:
     '| 1 | 7.6 | 7.6 |'
     """
     from hbtool.driveline.linear import driveline_mobility, driveline_modes
-    from hbtool.plots._style import save_figure
     from hbtool.plots.linear import mobility_plot
+    from hbtool.plots.style import save_figure
 
     t0 = time.perf_counter()
     modes = driveline_modes(vehicle.driveline, vehicle.damping)
@@ -98,8 +98,8 @@ def step_clutch(vehicle: Vehicle, out: Path) -> StepResult:
     >>> r.files, r.lines[0]
     (('clutch.png',), '- clutch A: 4 stages, k = 10.1, 61.8, 595.8, 1838 N m/rad')
     """
-    from hbtool.plots._style import save_figure
     from hbtool.plots.clutch import clutch_curves_plot
+    from hbtool.plots.style import save_figure
 
     t0 = time.perf_counter()
     clutches = [vehicle.case(n, "coast").clutch for n in vehicle.clutches]
@@ -115,8 +115,8 @@ def step_criterion(vehicle: Vehicle, out: Path) -> StepResult:
     """The five linear rattle-criterion studies (clutch A, WOT 1800 r/min, undamped, first
     harmonic): ``criterion_<parameter>.png`` and ``.nc`` per study."""
     from hbtool.driveline.criterion import criterion_studies
-    from hbtool.plots._style import save_figure
     from hbtool.plots.criterion import criterion_figure
+    from hbtool.plots.style import save_figure
 
     t0 = time.perf_counter()
     studies = criterion_studies(vehicle)
@@ -218,7 +218,7 @@ def step_sweeps(study, design, out: Path) -> StepResult:
     (['sweep_B-wot.nc', 'sweep_B-wot.png'], ['| B/wot', 'complete'])
     """
     from hbtool.analysis.sweep import sweep_summary
-    from hbtool.plots._style import save_figure
+    from hbtool.plots.style import save_figure
     from hbtool.plots.sweep import sweep_plot
 
     t0 = time.perf_counter()

@@ -30,8 +30,8 @@ def run(args) -> int:
     names = args.names or list(v.clutches)
     clutches = [v.case(n, args.condition).clutch for n in names]
     if args.plot:
-        from hbtool.plots._style import save_figure
         from hbtool.plots.clutch import clutch_curves_plot
+        from hbtool.plots.style import save_figure
 
         save_figure(clutch_curves_plot(clutches), args.plot)
     if args.json:

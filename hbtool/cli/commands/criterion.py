@@ -106,8 +106,8 @@ def run(args) -> int:
     )
     summary = study_summary(ds)
     if args.plot:
-        from hbtool.plots._style import save_figure
         from hbtool.plots.criterion import criterion_figure
+        from hbtool.plots.style import save_figure
 
         at = args.at if args.at is not None else default_time_history_values(ds)
         hist = [

@@ -66,8 +66,8 @@ def run(args) -> int:
     if args.out:
         write_netcdf(ds, ensure_parent(args.out))
     if args.plot:
-        from hbtool.plots._style import save_figure
         from hbtool.plots.frc import frc_plot
+        from hbtool.plots.style import save_figure
 
         save_figure(frc_plot(ds), ensure_parent(args.plot))
     br = res.branch

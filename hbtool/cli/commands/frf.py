@@ -36,8 +36,8 @@ def run(args) -> int:
     y = driveline_mobility(v.driveline, v.damping, f)
     modes = driveline_modes(v.driveline, v.damping).frequencies_hz
     if args.plot:
-        from hbtool.plots._style import save_figure
         from hbtool.plots.linear import mobility_plot
+        from hbtool.plots.style import save_figure
 
         save_figure(mobility_plot(f, y, modes), args.plot)
     if args.json:

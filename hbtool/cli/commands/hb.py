@@ -116,7 +116,7 @@ def run(args) -> int:
 def _plot(case, sol, path) -> None:
     """Mesh deflections and accelerations over one period of the HB orbit."""
     from hbtool.eom.driveline import ENGAGED, UNLOADED
-    from hbtool.plots._style import new_axes, save_figure
+    from hbtool.plots.style import new_axes, save_figure
 
     o = sol.orbit()
     fig, ax = new_axes(2, 1, figsize=(7.0, 6.0), sharex=True)

@@ -62,7 +62,7 @@ def run(args) -> int:
     if args.out:
         write_netcdf(ds, ensure_parent(args.out))
     if args.plot:
-        from hbtool.plots._style import new_axes, save_figure
+        from hbtool.plots.style import new_axes, save_figure
         from hbtool.plots.sweep import rattle_map_plot
 
         fig, axes = new_axes(2, 1, figsize=(8.0, 7.0), sharex=True)

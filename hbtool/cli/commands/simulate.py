@@ -134,7 +134,7 @@ def run(args: argparse.Namespace) -> int:
         )
         write_netcdf(ds, ensure_parent(args.out))
     if args.plot:
-        from hbtool.plots._style import save_figure
+        from hbtool.plots.style import save_figure
         from hbtool.plots.timedomain import timedomain_plot
 
         fig = timedomain_plot(

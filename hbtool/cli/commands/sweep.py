@@ -80,7 +80,7 @@ def run(args) -> int:
     if args.out:
         write_netcdf(ds, ensure_parent(args.out))
     if args.plot and ds.sizes["point"]:
-        from hbtool.plots._style import save_figure
+        from hbtool.plots.style import save_figure
         from hbtool.plots.sweep import sweep_plot
 
         save_figure(sweep_plot(ds), ensure_parent(args.plot))

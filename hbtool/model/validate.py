@@ -17,7 +17,7 @@ def finite(name: str, value: float) -> float:
 
     Examples
     --------
-    >>> from hbtool.model._validate import finite
+    >>> from hbtool.model.validate import finite
     >>> finite("driveline.inertia.flywheel", "0.138")
     0.138
     >>> finite("driveline.inertia.flywheel", float("nan"))
@@ -39,7 +39,7 @@ def positive(name: str, value: float) -> float:
 
     Examples
     --------
-    >>> from hbtool.model._validate import positive
+    >>> from hbtool.model.validate import positive
     >>> positive("rpm", 1800)
     1800.0
     >>> positive("rpm", 0)
@@ -58,7 +58,7 @@ def nonnegative(name: str, value: float) -> float:
 
     Examples
     --------
-    >>> from hbtool.model._validate import nonnegative
+    >>> from hbtool.model.validate import nonnegative
     >>> nonnegative("driveline.mesh.backlash", 0)
     0.0
     """
@@ -73,7 +73,7 @@ def sharpness(name: str, value: float) -> float:
 
     Examples
     --------
-    >>> from hbtool.model._validate import sharpness
+    >>> from hbtool.model.validate import sharpness
     >>> sharpness("driveline.mesh.sharpness", "inf")
     inf
     """
@@ -91,7 +91,7 @@ def float_tuple(name: str, values: Sequence[float]) -> tuple[float, ...]:
 
     Examples
     --------
-    >>> from hbtool.model._validate import float_tuple
+    >>> from hbtool.model.validate import float_tuple
     >>> float_tuple("engine.phases", [0, 1.5])
     (0.0, 1.5)
     """
@@ -105,7 +105,7 @@ def choice(name: str, value: str, allowed: Sequence[str]) -> str:
 
     Examples
     --------
-    >>> from hbtool.model._validate import choice
+    >>> from hbtool.model.validate import choice
     >>> choice("driveline.mesh.law", "tanh", ("exact", "tanh"))
     'tanh'
     """

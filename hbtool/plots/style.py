@@ -17,7 +17,7 @@ def new_axes(nrows: int = 1, ncols: int = 1, figsize: tuple[float, float] = (7.0
     Examples
     --------
     >>> import matplotlib.pyplot as plt
-    >>> from hbtool.plots._style import new_axes
+    >>> from hbtool.plots.style import new_axes
     >>> fig, axes = new_axes(1, 2, figsize=(6.0, 3.0))
     >>> len(fig.axes), axes.shape, fig.get_size_inches().tolist()
     (2, (2,), [6.0, 3.0])
@@ -33,7 +33,7 @@ def figure_for(ax, **kw):
     Examples
     --------
     >>> import matplotlib.pyplot as plt
-    >>> from hbtool.plots._style import figure_for
+    >>> from hbtool.plots.style import figure_for
     >>> fig, ax = figure_for(None)                 # a new figure
     >>> same_fig, same_ax = figure_for(ax)         # the figure of an existing axes
     >>> same_fig is fig, same_ax is ax
@@ -53,7 +53,7 @@ def save_figure(fig, path: str | Path) -> Path:
     >>> import tempfile
     >>> from pathlib import Path
     >>> import matplotlib.pyplot as plt
-    >>> from hbtool.plots._style import new_axes, save_figure
+    >>> from hbtool.plots.style import new_axes, save_figure
     >>> fig, ax = new_axes()
     >>> _ = ax.plot([0, 1], [0, 1])
     >>> with tempfile.TemporaryDirectory() as tmp:

@@ -30,7 +30,7 @@ def smooth_sign(x: ArrayLike, sharpness: float) -> tuple[NDArray[np.float64], ND
     Examples
     --------
     >>> import numpy as np
-    >>> from hbtool.model._smooth import smooth_sign
+    >>> from hbtool.model.smooth import smooth_sign
     >>> value, slope = smooth_sign([-1.0, 0.0, 2.0], np.inf)
     >>> value.tolist(), slope.tolist()
     ([-1.0, 0.0, 1.0], [0.0, 0.0, 0.0])
