@@ -27,6 +27,7 @@ from hbtool.results.branch import branch_dataset
 from hbtool.solvers.continuation import ContinuationOptions
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.continuation import FrequencyParameter, HBBranch, continue_periodic
+from hbtool.solvers.hb.convergence import ConvergenceResult, converge_levels, truncation_residual
 from hbtool.solvers.hb.guess import linear_guess
 from hbtool.solvers.hb.residual import HBProblem
 
@@ -159,26 +160,28 @@ def frequency_response(
     if sweep.harmonics is not None:
         problem, branch = trace(sweep.harmonics, stability, progress)
     else:
-        h, history = _converge_harmonics(system, elements, sweep.time_samples, trace)
+        study = _converge_harmonics(system, elements, sweep.time_samples, trace)
         control = {
-            "harmonic_levels": [x[0] for x in history],
-            "truncation_residuals": [x[1] for x in history],
-            "converged_in_h": int(h is not None),
+            "harmonic_levels": [lv.harmonics for lv in study.levels],
+            "truncation_residuals": [lv.outputs.get("truncation_residual", float("nan")) for lv in study.levels],
+            "converged_in_h": int(study.success),
             "h_rtol": H_RTOL,
         }
-        problem, branch = trace(h if h is not None else HARMONIC_LEVELS[-1], stability, progress)
+        h = study.levels[-1].harmonics if study.success else HARMONIC_LEVELS[-1]
+        problem, branch = trace(h, stability, progress)
     ds = frc_dataset(system, branch, problem.basis.samples, width or 0.0)
     ds.attrs.update({k: (json.dumps(v) if isinstance(v, list) else v) for k, v in control.items()})
     return FrequencyResponse(branch, ds, contact_smoothing if width else 0.0, time.perf_counter() - t0, problem)
 
 
-def truncation_residual(system: MechanicalSystem, elements, samples, branch: HBBranch, harmonics: int) -> float:
+def branch_truncation_residual(system: MechanicalSystem, elements, samples, branch: HBBranch, harmonics: int) -> float:
     """Largest scaled HB residual, at ``harmonics``, of the branch's solutions padded with zero
-    harmonics: how far the neglected harmonics are from balance anywhere along the branch.
+    harmonics: how far the neglected harmonics are from balance anywhere along the branch
+    (:func:`hbtool.solvers.hb.convergence.truncation_residual` at every point).
 
     Examples
     --------
-    >>> from hbtool.analysis.frc import truncation_residual
+    >>> from hbtool.analysis.frc import branch_truncation_residual
     >>> from hbtool.eom.elements import CubicSpring
     >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
     >>> from hbtool.solvers.hb.residual import HBProblem
@@ -192,37 +195,33 @@ def truncation_residual(system: MechanicalSystem, elements, samples, branch: HBB
     ...     return continue_periodic(FrequencyParameter(problem), linear_guess(problem, 0.5), 0.5, 0.7,
     ...                              stability=False)
     >>> # H = 1 leaves the third harmonic out of balance; H = 3 passes the 1e-3 test at H = 5
-    >>> f"{truncation_residual(duffing, None, None, branch_at(1), 3):.1e}"
+    >>> f"{branch_truncation_residual(duffing, None, None, branch_at(1), 3):.1e}"
     '1.0e-02'
-    >>> f"{truncation_residual(duffing, None, None, branch_at(3), 5):.1e}"
+    >>> f"{branch_truncation_residual(duffing, None, None, branch_at(3), 5):.1e}"
     '1.3e-04'
     """
     finer = HBProblem(system, harmonics, samples, elements=elements)
-    worst = 0.0
-    for c, w in zip(branch.coefficients, branch.omega):
-        x = finer.reduce(c)
-        r, _, _ = finer.residual(x, w, jacobian=False)
-        worst = max(worst, float(np.max(np.abs(r / finer.force_scale(x, w)))))
-    return worst
+    return max((truncation_residual(finer, c, w) for c, w in zip(branch.coefficients, branch.omega)), default=0.0)
 
 
-def _converge_harmonics(system: MechanicalSystem, elements, samples, trace) -> tuple[int | None, list]:
+def _converge_harmonics(system: MechanicalSystem, elements, samples, trace) -> ConvergenceResult:
     """Trace at the levels of :data:`HARMONIC_LEVELS` (without stability) until a level's branch
-    satisfies the next level's equations to :data:`H_RTOL` at every point.
+    satisfies the next level's equations to :data:`H_RTOL` at every point (the generic level
+    loop of :func:`hbtool.solvers.hb.convergence.converge_levels`; the accepted level is the
+    last one of a settled study)."""
+    following = dict(zip(HARMONIC_LEVELS[:-1], HARMONIC_LEVELS[1:]))
 
-    Returns the accepted H (None if none did) and (H, truncation residual) per level.
-    """
-    history: list = []
-    for h, h_next in zip(HARMONIC_LEVELS[:-1], HARMONIC_LEVELS[1:]):
-        _, branch = trace(h, False)
-        if not branch.success or branch.lam.size == 0:
-            history.append((h, float("nan")))
-            continue
-        err = truncation_residual(system, elements, samples, branch, h_next)
-        history.append((h, err))
-        if err < H_RTOL:
-            return h, history
-    return None, history
+    def solve(h: int, previous) -> HBBranch:
+        return trace(h, False)[1]
+
+    def outputs(branch: HBBranch) -> dict[str, float]:
+        h = branch.harmonics
+        return {"truncation_residual": branch_truncation_residual(system, elements, samples, branch, following[h])}
+
+    def settled(new: dict, old) -> tuple[bool, float]:
+        return new["truncation_residual"] < H_RTOL, new["truncation_residual"]
+
+    return converge_levels(HARMONIC_LEVELS[:-1], solve, outputs, settled)
 
 
 def dof_statistics(branch: HBBranch, samples: int) -> dict[str, np.ndarray]:
