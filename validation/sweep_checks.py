@@ -349,19 +349,25 @@ def main() -> None:
     vehicle = load_vehicle()
     results = []
     names = a.cases.split(",")
-    # cases computed before (cached sweep) stay in the report (recomputed if the source changed since)
-    names += [p.stem for p in sorted(SWEEPS.glob("*.nc")) if p.stem not in names]
+    methods = {n: a.method for n in names}
+    # cases computed before (cached sweep) stay in the report (recomputed if the source changed
+    # since, with the time-domain method they were made with: their own spot checks or not)
+    for p in sorted(SWEEPS.glob("*.nc")):
+        if p.stem not in methods:
+            names.append(p.stem)
+            with xr.open_dataset(p, engine="scipy") as old:
+                methods[p.stem] = "orbit" if "check_rpm" in old else "rest"
     # the settings that make the numbers (the sweeps' own options are in their NetCDF files)
     options = {
         "cases": names,
         "points": a.points,
-        "method": a.method,
+        "method": methods,
         "orbit_periods": ORBIT_PERIODS,
         "td": TD_SETTINGS,
     }
     for name in names:
         t0 = time.perf_counter()
-        res = check_case(vehicle, name, a.points, a.method)
+        res = check_case(vehicle, name, a.points, methods[name])
         figure(res, HERE / f"sweep_{name}.png")
         results.append(res)
         print(f"{name}: done in {time.perf_counter() - t0:.0f} s", flush=True)
