@@ -4,8 +4,11 @@ import json
 import subprocess
 import sys
 import tomllib
+from pathlib import Path
 
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_modes_json(run_cli):
@@ -94,6 +97,25 @@ def test_run_writes_report_and_figures(run_cli, tmp_path):
     report = (tmp_path / "report.md").read_text()
     assert "7.6" in report and "Linear rattle criterion" in report and "Table 4 by harmonic balance" in report
     assert (tmp_path / "criterion_rpm.png").exists()
+    assert json.loads((tmp_path / "modes.json").read_text())["natural_frequencies_hz"][0] == pytest.approx(
+        7.6, abs=0.05
+    )
+    # the six Table-4 cases by HB against the time-domain validator from rest (stored table)
+    hb = {c["case"]: c for c in json.loads((tmp_path / "table4_hb.json").read_text())["cases"]}
+    td = json.loads((ROOT / "validation" / "results" / "table4.json").read_text())["default"]
+    assert len(hb) == 6
+    for ref in td:
+        case = hb[f"{ref['clutch']}-{ref['condition']}"]
+        if not ref["periodic"]:
+            # B-coast: no periodic state in the time domain from rest; HB finds the T-orbit
+            # without impacts, which is unstable by period doubling (hb_stability.md)
+            assert case["metrics"]["unloaded"]["impact"] == "none"
+            continue
+        assert case["status"] == "converged"
+        for mesh, rtol in (("engaged", 0.03), ("unloaded", 0.10)):  # H = 128 (benchmarks/results/hb.md)
+            ours, theirs = case["metrics"][mesh], ref["metrics"][mesh]
+            assert ours["impact"] == theirs["impact"], (case["case"], mesh)
+            assert ours["pp_accel"] == pytest.approx(theirs["pp_accel"], rel=rtol), (case["case"], mesh)
 
 
 def test_console_script_help():

@@ -99,10 +99,10 @@ def test_study_combines_cases_and_ranks_them(tiny_local):
     assert list(ds["case"].values) == ["B/wot", "Bk[stiffness[1]=800]/wot"]
     assert ds["impact"].dims == ("case", "rpm", "mesh") and ds["rpm"].attrs["units"] == "r/min"
     assert all(s == "complete" for s in ds["sweep_status"].values)
-    # a complete rattle-free sweep covers the whole grid
-    for i in range(2):
-        if (ds["impact"].values[i] == 0).all():
-            assert ds["rattle_free_rpm"].values[i] == pytest.approx(50.0)
+    # B-WOT 1750-1800 r/min has no impacts on either pair (both variants): a complete
+    # rattle-free sweep covers the whole grid
+    assert (ds["impact"].values == 0).all()
+    np.testing.assert_allclose(ds["rattle_free_rpm"].values, [50.0, 50.0])
     rows = ranking(ds)
     assert {r["variant"] for r in rows} == {"B", "Bk[stiffness[1]=800]"}
     totals = [r["rattle_free_total"] for r in rows]

@@ -47,10 +47,12 @@ def test_no_impact_case_from_a_cold_start_is_validated_by_the_time_domain():
     assert sol.success, sol.message
     assert sol.validation is not None and sol.validation.max_drift < 1e-2
     assert res.metrics["engaged"]["impact"] == "none" and res.metrics["unloaded"]["impact"] == "none"
-    # HB and the 3-period time-domain window agree on the mesh deflection range
+    # HB and the 3-period time-domain window started on the HB orbit agree on the mesh deflection
+    # range (measured: 0.07 % and 0.04 % at H = 32); the independent check from rest is in
+    # tests/test_hb_references.py
     td = sol.validation.contact_metrics
     for name, key in (("engaged_mesh", "engaged"), ("unloaded_mesh", "unloaded")):
-        assert abs(td[name]["pp_disp"] - res.metrics[key]["pp_disp"]) < 0.02 * td[name]["pp_disp"]
+        assert abs(td[name]["pp_disp"] - res.metrics[key]["pp_disp"]) < 3e-3 * td[name]["pp_disp"]
 
 
 @pytest.mark.slow

@@ -123,3 +123,24 @@ def test_continuation_asks_for_the_dense_solver():
     p = HBProblem(sysm, 3, linear_solver="krylov")
     with pytest.raises(ModelError, match="linear_solver='direct'"):
         continue_periodic(FrequencyParameter(p), np.zeros(p.n_unknowns), 1.0, 1.1)
+
+
+def test_newton_krylov_at_production_size_on_the_driveline():
+    """H = 1200 on the driveline (7203 unknowns: ``linear_solver="auto"`` switches to GMRES there,
+    its dense Jacobian would be 415 MB): the matrix-free Newton converges warm from H = 128 and
+    lands on the same orbit (P-P deflections within 0.1 % of the dense H = 128 solution's,
+    measured 1e-4)."""
+    import hbtool
+    from hbtool.driveline.hb import hb_metrics
+
+    model = hbtool.driveline_model(hbtool.load_vehicle().case("C", "wot", 1800.0))
+    base = solve_periodic(model.system, model.firing_omega, harmonics=128, jacobian="auto")
+    assert base.success and not any("krylov" in s.label for s in base.stages)
+    assert HBProblem(model.system, harmonics=1200).n_unknowns >= 7000
+    big = solve_periodic(model.system, model.firing_omega, harmonics=1200, initial=base.coefficients, jacobian="auto")
+    assert big.success, big.message
+    assert big.residual < 1e-9 and all("krylov" in s.label for s in big.stages)
+    m0, m1 = hb_metrics(base), hb_metrics(big)
+    for k in ("engaged", "unloaded"):
+        assert m1[k]["impact"] == m0[k]["impact"] == "none"
+        assert m1[k]["pp_disp"] == pytest.approx(m0[k]["pp_disp"], rel=1e-3)

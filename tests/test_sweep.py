@@ -479,3 +479,35 @@ def test_unstable_bands_do_not_run_across_gaps_or_dropped_points():
     assert bands == [(1000.0, 1010.0), (1050.0, 1055.0), (1065.0, 1065.0)]
     # without "stable" the multipliers decide
     assert [(b["rpm_from"], b["rpm_to"]) for b in unstable_bands(ds.drop_vars("stable"))] == bands
+
+
+def test_a_segment_stuck_at_a_fold_is_bridged_and_the_sweep_goes_on(vehicle, monkeypatch):
+    """A continuation that keeps turning back at one speed ends with status ``stuck``; inside a
+    sweep that is one more early stop: the sweep bridges past it, says so in the segment's
+    message, and reaches the end of the range."""
+    from dataclasses import replace
+
+    from hbtool.analysis.sweep import tracer
+    from hbtool.status import Status
+
+    real = tracer.continue_periodic
+    calls = []
+
+    def stuck_at_1720_once(param, x0, lam_start, lam_end, *args, **kw):
+        calls.append((lam_start, lam_end))
+        if len(calls) == 1:
+            br = real(param, x0, lam_start, 1720.0, *args, **kw)
+            msg = "the branch keeps turning back at one parameter value: 8 folds in a row within 1e-06 of lam=1720"
+            return replace(br, result=replace(br.result, status=Status.STUCK, message=msg))
+        return real(param, x0, lam_start, lam_end, *args, **kw)
+
+    monkeypatch.setattr(tracer, "continue_periodic", stuck_at_1720_once)
+    opt = SweepOptions(harmonics=16, stability=False, check_points=0)
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
+    assert res.success, res.message
+    ds = res.dataset
+    segments = ds.attrs["segments"] if isinstance(ds.attrs["segments"], list) else json.loads(ds.attrs["segments"])
+    assert "keeps turning back" in segments[0] and len(segments) >= 2
+    gaps = json.loads(ds.attrs["gaps_rpm"])
+    assert len(gaps) == 1 and gaps[0][0] == pytest.approx(1720.0) and gaps[0][1] == pytest.approx(1722.0)
+    assert ds["rpm"].values.max() == pytest.approx(1750.0)

@@ -29,7 +29,7 @@ import sys
 import time
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -206,7 +206,7 @@ class _FirstOrder:
     """
 
     def __init__(self, system: MechanicalSystem, omega: float) -> None:
-        self.system = system
+        self.system, self.omega = system, float(omega)
         self.n = system.n_dof
         minv = np.linalg.inv(system.mass)
         self.minv = minv
@@ -294,6 +294,82 @@ def _check_method(method: str) -> str:
     if method not in METHODS:
         raise ModelError(f"unknown integration method {method!r}; use one of {', '.join(METHODS)}")
     return method
+
+
+@dataclass(frozen=True)
+class TimeDomainOptions:
+    """Integration and periodicity settings of the time-domain solvers (validated at construction).
+
+    Parameters
+    ----------
+    rtol : float
+        Relative tolerance of the integrator, in [1e-13, 0.1).
+    atol : float, optional
+        Absolute tolerance relative to the coordinate scales (dimensionless): q_i gets
+        ``atol * dof_scale[i]`` and q'_i ``atol * omega * dof_scale[i]``. Default ``rtol``.
+    periodicity_tol : float
+        Threshold on the scaled period-to-period difference e_m (module docstring), in (0, 1).
+    max_periods : int
+        Give up (status ``not_periodic``) after this many excitation periods.
+    max_period_multiple : int
+        Largest period multiple m tried.
+    samples_per_period : int
+        Output samples per excitation period (>= 16); also the grid of the periodicity test.
+    method : {"odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF"}
+        ``"odeint"``: ODEPACK LSODA with the exact Jacobian (default); the others are
+        :func:`scipy.integrate.solve_ivp` methods (implicit ones get the exact Jacobian).
+    chunk_periods : int
+        Periods integrated per integrator call between periodicity checks.
+
+    Examples
+    --------
+    >>> from hbtool.solvers.timedomain import TimeDomainOptions
+    >>> TimeDomainOptions(rtol=1e-9).atol_or_rtol
+    1e-09
+    >>> try:
+    ...     TimeDomainOptions(rtol=5.0)
+    ... except ValueError as exc:
+    ...     print(exc)
+    rtol must be in (0, 0.1), got 5.0
+    """
+
+    rtol: float = DEFAULT_RTOL
+    atol: float | None = None
+    periodicity_tol: float = DEFAULT_PERIODICITY_TOL
+    max_periods: int = 600
+    max_period_multiple: int = 4
+    samples_per_period: int = DEFAULT_SAMPLES
+    method: str = "odeint"
+    chunk_periods: int = 8
+
+    def __post_init__(self) -> None:
+        rtol, atol = _check_tolerances(self.rtol, self.atol)
+        object.__setattr__(self, "rtol", rtol)
+        object.__setattr__(self, "atol", None if self.atol is None else atol)
+        object.__setattr__(self, "periodicity_tol", _check_positive("periodicity_tol", self.periodicity_tol, 1.0))
+        object.__setattr__(self, "max_periods", _check_int("max_periods", self.max_periods, 2))
+        object.__setattr__(self, "max_period_multiple", _check_int("max_period_multiple", self.max_period_multiple, 1))
+        object.__setattr__(self, "samples_per_period", _check_int("samples_per_period", self.samples_per_period, 16))
+        object.__setattr__(self, "chunk_periods", _check_int("chunk_periods", self.chunk_periods, 1))
+        _check_method(self.method)
+
+    @property
+    def atol_or_rtol(self) -> float:
+        """The absolute tolerance used (``rtol`` when ``atol`` is not given)."""
+        return self.rtol if self.atol is None else float(self.atol)
+
+    @classmethod
+    def build(cls, options: TimeDomainOptions | None = None, **overrides: Any) -> TimeDomainOptions:
+        """``options`` (default: the defaults) with ``overrides`` replaced; an unknown name or an
+        object that is not a :class:`TimeDomainOptions` is a clear error."""
+        if options is not None and not isinstance(options, cls):
+            raise TypeError(f"options must be a TimeDomainOptions, got {type(options).__name__}")
+        names = [f.name for f in fields(cls)]
+        unknown = [k for k in overrides if k not in names]
+        if unknown:
+            raise TypeError(f"unknown time-domain option(s) {', '.join(map(repr, unknown))}; valid: {', '.join(names)}")
+        base = options or cls()
+        return replace(base, **overrides) if overrides else base
 
 
 def _state(system: MechanicalSystem, name: str, x: ArrayLike | None) -> NDArray[np.float64]:
@@ -472,7 +548,11 @@ def _window(
     return q, qd, qdd
 
 
-def _result(system, rhs, t, y, omega, multiple, periods, errors, status, message, wall, settings):
+def _result(rhs: _FirstOrder, window, detected, outcome, wall: float, settings: dict) -> TimeDomainResult:
+    """The result of a run: ``window`` (t, y), ``detected`` (period multiple, periods
+    integrated, periodicity errors) and ``outcome`` (status, message)."""
+    system, omega = rhs.system, rhs.omega
+    (t, y), (multiple, periods, errors), (status, message) = window, detected, outcome
     q, qd, qdd = _window(system, rhs, t, y, omega)
     return TimeDomainResult(
         t=t,
@@ -498,17 +578,11 @@ def _result(system, rhs, t, y, omega, multiple, periods, errors, status, message
 def simulate_steady_state(
     system: MechanicalSystem,
     omega: float,
+    options: TimeDomainOptions | None = None,
     *,
     q0: ArrayLike | None = None,
     qdot0: ArrayLike | None = None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float | None = None,
-    periodicity_tol: float = DEFAULT_PERIODICITY_TOL,
-    max_periods: int = 600,
-    max_period_multiple: int = 4,
-    samples_per_period: int = DEFAULT_SAMPLES,
-    method: str = "odeint",
-    chunk_periods: int = 8,
+    **overrides: Any,
 ) -> TimeDomainResult:
     """Integrate until the response is periodic and return its last steady window.
 
@@ -517,26 +591,12 @@ def simulate_steady_state(
     system : MechanicalSystem
     omega : float
         Excitation angular frequency [rad/s]; T = 2 pi/omega.
+    options : TimeDomainOptions, optional
+        Integration and periodicity settings (default :class:`TimeDomainOptions`).
     q0, qdot0 : array_like, shape (n,), optional
         Initial state; default :func:`static_solution` at rest.
-    rtol : float
-        Relative tolerance of the integrator, in (1e-13, 0.1).
-    atol : float, optional
-        Absolute tolerance relative to the coordinate scales (dimensionless): q_i gets
-        ``atol * dof_scale[i]`` and q'_i ``atol * omega * dof_scale[i]``. Default ``rtol``.
-    periodicity_tol : float
-        Threshold on the scaled period-to-period difference e_m (module docstring), in (0, 1).
-    max_periods : int
-        Give up (status ``"not periodic"``) after this many excitation periods.
-    max_period_multiple : int
-        Largest period multiple m tried.
-    samples_per_period : int
-        Output samples per excitation period (>= 16); also the grid of the periodicity test.
-    method : {"odeint", "LSODA", "DOP853", "RK45", "Radau", "BDF"}
-        ``"odeint"``: ODEPACK LSODA with the exact Jacobian (default); the others are
-        :func:`scipy.integrate.solve_ivp` methods (implicit ones get the exact Jacobian).
-    chunk_periods : int
-        Periods integrated per integrator call between periodicity checks.
+    **overrides
+        Fields of :class:`TimeDomainOptions` for this call (``rtol=1e-9``, ``max_periods=2000``, ...).
 
     Returns
     -------
@@ -561,16 +621,16 @@ def simulate_steady_state(
     """
     start = time.perf_counter()
     omega = _check_positive("omega", omega)
-    rtol, atol = _check_tolerances(rtol, atol)
+    opt = TimeDomainOptions.build(options, **overrides)
     settings = {
-        "method": _check_method(method),
-        "rtol": rtol,
-        "atol": atol,
-        "periodicity_tol": _check_positive("periodicity_tol", periodicity_tol, 1.0),
-        "max_periods": _check_int("max_periods", max_periods, 2),
-        "max_period_multiple": _check_int("max_period_multiple", max_period_multiple, 1),
-        "samples_per_period": _check_int("samples_per_period", samples_per_period, 16),
-        "chunk_periods": _check_int("chunk_periods", chunk_periods, 1),
+        "method": opt.method,
+        "rtol": opt.rtol,
+        "atol": opt.atol_or_rtol,
+        "periodicity_tol": opt.periodicity_tol,
+        "max_periods": opt.max_periods,
+        "max_period_multiple": opt.max_period_multiple,
+        "samples_per_period": opt.samples_per_period,
+        "chunk_periods": opt.chunk_periods,
         "start": "static solution" if q0 is None else "given state",
     }
     qd_init = _state(system, "qdot0", qdot0)
@@ -662,20 +722,7 @@ class _SteadyRun:
 
     def result(self, t, y, multiple, status, message, wall) -> TimeDomainResult:
         periods = self.done + self.beyond
-        res = _result(
-            self.system,
-            self.rhs,
-            t,
-            y,
-            self.omega,
-            multiple,
-            periods,
-            self.errors,
-            status,
-            message,
-            wall,
-            self.settings,
-        )
+        res = _result(self.rhs, (t, y), (multiple, periods, self.errors), (status, message), wall, self.settings)
         if status == Status.FAILED:
             return res
         return _with_detected(res, self.done if multiple is not None else None, self.hist)
@@ -758,14 +805,12 @@ def validate_orbit(
     omega: float,
     q0: ArrayLike,
     qdot0: ArrayLike,
+    options: TimeDomainOptions | None = None,
     *,
     periods: int = 3,
     reference: tuple[ArrayLike, ArrayLike] | None = None,
-    rtol: float = DEFAULT_RTOL,
-    atol: float | None = None,
-    samples_per_period: int = DEFAULT_SAMPLES,
-    method: str = "odeint",
     period_multiple: int = 1,
+    **overrides: Any,
 ) -> OrbitValidation:
     """Integrate a few periods from a given state and measure how far the orbit drifts.
 
@@ -781,8 +826,9 @@ def validate_orbit(
     reference : (q_ref, qdot_ref), optional
         One period of the claimed orbit, each shape (n, samples_per_period), sampled at
         t_j = j T / samples_per_period.
-    rtol, atol, samples_per_period, method
-        As in :func:`simulate_steady_state`.
+    options : TimeDomainOptions, optional
+        Its ``rtol``, ``atol``, ``samples_per_period`` and ``method`` are used (the
+        periodicity settings are not: the run has a fixed length).
     period_multiple : int
         Response period of the claimed orbit in excitation periods (a subharmonic orbit of
         order nu returns to its state after nu periods only): the period-map drift is taken
@@ -808,13 +854,12 @@ def validate_orbit(
     """
     start = time.perf_counter()
     omega = _check_positive("omega", omega)
-    rtol, atol = _check_tolerances(rtol, atol)
+    opt = TimeDomainOptions.build(options, **overrides)
+    rtol, atol, n_s, method = opt.rtol, opt.atol_or_rtol, opt.samples_per_period, opt.method
     periods = _check_int("periods", periods, 1)
     mult = _check_int("period_multiple", period_multiple, 1)
     if mult > periods:
         raise ModelError(f"period_multiple = {mult} exceeds the {periods} periods integrated")
-    n_s = _check_int("samples_per_period", samples_per_period, 16)
-    method = _check_method(method)
     y0 = np.concatenate([_state(system, "q0", q0), _state(system, "qdot0", qdot0)])
     ref = _reference_states(system, reference, n_s)
     settings = {"method": method, "rtol": rtol, "atol": atol, "samples_per_period": n_s, "periods": periods}
@@ -826,7 +871,7 @@ def validate_orbit(
     wall = time.perf_counter() - start
     if not ok:
         no_window = (np.zeros(0), np.zeros((0, 2 * system.n_dof)))
-        empty = _result(system, rhs, *no_window, omega, None, 0, [], Status.FAILED, msg, wall, settings)
+        empty = _result(rhs, no_window, (None, 0, []), (Status.FAILED, msg), wall, settings)
         inf = np.full(periods, np.inf)
         return OrbitValidation(
             inf, inf, None, math.inf, empty, {}, Status.FAILED, f"integration failed ({method}): {msg}"
@@ -838,7 +883,7 @@ def validate_orbit(
         cycles = ys[:-1].reshape(periods, n_s, 2 * system.n_dof) / scale
         ref_drift = np.max(np.abs(cycles - (ref / scale)[None]), axis=(1, 2))
     last = slice((periods - mult) * n_s, periods * n_s)
-    window = _result(system, rhs, grid[last], ys[last], omega, None, periods, [], Status.COMPLETE, msg, wall, settings)
+    window = _result(rhs, (grid[last], ys[last]), (None, periods, []), (Status.COMPLETE, msg), wall, settings)
     parts = [np.max(drift), np.max(endpoint)] + ([np.max(ref_drift)] if ref_drift is not None else [])
     return OrbitValidation(
         drift=drift,

@@ -31,6 +31,7 @@ from hbtool import __version__
 from hbtool.exceptions import ModelError
 from hbtool.provenance import source_hash
 from hbtool.runtime import single_threaded_blas
+from hbtool.status import Status
 
 
 def case_key(description: Any) -> str:
@@ -103,6 +104,11 @@ class TaskResult:
     cached : bool
         Loaded from the cache instead of computed.
     wall_time_s : float
+    status : Status
+        ``complete`` (``success``: the task produced its dataset) or ``failed``; the dataset's
+        own ``status`` attribute says how its computation ended (a sweep may be ``partial``).
+    message : str
+        The error, or what was loaded or computed.
 
     Examples
     --------
@@ -128,6 +134,21 @@ class TaskResult:
     def ok(self) -> bool:
         """True if the task produced a dataset."""
         return self.dataset is not None
+
+    @property
+    def status(self) -> Status:
+        """``complete`` when the task produced its dataset, else ``failed``."""
+        return Status.COMPLETE if self.ok else Status.FAILED
+
+    @property
+    def success(self) -> bool:
+        """True if the task produced a dataset."""
+        return self.status.success
+
+    @property
+    def message(self) -> str:
+        """The error of a failed task, else where the dataset came from."""
+        return self.error if not self.ok else ("read from the cache" if self.cached else "computed")
 
 
 def _limit_threads() -> None:

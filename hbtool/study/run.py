@@ -219,7 +219,7 @@ def run_design_study(
     record = {"provenance": provenance({"study": study.name, "sweep": study.sweep}), "ranking": rows}
     (out / "ranking.json").write_text(json.dumps(record, indent=2, default=float))
     (out / "ranking.md").write_text(
-        f"# {study.name}: design ranking\n\n"
+        f"# {study.name}: design ranking\n\n" + provenance_line({"study": study.name, "sweep": study.sweep}) + "\n\n"
         "Best first: longest engine-speed range without impacts on either gear pair "
         "(summed over the conditions, on the study's grid of "
         f"{study.rpm_points} speeds), then the mildest worst impact.\n\n"

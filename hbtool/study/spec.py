@@ -24,7 +24,7 @@ File format (every key but ``[[variant]]`` or ``[[grid]]`` optional)::
     harmonics = 128
     stability = true
     check_points = 0
-    max_wall_time = 600.0             # s per sweep (the sweep stops "partial" beyond it)
+    max_wall_time = 600.0             # s per sweep (the sweep stops with status "timeout" beyond it)
 
     [[variant]]
     name = "A-stock"

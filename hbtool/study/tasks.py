@@ -72,7 +72,7 @@ def sweep_task(
     labels : dict, optional
         Extra dataset attributes.
 
-    A sweep that stops early returns its points with ``status`` "partial"; only bad input
+    A sweep that stops early returns its points with its ``status`` (``partial``, ``timeout``); only bad input
     raises (and is recorded as the task's error by the batch runner).
 
     Examples

@@ -88,7 +88,7 @@ def sweep_case(
             msg = "no periodic solution found to start from (" + "; ".join(tried) + ")"
             return finish(SweepRun(case, opt, model, factor, Trace(), Status.FAILED, msg, t0, labels))
         status, message = _trace_both_ways(
-            trace, laws, opt, sol, r0, float(rpm_start), float(rpm_end), progress, deadline
+            trace, laws, opt, (sol, r0), (float(rpm_start), float(rpm_end)), progress, deadline
         )
     except KeyboardInterrupt:
         status, message = Status.INTERRUPTED, "interrupted"
@@ -137,8 +137,11 @@ def _start(laws: SweepLaws, opt: SweepOptions, case, rpm_start: float, rpm_end: 
     return sol, rpm_start, tried
 
 
-def _trace_both_ways(trace: Trace, laws, opt, sol, r0: float, rpm_start: float, rpm_end: float, progress, deadline):
-    """From the start point back to the range start (when it is not there), then to the end."""
+def _trace_both_ways(trace: Trace, laws, opt, start, span: tuple[float, float], progress, deadline: float):
+    """From the start point ``start`` (solution, speed) back to the range start (when it is not
+    there), then to the end of the range ``span`` (start, end) [r/min]."""
+    sol, r0 = start
+    rpm_start, rpm_end = span
     status, message = Status.COMPLETE, "reached the end of the range"
     if r0 != rpm_start:
         back = Tracer(laws, opt, rpm_start, deadline, progress)
