@@ -25,6 +25,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.criterion import criterion_inputs  # noqa: E402
 from hbtool.provenance import provenance_line  # noqa: E402
 from hbtool.solvers import criterion as crit  # noqa: E402
 
@@ -35,7 +36,7 @@ REPEATS = 7
 
 def grid_inputs():
     case = load_vehicle().case("A", "wot", 1800)
-    inputs = crit.criterion_inputs(case)
+    inputs = criterion_inputs(case)
     rpm = np.linspace(600.0, 6000.0, N_RPM)[:, None]
     k = np.geomspace(10.0, 10000.0, N_K)[None, :]
     # broadcasting (N_RPM, 1) against (1, N_K) gives the full grid without building it

@@ -46,12 +46,30 @@ def top(mu: np.ndarray, k: int = 2) -> str:
     return ", ".join(f"{abs(x):.4f}" + (f" (arg {np.angle(x):+.2f})" if abs(np.angle(x)) > 1e-6 else "") for x in m)
 
 
+def _b_coast_text(b: dict | None) -> list[str]:
+    """What the B-coast row means, from its multipliers (nothing when the case was not run)."""
+    if b is None or b["monodromy"] is None:
+        return []
+    mu = b["monodromy"]
+    kind = "real and negative" if abs(abs(np.angle(mu)) - np.pi) < 0.02 else f"at arg {np.angle(mu):+.2f}"
+    return [
+        f"B-coast: the largest monodromy multiplier is {kind} ({mu.real:+.3f}; Hill on "
+        f"{HILL_HARMONICS[0]} harmonics: |mu| = {b['hill'][0]:.3f}, on {HILL_HARMONICS[1]}: "
+        f"{b['hill'][1]:.3f}): the T-periodic orbit has lost its stability by a period doubling. The "
+        "time domain from rest settles, after about a thousand periods, on the period-2 orbit with "
+        "single-sided impacts every second period (`hb_vs_td.md`), the orbit `hbtool hb` follows "
+        "by `solve_case(period_doubling=True)`.",
+        "",
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("cases", nargs="*", default=list(CASES))
     a = ap.parse_args()
     v = load_vehicle()
     rows = []
+    found: dict[str, dict] = {}  # per case: the largest multipliers, for the text below the table
     for label in a.cases:
         cl, co = label.split("-")
         case = v.case(cl, co)
@@ -74,6 +92,8 @@ def main() -> None:
         mono = monodromy_multipliers(sysm, om, q0, v0, rtol=MONODROMY_RTOL)
         t_mono = time.perf_counter() - t0
         met = orbit_mesh_metrics(sysm, sol.coefficients, om)
+        largest = mono.multipliers[np.argmax(np.abs(mono.multipliers))] if mono.success else None
+        found[label] = {"monodromy": largest, "hill": [h.max_multiplier for h in hills]}
         mono_txt = top(mono.multipliers) if mono.success else f"failed ({mono.message})"
         if mono.success:
             verdict = "stable" if np.max(np.abs(mono.multipliers)) < 1 else "unstable"
@@ -113,19 +133,13 @@ def main() -> None:
         "",
         "An unstable orbit is not what the time-domain validator settles on from rest: it leaves it, "
         "by the factor of the largest multiplier per period, towards another attractor. Where the "
-        "time-domain response is not T-periodic and its impact type differs from HB "
-        "(`hb_vs_td.md`: B-coast, 'none' by HB, 'single-sided' and not periodic in the time domain), "
-        "this table says whether the HB orbit is unstable, i.e. whether the difference is the "
-        "dynamics (a torus or chaos beyond a Neimark-Sacker instability of the periodic orbit) rather "
-        "than an error of either solver.",
+        "time-domain response and HB differ on the impact type (`hb_vs_td.md`), this table says "
+        "whether the HB orbit is unstable, i.e. whether the difference is the dynamics rather than an "
+        "error of either solver.",
         "",
-        "B-coast: the largest multiplier is real and negative (monodromy -1.16, Hill 16 harmonics "
-        "1.18 at arg pi): the period-1 orbit has lost its stability by a period doubling, so the "
-        "time-domain response from rest is not T-periodic (none of the multiples 1-4 of T within "
-        "600 periods, `table4.md`), consistent with a cascade beyond it. Hill on 32 harmonics "
-        "overestimates the modulus (1.53) on this orbit. The monodromy integration fails on A-WOT "
-        "(Radau on the exact contact law returns non-finite values across the double-sided impacts); "
-        "there only Hill's verdict is given.",
+        *_b_coast_text(found.get("B-coast")),
+        "The monodromy integration fails on A-WOT (Radau on the exact contact law returns non-finite "
+        "values across the double-sided impacts); there only Hill's verdict is given.",
         "",
     ]
     OUT.parent.mkdir(parents=True, exist_ok=True)
