@@ -41,3 +41,41 @@ def single_threaded_blas() -> Iterator[bool]:
 
     with threadpool_limits(limits=1, user_api="blas"):
         yield True
+
+
+def available_memory() -> int:
+    """Bytes of memory the machine can give this process now (MemAvailable on Linux; else the
+    physical memory; a large number when neither is known).
+
+    Examples
+    --------
+    >>> from hbtool.runtime import available_memory
+    >>> available_memory() > 0
+    True
+    """
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 50
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes in a readable unit.
+
+    Examples
+    --------
+    >>> from hbtool.runtime import format_bytes
+    >>> format_bytes(3.2e9), format_bytes(512)
+    ('3.0 GiB', '512 B')
+    """
+    for unit, size in (("TiB", 1 << 40), ("GiB", 1 << 30), ("MiB", 1 << 20), ("KiB", 1 << 10)):
+        if n >= size:
+            return f"{n / size:.1f} {unit}"
+    return f"{n:.0f} B"

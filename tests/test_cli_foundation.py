@@ -68,7 +68,7 @@ def test_config_show_output_can_be_passed_back(run_cli, tmp_path):
         (["frf", "--range", "10:1"], "LO < HI"),
         (["modes", "--set", "condition.wot.rpm=0"], "condition.wot.rpm must be > 0, got 0"),
         (["modes", "--set", "condition.coast.drive.rpm=-3000"], "condition.coast.drive.rpm must be > 0"),
-        (["simulate", "--rpm", "0"], "rpm must be > 0, got 0.0"),
+        (["simulate", "--rpm", "0"], "--rpm must be an engine speed in (0, 100000] r/min, got 0.0"),
     ],
 )
 def test_bad_input_exit_code_3_with_one_line_message(run_cli, argv, needle):

@@ -68,7 +68,7 @@ def test_set_override_list_entry_and_string():
         ("condition.wot.rpm=0", "condition.wot.rpm must be > 0, got 0"),
         ("driveline.mesh.law=cubic", "driveline.mesh.law must be one of"),
         ("condition.coast.drag=both", "condition.coast.drag must be one of"),
-        ("drag.final_drive_ratio=3.0", "drag.final_drive_ratio = 3.0 makes the vehicle drag"),
+        ("drag.final_drive_ratio=3.0", r"drag.final_drive_ratio = 3.0\) exceeds the mean engine torque"),
     ],
 )
 def test_bad_values_name_the_field_and_value(override, field):

@@ -14,19 +14,56 @@ import pkgutil
 import sys
 
 from hbtool import __version__
+from hbtool.cli.common import check_outputs
 from hbtool.exceptions import ModelError
 from hbtool.runtime import single_threaded_blas
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_CODES = "Exit codes: 0 ok, 1 a solver did not succeed, 2 usage error, 3 model/input error, 130 interrupted."
+#: Options whose value may start with "-" (a negative number or range such as -100:100).
+NUMERIC_VALUE_OPTIONS = ("--rpm", "--range", "--at", "--values")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one JSON object on stdout under ``--json``."""
+
+    json_errors = False
+
+    def error(self, message: str):  # noqa: D102 - argparse's hook
+        if _Parser.json_errors:
+            _json_error("usage", f"{self.prog}: {message}")
+        super().error(message)
+
+
+def _json_error(kind: str, message: str) -> None:
+    from hbtool.cli.common import print_json
+
+    print_json({"status": "error", "error": kind, "message": message})
+
+
+def _joined_values(argv: list[str]) -> list[str]:
+    """``--rpm -100:100`` as ``--rpm=-100:100``: argparse would take the value for an option and
+    report "expected one argument" instead of checking the value."""
+    out, i = [], 0
+    while i < len(argv):
+        a = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if a in NUMERIC_VALUE_OPTIONS and nxt.startswith("-") and len(nxt) > 1 and (nxt[1].isdigit() or nxt[1] == "."):
+            out.append(f"{a}={nxt}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every subcommand of :mod:`hbtool.cli.commands`."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="hbtool",
         description="Gear-rattle prediction for a manual-transmission driveline: linear analysis, "
         "time-domain validation, harmonic balance, continuation and the linear rattle criterion.",
-        epilog="Exit codes: 0 ok, 1 a solver did not succeed, 2 usage error, 3 model/input error.",
+        epilog=EXIT_CODES,
     )
     parser.add_argument("--version", action="version", version=f"hbtool {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -42,16 +79,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (also used as the console-script entry point)."""
+    argv = _joined_values(list(sys.argv[1:] if argv is None else argv))
+    _Parser.json_errors = "--json" in argv
     parser = build_parser()
     args = parser.parse_args(argv)
+    as_json = bool(getattr(args, "json", False))
     try:
+        check_outputs(args)
         with single_threaded_blas():
             return int(args.func(args))
     except ModelError as exc:
         print(f"hbtool {args.command}: error: {exc}", file=sys.stderr)
+        if as_json:
+            _json_error("input", str(exc))
         return EXIT_INPUT
     except KeyboardInterrupt:
         print(f"hbtool {args.command}: interrupted", file=sys.stderr)
+        if as_json:
+            _json_error("interrupted", "interrupted")
         return EXIT_INTERRUPTED
 
 

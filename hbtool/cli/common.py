@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -44,10 +45,31 @@ def load_vehicle_from_args(args: argparse.Namespace):
     return load_vehicle(args.config, args.overrides)
 
 
+#: Largest engine speed accepted [r/min]: beyond any engine, and far from where the firing
+#: frequency (and the time step of a period) stops being representable.
+MAX_RPM = 1e5
+
+
+def check_speed(value: float, option: str = "--rpm") -> float:
+    """An engine speed [r/min] in (0, :data:`MAX_RPM`], or a ModelError naming the option."""
+    if not (math.isfinite(value) and 0 < value <= MAX_RPM):
+        raise ModelError(f"{option} must be an engine speed in (0, {MAX_RPM:g}] r/min, got {value!r}")
+    return float(value)
+
+
+def positive_seconds(value: float | None, option: str) -> float:
+    """A wall-time budget [s] (None: no budget, inf), or a ModelError naming the option."""
+    if value is None:
+        return math.inf
+    if not (value > 0 and not math.isnan(value)):
+        raise ModelError(f"{option} must be a number of seconds > 0, got {value!r}")
+    return float(value)
+
+
 def case_from_args(args: argparse.Namespace):
     """The :class:`~hbtool.model.vehicle.DrivelineCase` of ``--clutch/--condition/--rpm``."""
-    if args.rpm is not None and not (math.isfinite(args.rpm) and args.rpm > 0):
-        raise ModelError(f"rpm must be > 0, got {args.rpm!r}")
+    if args.rpm is not None:
+        check_speed(args.rpm)
     return load_vehicle_from_args(args).case(args.clutch, args.condition, args.rpm)
 
 
@@ -57,7 +79,9 @@ def parse_range(text: str, name: str = "range") -> tuple[float, float]:
         lo, hi = (float(x) for x in text.split(":"))
     except ValueError:
         raise ModelError(f"{name} must be LO:HI, got {text!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ModelError(f"{name} bounds must be finite numbers, got {text!r}")
+    if lo >= hi:
         raise ModelError(f"{name} needs LO < HI, got {text!r}")
     return lo, hi
 
@@ -85,6 +109,54 @@ def print_json(obj: Any) -> None:
     """Print ``obj`` as JSON (numpy types converted; non-finite floats as null)."""
     json.dump(_jsonable(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
+
+
+#: Figure formats ``--plot`` accepts (matplotlib's writers without extra dependencies).
+FIGURE_SUFFIXES = (".png", ".pdf", ".svg", ".jpg", ".jpeg", ".eps", ".ps", ".tif", ".tiff", ".webp")
+#: Commands whose ``--out`` is a folder (the others write one file).
+FOLDER_OUTPUT_COMMANDS = ("run", "study")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Check ``--out`` and ``--plot`` before any work: a file where a folder is needed (or the
+    other way round), an unwritable place, or a figure format matplotlib cannot write is a
+    ModelError naming the option (exit 3), instead of a traceback after the computation."""
+    plot, out = getattr(args, "plot", None), getattr(args, "out", None)
+    if plot:
+        _check_file(plot, "--plot")
+        if Path(plot).suffix.lower() not in FIGURE_SUFFIXES:
+            raise ModelError(f"--plot {plot!r}: unsupported figure format; use one of {', '.join(FIGURE_SUFFIXES)}")
+    if out:
+        if getattr(args, "command", None) in FOLDER_OUTPUT_COMMANDS:
+            _check_folder(out, "--out")
+        else:
+            _check_file(out, "--out")
+
+
+def _writable_folder(folder: Path, option: str, what: str) -> None:
+    for parent in (folder, *folder.parents):
+        if parent.exists():
+            if not parent.is_dir():
+                raise ModelError(f"{option} {what!r}: {str(parent)!r} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ModelError(f"{option} {what!r}: {str(parent)!r} is not writable")
+            return
+
+
+def _check_file(path: str, option: str) -> None:
+    p = Path(path)
+    if p.is_dir():
+        raise ModelError(f"{option} {path!r} is a folder; give a file name")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise ModelError(f"{option} {path!r} exists and is not writable")
+    _writable_folder(p.parent if str(p.parent) else Path("."), option, path)
+
+
+def _check_folder(path: str, option: str) -> None:
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise ModelError(f"{option} {path!r} is a file; give a folder (it is created if missing)")
+    _writable_folder(p, option, path)
 
 
 def ensure_parent(path: str | Path) -> Path:

@@ -81,7 +81,9 @@ def default_config() -> dict[str, Any]:
 
 
 def read_toml(path: str | Path, kind: str = "config file") -> dict[str, Any]:
-    """The parsed TOML file; a missing or malformed file is a :class:`ConfigError` naming ``kind``.
+    """The parsed TOML file; a missing, unreadable, binary, non-UTF-8 or malformed file (or a
+    directory) is a :class:`ConfigError` naming ``kind`` and the file. A UTF-8 byte-order mark is
+    accepted.
 
     Examples
     --------
@@ -99,13 +101,27 @@ def read_toml(path: str | Path, kind: str = "config file") -> dict[str, Any]:
     hbtool.exceptions.ConfigError: config file 'no-such-file.toml' does not exist
     """
     p = Path(path)
+    name = repr(str(p))
+    if p.is_dir():
+        raise ConfigError(f"{kind} {name} is a directory, not a TOML file")
     try:
-        with p.open("rb") as fh:
-            return tomllib.load(fh)
+        raw = p.read_bytes()
     except FileNotFoundError:
-        raise ConfigError(f"{kind} {str(p)!r} does not exist") from None
+        raise ConfigError(f"{kind} {name} does not exist") from None
+    except OSError as exc:
+        raise ConfigError(f"{kind} {name} cannot be read: {exc.strerror or exc}") from None
+    try:
+        text = raw.decode("utf-8-sig")  # a UTF-8 byte-order mark (some editors write one) is accepted
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"{kind} {name} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at position {exc.start}): "
+            "is it a binary file?"
+        ) from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{kind} {str(p)!r} is not valid TOML: {exc}") from None
+        raise ConfigError(f"{kind} {name} is not valid TOML: {exc}") from None
+    return data
 
 
 def _merge(base: dict, extra: dict, where: str = "") -> dict:

@@ -108,6 +108,20 @@ def _vector(errors: list[str], where: str, value: Any, n: int) -> np.ndarray | N
     return a
 
 
+def _names(errors: list[str], value: Any, n: int | None) -> tuple[str, ...]:
+    """system.dof_names: a list of n distinct strings (default q1..qn)."""
+    if n is None:
+        return ()
+    if value is None:
+        return tuple(f"q{i + 1}" for i in range(n))
+    if not (isinstance(value, list) and len(value) == n and all(isinstance(v, str) and v for v in value)) or len(
+        set(value)
+    ) != len(value):
+        errors.append(f"system.dof_names must be a list of {n} distinct names, got {value!r}")
+        return tuple(f"q{i + 1}" for i in range(n))
+    return tuple(value)
+
+
 def problem_from_dict(data: dict[str, Any]) -> tuple[MechanicalSystem, FrequencySweep]:
     """Build and validate a generic problem; raises one ConfigError listing every problem.
 
@@ -134,9 +148,18 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[MechanicalSystem, Frequency
         if key not in SECTIONS and key != "nonlinearity":
             errors.append(f"unknown section [{key}]")
     for sec, allowed in SECTIONS.items():
+        if not isinstance(data.get(sec, {}), dict):
+            errors.append(f"[{sec}] must be a table, got {data[sec]!r}")
+            data = {**data, sec: {}}
         for key in data.get(sec, {}):
             if key not in allowed:
                 errors.append(f"unknown key {sec}.{key}")
+    nonlin = data.get("nonlinearity", [])
+    if not (isinstance(nonlin, list) and all(isinstance(el, dict) for el in nonlin)):
+        errors.append(
+            f"nonlinearity must be an array of tables ([[nonlinearity]], one per element), got {type(nonlin).__name__}"
+        )
+        nonlin = []
     sysd = data.get("system", {})
     m = _matrix(errors, "system.mass", sysd.get("mass"), None) if "mass" in sysd else None
     if "mass" not in sysd:
@@ -147,7 +170,7 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[MechanicalSystem, Frequency
     if "stiffness" not in sysd:
         errors.append("missing system.stiffness")
     elements = []
-    for i, el in enumerate(data.get("nonlinearity", [])):
+    for i, el in enumerate(nonlin):
         where = f"nonlinearity[{i}]"
         kind = el.get("type")
         if kind not in ELEMENT_TYPES:
@@ -192,9 +215,9 @@ def problem_from_dict(data: dict[str, Any]) -> tuple[MechanicalSystem, Frequency
         errors.append(f"missing continuation.{missing.args[0]}")
     except (TypeError, ValueError):
         errors.append("continuation.omega_start and omega_end must be numbers")
+    names = _names(errors, sysd.get("dof_names"), n)
     system = None
     if not errors and m is not None and k is not None and exc is not None:
-        names = tuple(sysd.get("dof_names", ())) or tuple(f"q{i + 1}" for i in range(n))
         try:
             system = MechanicalSystem(m, c, k, tuple(elements), exc, dof_names=names)
         except ModelError as err:

@@ -40,7 +40,7 @@ def driveline_modes(driveline: Driveline, damping: Damping) -> ModalResult:
     mr = relative_mass_matrix(driveline)
     kd = np.diag(element_stiffnesses(driveline))
     cd = relative_damping_matrix(driveline, damping)
-    rel = modal_analysis(mr, cd, kd)
+    rel = modal_analysis(mr, cd, kd, rigid_modes=0)  # relative coordinates: no rigid-body mode
     # absolute shapes: theta = M^-1 P^T G^-1 d (the M-orthogonal complement of the rigid mode)
     p = deformation_matrix(driveline)
     m = mass_matrix(driveline)

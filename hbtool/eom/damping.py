@@ -47,7 +47,26 @@ def rigid_mode_mask(omega: NDArray, rtol: float = 1e-6) -> NDArray[np.bool_]:
     return omega <= rtol * np.max(omega)
 
 
-def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float) -> NDArray:
+def flexible_modes(omega: NDArray, rigid_modes: int | None = None) -> NDArray[np.bool_]:
+    """True for the flexible modes: all but the ``rigid_modes`` lowest (ascending ``omega``), or,
+    without that count, all but those of :func:`rigid_mode_mask`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.damping import flexible_modes
+    >>> omega = np.array([1e-3, 1.0, 1e4])        # a very soft mode, not a rigid one
+    >>> flexible_modes(omega, rigid_modes=0).tolist(), flexible_modes(omega).tolist()
+    ([True, True, True], [False, True, True])
+    """
+    if rigid_modes is None:
+        return ~rigid_mode_mask(omega)
+    flex = np.ones(omega.size, dtype=bool)
+    flex[: int(rigid_modes)] = False
+    return flex
+
+
+def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float, rigid_modes: int | None = None) -> NDArray:
     """C = M Phi diag(2 zeta w_r) Phi^T M over the flexible modes; rigid-body modes undamped.
 
     Parameters
@@ -55,6 +74,10 @@ def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float) -> NDA
     mass, stiffness : ndarray, shape (n, n)
     ratio : float
         Modal damping ratio zeta of every flexible mode.
+    rigid_modes : int, optional
+        Number of rigid-body modes, when the model's structure says it (the lowest modes);
+        default: those of zero frequency relative to the highest (:func:`rigid_mode_mask`),
+        which cannot tell a very soft mode from a rigid one when stiffnesses span 12 decades.
 
     Returns
     -------
@@ -72,7 +95,7 @@ def modal_damping_matrix(mass: NDArray, stiffness: NDArray, ratio: float) -> NDA
     ([[0.070711, -0.070711], [-0.070711, 0.070711]], [0.0, 0.0])
     """
     omega, phi = undamped_modes(mass, stiffness)
-    flex = ~rigid_mode_mask(omega)
+    flex = flexible_modes(omega, rigid_modes)
     mp = mass @ phi[:, flex]
     c = mp @ np.diag(2.0 * ratio * omega[flex]) @ mp.T
     return 0.5 * (c + c.T)

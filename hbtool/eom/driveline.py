@@ -163,8 +163,9 @@ def relative_damping_matrix(driveline: Driveline, damping: Damping) -> NDArray[n
     (5, 5)
     """
     if damping.model == "modal":
+        # the relative coordinates have no rigid-body mode (structure, not a frequency threshold)
         return modal_damping_matrix(
-            relative_mass_matrix(driveline), np.diag(element_stiffnesses(driveline)), damping.ratio
+            relative_mass_matrix(driveline), np.diag(element_stiffnesses(driveline)), damping.ratio, rigid_modes=0
         )
     return np.diag(np.asarray(damping.element, dtype=float))
 

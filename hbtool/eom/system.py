@@ -139,8 +139,12 @@ class MechanicalSystem:
         object.__setattr__(self, "mass", m)
         object.__setattr__(self, "damping", _matrix("damping", self.damping, n))
         object.__setattr__(self, "stiffness", _matrix("stiffness", self.stiffness, n))
+        # both triangles: a mass matrix that is not symmetric has no energy meaning, and the
+        # solvers (Hill's quadratic eigenproblem, modal damping) assume it
+        if not np.allclose(m, m.T, rtol=1e-12, atol=1e-14 * max(float(np.max(np.abs(m))), 1e-300)):
+            raise ModelError(f"mass matrix must be symmetric, got {m.tolist()!r}")
         try:
-            np.linalg.cholesky(0.5 * (m + m.T))
+            np.linalg.cholesky(m)
         except np.linalg.LinAlgError:
             raise ModelError("mass matrix must be symmetric positive definite") from None
         els = tuple(self.elements)

@@ -71,6 +71,11 @@ class VehicleLoad:
         object.__setattr__(
             self, "unloaded_drag_share", v.nonnegative("drag.unloaded_drag_share", self.unloaded_drag_share)
         )
+        if self.front_axle_share > 1.0:
+            raise ModelError(
+                f"drag.front_axle_share is the share of the vehicle weight on the front axle, in (0, 1], "
+                f"got {self.front_axle_share!r}"
+            )
 
     @property
     def tyre_drag(self) -> float:
@@ -151,9 +156,10 @@ def wot_drag_torques(
     c = (mean_torque - t_vee) / ((1.0 + re**2 + share * (ru**2 - ru * re)) * shaft_speed)
     if c <= 0:
         raise ModelError(
-            f"drag.final_drive_ratio = {load.final_drive_ratio!r} makes the vehicle drag "
-            f"({t_vee:.1f} N m at the input shaft) exceed the mean engine torque {mean_torque!r} N m; "
-            "raise the final-drive ratio"
+            f"the vehicle drag ({t_vee:.1f} N m at the input shaft: drag.friction_coefficient, "
+            "drag.vehicle_mass, drag.front_axle_share, drag.tyre_radius over drag.final_drive_ratio = "
+            f"{load.final_drive_ratio!r}) exceeds the mean engine torque {mean_torque!r} N m, so no "
+            "steady drag balance exists; lower the drag or raise the final-drive ratio"
         )
     drags = DragTorques(
         input_shaft=c * shaft_speed,

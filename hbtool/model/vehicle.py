@@ -55,7 +55,11 @@ class Damping:
 
     def __post_init__(self) -> None:
         v.choice("damping.model", self.model, DAMPING_MODELS)
-        object.__setattr__(self, "ratio", v.nonnegative("damping.ratio", self.ratio))
+        ratio = v.nonnegative("damping.ratio", self.ratio)
+        if ratio >= 1.0:
+            # an overdamped mode has no natural frequency and no ratio a modal table could report
+            raise ModelError(f"damping.ratio must be in [0, 1) (a modal damping ratio), got {self.ratio!r}")
+        object.__setattr__(self, "ratio", ratio)
         el = v.float_tuple("damping.element", self.element)
         if len(el) != len(ELEMENT_NAMES):
             raise ModelError(f"damping.element needs {len(ELEMENT_NAMES)} coefficients, got {len(el)}")

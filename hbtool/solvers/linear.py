@@ -12,7 +12,7 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
-from hbtool.eom.damping import rigid_mode_mask, undamped_modes
+from hbtool.eom.damping import flexible_modes, undamped_modes
 from hbtool.exceptions import ModelError
 
 
@@ -60,7 +60,9 @@ def damped_eigenvalues(mass: NDArray, damping: NDArray, stiffness: NDArray) -> N
     return scipy.linalg.eigvals(a)
 
 
-def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) -> ModalResult:
+def modal_analysis(
+    mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike, rigid_modes: int | None = None
+) -> ModalResult:
     """Natural frequencies, damping ratios and mode shapes of the flexible modes.
 
     Each undamped mode is paired with the damped eigenvalue (upper half-plane) closest to
@@ -69,6 +71,9 @@ def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) ->
     Parameters
     ----------
     mass, damping, stiffness : array_like, shape (n, n)
+    rigid_modes : int, optional
+        Number of rigid-body modes when the structure of the model says it (see
+        :func:`hbtool.eom.damping.flexible_modes`).
 
     Returns
     -------
@@ -87,7 +92,7 @@ def modal_analysis(mass: ArrayLike, damping: ArrayLike, stiffness: ArrayLike) ->
     """
     m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
     omega, phi = undamped_modes(m, k)
-    flex = ~rigid_mode_mask(omega)
+    flex = flexible_modes(omega, rigid_modes)
     s = damped_eigenvalues(m, c, k)
     s = s[s.imag > 0]
     zeta = []

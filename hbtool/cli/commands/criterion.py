@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 import time
 
 from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
@@ -71,10 +70,6 @@ def register(sub) -> None:
     )
     p.add_argument("--plot", metavar="FILE.png", help="write the figure (panel a + time histories)")
     p.add_argument("--json", action="store_true", help="machine-readable summary")
-    # argparse would take "--range -1:2" for an option; let a leading "-digit" be a value so the
-    # negative multiple reaches the range check and gets its own message (exit 3, not 2)
-    if hasattr(p, "_negative_number_matcher"):
-        p._negative_number_matcher = re.compile(r"^-\.?\d")
     p.set_defaults(func=run)
 
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.cli.common import add_model_options, ensure_parent, parse_range, print_json
+from hbtool.cli.common import add_model_options, check_speed, ensure_parent, parse_range, print_json
 from hbtool.exceptions import ModelError
 
 
@@ -40,6 +40,7 @@ def run(args) -> int:
     from hbtool.results.timeseries import write_netcdf
 
     lo, hi = parse_range(args.rpm, "--rpm")
+    check_speed(lo), check_speed(hi)
     if lo <= 0:
         raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
     vlo, vhi = parse_range(args.range, "--range")

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from hbtool.cli.common import (
     add_model_options,
+    check_speed,
     ensure_parent,
     load_vehicle_from_args,
     parse_range,
+    positive_seconds,
     print_json,
     progress_bar,
 )
-from hbtool.exceptions import ModelError
 
 
 def register(sub) -> None:
@@ -50,6 +51,13 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE.nc", help="write the sweep as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument(
+        "--max-wall-time",
+        type=float,
+        default=None,
+        metavar="S",
+        help="wall-time budget [s]: the sweep then stops with status timeout, every point kept",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -59,8 +67,7 @@ def run(args) -> int:
     from hbtool.results.timeseries import write_netcdf
 
     lo, hi = parse_range(args.rpm, "--rpm")
-    if lo <= 0:
-        raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
+    check_speed(lo), check_speed(hi)
     opt = SweepOptions(
         harmonics=args.harmonics,
         samples=args.samples,
@@ -68,6 +75,7 @@ def run(args) -> int:
         contact_width=args.contact_width,
         stability=not args.no_stability,
         check_points=args.check_points,
+        max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),
     )
     vehicle = load_vehicle_from_args(args)
     case = vehicle.case(args.clutch, args.condition, lo)

@@ -131,8 +131,10 @@ def width_path(harmonics: int) -> list[Stage]:
 
 
 def problem_args(system: MechanicalSystem, options, harmonics: int, alpha: float = 1.0, width: float = 0.0) -> dict:
-    """Keyword arguments of the :class:`HBProblem` of a stage (N of the options only at their H)."""
-    return dict(
+    """Keyword arguments of the :class:`HBProblem` of a stage (N of the options only at their H;
+    the linear solver resolved: ``"auto"`` is matrix-free GMRES from :data:`KRYLOV_MIN_UNKNOWNS`
+    unknowns on)."""
+    args = dict(
         system=system,
         subharmonic=options.subharmonic,
         condense=options.condense,
@@ -140,26 +142,28 @@ def problem_args(system: MechanicalSystem, options, harmonics: int, alpha: float
         samples=options.samples if harmonics == options.harmonics else None,
         elements=stage_elements(system, alpha, width),
     )
+    solver = options.linear_solver
+    if solver == "auto":
+        # sized without a dense problem (whose memory check would refuse what GMRES can do)
+        big = HBProblem(**args, linear_solver="krylov").n_unknowns >= KRYLOV_MIN_UNKNOWNS
+        solver = "krylov" if big else "direct"
+    return {**args, "linear_solver": solver}
 
 
 def solve_stage(args: dict, x0: NDArray, omega: float, options, records: list, label: str):
-    """Newton on one stage with the Jacobian policy of ``options``; returns (problem, result).
+    """Newton on one stage (``args`` of :func:`problem_args`) with the Jacobian policy of
+    ``options``; returns (problem, result).
 
     ``jacobian="auto"`` tries the exact Jacobian, then the sampling-resolved one from where
-    the first stopped; ``linear_solver="auto"`` steps by GMRES from
-    :data:`KRYLOV_MIN_UNKNOWNS` unknowns. The residual scale is taken at the stage's starting
+    the first stopped. The residual scale is taken at the stage's starting
     point, so every stage reports its residual relative to forces of the orbit it starts from.
     """
     modes = {"exact": ["exact"], "resolved": ["resolved"], "auto": ["exact", "resolved"]}[options.jacobian]
-    linear_solver = options.linear_solver
-    if linear_solver == "auto":
-        big = HBProblem(**args).n_unknowns >= KRYLOV_MIN_UNKNOWNS
-        linear_solver = "krylov" if big else "direct"
-    if linear_solver == "krylov":
+    if args["linear_solver"] == "krylov":
         label += " krylov"
     x, best = x0, None
     for mode in modes:
-        prob = HBProblem(**args, jacobian=mode, linear_solver=linear_solver)
+        prob = HBProblem(**args, jacobian=mode)
         fs = prob.force_scale(x, omega)
         r = newton(
             lambda v, j, prob=prob: prob.residual(v, omega, j)[:2],

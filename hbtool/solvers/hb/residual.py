@@ -30,6 +30,7 @@ from numpy.typing import ArrayLike, NDArray
 from hbtool.eom.elements import NonlinearElement
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
+from hbtool.runtime import available_memory, format_bytes
 from hbtool.solvers.hb import aft
 from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples
 from hbtool.solvers.hb.blocks import add_element_jacobians, block_indices, linear_matrix
@@ -219,6 +220,14 @@ class HBProblem:
         object.__setattr__(self, "_lin", others if cond else np.zeros(0, dtype=int))
         object.__setattr__(self, "_w", w[:, ret])
         object.__setattr__(self, "_cache", {})
+        need, avail = self.memory_estimate(), available_memory()
+        if need > avail:
+            raise ModelError(
+                f"H = {h} harmonics with N = {ns} samples ({self.n_unknowns} unknowns, "
+                f"{self.linear_solver} linear solves) needs about {format_bytes(need)} of memory; this "
+                f"machine has {format_bytes(avail)} available: use fewer harmonics or samples"
+                + (", or linear_solver='krylov'" if self.linear_solver == "direct" else "")
+            )
         rc, cc = block_indices(int(h), ret.size)
         object.__setattr__(self, "_rc", rc)
         object.__setattr__(self, "_cc", cc)
@@ -233,6 +242,32 @@ class HBProblem:
     def n_unknowns(self) -> int:
         """Size m P of the Newton system."""
         return self.n_retained * self.basis.n_coef
+
+    def memory_estimate(self) -> int:
+        """Bytes the residual and its Newton steps need at most (dense: the Jacobian, its LU and
+        the element blocks; matrix-free: the sampled slopes, the GMRES basis and the coarse LU),
+        from the sizes alone, before anything is allocated.
+
+        Examples
+        --------
+        >>> from hbtool.eom.elements import CubicSpring
+        >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+        >>> from hbtool.solvers.hb.residual import HBProblem
+        >>> duffing = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+        ...                            elements=(CubicSpring([1.0], 0.5),),
+        ...                            excitation=HarmonicExcitation([0.0], [[0.2]], [[0.0]]))
+        >>> HBProblem(duffing, harmonics=64).memory_estimate() < 10 * 2**20   # a few MB
+        True
+        """
+        n, m, p = self.system.n_dof, self.n_retained, self.basis.n_coef
+        n_el, ns = len(self.elements), self.basis.samples
+        samples = 16 * (n + n_el) * ns * 8  # time samples of coordinates, laws, slopes (a few copies)
+        if self.linear_solver == "direct":
+            dense = 3 * (m * p) ** 2 * 8  # the Jacobian, a scaled copy and its LU
+            return int(samples + dense + n_el * p * p * 8)  # plus one P x P block per element
+        hc = min(512, self.harmonics)
+        coarse = 2 * (m * (2 * hc + 1)) ** 2 * 8
+        return int(samples + coarse + 60 * m * p * 8 + (self.harmonics + 1) * m * m * 16)
 
     @property
     def element_directions(self) -> NDArray[np.float64]:

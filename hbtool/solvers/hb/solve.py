@@ -37,7 +37,7 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.floquet import floquet_of
-from hbtool.solvers.hb.homotopy import NewtonStage
+from hbtool.solvers.hb.homotopy import NewtonStage, problem_args
 from hbtool.solvers.hb.post import Orbit, orbit
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb.start import Attempt, StartContext, start_stages
@@ -357,8 +357,8 @@ def solve_periodic(
         or not (np.isfinite(omega) and omega > 0)
     ):
         raise ModelError(f"omega must be a positive angular frequency [rad/s], got {omega!r}")
-    # validates H, N and nu against the system before any work
-    HBProblem(system, harmonics=opt.harmonics, samples=opt.samples, subharmonic=opt.subharmonic, condense=opt.condense)
+    # validates H, N, nu and the memory they need against the system before any work
+    problem_args(system, opt, opt.harmonics)
     c0 = None
     if initial is not None:
         c0 = np.asarray(initial, dtype=float)
