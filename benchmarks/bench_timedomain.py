@@ -34,6 +34,7 @@ from hbtool.config import load_vehicle
 from hbtool.eom.driveline import driveline_model
 from hbtool.provenance import provenance, provenance_line
 from hbtool.solvers import timedomain as td
+from hbtool.solvers.timedomain.integrate import FirstOrderSystem, integrate
 
 OUT = Path(__file__).resolve().parent / "results"
 CASES = [("A", "wot"), ("B", "wot"), ("C", "wot"), ("A", "coast"), ("B", "coast"), ("C", "coast")]
@@ -51,11 +52,11 @@ METHOD_RUNS = [
 
 def horizon_run(system, omega, y0, method, rtol, periods, n_s=256):
     """States on a uniform grid over ``periods`` periods; (states, wall, n_rhs, n_jac, ok)."""
-    rhs = td._FirstOrder(system, omega)
+    rhs = FirstOrderSystem(system, omega)
     period = 2 * math.pi / omega
     grid = period / n_s * np.arange(periods * n_s + 1)
     t0 = time.perf_counter()
-    ys, ok, _ = td._integrate(rhs, grid, y0, method, rtol, rtol * td.state_scale(system, omega), period / 4)
+    ys, ok, _ = integrate(rhs, grid, y0, method, rtol, rtol * td.state_scale(system, omega), period / 4)
     return ys, time.perf_counter() - t0, rhs.n_rhs, rhs.n_jac, ok
 
 

@@ -44,16 +44,27 @@ def source_hash(root: str | Path | None = None) -> str:
 
 def code_hash(*parts: str) -> str:
     """SHA-256 (hex, 16 characters) of the package files under the given relative paths (files
-    or folders, e.g. ``"solvers/timedomain.py", "eom", "model"``): the key of a cache whose
+    or folders, e.g. ``"solvers/timedomain", "eom/system.py"``): the key of a cache whose
     results depend on those modules only.
+
+    Raises
+    ------
+    ValueError
+        When a part names no source file (a renamed module must not leave a key that never
+        changes again).
 
     Examples
     --------
     >>> from hbtool.provenance import code_hash
-    >>> len(code_hash("solvers/timedomain.py", "eom")), code_hash("eom") == code_hash("eom")
+    >>> len(code_hash("solvers/timedomain", "eom")), code_hash("eom") == code_hash("eom")
     (16, True)
     """
     return _source_hash(str(PACKAGE_DIR), tuple(parts))
+
+
+def _in_part(relative: str, part: str) -> bool:
+    part = part.rstrip("/")
+    return relative == part or relative.startswith(part + "/")
 
 
 @lru_cache(maxsize=32)
@@ -62,7 +73,10 @@ def _source_hash(root: str, parts: tuple[str, ...] = ()) -> str:
     h = hashlib.sha256()
     files = [q for q in base.rglob("*") if q.suffix in SOURCE_SUFFIXES and "__pycache__" not in q.parts]
     if parts:
-        files = [q for q in files if any(q.relative_to(base).as_posix().startswith(p) for p in parts)]
+        unmatched = [p for p in parts if not any(_in_part(q.relative_to(base).as_posix(), p) for q in files)]
+        if unmatched:
+            raise ValueError(f"code_hash: no source file under {', '.join(map(repr, unmatched))} in {base}")
+        files = [q for q in files if any(_in_part(q.relative_to(base).as_posix(), p) for p in parts)]
     for p in sorted(files):
         h.update(p.relative_to(base).as_posix().encode())
         h.update(b"\0")

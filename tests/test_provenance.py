@@ -103,6 +103,20 @@ def test_the_source_hash_changes_with_every_solver_module(tmp_path):
     assert _fresh_hash(root) == base  # and undoing it restores the old one
 
 
+def test_a_cache_key_names_existing_modules_only():
+    """The time-domain caches are keyed by code_hash of the modules they depend on: a part that
+    names no file (a module renamed since the key was written) is an error, not a key that
+    never changes again, and a folder part covers its own files only."""
+    from hbtool.provenance import code_hash
+
+    assert code_hash("solvers/timedomain") != code_hash("solvers/timedomain/steady.py")
+    assert code_hash("solvers/hb") == code_hash("solvers/hb/")
+    with pytest.raises(ValueError, match="solvers/timedomain.py"):
+        code_hash("solvers/timedomain.py")
+    with pytest.raises(ValueError, match="solvers/h'"):
+        code_hash("solvers/h")  # a prefix of a folder's name is not the folder
+
+
 def _fresh_hash(root: Path) -> str:
     from hbtool.provenance import _source_hash
 

@@ -47,7 +47,7 @@ TD_MAX_PERIODS = 2400
 #: the package modules the time-domain references depend on: their hash is part of the cache
 #: key, so a change to the solver, the model or the configuration recomputes them (a change
 #: to HB does not: they are the independent reference)
-TD_CODE = ("solvers/timedomain.py", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
+TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
 def cache_file(cache: Path, label: str, suffix: str) -> Path:

@@ -47,7 +47,7 @@ TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
 #: the package modules a time-domain run depends on: their hash is part of the cache key, so a
 #: change to the solver, the model or the configuration recomputes the cached runs (a change
 #: elsewhere, e.g. to HB, does not: these runs are the independent baseline)
-TD_CODE = ("solvers/timedomain.py", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
+TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
 def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0) -> xr.Dataset:
