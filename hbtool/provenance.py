@@ -88,7 +88,8 @@ def _source_hash(root: str, parts: tuple[str, ...] = ()) -> str:
 @lru_cache(maxsize=1)
 def git_commit() -> str:
     """The commit of the checkout the package runs from, ``"<sha>+dirty"`` when its files
-    differ from that commit, or ``"unknown"`` outside a git checkout.
+    differ from that commit, or ``"unknown"`` outside a git checkout; taken once, when this
+    module is first imported.
 
     Examples
     --------
@@ -191,3 +192,11 @@ def provenance_line(options: Any = None) -> str:
         f"Provenance: hbtool {p['hbtool_version']}, commit {p['commit']}, source hash {p['source_hash']}, "
         f"generated {p['created']}{opts}."
     )
+
+
+# Taken when this module is first imported, which every layer that stores results (the
+# sweeps, the study layer, the CLI, the validation and benchmark scripts) does at its own
+# import, before any work: a checkout edited or committed while a long run goes on must not
+# relabel that run's results with code it did not run.
+git_commit()
+source_hash()

@@ -103,6 +103,26 @@ def test_the_source_hash_changes_with_every_solver_module(tmp_path):
     assert _fresh_hash(root) == base  # and undoing it restores the old one
 
 
+LATE_EDIT = """
+import json, pathlib, sys
+import hbtool.provenance as p
+target = pathlib.Path(p.__file__).parent / "solvers" / "stability.py"
+target.write_text(target.read_text() + "\\n# edited while the run goes on\\n")
+print(json.dumps({"stamped": p.provenance()["source_hash"]}))
+"""
+
+
+def test_a_result_is_stamped_with_the_code_the_run_loaded(tmp_path):
+    """A run's results name the code it imported, not the checkout as it is when it ends."""
+    root = _copy_package(tmp_path)
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    r = subprocess.run([sys.executable, "-c", LATE_EDIT], capture_output=True, text=True, env=env, cwd=root)
+    assert r.returncode == 0, r.stderr
+    stamped = json.loads(r.stdout)["stamped"]
+    assert stamped == source_hash(PACKAGE)  # the copy as it was imported
+    assert _fresh_hash(root / "hbtool") != stamped  # the edit did change the source
+
+
 def test_a_cache_key_names_existing_modules_only():
     """The time-domain caches are keyed by code_hash of the modules they depend on: a part that
     names no file (a module renamed since the key was written) is an error, not a key that

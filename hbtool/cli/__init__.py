@@ -14,6 +14,7 @@ import pkgutil
 import sys
 
 from hbtool import __version__
+from hbtool import provenance as _provenance  # noqa: F401  (records the code this run loaded, at start)
 from hbtool.cli.common import check_outputs
 from hbtool.exceptions import ModelError
 from hbtool.runtime import single_threaded_blas
