@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import xarray as xr
@@ -33,6 +33,9 @@ from hbtool.solvers.hb.residual import HBProblem
 
 DEFAULT_HARMONICS = 21
 DEFAULT_CONTACT_SMOOTHING = 3e-3
+
+#: Continuation settings of a frequency response (steps in the excitation frequency, rad/s).
+DEFAULT_CONTINUATION = ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=3000)
 #: Harmonic levels of the convergence control (used when the problem does not fix H).
 HARMONIC_LEVELS = (5, 9, 17, 33, 65)
 #: A level is accepted when every point of its branch, padded with zero harmonics, satisfies
@@ -141,7 +144,9 @@ def frequency_response(
         raise ModelError(f"contact_smoothing must be > 0, got {contact_smoothing!r}")
     width = _smoothing_width(system, contact_smoothing)
     elements = smoothed_contacts(system.elements, width) if width else None
-    opt = options or ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=3000)
+    opt = options or DEFAULT_CONTINUATION
+    # one budget for the whole call: the traces at each H level and the final one share it
+    deadline = t0 + opt.max_wall_time
 
     def trace(h: int, with_stability: bool, callback=None) -> tuple[HBProblem, HBBranch]:
         problem = HBProblem(system, h, sweep.time_samples, elements=elements)
@@ -151,7 +156,7 @@ def frequency_response(
             x0,
             sweep.omega_start,
             sweep.omega_end,
-            opt,
+            replace(opt, max_wall_time=max(deadline - time.perf_counter(), 1e-3)),
             stability=with_stability,
             callback=callback,
         )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -63,6 +64,7 @@ def rattle_map(
     options: SweepOptions | None = None,
     rpm_points: int = 121,
     progress: Callable[[int, float], None] | None = None,
+    max_wall_time: float = math.inf,
 ) -> xr.Dataset:
     """Sweep engine speed at each value of a design parameter; impact types on a common grid.
 
@@ -80,6 +82,10 @@ def rattle_map(
         Points of the common engine-speed grid.
     progress : callable, optional
         ``progress(index, value)`` after each sweep.
+    max_wall_time : float
+        Wall-time budget [s] of the whole map: each sweep gets what is left (and stops with
+        status ``timeout`` when it runs out); values not reached are left out, and the map says
+        so (attribute ``status`` ``timeout``).
 
     Returns
     -------
@@ -109,9 +115,15 @@ def rattle_map(
     grid = np.linspace(lo, hi, int(rpm_points))
     codes, status, points, walls, done = [], [], [], [], []
     t0 = time.perf_counter()
+    opt = options or SweepOptions()
+    ended = ""
     for k, v in enumerate(vals):
+        left = max_wall_time - (time.perf_counter() - t0)
+        if left <= 0:
+            ended = "timeout"
+            break
         try:
-            res = sweep_case(build_case(v), lo, hi, options)
+            res = sweep_case(build_case(v), lo, hi, replace(opt, max_wall_time=min(opt.max_wall_time, left)))
         except ModelError as exc:
             codes.append(np.full((grid.size, len(MESHES)), NO_SOLUTION, np.int8))
             status.append(f"invalid: {exc}")
@@ -120,6 +132,7 @@ def rattle_map(
             done.append(v)
             continue
         except KeyboardInterrupt:
+            ended = "interrupted"
             break
         codes.append(grid_codes(res.dataset, grid))
         status.append(res.status)
@@ -128,7 +141,8 @@ def rattle_map(
         done.append(v)
         if progress is not None:
             progress(k, v)
-        if res.status == "interrupted":
+        if res.status in ("interrupted", "timeout"):
+            ended = str(res.status)
             break
     n = len(done)
     arr = np.array(codes, dtype=np.int8).reshape(n, grid.size, len(MESHES))
@@ -157,5 +171,11 @@ def rattle_map(
             "rpm": ("rpm", grid, {"units": "r/min", "long_name": "engine speed"}),
             "mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"}),
         },
-        attrs={"parameter": key, "complete": int(n == len(vals)), "wall_time_s": time.perf_counter() - t0},
+        attrs={
+            "parameter": key,
+            "complete": int(n == len(vals) and not ended),
+            "status": ended or ("complete" if n == len(vals) else "partial"),
+            "message": f"{n} of {len(vals)} values swept" + (f" ({ended})" if ended else ""),
+            "wall_time_s": time.perf_counter() - t0,
+        },
     )

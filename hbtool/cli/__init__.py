@@ -12,6 +12,7 @@ import argparse
 import importlib
 import pkgutil
 import sys
+import warnings
 
 from hbtool import __version__
 from hbtool import provenance as _provenance  # noqa: F401  (records the code this run loaded, at start)
@@ -78,6 +79,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _warning_line(command: str):
+    """Warnings as one line each on stderr, like the errors (not Python's file:line format)."""
+
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(f"hbtool {command}: warning: {message}", file=sys.stderr)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the CLI; returns the exit code (also used as the console-script entry point)."""
     argv = _joined_values(list(sys.argv[1:] if argv is None else argv))
@@ -87,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
     as_json = bool(getattr(args, "json", False))
     try:
         check_outputs(args)
-        with single_threaded_blas():
+        with single_threaded_blas(), warnings.catch_warnings():
+            warnings.showwarning = _warning_line(args.command)
             return int(args.func(args))
     except ModelError as exc:
         print(f"hbtool {args.command}: error: {exc}", file=sys.stderr)

@@ -57,6 +57,11 @@ def check_speed(value: float, option: str = "--rpm") -> float:
     return float(value)
 
 
+def add_wall_time_option(p: argparse.ArgumentParser, then: str) -> None:
+    """``--max-wall-time S``, the same on every command that can run long."""
+    p.add_argument("--max-wall-time", type=float, default=None, metavar="S", help=f"wall-time budget [s]: {then}")
+
+
 def positive_seconds(value: float | None, option: str) -> float:
     """A wall-time budget [s] (None: no budget, inf), or a ModelError naming the option."""
     if value is None:
@@ -166,6 +171,26 @@ def ensure_parent(path: str | Path) -> Path:
     return p
 
 
+def save_plot(fig, path: str | Path) -> Path:
+    """Write a figure (format from the extension) and say so on stderr."""
+    from hbtool.plots.style import save_figure
+
+    out = ensure_parent(path)
+    save_figure(fig, out)
+    print(f"wrote {out}", file=sys.stderr)
+    return out
+
+
+def save_dataset(ds, path: str | Path) -> Path:
+    """Write a Dataset as NetCDF (with its provenance) and say so on stderr."""
+    from hbtool.results.timeseries import write_netcdf
+
+    out = ensure_parent(path)
+    write_netcdf(ds, out)
+    print(f"wrote {out}", file=sys.stderr)
+    return out
+
+
 def progress_bar(lo: float, hi: float, desc: str, disabled: bool):
     """(update(rpm), close()) of a tqdm bar over an engine-speed range, on a terminal only."""
     if disabled or not sys.stderr.isatty():
@@ -173,11 +198,29 @@ def progress_bar(lo: float, hi: float, desc: str, disabled: bool):
     from tqdm import tqdm
 
     bar = tqdm(total=round(hi - lo), desc=desc, unit="r/min", file=sys.stderr)
+    # the first point takes the cold start (homotopy, maybe a time-domain warm-up): say so
+    bar.set_postfix_str(f"cold start at {lo:.0f} r/min")
+    bar.refresh()
 
     def update(rpm: float) -> None:
         bar.n = int(max(0, min(bar.total, rpm - lo)))
         bar.set_postfix(rpm=f"{rpm:.0f}")
         bar.refresh()
+
+    return update, bar.close
+
+
+def period_bar(max_periods: int, desc: str, disabled: bool):
+    """(update(periods), close()) of a tqdm bar of excitation periods integrated, on a terminal
+    only (the run usually ends well before ``max_periods``, when it is periodic)."""
+    if disabled or not sys.stderr.isatty():
+        return (lambda periods: None), (lambda: None)
+    from tqdm import tqdm
+
+    bar = tqdm(total=max_periods, desc=desc, unit="period", file=sys.stderr)
+
+    def update(periods: int) -> None:
+        bar.update(periods - bar.n)
 
     return update, bar.close
 

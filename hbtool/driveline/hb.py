@@ -10,7 +10,7 @@ control is the generic level loop of :mod:`hbtool.solvers.hb.convergence`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from numpy.typing import ArrayLike
@@ -206,19 +206,28 @@ def solve_case(
     opt = HBOptions.build(options, **overrides)
     model = driveline_model(case)
     hs = tuple(int(h) for h in levels) if levels else (opt.harmonics,)
-    study = _levels(model, opt, hs, tolerances, initial, initial_omega)
+    deadline = t0 + opt.max_wall_time
+    study = _levels(model, opt, hs, tolerances, (initial, initial_omega), deadline)
     recs = list(study.levels)
-    if not study.levels[0].success and initial is None and opt.start == "auto" and len(hs) > 1:
-        study = _fallback(model, opt, hs, tolerances)
+    first = study.levels[0]
+    if not first.success and first.status != Status.TIMEOUT and initial is None and opt.start == "auto" and len(hs) > 1:
+        study = _fallback(model, opt, hs, tolerances, deadline)
         recs += list(study.levels)
     sol = study.solution
     settled = study.success if levels else None
     if levels and settled and opt.validate and sol.validation is None:
         sol = solve_periodic(
-            model.system, model.firing_omega, opt, harmonics=sol.harmonics, initial=sol.coefficients, validate=True
+            model.system,
+            model.firing_omega,
+            opt,
+            harmonics=sol.harmonics,
+            initial=sol.coefficients,
+            validate=True,
+            max_wall_time=_left(deadline),
         )
     unstable = None
-    pd, check = _period_doubled(sol, opt, tolerances, bool(levels)) if period_doubling else (None, None)
+    budget = replace(opt, max_wall_time=_left(deadline))
+    pd, check = _period_doubled(sol, budget, tolerances, bool(levels)) if period_doubling else (None, None)
     if pd is not None:
         recs += [HLevel(pd.harmonics, pd.status, pd.message, pd, hb_metrics(pd) if pd.success else {}, role="period-2")]
         if pd.success:
@@ -233,11 +242,19 @@ def solve_case(
     )
 
 
-def _levels(model, opt: HBOptions, hs, tolerances, initial, initial_omega) -> ConvergenceResult:
-    """The convergence-control levels: warm-started from the previous one; the first of several
-    levels tries the static homotopy only (the time-domain fallback belongs to the top level:
-    impacting orbits have no nearby solution at coarse H); the cold first and the last level
-    are validated when the options say so."""
+def _left(deadline: float) -> float:
+    """Seconds of the budget left for the next solve (a solve always gets a moment, so that an
+    exhausted budget ends in a ``timeout`` result rather than an error)."""
+    return max(deadline - time.perf_counter(), 1e-3)
+
+
+def _levels(model, opt: HBOptions, hs, tolerances, start, deadline: float) -> ConvergenceResult:
+    """The convergence-control levels: warm-started from the previous one (the first from
+    ``start`` = (initial, initial_omega)); the first of several levels tries the static
+    homotopy only (the time-domain fallback belongs to the top level: impacting orbits have no
+    nearby solution at coarse H); the cold first and the last level are validated when the
+    options say so."""
+    initial, initial_omega = start
 
     def solve(h: int, previous: HBSolution | None) -> HBSolution:
         guess = previous.coefficients if previous is not None else initial
@@ -252,21 +269,23 @@ def _levels(model, opt: HBOptions, hs, tolerances, initial, initial_omega) -> Co
             validate=opt.validate and (cold or h == hs[-1]),
             initial=guess,
             initial_omega=initial_omega if previous is None else None,
+            max_wall_time=_left(deadline),
         )
 
     return converge_levels(hs, solve, hb_metrics, between_levels(tolerances), stop_on_failure=True)
 
 
-def _fallback(model, opt: HBOptions, hs, tolerances) -> ConvergenceResult:
+def _fallback(model, opt: HBOptions, hs, tolerances, deadline: float) -> ConvergenceResult:
     """Impacting orbits need many harmonics: a coarse level may have no nearby solution at all.
     The top level from the solver's full cold start (time-domain warm-up fallback), checked
     against the level below it."""
 
     def solve(h: int, previous: HBSolution | None) -> HBSolution:
+        budget = {"max_wall_time": _left(deadline)}
         if previous is None:
-            return solve_periodic(model.system, model.firing_omega, opt, harmonics=h, start="auto")
+            return solve_periodic(model.system, model.firing_omega, opt, harmonics=h, start="auto", **budget)
         return solve_periodic(
-            model.system, model.firing_omega, opt, harmonics=h, initial=previous.coefficients, validate=False
+            model.system, model.firing_omega, opt, harmonics=h, initial=previous.coefficients, validate=False, **budget
         )
 
     return converge_levels(
@@ -298,5 +317,15 @@ def _period_doubled(sol: HBSolution, opt: HBOptions, tolerances, check_h: bool):
 
 def _solve_options(opt: HBOptions) -> dict[str, Any]:
     """The options a follow-up solve at another H or order inherits (not H, N, nu)."""
-    keep = ("condense", "jacobian", "linear_solver", "tol", "max_iter", "validate_periods", "drift_tol", "contact_rtol")
+    keep = (
+        "condense",
+        "jacobian",
+        "linear_solver",
+        "tol",
+        "max_iter",
+        "validate_periods",
+        "drift_tol",
+        "contact_rtol",
+        "max_wall_time",
+    )
     return {k: getattr(opt, k) for k in keep}

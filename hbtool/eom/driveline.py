@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 from hbtool.eom.damping import modal_damping_matrix
 from hbtool.eom.elements import Backlash, ClutchElement
 from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+from hbtool.exceptions import ModelError
 from hbtool.model.driveline import ELEMENT_NAMES, ELEMENT_UNITS, Driveline
 from hbtool.model.vehicle import Damping, DrivelineCase
 
@@ -251,6 +252,45 @@ def body_torques(case: DrivelineCase) -> tuple[NDArray, NDArray, NDArray]:
     return mean, cos, sin
 
 
+def static_element_torques(case: DrivelineCase) -> NDArray[np.float64]:
+    """Mean torques [N m] carried by the five elements (clutch, shaft, meshes, axle).
+
+    The body torques less the inertia torques of the net rigid-body acceleration (zero when
+    the drags balance the engine) are carried by the elements: P^T tau = mean - M r a.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.config import load_vehicle
+    >>> from hbtool.eom.driveline import static_element_torques
+    >>> np.round(static_element_torques(load_vehicle().case("A", "wot", 1800)), 2).tolist()[:2]
+    [168.9, 168.9]
+    """
+    mean, _, _ = body_torques(case)
+    p, m, r = deformation_matrix(case.driveline), mass_matrix(case.driveline), rigid_body_mode(case.driveline)
+    net = mean - m @ r * ((r @ mean) / (r @ m @ r))
+    return np.linalg.lstsq(p.T, net, rcond=None)[0]
+
+
+def check_static_balance(case: DrivelineCase) -> None:
+    """A ModelError when the clutch cannot carry the case's mean clutch torque: its elastic
+    curve levels off below it (zero stiffness in the last stages of that side, no stopper), so
+    no static equilibrium exists and no solver can find a steady state."""
+    torque = float(static_element_torques(case)[CLUTCH])
+    lo, hi = case.clutch.static_torque_range()
+    if lo < torque < hi:
+        return
+    name, side = case.clutch.name, "positive" if torque > 0 else "negative"
+    reach = hi if torque > 0 else lo
+    raise ModelError(
+        f"clutch {name} cannot carry the mean clutch torque {torque:.1f} N m of the "
+        f"{case.operating.condition} condition: its elastic torque levels off at {reach:.1f} N m on the "
+        f"{side} side (clutch.{name}.stiffness = {list(case.clutch.stiffness)}, "
+        f"stopper_{side} = {str(getattr(case.clutch, 'stopper_' + side)).lower()}), so there is no static "
+        "equilibrium; give the last stages on that side a stiffness or enable the stopper"
+    )
+
+
 def driveline_model(case: DrivelineCase) -> DrivelineModel:
     """Build the equations of motion of a case.
 
@@ -269,6 +309,7 @@ def driveline_model(case: DrivelineCase) -> DrivelineModel:
     >>> model.system.n_dof, [e.name for e in model.system.elements]
     (5, ['clutch', 'engaged_mesh', 'unloaded_mesh'])
     """
+    check_static_balance(case)
     dl = case.driveline
     p = deformation_matrix(dl)
     m = mass_matrix(dl)

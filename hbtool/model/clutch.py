@@ -12,6 +12,7 @@ the sharp, piecewise-linear limit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -162,6 +163,28 @@ class ClutchDamper:
     def torque(self, d1: ArrayLike, d1dot: ArrayLike):
         """Shortcut for :func:`clutch_torque` with this damper."""
         return clutch_torque(self, d1, d1dot)
+
+    def static_torque_range(self) -> tuple[float, float]:
+        """Lowest and highest torque [N m] the sharp elastic and pre-load torque can carry
+        (-inf / +inf on a side whose last stage or stopper is stiff): a mean torque outside
+        this range has no static equilibrium.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from hbtool.model.clutch import ClutchDamper
+        >>> c = ClutchDamper("X", stiffness=(10.0, 0.0), hysteresis=(1.0, 1.0), positive_angles=(0.1, 0.3),
+        ...                  negative_angles=(-0.1, -0.3), stopper_negative=True)
+        >>> c.static_torque_range()       # flat after the first stage; the negative stopper is stiff
+        (-inf, 1.0)
+        """
+        phi_p, phi_n, dk_p, dk_n = self._switches()
+        sharp = _with_sharpness(self, np.inf)
+        beyond = np.array([-(phi_n.max() + 1.0), phi_p.max() + 1.0])  # past every switch, where the curve is linear
+        torque = elastic_torque(sharp, beyond)[0] + preload_torque(sharp, beyond)[0]
+        slope_n = self.stiffness[0] + dk_n.sum()
+        slope_p = self.stiffness[0] + dk_p.sum()
+        return (-math.inf if slope_n > 0 else float(torque[0]), math.inf if slope_p > 0 else float(torque[1]))
 
     def mean_stage_stiffness(self, torque: float) -> float:
         """Stiffness [N m/rad] of the stage in which the sharp elastic torque equals ``torque``.

@@ -175,7 +175,19 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
         shading="nearest",
     )
     impact_colorbar(ax.figure, im, ax)
+    # the axes end at the outer cell edges (autoscaling leaves wide margins around the cells)
+    ax.set_xlim(*_cell_edges(rpm))
+    ax.set_ylim(*_cell_edges(values))
     ax.set_xlabel("engine speed [r/min]")
     ax.set_ylabel(parameter)
     ax.set_title(f"{mesh} gear pair: impact type", fontsize=9)
     return ax
+
+
+def _cell_edges(centres) -> tuple[float, float]:
+    """The outer edges of "nearest" cells around sorted centres (+-5 % of one lone centre)."""
+    c = np.asarray(centres, float)
+    if c.size == 1:
+        half = 0.05 * abs(c[0]) or 0.5
+        return float(c[0] - half), float(c[0] + half)
+    return float(c[0] - 0.5 * (c[1] - c[0])), float(c[-1] + 0.5 * (c[-1] - c[-2]))

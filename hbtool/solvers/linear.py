@@ -93,6 +93,7 @@ def modal_analysis(
     m, c, k = (np.asarray(x, dtype=float) for x in (mass, damping, stiffness))
     omega, phi = undamped_modes(m, k)
     flex = flexible_modes(omega, rigid_modes)
+    _check_resolved(omega, flex)
     s = damped_eigenvalues(m, c, k)
     s = s[s.imag > 0]
     zeta = []
@@ -100,6 +101,27 @@ def modal_analysis(
         j = int(np.argmin(np.abs(np.abs(s) - w))) if s.size else -1
         zeta.append(float(-s[j].real / abs(s[j])) if j >= 0 else 1.0)
     return ModalResult(omega[flex] / (2 * np.pi), np.asarray(zeta), phi[:, flex])
+
+
+#: Largest accepted bound on the relative eigenvalue error of the lowest flexible mode
+#: (eps lambda_max / lambda_min; 1 % on lambda, 0.5 % on its frequency).
+EIGENVALUE_RTOL = 1e-2
+
+
+def _check_resolved(omega: NDArray, flex: NDArray) -> None:
+    # the eigensolver's absolute eigenvalue error is about eps * lambda_max: a stiffness many
+    # decades above the rest leaves the low modes as rounding noise (0 Hz, random damping)
+    lam = omega[flex] ** 2
+    if lam.size == 0:
+        return
+    floor = np.finfo(float).eps * float(np.max(omega) ** 2) / EIGENVALUE_RTOL
+    if not float(lam.min()) >= floor:
+        hz = 1.0 / (2 * np.pi)
+        raise ModelError(
+            f"natural frequencies below {floor**0.5 * hz:.3g} Hz are not resolved in double precision next to "
+            f"the highest one ({np.max(omega) * hz:.3g} Hz), and the lowest flexible mode came out at "
+            f"{max(float(lam.min()), 0.0) ** 0.5 * hz:.3g} Hz: lower the stiffest element's stiffness"
+        )
 
 
 def receptance(

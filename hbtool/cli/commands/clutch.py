@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from hbtool.cli.common import add_model_options, load_vehicle_from_args, print_json
+from hbtool.cli.common import add_model_options, load_vehicle_from_args, print_json, save_plot
 
 
 def register(sub) -> None:
@@ -31,9 +31,8 @@ def run(args) -> int:
     clutches = [v.case(n, args.condition).clutch for n in names]
     if args.plot:
         from hbtool.plots.clutch import clutch_curves_plot
-        from hbtool.plots.style import save_figure
 
-        save_figure(clutch_curves_plot(clutches), args.plot)
+        save_plot(clutch_curves_plot(clutches), args.plot)
     if args.json:
         print_json(
             {

@@ -6,7 +6,13 @@ import argparse
 import math
 import time
 
-from hbtool.cli.common import add_model_options, ensure_parent, load_vehicle_from_args, parse_range, print_json
+from hbtool.cli.common import (
+    add_model_options,
+    load_vehicle_from_args,
+    parse_range,
+    print_json,
+    save_plot,
+)
 
 EPILOG = """examples:
   hbtool criterion --vary rpm --range 600:6000 --json
@@ -94,6 +100,9 @@ def run(args) -> int:
         raise ModelError(f"--clutch-stiffness must be > 0 N m/rad, got {args.clutch_stiffness!r}")
     if args.at is not None:
         check_parameter(args.vary, args.at)
+        outside = [v for v in args.at if not lo <= v <= hi]
+        if outside:
+            raise ModelError(f"--at {outside[0]:g} is outside --range {args.range} (the points of the study)")
     options = CriterionOptions(harmonics=args.harmonics, damping_ratio=args.damping_ratio)
     case = load_vehicle_from_args(args).case(args.clutch, args.condition, args.rpm)
     ds = criterion_study(
@@ -102,14 +111,13 @@ def run(args) -> int:
     summary = study_summary(ds)
     if args.plot:
         from hbtool.plots.criterion import criterion_figure
-        from hbtool.plots.style import save_figure
 
         at = args.at if args.at is not None else default_time_history_values(ds)
         hist = [
             criterion_time_history(case, args.vary, v, clutch_stiffness=args.clutch_stiffness, options=options)
             for v in at
         ]
-        save_figure(criterion_figure(ds, hist, reference=study_reference(ds)), ensure_parent(args.plot))
+        save_plot(criterion_figure(ds, hist, reference=study_reference(ds)), args.plot)
     summary["wall_time_s"] = time.perf_counter() - t0
     if args.json:
         print_json(summary)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from hbtool.cli.common import ensure_parent, print_json
+from hbtool.cli.common import add_wall_time_option, positive_seconds, print_json, save_dataset, save_plot
 
 
 def register(sub) -> None:
@@ -29,14 +29,17 @@ def register(sub) -> None:
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_wall_time_option(p, "the branch then ends with status timeout (exit 1), every point kept")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    from hbtool.analysis.frc import DEFAULT_CONTACT_SMOOTHING, frequency_response
-    from hbtool.config.problem import load_problem
-    from hbtool.results.timeseries import write_netcdf
+    from dataclasses import replace
 
+    from hbtool.analysis.frc import DEFAULT_CONTACT_SMOOTHING, DEFAULT_CONTINUATION, frequency_response
+    from hbtool.config.problem import load_problem
+
+    budget = positive_seconds(args.max_wall_time, "--max-wall-time")
     system, sweep = load_problem(args.problem)
     bar = None
     if not args.no_progress and sys.stderr.isatty():
@@ -58,18 +61,18 @@ def run(args) -> int:
             stability=not args.no_stability,
             progress=progress,
             contact_smoothing=args.contact_smoothing or DEFAULT_CONTACT_SMOOTHING,
+            options=replace(DEFAULT_CONTINUATION, max_wall_time=budget),
         )
     finally:
         if bar is not None:
             bar.close()
     ds = res.dataset
     if args.out:
-        write_netcdf(ds, ensure_parent(args.out))
+        save_dataset(ds, args.out)
     if args.plot:
         from hbtool.plots.frc import frc_plot
-        from hbtool.plots.style import save_figure
 
-        save_figure(frc_plot(ds), ensure_parent(args.plot))
+        save_plot(frc_plot(ds), args.plot)
     br = res.branch
     if args.json:
         print_json(

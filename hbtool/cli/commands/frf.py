@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.cli.common import add_model_options, load_vehicle_from_args, parse_range, print_json
+from hbtool.cli.common import (
+    add_model_options,
+    load_vehicle_from_args,
+    parse_range,
+    print_json,
+    save_plot,
+)
 
 
 def register(sub) -> None:
@@ -37,9 +43,8 @@ def run(args) -> int:
     modes = driveline_modes(v.driveline, v.damping).frequencies_hz
     if args.plot:
         from hbtool.plots.linear import mobility_plot
-        from hbtool.plots.style import save_figure
 
-        save_figure(mobility_plot(f, y, modes), args.plot)
+        save_plot(mobility_plot(f, y, modes), args.plot)
     if args.json:
         print_json({"frequency_hz": f, **{f"abs_{k}": np.abs(y[k]) for k in ("flywheel", "clutch_hub", "input_shaft")}})
     elif not args.plot:

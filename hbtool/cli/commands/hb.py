@@ -5,7 +5,16 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
+from hbtool.cli.common import (
+    add_case_options,
+    add_model_options,
+    add_wall_time_option,
+    case_from_args,
+    ensure_parent,
+    positive_seconds,
+    print_json,
+    save_plot,
+)
 from hbtool.exceptions import ModelError
 
 
@@ -46,6 +55,7 @@ def register(sub) -> None:
         help="when the T-periodic orbit is unstable by period doubling, solve and report the "
         "period-2 orbit next to it (default on)",
     )
+    add_wall_time_option(p, "the solve then stops with status timeout (exit 1)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--plot", metavar="FILE.png", help="plot mesh deflections and accelerations over one period")
     p.set_defaults(func=run)
@@ -100,6 +110,7 @@ def run(args) -> int:
         validate=args.validate,
         samples=args.samples,
         period_doubling=args.period_doubling,
+        max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),
     )
     sol = res.solution
     m = res.metrics
@@ -116,7 +127,7 @@ def run(args) -> int:
 def _plot(case, sol, path) -> None:
     """Mesh deflections and accelerations over one period of the HB orbit."""
     from hbtool.eom.driveline import ENGAGED, UNLOADED
-    from hbtool.plots.style import new_axes, save_figure
+    from hbtool.plots.style import new_axes
 
     o = sol.orbit()
     fig, ax = new_axes(2, 1, figsize=(7.0, 6.0), sharex=True)
@@ -131,7 +142,7 @@ def _plot(case, sol, path) -> None:
     ax[1].set_xlabel("time [ms]")
     ax[0].legend()
     ax[0].set_title(f"{case.label}: HB H={sol.harmonics} ({sol.status})")
-    save_figure(fig, path)
+    save_plot(fig, path)
 
 
 def _summary(case, res, args) -> dict:

@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from hbtool.cli.common import add_model_options, check_speed, ensure_parent, parse_range, print_json
+from hbtool.cli.common import (
+    add_model_options,
+    add_wall_time_option,
+    check_speed,
+    count_bar,
+    parse_range,
+    positive_seconds,
+    print_json,
+    save_dataset,
+    save_plot,
+)
 from hbtool.exceptions import ModelError
 
 
@@ -31,13 +41,14 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE.nc", help="write the map as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure (unloaded and engaged pairs)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_wall_time_option(p, "of the whole map: the sweeps then stop with status timeout, every point kept")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from hbtool.analysis.rattle_map import rattle_map
     from hbtool.analysis.sweep import SweepOptions
-    from hbtool.results.timeseries import write_netcdf
 
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
@@ -59,11 +70,16 @@ def run(args) -> int:
         build(v)
 
     opt = SweepOptions(harmonics=args.harmonics, stability=not args.no_stability, check_points=0)
-    ds = rattle_map(build, args.vary, values, (lo, hi), opt)
+    budget = positive_seconds(args.max_wall_time, "--max-wall-time")
+    update, close = count_bar(len(values), f"map {args.vary}", args.no_progress or args.json)
+    try:
+        ds = rattle_map(build, args.vary, values, (lo, hi), opt, progress=update, max_wall_time=budget)
+    finally:
+        close()
     if args.out:
-        write_netcdf(ds, ensure_parent(args.out))
+        save_dataset(ds, args.out)
     if args.plot:
-        from hbtool.plots.style import new_axes, save_figure
+        from hbtool.plots.style import new_axes
         from hbtool.plots.sweep import rattle_map_plot
 
         fig, axes = new_axes(2, 1, figsize=(8.0, 7.0), sharex=True)
@@ -76,7 +92,7 @@ def run(args) -> int:
                 mesh=str(ds["mesh"].values[j]),
                 ax=ax,
             )
-        save_figure(fig, ensure_parent(args.plot))
+        save_plot(fig, args.plot)
     summary = {
         "parameter": args.vary,
         "values": ds["value"].values,
@@ -84,6 +100,8 @@ def run(args) -> int:
         "rpm_max": hi,
         "status": [str(s) for s in ds["sweep_status"].values],
         "complete": bool(ds.attrs["complete"]),
+        "map_status": ds.attrs["status"],
+        "message": ds.attrs["message"],
         "wall_time_s": ds.attrs["wall_time_s"],
     }
     if args.json:

@@ -5,7 +5,17 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING, Any
 
-from hbtool.cli.common import add_case_options, add_model_options, case_from_args, ensure_parent, print_json
+from hbtool.cli.common import (
+    add_case_options,
+    add_model_options,
+    add_wall_time_option,
+    case_from_args,
+    period_bar,
+    positive_seconds,
+    print_json,
+    save_dataset,
+    save_plot,
+)
 
 if TYPE_CHECKING:
     from hbtool.eom.driveline import DrivelineModel
@@ -41,6 +51,8 @@ def register(sub: Any) -> None:
     p.add_argument("--max-period-multiple", type=int, default=4, help="largest period multiple tried (default 4)")
     p.add_argument("--samples-per-period", type=int, default=None, help="output samples per period (default 2048)")
     p.add_argument("--method", default="odeint", help="odeint (LSODA, default), LSODA, DOP853, RK45, Radau, BDF")
+    add_wall_time_option(p, "the run then stops with status timeout (exit 1), its last periods reported as transient")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--check-tolerance",
         action="store_true",
@@ -109,9 +121,14 @@ def simulate_case(
         "max_period_multiple": args.max_period_multiple,
         "samples_per_period": td.DEFAULT_SAMPLES if args.samples_per_period is None else args.samples_per_period,
         "method": args.method,
+        "max_wall_time": positive_seconds(args.max_wall_time, "--max-wall-time"),
     }
     model = driveline_model(case)
-    res = td.simulate_steady_state(model.system, model.firing_omega, **kw)
+    update, close = period_bar(args.max_periods, case.label, args.no_progress or args.json)
+    try:
+        res = td.simulate_steady_state(model.system, model.firing_omega, progress=update, **kw)
+    finally:
+        close()
     return model, res, window_metrics(model.system, res)
 
 
@@ -123,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     model, res, metrics = simulate_case(case, args)
     label = case.label
     if args.out and res.t.size:
-        from hbtool.results.timeseries import to_dataset, write_netcdf
+        from hbtool.results.timeseries import to_dataset
 
         ds = to_dataset(
             res,
@@ -132,15 +149,14 @@ def run(args: argparse.Namespace) -> int:
             metrics=metrics,
             attrs={"clutch": case.clutch.name, "condition": case.operating.condition, "rpm": case.operating.rpm},
         )
-        write_netcdf(ds, ensure_parent(args.out))
+        save_dataset(ds, args.out)
     if args.plot:
-        from hbtool.plots.style import save_figure
         from hbtool.plots.timedomain import timedomain_plot
 
         fig = timedomain_plot(
             res, model.system, 0.5 * case.driveline.mesh.backlash, title=f"{label}: {res.status}", metrics=metrics
         )
-        save_figure(fig, ensure_parent(args.plot))
+        save_plot(fig, args.plot)
     out = {
         "clutch": case.clutch.name,
         "condition": case.operating.condition,

@@ -45,6 +45,8 @@ def run(args) -> int:
             print_json(summary)
         else:
             print(f"{study.name}: {len(study.variants)} variants, {len(study.cases)} sweeps; the file is valid")
+            for c in study.cases:
+                print(f"  {c.name}")
         return 0
     update, close = count_bar(len(study.cases), study.name, args.no_progress)
     try:

@@ -4,13 +4,15 @@ from __future__ import annotations
 
 from hbtool.cli.common import (
     add_model_options,
+    add_wall_time_option,
     check_speed,
-    ensure_parent,
     load_vehicle_from_args,
     parse_range,
     positive_seconds,
     print_json,
     progress_bar,
+    save_dataset,
+    save_plot,
 )
 
 
@@ -51,20 +53,13 @@ def register(sub) -> None:
     p.add_argument("--out", metavar="FILE.nc", help="write the sweep as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument(
-        "--max-wall-time",
-        type=float,
-        default=None,
-        metavar="S",
-        help="wall-time budget [s]: the sweep then stops with status timeout, every point kept",
-    )
+    add_wall_time_option(p, "the sweep then stops with status timeout, every point kept")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
-    from hbtool.results.timeseries import write_netcdf
 
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
@@ -86,12 +81,11 @@ def run(args) -> int:
         close()
     ds = res.dataset
     if args.out:
-        write_netcdf(ds, ensure_parent(args.out))
+        save_dataset(ds, args.out)
     if args.plot and ds.sizes["point"]:
-        from hbtool.plots.style import save_figure
         from hbtool.plots.sweep import sweep_plot
 
-        save_figure(sweep_plot(ds), ensure_parent(args.plot))
+        save_plot(sweep_plot(ds), args.plot)
     summary = sweep_summary(ds)
     if args.json:
         print_json(summary)

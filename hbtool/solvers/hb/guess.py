@@ -8,6 +8,7 @@ to start Newton from; :mod:`hbtool.solvers.hb.start` combines them into the star
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -47,6 +48,7 @@ def warmup_guess(
     periods: int,
     q0: ArrayLike | None = None,
     qdot0: ArrayLike | None = None,
+    max_wall_time: float = math.inf,
 ) -> tuple[NDArray[np.float64], TimeDomainResult]:
     """The last period of a time-domain run of ``periods`` excitation periods.
 
@@ -59,11 +61,14 @@ def warmup_guess(
         Periods to integrate (the run stops earlier if it is already periodic).
     q0, qdot0 : array_like, shape (n,), optional
         Initial state (default: the static state at rest).
+    max_wall_time : float
+        Wall-time budget [s]; a finite budget is checked after every period.
 
     Returns
     -------
     q : ndarray, shape (n, 1024)
-        Coordinates over the last period, uniformly sampled from phase 0.
+        Coordinates over the last period, uniformly sampled from phase 0 (fewer samples, or
+        none, when the run failed or ran out of time within its first period).
     result : TimeDomainResult
 
     Examples
@@ -84,7 +89,8 @@ def warmup_guess(
         max_periods=max(int(periods), 2),
         max_period_multiple=1,
         samples_per_period=1024,
-        chunk_periods=max(int(periods), 2),
+        chunk_periods=max(int(periods), 2) if math.isinf(max_wall_time) else 1,
+        max_wall_time=max_wall_time,
     )
     s = res.q.shape[1]
     per = 1024 if s >= 1024 else s

@@ -10,6 +10,7 @@ after a failure. Every Newton run is recorded as a :class:`NewtonStage`.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -150,9 +151,9 @@ def problem_args(system: MechanicalSystem, options, harmonics: int, alpha: float
     return {**args, "linear_solver": solver}
 
 
-def solve_stage(args: dict, x0: NDArray, omega: float, options, records: list, label: str):
+def solve_stage(args: dict, x0: NDArray, omega: float, options, records: list, label: str, deadline: float = math.inf):
     """Newton on one stage (``args`` of :func:`problem_args`) with the Jacobian policy of
-    ``options``; returns (problem, result).
+    ``options``, until ``deadline`` (a ``time.perf_counter()`` value); returns (problem, result).
 
     ``jacobian="auto"`` tries the exact Jacobian, then the sampling-resolved one from where
     the first stopped. The residual scale is taken at the stage's starting
@@ -172,12 +173,13 @@ def solve_stage(args: dict, x0: NDArray, omega: float, options, records: list, l
             fs,
             tol=options.tol,
             max_iter=options.max_iter,
+            deadline=deadline,
         )
         records.append(NewtonStage.of(f"{label}/{mode}", r))
+        if r.success or r.status == Status.TIMEOUT:
+            return prob, r
         if best is None or r.residual < best[1].residual:
             best = (prob, r)
-        if r.success:
-            return prob, r
         x = r.x if np.all(np.isfinite(r.x)) else x
     return best
 
@@ -193,7 +195,15 @@ class PathRun:
     converged: NDArray[np.float64] | None
 
 
-def run_path(system: MechanicalSystem, omega: float, c0: NDArray, path: list[Stage], options, records: list) -> PathRun:
+def run_path(
+    system: MechanicalSystem,
+    omega: float,
+    c0: NDArray,
+    path: list[Stage],
+    options,
+    records: list,
+    deadline: float = math.inf,
+) -> PathRun:
     """Run the stages of ``path`` from the coefficients ``c0`` (any H).
 
     A failed stage is retried after an intermediate one (geometric mean of the homotopy
@@ -208,8 +218,9 @@ def run_path(system: MechanicalSystem, omega: float, c0: NDArray, path: list[Sta
         h, alpha, w = todo[0]
         args = problem_args(system, options, h, alpha, w)
         x0 = HBProblem(**args).reduce(c)
-        prob, r = solve_stage(args, x0, omega, options, records, f"H={h} alpha={alpha:g} width={w:g}")
-        if r.success or prev is None or refinements >= MAX_REFINEMENTS or prev[0] != h:
+        prob, r = solve_stage(args, x0, omega, options, records, f"H={h} alpha={alpha:g} width={w:g}", deadline)
+        stop = r.status == Status.TIMEOUT
+        if r.success or stop or prev is None or refinements >= MAX_REFINEMENTS or prev[0] != h:
             todo.pop(0)
             if np.all(np.isfinite(r.x)) and (r.success or not todo):
                 c = prob.expand(r.x, omega)

@@ -17,6 +17,7 @@ reuse rule.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -163,6 +164,7 @@ def newton(
     reuse_ratio: float = 0.8,
     min_step: float = 1.0 / 256,
     stall_window: int = 8,
+    deadline: float = math.inf,
 ) -> NewtonResult:
     """Solve fun(x) = 0 by damped Newton.
 
@@ -185,6 +187,9 @@ def newton(
     stall_window : int
         Stop as ``stalled`` when the best residual has not improved by 10 % over this many
         iterations (nonsmooth laws can leave a floor that Newton cannot cross).
+    deadline : float
+        ``time.perf_counter()`` value after which the iteration stops as ``timeout`` (keeping
+        the last iterate).
 
     Returns
     -------
@@ -236,6 +241,9 @@ def newton(
             )
         if it - best_it >= stall_window:
             return done(Status.STALLED, f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it)
+        if time.perf_counter() >= deadline:
+            msg = f"the wall-time budget ran out after {it} iterations (residual {res:.3e})"
+            return done(Status.TIMEOUT, msg, u, rho, it)
         if lu is None:
             if jac is None:
                 rho, jac = evaluate(u, True)

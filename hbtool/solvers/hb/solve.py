@@ -109,6 +109,9 @@ class HBOptions:
     contact_rtol : float
         Largest accepted relative difference of the P-P deflection of every backlash
         element between the HB orbit and the time-domain check (impact types must agree).
+    max_wall_time : float
+        Wall-time budget [s] of the solve (inf for none): Newton stops with status
+        ``timeout`` when it runs out, keeping its last iterate.
 
     Examples
     --------
@@ -136,6 +139,7 @@ class HBOptions:
     validate_periods: int = 3
     drift_tol: float = 5e-2
     contact_rtol: float = 0.05
+    max_wall_time: float = math.inf
 
     def __post_init__(self) -> None:
         _positive_int("harmonics", self.harmonics)
@@ -151,6 +155,9 @@ class HBOptions:
             _positive_int(name, getattr(self, name))
         for name in ("tol", "drift_tol", "contact_rtol"):
             _positive(name, getattr(self, name))
+        mw = self.max_wall_time
+        if isinstance(mw, bool) or not isinstance(mw, (int, float)) or not mw > 0 or math.isnan(mw):
+            raise ModelError(f"max_wall_time must be > 0 s (inf for none), got {mw!r}")
         if not isinstance(self.validate, bool):
             raise ModelError(f"validate must be True or False, got {self.validate!r}")
 
@@ -168,7 +175,7 @@ class HBOptions:
         ...     HBOptions.build(harmonic=32)
         ... except TypeError as exc:
         ...     print(exc)
-        unknown HB option(s) 'harmonic'; valid: harmonics, samples, subharmonic, start, ..., contact_rtol
+        unknown HB option(s) 'harmonic'; valid: harmonics, samples, subharmonic, start, ..., max_wall_time
         """
         if options is not None and not isinstance(options, cls):
             raise TypeError(
@@ -364,10 +371,10 @@ def solve_periodic(
         c0 = np.asarray(initial, dtype=float)
         if c0.ndim != 2 or c0.shape[0] != system.n_dof:
             raise ModelError(f"initial must have shape ({system.n_dof}, P), got {c0.shape}")
-    ctx = StartContext(system, float(omega), opt)
+    ctx = StartContext(system, float(omega), opt, deadline=t0 + opt.max_wall_time)
     attempt = None
     for stage in start_stages(opt, c0, initial_omega):
-        if attempt is not None and not stage.after(attempt):
+        if attempt is not None and (attempt.status == Status.TIMEOUT or not stage.after(attempt)):
             break
         attempt = stage.run(ctx, c0, initial_omega, attempt)
     return _solution(ctx, attempt, time.perf_counter() - t0)

@@ -23,6 +23,8 @@ orbit the time domain does not confirm is ``spurious``.
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -62,10 +64,11 @@ class StartContext:
     options: object
     records: list[NewtonStage] = field(default_factory=list)
     good: NDArray[np.float64] | None = None
+    deadline: float = math.inf
 
     def run(self, c0: NDArray, path) -> PathRun:
         """:func:`~hbtool.solvers.hb.homotopy.run_path`, remembering its converged orbit."""
-        run = run_path(self.system, self.omega, c0, path, self.options, self.records)
+        run = run_path(self.system, self.omega, c0, path, self.options, self.records, self.deadline)
         if run.converged is not None:
             self.good = run.converged
         return run
@@ -123,7 +126,12 @@ def time_guess(ctx: StartContext) -> NDArray[np.float64]:
         bg = HarmonicBasis((cg.shape[1] - 1) // 2, cg.shape[1])
         q0 = bg.synthesize(cg)[:, 0]
         v0 = bg.synthesize(bg.derivative(cg, ctx.omega / opt.subharmonic))[:, 0]
-    q, _ = warmup_guess(ctx.system, ctx.omega, opt.warmup_periods * opt.subharmonic, q0=q0, qdot0=v0)
+    left = ctx.deadline - time.perf_counter()
+    q, _ = warmup_guess(ctx.system, ctx.omega, opt.warmup_periods * opt.subharmonic, q0, v0, max(left, 1e-3))
+    if q.shape[1] < 16:  # no period to analyse (the run failed or ran out of time): the static state
+        cs = np.zeros((ctx.system.n_dof, 1))
+        cs[:, 0] = static_guess(ctx.system)
+        return cs
     hb = min(opt.harmonics, (q.shape[1] - 1) // 2)
     return HarmonicBasis(hb, q.shape[1]).analyze(q)
 
@@ -154,7 +162,7 @@ def _stepped(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
                 args = problem_args(system, opt, opt.harmonics, alpha, 0.0)
                 x0 = HBProblem(**args).reduce(cs)
                 label = f"H={opt.harmonics} alpha={alpha:g} omega={om_k:.6g}"
-                prob, r = solve_stage(args, x0, float(om_k), opt, ctx.records, label)
+                prob, r = solve_stage(args, x0, float(om_k), opt, ctx.records, label, ctx.deadline)
                 if not r.success:
                     break
                 cs = prob.expand(r.x, float(om_k))
@@ -163,6 +171,8 @@ def _stepped(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
                 break
         if r.success:
             return judge(ctx, run, f"given (omega stepped in {n_sub})")
+        if r.status == Status.TIMEOUT:
+            break
     return judge(ctx, run, "given")
 
 
@@ -179,7 +189,7 @@ def _time(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
 def _time_after_static(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
     h = ctx.options.harmonics
     run = ctx.run(time_guess(ctx), homotopy_path(ctx.system, h, cold=False))
-    if not run.result.success and has_exact_backlash(ctx.system.elements):
+    if not run.result.success and run.result.status != Status.TIMEOUT and has_exact_backlash(ctx.system.elements):
         run = ctx.run(run.coefficients, width_path(h))
     return judge(ctx, run, "static+time")
 

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
+import time
 import warnings
 from dataclasses import replace
 from typing import Any
@@ -17,6 +19,13 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.timedomain.results import TimeDomainResult
 
+#: The message of :func:`integrate` when the right-hand side's deadline passed.
+BUDGET_MESSAGE = "the wall-time budget ran out"
+
+
+class _BudgetExceeded(Exception):
+    pass
+
 
 # --------------------------------------------------------------------------- right-hand side
 class FirstOrderSystem:
@@ -25,11 +34,14 @@ class FirstOrderSystem:
     Precomputes M^-1 applied to every constant operator, evaluates the element laws one by
     one on scalars (the generic ``element_forces`` pays array-stacking overhead on every
     call, which dominates an ODE right-hand side), and keeps the last laws' partials so that
-    a Jacobian request at the state just evaluated costs nothing.
+    a Jacobian request at the state just evaluated costs nothing. Past ``deadline`` (a
+    ``time.perf_counter()`` value) an evaluation aborts the integration: one integrator call
+    can otherwise take minutes on a very stiff system.
     """
 
-    def __init__(self, system: MechanicalSystem, omega: float) -> None:
+    def __init__(self, system: MechanicalSystem, omega: float, deadline: float = math.inf) -> None:
         self.system, self.omega = system, float(omega)
+        self.deadline = deadline
         self.n = system.n_dof
         minv = np.linalg.inv(system.mass)
         self.minv = minv
@@ -66,6 +78,8 @@ class FirstOrderSystem:
 
     def __call__(self, t: float, y: NDArray) -> NDArray:
         self.n_rhs += 1
+        if self.n_rhs % 64 == 0 and time.perf_counter() > self.deadline:
+            raise _BudgetExceeded
         n = self.n
         q, qd = y[:n], y[n:]
         f = self._forces(q, qd)
@@ -228,7 +242,15 @@ def _quiet_fortran():
 def integrate(
     rhs: FirstOrderSystem, t_grid: NDArray, y0: NDArray, method: str, rtol: float, atol_vec: NDArray, max_step: float
 ) -> tuple[NDArray, bool, str]:
-    """States at ``t_grid`` (shape (len, 2n)); ``(y, ok, message)``; never raises on failure."""
+    """States at ``t_grid`` (shape (len, 2n)); ``(y, ok, message)``; never raises on failure
+    (the message is :data:`BUDGET_MESSAGE` when ``rhs``'s deadline passed)."""
+    try:
+        return _integrate(rhs, t_grid, y0, method, rtol, atol_vec, max_step)
+    except _BudgetExceeded:
+        return np.full((t_grid.size, y0.size), np.nan), False, BUDGET_MESSAGE
+
+
+def _integrate(rhs, t_grid, y0, method, rtol, atol_vec, max_step) -> tuple[NDArray, bool, str]:
     if method == "odeint":
         with _quiet_fortran(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -299,5 +321,5 @@ def with_detected(res: TimeDomainResult, periods_to_periodic: int | None, hist: 
     periodicity errors recorded in its settings."""
     s = dict(res.settings)
     s["periods_to_periodic"] = periods_to_periodic
-    h = np.array(hist, dtype=float).reshape(len(hist), -1)
+    h = np.array(hist, dtype=float).reshape(len(hist), -1) if hist else np.zeros((0, res.periodicity_errors.size))
     return replace(res, settings=s, error_history=h)

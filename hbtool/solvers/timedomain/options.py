@@ -80,6 +80,9 @@ class TimeDomainOptions:
         :func:`scipy.integrate.solve_ivp` methods (implicit ones get the exact Jacobian).
     chunk_periods : int
         Periods integrated per integrator call between periodicity checks.
+    max_wall_time : float
+        Wall-time budget [s] (inf for none), checked between chunks: the run then ends with
+        status ``timeout`` and the last periods integrated.
 
     Examples
     --------
@@ -101,6 +104,7 @@ class TimeDomainOptions:
     samples_per_period: int = DEFAULT_SAMPLES
     method: str = "odeint"
     chunk_periods: int = 8
+    max_wall_time: float = math.inf
 
     def __post_init__(self) -> None:
         rtol, atol = _check_tolerances(self.rtol, self.atol)
@@ -112,6 +116,9 @@ class TimeDomainOptions:
         object.__setattr__(self, "samples_per_period", check_int("samples_per_period", self.samples_per_period, 16))
         object.__setattr__(self, "chunk_periods", check_int("chunk_periods", self.chunk_periods, 1))
         _check_method(self.method)
+        mw = self.max_wall_time
+        if isinstance(mw, bool) or not isinstance(mw, (int, float)) or not mw > 0 or math.isnan(mw):
+            raise ModelError(f"max_wall_time must be > 0 s (inf for none), got {mw!r}")
 
     @property
     def atol_or_rtol(self) -> float:

@@ -36,7 +36,8 @@ class TimeDomainResult:
         Scaled period-to-period differences e_m at the end of the run.
     status : Status
         ``periodic`` (``success``), ``not_periodic`` (no period within the budget: the window
-        is the end of a transient, not a steady state), ``failed`` (the integration failed
+        is the end of a transient, not a steady state), ``timeout`` (the wall-time budget ran
+        out: the window is the end of the transient so far), ``failed`` (the integration failed
         numerically: no window), or ``complete`` (a fixed-length run that was not asked to
         be periodic, e.g. the window of :func:`validate_orbit`).
     message : str

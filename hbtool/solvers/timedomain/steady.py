@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,7 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.metrics import detect_period
 from hbtool.solvers.timedomain.integrate import (
+    BUDGET_MESSAGE,
     FirstOrderSystem,
     initial_state,
     integrate,
@@ -34,6 +36,7 @@ def simulate_steady_state(
     *,
     q0: ArrayLike | None = None,
     qdot0: ArrayLike | None = None,
+    progress: Callable[[int], None] | None = None,
     **overrides: Any,
 ) -> TimeDomainResult:
     """Integrate until the response is periodic and return its last steady window.
@@ -47,6 +50,8 @@ def simulate_steady_state(
         Integration and periodicity settings (default :class:`TimeDomainOptions`).
     q0, qdot0 : array_like, shape (n,), optional
         Initial state; default :func:`static_solution` at rest.
+    progress : callable, optional
+        ``progress(periods)`` after every chunk, with the periods integrated so far.
     **overrides
         Fields of :class:`TimeDomainOptions` for this call (``rtol=1e-9``, ``max_periods=2000``, ...).
 
@@ -87,9 +92,11 @@ def simulate_steady_state(
     }
     qd_init = initial_state(system, "qdot0", qdot0)
     q_init = static_solution(system) if q0 is None else initial_state(system, "q0", q0)
-    run = _SteadyRun(system, omega, settings, np.concatenate([q_init, qd_init]))
+    run = _SteadyRun(system, omega, settings, np.concatenate([q_init, qd_init]), start + opt.max_wall_time)
     while run.done < settings["max_periods"]:
-        found = run.advance()
+        found = run.advance() if time.perf_counter() < run.rhs.deadline else run.out_of_time()
+        if progress is not None:
+            progress(run.done)
         if found is not None:
             return run.result(*found, time.perf_counter() - start)
     return run.result(*run.last_chance(), time.perf_counter() - start)
@@ -99,9 +106,11 @@ class _SteadyRun:
     """The state of :func:`simulate_steady_state`: chunks integrated so far, the last samples
     kept for the periodicity test, and the test history."""
 
-    def __init__(self, system: MechanicalSystem, omega: float, settings: dict, y0: NDArray) -> None:
+    def __init__(
+        self, system: MechanicalSystem, omega: float, settings: dict, y0: NDArray, deadline: float = math.inf
+    ) -> None:
         self.system, self.omega, self.settings = system, omega, settings
-        self.rhs = FirstOrderSystem(system, omega)
+        self.rhs = FirstOrderSystem(system, omega, deadline)
         self.scale = state_scale(system, omega)
         self.n_s, self.mmax = settings["samples_per_period"], settings["max_period_multiple"]
         self.period = 2.0 * math.pi / omega
@@ -123,6 +132,8 @@ class _SteadyRun:
         ys, ok, msg = integrate(
             self.rhs, grid, self.y, st["method"], st["rtol"], st["atol"] * self.scale, self.period / 4
         )
+        if not ok and msg == BUDGET_MESSAGE:
+            return self.out_of_time()
         if not ok:
             empty = (np.zeros(0), np.zeros((0, 2 * self.system.n_dof)))
             return (
@@ -150,6 +161,11 @@ class _SteadyRun:
                 return t_w, cut, m, Status.PERIODIC, msg
         self.done += k
         return None
+
+    def out_of_time(self):
+        """The wall-time budget ran out: the last periods integrated (none within the first)."""
+        t_w, y_w, *_ = self.last_chance()
+        return t_w, y_w, None, Status.TIMEOUT, f"{BUDGET_MESSAGE} after {self.done} periods"
 
     def last_chance(self):
         """After the budget: a weak subharmonic never separates clearly from its divisors;
