@@ -134,6 +134,54 @@ def test_harmonics_that_cannot_fit_in_memory_are_refused(run_cli, argv):
     assert "harmonics" in err and "available" in err
 
 
+def test_a_billion_harmonics_are_refused_before_anything_is_allocated():
+    """The estimate comes from the sizes alone: under a 2 GiB address-space limit the refusal
+    still comes (the harmonic basis of 1e9 harmonics alone would take 15 GiB)."""
+    import subprocess
+    import sys
+
+    limit = "import resource; resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30)); "
+    code = limit + "import sys; from hbtool.cli import main; sys.exit(main(['hb', '--harmonics', '1000000000']))"
+    env = {"PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 3, r.stderr[-2000:]
+    assert "of memory" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    "argv, option",
+    [
+        (["frf", "--points", "10000000000"], "--points"),
+        (["criterion", "--vary", "rpm", "--range", "600:3000", "--points", "10000000000"], "--points"),
+        (["map", "--vary", "drag.unloaded_drag_share", "--range", "0.1:0.5", "--values", "10000000000"], "--values"),
+        (["simulate", "--samples-per-period", "10000000000"], "--samples-per-period"),
+    ],
+)
+def test_sizes_that_cannot_fit_in_memory_are_refused_naming_the_option(run_cli, argv, option):
+    err = input_error(run_cli, *argv, needle=f"{option} 10000000000 needs about")
+    assert "available" in err
+
+
+def test_a_memory_error_the_checks_did_not_foresee_is_an_input_error(run_cli, monkeypatch):
+    def huge(args):
+        raise MemoryError
+
+    monkeypatch.setattr(hb_command, "run", huge)
+    code, out, err = run_cli("hb", "--json")
+    assert code == 3 and "ran out of memory" in err and "Traceback" not in err
+    assert json.loads(out)["error"] == "memory"
+
+
+def test_an_internal_error_json_object(capsys, monkeypatch):
+    from hbtool.cli import main
+
+    monkeypatch.setattr(hb_command, "run", lambda args: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        main(["hb", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert data["status"] == "error" and data["error"] == "internal" and "ZeroDivisionError" in data["message"]
+
+
 def test_a_problem_file_with_a_million_harmonics_is_refused(run_cli, tmp_path):
     path = problem_file(tmp_path, harmonics="harmonics = 1000000")
     input_error(run_cli, "frc", str(path), needle="of memory")
@@ -241,6 +289,24 @@ def test_a_plot_onto_a_folder_or_with_an_unknown_format_is_refused(run_cli, tmp_
     input_error(run_cli, "sweep", "--plot", str(tmp_path / "fig.txt"), needle="--plot")
 
 
+UNWRITABLE = Path("/sys")  # root may write almost anywhere, but not a new file in sysfs
+
+
+@pytest.mark.skipif(not UNWRITABLE.is_dir(), reason="needs /sys (Linux)")
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["frf", "--plot", str(UNWRITABLE / "hbtool-test.png")],
+        ["simulate", "--out", str(UNWRITABLE / "hbtool-test.nc")],
+        ["study", str(EXAMPLES / "designs.toml"), "--out", str(UNWRITABLE / "hbtool-test")],
+    ],
+)
+def test_an_unwritable_folder_is_refused_before_any_work(run_cli, no_work, argv):
+    """A real unwritable place, for root too (os.access says yes to root): a file is created
+    there to find out."""
+    input_error(run_cli, *argv, needle="is not writable")
+
+
 @pytest.mark.parametrize("command", ["run", "study"])
 def test_a_study_out_folder_onto_a_file_is_refused(run_cli, tmp_path, no_work, command):
     argv = ["run"] if command == "run" else ["study", str(EXAMPLES / "designs.toml")]
@@ -307,12 +373,31 @@ def test_a_utf8_bom_is_accepted(run_cli, tmp_path):
         (["sweep", "--check-points", "-3"], "check_points"),
         (["hb", "--set", "clutch.A.stiffness=[0, 0, 0, 0]"], "clutch A cannot carry the mean clutch torque"),
         (["sweep", "--max-wall-time", "0"], "--max-wall-time"),
+        (["sweep", "--rpm", "-inf:1000"], "--rpm bounds must be finite"),
+        (["criterion", "--vary", "rpm", "--range", "600:3000", "--rpm", "1e308"], "--rpm must be an engine speed"),
+        (["modes", "--set", "drag.unloaded_drag_share=1.5"], "drag.unloaded_drag_share"),
     ],
 )
 def test_messages_name_the_option(run_cli, argv, needle):
     err = input_error(run_cli, *argv, needle=needle)
     if "--check-points" in argv:
         assert "--harmonics" not in err and "stability" not in err  # the one option, not four
+
+
+def test_errors_inside_a_config_or_problem_file_name_the_file(run_cli, tmp_path):
+    config = tmp_path / "vehicle.toml"
+    config.write_text("[driveline]\ninertia = 5\n")
+    err = input_error(run_cli, "modes", "--config", str(config), needle="driveline.inertia must be a table")
+    assert str(config) in err
+    # an override that is the culprit is named as such, not the (valid) file
+    config.write_text("[driveline.inertia]\nflywheel = 0.2\n")
+    err = input_error(
+        run_cli, "modes", "--config", str(config), "--set", "driveline.inertia.flywheel=-1", needle="flywheel"
+    )
+    assert str(config) not in err
+    problem = problem_file(tmp_path, mass='"x"')
+    err = input_error(run_cli, "frc", str(problem), needle="system.mass")
+    assert str(problem) in err
 
 
 @pytest.mark.parametrize(
@@ -350,6 +435,9 @@ def test_help_and_readme_list_every_exit_code(run_cli):
         for exit_code in ("0", "1", "2", "3", "130"):
             assert f"{exit_code} " in text, (exit_code, text[:200])
     assert "130 interrupted" in readme
+    for command in ("sweep", "hb", "criterion"):
+        code, out, _ = run_cli(command, "--help")
+        assert code == 0 and "130 interrupted" in out, command
 
 
 def test_study_check_lists_its_cases(run_cli):

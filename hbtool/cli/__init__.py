@@ -43,6 +43,12 @@ def _json_error(kind: str, message: str) -> None:
     print_json({"status": "error", "error": kind, "message": message})
 
 
+def _negative_number(text: str) -> bool:
+    """``-100``, ``-.5:2``, ``-inf:1000``, ``-nan``: a value, not an option."""
+    head = text[1:].split(":")[0].lower()
+    return text.startswith("-") and len(text) > 1 and (text[1].isdigit() or text[1] == "." or head in ("inf", "nan"))
+
+
 def _joined_values(argv: list[str]) -> list[str]:
     """``--rpm -100:100`` as ``--rpm=-100:100``: argparse would take the value for an option and
     report "expected one argument" instead of checking the value."""
@@ -50,7 +56,7 @@ def _joined_values(argv: list[str]) -> list[str]:
     while i < len(argv):
         a = argv[i]
         nxt = argv[i + 1] if i + 1 < len(argv) else ""
-        if a in NUMERIC_VALUE_OPTIONS and nxt.startswith("-") and len(nxt) > 1 and (nxt[1].isdigit() or nxt[1] == "."):
+        if a in NUMERIC_VALUE_OPTIONS and _negative_number(nxt):
             out.append(f"{a}={nxt}")
             i += 2
             continue
@@ -76,6 +82,8 @@ def build_parser() -> argparse.ArgumentParser:
         if info.name.startswith("_"):
             continue
         importlib.import_module(f"hbtool.cli.commands.{info.name}").register(sub)
+    for command in sub.choices.values():  # every --help page ends with the exit codes
+        command.epilog = f"{command.epilog}\n\n{EXIT_CODES}" if command.epilog else EXIT_CODES
     return parser
 
 
@@ -110,6 +118,18 @@ def main(argv: list[str] | None = None) -> int:
         if as_json:
             _json_error("interrupted", "interrupted")
         return EXIT_INTERRUPTED
+    except MemoryError:
+        # the size checks refuse what cannot fit before any work; this is the safety net for a
+        # request they did not foresee (or memory taken by other processes meanwhile)
+        message = "ran out of memory: the request does not fit this machine; reduce the option that sets its size"
+        print(f"hbtool {args.command}: error: {message}", file=sys.stderr)
+        if as_json:
+            _json_error("memory", message)
+        return EXIT_INPUT
+    except Exception as exc:
+        if as_json:  # scripts still get one object; the traceback (a bug) goes to stderr
+            _json_error("internal", f"{type(exc).__name__}: {exc}")
+        raise
 
 
 if __name__ == "__main__":  # pragma: no cover

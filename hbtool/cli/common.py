@@ -7,10 +7,12 @@ import json
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 from typing import Any
 
 from hbtool.exceptions import ModelError
+from hbtool.runtime import available_memory, format_bytes
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -145,6 +147,11 @@ def _writable_folder(folder: Path, option: str, what: str) -> None:
                 raise ModelError(f"{option} {what!r}: {str(parent)!r} is a file, not a folder")
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise ModelError(f"{option} {what!r}: {str(parent)!r} is not writable")
+            try:  # os.access says yes to root everywhere; creating a file is the real test
+                with tempfile.TemporaryFile(dir=parent):
+                    pass
+            except OSError as exc:
+                raise ModelError(f"{option} {what!r}: {str(parent)!r} is not writable ({exc.strerror})") from None
             return
 
 
@@ -162,6 +169,29 @@ def _check_folder(path: str, option: str) -> None:
     if p.exists() and not p.is_dir():
         raise ModelError(f"{option} {path!r} is a file; give a folder (it is created if missing)")
     _writable_folder(p, option, path)
+
+
+def check_memory(option: str, count: int, bytes_each: float, unit: str) -> None:
+    """A ModelError naming ``option`` when ``count`` items of about ``bytes_each`` bytes each
+    would not fit in the memory the machine has now (instead of a MemoryError, or swapping,
+    deep inside numpy).
+
+    Examples
+    --------
+    >>> from hbtool.cli.common import check_memory
+    >>> check_memory("--points", 2000, 1e3, "frequency")
+    >>> try:
+    ...     check_memory("--points", 10**12, 1e3, "frequency")
+    ... except Exception as exc:
+    ...     print(str(exc).split(" of memory")[0])
+    --points 1000000000000 needs about 909.5 TiB
+    """
+    need, avail = float(count) * bytes_each, available_memory()
+    if need > avail:
+        raise ModelError(
+            f"{option} {count} needs about {format_bytes(need)} of memory ({format_bytes(bytes_each)} per "
+            f"{unit}); this machine has {format_bytes(avail)} available: give a smaller {option}"
+        )
 
 
 def ensure_parent(path: str | Path) -> Path:

@@ -17,7 +17,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from hbtool.exceptions import ConfigError
+from hbtool.exceptions import ConfigError, ModelError
 from hbtool.model.backlash import GearMesh
 from hbtool.model.clutch import ClutchDamper
 from hbtool.model.drag import VehicleLoad
@@ -413,7 +413,20 @@ def load_vehicle(path: str | Path | None = None, overrides: Iterable[str] = ()) 
     >>> v.driveline.inertia.flywheel
     0.2
     """
-    return vehicle_from_config(load_config(path, overrides))
+    try:
+        return vehicle_from_config(load_config(path, overrides))
+    except ModelError as exc:
+        if path is None or _file_is_valid(path):
+            raise  # the culprit is an override (its key is in the message) or the default
+        raise type(exc)(f"config file {str(path)!r}: {exc}") from None
+
+
+def _file_is_valid(path: str | Path) -> bool:
+    try:
+        vehicle_from_config(load_config(path, ()))
+    except ModelError:
+        return False
+    return True
 
 
 def _toml_value(x: Any) -> str:

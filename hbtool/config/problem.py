@@ -252,4 +252,8 @@ def load_problem(path: str | Path) -> tuple[MechanicalSystem, FrequencySweep]:
     """
     from hbtool.config import read_toml
 
-    return problem_from_dict(read_toml(path, "problem file"))
+    data = read_toml(path, "problem file")
+    try:
+        return problem_from_dict(data)
+    except ModelError as exc:
+        raise type(exc)(f"problem file {str(path)!r}: {exc}") from None

@@ -40,7 +40,7 @@ class VehicleLoad:
         R_d / R_od (> 0). Not given by the paper; the default 4.79 (R_od/R_d = 0.2089) is
         inferred from the paper's results (spec section 7); c > 0 needs it above ~3.556.
     unloaded_drag_share : float
-        The paper's 0.1 factor of the unloaded-gear drag in eqs. 29-31.
+        The paper's 0.1 factor of the unloaded-gear drag in eqs. 29-31, in [0, 1].
 
     Examples
     --------
@@ -75,6 +75,11 @@ class VehicleLoad:
             raise ModelError(
                 f"drag.front_axle_share is the share of the vehicle weight on the front axle, in (0, 1], "
                 f"got {self.front_axle_share!r}"
+            )
+        if self.unloaded_drag_share > 1.0:
+            raise ModelError(
+                f"drag.unloaded_drag_share is the share of the drag taken by the unloaded gear, in [0, 1], "
+                f"got {self.unloaded_drag_share!r}"
             )
 
     @property

@@ -8,6 +8,8 @@ import time
 
 from hbtool.cli.common import (
     add_model_options,
+    check_memory,
+    check_speed,
     load_vehicle_from_args,
     parse_range,
     print_json,
@@ -94,8 +96,8 @@ def run(args) -> int:
     check_parameter(args.vary, [])
     lo, hi = parse_range(args.range, "--range")
     check_parameter(args.vary, [lo, hi])
-    if not (math.isfinite(args.rpm) and args.rpm > 0):
-        raise ModelError(f"--rpm must be > 0, got {args.rpm!r}")
+    check_speed(args.rpm)
+    check_memory("--points", args.points, 4096, "grid point")  # 5 x 5 complex systems per point, vectorised
     if args.clutch_stiffness is not None and not (math.isfinite(args.clutch_stiffness) and args.clutch_stiffness > 0):
         raise ModelError(f"--clutch-stiffness must be > 0 N m/rad, got {args.clutch_stiffness!r}")
     if args.at is not None:

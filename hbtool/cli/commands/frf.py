@@ -6,6 +6,7 @@ import numpy as np
 
 from hbtool.cli.common import (
     add_model_options,
+    check_memory,
     load_vehicle_from_args,
     parse_range,
     print_json,
@@ -37,6 +38,7 @@ def run(args) -> int:
         raise ModelError(f"--range must start above 0 Hz, got {args.range!r}")
     if args.points < 2:
         raise ModelError(f"--points must be >= 2, got {args.points}")
+    check_memory("--points", args.points, 4096, "frequency")  # complex n x n solves, a few copies each
     v = load_vehicle_from_args(args)
     f = np.geomspace(lo, hi, args.points)
     y = driveline_mobility(v.driveline, v.damping, f)

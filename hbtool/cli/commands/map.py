@@ -7,6 +7,7 @@ import numpy as np
 from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
+    check_memory,
     check_speed,
     count_bar,
     parse_range,
@@ -57,6 +58,7 @@ def run(args) -> int:
     vlo, vhi = parse_range(args.range, "--range")
     if args.values < 1:
         raise ModelError(f"--values must be >= 1, got {args.values}")
+    check_memory("--values", args.values, 1 << 16, "value")  # a vehicle, a sweep's result and the map's row each
     values = np.linspace(vlo, vhi, args.values)
 
     def build(v):

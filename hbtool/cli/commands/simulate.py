@@ -10,6 +10,7 @@ from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
     case_from_args,
+    check_memory,
     period_bar,
     positive_seconds,
     print_json,
@@ -123,6 +124,10 @@ def simulate_case(
         "method": args.method,
         "max_wall_time": positive_seconds(args.max_wall_time, "--max-wall-time"),
     }
+    # the integration grid of a chunk and the windows kept: about (chunk + 2 x multiple) periods
+    # of 2n states (n <= 6 inertias), a few copies each
+    per_sample = 4 * 8 * 2 * 6 * (8 + 2 * max(args.max_period_multiple, 1))
+    check_memory("--samples-per-period", kw["samples_per_period"], per_sample, "sample")
     model = driveline_model(case)
     update, close = period_bar(args.max_periods, case.label, args.no_progress or args.json)
     try:

@@ -242,7 +242,7 @@ def newton(
         if it - best_it >= stall_window:
             return done(Status.STALLED, f"residual stalled at {best:.3e} for {stall_window} iterations", u, rho, it)
         if time.perf_counter() >= deadline:
-            msg = f"the wall-time budget ran out after {it} iterations (residual {res:.3e})"
+            msg = f"the wall-time budget ran out (residual {res:.3e}; {it} iterations in the last Newton stage)"
             return done(Status.TIMEOUT, msg, u, rho, it)
         if lu is None:
             if jac is None:

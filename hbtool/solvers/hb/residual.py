@@ -32,7 +32,7 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.runtime import available_memory, format_bytes
 from hbtool.solvers.hb import aft
-from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples
+from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples, n_coefficients
 from hbtool.solvers.hb.blocks import add_element_jacobians, block_indices, linear_matrix
 from hbtool.solvers.hb.krylov import jacobian_operator
 
@@ -196,7 +196,6 @@ class HBProblem:
         object.__setattr__(self, "subharmonic", int(nu))
         object.__setattr__(self, "elements", els)
         object.__setattr__(self, "samples", int(ns))
-        object.__setattr__(self, "basis", HarmonicBasis(int(h), int(ns)))
         w = np.array([np.asarray(e.direction, float) for e in els]).reshape(len(els), n)
         touched = np.flatnonzero(np.any(w != 0, axis=0))
         others = np.setdiff1d(np.arange(n), touched)
@@ -228,6 +227,7 @@ class HBProblem:
                 f"machine has {format_bytes(avail)} available: use fewer harmonics or samples"
                 + (", or linear_solver='krylov'" if self.linear_solver == "direct" else "")
             )
+        object.__setattr__(self, "basis", HarmonicBasis(int(h), int(ns)))  # after the check: it allocates per sample
         rc, cc = block_indices(int(h), ret.size)
         object.__setattr__(self, "_rc", rc)
         object.__setattr__(self, "_cc", cc)
@@ -241,7 +241,7 @@ class HBProblem:
     @property
     def n_unknowns(self) -> int:
         """Size m P of the Newton system."""
-        return self.n_retained * self.basis.n_coef
+        return self.n_retained * n_coefficients(self.harmonics)
 
     def memory_estimate(self) -> int:
         """Bytes the residual and its Newton steps need at most (dense: the Jacobian, its LU and
@@ -259,8 +259,8 @@ class HBProblem:
         >>> HBProblem(duffing, harmonics=64).memory_estimate() < 10 * 2**20   # a few MB
         True
         """
-        n, m, p = self.system.n_dof, self.n_retained, self.basis.n_coef
-        n_el, ns = len(self.elements), self.basis.samples
+        n, m, p = self.system.n_dof, self.n_retained, n_coefficients(self.harmonics)
+        n_el, ns = len(self.elements), self.samples
         samples = 16 * (n + n_el) * ns * 8  # time samples of coordinates, laws, slopes (a few copies)
         if self.linear_solver == "direct":
             dense = 3 * (m * p) ** 2 * 8  # the Jacobian, a scaled copy and its LU
