@@ -21,6 +21,7 @@ import hbtool.cli.commands.run as run_command
 import hbtool.cli.commands.simulate as simulate_command
 import hbtool.cli.commands.study as study_command
 import hbtool.cli.commands.sweep as sweep_command
+from hbtool.cli import EXIT_CODES
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -145,7 +146,7 @@ def test_a_billion_harmonics_are_refused_before_anything_is_allocated():
     env = {"PYTHONPATH": str(ROOT), "OPENBLAS_NUM_THREADS": "1", "PATH": "/usr/bin:/bin", "MPLBACKEND": "Agg"}
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
     assert r.returncode == 3, r.stderr[-2000:]
-    assert "of memory" in r.stderr and "Traceback" not in r.stderr
+    assert "needs about" in r.stderr and "ran out of memory" not in r.stderr and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize(
@@ -388,7 +389,10 @@ def test_errors_inside_a_config_or_problem_file_name_the_file(run_cli, tmp_path)
     config = tmp_path / "vehicle.toml"
     config.write_text("[driveline]\ninertia = 5\n")
     err = input_error(run_cli, "modes", "--config", str(config), needle="driveline.inertia must be a table")
-    assert str(config) in err
+    assert err.count(str(config)) == 1
+    config.write_text("[driveline\n")  # the TOML reader names the file itself: once, not twice
+    err = input_error(run_cli, "modes", "--config", str(config), needle="TOML")
+    assert err.count(str(config)) == 1
     # an override that is the culprit is named as such, not the (valid) file
     config.write_text("[driveline.inertia]\nflywheel = 0.2\n")
     err = input_error(
@@ -437,7 +441,7 @@ def test_help_and_readme_list_every_exit_code(run_cli):
     assert "130 interrupted" in readme
     for command in ("sweep", "hb", "criterion"):
         code, out, _ = run_cli(command, "--help")
-        assert code == 0 and "130 interrupted" in out, command
+        assert code == 0 and out.rstrip().splitlines()[-1] == EXIT_CODES, command
 
 
 def test_study_check_lists_its_cases(run_cli):

@@ -31,6 +31,10 @@ class _Parser(argparse.ArgumentParser):
 
     json_errors = False
 
+    def format_help(self) -> str:  # noqa: D102 - every --help page ends with the exit codes, on their own line
+        text = super().format_help()
+        return text if EXIT_CODES in text else f"{text.rstrip()}\n\n{EXIT_CODES}\n"
+
     def error(self, message: str):  # noqa: D102 - argparse's hook
         if _Parser.json_errors:
             _json_error("usage", f"{self.prog}: {message}")
@@ -71,7 +75,6 @@ def build_parser() -> argparse.ArgumentParser:
         prog="hbtool",
         description="Gear-rattle prediction for a manual-transmission driveline: linear analysis, "
         "time-domain validation, harmonic balance, continuation and the linear rattle criterion.",
-        epilog=EXIT_CODES,
     )
     parser.add_argument("--version", action="version", version=f"hbtool {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -82,8 +85,6 @@ def build_parser() -> argparse.ArgumentParser:
         if info.name.startswith("_"):
             continue
         importlib.import_module(f"hbtool.cli.commands.{info.name}").register(sub)
-    for command in sub.choices.values():  # every --help page ends with the exit codes
-        command.epilog = f"{command.epilog}\n\n{EXIT_CODES}" if command.epilog else EXIT_CODES
     return parser
 
 
@@ -121,7 +122,10 @@ def main(argv: list[str] | None = None) -> int:
     except MemoryError:
         # the size checks refuse what cannot fit before any work; this is the safety net for a
         # request they did not foresee (or memory taken by other processes meanwhile)
-        message = "ran out of memory: the request does not fit this machine; reduce the option that sets its size"
+        message = (
+            "ran out of memory: the request does not fit this machine; reduce the option that sets its size "
+            "(--harmonics, --samples, --points, --values, --samples-per-period, --max-periods)"
+        )
         print(f"hbtool {args.command}: error: {message}", file=sys.stderr)
         if as_json:
             _json_error("memory", message)

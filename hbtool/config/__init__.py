@@ -416,17 +416,18 @@ def load_vehicle(path: str | Path | None = None, overrides: Iterable[str] = ()) 
     try:
         return vehicle_from_config(load_config(path, overrides))
     except ModelError as exc:
-        if path is None or _file_is_valid(path):
-            raise  # the culprit is an override (its key is in the message) or the default
+        if path is None or str(path) in str(exc) or _file_error(path) != str(exc):
+            raise  # the default, a message that names the file already, or an override's (named by its key)
         raise type(exc)(f"config file {str(path)!r}: {exc}") from None
 
 
-def _file_is_valid(path: str | Path) -> bool:
+def _file_error(path: str | Path) -> str | None:
+    """The message of the error the file alone gives (None when it is valid on its own)."""
     try:
         vehicle_from_config(load_config(path, ()))
-    except ModelError:
-        return False
-    return True
+    except ModelError as exc:
+        return str(exc)
+    return None
 
 
 def _toml_value(x: Any) -> str:

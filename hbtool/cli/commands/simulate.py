@@ -126,8 +126,9 @@ def simulate_case(
     }
     # the integration grid of a chunk and the windows kept: about (chunk + 2 x multiple) periods
     # of 2n states (n <= 6 inertias), a few copies each
-    per_sample = 4 * 8 * 2 * 6 * (8 + 2 * max(args.max_period_multiple, 1))
-    check_memory("--samples-per-period", kw["samples_per_period"], per_sample, "sample")
+    samples, multiple = kw["samples_per_period"], max(args.max_period_multiple, 1)
+    check_memory("--samples-per-period", samples, 4 * 8 * 2 * 6 * (8 + 2 * min(multiple, 4)), "sample")
+    check_memory("--max-period-multiple", multiple, 4 * 8 * 2 * 6 * (8 / multiple + 2) * samples, "period multiple")
     model = driveline_model(case)
     update, close = period_bar(args.max_periods, case.label, args.no_progress or args.json)
     try:
