@@ -341,7 +341,17 @@ def render(data: dict, options: dict) -> str:
                 f"{_fmt(e['pp_accel'])} | {_fmt(u['pp_accel'])} | {u['impact']} | "
                 f"{str(r['period_multiple']) + ' T' if r['periodic'] else 'not periodic'} |"
             )
+    done = {(r["clutch"], r["condition"], tuple(r["overrides"])) for r in extra}
+    missing = [f"{c} {k} `{' '.join(o)}`" for c, k, o in EXTRA if (c, k, tuple(o)) not in done]
+    if extra and missing:  # a run stopped before its last alternative reading (e.g. for time)
+        lines += ["", f"Not run in this run (it was stopped before them): {', '.join(missing)}."]
     lines += ["", DISCUSSION.strip()]
+    if extra and missing:
+        lines += [
+            "",
+            "The discussion above was written for the complete table; where it cites a reading listed as "
+            "not run, this table does not back it (rerun `validation/table4.py --extra`).",
+        ]
     return "\n".join(lines) + "\n"
 
 
