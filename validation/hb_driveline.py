@@ -108,13 +108,16 @@ STUDY_FACTORS = (3, 4, 6)
 STUDY_SAMPLES = 65536
 
 
-def tight_time_domain(case, label: str, cache: Path | None) -> dict:
+def tight_time_domain(case, label: str, cache: Path | None, compute: bool = True) -> dict:
     """The validator's steady state continued with tight tolerances (independent of HB: it
-    starts from the validator's own end state at a period boundary)."""
+    starts from the validator's own end state at a period boundary); with ``compute=False``
+    only a cached one (else an empty record: the case gets no tight row)."""
     settings = {"rtol": TIGHT_RTOL, "periodicity_tol": TIGHT_PERIODICITY, "max_periods": TD_MAX_PERIODS}
     d = cached(cache_file(cache, label, "_tight.json"), settings) if cache is not None else None
     if d is not None:
         return d
+    if not compute:
+        return {}
     if cache is None or not cache_file(cache, label, ".npz").exists():
         return {}
     model = driveline_model(case)
@@ -202,8 +205,14 @@ def rel(a, b) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--td-cache", default=None)
+    ap.add_argument(
+        "--tight",
+        default=",".join(CASES),
+        help="cases whose tight reference is computed if not cached (the others use a cached one or none)",
+    )
     ap.add_argument("cases", nargs="*", default=list(CASES))
     a = ap.parse_args()
+    new_tight = set(filter(None, a.tight.split(",")))
     cache = Path(a.td_cache) if a.td_cache else None
     v = load_vehicle()
     rows, details, level_rows, sub_notes, tight_rows, study_rows = [], [], [], [], [], []
@@ -211,7 +220,7 @@ def main() -> None:
         cl, co = label.split("-")
         case = v.case(cl, co)
         td = time_domain(case, label, cache)
-        tight = tight_time_domain(case, label, cache)
+        tight = tight_time_domain(case, label, cache, compute=label in new_tight)
         t0 = time.perf_counter()
         hb = solve_case(case, levels=DRIVELINE_LEVELS, validate=True, period_doubling=True)
         t_hb = time.perf_counter() - t0
@@ -346,6 +355,7 @@ def main() -> None:
         "tight": {"rtol": TIGHT_RTOL, "periodicity_tol": TIGHT_PERIODICITY},
         "study": {"factors": list(STUDY_FACTORS), "samples": STUDY_SAMPLES},
         "td_cache": a.td_cache,
+        "tight_computed_for": sorted(new_tight),
     }
     lines = [
         "# HB versus the time-domain validator, six driveline cases",
@@ -406,6 +416,9 @@ def main() -> None:
             ],
             tight_rows,
         )
+        without = [c for c in a.cases if c not in {r[0] for r in tight_rows}]
+        if without:
+            lines += ["", f"No tight reference in this run for {', '.join(without)} (not computed, none cached)."]
     if study_rows:
         lines += [
             "",
