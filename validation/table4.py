@@ -343,14 +343,15 @@ def render(data: dict, options: dict) -> str:
             )
     done = {(r["clutch"], r["condition"], tuple(r["overrides"])) for r in extra}
     missing = [f"{c} {k} `{' '.join(o)}`" for c, k, o in EXTRA if (c, k, tuple(o)) not in done]
-    if extra and missing:  # a run stopped before its last alternative reading (e.g. for time)
+    if options.get("extra") and missing:  # a run stopped before its last alternative reading (e.g. for time)
         lines += ["", f"Not run in this run (it was stopped before them): {', '.join(missing)}."]
     lines += ["", DISCUSSION.strip()]
-    if extra and missing:
+    if options.get("extra") and missing:
         lines += [
             "",
-            "The discussion above was written for the complete table; where it cites a reading listed as "
-            "not run, this table does not back it (rerun `validation/table4.py --extra`).",
+            "The discussion above was written for a complete run (tight repeats of A WOT, B WOT and B COAST "
+            "and every alternative reading); where it cites a row that this run's tables do not have, this "
+            "run does not back it (rerun `validation/table4.py --extra --tight A-wot,B-wot,B-coast`).",
         ]
     return "\n".join(lines) + "\n"
 
