@@ -1,0 +1,330 @@
+"""The headline numbers the docs quote, read back from the stored result files.
+
+Each test finds a sentence of the docs by a pattern, takes the numbers it quotes and compares
+them, at the precision quoted, with the same quantity computed from the stored table or
+dataset under ``validation/results`` or ``benchmarks/results``. A regenerated table that
+moves a number, or a docs edit that changes one, fails here until the two agree again.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from decimal import Decimal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+VALIDATION = ROOT / "validation" / "results"
+BENCHMARKS = ROOT / "benchmarks" / "results"
+
+
+# --------------------------------------------------------------------------- helpers
+def doc_text(name: str) -> str:
+    """A docs page with its line breaks folded to single spaces (sentences wrap)."""
+    return re.sub(r"\s+", " ", (ROOT / name).read_text())
+
+
+def quoted(name: str, pattern: str) -> tuple[str, ...]:
+    """The groups of ``pattern`` in docs page ``name`` (which must quote it exactly once)."""
+    hits = re.findall(pattern, doc_text(name))
+    assert len(hits) == 1, f"{name}: expected one sentence matching {pattern!r}, found {len(hits)}"
+    return hits[0] if isinstance(hits[0], tuple) else (hits[0],)
+
+
+def step(text: str) -> float:
+    """The unit of the last digit of a quoted number: 0.01 for ``1.17``, 1e-17 for ``2.4e-16``."""
+    return float(10 ** Decimal(text).as_tuple().exponent)
+
+
+def assert_rounds_to(text: str, value: float, what: str) -> None:
+    """``text`` is ``value`` rounded to the quoted digits: within half a last-digit unit (with a
+    margin of 1e-9 of it, since the file's value may itself be rounded, e.g. 1.1785 -> 1.178)."""
+    assert abs(value - float(text)) <= 0.5 * step(text) * (1 + 1e-9), f"{what}: docs {text}, file {value:.6g}"
+
+
+def assert_bound(text: str, values, what: str) -> None:
+    """``text`` is the smallest bound at its precision: every value within it, and the largest
+    value would not fit a bound one step lower."""
+    top = float(np.max(np.abs(values)))
+    assert top <= float(text) * (1 + 1e-12), f"{what}: {top:.4g} exceeds the quoted {text}"
+    assert top > float(text) - step(text), f"{what}: {top:.4g} is well within the quoted {text}"
+
+
+def markdown_table(path: Path, first_header: str, index: int = 0) -> list[dict[str, str]]:
+    """Rows of the ``index``-th Markdown table in ``path`` whose first header cell is
+    ``first_header``; a repeated header cell gets a suffix (``ratio``, ``ratio (2)``)."""
+    lines = path.read_text().splitlines()
+    starts = [i for i, ln in enumerate(lines) if ln.startswith(f"| {first_header} |")]
+    assert len(starts) > index, f"{path.name}: no table {index} headed {first_header!r}"
+    i = starts[index]
+    header: list[str] = []
+    seen: Counter[str] = Counter()
+    for cell in (c.strip() for c in lines[i].strip("|").split("|")):
+        seen[cell] += 1
+        header.append(cell if seen[cell] == 1 else f"{cell} ({seen[cell]})")
+    rows = []
+    for ln in lines[i + 2 :]:
+        if not ln.startswith("|"):
+            break
+        cells = [c.strip() for c in ln.strip("|").split("|")]
+        rows.append(dict(zip(header, cells, strict=True)))
+    return rows
+
+
+def percent(cell: str) -> float:
+    """The signed percentage in a cell such as ``1.6e-06 / 1.6e-06 (-0.07 %)`` or ``+6.24 %``."""
+    m = re.findall(r"(?<![\w.])([+-]?\d+(?:\.\d+)?(?:e[+-]?\d+)?) %", cell)
+    assert m, f"no percentage in {cell!r}"
+    return float(m[-1])
+
+
+# --------------------------------------------------------------------------- validation index
+def test_table4_ratios_to_the_paper():
+    rows = markdown_table(VALIDATION / "table4.md", "case")
+    ratios = {r["case"]: (float(r["ratio"]), float(r["ratio (2)"])) for r in rows}
+    quiet = [k for k, r in zip(ratios, rows, strict=True) if r["unloaded impact ours"] == "none"]
+    double = [k for k, r in zip(ratios, rows, strict=True) if r["unloaded impact ours"] == "double-sided"]
+    lo, hi, n_quiet, lo_a, hi_a = quoted(
+        "docs/validation.md",
+        r"P-P accelerations are ([\d.]+)-([\d.]+) times the paper's on the (\w+) cases without impacts "
+        r"of the unloaded pair and ([\d.]+)-([\d.]+) times on clutch A's double-sided cases",
+    )
+    words = {"two": 2, "three": 3, "four": 4, "five": 5}
+    assert words[n_quiet] == len(quiet)
+    quiet_r = [x for k in quiet for x in ratios[k]]
+    double_r = [x for k in double for x in ratios[k]]
+    assert_rounds_to(lo, min(quiet_r), "lowest ratio without impacts")
+    assert_rounds_to(hi, max(quiet_r), "highest ratio without impacts")
+    assert_rounds_to(lo_a, min(double_r), "lowest ratio, double-sided")
+    assert_rounds_to(hi_a, max(double_r), "highest ratio, double-sided")
+    eng, unl = quoted("docs/validation.md", r"two to three orders above ours \(([\d.]+) / ([\d.]+) m/s\^2")
+    b = next(r for r in rows if r["case"] == "B COAST 3000")
+    assert_rounds_to(eng, float(b["engaged ours"]), "B-coast engaged P-P accel")
+    assert_rounds_to(unl, float(b["unloaded ours"]), "B-coast unloaded P-P accel")
+
+
+def test_hb_against_time_domain():
+    rows = markdown_table(VALIDATION / "hb_vs_td.md", "case")
+    assert len(rows) == 6 and all(r["all impact types equal"] == "yes" for r in rows)
+    (bound,) = quoted(
+        "docs/validation.md", r"impact types agree on all six cases and P-P deflections within ([\d.]+) %"
+    )
+    disp = [percent(r[k]) for r in rows for k in ("engaged P-P disp [m] TD / HB", "unloaded P-P disp [m] TD / HB")]
+    assert_bound(bound, disp, "HB vs TD P-P deflections")
+    b = next(r for r in rows if r["case"] == "B-coast")
+    (excess,) = quoted("docs/validation.md", r"Its unloaded P-P acceleration is (\d+) % above the validator's")
+    assert_rounds_to(excess, percent(b["unloaded P-P accel [m/s^2] TD / HB"]), "B-coast unloaded P-P accel")
+    (periods,) = quoted("docs/validation.md", r"the one the time domain settles on after (\d+) periods")
+    notes = (VALIDATION / "hb_vs_td.md").read_text()
+    td = re.search(r"\*\*B-coast\*\*.*?TD: periodic with 2 x T after (\d+) periods", notes)
+    assert td and td.group(1) == periods
+
+
+def test_b_coast_multipliers():
+    row = next(r for r in markdown_table(VALIDATION / "hb_stability.md", "case") if r["case"] == "B-coast")
+    mono, hill = quoted(
+        "docs/validation.md", r"multiplier (-[\d.]+) from the monodromy matrix, (-[\d.]+) from Hill on 16 harmonics"
+    )
+
+    def real_negative(cell: str) -> float:
+        mod, arg = re.match(r"([\d.]+) \(arg ([+-][\d.]+)\)", cell).groups()
+        assert abs(abs(float(arg)) - math.pi) < 0.01, f"not a real negative multiplier: {cell}"
+        return -float(mod)
+
+    assert_rounds_to(mono, real_negative(row["monodromy"]), "B-coast monodromy multiplier")
+    assert_rounds_to(hill, real_negative(row["Hill 16"]), "B-coast Hill multiplier")
+    mono_hb, hill_hb = quoted(
+        "docs/harmonic-balance.md", r"mu = (-[\d.]+) \(monodromy matrix; Hill on 16 harmonics (-[\d.]+),"
+    )
+    assert_rounds_to(mono_hb, real_negative(row["monodromy"]), "B-coast monodromy multiplier (HB page)")
+    assert hill_hb == hill
+
+
+def test_sweep_spot_checks():
+    rows = markdown_table(VALIDATION / "sweep_checks.md", "case")
+    assert sorted(r["case"] for r in rows) == sorted(["A-wot", "B-wot", "C-wot", "A-coast", "B-coast", "C-coast"])
+    assert "all six sweeps 1000-4000 r/min are complete" in doc_text("docs/validation.md")
+    assert all(r["sweep status"] == "complete" for r in rows), [r["sweep status"] for r in rows]
+    agree, total = quoted("docs/validation.md", r"agrees on the impact types at (\d+) of (\d+) spot checks")
+    counts = [re.match(r"(\d+) of (\d+)", r["impact types agree"]).groups() for r in rows]
+    assert int(agree) == sum(int(a) for a, _ in counts)
+    assert int(total) == sum(int(t) for _, t in counts)
+    (whole,) = quoted(
+        "docs/validation.md",
+        r"the whole orbit check \(also period-map drift and P-P deflections\) passes at (\d+) of them",
+    )
+    assert int(whole) == sum(int(r["whole check agrees"]) for r in rows)
+
+
+# --------------------------------------------------------------------------- HB page
+def test_hb_linear_case_at_rounding_level():
+    (bound,) = quoted("docs/harmonic-balance.md", r"analytic FRF at most ([\d.e+-]+) \(rounding\)")
+    rows = markdown_table(VALIDATION / "hb_academic.md", "w")
+    errors = [float(r["max relative error"]) for r in rows]
+    assert max(errors) == pytest.approx(float(bound), rel=0.05), (bound, errors)
+
+
+# --------------------------------------------------------------------------- stored sweeps
+def stored_sweep(case: str):
+    import xarray as xr
+
+    return xr.load_dataset(VALIDATION / "sweeps" / f"{case}.nc")
+
+
+def test_b_coast_double_sided_stretch_is_weakly_unstable():
+    from hbtool.analysis.sweep import unstable_bands
+
+    ds = stored_sweep("B-coast")
+    lo, hi, share, median, top, near = quoted(
+        "docs/sweeps.md",
+        r"B-coast's double-sided stretch \((\d+)-(\d+) r/min in the stored sweep .*?\): ([\d.]+) % of its points are "
+        r"unstable, with a largest multiplier of median \|mu\| ([\d.]+) and at most ([\d.]+); only (\d+) % are "
+        r"within 0.01 of the unit circle",
+    )
+    band = next(b for b in unstable_bands(ds) if b["marginal"])
+    assert_rounds_to(lo, band["rpm_from"], "start of B-coast's unstable double-sided band")
+    assert_rounds_to(hi, band["rpm_to"], "end of B-coast's unstable double-sided band")
+    rpm = ds["rpm"].values
+    # the band's points along the branch (not by speed: past a fold speeds repeat)
+    ends = sorted(int(np.argmin(np.abs(rpm - band[k]))) for k in ("rpm_from", "rpm_to"))
+    mu = ds["max_multiplier"].values[ends[0] : ends[1] + 1]
+    stable = ds["stable"].values[ends[0] : ends[1] + 1]
+    assert np.all(np.isfinite(mu)), "every point of the band has its multipliers"
+    assert_rounds_to(share, 100 * (1 - stable.mean()), "unstable share")
+    assert_rounds_to(median, float(np.median(mu)), "median |mu|")
+    assert_bound(top, mu, "largest |mu|")
+    assert_rounds_to(near, 100 * float(np.mean(np.abs(mu - 1) <= 0.01)), "share within 0.01")
+    assert quoted("docs/validation.md", r"Its double-sided stretch \((\d+)-(\d+) r/min\)") == (lo, hi)
+    assert quoted("docs/validation.md", r"\(median \|mu\| ([\d.]+), at most ([\d.]+)\)") == (median, top)
+
+
+def test_unstable_bands_of_the_stored_sweeps():
+    from hbtool.analysis.sweep import unstable_bands
+
+    bands = {c: unstable_bands(stored_sweep(c)) for c in ("A-wot", "B-wot", "C-wot", "A-coast", "B-coast", "C-coast")}
+    text = quoted("docs/sweeps.md", r"On the stored sweeps: (B-coast .*? none on A-WOT, B-WOT, C-coast)\.")[0]
+    assert not bands["A-wot"] and not bands["B-wot"] and not bands["C-coast"]
+    b1, b2 = bands["B-coast"]
+    m = re.match(
+        r"B-coast (\d+)-(\d+) r/min \((\d+) stretches, \|mu\| <= ([\d.]+), marginal\) and (\d+)-(\d+) r/min "
+        r"\(period doubling, \|mu\| <= ([\d.]+)\); C-WOT one point at (\d+) r/min; A-coast (\d+) bands between "
+        r"(\d+) and (\d+) r/min",
+        text,
+    )
+    assert m, text
+    g = m.groups()
+    assert b1["marginal"] and not b2["marginal"]
+    for quoted_value, value in zip(
+        (g[0], g[1], g[4], g[5]), (b1["rpm_from"], b1["rpm_to"], b2["rpm_from"], b2["rpm_to"]), strict=True
+    ):
+        assert_rounds_to(quoted_value, value, "B-coast unstable bands")
+    assert int(g[2]) == b1["stretches"]
+    assert_bound(g[3], [b1["max_multiplier"]], "B-coast marginal band |mu|")
+    assert_bound(g[6], [b2["max_multiplier"]], "B-coast period-doubling band |mu|")
+    (c,) = bands["C-wot"]
+    assert round(c["rpm_from"]) == round(c["rpm_to"]) == int(g[7])
+    a = bands["A-coast"]
+    assert len(a) == int(g[8])
+    assert_rounds_to(g[9], min(b["rpm_from"] for b in a), "A-coast first unstable speed")
+    assert_rounds_to(g[10], max(b["rpm_to"] for b in a), "A-coast last unstable speed")
+
+
+def test_coast_sweeps_escalate_to_twice_the_harmonics_at_low_speed():
+    c_end, c_points, a_end, a_points = quoted(
+        "docs/sweeps.md",
+        r"C-coast escalates at 1000 r/min and traces back to (\d+) r/min at H = 256 \((\d+) points\), A-coast at "
+        r"(\d+) r/min after a 50 r/min bridge \((\d+) points at H = 256",
+    )
+    for case, end, points in (("C-coast", c_end, c_points), ("A-coast", a_end, a_points)):
+        ds = stored_sweep(case)
+        high = ds["harmonics"].values == 256
+        assert int(points) == int(high.sum()), case
+        assert_rounds_to(end, float(ds["rpm"].values[high].max()), f"{case} last speed at H = 256")
+        assert float(ds["rpm"].values[high].min()) == 1000.0
+
+
+# --------------------------------------------------------------------------- benchmarks
+def test_sweep_benchmark():
+    rows = {int(r["H"]): r for r in markdown_table(BENCHMARKS / "sweep.md", "H")}
+    wall, points, gaps, per_point, td_each, td_total, ratio = quoted(
+        "docs/sweeps.md",
+        r"B-WOT 1000-4000 r/min at H = 128 takes (\d+) s for (\d+) points \((\d+) bridged gaps\), ([\d.]+) s per "
+        r"point; the time domain on the same grid, scaled from 4 speeds measured in the same run \(([\d.]+) s per "
+        r"speed\), would take (\d+) s: (\d+)x",
+    )
+    r = rows[128]
+    assert_rounds_to(wall, float(r["sweep wall [s]"]), "H = 128 sweep wall time")
+    assert int(points) == int(r["points"]) and int(gaps) == int(r["bridged gaps"])
+    assert_rounds_to(per_point, float(r["wall per point [s]"]), "wall per point")
+    assert int(td_total) == int(r["TD on the same grid [s] (scaled)"]) and f"{ratio}x" == r["speed-up"]
+    mean = re.search(r"Mean time-domain cost per speed: ([\d.]+) s", (BENCHMARKS / "sweep.md").read_text())
+    assert mean and mean.group(1) == td_each
+    wall64, points64, per64 = quoted(
+        "docs/sweeps.md", r"At H = 64 the sweep is complete in (\d+) s \((\d+) points, ([\d.]+) s per point"
+    )
+    assert rows[64]["status"] == "complete" and int(points64) == int(rows[64]["points"])
+    assert_rounds_to(wall64, float(rows[64]["sweep wall [s]"]), "H = 64 wall")
+    assert_rounds_to(per64, float(rows[64]["wall per point [s]"]), "H = 64 per point")
+    (wall32,) = quoted("docs/sweeps.md", r"at H = 32 it stops part-way \(status partial\) after (\d+) s")
+    assert rows[32]["status"] == "partial"
+    assert_rounds_to(wall32, float(rows[32]["sweep wall [s]"]), "H = 32 wall")
+
+
+def test_hb_page_against_time_domain():
+    rows = [r for r in markdown_table(VALIDATION / "hb_vs_td.md", "case") if r["case"] != "B-coast"]
+    disp, accel = quoted(
+        "docs/harmonic-balance.md",
+        r"P-P deflections within ([\d.]+) % and P-P accelerations within ([\d.]+) % on the five T-periodic cases",
+    )
+    assert_bound(
+        disp,
+        [percent(r[k]) for r in rows for k in ("engaged P-P disp [m] TD / HB", "unloaded P-P disp [m] TD / HB")],
+        "disp",
+    )
+    assert_bound(
+        accel,
+        [
+            percent(r[k])
+            for r in rows
+            for k in ("engaged P-P accel [m/s^2] TD / HB", "unloaded P-P accel [m/s^2] TD / HB")
+        ],
+        "accel",
+    )
+
+
+def test_hb_benchmark():
+    direct = {r["case"]: r for r in markdown_table(BENCHMARKS / "hb.md", "case", 0)}
+    warm = [r for r in markdown_table(BENCHMARKS / "hb.md", "case", 1) if r["case"] != "B-coast"]
+    lo, hi, lo_hill, hi_hill, a_wot, cold_lo, cold_hi = quoted(
+        "docs/harmonic-balance.md",
+        r"(\d+)-(\d+)x faster than the time domain for the solutions alone and (\d+)-(\d+)x with Hill stability "
+        r"at every point, at the issue's accuracy; A-WOT's direct warm solve on the paper's laws is (\d+)x "
+        r"\(cold starts: ([\d.]+)-([\d.]+)x, B-coast included\)",
+    )
+    assert all(r["impact types as TD"] == "yes" for r in warm)
+    solutions = [float(r["TD / solutions only"]) for r in warm]
+    with_hill = [float(r["TD / with Hill"]) for r in warm]
+    assert (int(lo), int(hi)) == (min(solutions), max(solutions))
+    assert (int(lo_hill), int(hi_hill)) == (min(with_hill), max(with_hill))
+    assert_rounds_to(a_wot, float(direct["A-wot"]["TD / warm"]), "A-WOT direct warm ratio")
+    cold = [float(r["TD / cold"]) for r in direct.values()]
+    assert_rounds_to(cold_lo, min(cold), "lowest cold ratio")
+    assert_rounds_to(cold_hi, max(cold), "highest cold ratio")
+
+
+def test_tight_time_domain_reference():
+    rows = [r for r in markdown_table(VALIDATION / "hb_vs_td.md", "case", 2) if r["case"] != "B-coast"]
+    assert rows and all("HB unloaded P-P accel vs tight" in r for r in rows), "the tight-reference table"
+    moved = [
+        percent(r[k])
+        for r in rows
+        for k in ("engaged P-P disp", "unloaded P-P disp", "engaged P-P accel", "unloaded P-P accel")
+    ]
+    (bound,) = quoted("docs/timedomain.md", r"the other Table-4 cases move by at most ([\d.]+) %")
+    assert_bound(bound, moved, "tight reference against the default time domain")
+    (bound_hb,) = quoted("docs/harmonic-balance.md", r"the tight reference moves nothing by more than ([\d.]+) %")
+    assert bound_hb == bound
