@@ -207,8 +207,10 @@ def test_a_sweep_out_of_time_keeps_and_writes_what_it_computed(run_cli, tmp_path
     nc = tmp_path / "sweep.nc"
     code, out, err = run_cli(
         "sweep", "--clutch", "B", "--rpm", "1800:3000", "--harmonics", "64", "--check-points", "0",
-        "--no-stability", "--max-wall-time", "8", "--out", str(nc), "--json",
+        "--no-stability", "--max-wall-time", "3", "--out", str(nc), "--json",
     )  # fmt: skip
+    # 3 s: the budget ends the sweep near 2100 r/min on an idle machine (earlier under load), well
+    # before the corrector's own stop at the rattle onset near 2130 r/min (status partial, ~18 s)
     assert code == 1, err
     data = json.loads(out)
     assert data["status"] == "timeout"
