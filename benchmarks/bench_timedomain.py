@@ -229,10 +229,11 @@ def main() -> None:
         {
             "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "machine": f"{platform.machine()}, {os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}",
-            "horizon": args.horizon,
         }
     )
     if not args.skip_methods:
+        # the horizon belongs to the method comparison: a run that skips it keeps the one it was made with
+        data["horizon"] = args.horizon
         data["methods"] = methods(args.horizon)
         data["methods_when"] = f"{data['when']}, load {os.getloadavg()[0]:.1f}"
         parts["methods"] = {"horizon": args.horizon}
