@@ -4,9 +4,12 @@
   (:data:`SOLVER_FORBIDDEN`);
 - no import cycle among the package's modules, function-level imports included. An edge is an
   import statement naming a module (``import a.b``, ``from a import b`` with ``b`` a module,
-  ``from a.b import name``); the implicit import of parent packages is not an edge, so a
-  package's ``__init__`` that re-exports its submodules is no cycle, but a submodule that
-  imports names from its own package's ``__init__`` is;
+  ``from a.b import name``), and the implicit import of the target's parent packages that are
+  not the importer's own (importing ``a.b.c`` from outside ``a.b`` runs ``a/b/__init__``
+  first: ``solvers.stability`` importing ``solvers.hb.basis`` ran ``solvers/hb/__init__``,
+  which imports back into ``solvers.stability``, and importing ``solvers.stability`` first
+  failed). A package's ``__init__`` that re-exports its own submodules is no cycle, but a
+  submodule that imports names from its own package's ``__init__`` is;
 - no function over :data:`MAX_LINES` lines of code (docstring, blank and comment lines not counted);
 - no private name (``_x``) read from another module;
 - ``ruff check`` passes.
@@ -63,8 +66,17 @@ def _resolve(module: str, node: ast.ImportFrom, is_package: bool) -> str:
 def _imports(module: str, path: Path) -> list[tuple[str, str, int]]:
     """(target module, imported name or "", line) of every import statement, at any depth."""
     tree = ast.parse(path.read_text())
+    typing_only = {  # imports under `if TYPE_CHECKING:` do not run
+        id(n)
+        for t in ast.walk(tree)
+        if isinstance(t, ast.If) and "TYPE_CHECKING" in ast.unparse(t.test)
+        for b in t.body
+        for n in ast.walk(b)
+    }
     out = []
     for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         if isinstance(node, ast.Import):
             out += [(a.name, "", node.lineno) for a in node.names if a.name.startswith("hbtool")]
         elif isinstance(node, ast.ImportFrom):
@@ -77,12 +89,19 @@ def _imports(module: str, path: Path) -> list[tuple[str, str, int]]:
     return out
 
 
+def _parents(module: str) -> list[str]:
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(1, len(parts))]
+
+
 def _graph() -> dict[str, set[str]]:
     g: dict[str, set[str]] = defaultdict(set)
     for m, p in MODULES.items():
+        own = set(_parents(m)) | {m}
         for target, _, _ in _imports(m, p):
             if target in MODULES and target != m:
                 g[m].add(target)
+                g[m].update(a for a in _parents(target) if a in MODULES and a not in own)
     return g
 
 

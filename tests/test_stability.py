@@ -1,16 +1,27 @@
-"""Hill's method against analytic exponents and against monodromy multipliers on the same orbit."""
+"""Hill's method and the sampled monodromy against analytic exponents and against monodromy
+multipliers on the same orbit."""
 
 import math
 
 import numpy as np
 import pytest
+import scipy.linalg
 from scipy.integrate import solve_ivp
 from scipy.optimize import fsolve
 
-from hbtool.eom.elements import CubicSpring
+from hbtool.eom.elements import CubicSpring, TanhFriction, UnilateralSpring
 from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 from hbtool.solvers.hb.basis import HarmonicBasis
-from hbtool.solvers.stability import hill_floquet, monodromy_multipliers
+from hbtool.solvers.hb.floquet import floquet_of, orbit_derivatives
+from hbtool.solvers.hb.residual import HBProblem
+from hbtool.solvers.hb.solve import solve_periodic
+from hbtool.solvers.stability import (
+    hill_floquet,
+    interval_propagators,
+    monodromy_multipliers,
+    ordered_product,
+    sampled_monodromy,
+)
 
 
 def duffing(force=0.18):
@@ -100,3 +111,64 @@ def test_monodromy_failure_is_reported_not_raised():
     sysm = duffing()
     res = monodromy_multipliers(sysm, 1.0, [1e200], [0.0])
     assert not res.success and "failed" in res.message and not res.stable
+
+
+def _hb_orbit(sysm, omega, harmonics=128, samples=4096):
+    """HB orbit, its problem, and the state at t = 0 (for the monodromy integration)."""
+    sol = solve_periodic(sysm, omega, harmonics=harmonics, samples=samples)
+    assert sol.success, sol.message
+    basis = HarmonicBasis(harmonics, 2 * harmonics + 1)
+    q0 = basis.synthesize(sol.coefficients)[:, 0]
+    v0 = basis.synthesize(basis.derivative(sol.coefficients, omega))[:, 0]
+    return HBProblem(sysm, harmonics=harmonics, samples=samples), sol.coefficients, q0, v0
+
+
+def _partners(a, b):
+    """Largest distance from a multiplier of one set to its nearest one in the other."""
+    dist = np.abs(np.asarray(a)[:, None] - np.asarray(b)[None, :])
+    return max(dist.min(axis=1).max(), dist.min(axis=0).max())
+
+
+def test_sampled_monodromy_matches_the_monodromy_matrix_on_a_smooth_orbit():
+    sysm, omega = duffing(), 1.4
+    problem, coef, q0, v0 = _hb_orbit(sysm, omega, harmonics=16, samples=256)
+    sampled = floquet_of(problem, coef, omega, method="sampled-monodromy")
+    mono = monodromy_multipliers(sysm, omega, q0, v0, rtol=1e-11, method="DOP853")
+    assert sampled.method == "sampled-monodromy" and sampled.success
+    assert _partners(sampled.multipliers, mono.multipliers) < 1e-5
+
+
+def test_sampled_monodromy_matches_the_monodromy_matrix_on_an_impacting_orbit():
+    # a stop of 20x the spring's stiffness at 0.3, touched for 14 % of the period: the contact
+    # instants fall between samples, and the secant slopes place them within the interval
+    sysm = MechanicalSystem(
+        [[1.0]], [[0.05]], [[1.0]], (UnilateralSpring([1.0], 20.0, 0.3),), HarmonicExcitation([0.0], [[0.5]], [[0.0]])
+    )
+    problem, coef, q0, v0 = _hb_orbit(sysm, 1.3)
+    sampled = floquet_of(problem, coef, 1.3, method="sampled-monodromy")
+    mono = monodromy_multipliers(sysm, 1.3, q0, v0, rtol=1e-11, method="DOP853")
+    assert np.max(problem.basis.synthesize(coef)[0]) > 0.3  # it impacts
+    assert _partners(sampled.multipliers, mono.multipliers) < 1e-4
+    assert sampled.stable == mono.stable
+
+
+def test_sampled_monodromy_sees_a_friction_switch_narrower_than_a_sample():
+    # f = 0.05 tanh(v / 1e-4): the switch takes ~2e-4 s of the 7.9 s period, a sample interval
+    # 1.9e-3 s; the slopes at the samples miss it (and so does Hill's method on them)
+    sysm = MechanicalSystem(
+        [[1.0]], [[0.05]], [[1.0]], (TanhFriction([1.0], 0.05, 1e-4),), HarmonicExcitation([0.0], [[0.5]], [[0.0]])
+    )
+    problem, coef, q0, v0 = _hb_orbit(sysm, 0.8)
+    sampled = floquet_of(problem, coef, 0.8, method="sampled-monodromy")
+    mono = monodromy_multipliers(sysm, 0.8, q0, v0, rtol=1e-10, method="Radau")
+    assert mono.success
+    assert _partners(sampled.multipliers, mono.multipliers) < 1e-3
+    kz, cz = orbit_derivatives(problem, coef, 0.8, problem.basis)
+    at_samples = sampled_monodromy(sysm, 0.8, 0.5 * (kz + np.roll(kz, -1, 1)), 0.5 * (cz + np.roll(cz, -1, 1)))
+    assert _partners(at_samples.multipliers, mono.multipliers) > 0.05
+
+
+def test_the_propagator_product_is_the_matrix_exponential_of_a_constant_system():
+    a = np.array([[0.0, 1.0], [-400.0, -2.0]])
+    prop = ordered_product(interval_propagators(np.repeat(a[None], 64, axis=0), 1.0 / 64))
+    np.testing.assert_allclose(prop, scipy.linalg.expm(a), rtol=1e-10, atol=1e-12)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -511,3 +512,56 @@ def test_a_segment_stuck_at_a_fold_is_bridged_and_the_sweep_goes_on(vehicle, mon
     gaps = json.loads(ds.attrs["gaps_rpm"])
     assert len(gaps) == 1 and gaps[0][0] == pytest.approx(1720.0) and gaps[0][1] == pytest.approx(1722.0)
     assert ds["rpm"].values.max() == pytest.approx(1750.0)
+
+
+def _unloaded_edges(ds):
+    """(rpm before, rpm after) of every change of the unloaded pair's impact type."""
+    rpm, imp = ds["rpm"].values, ds["impact"].sel(mesh="unloaded").values
+    return [(float(rpm[i]), float(rpm[i + 1])) for i in np.flatnonzero(np.diff(imp))]
+
+
+@pytest.fixture(scope="module")
+def onset_sweeps(vehicle):
+    """B-WOT across the unloaded pair's rattle onset near 1198 r/min: events located at two
+    step sizes, and a fine-step reference without events (steps of ~0.2 r/min)."""
+    case = vehicle.case("B", "wot")
+    base = SweepOptions(check_points=0, stability=False)
+    coarse = sweep_case(case, 1150.0, 1250.0, base)
+    fine_events = sweep_case(
+        case, 1190.0, 1205.0, replace(base, continuation=replace(base.continuation, ds=1e-4, ds_max=2e-4))
+    )
+    reference = sweep_case(
+        case,
+        1194.0,
+        1201.0,
+        replace(base, locate_events=False, continuation=replace(base.continuation, ds=1e-4, ds_max=2e-4)),
+    )
+    return coarse.dataset, fine_events.dataset, reference.dataset
+
+
+def test_a_located_rattle_onset_does_not_depend_on_the_step(onset_sweeps):
+    coarse, fine, reference = onset_sweeps
+    ((ref_lo, ref_hi),) = _unloaded_edges(reference)
+    assert ref_hi - ref_lo < 0.5  # the reference brackets the onset closely
+    for ds in (coarse, fine):
+        ((lo, hi),) = _unloaded_edges(ds)
+        # both ends of the located bracket are points: the edge is exact whatever the step
+        assert hi - lo < 0.01
+        assert ref_lo - 0.01 <= lo <= ref_hi + 0.01
+        kinds = [str(k) for k in ds["special_kind"].values]
+        assert "graze:unloaded_mesh:leaves-upper" in kinds
+    # the default steps near the onset are about 1 r/min, the fine ones 0.2 r/min: the two
+    # located edges agree far closer than either step
+    assert abs(_unloaded_edges(coarse)[0][0] - _unloaded_edges(fine)[0][0]) < 0.01
+
+
+def test_sweep_stability_by_sampled_monodromy_is_checked_against_hill(short_sweep):
+    ds = short_sweep.dataset
+    assert ds.attrs["stability_method"].startswith("sampled-monodromy")
+    checks = json.loads(ds.attrs["h_checks"])
+    assert checks and all("hill_max_multiplier" in c for c in checks)
+    for c in checks:
+        # a stable non-impacting orbit: both methods agree on the verdict, and on the
+        # largest multiplier to the accuracy of Hill's short basis (8 harmonics here)
+        assert c["stability_same"]
+        assert abs(c["max_multiplier"] - c["hill_max_multiplier"]) < 5e-3

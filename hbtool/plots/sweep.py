@@ -112,6 +112,8 @@ def sweep_plot(ds, title: str | None = None):
             for kind, val, idx in zip(
                 ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values
             ):
+                if str(kind).startswith("graze:"):  # contact events: the shaded rattle zones show them
+                    continue
                 i = int(np.clip(idx, 0, rpm.size - 1))
                 branch_plot([], [], specials=[(str(kind), float(val), float(ds[var].values[i, 1]))], ax=ax)
         ax.set_yscale("log")

@@ -30,12 +30,24 @@ Monodromy. :func:`monodromy_multipliers` integrates the variational equations al
 orbit of the nonlinear system over one response period (solve_ivp, exact Jacobian from the
 laws) and returns the eigenvalues of the monodromy matrix — the reference Hill's method
 is checked against.
+
+Sampled monodromy. :func:`sampled_monodromy` builds the monodromy matrix from the linearised
+system on the N intervals between the orbit's AFT instants, with no further integration: over
+interval j the state matrix is held at its mean over the interval (the caller gives the mean
+element slopes, e.g. secants of the laws between the interval's ends: second order where a law
+is smooth, and where a contact closes or a friction switch flips inside the interval the secant
+is the mean slope over the part of the interval on either side, which a sampled derivative
+misses), the N interval propagators exp(h A_j) are formed at once by scaling, a Taylor series
+and squaring, and multiplied in a balanced tree. It gives all 2n multipliers directly (no
+selection among shifted copies) at a cost of a few batched 2n x 2n products per sample instead
+of Hill's eigenproblem of size 2 n (2H + 1).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
@@ -44,7 +56,9 @@ from scipy.integrate import solve_ivp
 
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
-from hbtool.solvers.hb.basis import HarmonicBasis
+
+if TYPE_CHECKING:  # only a type here: importing hbtool.solvers.hb would run its __init__, which imports this module
+    from hbtool.solvers.hb.basis import HarmonicBasis
 
 UNIT_CIRCLE_TOL = 1e-6
 
@@ -214,6 +228,160 @@ def hill_floquet(
     return FloquetResult(
         ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "hill", float(mean_index[chosen].max() / basis.harmonics)
     )
+
+
+#: Largest scaled norm of h A before squaring, and the bound on the Taylor remainder
+#: theta^(m+1) / (m+1)! of one interval propagator that fixes the degree m (11 at the largest
+#: norm, 5 at the 0.02 typical of 1024 intervals on the driveline once balanced).
+TAYLOR_NORM = 0.5
+TAYLOR_TOL = 1e-12
+
+
+def state_matrices(system: MechanicalSystem, dfdz: ArrayLike, dfdzdot: ArrayLike) -> NDArray[np.float64]:
+    """The first-order state matrices A(t_j) = [[0, I], [-M^-1 K(t_j), -M^-1 C(t_j)]] of the
+    linearised system at the orbit's samples, shape (N, 2n, 2n).
+
+    ``dfdz``, ``dfdzdot`` (n_elements, N) as in :func:`hill_matrices`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.stability import state_matrices
+    >>> osc = MechanicalSystem(mass=[[2.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> state_matrices(osc, np.zeros((0, 3)), np.zeros((0, 3)))[0].tolist()
+    [[0.0, 1.0], [-2.0, -0.1]]
+    """
+    n = system.n_dof
+    w = system.directions
+    kz = np.asarray(dfdz, dtype=float)
+    cz = np.asarray(dfdzdot, dtype=float)
+    if kz.ndim != 2 or kz.shape[0] != len(system.elements) or cz.shape != kz.shape:
+        raise ModelError(f"element derivatives need shape (n_elements={len(system.elements)}, N), got {kz.shape}")
+    samples = kz.shape[1]
+    kt = system.stiffness + np.einsum("ej,ei,ek->jik", kz, w, w)
+    ct = system.damping + np.einsum("ej,ei,ek->jik", cz, w, w)
+    minv = np.linalg.inv(system.mass)
+    a = np.zeros((samples, 2 * n, 2 * n))
+    a[:, :n, n:] = np.eye(n)
+    a[:, n:, :n] = -minv @ kt
+    a[:, n:, n:] = -minv @ ct
+    return a
+
+
+def interval_propagators(a: NDArray, h: float) -> NDArray[np.float64]:
+    """exp(h A_j) for a stack of matrices A (m, k, k): scaling by 2^-s so that the largest
+    1-norm theta of h A / 2^s is at most :data:`TAYLOR_NORM`, a Taylor series (Horner) of the
+    lowest degree whose remainder bound is below :data:`TAYLOR_TOL`, and s squarings, all
+    batched.
+
+    (scipy.linalg.expm accepts stacks too, but its per-matrix Pade with norm estimates costs
+    about 15x this on 4096 12 x 12 matrices, most of them of small norm.)
+
+    Examples
+    --------
+    >>> import numpy as np, scipy.linalg
+    >>> from hbtool.solvers.stability import interval_propagators
+    >>> a = np.array([[[0.0, 1.0], [-400.0, -2.0]], [[0.0, 1.0], [-1.0, 0.0]]])
+    >>> p = interval_propagators(a, 0.3)
+    >>> bool(np.allclose(p, [scipy.linalg.expm(0.3 * m) for m in a], rtol=1e-12, atol=1e-12))
+    True
+    """
+    x = h * np.asarray(a, dtype=float)
+    norm = float(np.max(np.sum(np.abs(x), axis=-2))) if x.size else 0.0
+    squarings = max(0, math.ceil(math.log2(norm / TAYLOR_NORM))) if norm > TAYLOR_NORM else 0
+    x = x / 2.0**squarings
+    theta, degree, term = norm / 2.0**squarings, 1, norm / 2.0**squarings
+    while term * theta / (degree + 1) > TAYLOR_TOL and degree < 30:
+        degree += 1
+        term *= theta / degree
+    eye = np.eye(x.shape[-1])
+    p = eye + x / degree
+    for k in range(degree - 1, 0, -1):
+        p = eye + (x @ p) / k
+    for _ in range(squarings):
+        p = p @ p
+    return p
+
+
+def ordered_product(factors: NDArray) -> NDArray[np.float64]:
+    """F_{m-1} ... F_1 F_0 of a stack (m, k, k), by pairwise products in a balanced tree.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.solvers.stability import ordered_product
+    >>> f = np.random.default_rng(0).normal(size=(5, 3, 3))
+    >>> bool(np.allclose(ordered_product(f), f[4] @ f[3] @ f[2] @ f[1] @ f[0]))
+    True
+    """
+    p = np.asarray(factors, dtype=float)
+    while p.shape[0] > 1:
+        odd = p[-1:] if p.shape[0] % 2 else p[:0]
+        p = np.concatenate([p[1 : p.shape[0] - p.shape[0] % 2 : 2] @ p[0 : p.shape[0] - 1 : 2], odd])
+    return p[0]
+
+
+def sampled_monodromy(
+    system: MechanicalSystem, fundamental: float, dfdz: ArrayLike, dfdzdot: ArrayLike
+) -> FloquetResult:
+    """Floquet multipliers from the monodromy matrix of the linearisation held at its interval
+    means (module docstring, "Sampled monodromy").
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+    fundamental : float
+        Omega [rad/s] of the orbit's period T = 2 pi / Omega (excitation frequency divided
+        by the subharmonic order).
+    dfdz, dfdzdot : array_like, shape (n_elements, N)
+        Element stiffness and damping averaged over the N intervals [t_j, t_j+1],
+        t_j = j T / N.
+
+    Returns
+    -------
+    FloquetResult
+        ``method="sampled-monodromy"``; ``success=False`` (NaN multipliers) when the sampled
+        system is not finite.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.stability import sampled_monodromy
+    >>> # linear oscillator q'' + 0.2 q' + 4 q = cos(t): |mu| = exp(-0.1 T) = exp(-0.2 pi)
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = sampled_monodromy(osc, 1.0, np.zeros((0, 64)), np.zeros((0, 64)))
+    >>> res.method, round(res.max_multiplier, 10) == round(float(np.exp(-0.2 * np.pi)), 10), res.stable
+    ('sampled-monodromy', True, True)
+    """
+    a = state_matrices(system, dfdz, dfdzdot)
+    samples = a.shape[0]
+    if samples and np.all(np.isfinite(a)):
+        # a similarity D^-1 A D (the same for every interval: the product's eigenvalues do not
+        # change) that balances the coordinates' units, so that few squarings are needed
+        _, (scale, _) = scipy.linalg.matrix_balance(a.mean(axis=0), permute=False, separate=True)
+        a = a * scale[None, None, :] / scale[None, :, None]
+    period = 2.0 * math.pi / fundamental
+    nan = np.full(2 * system.n_dof, np.nan + 0j)
+    if samples == 0 or not np.all(np.isfinite(a)):
+        return FloquetResult(
+            nan,
+            nan,
+            math.nan,
+            False,
+            "sampled-monodromy",
+            success=False,
+            message="the sampled linearisation is not finite",
+        )
+    phi = ordered_product(interval_propagators(a, period / samples))
+    mu = _sort_multipliers(scipy.linalg.eigvals(phi, check_finite=False))
+    with np.errstate(divide="ignore"):
+        ex = np.log(mu.astype(complex)) / period
+    mmax = float(np.abs(mu[0]))
+    return FloquetResult(ex, mu, mmax, mmax < 1.0 + UNIT_CIRCLE_TOL, "sampled-monodromy")
 
 
 def monodromy_multipliers(

@@ -26,6 +26,7 @@ from hbtool.provenance import stamp
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
 from hbtool.solvers.hb.check import orbit_check
 from hbtool.solvers.hb.convergence import converge_levels, output_changes, truncation_residual
+from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb.solve import solve_periodic
@@ -149,7 +150,8 @@ class _Point:
 
 def check_in_h(run: SweepRun, pts: dict, mets: list, systems: _Systems) -> list[dict[str, Any]]:
     """Re-solve ``check_points`` points spread over the sweep at twice their H (the generic
-    level loop with the point as its first level); compare P-P deflections and impact types."""
+    level loop with the point as its first level); compare P-P deflections and impact types,
+    and the sweep's stability verdict with Hill's method (the check of the sampled monodromy)."""
     opt = run.opt
     n_pts = len(mets)
     idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
@@ -185,8 +187,21 @@ def check_in_h(run: SweepRun, pts: dict, mets: list, systems: _Systems) -> list[
                 )
                 rec[f"{k}_pp_disp_change"] = ch
                 rec[f"{k}_impact_same"] = mets[i][k]["impact"] == top.outputs[k]["impact"]
+        if opt.stability:
+            rec.update(_hill_check(sysw, pts, i, h, samples_at(opt, h), om, opt.stability_harmonics))
         out.append(rec)
     return out
+
+
+def _hill_check(system, pts: dict, i: int, h: int, samples: int, omega: float, hill_harmonics: int) -> dict[str, Any]:
+    """Hill's method at a sweep point beside the point's own multiplier."""
+    problem = HBProblem(system, harmonics=h, samples=samples)
+    hill = floquet_of(problem, pts["coefficients"][i][:, : 2 * h + 1], omega, hill_harmonics, "hill")
+    return {
+        "max_multiplier": float(pts["max_multiplier"][i]),
+        "hill_max_multiplier": hill.max_multiplier,
+        "stability_same": bool(hill.stable) == bool(pts["stable"][i]),
+    }
 
 
 def spot_indices(rpm: np.ndarray, impact: np.ndarray, spread: int) -> list[int]:
@@ -330,7 +345,11 @@ def _point_variables(pts: dict, mets: list, trunc: np.ndarray) -> dict[str, tupl
         ),
         "clutch_torque_min": (("point",), ct[:, 0], {"units": "N m", "long_name": "minimum clutch torque"}),
         "clutch_torque_max": (("point",), ct[:, 1], {"units": "N m", "long_name": "maximum clutch torque"}),
-        "stable": (("point",), per_point("stable", bool), {"units": "1", "long_name": "stable (Hill's method)"}),
+        "stable": (
+            ("point",),
+            per_point("stable", bool),
+            {"units": "1", "long_name": "stable (Floquet multipliers, attribute stability_method)"},
+        ),
         "max_multiplier": (
             ("point",),
             per_point("max_multiplier"),
@@ -368,7 +387,10 @@ def _h_check_attrs(checks: list[dict]) -> dict[str, Any]:
     ok = [c for c in checks if c["converged"]]
     worst = [max(c[f"{k}_pp_disp_change"] for k in MESHES) for c in ok]
     same = all(all(c[f"{k}_impact_same"] for k in MESHES) for c in ok) and len(ok) == len(checks)
-    return {"h_check_max_pp_disp_change": max(worst, default=math.nan), "h_check_impacts_same": same}
+    out = {"h_check_max_pp_disp_change": max(worst, default=math.nan), "h_check_impacts_same": same}
+    if all("stability_same" in c for c in checks):
+        out["h_check_stability_same_as_hill"] = all(c["stability_same"] for c in checks)
+    return out
 
 
 def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: Status, message: str) -> xr.Dataset:
@@ -401,9 +423,7 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         "friction_rate": opt.friction_rate,
         "contact_width_rel": opt.contact_width,
         "laws": _laws_text(opt),
-        "stability_method": f"hill (perturbation basis of {opt.stability_harmonics} harmonics)"
-        if opt.stability
-        else "none",
+        "stability_method": _stability_text(opt),
         "gaps_rpm": [list(g) for g in trace.gaps],
         "segments": trace.messages,
         "points_stored": "converged points only (failed attempts: failed_attempts)",
@@ -430,3 +450,11 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         attrs=attrs,
     )
     return stamp(ds, opt)
+
+
+def _stability_text(opt: SweepOptions) -> str:
+    if not opt.stability:
+        return "none"
+    if opt.stability_method == "hill":
+        return f"hill (perturbation basis of {opt.stability_harmonics} harmonics)"
+    return f"{opt.stability_method} ({opt.stability_samples_at(opt.harmonics)} sample intervals at H = {opt.harmonics})"

@@ -9,6 +9,7 @@ import numpy as np
 
 from hbtool.exceptions import ModelError
 from hbtool.solvers.continuation import ContinuationOptions
+from hbtool.solvers.hb.floquet import FLOQUET_METHODS
 
 #: An orbit "clearly rattles" (and may use the smoothed impact law) when it leaves a flank it
 #: touches by more than this fraction of b/2 (2.5e-6 m on the paper's gears, 50 smoothing
@@ -59,9 +60,23 @@ class SweepOptions:
         deflections (``law_switches`` attribute); every point says its law
         (``contact_width`` variable). Band edges (grazing) are always on the exact law.
     stability : bool
-        Hill's method at every point, period-doubling / Neimark-Sacker detection.
+        Floquet multipliers at every point, period-doubling / Neimark-Sacker detection.
+    stability_method : str
+        ``"sampled-monodromy"`` (the monodromy matrix of the linearisation sampled at the N
+        AFT instants; all 2n multipliers, no selection) or ``"hill"`` (Hill's method on
+        ``stability_harmonics``); see :func:`hbtool.solvers.hb.floquet.floquet_of`.
     stability_harmonics : int
-        Harmonics of the Hill perturbation basis.
+        Harmonics of the Hill perturbation basis (``stability_method="hill"``, and Hill's
+        check at the check points).
+    stability_samples : int, optional
+        Sample intervals of the sampled monodromy at H = ``harmonics`` (default 16H; scaled
+        with H where the sweep escalates): measured on five driveline orbits, the largest
+        multiplier at 16H intervals is within 4e-4 of that at 128H, at 8H within 2.5e-3.
+    locate_events : bool
+        Locate where a mesh grazes a flank (the contact pattern, and with it the impact type,
+        changes) by bisection inside each continuation segment, and store both ends of the
+        located bracket as points, so that the rattle-band edges do not depend on the step
+        (:func:`hbtool.solvers.hb.events.contact_events`).
     bridge_steps : tuple of float
         Speed offsets [r/min] tried in turn when a continuation segment stops early.
     max_segments : int
@@ -105,7 +120,10 @@ class SweepOptions:
     contact_width: float = 0.0
     impact_width: float = 1e-3
     stability: bool = True
+    stability_method: str = "sampled-monodromy"
     stability_harmonics: int = 16
+    stability_samples: int | None = None
+    locate_events: bool = True
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
     max_segments: int = 200
     check_points: int = 4
@@ -136,10 +154,16 @@ class SweepOptions:
             v = number(name)
             if not (math.isfinite(v) and 0 <= v < 1):
                 raise ModelError(f"{name} must be in [0, 1) (relative to b/2), got {v!r}")
-        for name in ("stability", "escalate_harmonics"):
+        for name in ("stability", "escalate_harmonics", "locate_events"):
             if not isinstance(getattr(self, name), bool):
                 raise ModelError(f"{name} must be true or false, got {getattr(self, name)!r}")
         integer("stability_harmonics", 1)
+        if self.stability_samples is not None:
+            integer("stability_samples", 2 * int(self.harmonics) + 1)
+        if self.stability_method not in FLOQUET_METHODS:
+            raise ModelError(
+                f"stability_method must be one of {', '.join(FLOQUET_METHODS)}, got {self.stability_method!r}"
+            )
         steps = self.bridge_steps
         if (
             not isinstance(steps, tuple)
@@ -186,6 +210,11 @@ class SweepOptions:
         if isinstance(kw.get("bridge_steps"), list):
             kw["bridge_steps"] = tuple(kw["bridge_steps"])
         return cls(**kw)
+
+    def stability_samples_at(self, harmonics: int) -> int:
+        """Sample intervals of the sampled monodromy for an orbit of ``harmonics``."""
+        base = self.stability_samples if self.stability_samples is not None else 16 * int(self.harmonics)
+        return max(2 * int(harmonics) + 1, round(base * int(harmonics) / int(self.harmonics)))
 
     @property
     def time_samples(self) -> int:

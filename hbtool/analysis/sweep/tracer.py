@@ -34,6 +34,7 @@ from hbtool.analysis.sweep.trace import Segment, Trace
 from hbtool.driveline.metrics import MESHES, orbit_mesh_metrics
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.continuation import HBBranch, continue_periodic
+from hbtool.solvers.hb.events import contact_events
 from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.guess import warmup_guess
 from hbtool.solvers.hb.solve import HBSolution, solve_periodic
@@ -177,6 +178,9 @@ class Tracer:
             stability=self.opt.stability,
             stability_harmonics=self.opt.stability_harmonics,
             callback=cb,
+            stability_method=self.opt.stability_method,
+            events=contact_events(self.law.problem) if self.opt.locate_events else None,
+            stability_samples=self.opt.stability_samples_at(self.law.problem.harmonics),
             state_callback=state_callback,
         )
 
@@ -326,7 +330,18 @@ def back_trace(t: Tracer, stop: Stop, restart: Restart) -> tuple[Status, str]:
         if t.left() <= 0:
             return t.out_of_time()
     else:
-        fl = floquet_of(law.problem, t.coef, t.factor * t.rpm, t.opt.stability_harmonics) if t.opt.stability else None
+        fl = (
+            floquet_of(
+                law.problem,
+                t.coef,
+                t.factor * t.rpm,
+                t.opt.stability_harmonics,
+                t.opt.stability_method,
+                t.opt.stability_samples_at(law.problem.harmonics),
+            )
+            if t.opt.stability
+            else None
+        )
         t.trace.add(
             Segment.of(
                 [t.rpm],

@@ -35,6 +35,7 @@ def continue_branch(
     options: ContinuationOptions | None = None,
     monitors: dict[str, Callable[[NDArray, float], float]] | None = None,
     callback: Callable[[int, NDArray, float], bool | None] | None = None,
+    events: dict[str, Callable[[NDArray, float], float]] | None = None,
 ) -> ContinuationResult:
     """Trace the branch of R(x, lam) = 0 from ``lam_start`` towards ``lam_end``.
 
@@ -55,6 +56,11 @@ def continue_branch(
     callback : callable, optional
         ``callback(index, x, lam)`` after every accepted point; returning True stops the run
         (status ``stopped``).
+    events : dict, optional
+        ``name -> g(x, lam)``: real test functions whose sign changes are located (parameter
+        bracket below ``locate_tol``) and whose two bracket ends become points of the branch,
+        so that what changes there (e.g. a contact pattern) changes at a located parameter
+        value whatever the step; reported as special points of kind ``name``.
 
     Returns
     -------
@@ -71,7 +77,10 @@ def continue_branch(
     (True, ['fold', 'fold'])
     """
     opt = options or ContinuationOptions()
-    run = _Run(opt, dict(monitors or {}), callback, np.size(x0))
+    clash = set(monitors or {}) & set(events or {})
+    if clash:
+        raise ValueError(f"names used both as monitor and as event: {sorted(clash)}")
+    run = _Run(opt, {**(monitors or {}), **(events or {})}, callback, np.size(x0), set(events or {}))
     direction = 1.0 if lam_end >= lam_start else -1.0
     lo, hi = opt.lam_bounds if opt.lam_bounds is not None else (min(lam_start, lam_end), max(lam_start, lam_end))
     try:
@@ -99,13 +108,11 @@ def continue_branch(
                 landed = _land(fun, opt, p, pn, lam_end)
                 if landed is not None:
                     pe, ite, nre = landed
-                    seg = _distance(p, pe, opt.param_weight)
-                    _detect(fun, opt, run, p, pe, seg)
-                    run.accept(pe, ite, nre, seg)
+                    last, _ = _detect(fun, opt, run, p, pe, _distance(p, pe, opt.param_weight))
+                    run.accept(pe, ite, nre, _distance(last, pe, opt.param_weight))
                     return run.finish(Status.COMPLETE)
-            seg = _distance(p, pn, opt.param_weight)
-            _detect(fun, opt, run, p, pn, seg)
-            stop = run.accept(pn, itn, nrn, seg)
+            last, stop_at_event = _detect(fun, opt, run, p, pn, _distance(p, pn, opt.param_weight))
+            stop = run.accept(pn, itn, nrn, _distance(last, pn, opt.param_weight)) or stop_at_event
             p = pn
             if stop:
                 return run.finish(Status.STOPPED)
@@ -140,8 +147,8 @@ def _distance(a: _Point, b: _Point, weight: float) -> float:
 class _Run:
     """The record of a continuation run: every accepted point, the monitors, the special points."""
 
-    def __init__(self, opt: ContinuationOptions, monitors: dict, callback, n: int) -> None:
-        self.opt, self.monitors, self.callback, self.n = opt, monitors, callback, n
+    def __init__(self, opt: ContinuationOptions, monitors: dict, callback, n: int, events: set[str]) -> None:
+        self.opt, self.monitors, self.callback, self.n, self.events = opt, monitors, callback, n, events
         self.t_start = time.perf_counter()
         self.xs, self.lams, self.arcs, self.tls, self.its, self.res = [], [], [], [], [], []
         self.mon_vals: dict[str, list] = {k: [] for k in monitors}
@@ -257,8 +264,10 @@ def _stuck(specials: list[SpecialPoint], lam: float) -> str:
     return ""
 
 
-def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: _Point, seg: float) -> None:
-    """Check the test functions between two accepted points and locate each sign change."""
+def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: _Point, seg: float):
+    """Check the test functions between two accepted points and locate each sign change; the
+    bracket ends of located events are accepted as points (in arc order). Returns the last
+    point accepted (``p0`` when none) and whether a callback asked to stop."""
     tests: list[tuple[str, Callable[[NDArray, float, NDArray, float], float], float, float]] = []
     fold = opt.detect_folds and p0.t[-1] * p1.t[-1] < 0
     if fold:
@@ -270,8 +279,19 @@ def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: 
         v1 = f(p1.x, p1.lam)
         if v0 is not None and _changed(v0, v1):
             tests.append((name, lambda x, lam, t, d, f=f: f(x, lam), v0, v1))
+    inserted: list[tuple[float, _Point]] = []
     for name, g, g0, g1 in tests:
-        run.specials.append(_bisect(fun, opt, name, g, (p0, g0), (p1, g1), run.n_points - 1, seg))
+        special, ends = _bisect(fun, opt, name, g, (p0, g0), (p1, g1), run.n_points - 1, seg, name in run.events)
+        run.specials.append(special)
+        if name in run.events and special.located:
+            inserted += ends
+    last, stop = p0, False
+    for _, q, it, nr in sorted(inserted, key=lambda e: e[0]):
+        if q is p0 or q is p1 or _distance(last, q, opt.param_weight) == 0.0:
+            continue
+        stop = run.accept(q, it, nr, _distance(last, q, opt.param_weight)) or stop
+        last = q
+    return last, stop
 
 
 def _changed(a: float, b: float) -> bool:
@@ -282,26 +302,31 @@ def _changed(a: float, b: float) -> bool:
     return float(a) * float(b) < 0
 
 
-def _bisect(fun, opt: ContinuationOptions, name: str, g, start, end, index: int, seg: float) -> SpecialPoint:
+def _bisect(fun, opt: ContinuationOptions, name: str, g, start, end, index: int, seg: float, event: bool = False):
     """Bisection in the step length from ``start`` along its tangent until the parameter bracket
-    is small; ``start`` and ``end`` are (point, test value)."""
+    is small; ``start`` and ``end`` are (point, test value). Returns the special point and the
+    bracket ends as (arc parameter, point, corrector iterations, residual)."""
     (p0, g0), (p1, _) = start, end
     a, b = 0.0, seg
+    pa, pb = (p0, 0, 0.0), (p1, 0, 0.0)
     la, lb, xa, xb = p0.lam, p1.lam, p0.x, p1.x
     n = p0.x.size
 
-    def special(located: bool) -> SpecialPoint:
+    def done() -> bool:
+        # both brackets must be small: near a fold lam(s) is flat, so only the arc length
+        # bracket says how far the located point is from it; an event only needs its parameter
+        return abs(lb - la) < opt.locate_tol and (event or b - a < opt.locate_tol)
+
+    def special(located: bool):
         return SpecialPoint(
             name, 0.5 * (la + lb), (min(la, lb), max(la, lb)), index, 0.5 * (xa + xb), located, ((xa, la), (xb, lb))
-        )
+        ), ((a, *pa), (b, *pb))
 
     for _ in range(60):
-        # both brackets must be small: near a fold lam(s) is flat, so only the arc length
-        # bracket says how far the located point is from it
-        if abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol:
+        if done():
             break
         m = 0.5 * (a + b)
-        xm, lm, _, _, ok, _ = corrector(
+        xm, lm, itm, nrm, ok, _ = corrector(
             fun, p0.x + m * p0.t[:n], p0.lam + m * p0.t[n], p0.t, opt.param_weight, opt.newton_tol, opt.newton_max_iter
         )
         if not ok:
@@ -310,7 +335,7 @@ def _bisect(fun, opt: ContinuationOptions, name: str, g, start, end, index: int,
         tm, dm = tangent(jx, jl, p0.t, opt.param_weight)
         gm = g(xm, lm, tm, dm)
         if not _changed(g0, gm):
-            a, la, xa, g0 = m, lm, xm, gm
+            a, la, xa, g0, pa = m, lm, xm, gm, (_Point(xm, lm, tm, dm), itm, nrm)
         else:
-            b, lb, xb = m, lm, xm
-    return special(abs(lb - la) < opt.locate_tol and b - a < opt.locate_tol)
+            b, lb, xb, pb = m, lm, xm, (_Point(xm, lm, tm, dm), itm, nrm)
+    return special(done())

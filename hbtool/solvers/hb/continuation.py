@@ -40,7 +40,7 @@ from hbtool.solvers.continuation import (
     SpecialPoint,
     continue_branch,
 )
-from hbtool.solvers.hb.floquet import classify_change, classify_crossing, floquet_of, n_unstable
+from hbtool.solvers.hb.floquet import FLOQUET_METHODS, classify_change, classify_crossing, floquet_of, n_unstable
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.stability import FloquetResult
 from hbtool.status import Status
@@ -223,6 +223,9 @@ def continue_periodic(
     stability_harmonics: int | None = None,
     callback: Callable[[int, float], bool | None] | None = None,
     state_callback: Callable[[int, float, NDArray], bool | None] | None = None,
+    stability_method: str = "hill",
+    events: dict[str, Callable[[NDArray, float], float]] | None = None,
+    stability_samples: int | None = None,
 ) -> HBBranch:
     """Trace periodic solutions over lam by pseudo-arc-length continuation.
 
@@ -235,9 +238,17 @@ def continue_periodic(
     options : ContinuationOptions, optional
         In the scaled variables (see the module docstring).
     stability : bool
-        Hill's method at every point, and period-doubling / Neimark-Sacker monitors.
+        Floquet multipliers at every point, and period-doubling / Neimark-Sacker monitors.
     stability_harmonics : int, optional
         Harmonics of the Hill perturbation basis (default: those of the problem).
+    stability_method : str
+        ``"hill"`` or ``"sampled-monodromy"`` (:func:`hbtool.solvers.hb.floquet.floquet_of`).
+    events : dict, optional
+        ``name -> g(x, lam)`` on the retained unknowns in physical units: test functions
+        whose sign changes are located, their bracket ends becoming points of the branch
+        (e.g. :func:`hbtool.solvers.hb.events.contact_events`, where impact types change).
+    stability_samples : int, optional
+        Sample intervals of the sampled monodromy (default: the problem's N).
     callback : callable, optional
         ``callback(index, lam)`` after each accepted point; True stops the run.
     state_callback : callable, optional
@@ -277,7 +288,9 @@ def continue_periodic(
             f"linear_solver='direct' (got {p0.linear_solver!r})"
         )
     scaling = _Scaling(parameter, p0.scale, p0.force_scale(np.asarray(x0, float), parameter.omega(lam_start)), lam_ref)
-    floquet_at = _FloquetCache(scaling, stability_harmonics)
+    if stability_method not in FLOQUET_METHODS:
+        raise ModelError(f"unknown stability_method {stability_method!r}; one of {', '.join(FLOQUET_METHODS)}")
+    floquet_at = _FloquetCache(scaling, stability_harmonics, stability_method, stability_samples)
     xs = scaling.xs
     monitors = {"stability": lambda u, mu: n_unstable(floquet_at(u, mu))} if stability else {}
     cb = None
@@ -292,8 +305,16 @@ def continue_periodic(
     opt = options or ContinuationOptions()
     if opt.lam_bounds is not None:
         opt = replace(opt, lam_bounds=(opt.lam_bounds[0] / lam_ref, opt.lam_bounds[1] / lam_ref))
+    scaled_events = {k: (lambda u, mu, g=g: g(u * xs, mu * lam_ref)) for k, g in (events or {}).items()}
     res = continue_branch(
-        scaling, np.asarray(x0, float) / xs, lam_start / lam_ref, lam_end / lam_ref, opt, monitors=monitors, callback=cb
+        scaling,
+        np.asarray(x0, float) / xs,
+        lam_start / lam_ref,
+        lam_end / lam_ref,
+        opt,
+        monitors=monitors,
+        callback=cb,
+        events=scaled_events,
     )
     lam = res.lam * lam_ref
     om = np.array([parameter.omega(v) for v in lam])
@@ -331,11 +352,11 @@ class _Scaling:
 
 
 class _FloquetCache:
-    """Hill's method at scaled points, every result of the run kept (accepted points and the
-    ends of located brackets are not recomputed)."""
+    """Floquet multipliers at scaled points, every result of the run kept (accepted points and
+    the ends of located brackets are not recomputed)."""
 
-    def __init__(self, scaling: _Scaling, harmonics: int | None) -> None:
-        self.scaling, self.harmonics, self.computed = scaling, harmonics, {}
+    def __init__(self, scaling: _Scaling, harmonics: int | None, method: str, samples: int | None) -> None:
+        self.scaling, self.harmonics, self.method, self.samples, self.computed = scaling, harmonics, method, samples, {}
 
     def __call__(self, u: NDArray, mu: float) -> FloquetResult:
         key = (float(mu), u.tobytes())
@@ -344,7 +365,9 @@ class _FloquetCache:
             lam = mu * sc.lam_ref
             prob = sc.parameter.problem_at(lam)
             om = sc.parameter.omega(lam)
-            self.computed[key] = floquet_of(prob, prob.expand(u * sc.xs, om), om, self.harmonics)
+            self.computed[key] = floquet_of(
+                prob, prob.expand(u * sc.xs, om), om, self.harmonics, self.method, self.samples
+            )
         return self.computed[key]
 
 

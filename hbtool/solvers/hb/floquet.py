@@ -1,10 +1,12 @@
-"""Floquet stability of harmonic-balance orbits (Hill's method) and the kinds of bifurcation.
+"""Floquet stability of harmonic-balance orbits and the kinds of bifurcation.
 
 :func:`floquet_of` evaluates the element stiffness and damping along an HB orbit and hands them
 to Hill's method (:func:`hbtool.solvers.stability.hill_floquet`), optionally on a shorter
-perturbation basis. The classification of a stability change (:func:`classify_change`) reads
-the multiplier that crossed the unit circle: real negative -> period doubling, complex ->
-Neimark-Sacker, real positive -> fold or branch point.
+perturbation basis, or to the monodromy matrix of the sampled linearisation
+(:func:`hbtool.solvers.stability.sampled_monodromy`, ``method="sampled-monodromy"``, on the
+secant slopes of :func:`interval_slopes`). The classification of a stability change
+(:func:`classify_change`) reads the multiplier that crossed the unit circle: real negative ->
+period doubling, complex -> Neimark-Sacker, real positive -> fold or branch point.
 """
 
 from __future__ import annotations
@@ -15,7 +17,10 @@ from numpy.typing import NDArray
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.stability import FloquetResult, hill_floquet
+from hbtool.solvers.stability import FloquetResult, hill_floquet, sampled_monodromy
+
+#: The methods of :func:`floquet_of`.
+FLOQUET_METHODS = ("hill", "sampled-monodromy")
 
 #: |arg mu| (or pi - |arg mu|) below this [rad]: a real multiplier (fold / period doubling).
 #: Hill's method returns a real negative multiplier as the exponent s + i Omega/2 together with
@@ -66,12 +71,90 @@ def orbit_derivatives(
     return np.array([o[1] for o in out]), np.array([o[2] for o in out])
 
 
-def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float, harmonics: int | None = None) -> FloquetResult:
-    """Hill's method on a solution, optionally on a shorter basis of ``harmonics``.
+#: A secant over an interval whose argument moves by less than this fraction of the argument's
+#: range along the orbit loses digits to cancellation: the mean of the end slopes is used there.
+SECANT_MIN_STEP = 1e-8
 
-    The truncated basis keeps the orbit's derivatives sampled from the full solution at the
+
+def interval_slopes(
+    problem: HBProblem, coefficients: NDArray, omega: float, samples: int | None = None
+) -> tuple[NDArray, NDArray]:
+    """Mean element stiffness and damping over the N intervals between the AFT samples (or
+    between ``samples`` equally spaced instants of the orbit).
+
+    Per interval, the secant of the law in each argument between the interval's ends (the
+    other argument at its midpoint): for a law that is smooth over the interval this is the
+    slope at the midpoint to second order; for a contact that closes, or a friction switch far
+    narrower than one sample that flips, inside the interval, it is the mean slope over the
+    interval for an argument that moves linearly across it, which the derivative at the
+    samples misses. Where the argument hardly moves, the mean of the end slopes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import UnilateralSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb.floquet import interval_slopes
+    >>> stop = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                         elements=(UnilateralSpring([1.0], 10.0, 0.5),),
+    ...                         excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> # q = cos(t) sampled at t = k pi/4: in contact (q >= 0.5) for |t| < pi/3, so over a third
+    >>> # of [pi/4, pi/2], where the samples' slopes are 10 and 0 (mean slope there: 10/3)
+    >>> kz, cz = interval_slopes(HBProblem(stop, harmonics=1, samples=8), np.array([[0.0, 1.0, 0.0]]), 1.0)
+    >>> np.round(kz, 2).tolist()
+    [[10.0, 2.93, 0.0, 0.0, 0.0, 0.0, 2.93, 10.0]]
+    """
+    sysm, basis = problem.system, problem.basis
+    fundamental = omega / problem.subharmonic
+    z = sysm.directions @ coefficients[:, : basis.n_coef]
+    zt = basis.synthesize(z, samples)
+    vt = basis.synthesize(basis.derivative(z, fundamental), samples)
+    laws = tuple(problem.elements) if problem.elements is not None else sysm.elements
+    kz = np.zeros((len(laws), zt.shape[1]))
+    cz = np.zeros_like(kz)
+    for i, e in enumerate(laws):
+        z0, v0 = zt[i], vt[i]
+        z1, v1 = np.roll(z0, -1), np.roll(v0, -1)
+        _, gz0, gv0 = e.law(z0, v0)
+        _, gz1, gv1 = e.law(z1, v1)
+        kz[i] = _secant(e, z0, z1, 0.5 * (v0 + v1), 0.5 * (gz0 + gz1), "z")
+        cz[i] = _secant(e, v0, v1, 0.5 * (z0 + z1), 0.5 * (gv0 + gv1), "v") if e.uses_velocity else 0.5 * (gv0 + gv1)
+    return kz, cz
+
+
+def _secant(element, x0: NDArray, x1: NDArray, other: NDArray, fallback: NDArray, arg: str) -> NDArray:
+    dx = x1 - x0
+    span = float(np.max(x0) - np.min(x0))
+    ok = np.abs(dx) > SECANT_MIN_STEP * max(span, 1e-300)
+    out = fallback.copy()
+    if ok.any():
+        if arg == "z":
+            f1, f0 = element.law(x1[ok], other[ok])[0], element.law(x0[ok], other[ok])[0]
+        else:
+            f1, f0 = element.law(other[ok], x1[ok])[0], element.law(other[ok], x0[ok])[0]
+        out[ok] = (f1 - f0) / dx[ok] + 0.0  # + 0.0: no signed zeros
+    return out
+
+
+def floquet_of(
+    problem: HBProblem,
+    coefficients: NDArray,
+    omega: float,
+    harmonics: int | None = None,
+    method: str = "hill",
+    samples: int | None = None,
+) -> FloquetResult:
+    """Floquet multipliers of a solution: Hill's method, optionally on a shorter basis of
+    ``harmonics``, or the sampled monodromy matrix (``method="sampled-monodromy"``).
+
+    Hill's truncated basis keeps the orbit's derivatives sampled from the full solution at the
     problem's N samples; only the perturbation is expanded in fewer harmonics (cheaper, and
-    stated with the result by the caller).
+    stated with the result by the caller). The sampled monodromy uses all of the solution's
+    harmonics (``harmonics`` does not apply) and the problem's N sample intervals, or
+    ``samples`` intervals (fewer is cheaper: the error in the multipliers grows as 1/N^2 where
+    the laws are smooth and as 1/N at transitions; on the driveline, 16H intervals keep the
+    largest multiplier within 4e-4 of 128H).
 
     Examples
     --------
@@ -87,7 +170,15 @@ def floquet_of(problem: HBProblem, coefficients: NDArray, omega: float, harmonic
     >>> fl = floquet_of(problem, problem.expand(linear_guess(problem, 1.0), 1.0), 1.0, harmonics=2)
     >>> round(fl.max_multiplier, 4), round(float(np.exp(-0.2 * np.pi)), 4), fl.stable
     (0.5335, 0.5335, True)
+    >>> round(floquet_of(problem, problem.expand(linear_guess(problem, 1.0), 1.0), 1.0,
+    ...                  method="sampled-monodromy").max_multiplier, 4)
+    0.5335
     """
+    if method not in FLOQUET_METHODS:
+        raise ModelError(f"unknown Floquet method {method!r}; one of {', '.join(FLOQUET_METHODS)}")
+    if method == "sampled-monodromy":
+        kz, cz = interval_slopes(problem, coefficients, omega, samples)
+        return sampled_monodromy(problem.system, omega / problem.subharmonic, kz, cz)
     h = problem.harmonics if harmonics is None else min(int(harmonics), problem.harmonics)
     basis = HarmonicBasis(h, problem.basis.samples)
     kz, cz = orbit_derivatives(problem, coefficients, omega, basis)
