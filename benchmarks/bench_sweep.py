@@ -8,10 +8,15 @@ Measured in one run on this machine:
 * the time-domain validator (:func:`simulate_steady_state` from the static state, default
   settings) at ``--td-points`` engine speeds spread over the range; its cost on the sweep's
   own grid (one run per sweep point) is that mean times the number of points (stated as
-  scaled).
+  scaled);
+* the cost per point split into its parts (AFT, linear solves, stability, post-processing,
+  rest; exclusive timers, ``costsplit.py``) on the stretch ``--profile`` (default 1150:1450
+  r/min, impacting from 1198 r/min) at H = 128, before (Hill's method at every point, no
+  events: the sweep up to commit 2a41093) and after (the defaults), with no check at 2H.
 
 Writes ``benchmarks/results/sweep.md``. Usage:
-``.venv/bin/python benchmarks/bench_sweep.py [--case B-wot] [--td-points 4]``.
+``.venv/bin/python benchmarks/bench_sweep.py [--case B-wot] [--td-points 4] [--harmonics 32,64,128]
+[--profile 1150:1450]`` (``--profile none`` skips that part).
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
+from costsplit import CostSplit  # noqa: E402  (beside this script)
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
@@ -41,6 +47,7 @@ def main() -> None:
     ap.add_argument("--case", default="B-wot")
     ap.add_argument("--td-points", type=int, default=4)
     ap.add_argument("--harmonics", default="32,64,128")
+    ap.add_argument("--profile", default="1150:1450", help="LO:HI [r/min] of the cost split, or 'none'")
     a = ap.parse_args()
     clutch, cond = a.case.split("-")
     v = load_vehicle()
@@ -74,12 +81,14 @@ def main() -> None:
         td.append((float(rpm), r.wall_time_s, r.status))
         print(td[-1], flush=True)
     td_mean = float(np.mean([t[1] for t in td]))
+    splits = cost_splits(v.case(clutch, cond), a.profile)
     load.append(os.getloadavg()[0])
     options = {
         "case": a.case,
         "rpm": list(RPM_RANGE),
         "harmonics": [r["H"] for r in rows],
         "td_points": a.td_points,
+        "profile": a.profile,
     }
     lines = [
         f"# Engine-speed sweep benchmark ({a.case}, {RPM_RANGE[0]:.0f}-{RPM_RANGE[1]:.0f} r/min)",
@@ -108,8 +117,65 @@ def main() -> None:
     lines += ["", "Time-domain validator at the sampled speeds:", "", "| r/min | wall [s] | status |", "|---|---|---|"]
     lines += [f"| {t[0]:.0f} | {t[1]:.1f} | {t[2]} |" for t in td]
     lines += ["", f"Mean time-domain cost per speed: {td_mean:.1f} s.", ""]
+    lines += split_table(splits, a.profile)
     OUT.write_text("\n".join(lines) + "\n")
     print(OUT.read_text())
+
+
+#: the two settings of the cost split: the sweep before issue 16 and the defaults now
+SPLIT_SETTINGS = {
+    "before: Hill at every point, no events": {"stability_method": "hill", "locate_events": False},
+    "after: sampled monodromy, events located": {},
+}
+
+
+def cost_splits(case, profile: str) -> list[dict]:
+    """The cost split of each of :data:`SPLIT_SETTINGS` on the stretch ``profile``."""
+    if profile == "none":
+        return []
+    lo, hi = (float(x) for x in profile.split(":"))
+    out = []
+    for label, kw in SPLIT_SETTINGS.items():
+        split = CostSplit()
+        with split.measure():
+            res = sweep_case(case, lo, hi, SweepOptions(check_points=0, **kw))
+        ds = res.dataset
+        out.append(
+            {
+                "label": label,
+                "points": ds.sizes["point"],
+                "status": str(res.status),
+                "wall": split.wall,
+                "parts": split.split(),
+            }
+        )
+        print(out[-1], flush=True)
+    return out
+
+
+def split_table(splits: list[dict], profile: str) -> list[str]:
+    if not splits:
+        return []
+    names = list(splits[0]["parts"])
+    lines = [
+        f"## Cost per point, {profile} r/min at H = 128 (no check at 2H)",
+        "",
+        "Exclusive timers (`benchmarks/costsplit.py`): a part's time excludes the timed parts called "
+        "inside it; rest = what no timer covers (predictor, step control, tracer, Python).",
+        "",
+        "| settings | points | status | wall [s] | per point [ms] | "
+        + " | ".join(f"{n} [ms/point]" for n in names)
+        + " |",
+        "|---|---|---|---|---|" + "---|" * len(names),
+    ]
+    for s in splits:
+        n = max(s["points"], 1)
+        lines.append(
+            f"| {s['label']} | {s['points']} | {s['status']} | {s['wall']:.1f} | {1e3 * s['wall'] / n:.0f} | "
+            + " | ".join(f"{1e3 * s['parts'][k] / n:.0f} ({100 * s['parts'][k] / s['wall']:.0f} %)" for k in names)
+            + " |"
+        )
+    return lines + [""]
 
 
 if __name__ == "__main__":
