@@ -328,3 +328,14 @@ def test_tight_time_domain_reference():
     assert_bound(bound, moved, "tight reference against the default time domain")
     (bound_hb,) = quoted("docs/harmonic-balance.md", r"the tight reference moves nothing by more than ([\d.]+) %")
     assert bound_hb == bound
+
+
+def test_study_benchmark():
+    rows = {r["run"]: r for r in markdown_table(BENCHMARKS / "study.md", "run")}
+    pool, dask = quoted("docs/studies.md", r"(\d+) s on the process pool\s+and (\d+) s on the dask cluster")
+    assert_rounds_to(pool, float(rows["local process pool"]["wall [s]"]), "study on the process pool")
+    assert_rounds_to(dask, float(rows["dask LocalCluster"]["wall [s]"]), "study on dask")
+    assert (
+        "Local and dask results identical: impact codes on the grid yes, sweep statuses yes"
+        in (BENCHMARKS / "study.md").read_text()
+    )
