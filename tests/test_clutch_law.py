@@ -214,3 +214,16 @@ def test_invalid_clutch_rejected_naming_the_field(change, field):
 
     with pytest.raises(ModelError, match=field.replace("[", r"\[").replace("]", r"\]")):
         ClutchDamper(name="X", **change)
+
+
+def test_smooth_sign_is_tanh_and_its_derivative_over_the_whole_range():
+    from hbtool.model.smooth import smooth_sign
+
+    x = np.concatenate([-np.logspace(-14, 3, 400), [0.0], np.logspace(-14, 3, 400)])
+    for s in (1.0, 1e3, 1e10):
+        value, slope = smooth_sign(x, s)
+        np.testing.assert_allclose(value, np.tanh(s * x), rtol=0, atol=3e-16)  # |tanh| <= 1
+        assert np.all(np.sign(value) == np.sign(x))
+        near = np.abs(s * x) < 300.0  # beyond, sech^2 < 1e-260: compared as "tiny"
+        np.testing.assert_allclose(slope[near], s / np.cosh(s * x[near]) ** 2, rtol=1e-13, atol=0)
+        assert np.all((slope[~near] >= 0) & (slope[~near] < 1e-250 * s))
