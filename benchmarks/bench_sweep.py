@@ -26,17 +26,20 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
-from costsplit import CostSplit  # noqa: E402  (beside this script)
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.provenance import provenance_line  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # costsplit.py, beside this script
+from costsplit import CostSplit  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "sweep.md"
 RPM_RANGE = (1000.0, 4000.0)
