@@ -77,6 +77,19 @@ def main() -> None:
             }
         )
         print(rows[-1], flush=True)
+    before = None
+    if 128 in [r["H"] for r in rows]:  # the whole sweep before issue 16's changes, same run
+        t0 = time.perf_counter()
+        kw = SPLIT_SETTINGS["before: Hill at every point, no events"]
+        res = sweep_case(v.case(clutch, cond), *RPM_RANGE, SweepOptions(**kw), labels={"clutch": clutch})
+        s = sweep_summary(res.dataset)
+        before = {
+            "wall": time.perf_counter() - t0,
+            "points": s["points"],
+            "status": s["status"],
+            "rattle": s["rattle"]["unloaded"],
+        }
+        print(before, flush=True)
     td = []
     for rpm in np.linspace(*RPM_RANGE, a.td_points):
         case = v.case(clutch, cond).at_rpm(float(rpm))
@@ -119,6 +132,22 @@ def main() -> None:
             f"{r['status']} | {r['gaps']} | {100 * r['hmax']:.2f} % | {r['hsame']} | {r['trunc']:.1e} | {bands} | "
             f"{tdg:.0f} | {tdg / r['wall']:.0f}x |"
         )
+    if before is not None:
+        after = next(r for r in rows if r["H"] == 128)
+        lines += [
+            "",
+            "The whole sweep at H = 128 before (Hill's method at every point, no events: the sweep up to "
+            "commit 2a41093) and after (the defaults), in this run:",
+            "",
+            "| settings | points | status | sweep wall [s] | wall per point [s] | unloaded rattle bands |",
+            "|---|---|---|---|---|---|",
+        ]
+        for label, r in (("before: Hill at every point, no events", before), ("after: the defaults", after)):
+            bands = ", ".join(f"{b['rpm_from']:.1f}-{b['rpm_to']:.1f} {b['impact']}" for b in r["rattle"]) or "none"
+            lines.append(
+                f"| {label} | {r['points']} | {r['status']} | {r['wall']:.1f} | "
+                f"{r['wall'] / max(r['points'], 1):.3f} | {bands} |"
+            )
     lines += ["", "Time-domain validator at the sampled speeds:", "", "| r/min | wall [s] | status |", "|---|---|---|"]
     lines += [f"| {t[0]:.0f} | {t[1]:.1f} | {t[2]} |" for t in td]
     lines += ["", f"Mean time-domain cost per speed: {td_mean:.1f} s.", ""]
