@@ -339,3 +339,29 @@ def test_study_benchmark():
         "Local and dask results identical: impact codes on the grid yes, sweep statuses yes"
         in (BENCHMARKS / "study.md").read_text()
     )
+
+
+def test_sampled_monodromy_against_the_monodromy_matrix_on_the_table4_orbits():
+    rows = markdown_table(VALIDATION / "hb_stability.md", "case")
+
+    def largest(cell: str) -> float:
+        return float(re.match(r"([\d.]+)", cell).group(1))
+
+    stable = [r for r in rows if r["monodromy"][0].isdigit() and r["orbit"] == "stable"]
+    assert len(stable) == 4
+    bound_sampled, bound_hill, s_lo, s_hi, h_lo, h_hi = quoted(
+        "docs/theory.md",
+        r"within ([\d.e-]+) of the monodromy matrix's on the four stable cases it integrates,\s+"
+        r"where Hill on 16 harmonics is within ([\d.e-]+); it took ([\d.]+)-([\d.]+) s per orbit, Hill on the\s+"
+        r"two bases \(16 and 32 harmonics\) ([\d.]+)-([\d.]+) s",
+    )
+    assert_bound(bound_sampled, [abs(largest(r["sampled"]) - largest(r["monodromy"])) for r in stable], "sampled")
+    assert_bound(bound_hill, [abs(largest(r["Hill 16"]) - largest(r["monodromy"])) for r in stable], "Hill 16")
+    walls = np.array([[float(x) for x in r["Hill (both) / sampled / monodromy wall [s]"].split("/")] for r in rows])
+    assert (float(s_lo), float(s_hi)) == (walls[:, 1].min(), walls[:, 1].max())
+    assert (float(h_lo), float(h_hi)) == (walls[:, 0].min(), walls[:, 0].max())
+    b = next(r for r in rows if r["case"] == "B-coast")
+    sampled_b, mono_b = quoted(
+        "docs/theory.md", r"On B-coast it is\s+(-[\d.]+) against the monodromy matrix's (-[\d.]+)"
+    )
+    assert float(sampled_b) == -largest(b["sampled"]) and float(mono_b) == -largest(b["monodromy"])
