@@ -365,3 +365,41 @@ def test_sampled_monodromy_against_the_monodromy_matrix_on_the_table4_orbits():
         "docs/theory.md", r"On B-coast it is\s+(-[\d.]+) against the monodromy matrix's (-[\d.]+)"
     )
     assert float(sampled_b) == -largest(b["sampled"]) and float(mono_b) == -largest(b["monodromy"])
+
+
+def test_sweep_benchmark_before_and_after():
+    path = BENCHMARKS / "sweep.md"
+    whole = {r["settings"]: r for r in markdown_table(path, "settings", 0)}
+    split = {r["settings"]: r for r in markdown_table(path, "settings", 1)}
+    before, after = whole["before: Hill at every point, no events"], whole["after: the defaults"]
+    wall_b, points_b, speedup = quoted(
+        "docs/sweeps.md",
+        r"\(Hill at every point, no events\) took ([\d.]+) s for (\d+) points: the new defaults\s+"
+        r"are ([\d.]+)x faster",
+    )
+    assert wall_b == before["sweep wall [s]"] and points_b == before["points"]
+    assert_rounds_to(speedup, float(before["sweep wall [s]"]) / float(after["sweep wall [s]"]), "whole-sweep speed-up")
+    old_band, new_band = quoted("docs/sweeps.md", r"second rattle band from\s+([\d.-]+) to ([\d.-]+) r/min")
+    assert old_band in before["unloaded rattle bands"] and new_band in after["unloaded rattle bands"]
+    sb = split["before: Hill at every point, no events"]
+    sa = split["after: sampled monodromy, events located"]
+    per_b, hill, per_a, sampled, lin, lin_pct, aft, post = quoted(
+        "docs/sweeps.md",
+        r"before (\d+) ms, of which Hill's method (\d+) ms; after (\d+) ms, of which the\s+sampled monodromy (\d+) ms, "
+        r"the corrector's LU factorisations and solves (\d+) ms \((\d+) %\), the\s+AFT (\d+) ms; the post-processing "
+        r"\(metrics and the truncation residual at 2H\) (\d+) ms",
+    )
+
+    def ms(cell: str) -> str:
+        return cell.split()[0]
+
+    assert per_b == sb["per point [ms]"] and hill == ms(sb["stability [ms/point]"])
+    assert per_a == sa["per point [ms]"] and sampled == ms(sa["stability [ms/point]"])
+    assert lin == ms(sa["linear solves [ms/point]"]) and f"({lin_pct} %)" in sa["linear solves [ms/point]"]
+    assert aft == ms(sa["AFT [ms/point]"]) and post == ms(sa["post-processing [ms/point]"])
+    bands = quoted(
+        "docs/sweeps.md",
+        r"B-WOT bands are\s+([\d.-]+) and ([\d.-]+) r/min with events, ([\d.-]+) and ([\d.-]+) without",
+    )
+    assert all(b in after["unloaded rattle bands"] for b in bands[:2])
+    assert all(b in before["unloaded rattle bands"] for b in bands[2:])

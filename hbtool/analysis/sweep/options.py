@@ -69,9 +69,9 @@ class SweepOptions:
         Harmonics of the Hill perturbation basis (``stability_method="hill"``, and Hill's
         check at the check points).
     stability_samples : int, optional
-        Sample intervals of the sampled monodromy at H = ``harmonics`` (default 16H; scaled
-        with H where the sweep escalates): measured on five driveline orbits, the largest
-        multiplier at 16H intervals is within 4e-4 of that at 128H, at 8H within 2.5e-3.
+        Sample intervals of the sampled monodromy at H = ``harmonics`` (default 16H, half the
+        default AFT samples; scaled with H where the sweep escalates). The error of the
+        multipliers falls as 1/N^2 where the laws are smooth and as 1/N at transitions.
     locate_events : bool
         Locate where a mesh grazes a flank (the contact pattern, and with it the impact type,
         changes) by bisection inside each continuation segment, and store both ends of the

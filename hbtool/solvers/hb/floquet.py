@@ -153,8 +153,7 @@ def floquet_of(
     stated with the result by the caller). The sampled monodromy uses all of the solution's
     harmonics (``harmonics`` does not apply) and the problem's N sample intervals, or
     ``samples`` intervals (fewer is cheaper: the error in the multipliers grows as 1/N^2 where
-    the laws are smooth and as 1/N at transitions; on the driveline, 16H intervals keep the
-    largest multiplier within 4e-4 of 128H).
+    the laws are smooth and as 1/N at transitions).
 
     Examples
     --------
