@@ -279,7 +279,7 @@ def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: 
         v1 = f(p1.x, p1.lam)
         if v0 is not None and _changed(v0, v1):
             tests.append((name, lambda x, lam, t, d, f=f: f(x, lam), v0, v1))
-    inserted: list[tuple[float, _Point]] = []
+    inserted: list[tuple[float, _Point, int, float]] = []  # (arc from p0, point, iterations, residual)
     for name, g, g0, g1 in tests:
         special, ends = _bisect(fun, opt, name, g, (p0, g0), (p1, g1), run.n_points - 1, seg, name in run.events)
         run.specials.append(special)
