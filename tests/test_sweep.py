@@ -200,8 +200,28 @@ def test_cli_sweep_json_plot_and_netcdf(tmp_path):
     assert out.stat().st_size > 0 and png.stat().st_size > 0
 
 
+def test_cli_sweep_with_hill_and_without_events(tmp_path):
+    out = tmp_path / "s.nc"
+    args = ("--clutch", "C", "--rpm", "1750:1800", "--harmonics", "32", "--check-points", "0")
+    r = run_cli("sweep", *args, "--stability-method", "hill", "--no-events", "--out", str(out), "--json")
+    assert r.returncode == 0, r.stderr
+    ds = xr.open_dataset(out)
+    assert ds.attrs["stability_method"].startswith("hill")
+    options = json.loads(ds.attrs["options"])
+    assert options["stability_method"] == "hill" and options["locate_events"] is False
+    bad = run_cli("sweep", "--stability-method", "floquet")
+    assert bad.returncode == 2 and "invalid choice: 'floquet'" in bad.stderr  # a usage error
+
+
 @pytest.mark.parametrize(
-    "args", [("--rpm", "0:1000"), ("--rpm", "2000:1000"), ("--rpm", "abc"), ("--harmonics", "0"), ("--clutch", "Z")]
+    "args",
+    [
+        ("--rpm", "0:1000"),
+        ("--rpm", "2000:1000"),
+        ("--rpm", "abc"),
+        ("--harmonics", "0"),
+        ("--clutch", "Z"),
+    ],
 )
 def test_cli_sweep_bad_input(args):
     r = run_cli("sweep", *args)

@@ -46,7 +46,18 @@ def register(sub) -> None:
         help="softplus smoothing of both contact laws relative to b/2 (default 0: exact; smoothing "
         "changes the unloaded pair's impact type near grazing, see docs)",
     )
-    p.add_argument("--no-stability", action="store_true", help="skip Hill's method and bifurcation detection")
+    p.add_argument("--no-stability", action="store_true", help="skip the Floquet multipliers and bifurcation detection")
+    p.add_argument(
+        "--stability-method",
+        choices=("sampled-monodromy", "hill"),
+        default="sampled-monodromy",
+        help="Floquet multipliers at every point: the sampled monodromy (default) or Hill's method",
+    )
+    p.add_argument(
+        "--no-events",
+        action="store_true",
+        help="do not locate the rattle-band edges (grazing) by bisection; edges fall on the points",
+    )
     p.add_argument(
         "--check-points", type=int, default=4, help="points re-solved at 2H to check convergence (default 4)"
     )
@@ -69,6 +80,8 @@ def run(args) -> int:
         friction_rate=args.friction_rate,
         contact_width=args.contact_width,
         stability=not args.no_stability,
+        stability_method=args.stability_method,
+        locate_events=not args.no_events,
         check_points=args.check_points,
         max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),
     )
