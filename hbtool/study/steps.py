@@ -234,7 +234,16 @@ def step_sweeps(study, design, out: Path) -> StepResult:
             else ""
         )
         + f", clutch friction switches at rate scale {opt.friction_rate:g}"
-        + (", Hill stability" if opt.stability else ", no stability")
+        + (
+            (
+                ", stability by the sampled monodromy (Hill's method at the check points)"
+                if opt.stability_method == "sampled-monodromy"
+                else ", stability by Hill's method"
+            )
+            if opt.stability
+            else ", no stability"
+        )
+        + (", rattle-band edges located (grazing events)" if opt.locate_events else "")
         + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
         "started on the HB orbit, at the middle of every rattle band and at "
         f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "

@@ -23,7 +23,7 @@ class Segment:
     Attributes
     ----------
     rpm, stable, max_multiplier, residual, arc, width : ndarray, shape (m,)
-        Engine speed [r/min], Hill stability, largest multiplier modulus, scaled residual,
+        Engine speed [r/min], stability, largest multiplier modulus, scaled residual,
         arc length (scaled), softplus width of the contact laws [m] (0: exact).
     coefficients : ndarray, shape (m, n, 2H+1)
     message : str

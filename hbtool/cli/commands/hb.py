@@ -92,7 +92,7 @@ def _stability_json(sol) -> dict:
     return out
 
 
-#: Perturbation harmonics of the Hill stability of the solution (as the sweeps use).
+#: Perturbation harmonics of the Hill stability of the solution (as the sweeps' check uses).
 STABILITY_HARMONICS = 16
 
 

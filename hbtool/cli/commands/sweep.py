@@ -21,8 +21,9 @@ def register(sub) -> None:
         "sweep",
         help="engine-speed sweep: rattle zones, stability, bifurcations",
         description="Trace the periodic response over engine speed by harmonic balance (AFT, exact contact "
-        "laws) and pseudo-arc-length continuation, with Hill stability and bifurcation detection; report "
-        "where each gear pair rattles. A sweep that stops early, or is interrupted (Ctrl-C), keeps and "
+        "laws) and pseudo-arc-length continuation, with stability (the sampled monodromy, or Hill's method) "
+        "and bifurcation detection; report where each gear pair rattles, its band edges located. A sweep "
+        "that stops early, or is interrupted (Ctrl-C), keeps and "
         "writes every point computed.",
         epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc",
     )
