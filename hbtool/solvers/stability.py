@@ -232,7 +232,7 @@ def hill_floquet(
 
 #: Largest scaled norm of h A before squaring, and the bound on the Taylor remainder
 #: theta^(m+1) / (m+1)! of one interval propagator that fixes the degree m (11 at the largest
-#: norm, 5 at the 0.02 typical of 1024 intervals on the driveline once balanced).
+#: norm, 7 at theta = 0.1).
 TAYLOR_NORM = 0.5
 TAYLOR_TOL = 1e-12
 
@@ -276,8 +276,9 @@ def interval_propagators(a: NDArray, h: float) -> NDArray[np.float64]:
     lowest degree whose remainder bound is below :data:`TAYLOR_TOL`, and s squarings, all
     batched.
 
-    (scipy.linalg.expm accepts stacks too, but its per-matrix Pade with norm estimates costs
-    about 15x this on 4096 12 x 12 matrices, most of them of small norm.)
+    (scipy.linalg.expm accepts stacks too, with a Pade approximant and norm estimates per
+    matrix; here the scaling and degree are chosen once for the whole stack, which keeps it to
+    a few batched products.)
 
     Examples
     --------
