@@ -403,3 +403,21 @@ def test_sweep_benchmark_before_and_after():
     )
     assert all(b in after["unloaded rattle bands"] for b in bands[:2])
     assert all(b in before["unloaded rattle bands"] for b in bands[2:])
+
+
+def test_b_coast_finite_difference_monodromy():
+    rows = {r["method"]: r["multipliers"] for r in markdown_table(VALIDATION / "fd_monodromy.md", "method")}
+    fd = rows["finite differences of the flow"].split(", ")
+    sampled = rows["sampled monodromy, 16384 intervals"].split(", ")
+    (fd_real,) = quoted(
+        "docs/theory.md", r"over one period from the HB state \(`validation/results/fd_monodromy.md`\) give\s+(-[\d.]+)"
+    )
+    assert fd[0].startswith(fd_real + "+0.0000j")
+    stab = next(r for r in markdown_table(VALIDATION / "hb_stability.md", "case") if r["case"] == "B-coast")
+    assert stab["monodromy"].startswith(fd_real.lstrip("-"))  # the integrated monodromy agrees
+    pair_fd, pair_s, at16384 = quoted(
+        "docs/theory.md",
+        r"\(([\d.]+) \+- [\d.]+i against ([\d.]+) \+- [\d.]+i\).*?intervals \((-[\d.]+) at 16384\)",
+    )
+    assert fd[1].startswith("+" + pair_fd) and sampled[1].startswith("+" + pair_s)
+    assert sampled[0].startswith(at16384)
