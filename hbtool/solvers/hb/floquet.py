@@ -55,20 +55,26 @@ def orbit_derivatives(
     >>> np.round(kz, 12).tolist(), cz.tolist()
     ([[1.5, 0.0, 1.5, 0.0]], [[0.0, 0.0, 0.0, 0.0]])
     """
-    sysm = problem.system
-    c = np.zeros((sysm.n_dof, basis.n_coef))
-    k = min(basis.n_coef, coefficients.shape[1])
-    c[:, :k] = coefficients[:, :k]
-    fundamental = omega / problem.subharmonic
-    z = sysm.directions @ c
-    zt = basis.synthesize(z)
-    zdt = basis.synthesize(basis.derivative(z, fundamental))
-    laws = tuple(problem.elements) if problem.elements is not None else sysm.elements
+    laws, zt, zdt = _element_arguments(problem, coefficients, omega, basis)
     out = [e.law(zt[i], zdt[i]) for i, e in enumerate(laws)]
     if not out:
         empty = np.zeros((0, basis.samples))
         return empty, empty
     return np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
+
+def _element_arguments(problem: HBProblem, coefficients: NDArray, omega: float, basis: HarmonicBasis, samples=None):
+    """The element laws and their arguments z, z' sampled along the orbit; ``coefficients``
+    (n, P') of any H' truncated or padded to ``basis``."""
+    sysm = problem.system
+    c = np.zeros((sysm.n_dof, basis.n_coef))
+    k = min(basis.n_coef, coefficients.shape[1])
+    c[:, :k] = coefficients[:, :k]
+    z = sysm.directions @ c
+    zt = basis.synthesize(z, samples)
+    zdt = basis.synthesize(basis.derivative(z, omega / problem.subharmonic), samples)
+    laws = tuple(problem.elements) if problem.elements is not None else sysm.elements
+    return laws, zt, zdt
 
 
 #: A secant over an interval whose argument moves by less than this fraction of the argument's
@@ -105,12 +111,7 @@ def interval_slopes(
     >>> np.round(kz, 2).tolist()
     [[10.0, 2.93, 0.0, 0.0, 0.0, 0.0, 2.93, 10.0]]
     """
-    sysm, basis = problem.system, problem.basis
-    fundamental = omega / problem.subharmonic
-    z = sysm.directions @ coefficients[:, : basis.n_coef]
-    zt = basis.synthesize(z, samples)
-    vt = basis.synthesize(basis.derivative(z, fundamental), samples)
-    laws = tuple(problem.elements) if problem.elements is not None else sysm.elements
+    laws, zt, vt = _element_arguments(problem, coefficients, omega, problem.basis, samples)
     kz = np.zeros((len(laws), zt.shape[1]))
     cz = np.zeros_like(kz)
     for i, e in enumerate(laws):
