@@ -43,6 +43,16 @@ def single_threaded_blas() -> Iterator[bool]:
         yield True
 
 
+def limit_worker_threads() -> None:
+    """In a worker process (one per core): one BLAS thread, through the environment for
+    libraries loaded later and threadpoolctl for a BLAS the worker inherited loaded."""
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
 def available_memory() -> int:
     """Bytes of memory the machine can give this process now (MemAvailable on Linux; else the
     physical memory; a large number when neither is known).

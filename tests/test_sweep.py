@@ -155,6 +155,8 @@ def test_interrupt_keeps_the_points(vehicle):
         (dict(friction_rate=0.0), "friction_rate"),
         (dict(contact_width=-1.0), "contact_width"),
         (dict(bridge_steps=()), "bridge_steps"),
+        (dict(stretches=0), "stretches"),
+        (dict(stretches=2.5), "stretches"),
     ],
 )
 def test_bad_options(kw, match):
@@ -166,6 +168,12 @@ def test_bad_options(kw, match):
 def test_bad_speed_range(vehicle, lo, hi):
     with pytest.raises(ModelError):
         sweep_case(vehicle.case("B", "wot"), lo, hi, FAST)
+
+
+@pytest.mark.parametrize("workers", [0, 1.5, True])
+def test_bad_workers(vehicle, workers):
+    with pytest.raises(ModelError, match="workers"):
+        sweep_case(vehicle.case("B", "wot"), 1000.0, 1100.0, FAST, workers=workers)
 
 
 def run_cli(*args):
@@ -186,6 +194,8 @@ def test_cli_sweep_json_plot_and_netcdf(tmp_path):
         "32",
         "--check-points",
         "0",
+        "--stretches",
+        "2",
         "--json",
         "--out",
         str(out),
@@ -195,6 +205,7 @@ def test_cli_sweep_json_plot_and_netcdf(tmp_path):
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["status"] == "complete" and s["points"] >= 2 and s["failed_attempts"] == 0
+    assert [j["action"] for j in s["stretch_joins"]] == ["same orbit"] and len(s["stretches"]) == 2
     # C-WOT 1750-1800 r/min: no impacts on either pair (table4.md: C-WOT at 1800 r/min, none/none)
     assert s["rattle"] == {"engaged": [], "unloaded": []}
     assert out.stat().st_size > 0 and png.stat().st_size > 0
@@ -221,6 +232,8 @@ def test_cli_sweep_with_hill_and_without_events(tmp_path):
         ("--rpm", "abc"),
         ("--harmonics", "0"),
         ("--clutch", "Z"),
+        ("--stretches", "0"),
+        ("--workers", "0"),
     ],
 )
 def test_cli_sweep_bad_input(args):
@@ -585,3 +598,104 @@ def test_sweep_stability_by_sampled_monodromy_is_checked_against_hill(short_swee
         # largest multiplier to the accuracy of Hill's short basis (8 harmonics here)
         assert c["stability_same"]
         assert abs(c["max_multiplier"] - c["hill_max_multiplier"]) < 5e-3
+
+
+# ---------------------------------------------------------------------- stretches
+
+
+def test_stretches_give_the_same_points_on_one_process_or_two(vehicle):
+    """The stretches, not the workers, decide the points: serial and concurrent tracing of
+    the same three stretches are identical, the cuts are joined without a repeated speed, and
+    the progress relayed from the workers covers the range."""
+    case = vehicle.case("B", "wot")
+    opt = SweepOptions(harmonics=32, check_points=0, stretches=3)
+    serial = sweep_case(case, 1800.0, 1950.0, opt, workers=1).dataset
+    seen: list[float] = []
+    pool = sweep_case(case, 1800.0, 1950.0, opt, workers=2, progress=seen.append).dataset
+    assert serial.attrs["status"] == pool.attrs["status"] == "complete"
+    np.testing.assert_array_equal(serial["rpm"].values, pool["rpm"].values)
+    np.testing.assert_array_equal(serial["pp_disp"].values, pool["pp_disp"].values)
+    rpm = serial["rpm"].values
+    assert np.all(np.diff(rpm) > 0) and rpm[0] == 1800.0 and abs(rpm[-1] - 1950.0) < 1e-9
+    for cut in (1850.0, 1900.0):
+        assert np.sum(np.isclose(rpm, cut, rtol=0, atol=1e-6)) == 1
+    joins = json.loads(serial.attrs["stretch_joins"])
+    assert [j["action"] for j in joins] == ["same orbit", "same orbit"]
+    assert all(j["distance"] < 1e-4 for j in joins)
+    assert [s["points"] for s in json.loads(serial.attrs["stretches"])] and seen
+    assert abs(max(seen) - 1950.0) < 1e-6 and min(seen) >= 1800.0
+
+
+def test_a_split_sweep_equals_the_serial_one_across_a_rattle_onset(vehicle, onset_sweeps):
+    """B-WOT 1150-1260 r/min at H = 128 cut at 1205 r/min, inside the unloaded pair's rattle
+    band (the second stretch cold-starts on rattling orbits), on two processes: the same
+    located onset and the same P-P deflections as the one-stretch sweep."""
+    coarse = onset_sweeps[0]
+    opt = SweepOptions(check_points=0, stability=False, stretches=2)
+    split = sweep_case(vehicle.case("B", "wot"), 1150.0, 1260.0, opt, workers=2).dataset
+    assert split.attrs["status"] == "complete"
+    assert [j["action"] for j in json.loads(split.attrs["stretch_joins"])] == ["same orbit"]
+    ((lo, hi),) = _unloaded_edges(split)
+    ((lo1, hi1),) = _unloaded_edges(coarse)
+    assert abs(lo - lo1) < 0.01 and abs(hi - hi1) < 0.01
+    inside = (coarse["rpm"].values >= 1150.0) & (coarse["rpm"].values <= 1250.0)
+    for m in range(split.sizes["mesh"]):
+        ref = coarse["pp_disp"].values[inside, m]
+        at = np.interp(coarse["rpm"].values[inside], split["rpm"].values, split["pp_disp"].values[:, m])
+        # both are points of one branch; between the split sweep's points the interpolation
+        # error of the P-P curve is what remains (the band's P-P changes by 10x in 60 r/min)
+        assert np.max(np.abs(at / ref - 1.0)) < 0.02
+
+
+def _stretch(span, rpm, coef, status="complete"):
+    from hbtool.analysis.sweep.stretches import StretchTrace
+    from hbtool.analysis.sweep.trace import Segment, Trace
+    from hbtool.status import Status
+
+    tr = Trace()
+    if len(rpm):
+        n = len(rpm)
+        tr.add(Segment.of(rpm, coef, [True] * n, [0.5] * n, [0.0] * n, np.arange(n, dtype=float), 0.0, "test"))
+    return StretchTrace(span, tr, Status(status), status, 1.0)
+
+
+def test_join_drops_the_repeated_cut_point_or_traces_again_from_the_earlier_stretch():
+    from hbtool.analysis.sweep.stretches import join_stretches
+
+    one = np.ones((5, 3))
+    other = 1.3 * one
+    calls = []
+
+    def retrace(span, start):
+        calls.append((span, start.rpm, start.coefficients.copy()))
+        return _stretch(span, [span[0], span[1]], np.stack([start.coefficients, start.coefficients]))
+
+    # same orbit at the cut: one point there
+    j = join_stretches(
+        [_stretch((1, 2), [1.0, 1.5, 2.0], np.stack([one] * 3)), _stretch((2, 3), [2.0, 3.0], np.stack([one] * 2))],
+        retrace,
+    )
+    assert j.trace.concatenated()["rpm"].tolist() == [1.0, 1.5, 2.0, 3.0] and not calls
+    assert j.joins[0]["action"] == "same orbit" and j.status == "complete"
+    # another response at the cut (coexisting): traced again from the earlier stretch's end
+    j = join_stretches(
+        [_stretch((1, 2), [1.0, 2.0], np.stack([one] * 2)), _stretch((2, 3), [2.0, 3.0], np.stack([other] * 2))],
+        retrace,
+    )
+    assert j.joins[0]["action"] == "traced again" and abs(j.joins[0]["distance"] - 0.3 / 1.3) < 1e-12
+    assert calls[-1][0] == (2, 3) and calls[-1][1] == 2.0 and np.array_equal(calls[-1][2], one)
+    assert np.array_equal(j.trace.concatenated()["coefficients"][-1], one)
+    # the later stretch found no start: traced from the earlier one's end as well
+    first = _stretch((1, 2), [1.0, 2.0], np.stack([one] * 2))
+    j = join_stretches([first, _stretch((2, 3), [], None, "failed")], retrace)
+    assert j.joins[0]["action"] == "traced again" and j.status == "complete" and len(calls) == 2
+    # the earlier stretch stopped before the cut: nothing to join, the sweep is partial there
+    j = join_stretches(
+        [
+            _stretch((1, 2), [1.0, 1.4], np.stack([one] * 2), "partial"),
+            _stretch((2, 3), [2.0, 3.0], np.stack([one] * 2)),
+        ],
+        retrace,
+    )
+    assert j.joins[0]["action"] == "not joined" and j.status == "partial" and "1-2 r/min" in j.message
+    assert j.trace.concatenated()["rpm"].tolist() == [1.0, 1.4, 2.0, 3.0] and len(calls) == 2

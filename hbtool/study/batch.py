@@ -30,7 +30,7 @@ import xarray as xr
 from hbtool import __version__
 from hbtool.exceptions import ModelError
 from hbtool.provenance import source_hash
-from hbtool.runtime import single_threaded_blas
+from hbtool.runtime import limit_worker_threads, single_threaded_blas
 from hbtool.status import Status
 
 
@@ -151,16 +151,6 @@ class TaskResult:
         return self.error if not self.ok else ("read from the cache" if self.cached else "computed")
 
 
-def _limit_threads() -> None:
-    # one BLAS thread per worker process (as many workers as cores): the variables for
-    # libraries loaded later, threadpoolctl for the BLAS a forked worker inherited loaded
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(limits=1, user_api="blas")
-
-
 def execute(func: Callable[..., xr.Dataset], kwargs: dict) -> tuple[xr.Dataset | None, str, float]:
     """Run one task, catching every exception (failures are data). Returns (dataset, error, seconds).
 
@@ -277,7 +267,7 @@ def run_batch(
             for t in todo:
                 finish(t, execute(t.func, t.kwargs))
         else:
-            with ProcessPoolExecutor(max_workers=min(n, len(todo)), initializer=_limit_threads) as pool:
+            with ProcessPoolExecutor(max_workers=min(n, len(todo)), initializer=limit_worker_threads) as pool:
                 futs = {pool.submit(execute, t.func, t.kwargs): t for t in todo}
                 try:
                     for fut in as_completed(futs):

@@ -88,6 +88,8 @@ class SweepRun:
     message: str
     t0: float
     labels: dict | None = None
+    stretches: list | None = None  # per stretch: span, status, seconds, points
+    joins: list | None = None  # per cut between stretches: rpm, orbit distance, action
 
 
 def point_metrics(system, coefficients, omega: float, samples: int) -> dict[str, Any]:
@@ -429,6 +431,8 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         "points_stored": "converged points only (failed attempts: failed_attempts)",
         "failed_attempts": json.dumps(trace.failed, default=float),
         "law_switches": json.dumps(trace.law_switches, default=float),
+        "stretches": json.dumps(run.stretches or [], default=float),
+        "stretch_joins": json.dumps(run.joins or [], default=float),
         "h_checks": checks,
         **_h_check_attrs(checks),
         "options": {k: v for k, v in asdict(opt).items() if k != "continuation"},

@@ -77,6 +77,11 @@ class SweepOptions:
         changes) by bisection inside each continuation segment, and store both ends of the
         located bracket as points, so that the rattle-band edges do not depend on the step
         (:func:`hbtool.solvers.hb.events.contact_events`).
+    stretches : int
+        Stretches of equal speed span the range is cut into, each traced from its own start
+        point and joined where they meet (:mod:`hbtool.analysis.sweep.stretches`), so that
+        :func:`sweep_case` can trace them on several processes (``workers``); the points
+        depend on the stretches, not on the workers. 1: one trace over the whole range.
     bridge_steps : tuple of float
         Speed offsets [r/min] tried in turn when a continuation segment stops early.
     max_segments : int
@@ -124,6 +129,7 @@ class SweepOptions:
     stability_harmonics: int = 16
     stability_samples: int | None = None
     locate_events: bool = True
+    stretches: int = 1
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
     max_segments: int = 200
     check_points: int = 4
@@ -174,6 +180,7 @@ class SweepOptions:
             )
         ):
             raise ModelError(f"bridge_steps must be a tuple of positive speeds [r/min], got {steps!r}")
+        integer("stretches", 1)
         integer("max_segments", 1)
         integer("check_points", 0)
         integer("spot_checks", 0)

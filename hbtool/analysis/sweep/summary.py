@@ -145,6 +145,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "rattle": rattle_bands(ds),
         "unstable": unstable_bands(ds),
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
+        "stretches": _json_attr(ds.attrs.get("stretches", "[]")),
+        "stretch_joins": _json_attr(ds.attrs.get("stretch_joins", "[]")),
         "harmonics": int(ds.attrs.get("harmonics", 0)),
         # every H the points used (more than one after an escalation to 2H)
         "harmonics_used": sorted({int(v) for v in ds["harmonics"].values}) if "harmonics" in ds else [],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
@@ -60,6 +62,22 @@ def register(sub) -> None:
         help="do not locate the rattle-band edges (grazing) by bisection; edges fall on the points",
     )
     p.add_argument(
+        "--stretches",
+        type=int,
+        default=1,
+        metavar="K",
+        help="cut the range into K stretches of equal span, each traced from its own start point and "
+        "joined where they meet (default 1)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="W",
+        help="processes tracing the stretches at once (default: the cores, at most K); the points depend on "
+        "--stretches only",
+    )
+    p.add_argument(
         "--check-points", type=int, default=4, help="points re-solved at 2H to check convergence (default 4)"
     )
     p.add_argument("--out", metavar="FILE.nc", help="write the sweep as NetCDF")
@@ -83,14 +101,16 @@ def run(args) -> int:
         stability=not args.no_stability,
         stability_method=args.stability_method,
         locate_events=not args.no_events,
+        stretches=args.stretches,
         check_points=args.check_points,
         max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),
     )
+    workers = min(os.cpu_count() or 1, opt.stretches) if args.workers is None else args.workers
     vehicle = load_vehicle_from_args(args)
     case = vehicle.case(args.clutch, args.condition, lo)
     update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition}", args.no_progress)
     try:
-        res = sweep_case(case, lo, hi, opt, progress=update, labels={"clutch": args.clutch})
+        res = sweep_case(case, lo, hi, opt, progress=update, labels={"clutch": args.clutch}, workers=workers)
     finally:
         close()
     ds = res.dataset
