@@ -13,11 +13,16 @@ Measured in one run on this machine:
 * the cost per point split into its parts (AFT, linear solves, stability, post-processing,
   rest; exclusive timers, ``costsplit.py``) on the stretch ``--profile`` (default 1150:1450
   r/min, impacting from 1198 r/min) at H = 128, before (Hill's method at every point, no
-  events: the sweep up to commit 2a41093) and after (the defaults), with no check at 2H.
+  events: the sweep up to commit 2a41093) and after (the defaults), with no check at 2H;
+* the same sweep at H = 128 cut into ``--stretches`` stretches traced on 2 processes;
+* the cost split of the coast stretch ``--coast-profile`` (default C-coast 1000-1600 r/min,
+  where H = 128 is too few near 1000 r/min) with the restart policies before the escalation
+  in place (cold starts and a 200-period time-domain run) and after.
 
 Writes ``benchmarks/results/sweep.md``. Usage:
 ``.venv/bin/python benchmarks/bench_sweep.py [--case B-wot] [--td-points 4] [--harmonics 32,64,128]
-[--profile 1150:1450]`` (``--profile none`` skips that part).
+[--profile 1150:1450] [--stretches 8] [--coast-profile C-coast:1000:1600]`` (``none`` or 0 skips a
+part).
 """
 
 from __future__ import annotations
@@ -52,6 +57,12 @@ def main() -> None:
     ap.add_argument("--td-points", type=int, default=4)
     ap.add_argument("--harmonics", default="32,64,128")
     ap.add_argument("--profile", default="1150:1450", help="LO:HI [r/min] of the cost split, or 'none'")
+    ap.add_argument("--stretches", type=int, default=8, help="stretches of the split sweep on 2 processes (0: none)")
+    ap.add_argument(
+        "--coast-profile",
+        default="C-coast:1000:1600",
+        help="CASE:LO:HI of the cost split before/after the escalation in place, or 'none'",
+    )
     a = ap.parse_args()
     clutch, cond = a.case.split("-")
     v = load_vehicle()
@@ -90,6 +101,26 @@ def main() -> None:
             "rattle": s["rattle"]["unloaded"],
         }
         print(before, flush=True)
+    split_run = None
+    if a.stretches > 0 and 128 in [r["H"] for r in rows]:  # the same sweep as stretches on both cores
+        t0 = time.perf_counter()
+        res = sweep_case(
+            v.case(clutch, cond),
+            *RPM_RANGE,
+            SweepOptions(stretches=a.stretches),
+            labels={"clutch": clutch},
+            workers=2,
+        )
+        s = sweep_summary(res.dataset)
+        split_run = {
+            "wall": time.perf_counter() - t0,
+            "points": s["points"],
+            "status": s["status"],
+            "rattle": s["rattle"]["unloaded"],
+            "stretches": s["stretches"],
+            "joins": s["stretch_joins"],
+        }
+        print(split_run, flush=True)
     td = []
     for rpm in np.linspace(*RPM_RANGE, a.td_points):
         case = v.case(clutch, cond).at_rpm(float(rpm))
@@ -99,6 +130,7 @@ def main() -> None:
         print(td[-1], flush=True)
     td_mean = float(np.mean([t[1] for t in td]))
     splits = cost_splits(v.case(clutch, cond), a.profile)
+    coast = coast_splits(v, a.coast_profile)
     load.append(os.getloadavg()[0])
     options = {
         "case": a.case,
@@ -106,6 +138,8 @@ def main() -> None:
         "harmonics": [r["H"] for r in rows],
         "td_points": a.td_points,
         "profile": a.profile,
+        "stretches": a.stretches,
+        "coast_profile": a.coast_profile,
     }
     lines = [
         f"# Engine-speed sweep benchmark ({a.case}, {RPM_RANGE[0]:.0f}-{RPM_RANGE[1]:.0f} r/min)",
@@ -148,10 +182,47 @@ def main() -> None:
                 f"| {label} | {r['points']} | {r['status']} | {r['wall']:.1f} | "
                 f"{r['wall'] / max(r['points'], 1):.3f} | {bands} |"
             )
+    if split_run is not None:
+        serial = next(r for r in rows if r["H"] == 128)
+        lines += [
+            "",
+            f"The same sweep at H = 128 cut into {a.stretches} stretches traced on 2 processes "
+            "(`SweepOptions(stretches=...)`, `sweep_case(..., workers=2)`; post-processing on the same 2 processes), "
+            "beside the one-stretch sweep above, in this run:",
+            "",
+            "| sweep | points | status | sweep wall [s] | speed-up | unloaded rattle bands |",
+            "|---|---|---|---|---|---|",
+        ]
+        for label, r in (("1 stretch, 1 process", serial), (f"{a.stretches} stretches, 2 processes", split_run)):
+            bands = ", ".join(f"{b['rpm_from']:.1f}-{b['rpm_to']:.1f} {b['impact']}" for b in r["rattle"]) or "none"
+            lines.append(
+                f"| {label} | {r['points']} | {r['status']} | {r['wall']:.1f} | "
+                f"{serial['wall'] / r['wall']:.2f}x | {bands} |"
+            )
+        lines += [
+            "",
+            "Stretches of the split sweep (each with its own start, traced on one of the 2 processes):",
+            "",
+            "| r/min | status | points | wall [s] | join at its start |",
+            "|---|---|---|---|---|",
+        ]
+        joins = [None] + split_run["joins"]
+        for st, j in zip(split_run["stretches"], joins):
+            jt = "" if j is None else f"{j['action']} (distance {j['distance']:.1e})"
+            lines.append(
+                f"| {st['rpm_from']:.0f}-{st['rpm_to']:.0f} | {st['status']} | {st['points']} | "
+                f"{st['seconds']:.1f} | {jt} |"
+            )
     lines += ["", "Time-domain validator at the sampled speeds:", "", "| r/min | wall [s] | status |", "|---|---|---|"]
     lines += [f"| {t[0]:.0f} | {t[1]:.1f} | {t[2]} |" for t in td]
     lines += ["", f"Mean time-domain cost per speed: {td_mean:.1f} s.", ""]
     lines += split_table(splits, a.profile)
+    lines += split_table(
+        coast,
+        a.coast_profile,
+        "the escalation to 2H before (the cold restart: cold starts, then a 200-period time-domain run) and "
+        "after (the stop re-solved at 2H in place, `escalate_in_place`), defaults otherwise",
+    )
     OUT.write_text("\n".join(lines) + "\n")
     print(OUT.read_text())
 
@@ -187,13 +258,57 @@ def cost_splits(case, profile: str) -> list[dict]:
     return out
 
 
-def split_table(splits: list[dict], profile: str) -> list[str]:
+#: the restart policies before the escalation in place (the coast cost split's "before")
+def _without_escalation_in_place():
+    from hbtool.analysis.sweep import tracer
+
+    return tuple(p for p in tracer.RESTART_POLICIES if p is not tracer.escalate_in_place)
+
+
+def coast_splits(v, profile: str) -> list[dict]:
+    """Cost split of a coast stretch with the restart policies before and after the escalation
+    in place."""
+    if profile == "none":
+        return []
+    from hbtool.analysis.sweep import tracer
+
+    name, lo, hi = profile.split(":")
+    clutch, cond = name.split("-")
+    out = []
+    saved = tracer.RESTART_POLICIES
+    for label, policies in (
+        ("before: cold restart (time domain) at 2H", _without_escalation_in_place()),
+        ("after: escalation in place", saved),
+    ):
+        tracer.RESTART_POLICIES = policies
+        try:
+            split = CostSplit()
+            with split.measure():
+                res = sweep_case(v.case(clutch, cond), float(lo), float(hi), SweepOptions(check_points=0))
+        finally:
+            tracer.RESTART_POLICIES = saved
+        ds = res.dataset
+        out.append(
+            {
+                "label": label,
+                "points": ds.sizes["point"],
+                "status": str(res.status),
+                "wall": split.wall,
+                "parts": split.split(),
+            }
+        )
+        print(out[-1], flush=True)
+    return out
+
+
+def split_table(splits: list[dict], profile: str, what: str = "") -> list[str]:
     if not splits:
         return []
     names = list(splits[0]["parts"])
     lines = [
         f"## Cost per point, {profile} r/min at H = 128 (no check at 2H)",
         "",
+        *([what[0].upper() + what[1:] + ".", ""] if what else []),
         "Exclusive timers (`benchmarks/costsplit.py`): a part's time excludes the timed parts called "
         "inside it; rest = what no timer covers (predictor, step control, tracer, Python).",
         "",

@@ -378,7 +378,7 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     runs there; every point says its H and its metrics are those of a direct 2H solve."""
     from dataclasses import replace
 
-    from hbtool.analysis.sweep import dataset, run, tracer
+    from hbtool.analysis.sweep import dataset, stretches, tracer
 
     real = tracer.solve_periodic
 
@@ -388,7 +388,7 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
             return replace(sol, status="failed", message="H = 16 made to fail")
         return sol
 
-    for module in (run, tracer, dataset):  # every place a sweep solves directly
+    for module in (stretches, tracer, dataset):  # every place a sweep solves directly
         monkeypatch.setattr(module, "solve_periodic", fails_at_16)
     monkeypatch.setattr(tracer, "LONG_WARMUP_PERIODS", 40)
     opt = SweepOptions(harmonics=16, stability=False, check_points=1)
@@ -405,6 +405,47 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
     met = orbit_mesh_metrics(sysw, sol.coefficients, m.firing_omega)
     for j, k in enumerate(("engaged", "unloaded")):
         assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
+
+
+def test_where_no_bridge_converges_the_stop_is_escalated_to_2h_in_place_and_back(vehicle, monkeypatch):
+    """A segment stops at 1720 r/min and no bridge converges at H: the stop is re-solved at 2H
+    from its own orbit and traced on at 2H, without a gap, for ESCALATED_SPAN r/min; there the
+    sweep returns to H."""
+    from dataclasses import replace
+
+    from hbtool.analysis.sweep import tracer
+
+    real_cont, real_solve = tracer.continue_periodic, tracer.solve_periodic
+    calls = []
+
+    def stops_at_1720_once(param, x0, lam_start, lam_end, *args, **kw):
+        calls.append((lam_start, lam_end))
+        if len(calls) == 1:
+            br = real_cont(param, x0, lam_start, 1720.0, *args, **kw)
+            return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
+        return real_cont(param, x0, lam_start, lam_end, *args, **kw)
+
+    def bridges_fail(system, omega, **kw):
+        sol = real_solve(system, omega, **kw)
+        if "initial_omega" in kw:  # a bridge
+            return replace(sol, status="failed", message="bridge made to fail")
+        return sol
+
+    monkeypatch.setattr(tracer, "continue_periodic", stops_at_1720_once)
+    monkeypatch.setattr(tracer, "solve_periodic", bridges_fail)
+    opt = SweepOptions(harmonics=16, stability=False, check_points=0)
+    res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1760.0, opt)
+    assert res.success, res.message
+    ds = res.dataset
+    rpm, hs = ds["rpm"].values, ds["harmonics"].values
+    assert np.all(np.diff(rpm) > 0) and json.loads(ds.attrs["gaps_rpm"]) == []
+    back = 1720.0 + tracer.ESCALATED_SPAN
+    assert calls[1] == (pytest.approx(1720.0), pytest.approx(back))  # the span at 2H
+    assert np.all(hs[rpm <= 1720.0 + 1e-9] == 16)
+    assert np.all(hs[(rpm > 1720.0 + 1e-9) & (rpm <= back + 1e-9)] == 32)
+    assert np.all(hs[rpm > back + 1e-9] == 16) and rpm[-1] == pytest.approx(1760.0)
+    switches = [(round(s["rpm"], 6), s["to"]) for s in json.loads(ds.attrs["law_switches"])]
+    assert switches == [(1720.0, "H = 32"), (back, "H = 16")]
 
 
 def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypatch):
@@ -604,17 +645,20 @@ def test_sweep_stability_by_sampled_monodromy_is_checked_against_hill(short_swee
 
 
 def test_stretches_give_the_same_points_on_one_process_or_two(vehicle):
-    """The stretches, not the workers, decide the points: serial and concurrent tracing of
-    the same three stretches are identical, the cuts are joined without a repeated speed, and
-    the progress relayed from the workers covers the range."""
+    """The stretches, not the workers, decide the points: serial and concurrent tracing (and
+    post-processing) of the same three stretches are identical, the cuts are joined without a
+    repeated speed, and the progress relayed from the workers covers the range."""
     case = vehicle.case("B", "wot")
-    opt = SweepOptions(harmonics=32, check_points=0, stretches=3)
+    opt = SweepOptions(harmonics=32, check_points=2, stretches=3)
     serial = sweep_case(case, 1800.0, 1950.0, opt, workers=1).dataset
     seen: list[float] = []
     pool = sweep_case(case, 1800.0, 1950.0, opt, workers=2, progress=seen.append).dataset
     assert serial.attrs["status"] == pool.attrs["status"] == "complete"
     np.testing.assert_array_equal(serial["rpm"].values, pool["rpm"].values)
-    np.testing.assert_array_equal(serial["pp_disp"].values, pool["pp_disp"].values)
+    # the post-processing on the pool too: the same metrics, truncation residuals and checks at 2H
+    for name in ("pp_disp", "pp_accel", "truncation_residual", "max_multiplier"):
+        np.testing.assert_array_equal(serial[name].values, pool[name].values)
+    assert serial.attrs["h_checks"] == pool.attrs["h_checks"] and len(json.loads(pool.attrs["h_checks"])) == 2
     rpm = serial["rpm"].values
     assert np.all(np.diff(rpm) > 0) and rpm[0] == 1800.0 and abs(rpm[-1] - 1950.0) < 1e-9
     for cut in (1850.0, 1900.0):
@@ -699,3 +743,16 @@ def test_join_drops_the_repeated_cut_point_or_traces_again_from_the_earlier_stre
     )
     assert j.joins[0]["action"] == "not joined" and j.status == "partial" and "1-2 r/min" in j.message
     assert j.trace.concatenated()["rpm"].tolist() == [1.0, 1.4, 2.0, 3.0] and len(calls) == 2
+
+
+def test_a_grazing_crossed_by_a_long_step_is_still_located(vehicle):
+    """C-coast 1750-2500 r/min: the non-impacting branch is traced in long steps, one of them
+    (about 70 r/min) across the unloaded pair's rattle onset near 2433 r/min. The bisection
+    steps from the bracket end along its own tangent, so the onset is located to 0.01 r/min
+    and both bracket ends are points (with the tangent of the step's start extrapolated to
+    the middle of the bracket the corrector failed and the edge stayed 70 r/min wide)."""
+    ds = sweep_case(vehicle.case("C", "coast"), 1750.0, 2500.0, SweepOptions(check_points=0)).dataset
+    ((lo, hi),) = _unloaded_edges(ds)
+    assert hi - lo < 0.01 and 2400.0 < lo < 2470.0
+    kinds = [str(k) for k in ds["special_kind"].values]
+    assert "graze:unloaded_mesh:leaves-upper" in kinds

@@ -88,6 +88,7 @@ class SweepRun:
     message: str
     t0: float
     labels: dict | None = None
+    workers: int = 1  # processes of the post-processing
     stretches: list | None = None  # per stretch: span, status, seconds, points
     joins: list | None = None  # per cut between stretches: rpm, orbit distance, action
 
@@ -103,42 +104,85 @@ def point_metrics(system, coefficients, omega: float, samples: int) -> dict[str,
 class _Systems:
     """The sweep's system per (contact width [m], H), and its 2H problem, built once."""
 
-    def __init__(self, run: SweepRun) -> None:
-        self.run, self.cache = run, {}
+    def __init__(self, model: DrivelineModel, opt: SweepOptions) -> None:
+        self.model, self.opt, self.cache = model, opt, {}
 
     def at(self, width: float, harmonics: int) -> tuple[Any, HBProblem]:
         key = (float(width), int(harmonics))
         if key not in self.cache:
-            sw = sweep_system(self.run.model, self.run.opt, key[0])
-            p2 = HBProblem(sw, harmonics=2 * key[1], samples=2 * samples_at(self.run.opt, key[1]))
+            sw = sweep_system(self.model, self.opt, key[0])
+            p2 = HBProblem(sw, harmonics=2 * key[1], samples=2 * samples_at(self.opt, key[1]))
             self.cache[key] = (sw, p2)
         return self.cache[key]
 
 
+def point_outputs(model: DrivelineModel, opt: SweepOptions, factor: float, points: list[tuple]) -> list[tuple]:
+    """(metrics, truncation residual) of sweep points given as (width, H, rpm, coefficients);
+    a pure function of its arguments, so that chunks of points can go to worker processes."""
+    systems, out = _Systems(model, opt), []
+    for width, h, rpm, coef in points:
+        sw, problem2 = systems.at(width, h)
+        om = factor * rpm
+        out.append((point_metrics(sw, coef, om, samples_at(opt, h)), truncation_residual(problem2, coef, om)))
+    return out
+
+
+class _Mapper:
+    """``map(func, argument tuples)`` serially, or on a process pool of ``workers``."""
+
+    def __init__(self, workers: int) -> None:
+        self.workers, self.pool = int(workers), None
+
+    def __enter__(self) -> _Mapper:
+        if self.workers > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            from hbtool.runtime import limit_worker_threads
+
+            self.pool = ProcessPoolExecutor(max_workers=self.workers, initializer=limit_worker_threads)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(cancel_futures=True)
+
+    def map(self, func, args: list[tuple]) -> list:
+        if self.pool is None or len(args) <= 1:
+            return [func(*a) for a in args]
+        return [f.result() for f in [self.pool.submit(func, *a) for a in args]]
+
+
 def finish(run: SweepRun) -> SweepResult:
-    """Metrics of every point, the check in H, the spot checks, and the dataset."""
+    """Metrics of every point, the check in H, the spot checks, and the dataset (on
+    ``run.workers`` processes: the same numbers on one or several)."""
     opt, pts = run.opt, run.trace.concatenated()
-    systems = _Systems(run)
     status, message = run.status, run.message
     mets, trunc = [], []
     n_pts = int(pts["rpm"].size) if pts else 0
-    try:
-        for i in range(n_pts):
-            sw, problem2 = systems.at(pts["width"][i], pts["harmonics"][i])
-            ci = pts["coefficients"][i][:, : 2 * pts["harmonics"][i] + 1]
-            om = run.factor * pts["rpm"][i]
-            mets.append(point_metrics(sw, ci, om, samples_at(opt, pts["harmonics"][i])))
-            trunc.append(truncation_residual(problem2, ci, om))
-    except KeyboardInterrupt:
-        status = Status.INTERRUPTED
-        pts = {k: v[: len(mets)] for k, v in pts.items()}
-    interrupted = status == Status.INTERRUPTED
-    n_pts = len(mets)
-    checks = check_in_h(run, pts, mets, systems) if (n_pts and opt.check_points and not interrupted) else []
-    spots = spot_checks(run, pts, mets) if (n_pts and opt.spot_checks and not interrupted) else []
+    points = [
+        (float(pts["width"][i]), int(h), float(pts["rpm"][i]), pts["coefficients"][i][:, : 2 * int(h) + 1])
+        for i, h in enumerate(pts["harmonics"][:n_pts] if pts else [])
+    ]
+    with _Mapper(run.workers) as mapper:
+        try:
+            chunks = [points[i : i + POINT_CHUNK] for i in range(0, n_pts, POINT_CHUNK)]
+            for part in mapper.map(point_outputs, [(run.model, opt, run.factor, c) for c in chunks]):
+                mets += [m for m, _ in part]
+                trunc += [t for _, t in part]
+        except KeyboardInterrupt:
+            status = Status.INTERRUPTED
+            pts = {k: v[: len(mets)] for k, v in pts.items()}
+        interrupted = status == Status.INTERRUPTED
+        n_pts = len(mets)
+        checks = check_in_h(run, pts, mets, mapper) if (n_pts and opt.check_points and not interrupted) else []
+        spots = spot_checks(run, pts, mets, mapper) if (n_pts and opt.spot_checks and not interrupted) else []
     ds = sweep_dataset(run, pts, mets, np.asarray(trunc, float), checks, status, message)
     ds = with_spot_checks(ds, spots)
     return SweepResult(ds, status, message, time.perf_counter() - run.t0)
+
+
+#: Points per post-processing task (a few seconds of work each).
+POINT_CHUNK = 64
 
 
 class _Point:
@@ -150,59 +194,67 @@ class _Point:
         self.coefficients = coefficients
 
 
-def check_in_h(run: SweepRun, pts: dict, mets: list, systems: _Systems) -> list[dict[str, Any]]:
+def check_in_h(run: SweepRun, pts: dict, mets: list, mapper: _Mapper | None = None) -> list[dict[str, Any]]:
     """Re-solve ``check_points`` points spread over the sweep at twice their H (the generic
     level loop with the point as its first level); compare P-P deflections and impact types,
     and the sweep's stability verdict with Hill's method (the check of the sampled monodromy)."""
     opt = run.opt
     n_pts = len(mets)
     idx = np.unique(np.linspace(0, n_pts - 1, min(opt.check_points, n_pts)).round().astype(int))
-    out = []
-    for i in idx:
-        h = int(pts["harmonics"][i])
-        h2, n2 = 2 * h, 2 * samples_at(opt, h)
-        om = run.factor * pts["rpm"][i]
-        sysw = systems.at(pts["width"][i], h)[0]
-
-        def solve(hh: int, prev, sysw=sysw, om=om, n2=n2):
-            return solve_periodic(
-                sysw, om, harmonics=hh, samples=n2, initial=prev.coefficients, tol=opt.continuation.newton_tol
-            )
-
-        def outputs(res, sysw=sysw, om=om, n2=n2, i=i):
-            return mets[i] if isinstance(res, _Point) else point_metrics(sysw, res.coefficients, om, n2)
-
-        study = converge_levels(
-            (h, h2),
-            solve,
-            outputs,
-            lambda new, old: (False, math.nan),
-            first=_Point(pts["coefficients"][i][:, : 2 * h + 1]),
-            roles=("level", "check"),
+    args = [
+        (
+            run.model,
+            opt,
+            run.factor,
+            float(pts["width"][i]),
+            int(pts["harmonics"][i]),
+            float(pts["rpm"][i]),
+            pts["coefficients"][i][:, : 2 * int(pts["harmonics"][i]) + 1],
+            mets[i],
+            bool(pts["stable"][i]),
+            float(pts["max_multiplier"][i]),
         )
-        top = study.levels[-1]
-        rec: dict[str, Any] = {"rpm": float(pts["rpm"][i]), "harmonics": h2, "converged": top.success}
-        if top.success:
-            for k in MESHES:
-                _, ch = output_changes(
-                    {"pp_disp": top.outputs[k]["pp_disp"]}, {"pp_disp": mets[i][k]["pp_disp"]}, math.inf
-                )
-                rec[f"{k}_pp_disp_change"] = ch
-                rec[f"{k}_impact_same"] = mets[i][k]["impact"] == top.outputs[k]["impact"]
-        if opt.stability:
-            rec.update(_hill_check(sysw, pts, i, h, samples_at(opt, h), om, opt.stability_harmonics))
-        out.append(rec)
-    return out
+        for i in idx
+    ]
+    return (mapper or _Mapper(1)).map(check_point_in_h, args)
 
 
-def _hill_check(system, pts: dict, i: int, h: int, samples: int, omega: float, hill_harmonics: int) -> dict[str, Any]:
+def check_point_in_h(model, opt: SweepOptions, factor: float, width, h, rpm, coef, met, stable, max_mu) -> dict:
+    """The check in H of one sweep point (see :func:`check_in_h`)."""
+    h2, n2 = 2 * h, 2 * samples_at(opt, h)
+    om = factor * rpm
+    sysw = _Systems(model, opt).at(width, h)[0]
+
+    def solve(hh: int, prev):
+        tol = opt.continuation.newton_tol
+        return solve_periodic(sysw, om, harmonics=hh, samples=n2, initial=prev.coefficients, tol=tol)
+
+    def outputs(res):
+        return met if isinstance(res, _Point) else point_metrics(sysw, res.coefficients, om, n2)
+
+    study = converge_levels(
+        (h, h2), solve, outputs, lambda new, old: (False, math.nan), first=_Point(coef), roles=("level", "check")
+    )
+    top = study.levels[-1]
+    rec: dict[str, Any] = {"rpm": float(rpm), "harmonics": h2, "converged": top.success}
+    if top.success:
+        for k in MESHES:
+            _, ch = output_changes({"pp_disp": top.outputs[k]["pp_disp"]}, {"pp_disp": met[k]["pp_disp"]}, math.inf)
+            rec[f"{k}_pp_disp_change"] = ch
+            rec[f"{k}_impact_same"] = met[k]["impact"] == top.outputs[k]["impact"]
+    if opt.stability:
+        rec.update(_hill_check(sysw, coef, stable, max_mu, h, samples_at(opt, h), om, opt.stability_harmonics))
+    return rec
+
+
+def _hill_check(system, coef, stable: bool, max_mu: float, h: int, samples: int, omega: float, hill_harmonics: int):
     """Hill's method at a sweep point beside the point's own multiplier."""
     problem = HBProblem(system, harmonics=h, samples=samples)
-    hill = floquet_of(problem, pts["coefficients"][i][:, : 2 * h + 1], omega, hill_harmonics, "hill")
+    hill = floquet_of(problem, coef, omega, hill_harmonics, "hill")
     return {
-        "max_multiplier": float(pts["max_multiplier"][i]),
+        "max_multiplier": float(max_mu),
         "hill_max_multiplier": hill.max_multiplier,
-        "stability_same": bool(hill.stable) == bool(pts["stable"][i]),
+        "stability_same": bool(hill.stable) == bool(stable),
     }
 
 
@@ -226,32 +278,37 @@ def _impact_codes(mets: list) -> np.ndarray:
     )
 
 
-def spot_checks(run: SweepRun, pts: dict, mets: list) -> list[dict[str, Any]]:
+def spot_checks(run: SweepRun, pts: dict, mets: list, mapper: _Mapper | None = None) -> list[dict[str, Any]]:
     """Short time-domain runs on the paper's laws from the HB orbits of a few points."""
-    opt, impact, out = run.opt, _impact_codes(mets), []
+    impact = _impact_codes(mets)
     rpm, coef = pts["rpm"], pts["coefficients"]
-    for i in spot_indices(rpm, impact, opt.spot_checks):
-        t0 = time.perf_counter()
-        chk = orbit_check(run.model.system, coef[i], run.factor * rpm[i], periods=opt.spot_check_periods)
-        td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
-        td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
-        hb_codes = [int(impact[i, j]) for j in range(len(MESHES))]
-        out.append(
-            {
-                "rpm": float(rpm[i]),
-                "point": int(i),
-                "agree": chk.agree,
-                "drift": chk.drift,
-                "impact_agree": td_codes == hb_codes,
-                "hb_impact": hb_codes,
-                "td_impact": td_codes,
-                "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
-                "problems": "; ".join(chk.problems),
-                "periods": opt.spot_check_periods,
-                "wall_time_s": time.perf_counter() - t0,
-            }
-        )
-    return out
+    args = [
+        (run.model.system, coef[i], run.factor * float(rpm[i]), run.opt.spot_check_periods, int(i), float(rpm[i]))
+        + ([int(c) for c in impact[i]],)
+        for i in spot_indices(rpm, impact, run.opt.spot_checks)
+    ]
+    return (mapper or _Mapper(1)).map(spot_check, args)
+
+
+def spot_check(system, coef, omega: float, periods: int, i: int, rpm: float, hb_codes: list[int]) -> dict[str, Any]:
+    """One time-domain spot check (see :func:`spot_checks`)."""
+    t0 = time.perf_counter()
+    chk = orbit_check(system, coef, omega, periods=periods)
+    td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
+    td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
+    return {
+        "rpm": rpm,
+        "point": i,
+        "agree": chk.agree,
+        "drift": chk.drift,
+        "impact_agree": td_codes == hb_codes,
+        "hb_impact": hb_codes,
+        "td_impact": td_codes,
+        "td_pp_disp": [float(td[k].get("pp_disp", math.nan)) for k in MESHES],
+        "problems": "; ".join(chk.problems),
+        "periods": periods,
+        "wall_time_s": time.perf_counter() - t0,
+    }
 
 
 def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:

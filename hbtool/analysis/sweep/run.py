@@ -94,6 +94,7 @@ def sweep_case(
             joined.message,
             t0,
             labels,
+            int(workers),
             joined.stretches,
             joined.joins,
         )

@@ -11,8 +11,10 @@ passes:
 2. :func:`to_impact_law` -- the exact law stopped where a pair clearly rattles: go on from
    there on the smoothed impact law;
 3. :func:`bridge` -- direct warm solves a few r/min further (``bridge_steps``);
-4. :func:`cold_restart` -- a cold start further on, then a long time-domain warm-up at H and
-   2H (``escalate_harmonics``: the sweep then runs at the H that converged).
+4. :func:`escalate_in_place` -- the stop re-solved at 2H from its own orbit, and traced on at
+   2H (``escalate_harmonics``, once);
+5. :func:`cold_restart` -- a cold start further on, then a long time-domain warm-up at H and
+   2H (the sweep then runs at the H that converged).
 
 After a bridge that landed on the end of the range, :func:`back_trace` traces back towards the
 point where the segment stopped, so that the gap is covered.
@@ -39,6 +41,9 @@ from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.guess import warmup_guess
 from hbtool.solvers.hb.solve import HBSolution, solve_periodic
 from hbtool.status import Status
+
+#: Speed span [r/min] traced at 2H after an escalation in place before H is tried again.
+ESCALATED_SPAN = 25.0
 
 
 @dataclass(frozen=True)
@@ -126,6 +131,7 @@ class Tracer:
         self.tol = opt.continuation.newton_tol  # direct solves to the corrector's tolerance
         self.progress = progress
         self.trace = Trace()
+        self.until: float | None = None  # after an escalation in place: where to try H again
 
     # ------------------------------------------------------------------ state
     def start(self, rpm0: float, coefficients: np.ndarray, harmonics: int) -> None:
@@ -193,11 +199,30 @@ class Tracer:
             # grazing point fails like the exact continuation there
             return i > 0 and not impacting(law.problem, x, IMPACT_LAW_CLEARANCE)
 
-        br = self.continuation(self.rpm_end, stopped_impacting if self.on_smooth else None)
+        target = self.rpm_end if self.until is None else self.clipped(self.until)
+        br = self.continuation(target, stopped_impacting if self.on_smooth else None)
         if br.lam.size:
             label = "exact law" if law.width == 0 else f"contact law smoothed over {law.width:.2g} m"
             self.trace.add_branch(br, law.width, f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({label}): {br.message}")
         return br
+
+    def back_to_harmonics(self, br: HBBranch) -> None:
+        """At the end of an escalated span: back to the options' H by a direct solve from the
+        truncated orbit, else another :data:`ESCALATED_SPAN` at 2H."""
+        rpm, coef = float(br.lam[-1]), br.coefficients[-1]
+        h0, h2 = int(self.opt.harmonics), self.h
+        smooth = self.on_smooth
+        self.set_harmonics(h0)
+        law = self.smooth if (smooth and self.smooth is not None) else self.exact
+        s = self.solve(law.system, rpm, f"back to H = {h0}", initial=coef[:, : 2 * h0 + 1])
+        if s.success:
+            self.trace.law_switches.append({"rpm": rpm, "to": f"H = {h0}", "width_m": law.width})
+            self.rpm, self.coef, self.law, self.until = rpm, s.coefficients, law, None
+            return
+        self.set_harmonics(h2)
+        self.law = self.smooth if (smooth and self.smooth is not None) else self.exact
+        self.rpm, self.coef = rpm, coef
+        self.until = rpm + self.direction * ESCALATED_SPAN
 
     def stop_of(self, br: HBBranch) -> Stop:
         """The farthest point the segment reached (the cursor when it has none)."""
@@ -223,7 +248,10 @@ class Tracer:
                 last = self.trace.last_rpm
                 return Status.INTERRUPTED, f"interrupted at {last:.1f} r/min" if last is not None else "interrupted"
             if br.success:
-                return Status.COMPLETE, "reached the end of the range"
+                if self.until is None or self.clipped(self.until) == self.rpm_end:
+                    return Status.COMPLETE, "reached the end of the range"
+                self.back_to_harmonics(br)
+                continue
             if self.left() <= 0:
                 return self.out_of_time()
             stop = self.stop_of(br)
@@ -281,6 +309,31 @@ def bridge(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     return None
 
 
+def escalate_in_place(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """Neither bridge converged at H: re-solve the stop at 2H from its own orbit (zero-padded)
+    and trace on at 2H from there, without a gap (``escalate_harmonics``, once). Where H is too
+    few for the orbit ahead (the double-sided rattle of the coast cases near 1000 r/min: H =
+    128 spans 4.3 kHz there) this replaces the cold start and the long time-domain warm-up of
+    :func:`cold_restart` by a warm Newton solve at 2H."""
+    hs = escalation(t.opt, t.h)
+    if len(hs) < 2:
+        return None
+    h2 = hs[1]
+    exact2, smooth2 = t.laws.at(h2)
+    law2 = smooth2 if (t.on_smooth and smooth2 is not None) else exact2
+    p2 = 2 * h2 + 1
+    coef = np.pad(stop.coefficients, ((0, 0), (0, p2 - stop.coefficients.shape[-1])))
+    h_before = t.h
+    t.set_harmonics(h2)
+    s = t.solve(law2.system, stop.rpm, f"re-solve at H = {h2}", initial=coef)
+    if not s.success:
+        t.set_harmonics(h_before)
+        return None
+    t.trace.law_switches.append({"rpm": stop.rpm, "to": f"H = {h2}", "width_m": law2.width})
+    t.until = stop.rpm + t.direction * ESCALATED_SPAN
+    return Restart(stop.rpm, s.coefficients, law2, residual=s.residual)
+
+
 def cold_restart(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     """A cold start (homotopy, time-domain fallback, guard) the largest bridge step further on;
     failing that, let the time domain settle first (the double-sided rattle of the coast cases
@@ -304,6 +357,7 @@ RESTART_POLICIES: tuple[Callable[[Tracer, HBBranch, Stop], Restart | None], ...]
     back_to_exact_law,
     to_impact_law,
     bridge,
+    escalate_in_place,
     cold_restart,
 )
 

@@ -283,7 +283,7 @@ def _detect(fun: Residual, opt: ContinuationOptions, run: _Run, p0: _Point, p1: 
     for name, g, g0, g1 in tests:
         special, ends = _bisect(fun, opt, name, g, (p0, g0), (p1, g1), run.n_points - 1, seg, name in run.events)
         run.specials.append(special)
-        if name in run.events and special.located:
+        if name in run.events:  # also a bracket not narrowed to locate_tol: its ends are on the branch
             inserted += ends
     last, stop = p0, False
     for _, q, it, nr in sorted(inserted, key=lambda e: e[0]):
@@ -325,10 +325,23 @@ def _bisect(fun, opt: ContinuationOptions, name: str, g, start, end, index: int,
     for _ in range(60):
         if done():
             break
-        m = 0.5 * (a + b)
-        xm, lm, itm, nrm, ok, _ = corrector(
-            fun, p0.x + m * p0.t[:n], p0.lam + m * p0.t[n], p0.t, opt.param_weight, opt.newton_tol, opt.newton_max_iter
-        )
+        # a continuation step from the bracket end a along its own tangent (half the bracket,
+        # else a quarter): after a long step, p0's tangent extrapolated to the middle of a
+        # narrowed bracket, or the chord, can be too far off the branch for the corrector
+        for frac in (0.5, 0.25):
+            m = a + frac * (b - a)
+            ta = pa[0].t
+            xm, lm, itm, nrm, ok, _ = corrector(
+                fun,
+                xa + (m - a) * ta[:n],
+                la + (m - a) * ta[n],
+                ta,
+                opt.param_weight,
+                opt.newton_tol,
+                opt.newton_max_iter,
+            )
+            if ok:
+                break
         if not ok:
             return special(False)
         _, jx, jl = fun(xm, lm)
