@@ -421,3 +421,55 @@ def test_b_coast_finite_difference_monodromy():
     )
     assert fd[1].startswith("+" + pair_fd) and sampled[1].startswith("+" + pair_s)
     assert sampled[0].startswith(at16384)
+
+
+def test_sweep_benchmark_stretches_and_escalation_in_place():
+    path = BENCHMARKS / "sweep.md"
+    sweeps = {r["sweep"]: r for r in markdown_table(path, "sweep")}
+    serial, split = sweeps["1 stretch, 1 process"], sweeps["8 stretches, 2 processes"]
+    wall, points, speedup = quoted(
+        "docs/sweeps.md",
+        r"cut into 8 stretches on 2 processes, the same B-WOT sweep takes\s+([\d.]+) s \((\d+) points, the same "
+        r"rattle bands to 0.1 r/min\), ([\d.]+)x the one-stretch sweep",
+    )
+    assert wall == split["sweep wall [s]"] and points == split["points"] and f"{speedup}x" == split["speed-up"]
+    assert split["status"] == serial["status"] == "complete"
+
+    def edges(cell: str) -> list[float]:
+        return [float(x) for band in cell.split(", ") for x in band.split()[0].split("-")]
+
+    assert np.allclose(edges(split["unloaded rattle bands"]), edges(serial["unloaded rattle bands"]), atol=0.1)
+    stretch = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}["1000-1375"]
+    s_wall, s_points = quoted(
+        "docs/sweeps.md",
+        r"the stretch 1000-1375 r/min, with the rattle onset\s+near 1198 r/min.*?alone takes "
+        r"([\d.]+) s\s+and (\d+) points",
+    )
+    assert s_wall == stretch["wall [s]"] and s_points == stretch["points"]
+    coast = {r["settings"]: r for r in markdown_table(path, "settings", 2)}
+    before, after = coast["before: cold restart (time domain) at 2H"], coast["after: escalation in place"]
+    td = "time domain (start guard, warm-ups) [ms/point]"
+    pct, wall_b, td_b, wall_a, pts_a, td_a, aft_a, aft_b = quoted(
+        "docs/sweeps.md",
+        r"200-period time-domain run, made (\d+) % of\s+the time: ([\d.]+) s in all, (\d+) ms per point in the time "
+        r"domain\. With the stop re-solved at\s+2H in place the same stretch takes ([\d.]+) s \((\d+) points, "
+        r"complete\), of which (\d+) ms per\s+point in the time domain.*?\(AFT (\d+) ms instead of (\d+)\)",
+    )
+    assert f"{td_b} ({pct} %)" == before[td] and wall_b == before["wall [s]"]
+    assert wall_a == after["wall [s]"] and pts_a == after["points"] and after["status"] == "complete"
+    assert td_a == after[td].split()[0]
+    assert aft_a == after["AFT [ms/point]"].split()[0] and aft_b == before["AFT [ms/point]"].split()[0]
+    hb_b, hb_a, hb_speedup = quoted(
+        "docs/harmonic-balance.md", r"C-coast\s+1000-1600 r/min ([\d.]+) s -> ([\d.]+) s\);.*?\(B-WOT ([\d.]+)x on 2\)"
+    )
+    assert hb_b == wall_b and hb_a == wall_a and f"{hb_speedup}x" == split["speed-up"]
+    per, lu, aft, stab, post = quoted(
+        "docs/harmonic-balance.md",
+        r"at H = 128, (\d+) ms: the dense LU\s+factorisations and solves of the bordered corrector (\d+) ms, the AFT "
+        r"(\d+) ms, the stability \(the\s+sampled monodromy\) (\d+) ms, the metrics and truncation residual (\d+) ms",
+    )
+    splits = {r["settings"]: r for r in markdown_table(path, "settings", 1)}
+    profile = splits["after: sampled monodromy, events located"]
+    assert per == profile["per point [ms]"]
+    for text, col in ((lu, "linear solves"), (aft, "AFT"), (stab, "stability"), (post, "post-processing")):
+        assert text == profile[f"{col} [ms/point]"].split()[0], col

@@ -28,13 +28,19 @@ Method (what every result states in its attributes):
   to 2H satisfies the 2H equations to this scaled residual. At ``check_points`` points
   spread over the sweep the solution is re-solved at 2H and its P-P deflections and impact
   types compared (``h_check_*`` attributes).
-- **Stability.** Hill's method on a perturbation basis of ``stability_harmonics``
-  harmonics at the same N samples (the orbit's full derivatives, a truncated perturbation).
+- **Escalation.** Where no bridge converges at H, the stop is re-solved at 2H from its own
+  orbit and traced 25 r/min at 2H, then back to H; the cold restart (with a long time-domain
+  warm-up) is the last resort.
+- **Stability.** The monodromy matrix of the linearisation sampled along the orbit at every
+  point (``stability_method``), Hill's method on ``stability_harmonics`` harmonics as the
+  check at the check points.
+- **Stretches.** ``stretches`` cuts the range into stretches traced from their own starts,
+  on ``workers`` processes, joined where they meet on one orbit (traced again where not).
 
 Modules: ``options`` (:class:`SweepOptions`), ``laws`` (exact and impact laws), ``trace``
 (points by segment), ``tracer`` (continuation segments and the restart policies),
-``dataset`` (post-processing into xarray), ``summary`` (bands, JSON), ``run``
-(:func:`sweep_case`).
+``stretches`` (the range as stretches, serial or concurrent, and their join), ``dataset``
+(post-processing into xarray), ``summary`` (bands, JSON), ``run`` (:func:`sweep_case`).
 """
 
 from hbtool.analysis.sweep.dataset import SweepResult, sweep_dataset
