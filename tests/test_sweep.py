@@ -756,3 +756,35 @@ def test_a_grazing_crossed_by_a_long_step_is_still_located(vehicle):
     assert hi - lo < 0.01 and 2400.0 < lo < 2470.0
     kinds = [str(k) for k in ds["special_kind"].values]
     assert "graze:unloaded_mesh:leaves-upper" in kinds
+
+
+def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) during a sweep traced as
+    two stretches on two processes: exit 130, status interrupted, and the points both
+    stretches traced are written."""
+    import os
+    import signal
+    import time
+
+    out = tmp_path / "int.nc"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "hbtool", "sweep", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1450",
+         "--stretches", "2", "--workers", "2", "--check-points", "0", "--out", str(out), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    time.sleep(14.0)  # the starts take ~5 s, each stretch ~20 s
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=300)
+    assert p.returncode == 130, stderr
+    s = json.loads(stdout)
+    assert s["status"] == "interrupted" and "Traceback" not in stderr
+    # every stretch came back from its worker (none "interrupted before it returned"), and all
+    # that they traced is in the file (a stretch still in its start has no points yet)
+    assert [st["status"] for st in s["stretches"]] == ["interrupted", "interrupted"]
+    assert sum(st["points"] for st in s["stretches"]) == s["points"] > 0
+    with xr.open_dataset(out) as ds:
+        assert ds.sizes["point"] == s["points"]

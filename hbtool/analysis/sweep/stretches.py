@@ -15,6 +15,7 @@ stretch whose cold start found nothing is traced from the earlier one's end the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import queue
 import time
@@ -253,6 +254,7 @@ def join_stretches(
     """Append traced stretches in order; ``retrace(span, start)`` traces a stretch again from
     the previous one's last point where the two disagree at their cut (see the module)."""
     out = Joined()
+    interrupted = any(p.status == Status.INTERRUPTED for p in parts)
     prev: StretchTrace | None = None
     for part in parts:
         if prev is not None:
@@ -260,7 +262,7 @@ def join_stretches(
             end, first = _last_point(prev.trace), _first_point(part.trace)
             rec: dict[str, Any] = {"rpm": cut, "distance": math.nan, "action": "not joined"}
             ended = prev.status == Status.COMPLETE and end is not None and _at(end[0], cut)
-            ended = ended and part.status != Status.INTERRUPTED  # Ctrl-C: no new tracing
+            ended = ended and not interrupted  # after Ctrl-C: no new tracing
             if ended:
                 same = first is not None and _at(first[0], cut)
                 if same:
@@ -283,7 +285,8 @@ def join_stretches(
                 "points": int(part.trace.n_points),
             }
         )
-        if part.status != Status.COMPLETE and (out.status == Status.COMPLETE or part.status == Status.INTERRUPTED):
+        first_interrupt = part.status == Status.INTERRUPTED and out.status != Status.INTERRUPTED
+        if part.status != Status.COMPLETE and (out.status == Status.COMPLETE or first_interrupt):
             out.status = part.status
             out.message = f"{part.message} (stretch {part.span[0]:.0f}-{part.span[1]:.0f} r/min)"
         prev = part
@@ -312,7 +315,15 @@ class _Covered:
 
 
 def _report(q, k: int) -> Callable[[float], None]:
-    return lambda rpm: q.put((k, float(rpm)))
+    def put(rpm: float) -> None:
+        # a progress report that fails (the queue's manager process gone) must not cost the
+        # stretch its points
+        try:
+            q.put((k, float(rpm)))
+        except Exception:  # noqa: BLE001
+            pass
+
+    return put
 
 
 def _trace_task(case, span, opt, deadline, initial, k, q) -> StretchTrace:
@@ -361,8 +372,11 @@ def _run_pool(case, spans, opt, deadline, inits, workers: int, covered: _Covered
     collected."""
     import multiprocessing
 
-    with multiprocessing.Manager() as manager, ProcessPoolExecutor(max_workers=workers) as pool:
-        q = manager.Queue() if covered.progress is not None else None
+    with contextlib.ExitStack() as stack:
+        q = None
+        if covered.progress is not None:
+            q = stack.enter_context(multiprocessing.Manager()).Queue()
+        pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
         futs: dict[Future, int] = {
             pool.submit(_trace_task, case, s, opt, deadline, inits[k], k, q): k for k, s in enumerate(spans)
         }
@@ -375,7 +389,7 @@ def _run_pool(case, spans, opt, deadline, inits, workers: int, covered: _Covered
                 for f in finished:
                     done[futs[f]] = f.result()
         except KeyboardInterrupt:
-            for f in pending:
+            for f in (f for f in futs if futs[f] not in done):
                 try:
                     done[futs[f]] = f.result(timeout=60)
                 except Exception:  # noqa: BLE001 - a stretch that did not come back is reported as such
