@@ -234,70 +234,59 @@ SPLIT_SETTINGS = {
 }
 
 
+def measured(label: str, run) -> dict:
+    """``run()`` (a sweep) under the exclusive timers: its points, status, wall and parts."""
+    split = CostSplit()
+    with split.measure():
+        res = run()
+    out = {
+        "label": label,
+        "points": res.dataset.sizes["point"],
+        "status": str(res.status),
+        "wall": split.wall,
+        "parts": split.split(),
+    }
+    print(out, flush=True)
+    return out
+
+
 def cost_splits(case, profile: str) -> list[dict]:
     """The cost split of each of :data:`SPLIT_SETTINGS` on the stretch ``profile``."""
     if profile == "none":
         return []
     lo, hi = (float(x) for x in profile.split(":"))
-    out = []
-    for label, kw in SPLIT_SETTINGS.items():
-        split = CostSplit()
-        with split.measure():
-            res = sweep_case(case, lo, hi, SweepOptions(check_points=0, **kw))
-        ds = res.dataset
-        out.append(
-            {
-                "label": label,
-                "points": ds.sizes["point"],
-                "status": str(res.status),
-                "wall": split.wall,
-                "parts": split.split(),
-            }
-        )
-        print(out[-1], flush=True)
-    return out
-
-
-#: the restart policies before the escalation in place (the coast cost split's "before")
-def _without_escalation_in_place():
-    from hbtool.analysis.sweep import tracer
-
-    return tuple(p for p in tracer.RESTART_POLICIES if p is not tracer.escalate_in_place)
+    return [
+        measured(label, lambda kw=kw: sweep_case(case, lo, hi, SweepOptions(check_points=0, **kw)))
+        for label, kw in SPLIT_SETTINGS.items()
+    ]
 
 
 def coast_splits(v, profile: str) -> list[dict]:
-    """Cost split of a coast stretch with the restart policies before and after the escalation
-    in place."""
+    """Cost split of a coast stretch with the restart policies before the escalation in place
+    (without :func:`~hbtool.analysis.sweep.tracer.escalate_in_place`) and after."""
     if profile == "none":
         return []
     from hbtool.analysis.sweep import tracer
 
     name, lo, hi = profile.split(":")
     clutch, cond = name.split("-")
-    out = []
     saved = tracer.RESTART_POLICIES
+    before = tuple(p for p in saved if p is not tracer.escalate_in_place)
+    out = []
     for label, policies in (
-        ("before: cold restart (time domain) at 2H", _without_escalation_in_place()),
+        ("before: cold restart (time domain) at 2H", before),
         ("after: escalation in place", saved),
     ):
         tracer.RESTART_POLICIES = policies
         try:
-            split = CostSplit()
-            with split.measure():
-                res = sweep_case(v.case(clutch, cond), float(lo), float(hi), SweepOptions(check_points=0))
+            out.append(
+                measured(
+                    label,
+                    lambda: sweep_case(v.case(clutch, cond), float(lo), float(hi), SweepOptions(check_points=0)),
+                )
+            )
         finally:
             tracer.RESTART_POLICIES = saved
-        ds = res.dataset
-        out.append(
-            {
-                "label": label,
-                "points": ds.sizes["point"],
-                "status": str(res.status),
-                "wall": split.wall,
-                "parts": split.split(),
-            }
-        )
-        print(out[-1], flush=True)
     return out
 
 

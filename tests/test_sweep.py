@@ -407,6 +407,21 @@ def test_sweep_escalates_to_2h_where_no_start_converges_at_h(vehicle, monkeypatc
         assert ds["pp_disp"].values[i, j] == pytest.approx(met[k]["pp_disp"], rel=1e-4)
 
 
+def _stopping_once(real, at: float, calls: list):
+    """``continue_periodic`` whose first segment is made to stop early at ``at`` r/min; every
+    call's (start, end) speeds are appended to ``calls``."""
+    from dataclasses import replace
+
+    def continuation(param, x0, lam_start, lam_end, *args, **kw):
+        calls.append((lam_start, lam_end))
+        if len(calls) == 1:
+            br = real(param, x0, lam_start, at, *args, **kw)
+            return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
+        return real(param, x0, lam_start, lam_end, *args, **kw)
+
+    return continuation
+
+
 def test_where_no_bridge_converges_the_stop_is_escalated_to_2h_in_place_and_back(vehicle, monkeypatch):
     """A segment stops at 1720 r/min and no bridge converges at H: the stop is re-solved at 2H
     from its own orbit and traced on at 2H, without a gap, for ESCALATED_SPAN r/min; there the
@@ -415,15 +430,8 @@ def test_where_no_bridge_converges_the_stop_is_escalated_to_2h_in_place_and_back
 
     from hbtool.analysis.sweep import tracer
 
-    real_cont, real_solve = tracer.continue_periodic, tracer.solve_periodic
+    real_solve = tracer.solve_periodic
     calls = []
-
-    def stops_at_1720_once(param, x0, lam_start, lam_end, *args, **kw):
-        calls.append((lam_start, lam_end))
-        if len(calls) == 1:
-            br = real_cont(param, x0, lam_start, 1720.0, *args, **kw)
-            return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
-        return real_cont(param, x0, lam_start, lam_end, *args, **kw)
 
     def bridges_fail(system, omega, **kw):
         sol = real_solve(system, omega, **kw)
@@ -431,7 +439,7 @@ def test_where_no_bridge_converges_the_stop_is_escalated_to_2h_in_place_and_back
             return replace(sol, status="failed", message="bridge made to fail")
         return sol
 
-    monkeypatch.setattr(tracer, "continue_periodic", stops_at_1720_once)
+    monkeypatch.setattr(tracer, "continue_periodic", _stopping_once(tracer.continue_periodic, 1720.0, calls))
     monkeypatch.setattr(tracer, "solve_periodic", bridges_fail)
     opt = SweepOptions(harmonics=16, stability=False, check_points=0)
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1760.0, opt)
@@ -452,21 +460,11 @@ def test_bridge_onto_the_range_end_is_traced_back_over_the_gap(vehicle, monkeypa
     """A segment that stops early and a bridge that lands on the end of the range: the sweep
     traces back from the end to where the segment stopped, so no gap and no repeated point
     remain."""
-    from dataclasses import replace
 
     from hbtool.analysis.sweep import tracer
 
-    real = tracer.continue_periodic
     calls = []
-
-    def stops_at_1730_once(param, x0, lam_start, lam_end, *args, **kw):
-        calls.append((lam_start, lam_end))
-        if len(calls) == 1:
-            br = real(param, x0, lam_start, 1730.0, *args, **kw)
-            return replace(br, result=replace(br.result, status="step_too_small", message="made to stop"))
-        return real(param, x0, lam_start, lam_end, *args, **kw)
-
-    monkeypatch.setattr(tracer, "continue_periodic", stops_at_1730_once)
+    monkeypatch.setattr(tracer, "continue_periodic", _stopping_once(tracer.continue_periodic, 1730.0, calls))
     opt = SweepOptions(harmonics=16, stability=False, check_points=0, bridge_steps=(50.0,))
     res = sweep_case(vehicle.case("B", "wot"), 1700.0, 1750.0, opt)
     assert res.success, res.message

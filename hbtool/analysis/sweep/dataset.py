@@ -165,7 +165,9 @@ def finish(run: SweepRun) -> SweepResult:
     ]
     with _Mapper(run.workers) as mapper:
         try:
-            chunks = [points[i : i + POINT_CHUNK] for i in range(0, n_pts, POINT_CHUNK)]
+            # one chunk on one process: the systems and 2H problems are then built once
+            size = POINT_CHUNK if run.workers > 1 else max(n_pts, 1)
+            chunks = [points[i : i + size] for i in range(0, n_pts, size)]
             for part in mapper.map(point_outputs, [(run.model, opt, run.factor, c) for c in chunks]):
                 mets += [m for m, _ in part]
                 trunc += [t for _, t in part]
