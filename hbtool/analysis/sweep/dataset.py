@@ -490,6 +490,8 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         "points_stored": "converged points only (failed attempts: failed_attempts)",
         "failed_attempts": json.dumps(trace.failed, default=float),
         "law_switches": json.dumps(trace.law_switches, default=float),
+        "harmonics_choice": _harmonics_text(opt),
+        "harmonics_checks": json.dumps(trace.harmonics_checks, default=float),
         "stretches": json.dumps(run.stretches or [], default=float),
         "stretch_joins": json.dumps(run.joins or [], default=float),
         "h_checks": checks,
@@ -513,6 +515,18 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         attrs=attrs,
     )
     return stamp(ds, opt)
+
+
+def _harmonics_text(opt: SweepOptions) -> str:
+    if not opt.adapts_harmonics:
+        return f"H = {opt.harmonics} throughout (2H only where no solve converged at H: law_switches)"
+    ladder = ", ".join(str(h) for h in opt.harmonics_ladder())
+    outs = ", ".join(opt.harmonics_outputs)
+    return (
+        f"chosen per stretch of {opt.harmonics_span:g} r/min among H = {ladder}: the lowest whose {outs} "
+        f"and impact types agree with the next level's within {opt.harmonics_rtol:g} (harmonics_checks); "
+        "other outputs are at that H"
+    )
 
 
 def _stability_text(opt: SweepOptions) -> str:

@@ -12,6 +12,7 @@ from hbtool.analysis.sweep.options import IMPACT_LAW_CLEARANCE, SweepOptions
 from hbtool.eom.driveline import DrivelineModel
 from hbtool.eom.elements import Backlash, smoothed_contacts
 from hbtool.solvers.hb.continuation import FrequencyParameter
+from hbtool.solvers.hb.events import contact_events
 from hbtool.solvers.hb.laws import rate_scaled
 from hbtool.solvers.hb.residual import HBProblem
 
@@ -117,6 +118,13 @@ def impacting(problem: HBProblem, x: np.ndarray, clearance: float) -> bool:
         if (hi > g and lo < g - c) or (lo < -g and hi > -g + c):
             return True
     return False
+
+
+def contact_pattern(problem: HBProblem, x: np.ndarray) -> tuple[bool, ...]:
+    """Signs of the grazing test functions (:func:`hbtool.solvers.hb.events.contact_events`)
+    of the retained unknowns ``x`` (physical units): which flanks every pair reaches and
+    leaves. The impact type of a pair can change only where this changes."""
+    return tuple(g(x, 0.0) >= 0 for g in contact_events(problem).values())
 
 
 def sweep_law_width(model: DrivelineModel, options: SweepOptions, coefficients: np.ndarray) -> float:

@@ -17,6 +17,10 @@ from hbtool.solvers.hb.floquet import FLOQUET_METHODS
 IMPACT_LAW_CLEARANCE = 0.05
 
 
+#: The mesh metrics :attr:`SweepOptions.harmonics_outputs` may compare between levels of H.
+HARMONICS_OUTPUTS = ("pp_disp", "pp_accel", "min_disp", "max_disp")
+
+
 #: Time-domain warm-up [periods] of the last-resort cold start of a bridge.
 LONG_WARMUP_PERIODS = 200
 
@@ -98,6 +102,25 @@ class SweepOptions:
     max_wall_time : float
         Budget [s] of the whole sweep (cold start and tracing; the post-processing of the
         points is not cut): beyond it the sweep ends "partial" with every point traced.
+    harmonics_min : int, optional
+        Choose H per stretch (None: H = ``harmonics`` throughout). The sweep then checks, at
+        its start and every ``harmonics_span`` r/min, whether H/2 gives the
+        ``harmonics_outputs`` of both pairs within ``harmonics_rtol`` of H and the same impact
+        types (a direct solve at H/2 from the truncated orbit), and goes down while it does,
+        not below ``harmonics_min``; where it does not, whether 2H changes them by more than
+        that, and goes up while it does, not beyond ``harmonics``. A segment that stops below
+        ``harmonics`` goes on at 2H before any bridge. Every check is listed in the
+        ``harmonics_checks`` attribute, every change of H in ``law_switches``.
+    harmonics_rtol : float
+        Relative change of the compared outputs between two levels below which the lower
+        level is used.
+    harmonics_outputs : tuple of str
+        Mesh metrics compared between levels (``pp_disp``, ``pp_accel``, ``min_disp``,
+        ``max_disp``); the impact types always are. The unloaded pair's P-P acceleration
+        converges far more slowly in H than the deflections (4-9 % between H = 128 and 256 on
+        B-WOT without impacts), so including it keeps H high nearly everywhere.
+    harmonics_span : float
+        Speed span [r/min] between the checks of H.
     escalate_harmonics : bool
         Where neither a bridge nor a cold start at H converges, try the cold start at 2H
         and trace on at 2H from there (the double-sided rattle of the coast cases near
@@ -136,6 +159,10 @@ class SweepOptions:
     spot_checks: int = 0
     spot_check_periods: int = 3
     max_wall_time: float = math.inf
+    harmonics_min: int | None = None
+    harmonics_rtol: float = 0.01
+    harmonics_outputs: tuple[str, ...] = ("pp_disp",)
+    harmonics_span: float = 100.0
     escalate_harmonics: bool = True
     continuation: ContinuationOptions = field(default_factory=lambda: SWEEP_CONTINUATION)
 
@@ -185,6 +212,19 @@ class SweepOptions:
         integer("check_points", 0)
         integer("spot_checks", 0)
         integer("spot_check_periods", 1)
+        if self.harmonics_min is not None:
+            integer("harmonics_min", 1)
+            if self.harmonics_min > self.harmonics:
+                raise ModelError(
+                    f"harmonics_min must not exceed harmonics ({self.harmonics}), got {self.harmonics_min!r}"
+                )
+        if not (math.isfinite(number("harmonics_rtol")) and 0 < self.harmonics_rtol < 1):
+            raise ModelError(f"harmonics_rtol must be in (0, 1), got {self.harmonics_rtol!r}")
+        outs = self.harmonics_outputs
+        if not isinstance(outs, tuple) or any(o not in HARMONICS_OUTPUTS for o in outs):
+            raise ModelError(f"harmonics_outputs must be a tuple of {', '.join(HARMONICS_OUTPUTS)}, got {outs!r}")
+        if not (math.isfinite(number("harmonics_span")) and self.harmonics_span > 0):
+            raise ModelError(f"harmonics_span must be a positive speed span [r/min], got {self.harmonics_span!r}")
         if not (number("max_wall_time") > 0):
             raise ModelError(f"max_wall_time must be > 0 [s], got {self.max_wall_time!r}")
         if not isinstance(self.continuation, ContinuationOptions):
@@ -214,14 +254,36 @@ class SweepOptions:
             if k not in names:
                 raise ModelError(f"unknown sweep option {k!r}; valid: {', '.join(names)}")
         kw = dict(table)
-        if isinstance(kw.get("bridge_steps"), list):
-            kw["bridge_steps"] = tuple(kw["bridge_steps"])
+        for name in ("bridge_steps", "harmonics_outputs"):
+            if isinstance(kw.get(name), list):
+                kw[name] = tuple(kw[name])
         return cls(**kw)
 
     def stability_samples_at(self, harmonics: int) -> int:
         """Sample intervals of the sampled monodromy for an orbit of ``harmonics``."""
         base = self.stability_samples if self.stability_samples is not None else 16 * int(self.harmonics)
         return max(2 * int(harmonics) + 1, round(base * int(harmonics) / int(self.harmonics)))
+
+    @property
+    def adapts_harmonics(self) -> bool:
+        """H is chosen per stretch (``harmonics_min`` given)."""
+        return self.harmonics_min is not None
+
+    def harmonics_ladder(self) -> tuple[int, ...]:
+        """The H a sweep may choose, lowest first: ``harmonics`` halved down to
+        ``harmonics_min`` (just ``harmonics`` when H is not chosen).
+
+        Examples
+        --------
+        >>> from hbtool.analysis.sweep.options import SweepOptions
+        >>> SweepOptions(harmonics=128, harmonics_min=20).harmonics_ladder(), SweepOptions().harmonics_ladder()
+        ((32, 64, 128), (128,))
+        """
+        h, out = int(self.harmonics), []
+        while self.harmonics_min is not None and h // 2 >= self.harmonics_min and h % 2 == 0:
+            out.append(h)
+            h //= 2
+        return tuple(reversed([*out, h]))
 
     @property
     def time_samples(self) -> int:

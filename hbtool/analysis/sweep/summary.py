@@ -150,6 +150,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "harmonics": int(ds.attrs.get("harmonics", 0)),
         # every H the points used (more than one after an escalation to 2H)
         "harmonics_used": sorted({int(v) for v in ds["harmonics"].values}) if "harmonics" in ds else [],
+        # H chosen per stretch (harmonics_min): where H was checked, the levels compared, the H chosen
+        "harmonics_checks": _json_attr(ds.attrs.get("harmonics_checks", "[]")),
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}

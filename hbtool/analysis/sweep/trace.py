@@ -98,6 +98,20 @@ class Segment:
             arc0=self.origin,
         )
 
+    def head(self, m: int) -> Segment:
+        """Its first ``m`` points, with the special points between them."""
+        return replace(
+            self,
+            rpm=self.rpm[:m],
+            coefficients=self.coefficients[:m],
+            stable=self.stable[:m],
+            max_multiplier=self.max_multiplier[:m],
+            residual=self.residual[:m],
+            arc=self.arc[:m],
+            width=self.width[:m],
+            specials=tuple(p for p in self.specials if p.index < m - 1),
+        )
+
     def reversed(self, message: str | None = None) -> Segment:
         """In the opposite direction (arc lengths negated, special-point indices mirrored)."""
         m, rev = len(self), slice(None, None, -1)
@@ -137,6 +151,9 @@ class Trace:
     failed : list of dict
         Attempts that did not converge (``rpm``, ``what``, ``status``): the sweep stores
         only converged points and says here where it failed.
+    harmonics_checks : list of dict
+        The checks of H along the sweep (``SweepOptions.harmonics_min``): ``rpm``, ``from``,
+        ``to`` (the H traced on), and per level compared its ``change``.
     """
 
     segments: list[Segment] = field(default_factory=list)
@@ -144,6 +161,7 @@ class Trace:
     gaps: list[tuple[float, float]] = field(default_factory=list)
     law_switches: list[dict[str, Any]] = field(default_factory=list)
     failed: list[dict[str, Any]] = field(default_factory=list)
+    harmonics_checks: list[dict[str, Any]] = field(default_factory=list)
 
     @property
     def n_points(self) -> int:
@@ -198,6 +216,7 @@ class Trace:
         self.gaps.extend(other.gaps)
         self.law_switches.extend(other.law_switches)
         self.failed.extend(other.failed)
+        self.harmonics_checks.extend(other.harmonics_checks)
 
     def concatenated(self) -> dict[str, np.ndarray]:
         """Per-point arrays over all segments (coefficients zero-padded to the largest H), and

@@ -10,14 +10,21 @@ passes:
    regime: a Newton polish onto the exact law there;
 2. :func:`to_impact_law` -- the exact law stopped where a pair clearly rattles: go on from
    there on the smoothed impact law;
-3. :func:`bridge` -- direct warm solves a few r/min further (``bridge_steps``);
-4. :func:`escalate_in_place` -- the stop re-solved at 2H from its own orbit, and traced on at
+3. :func:`raise_harmonics` -- where H is chosen per stretch and is below the options' H: the
+   stop re-solved at 2H, traced on at 2H;
+4. :func:`bridge` -- direct warm solves a few r/min further (``bridge_steps``);
+5. :func:`escalate_in_place` -- the stop re-solved at 2H from its own orbit, and traced on at
    2H (``escalate_harmonics``, once);
-5. :func:`cold_restart` -- a cold start further on, then a long time-domain warm-up at H and
+6. :func:`cold_restart` -- a cold start further on, then a long time-domain warm-up at H and
    2H (the sweep then runs at the H that converged).
 
 After a bridge that landed on the end of the range, :func:`back_trace` traces back towards the
 point where the segment stopped, so that the gap is covered.
+
+Where H is chosen per stretch (``SweepOptions.harmonics_min``), :meth:`Tracer.choose_harmonics`
+runs at the start and every ``harmonics_span`` r/min: a segment ends there, and the cursor
+moves to the lowest H of the ladder whose outputs agree with the current H's (or up while the
+next level changes them).
 """
 
 from __future__ import annotations
@@ -30,12 +37,13 @@ from typing import Any
 
 import numpy as np
 
-from hbtool.analysis.sweep.laws import SweepLaw, SweepLaws, impacting, samples_at
+from hbtool.analysis.sweep.laws import SweepLaw, SweepLaws, contact_pattern, impacting, samples_at
 from hbtool.analysis.sweep.options import IMPACT_LAW_CLEARANCE, LONG_WARMUP_PERIODS, SweepOptions
 from hbtool.analysis.sweep.trace import Segment, Trace
 from hbtool.driveline.metrics import MESHES, orbit_mesh_metrics
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.continuation import HBBranch, continue_periodic
+from hbtool.solvers.hb.convergence import output_changes
 from hbtool.solvers.hb.events import contact_events
 from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.guess import warmup_guess
@@ -91,6 +99,20 @@ def escalation(opt: SweepOptions, harmonics: int) -> tuple[int, ...]:
     return (h, 2 * h) if opt.escalate_harmonics and h == int(opt.harmonics) else (h,)
 
 
+def resized(coefficients: np.ndarray, harmonics: int) -> np.ndarray:
+    """Coefficients (n, P) truncated or zero-padded to (n, 2H + 1).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.analysis.sweep.tracer import resized
+    >>> resized(np.ones((2, 5)), 1).shape, resized(np.ones((2, 5)), 3)[0].tolist()
+    ((2, 3), [1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0])
+    """
+    p, c = 2 * int(harmonics) + 1, np.asarray(coefficients, float)
+    return c[:, :p] if p <= c.shape[1] else np.pad(c, ((0, 0), (0, p - c.shape[1])))
+
+
 def long_warmup_start(
     laws: SweepLaws, opt: SweepOptions, omega: float, harmonics: int, tol: float, deadline: float = math.inf
 ) -> HBSolution:
@@ -132,17 +154,21 @@ class Tracer:
         self.progress = progress
         self.trace = Trace()
         self.until: float | None = None  # after an escalation in place: where to try H again
+        self.next_check: float | None = None  # H chosen per stretch: where to check it next
 
     # ------------------------------------------------------------------ state
     def start(self, rpm0: float, coefficients: np.ndarray, harmonics: int) -> None:
         """Put the cursor at a converged point on the exact law at H."""
         self.rpm, self.coef = float(rpm0), coefficients
         self.set_harmonics(harmonics)
+        self.base_h = self.h
         self.law = self.exact
         self.direction = 1.0 if self.rpm_end > self.rpm else -1.0
+        self.next_check = self.rpm if self.opt.adapts_harmonics else None
 
     def set_harmonics(self, harmonics: int) -> None:
-        """Trace on at H (after an escalated cold start)."""
+        """Trace on at H (the H a segment is traced at; ``base_h`` is the H it returns to after
+        an escalation in place)."""
         self.h = int(harmonics)
         self.exact, self.smooth = self.laws.at(self.h)
         self.n = samples_at(self.opt, self.h)
@@ -191,26 +217,154 @@ class Tracer:
         )
 
     def segment(self) -> HBBranch:
-        """The next segment towards the end of the range, recorded in the trace."""
-        law = self.segment_law = self.law
+        """The next segment towards the end of the range, recorded in the trace.
 
-        def stopped_impacting(i: int, lam: float, x: np.ndarray) -> bool:
+        Below the options' H (H chosen per stretch) a segment also stops where the contact
+        pattern of a pair changes; only its points before the change are kept, and
+        :meth:`pattern_changed` goes on from the last of them at the options' H, so that band
+        edges are located there."""
+        law = self.segment_law = self.law
+        guard = self.opt.adapts_harmonics and self.h == self.base_h and self.h < int(self.opt.harmonics)
+        self.changed_at = None
+        start_pattern = contact_pattern(law.problem, law.problem.reduce(self.coef)) if guard else None
+
+        def stop(i: int, lam: float, x: np.ndarray) -> bool:
             # back to the exact law while the orbit is still clear of grazing: the polish at a
             # grazing point fails like the exact continuation there
-            return i > 0 and not impacting(law.problem, x, IMPACT_LAW_CLEARANCE)
+            if self.on_smooth and i > 0 and not impacting(law.problem, x, IMPACT_LAW_CLEARANCE):
+                return True
+            if guard and i > 0 and contact_pattern(law.problem, x) != start_pattern:
+                self.changed_at = i
+                return True
+            return False
 
-        target = self.rpm_end if self.until is None else self.clipped(self.until)
-        br = self.continuation(target, stopped_impacting if self.on_smooth else None)
+        target = self.target = self.segment_target()
+        br = self.continuation(target, stop if (self.on_smooth or guard) else None)
         if br.lam.size:
             label = "exact law" if law.width == 0 else f"contact law smoothed over {law.width:.2g} m"
-            self.trace.add_branch(br, law.width, f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({label}): {br.message}")
+            msg = f"{br.lam[0]:.1f}-{br.lam[-1]:.1f} r/min ({label}): {br.message}"
+            if self.changed_at is not None:
+                keep = [contact_pattern(law.problem, law.problem.reduce(c)) == start_pattern for c in br.coefficients]
+                m = int(np.argmin(keep)) if not all(keep) else len(keep)
+                self.changed_at = max(m, 1)
+                last = float(br.lam[self.changed_at - 1])
+                msg = f"{br.lam[0]:.1f}-{last:.1f} r/min ({label}, H = {self.h}): the contact pattern changes ahead"
+                seg = Segment.from_branch(br, law.width, msg).head(self.changed_at)
+                if len(seg) > 1 or self.trace.last_rpm != float(seg.rpm[0]):
+                    self.trace.add(seg, skip_repeat=True)
+            else:
+                self.trace.add_branch(br, law.width, msg)
         return br
 
+    def pattern_changed(self, br: HBBranch) -> None:
+        """A segment below the options' H stopped where a contact pattern changes: from its last
+        point before the change, on at the options' H (a direct solve from the zero-padded
+        orbit); the next check of H is a span further on."""
+        k = int(self.changed_at) - 1
+        rpm, coef = float(br.lam[k]), br.coefficients[k]
+        h_top = int(self.opt.harmonics)
+        self.rpm, self.coef = rpm, coef
+        law = self.law_like(h_top)
+        s = solve_periodic(
+            law.system,
+            self.factor * rpm,
+            harmonics=h_top,
+            samples=samples_at(self.opt, h_top),
+            initial=resized(coef, h_top),
+            tol=self.tol,
+        )
+        rec = {"rpm": rpm, "from": self.h, "levels": [{"harmonics": h_top, "converged": bool(s.success)}]}
+        rec["reason"] = "the contact pattern changes ahead"
+        if s.success:
+            self.trace.law_switches.append({"rpm": rpm, "to": f"H = {h_top}", "width_m": law.width})
+            self.set_harmonics(h_top)
+            self.base_h, self.law, self.coef = h_top, law, s.coefficients
+        else:
+            self.trace.failed.append({"rpm": rpm, "what": f"re-solve at H = {h_top}", "status": str(s.status)})
+        rec["to"] = self.h
+        self.trace.harmonics_checks.append(rec)
+        self.next_check = rpm + self.direction * self.opt.harmonics_span
+
+    def segment_target(self) -> float:
+        """Where the next segment ends: the end of the range, of an escalated span, or the next
+        check of H, whichever comes first."""
+        ahead = [x for x in (self.until, self.next_check) if x is not None and (x - self.rpm) * self.direction > 0]
+        return self.clipped(min(ahead, key=lambda x: x * self.direction)) if ahead else self.rpm_end
+
+    def law_like(self, harmonics: int) -> SweepLaw:
+        """The law of the cursor's kind (exact or smoothed) at H."""
+        exact, smooth = self.laws.at(harmonics)
+        return smooth if (self.on_smooth and smooth is not None) else exact
+
+    def level_outputs(self, law: SweepLaw, coefficients: np.ndarray) -> dict[str, Any]:
+        """The outputs compared between levels of H: ``harmonics_outputs`` and the impact type
+        of both pairs, on the options' N samples (the same for every level)."""
+        met = orbit_mesh_metrics(law.system, coefficients, self.factor * self.rpm, samples=self.opt.time_samples)
+        keep = (*self.opt.harmonics_outputs, "impact")
+        return {k: {q: met[k][q] for q in keep} for k in met}
+
+    def choose_harmonics(self) -> None:
+        """At the cursor: down the ladder while H/2 gives the outputs within ``harmonics_rtol``
+        of the current H's, else up while 2H changes them by more than that (direct solves from
+        the truncated or zero-padded orbit). Recorded in ``harmonics_checks`` (and a change of
+        H in ``law_switches``)."""
+        opt, ladder = self.opt, self.opt.harmonics_ladder()
+        h0, rec = self.h, {"rpm": self.rpm, "from": self.h, "levels": []}
+        ref = self.level_outputs(self.law, self.coef)
+
+        def level(h: int):
+            law = self.law_like(h)
+            om, n = self.factor * self.rpm, samples_at(opt, h)
+            return law, solve_periodic(
+                law.system, om, harmonics=h, samples=n, initial=resized(self.coef, h), tol=self.tol
+            )
+
+        def move(h: int, law: SweepLaw, coef: np.ndarray) -> None:
+            self.set_harmonics(h)
+            self.base_h, self.law, self.coef = h, law, coef
+
+        lower = [h for h in ladder if h < self.h]
+        went_down = False
+        for h in reversed(lower):
+            law, s = level(h)
+            if not s.success:
+                rec["levels"].append({"harmonics": h, "converged": False})
+                break
+            agree, change = output_changes(self.level_outputs(law, s.coefficients), ref, opt.harmonics_rtol)
+            rec["levels"].append({"harmonics": h, "converged": True, "change": change})
+            if not agree:
+                break
+            move(h, law, s.coefficients)
+            went_down = True
+        if not went_down:
+            for h in [h for h in ladder if h > self.h]:
+                law, s = level(h)
+                if not s.success:
+                    rec["levels"].append({"harmonics": h, "converged": False})
+                    break
+                out = self.level_outputs(law, s.coefficients)
+                agree, change = output_changes(ref, out, opt.harmonics_rtol)
+                rec["levels"].append({"harmonics": h, "converged": True, "change": change})
+                if agree:
+                    break
+                move(h, law, s.coefficients)
+                ref = out
+        rec["to"] = self.h
+        self.trace.harmonics_checks.append(rec)
+        if self.h != h0:
+            self.trace.law_switches.append({"rpm": self.rpm, "to": f"H = {self.h}", "width_m": self.law.width})
+        self.next_check = self.rpm + self.direction * opt.harmonics_span
+
+    def check_due(self) -> bool:
+        """H is chosen per stretch, the cursor is at or past the next check and not escalated."""
+        nxt = self.next_check
+        return nxt is not None and (nxt - self.rpm) * self.direction <= 0 and self.h == self.base_h
+
     def back_to_harmonics(self, br: HBBranch) -> None:
-        """At the end of an escalated span: back to the options' H by a direct solve from the
+        """At the end of an escalated span: back to the H before it by a direct solve from the
         truncated orbit, else another :data:`ESCALATED_SPAN` at 2H."""
         rpm, coef = float(br.lam[-1]), br.coefficients[-1]
-        h0, h2 = int(self.opt.harmonics), self.h
+        h0, h2 = self.base_h, self.h
         smooth = self.on_smooth
         self.set_harmonics(h0)
         law = self.smooth if (smooth and self.smooth is not None) else self.exact
@@ -240,6 +394,8 @@ class Tracer:
     # ------------------------------------------------------------------ the loop
     def run(self) -> tuple[Status, str]:
         """Trace to the end of the range; returns (status, message) (every point is kept)."""
+        if self.check_due():
+            self.choose_harmonics()
         for _ in range(self.opt.max_segments):
             if self.left() <= 0:
                 return self.out_of_time()
@@ -247,10 +403,18 @@ class Tracer:
             if br.status == Status.INTERRUPTED:
                 last = self.trace.last_rpm
                 return Status.INTERRUPTED, f"interrupted at {last:.1f} r/min" if last is not None else "interrupted"
+            if self.changed_at is not None:
+                self.pattern_changed(br)
+                continue
             if br.success:
-                if self.until is None or self.clipped(self.until) == self.rpm_end:
+                if self.target == self.rpm_end:
                     return Status.COMPLETE, "reached the end of the range"
-                self.back_to_harmonics(br)
+                if self.until is not None and self.target == self.clipped(self.until):
+                    self.back_to_harmonics(br)
+                else:
+                    self.rpm, self.coef = float(br.lam[-1]), br.coefficients[-1]
+                if self.check_due():
+                    self.choose_harmonics()
                 continue
             if self.left() <= 0:
                 return self.out_of_time()
@@ -298,6 +462,25 @@ def to_impact_law(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     return Restart(stop.rpm, stop.coefficients, t.smooth)
 
 
+def raise_harmonics(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
+    """H chosen per stretch and below the options' H: re-solve the stop at 2H from its own
+    orbit (zero-padded) and trace on at 2H (until the next check of H), before any bridge: a
+    segment that stops at a low H usually stops because the orbit ahead needs more."""
+    if not (t.opt.adapts_harmonics and t.h == t.base_h and t.h < int(t.opt.harmonics)):
+        return None
+    h2 = 2 * t.h
+    law2 = t.law_like(h2)
+    h_before = t.h
+    t.set_harmonics(h2)
+    s = t.solve(law2.system, stop.rpm, f"re-solve at H = {h2}", initial=resized(stop.coefficients, h2))
+    if not s.success:
+        t.set_harmonics(h_before)
+        return None
+    t.base_h = h2
+    t.trace.law_switches.append({"rpm": stop.rpm, "to": f"H = {h2}", "width_m": law2.width})
+    return Restart(stop.rpm, s.coefficients, law2, residual=s.residual)
+
+
 def bridge(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     """Direct solves ``bridge_steps`` r/min further, warm from the stop (with speed sub-steps)."""
     for step in t.opt.bridge_steps:
@@ -319,13 +502,10 @@ def escalate_in_place(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     if len(hs) < 2:
         return None
     h2 = hs[1]
-    exact2, smooth2 = t.laws.at(h2)
-    law2 = smooth2 if (t.on_smooth and smooth2 is not None) else exact2
-    p2 = 2 * h2 + 1
-    coef = np.pad(stop.coefficients, ((0, 0), (0, p2 - stop.coefficients.shape[-1])))
+    law2 = t.law_like(h2)
     h_before = t.h
     t.set_harmonics(h2)
-    s = t.solve(law2.system, stop.rpm, f"re-solve at H = {h2}", initial=coef)
+    s = t.solve(law2.system, stop.rpm, f"re-solve at H = {h2}", initial=resized(stop.coefficients, h2))
     if not s.success:
         t.set_harmonics(h_before)
         return None
@@ -349,6 +529,7 @@ def cold_restart(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
         return None
     if s.harmonics != t.h:
         t.set_harmonics(s.harmonics)
+    t.base_h = t.h
     return Restart(target, s.coefficients, t.exact, (min(stop.rpm, target), max(stop.rpm, target)), s.residual)
 
 
@@ -356,6 +537,7 @@ def cold_restart(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
 RESTART_POLICIES: tuple[Callable[[Tracer, HBBranch, Stop], Restart | None], ...] = (
     back_to_exact_law,
     to_impact_law,
+    raise_harmonics,
     bridge,
     escalate_in_place,
     cold_restart,
