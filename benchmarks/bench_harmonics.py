@@ -5,8 +5,8 @@ H = ``--harmonics`` and the same sweep with H chosen per stretch between ``--har
 it (P-P deflections and impact types within 1 % of the next level, checked every 100 r/min),
 both with the defaults otherwise (serial, stability at every point, 4 checks at 2H). Reported:
 wall times and points, the share of the range each H covered, the rattle-band edges of both,
-and how far the adaptive sweep's P-P deflections and accelerations are from the uniform sweep's
-(linearly interpolated in speed) at its points below the uniform H.
+and, at every point of the adaptive sweep below the top H, how far its P-P deflections and
+accelerations are from a direct solve at the top H at the same speed (untimed).
 
 Writes ``benchmarks/results/harmonics.md``. Usage:
 ``.venv/bin/python benchmarks/bench_harmonics.py [--cases B-wot:1000:4000,C-coast:1600:4000]
@@ -26,9 +26,14 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary  # noqa: E402
+from hbtool.analysis.sweep.laws import SweepLaws, samples_at  # noqa: E402
+from hbtool.analysis.sweep.stretches import trace_range  # noqa: E402
+from hbtool.analysis.sweep.tracer import resized  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
-from hbtool.driveline.metrics import MESHES  # noqa: E402
+from hbtool.driveline.metrics import MESHES, orbit_mesh_metrics  # noqa: E402
+from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.provenance import provenance_line  # noqa: E402
+from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "harmonics.md"
 
@@ -49,18 +54,38 @@ def speed_share(ds) -> dict[int, float]:
     return {int(x): float(span[h[1:] == x].sum()) / total for x in np.unique(h)}
 
 
-def deviations(adaptive, uniform, top: int) -> dict[str, float]:
-    """Largest relative deviation of the adaptive sweep's outputs from the uniform sweep's
-    (interpolated in speed) at its points below ``top``, per pair and output."""
-    a, u = adaptive, uniform
-    low = a["harmonics"].values < top
-    order = np.argsort(u["rpm"].values)
-    out = {}
-    for m, mesh in enumerate(MESHES):
-        for q in ("pp_disp", "pp_accel"):
-            ref = np.interp(a["rpm"].values[low], u["rpm"].values[order], u[q].values[order, m])
-            dev = np.abs(a[q].values[low, m] / ref - 1) if low.any() else np.zeros(0)
-            out[f"{mesh} {q}"] = float(dev.max()) if dev.size else float("nan")
+def deviations(case, lo: float, hi: float, opt: SweepOptions) -> dict:
+    """At every point the adaptive sweep holds below the top H: the point re-solved directly at
+    the top H from its own orbit (zero-padded), and the largest relative change of the P-P
+    deflections and accelerations per pair, and whether the impact types are the same. The
+    points are traced again (untimed; the same points as the timed sweep) to have their orbits."""
+    st = trace_range(case, (lo, hi), opt, time.time() + 3600.0)
+    pts = st.trace.concatenated()
+    model = driveline_model(case.at_rpm(lo))
+    factor = model.firing_omega / lo
+    laws = SweepLaws(model, opt, factor)
+    top = int(opt.harmonics)
+    out = {f"{m} {q}": 0.0 for m in MESHES for q in ("pp_disp", "pp_accel")}
+    out.update(points=0, failed=0, impacts_same=True)
+    for i in np.flatnonzero(pts["harmonics"] < top):
+        h, rpm, width = int(pts["harmonics"][i]), float(pts["rpm"][i]), float(pts["width"][i])
+        exact, smooth = laws.at(top)
+        law = smooth if (width > 0 and smooth is not None) else exact
+        coef = pts["coefficients"][i][:, : 2 * h + 1]
+        s = solve_periodic(
+            law.system, factor * rpm, harmonics=top, samples=samples_at(opt, top), initial=resized(coef, top), tol=1e-7
+        )
+        out["points"] += 1
+        if not s.success:
+            out["failed"] += 1
+            continue
+        low_law = laws.at(h)[1] if (width > 0 and laws.at(h)[1] is not None) else laws.at(h)[0]
+        a = orbit_mesh_metrics(low_law.system, coef, factor * rpm, samples=opt.time_samples)
+        b = orbit_mesh_metrics(law.system, s.coefficients, factor * rpm, samples=opt.time_samples)
+        for m in MESHES:
+            for q in ("pp_disp", "pp_accel"):
+                out[f"{m} {q}"] = max(out[f"{m} {q}"], abs(a[m][q] / b[m][q] - 1))
+            out["impacts_same"] = out["impacts_same"] and a[m]["impact"] == b[m]["impact"]
     return out
 
 
@@ -84,8 +109,9 @@ def main() -> None:
         clutch, cond = name.split("-")
         case = v.case(clutch, cond)
         uni = run(case, float(lo), float(hi), SweepOptions(harmonics=a.harmonics))
-        ada = run(case, float(lo), float(hi), SweepOptions(harmonics=a.harmonics, harmonics_min=a.harmonics_min))
-        rows.append({"case": spec, "uniform": uni, "adaptive": ada})
+        adaptive = SweepOptions(harmonics=a.harmonics, harmonics_min=a.harmonics_min)
+        ada = run(case, float(lo), float(hi), adaptive)
+        rows.append({"case": spec, "uniform": uni, "adaptive": ada, "options": adaptive, "range": (case, lo, hi)})
         print(spec, uni["wall"], ada["wall"], flush=True)
     load.append(os.getloadavg()[0])
     options = {"cases": a.cases, "harmonics": a.harmonics, "harmonics_min": a.harmonics_min}
@@ -115,18 +141,21 @@ def main() -> None:
             )
     lines += [
         "",
-        f"Largest deviation of the adaptive sweep from the uniform one at its points below H = {a.harmonics} "
-        "(uniform sweep interpolated linearly in speed):",
+        f"The adaptive sweep's points below H = {a.harmonics}, each re-solved directly at H = {a.harmonics} from "
+        "its own orbit (untimed; the points traced again): largest relative change of the P-P values, and "
+        "whether the impact types are the same:",
         "",
-        "| case | points below the top H | "
+        "| case | points below the top H | re-solves failed | "
         + " | ".join(f"{m} {q}" for m in MESHES for q in ("pp_disp", "pp_accel"))
-        + " |",
-        "|---|---|" + "---|" * (2 * len(MESHES)),
+        + " | impact types same |",
+        "|---|---|---|" + "---|" * (2 * len(MESHES) + 1),
     ]
     for r in rows:
-        dev = deviations(r["adaptive"]["ds"], r["uniform"]["ds"], a.harmonics)
-        n_low = int((r["adaptive"]["ds"]["harmonics"].values < a.harmonics).sum())
-        lines.append(f"| {r['case']} | {n_low} | " + " | ".join(f"{100 * d:.1f} %" for d in dev.values()) + " |")
+        case, lo, hi = r["range"]
+        dev = deviations(case, float(lo), float(hi), r["options"])
+        cells = " | ".join(f"{100 * dev[f'{m} {q}']:.2f} %" for m in MESHES for q in ("pp_disp", "pp_accel"))
+        lines.append(f"| {r['case']} | {dev['points']} | {dev['failed']} | {cells} | {dev['impacts_same']} |")
+        print(lines[-1], flush=True)
     OUT.write_text("\n".join(lines) + "\n")
     print(OUT.read_text())
 

@@ -157,6 +157,12 @@ def test_interrupt_keeps_the_points(vehicle):
         (dict(bridge_steps=()), "bridge_steps"),
         (dict(stretches=0), "stretches"),
         (dict(stretches=2.5), "stretches"),
+        (dict(harmonics=64, harmonics_min=128), "harmonics_min"),
+        (dict(harmonics_min=0), "harmonics_min"),
+        (dict(harmonics_rtol=0.0), "harmonics_rtol"),
+        (dict(harmonics_outputs=("pp_speed",)), "harmonics_outputs"),
+        (dict(harmonics_outputs="pp_disp"), "harmonics_outputs"),
+        (dict(harmonics_span=-10.0), "harmonics_span"),
     ],
 )
 def test_bad_options(kw, match):
@@ -234,6 +240,8 @@ def test_cli_sweep_with_hill_and_without_events(tmp_path):
         ("--clutch", "Z"),
         ("--stretches", "0"),
         ("--workers", "0"),
+        ("--harmonics-min", "256"),
+        ("--harmonics-rtol", "2"),
     ],
 )
 def test_cli_sweep_bad_input(args):
@@ -786,3 +794,117 @@ def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
     assert sum(st["points"] for st in s["stretches"]) == s["points"] > 0
     with xr.open_dataset(out) as ds:
         assert ds.sizes["point"] == s["points"]
+
+
+# ---------------------------------------------------------------------- H per stretch
+
+
+def _unloaded_bands(ds):
+    return [(b["rpm_from"], b["rpm_to"], b["impact"]) for b in sweep_summary(ds)["rattle"]["unloaded"]]
+
+
+@pytest.fixture(scope="module")
+def h_per_stretch_sweeps(vehicle):
+    """B-WOT 2000 -> 2250 r/min (the unloaded pair starts to rattle near 2116 r/min) at a uniform
+    H = 128 and with H chosen per stretch between 16 and 128."""
+    case = vehicle.case("B", "wot")
+    base = SweepOptions(harmonics=128, stability=False, check_points=0)
+    uniform = sweep_case(case, 2000.0, 2250.0, base)
+    adaptive = sweep_case(case, 2000.0, 2250.0, replace(base, harmonics_min=16))
+    return uniform.dataset, adaptive.dataset
+
+
+def test_h_per_stretch_against_a_uniform_high_h(h_per_stretch_sweeps):
+    uniform, adaptive = h_per_stretch_sweeps
+    assert adaptive.attrs["status"] == "complete"
+    checks = json.loads(adaptive.attrs["harmonics_checks"])
+    first = checks[0]
+    # before the rattle onset the deflections need far fewer harmonics: the first check goes
+    # down, and every level it accepted is within the tolerance of H = 128
+    assert first["rpm"] == pytest.approx(2000.0) and first["from"] == 128 and first["to"] < 128
+    accepted = [lv for lv in first["levels"] if lv["harmonics"] >= first["to"]]
+    assert accepted and all(lv["converged"] and lv["change"] < 0.01 for lv in accepted)
+    h = adaptive["harmonics"].values
+    assert h[0] == first["to"]
+    # the first points at the chosen H against the uniform sweep's at 2000 r/min
+    for m in range(2):
+        assert abs(adaptive["pp_disp"].values[0, m] / uniform["pp_disp"].values[0, m] - 1) < 0.01
+    np.testing.assert_array_equal(adaptive["impact"].values[0], uniform["impact"].values[0])
+    # where the contact pattern changes ahead the sweep goes back to H = 128, so the located
+    # onset is the uniform sweep's (not the one H = 16 would give, 2093 r/min)
+    assert any(c.get("reason") == "the contact pattern changes ahead" and c["to"] == 128 for c in checks)
+    (lo_u, _, kind_u), (lo_a, _, kind_a) = _unloaded_bands(uniform)[0], _unloaded_bands(adaptive)[0]
+    assert kind_a == kind_u == "single-sided" and abs(lo_a - lo_u) < 0.1
+    onset = adaptive["rpm"].values >= lo_a - 1e-9
+    assert np.all(h[onset] == 128)
+    # impact types at every adaptive point equal the uniform sweep's nearest point (away from the edge)
+    ru = uniform["rpm"].values
+    for i, r in enumerate(adaptive["rpm"].values):
+        j = int(np.argmin(np.abs(ru - r)))
+        if abs(r - lo_u) > 1.0:
+            np.testing.assert_array_equal(adaptive["impact"].values[i], uniform["impact"].values[j])
+    summary = sweep_summary(adaptive)
+    assert summary["harmonics_checks"] == checks and min(summary["harmonics_used"]) < 128
+    # the outputs not compared between levels say so
+    assert adaptive["pp_disp"].attrs["convergence_in_h"].startswith("within 0.01")
+    assert adaptive["pp_accel"].attrs["convergence_in_h"].startswith("not compared")
+    assert "convergence_in_h" not in uniform["pp_accel"].attrs
+
+
+def test_h_per_stretch_goes_up_where_the_next_level_changes_the_outputs(vehicle):
+    """Inside B-WOT's rattle band at 2200 r/min H = 64 is 8 % off H = 128 in the P-P deflection:
+    a check from H = 64 moves the cursor up to 128 and records why."""
+    import math
+
+    from hbtool.analysis.sweep.laws import SweepLaws, samples_at
+    from hbtool.analysis.sweep.tracer import Tracer
+    from hbtool.driveline.hb import solve_case
+
+    case = vehicle.case("B", "wot").at_rpm(2200.0)
+    model = driveline_model(case)
+    opt = SweepOptions(harmonics=128, harmonics_min=64)
+    laws = SweepLaws(model, opt, model.firing_omega / 2200.0)
+    top = solve_case(case, harmonics=128).solution
+    s64 = solve_periodic(
+        laws.at(64)[0].system,
+        model.firing_omega,
+        harmonics=64,
+        samples=samples_at(opt, 64),
+        initial=top.coefficients[:, :129],
+        tol=1e-7,
+    )
+    assert s64.success
+    tracer = Tracer(laws, opt, 2300.0, math.inf)
+    tracer.start(2200.0, s64.coefficients, 64)
+    tracer.choose_harmonics()
+    (check,) = tracer.trace.harmonics_checks
+    assert check["from"] == 64 and check["to"] == 128 and tracer.h == tracer.base_h == 128
+    assert check["levels"][0]["harmonics"] == 128 and check["levels"][0]["change"] > 0.01
+    assert tracer.coef.shape[1] == 257
+    assert tracer.trace.law_switches == [{"rpm": 2200.0, "to": "H = 128", "width_m": 0.0}]
+    assert tracer.next_check == pytest.approx(2200.0 + opt.harmonics_span)
+
+
+def test_cli_sweep_with_h_per_stretch_json():
+    r = run_cli(
+        "sweep",
+        "--clutch",
+        "B",
+        "--rpm",
+        "2000:2050",
+        "--harmonics",
+        "64",
+        "--harmonics-min",
+        "16",
+        "--check-points",
+        "0",
+        "--no-stability",
+        "--json",
+        "--no-progress",
+    )
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["status"] == "complete" and s["harmonics"] == 64
+    # no impacts here: the deflections settle at far fewer harmonics than 64
+    assert s["harmonics_checks"][0]["rpm"] == 2000.0 and s["harmonics_checks"][0]["to"] < 64
+    assert max(s["harmonics_used"]) < 64

@@ -18,7 +18,7 @@ import numpy as np
 import xarray as xr
 
 from hbtool.analysis.sweep.laws import samples_at, sweep_system
-from hbtool.analysis.sweep.options import SweepOptions
+from hbtool.analysis.sweep.options import HARMONICS_OUTPUTS, SweepOptions
 from hbtool.analysis.sweep.trace import Trace
 from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics
 from hbtool.eom.driveline import DrivelineModel
@@ -514,6 +514,14 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
         attrs=attrs,
     )
+    if opt.adapts_harmonics:
+        for name in HARMONICS_OUTPUTS:
+            ds[name].attrs["convergence_in_h"] = (
+                f"within {opt.harmonics_rtol:g} of the next level of H at the checks (harmonics_checks)"
+                if name in opt.harmonics_outputs
+                else f"not compared between levels of H: at points below H = {opt.harmonics} (harmonics variable) "
+                "it may be far from converged"
+            )
     return stamp(ds, opt)
 
 

@@ -78,6 +78,19 @@ class Restart:
 
 
 @dataclass(frozen=True)
+class Span:
+    """Where the tracer went below the options' H: the cursor then, and the trace's lengths, so
+    that the span can be traced again at more harmonics (:meth:`Tracer.retrace_span`)."""
+
+    rpm: float
+    coefficients: np.ndarray
+    law: SweepLaw
+    n_segments: int
+    n_specials: int
+    n_switches: int
+
+
+@dataclass(frozen=True)
 class Stop:
     """Where a segment stopped: the farthest point it reached (a branch may turn back)."""
 
@@ -111,6 +124,19 @@ def resized(coefficients: np.ndarray, harmonics: int) -> np.ndarray:
     """
     p, c = 2 * int(harmonics) + 1, np.asarray(coefficients, float)
     return c[:, :p] if p <= c.shape[1] else np.pad(c, ((0, 0), (0, p - c.shape[1])))
+
+
+def carried_step(br: HBBranch, opt: SweepOptions) -> float | None:
+    """The first step of a segment that goes on where ``br`` ended by design (a check of H, the
+    end of an escalated span): the largest of its last three steps (the last one is cut to land
+    on the target), within ``[ds, ds_max]``, so that the new segment does not restart from the
+    smallest step."""
+    arc = np.asarray(br.result.arclength, float)
+    if arc.size < 3:
+        return None
+    last = float(np.max(np.diff(arc)[-3:]))
+    cont = opt.continuation
+    return min(max(last, cont.ds), cont.ds_max)
 
 
 def long_warmup_start(
@@ -155,6 +181,8 @@ class Tracer:
         self.trace = Trace()
         self.until: float | None = None  # after an escalation in place: where to try H again
         self.next_check: float | None = None  # H chosen per stretch: where to check it next
+        self.carry_ds: float | None = None  # first step of the next segment, when it goes on smoothly
+        self.span: Span | None = None  # below the top H: where the span traced at this H started
 
     # ------------------------------------------------------------------ state
     def start(self, rpm0: float, coefficients: np.ndarray, harmonics: int) -> None:
@@ -200,6 +228,9 @@ class Tracer:
         cont = self.opt.continuation
         if math.isfinite(left):
             cont = replace(cont, max_wall_time=min(cont.max_wall_time, left))
+        if self.carry_ds is not None:
+            cont = replace(cont, ds=self.carry_ds)
+            self.carry_ds = None
         cb = None if self.progress is None else (lambda i, lam: self.progress(lam))
         return continue_periodic(
             self.law.param,
@@ -259,9 +290,11 @@ class Tracer:
     def pattern_changed(self, br: HBBranch) -> None:
         """A segment below the options' H stopped where a contact pattern changes: from its last
         point before the change, on at the options' H (a direct solve from the zero-padded
-        orbit); the next check of H is a span further on."""
+        orbit). Where the outputs there differ from the lower H's by more than the tolerance,
+        the span since the last check is traced again at the options' H (:meth:`retrace_span`);
+        the next check of H is a span further on."""
         k = int(self.changed_at) - 1
-        rpm, coef = float(br.lam[k]), br.coefficients[k]
+        rpm, coef, law_low = float(br.lam[k]), br.coefficients[k], self.law
         h_top = int(self.opt.harmonics)
         self.rpm, self.coef = rpm, coef
         law = self.law_like(h_top)
@@ -273,17 +306,61 @@ class Tracer:
             initial=resized(coef, h_top),
             tol=self.tol,
         )
-        rec = {"rpm": rpm, "from": self.h, "levels": [{"harmonics": h_top, "converged": bool(s.success)}]}
-        rec["reason"] = "the contact pattern changes ahead"
-        if s.success:
-            self.trace.law_switches.append({"rpm": rpm, "to": f"H = {h_top}", "width_m": law.width})
-            self.set_harmonics(h_top)
-            self.base_h, self.law, self.coef = h_top, law, s.coefficients
-        else:
+        rec = {"rpm": rpm, "from": self.h, "reason": "the contact pattern changes ahead"}
+        self.next_check = rpm + self.direction * self.opt.harmonics_span
+        if not s.success:
+            rec["levels"] = [{"harmonics": h_top, "converged": False}]
             self.trace.failed.append({"rpm": rpm, "what": f"re-solve at H = {h_top}", "status": str(s.status)})
+        else:
+            # the low H's orbit here is the last one before its own grazing, so on finer samples
+            # it may already touch: the impact types are compared by the contact pattern at each
+            # H's own samples (the top H not yet past a grazing the low H has not reached)
+            agree, change = output_changes(
+                self.level_outputs(law_low, coef, impact=False),
+                self.level_outputs(law, s.coefficients, impact=False),
+                self.opt.harmonics_rtol,
+            )
+            same = contact_pattern(law.problem, law.problem.reduce(s.coefficients)) == contact_pattern(
+                law_low.problem, law_low.problem.reduce(coef)
+            )
+            agree, change = agree and same, change if same else math.inf
+            rec["levels"] = [{"harmonics": h_top, "converged": True, "change": change}]
+            if agree or not self.retrace_span(h_top, rec):
+                self.trace.law_switches.append({"rpm": rpm, "to": f"H = {h_top}", "width_m": law.width})
+                self.set_harmonics(h_top)
+                self.base_h, self.law, self.coef, self.span = h_top, law, s.coefficients, None
         rec["to"] = self.h
         self.trace.harmonics_checks.append(rec)
-        self.next_check = rpm + self.direction * self.opt.harmonics_span
+
+    def retrace_span(self, harmonics: int, rec: dict[str, Any]) -> bool:
+        """The check at the end of a span traced below the options' H found that H too few
+        there: drop the span's points and trace it again at ``harmonics`` from its start (a
+        direct solve from its start orbit). Only a span that is one segment, on one law, is
+        traced again; returns whether it was."""
+        sp, tr = self.span, self.trace
+        if sp is None or len(tr.segments) != sp.n_segments + 1 or len(tr.law_switches) != sp.n_switches:
+            return False
+        exact, smooth = self.laws.at(harmonics)
+        law = smooth if (sp.law.width > 0 and smooth is not None) else exact
+        s = solve_periodic(
+            law.system,
+            self.factor * sp.rpm,
+            harmonics=harmonics,
+            samples=samples_at(self.opt, harmonics),
+            initial=resized(sp.coefficients, harmonics),
+            tol=self.tol,
+        )
+        if not s.success:
+            return False
+        del tr.segments[sp.n_segments :]
+        del tr.specials[sp.n_specials :]
+        tr.law_switches.append({"rpm": sp.rpm, "to": f"H = {harmonics}", "width_m": law.width})
+        rec["retraced_from"] = sp.rpm
+        self.set_harmonics(harmonics)
+        self.base_h, self.law, self.rpm, self.coef, self.span = harmonics, law, sp.rpm, s.coefficients, None
+        if harmonics < int(self.opt.harmonics):  # still below the top: the span again, at this H
+            self.span = Span(sp.rpm, s.coefficients, law, sp.n_segments, sp.n_specials, len(tr.law_switches))
+        return True
 
     def segment_target(self) -> float:
         """Where the next segment ends: the end of the range, of an escalated span, or the next
@@ -296,17 +373,19 @@ class Tracer:
         exact, smooth = self.laws.at(harmonics)
         return smooth if (self.on_smooth and smooth is not None) else exact
 
-    def level_outputs(self, law: SweepLaw, coefficients: np.ndarray) -> dict[str, Any]:
-        """The outputs compared between levels of H: ``harmonics_outputs`` and the impact type
-        of both pairs, on the options' N samples (the same for every level)."""
+    def level_outputs(self, law: SweepLaw, coefficients: np.ndarray, impact: bool = True) -> dict[str, Any]:
+        """The outputs compared between levels of H at the cursor: ``harmonics_outputs`` and
+        (``impact``) the impact type of both pairs, on the options' N samples (the same for
+        every level)."""
         met = orbit_mesh_metrics(law.system, coefficients, self.factor * self.rpm, samples=self.opt.time_samples)
-        keep = (*self.opt.harmonics_outputs, "impact")
+        keep = (*self.opt.harmonics_outputs, *(("impact",) if impact else ()))
         return {k: {q: met[k][q] for q in keep} for k in met}
 
     def choose_harmonics(self) -> None:
         """At the cursor: down the ladder while H/2 gives the outputs within ``harmonics_rtol``
         of the current H's, else up while 2H changes them by more than that (direct solves from
-        the truncated or zero-padded orbit). Recorded in ``harmonics_checks`` (and a change of
+        the truncated or zero-padded orbit; a level that does not converge going up is passed
+        over). Recorded in ``harmonics_checks`` (and a change of
         H in ``law_switches``)."""
         opt, ladder = self.opt, self.opt.harmonics_ladder()
         h0, rec = self.h, {"rpm": self.rpm, "from": self.h, "levels": []}
@@ -336,24 +415,34 @@ class Tracer:
                 break
             move(h, law, s.coefficients)
             went_down = True
+        retrace = None
         if not went_down:
             for h in [h for h in ladder if h > self.h]:
                 law, s = level(h)
-                if not s.success:
+                if not s.success:  # not from this orbit: the level above may still converge
                     rec["levels"].append({"harmonics": h, "converged": False})
-                    break
+                    continue
                 out = self.level_outputs(law, s.coefficients)
                 agree, change = output_changes(ref, out, opt.harmonics_rtol)
                 rec["levels"].append({"harmonics": h, "converged": True, "change": change})
                 if agree:
                     break
-                move(h, law, s.coefficients)
+                retrace = h
                 ref = out
+                held = (law, s.coefficients)
+        rpm_check = self.rpm
+        if retrace is not None and not self.retrace_span(retrace, rec):
+            move(retrace, *held)
         rec["to"] = self.h
         self.trace.harmonics_checks.append(rec)
-        if self.h != h0:
+        if self.h != h0 and "retraced_from" not in rec:
             self.trace.law_switches.append({"rpm": self.rpm, "to": f"H = {self.h}", "width_m": self.law.width})
-        self.next_check = self.rpm + self.direction * opt.harmonics_span
+        if self.h < int(opt.harmonics) and "retraced_from" not in rec:
+            tr = self.trace
+            self.span = Span(self.rpm, self.coef, self.law, len(tr.segments), len(tr.specials), len(tr.law_switches))
+        elif "retraced_from" not in rec:
+            self.span = None
+        self.next_check = rpm_check + self.direction * opt.harmonics_span
 
     def check_due(self) -> bool:
         """H is chosen per stretch, the cursor is at or past the next check and not escalated."""
@@ -409,6 +498,7 @@ class Tracer:
             if br.success:
                 if self.target == self.rpm_end:
                     return Status.COMPLETE, "reached the end of the range"
+                self.carry_ds = carried_step(br, self.opt)
                 if self.until is not None and self.target == self.clipped(self.until):
                     self.back_to_harmonics(br)
                 else:

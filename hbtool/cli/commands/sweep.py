@@ -36,6 +36,22 @@ def register(sub) -> None:
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H of the firing frequency (default 128)")
     p.add_argument("--samples", type=int, default=None, help="AFT samples N (default 32 H)")
     p.add_argument(
+        "--harmonics-min",
+        type=int,
+        default=None,
+        metavar="HMIN",
+        help="choose H per stretch between HMIN and --harmonics: the lowest whose P-P deflections and impact "
+        "types agree with the next level's within --harmonics-rtol (default: H = --harmonics throughout)",
+    )
+    p.add_argument(
+        "--harmonics-rtol",
+        type=float,
+        default=0.01,
+        metavar="REL",
+        help="relative change of the P-P deflections between levels of H under which the lower is used "
+        "(with --harmonics-min; default 0.01)",
+    )
+    p.add_argument(
         "--friction-rate",
         type=float,
         default=0.1,
@@ -96,6 +112,8 @@ def run(args) -> int:
     opt = SweepOptions(
         harmonics=args.harmonics,
         samples=args.samples,
+        harmonics_min=args.harmonics_min,
+        harmonics_rtol=args.harmonics_rtol,
         friction_rate=args.friction_rate,
         contact_width=args.contact_width,
         stability=not args.no_stability,
@@ -124,9 +142,10 @@ def run(args) -> int:
     if args.json:
         print_json(summary)
     else:
+        hs = ", ".join(str(h) for h in summary["harmonics_used"])
         print(
             f"{args.clutch}-{args.condition} {lo:g}-{hi:g} r/min: {res.status} ({res.message}); "
-            f"{summary['points']} points, H = {summary['harmonics']}, {res.wall_time_s:.1f} s"
+            f"{summary['points']} points, H = {hs or summary['harmonics']}, {res.wall_time_s:.1f} s"
         )
         for mesh, bands in summary["rattle"].items():
             text = (
