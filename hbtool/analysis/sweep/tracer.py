@@ -87,7 +87,14 @@ class Span:
     law: SweepLaw
     n_segments: int
     n_specials: int
+    n_gaps: int
     n_switches: int
+
+    @classmethod
+    def at(cls, rpm: float, coefficients: np.ndarray, law: SweepLaw, trace: Trace) -> Span:
+        """A span starting at the cursor, with the trace as it is."""
+        t = trace
+        return cls(rpm, coefficients, law, len(t.segments), len(t.specials), len(t.gaps), len(t.law_switches))
 
 
 @dataclass(frozen=True)
@@ -278,10 +285,12 @@ class Tracer:
                 keep = [contact_pattern(law.problem, law.problem.reduce(c)) == start_pattern for c in br.coefficients]
                 m = int(np.argmin(keep)) if not all(keep) else len(keep)
                 self.changed_at = max(m, 1)
+                # the last point before the change is re-solved at the top H (pattern_changed) and
+                # held at that H: at finer samples than its own it may already touch
                 last = float(br.lam[self.changed_at - 1])
                 msg = f"{br.lam[0]:.1f}-{last:.1f} r/min ({label}, H = {self.h}): the contact pattern changes ahead"
-                seg = Segment.from_branch(br, law.width, msg).head(self.changed_at)
-                if len(seg) > 1 or self.trace.last_rpm != float(seg.rpm[0]):
+                seg = Segment.from_branch(br, law.width, msg).head(self.changed_at - 1)
+                if len(seg) > 1 or (len(seg) == 1 and self.trace.last_rpm != float(seg.rpm[0])):
                     self.trace.add(seg, skip_repeat=True)
             else:
                 self.trace.add_branch(br, law.width, msg)
@@ -334,11 +343,11 @@ class Tracer:
 
     def retrace_span(self, harmonics: int, rec: dict[str, Any]) -> bool:
         """The check at the end of a span traced below the options' H found that H too few
-        there: drop the span's points and trace it again at ``harmonics`` from its start (a
-        direct solve from its start orbit). Only a span that is one segment, on one law, is
-        traced again; returns whether it was."""
+        there: drop everything the span added to the trace (points, special points, gaps, law
+        switches; the failed attempts stay listed) and trace it again at ``harmonics`` from its
+        start (a direct solve from its start orbit, on its start's law). Returns whether it was."""
         sp, tr = self.span, self.trace
-        if sp is None or len(tr.segments) != sp.n_segments + 1 or len(tr.law_switches) != sp.n_switches:
+        if sp is None:
             return False
         exact, smooth = self.laws.at(harmonics)
         law = smooth if (sp.law.width > 0 and smooth is not None) else exact
@@ -354,12 +363,15 @@ class Tracer:
             return False
         del tr.segments[sp.n_segments :]
         del tr.specials[sp.n_specials :]
+        del tr.gaps[sp.n_gaps :]
+        del tr.law_switches[sp.n_switches :]
         tr.law_switches.append({"rpm": sp.rpm, "to": f"H = {harmonics}", "width_m": law.width})
         rec["retraced_from"] = sp.rpm
         self.set_harmonics(harmonics)
         self.base_h, self.law, self.rpm, self.coef, self.span = harmonics, law, sp.rpm, s.coefficients, None
+        self.until = None
         if harmonics < int(self.opt.harmonics):  # still below the top: the span again, at this H
-            self.span = Span(sp.rpm, s.coefficients, law, sp.n_segments, sp.n_specials, len(tr.law_switches))
+            self.span = replace(sp, coefficients=s.coefficients, law=law, n_switches=len(tr.law_switches))
         return True
 
     def segment_target(self) -> float:
@@ -402,7 +414,12 @@ class Tracer:
             self.set_harmonics(h)
             self.base_h, self.law, self.coef = h, law, coef
 
-        lower = [h for h in ladder if h < self.h]
+        # below the top H only where neither pair impacts: on B-WOT's single-sided stretch, H = 64
+        # accepted within 0.6 % at 1397 r/min drifted to 6.6 % off the top H 47 r/min further on
+        impacts = any(v["impact"] != "none" for v in ref.values())
+        if impacts:
+            rec["impacting"] = True
+        lower = [h for h in ladder if h < self.h] if not impacts else []
         went_down = False
         for h in reversed(lower):
             law, s = level(h)
@@ -439,7 +456,7 @@ class Tracer:
             self.trace.law_switches.append({"rpm": self.rpm, "to": f"H = {self.h}", "width_m": self.law.width})
         if self.h < int(opt.harmonics) and "retraced_from" not in rec:
             tr = self.trace
-            self.span = Span(self.rpm, self.coef, self.law, len(tr.segments), len(tr.specials), len(tr.law_switches))
+            self.span = Span.at(self.rpm, self.coef, self.law, tr)
         elif "retraced_from" not in rec:
             self.span = None
         self.next_check = rpm_check + self.direction * opt.harmonics_span
