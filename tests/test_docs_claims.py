@@ -473,3 +473,40 @@ def test_sweep_benchmark_stretches_and_escalation_in_place():
     assert per == profile["per point [ms]"]
     for text, col in ((lu, "linear solves"), (aft, "AFT"), (stab, "stability"), (post, "post-processing")):
         assert text == profile[f"{col} [ms/point]"].split()[0], col
+
+
+def test_h_per_stretch_benchmark():
+    path = BENCHMARKS / "harmonics.md"
+    rows = {(r["case"], r["sweep"]): r for r in markdown_table(path, "case", 0)}
+    dev = {r["case"]: r for r in markdown_table(path, "case", 1)}
+    b_u, b_a = rows[("B-wot:1000:4000", "uniform")], rows[("B-wot:1000:4000", "adaptive")]
+    c_u, c_a = rows[("C-coast:1600:4000", "uniform")], rows[("C-coast:1600:4000", "adaptive")]
+    (b_wall_a, b_wall_u, b_ratio, s16, s32, s128, c_wall_a, c_wall_u, c_ratio) = quoted(
+        "docs/sweeps.md",
+        r"B-WOT 1000-4000 r/min takes ([\d.]+) s against\s+([\d.]+) s at a uniform H = 128 \(([\d.]+)x; (\d+) % of "
+        r"the\s+range at H = 16, (\d+) % at 32, (\d+) % at 128, the\s+same rattle bands to 0.1 r/min\), C-coast "
+        r"1600-4000 r/min ([\d.]+) s against ([\d.]+) s \(([\d.]+)x\)",
+    )
+    assert (b_wall_a, b_wall_u, b_ratio) == (b_a["sweep wall [s]"], b_u["sweep wall [s]"], b_a["ratio to uniform"])
+    assert b_a["share of the range per H"] == f"16: {s16} %, 32: {s32} %, 128: {s128} %"
+    assert (c_wall_a, c_wall_u, c_ratio) == (c_a["sweep wall [s]"], c_u["sweep wall [s]"], c_a["ratio to uniform"])
+    assert all(r["status"] == "complete" for r in rows.values())
+
+    def edges(cell: str) -> list[float]:
+        return [float(x) for band in cell.split(", ") for x in band.split()[0].split("-")]
+
+    assert np.allclose(edges(b_a["unloaded rattle bands"]), edges(b_u["unloaded rattle bands"]), atol=0.1)
+    disp, accel = quoted(
+        "docs/sweeps.md",
+        r"re-solved at H = 128, the P-P deflections are within ([\d.]+) %.*?accelerations there are up to (\d+) % off",
+    )
+    cells = [dev[c][f"{m} pp_disp"] for c in dev for m in ("engaged", "unloaded")]
+    assert max(percent(x) for x in cells) == float(disp)
+    acc = [dev[c][f"{m} pp_accel"] for c in dev for m in ("engaged", "unloaded")]
+    assert round(max(percent(x) for x in acc)) == int(accel)
+    assert all(dev[c]["impact types same"] == "True" and dev[c]["re-solves failed"] == "0" for c in dev)
+    c_end_a, c_end_u = quoted(
+        "docs/sweeps.md", r"C-coast's first band ends at ([\d.]+) r/min in the\s+adaptive sweep and ([\d.]+) in the"
+    )
+    assert edges(c_a["unloaded rattle bands"])[1] == float(c_end_a)
+    assert edges(c_u["unloaded rattle bands"])[1] == float(c_end_u)

@@ -12,7 +12,8 @@ AFT), ``blocks`` (dense block assembly), ``krylov`` (matrix-free Jacobian), ``re
 (:class:`HBProblem`), ``newton``, ``laws`` and ``homotopy`` (regularised stages), ``guess``,
 ``check`` (time-domain guard), ``start`` (start stages), ``solve`` (:func:`solve_periodic`),
 ``floquet`` (Hill stability), ``continuation`` (branches), ``convergence`` (in H),
-``doubling`` (period-2 orbits), ``post`` (time histories). See ``docs/harmonic-balance.md``.
+``doubling`` (period-2 orbits by a time-domain run), ``switching`` (the period-doubled branch
+from a located bifurcation), ``post`` (time histories). See ``docs/harmonic-balance.md``.
 """
 
 from hbtool.solvers.hb.basis import HarmonicBasis, default_samples, minimum_samples
