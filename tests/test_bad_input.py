@@ -226,7 +226,7 @@ def test_a_map_out_of_time_keeps_the_values_it_swept(run_cli, tmp_path):
     nc = tmp_path / "map.nc"
     code, out, _ = run_cli(
         "map", "--clutch", "B", "--rpm", "1800:1900", "--vary", "drag.unloaded_drag_share", "--range", "0.1:0.5",
-        "--values", "6", "--harmonics", "12", "--no-stability", "--max-wall-time", "4", "--out", str(nc), "--json",
+        "--values", "24", "--harmonics", "12", "--no-stability", "--max-wall-time", "4", "--out", str(nc), "--json",
     )  # fmt: skip
     assert code == 1
     data = json.loads(out)
@@ -234,7 +234,7 @@ def test_a_map_out_of_time_keeps_the_values_it_swept(run_cli, tmp_path):
     import xarray as xr
 
     with xr.open_dataset(nc) as ds:
-        assert ds.attrs["status"] == "timeout" and ds.sizes["value"] == len(data["values"]) < 6
+        assert ds.attrs["status"] == "timeout" and ds.sizes["value"] == len(data["values"]) < 24
 
 
 def test_frc_ends_at_its_wall_time_budget_with_its_points(run_cli, tmp_path):

@@ -150,6 +150,12 @@ def test_sampled_monodromy_matches_the_monodromy_matrix_on_an_impacting_orbit():
     assert np.max(problem.basis.synthesize(coef)[0]) > 0.3  # it impacts
     assert _partners(sampled.multipliers, mono.multipliers) < 1e-4
     assert sampled.stable == mono.stable
+    # the full Hill method on all 128 harmonics of the orbit: the same verdict, but its
+    # multipliers 2.7e-3 from the monodromy matrix's (the slopes at the samples miss where the
+    # contact closes between them): the sampled monodromy is the closer of the two here
+    hill = floquet_of(problem, coef, 1.3, method="hill")
+    assert hill.stable == mono.stable
+    assert _partners(sampled.multipliers, mono.multipliers) < 0.1 * _partners(hill.multipliers, mono.multipliers) < 3e-4
 
 
 def test_sampled_monodromy_sees_a_friction_switch_narrower_than_a_sample():

@@ -33,8 +33,9 @@ from hbtool.solvers.hb.residual import HBProblem
 from hbtool.status import Status
 
 #: Steps along the critical mode tried in turn, in the scaled variables (relative to the
-#: orbit's own size there): the first whose corrected point keeps odd harmonics is the start.
-SWITCH_STEPS = (0.02, 0.05, 0.1, 0.2, 0.01)
+#: orbit's own size there): the first whose corrected point keeps odd harmonics is the start
+#: (B-coast at its period doubling near 2927 r/min: 0.02 and more do not converge, 0.01 does).
+SWITCH_STEPS = (0.01, 0.003, 0.03, 0.1)
 
 #: A start whose parameter moved by more than this fraction from the given point is not the
 #: branch that bifurcates there (the corrector, with the parameter free, found another one).
@@ -170,8 +171,8 @@ def switch_period_doubling(
     x: NDArray,
     lam: float,
     steps: tuple[float, ...] = SWITCH_STEPS,
-    tol: float = 1e-9,
-    max_iter: int = 30,
+    tol: float = 1e-8,
+    max_iter: int = 15,
 ) -> DoubledStart:
     """Start the period-doubled branch at a located period doubling.
 
