@@ -908,3 +908,41 @@ def test_cli_sweep_with_h_per_stretch_json():
     # no impacts here: the deflections settle at far fewer harmonics than 64
     assert s["harmonics_checks"][0]["rpm"] == 2000.0 and s["harmonics_checks"][0]["to"] < 64
     assert max(s["harmonics_used"]) < 64
+
+
+# ---------------------------------------------------------------------- period-doubled branches
+
+
+def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicle, tmp_path):
+    """B-coast past ~2930 r/min: the T-periodic branch has no impacts and is unstable by period
+    doubling; the branch switched to there has single-sided impacts of the unloaded pair from
+    about 2996 r/min (the time domain from rest settles on such an orbit at 3000 r/min,
+    validation/results/hb_vs_td.md), and the short time-domain validator run from its orbit
+    agrees."""
+    opt = SweepOptions(period_doubling=True, check_points=0, spot_checks=1)
+    ds = sweep_case(vehicle.case("B", "coast"), 2900.0, 3100.0, opt).dataset
+    s = sweep_summary(ds)
+    assert s["status"] == "complete"
+    pd = [b for b in s["bifurcations"] if b["type"] == "period-doubling"]
+    assert len(pd) == 1 and 2900.0 < pd[0]["rpm"] < 2950.0
+    assert s["rattle"]["unloaded"] == [] and not ds["stable"].values[-1]  # the T-orbit: no impacts, unstable
+    (branch,) = s["period_doubled"]
+    assert branch["period_multiple"] == 2 and branch["from_rpm"] == pytest.approx(pd[0]["rpm"])
+    assert branch["status"] == "complete" and branch["harmonics"] == 256
+    (band,) = branch["rattle"]["unloaded"]
+    assert band["impact"] == "single-sided" and 2985.0 < band["rpm_from"] < 3000.0 and band["rpm_to"] == 3100.0
+    assert branch["rattle"]["engaged"] == []
+    assert branch["stable"][-1]["rpm_to"] == 3100.0 and branch["stable"][-1]["rpm_from"] < 2990.0
+    (check,) = branch["spot_checks"]
+    assert check["agree"] and check["impact_agree"]
+    assert set(np.unique(ds["pd_period_multiple"].values)) == {2} and ds["pd_pp_disp"].dims == ("pd_point", "mesh")
+    from hbtool.plots.sweep import sweep_plot
+
+    fig = sweep_plot(ds)
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert "unloaded, period 2T" in labels and "unloaded rattle, period 2T: single-sided" in labels
+    fig.savefig(tmp_path / "pd.png")
+    path = tmp_path / "pd.nc"
+    ds.to_netcdf(path)
+    with xr.open_dataset(path) as back:
+        assert sweep_summary(back)["period_doubled"] == s["period_doubled"]

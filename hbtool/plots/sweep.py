@@ -57,13 +57,48 @@ def _shade_zones(ax, ds) -> None:
         ax.axvspan(band["rpm_from"], band["rpm_to"], color=ZONE_COLORS[band["impact"]], alpha=0.5, lw=0, label=lab)
 
 
+#: Colours of the period-doubled branches' curves, per mesh (lighter than the T-branch's).
+DOUBLED_COLORS = {"engaged": "#6fa8dc", "unloaded": "#e69138"}
+
+
+def _doubled(ax, ds, var: str) -> None:
+    """The period-doubled branches (``pd_*`` variables) of a sweep, stable solid, unstable
+    dashed, and their unloaded-pair rattle bands hatched along the bottom of the axes."""
+    if "pd_point" not in ds.dims or not ds.sizes["pd_point"]:
+        return
+    rpm, branch = ds["pd_rpm"].values, ds["pd_branch"].values
+    stable = ds["pd_stable"].values.astype(bool)
+    for k in np.unique(branch):
+        sel = branch == k
+        nu = int(ds["pd_period_multiple"].values[sel][0])
+        for j, mesh in enumerate(ds["mesh"].values):
+            branch_plot(
+                rpm[sel],
+                ds[f"pd_{var}"].values[sel, j],
+                stable[sel],
+                ax=ax,
+                color=DOUBLED_COLORS.get(str(mesh), f"C{j + 4}"),
+                label=f"{mesh}, period {nu}T",
+            )
+        codes = ds["pd_impact"].values[sel, 1]
+        order = np.argsort(rpm[sel], kind="stable")
+        from hbtool.results.branch import bands
+
+        for b in bands(rpm[sel][order], codes[order]):
+            ax.axvspan(
+                b["from"], b["to"], ymin=0.0, ymax=0.04, facecolor="none", edgecolor="#e69138", hatch="///", lw=0,
+                label=f"unloaded rattle, period {nu}T: {b['impact']}",
+            )  # fmt: skip
+
+
 def sweep_plot(ds, title: str | None = None):
     """Figure of a sweep dataset (:func:`hbtool.analysis.sweep.sweep_case`).
 
     Top: peak-to-peak deflection of the engaged and unloaded meshes [m]; bottom: their
     peak-to-peak accelerations [m/s^2]; stable solid, unstable dashed, bifurcation markers,
     unloaded-pair rattle zones shaded. Each continuation segment is drawn separately (the
-    bridged gaps between them are not joined).
+    bridged gaps between them are not joined). Period-doubled branches (``pd_*`` variables),
+    when present, in lighter colours, their unloaded-pair rattle bands hatched along the bottom.
 
     Returns
     -------
@@ -108,6 +143,7 @@ def sweep_plot(ds, title: str | None = None):
                     color=MESH_COLORS.get(str(mesh), f"C{j}"),
                     label=str(mesh) if k == 0 else None,
                 )
+        _doubled(ax, ds, var)
         if "special" in ds.dims and ds.sizes["special"]:
             for kind, val, idx in zip(
                 ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from hbtool.analysis.sweep.doubled import DoubledTrace, doubled_variables
 from hbtool.analysis.sweep.laws import samples_at, sweep_system
 from hbtool.analysis.sweep.options import HARMONICS_OUTPUTS, SweepOptions
 from hbtool.analysis.sweep.trace import Trace
@@ -91,12 +92,14 @@ class SweepRun:
     workers: int = 1  # processes of the post-processing
     stretches: list | None = None  # per stretch: span, status, seconds, points
     joins: list | None = None  # per cut between stretches: rpm, orbit distance, action
+    doubled: list | None = None  # DoubledTrace per period-doubled branch
 
 
-def point_metrics(system, coefficients, omega: float, samples: int) -> dict[str, Any]:
-    """Mesh metrics of both pairs on an orbit (EOM accelerations), and the clutch torque range."""
-    o = orbit(system, coefficients, omega, 1, samples)
-    met = mesh_metrics(system, o.q, o.qddot, periods=1.0, periodic=True)
+def point_metrics(system, coefficients, omega: float, samples: int, subharmonic: int = 1) -> dict[str, Any]:
+    """Mesh metrics of both pairs on an orbit (EOM accelerations; impacts per excitation period
+    on an orbit of ``subharmonic`` periods), and the clutch torque range."""
+    o = orbit(system, coefficients, omega, subharmonic, samples)
+    met = mesh_metrics(system, o.q, o.qddot, periods=float(subharmonic), periodic=True)
     met["clutch_torque"] = clutch_torque_range(system, o)
     return met
 
@@ -180,7 +183,39 @@ def finish(run: SweepRun) -> SweepResult:
         spots = spot_checks(run, pts, mets, mapper) if (n_pts and opt.spot_checks and not interrupted) else []
     ds = sweep_dataset(run, pts, mets, np.asarray(trunc, float), checks, status, message)
     ds = with_spot_checks(ds, spots)
+    if run.doubled is not None:
+        ds = with_doubled(ds, run)
     return SweepResult(ds, status, message, time.perf_counter() - run.t0)
+
+
+def doubled_points(model, opt: SweepOptions, factor: float, doubled: list[DoubledTrace]) -> dict[str, np.ndarray]:
+    """Per point of every doubled branch (in branch order, then continuation order): branch
+    number (1, 2, ...), period multiple, speed, H, stability, largest multiplier and the mesh
+    metrics over the doubled period (impacts counted per excitation period)."""
+    systems = _Systems(model, opt)
+    cols: dict[str, list] = {
+        k: [] for k in ("branch", "period_multiple", "rpm", "harmonics", "stable", "max_multiplier")
+    }
+    mets = []
+    for k, d in enumerate(doubled, start=1):
+        sw = systems.at(d.width, d.harmonics)[0]
+        n = 2 * samples_at(opt, d.harmonics)
+        for br, j in d.points():
+            cols["branch"].append(k)
+            cols["period_multiple"].append(int(br.subharmonic))
+            cols["rpm"].append(float(br.lam[j]))
+            cols["harmonics"].append(int(br.harmonics))
+            fl = br.floquet[j]
+            cols["stable"].append(bool(br.stable[j]))
+            cols["max_multiplier"].append(fl.max_multiplier if fl is not None else np.nan)
+            mets.append(point_metrics(sw, br.coefficients[j], factor * float(br.lam[j]), n, int(br.subharmonic)))
+    out = {k: np.asarray(v) for k, v in cols.items()}
+    for q in ("pp_disp", "pp_accel"):
+        out[q] = np.array([[m[mesh][q] for mesh in MESHES] for m in mets], float).reshape(len(mets), len(MESHES))
+    out["impact"] = np.array([[IMPACT_CODES[m[mesh]["impact"]] for mesh in MESHES] for m in mets], np.int8).reshape(
+        len(mets), len(MESHES)
+    )
+    return out
 
 
 #: Points per post-processing task (a few seconds of work each).
@@ -292,10 +327,13 @@ def spot_checks(run: SweepRun, pts: dict, mets: list, mapper: _Mapper | None = N
     return (mapper or _Mapper(1)).map(spot_check, args)
 
 
-def spot_check(system, coef, omega: float, periods: int, i: int, rpm: float, hb_codes: list[int]) -> dict[str, Any]:
-    """One time-domain spot check (see :func:`spot_checks`)."""
+def spot_check(
+    system, coef, omega: float, periods: int, i: int, rpm: float, hb_codes: list[int], subharmonic: int = 1
+) -> dict[str, Any]:
+    """One time-domain spot check (see :func:`spot_checks`), of an orbit of ``subharmonic``
+    excitation periods (``periods`` of them per response period)."""
     t0 = time.perf_counter()
-    chk = orbit_check(system, coef, omega, periods=periods)
+    chk = orbit_check(system, coef, omega, subharmonic, periods=periods)
     td = {k: chk.time_domain.get(f"{k}_mesh", {}) for k in MESHES}
     td_codes = [IMPACT_CODES.get(td[k].get("impact"), -1) for k in MESHES]
     return {
@@ -311,6 +349,48 @@ def spot_check(system, coef, omega: float, periods: int, i: int, rpm: float, hb_
         "periods": periods,
         "wall_time_s": time.perf_counter() - t0,
     }
+
+
+def with_doubled(ds: xr.Dataset, run: SweepRun) -> xr.Dataset:
+    """The sweep dataset with its period-doubled branches (``pd_*`` variables on dim
+    ``pd_point``, the attribute ``period_doubled_branches``)."""
+    pts = doubled_points(run.model, run.opt, run.factor, run.doubled)
+    out = ds.assign({k: xr.Variable(dims, data, attrs) for k, (dims, data, attrs) in doubled_variables(pts).items()})
+    out.attrs["period_doubled_branches"] = json.dumps([d.record() for d in run.doubled], default=float)
+    if run.opt.spot_checks:
+        out.attrs["period_doubled_checks"] = json.dumps(doubled_spot_checks(run, pts), default=float)
+    return out
+
+
+def doubled_spot_checks(run: SweepRun, pts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
+    """The short time-domain validator at the middle of every rattle band of either pair on
+    every period-doubled branch (``spot_checks`` > 0), over whole response periods."""
+    systems, out = _Systems(run.model, run.opt), []
+    order = [(k, br, j) for k, d in enumerate(run.doubled, start=1) for br, j in d.points()]
+    for k, d in enumerate(run.doubled, start=1):
+        idx = np.flatnonzero(pts["branch"] == k)
+        idx = idx[np.argsort(pts["rpm"][idx], kind="stable")]
+        for m in range(len(MESHES)):
+            for b in bands(pts["rpm"][idx], pts["impact"][idx, m]):
+                inside = [i for i in idx if pts["impact"][i, m] != 0 and b["from"] <= pts["rpm"][i] <= b["to"]]
+                if not inside:
+                    continue
+                mid = 0.5 * (b["from"] + b["to"])
+                i = min(inside, key=lambda q: abs(pts["rpm"][q] - mid))
+                _, br, j = order[i]
+                sw = systems.at(d.width, d.harmonics)[0]
+                rec = spot_check(
+                    sw,
+                    br.coefficients[j],
+                    run.factor * float(pts["rpm"][i]),
+                    run.opt.spot_check_periods,
+                    int(i),
+                    float(pts["rpm"][i]),
+                    [int(c) for c in pts["impact"][i]],
+                    int(pts["period_multiple"][i]),
+                )
+                out.append({"branch": k, **rec})
+    return out
 
 
 def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:

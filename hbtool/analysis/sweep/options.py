@@ -76,6 +76,12 @@ class SweepOptions:
         Sample intervals of the sampled monodromy at H = ``harmonics`` (default 16H, half the
         default AFT samples; scaled with H where the sweep escalates). The error of the
         multipliers falls as 1/N^2 where the laws are smooth and as 1/N at transitions.
+    period_doubling : bool
+        At every period doubling located on the T-periodic branch, switch to the branch of twice
+        the period (by HB alone, along the critical mode: :mod:`hbtool.solvers.hb.switching`)
+        and trace it over the range until it rejoins, with its stability and grazings; stored
+        beside the sweep's points (``pd_*`` variables, dim ``pd_point``;
+        :mod:`hbtool.analysis.sweep.doubled`).
     locate_events : bool
         Locate where a mesh grazes a flank (the contact pattern, and with it the impact type,
         changes) by bisection inside each continuation segment, and store both ends of the
@@ -151,6 +157,7 @@ class SweepOptions:
     stability_method: str = "sampled-monodromy"
     stability_harmonics: int = 16
     stability_samples: int | None = None
+    period_doubling: bool = False
     locate_events: bool = True
     stretches: int = 1
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
@@ -187,7 +194,7 @@ class SweepOptions:
             v = number(name)
             if not (math.isfinite(v) and 0 <= v < 1):
                 raise ModelError(f"{name} must be in [0, 1) (relative to b/2), got {v!r}")
-        for name in ("stability", "escalate_harmonics", "locate_events"):
+        for name in ("stability", "escalate_harmonics", "locate_events", "period_doubling"):
             if not isinstance(getattr(self, name), bool):
                 raise ModelError(f"{name} must be true or false, got {getattr(self, name)!r}")
         integer("stability_harmonics", 1)

@@ -10,10 +10,12 @@ from typing import Any
 import numpy as np
 
 from hbtool.analysis.sweep.dataset import SweepResult, SweepRun, finish
+from hbtool.analysis.sweep.doubled import trace_doubled
 from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.stretches import trace_stretches
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
+from hbtool.status import Status
 
 
 def sweep_case(
@@ -83,6 +85,14 @@ def sweep_case(
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
     deadline = time.time() + opt.max_wall_time
     joined = trace_stretches(case, float(rpm_start), float(rpm_end), opt, deadline, int(workers), progress, initial)
+    doubled, status, message = None, joined.status, joined.message
+    if opt.period_doubling and status != Status.INTERRUPTED:
+        doubled = []
+        try:
+            local = time.perf_counter() + (deadline - time.time())
+            doubled = trace_doubled(model, opt, factor, joined.trace, (float(rpm_start), float(rpm_end)), local)
+        except KeyboardInterrupt:
+            status, message = Status.INTERRUPTED, "interrupted while tracing the period-doubled branches"
     return finish(
         SweepRun(
             case,
@@ -90,13 +100,14 @@ def sweep_case(
             model,
             factor,
             joined.trace,
-            joined.status,
-            joined.message,
+            status,
+            message,
             t0,
             labels,
             int(workers),
             joined.stretches,
             joined.joins,
+            doubled,
         )
     )
 

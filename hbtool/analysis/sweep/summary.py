@@ -152,6 +152,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "harmonics_used": sorted({int(v) for v in ds["harmonics"].values}) if "harmonics" in ds else [],
         # H chosen per stretch (harmonics_min): where H was checked, the levels compared, the H chosen
         "harmonics_checks": _json_attr(ds.attrs.get("harmonics_checks", "[]")),
+        # the branches of twice the period traced from the period doublings (period_doubling)
+        "period_doubled": doubled_summary(ds),
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}
@@ -166,6 +168,56 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         else [],
         "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
     }
+
+
+def doubled_summary(ds: xr.Dataset) -> list[dict[str, Any]]:
+    """Per period-doubled branch: its record (``from_rpm``, ``period_multiple``, ``status``,
+    ``message``, ``start_rpm``, ``rejoin_rpm``, ``points``, ...), its rattle bands along it
+    (``rattle``, as :func:`rattle_bands`), the speed ranges where it is stable (``stable``:
+    ``rpm_from``, ``rpm_to``, in branch order) and its time-domain spot checks (``spot_checks``:
+    ``rpm``, ``agree``, ``impact_agree``, ``problems``; with ``spot_checks`` > 0). Empty without
+    ``period_doubling``.
+
+    Examples
+    --------
+    >>> import xarray as xr
+    >>> from hbtool.analysis.sweep.summary import doubled_summary
+    >>> doubled_summary(xr.Dataset())
+    []
+    """
+    recs = _json_attr(ds.attrs.get("period_doubled_branches", "[]"))
+    checks = _json_attr(ds.attrs.get("period_doubled_checks", "[]"))
+    out = []
+    for k, rec in enumerate(recs, start=1):
+        sel = ds["pd_branch"].values == k if "pd_branch" in ds else np.zeros(0, bool)
+        rpm = ds["pd_rpm"].values[sel] if sel.size else np.zeros(0)
+        sub = xr.Dataset(
+            {"impact": (("point", "mesh"), ds["pd_impact"].values[sel] if sel.size else np.zeros((0, len(MESHES))))},
+            coords={"rpm": ("point", rpm)},
+        )
+        stable = ds["pd_stable"].values[sel].astype(bool) if sel.size else np.zeros(0, bool)
+        runs, start = [], None
+        for i, st in enumerate(stable):
+            if st and start is None:
+                start = i
+            if (not st or i == stable.size - 1) and start is not None:
+                end = i if st else i - 1
+                runs.append({"rpm_from": float(min(rpm[start], rpm[end])), "rpm_to": float(max(rpm[start], rpm[end]))})
+                start = None
+        out.append(
+            {
+                "branch": k,
+                **rec,
+                "rattle": rattle_bands(sub) if rpm.size else {m: [] for m in MESHES},
+                "stable": runs,
+                "spot_checks": [
+                    {key: c[key] for key in ("rpm", "agree", "impact_agree", "problems")}
+                    for c in checks
+                    if c["branch"] == k
+                ],
+            }
+        )
+    return out
 
 
 def _json_attr(v):

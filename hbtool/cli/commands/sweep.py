@@ -73,6 +73,12 @@ def register(sub) -> None:
         help="Floquet multipliers at every point: the sampled monodromy (default) or Hill's method",
     )
     p.add_argument(
+        "--period-doubling",
+        action="store_true",
+        help="at every period doubling of the T-periodic branch, trace the branch of twice the period "
+        "(HB branch switching) with its stability and rattle bands",
+    )
+    p.add_argument(
         "--no-events",
         action="store_true",
         help="do not locate the rattle-band edges (grazing) by bisection; edges fall on the points",
@@ -119,6 +125,7 @@ def run(args) -> int:
         stability=not args.no_stability,
         stability_method=args.stability_method,
         locate_events=not args.no_events,
+        period_doubling=args.period_doubling,
         stretches=args.stretches,
         check_points=args.check_points,
         max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),

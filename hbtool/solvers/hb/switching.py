@@ -259,6 +259,9 @@ class DoubledBranch:
     branch : HBBranch or None
         The continuation from the start (None when the switch failed); its ``subharmonic``
         is twice the original's.
+    inward : HBBranch or None
+        From the start back towards the bifurcation, until it passes through the orbit it
+        doubled from there (the stretch the first step jumped over); first point the start.
     rejoin : (float, float) or None
         The parameter values of the two points between which the branch passed through the
         orbit it doubled from (its odd harmonics changed sign: a second period doubling of that
@@ -269,6 +272,7 @@ class DoubledBranch:
     start: DoubledStart
     branch: HBBranch | None
     rejoin: tuple[float, float] | None
+    inward: HBBranch | None = None
 
     @property
     def rejoin_lam(self) -> float | None:
@@ -363,4 +367,13 @@ def continue_period_doubled(
     # the new branch may fold back past the bifurcation: the whole range bounds it, not its start
     opt = replace(options or ContinuationOptions(), lam_bounds=(lo, hi))
     br = continue_periodic(start.parameter, start.x, start.lam, end, opt, state_callback=rejoined, **continuation)
-    return DoubledBranch(start, br, seen["rejoin"])
+    rejoin = seen["rejoin"]
+    # back from the start to the bifurcation: the stretch the switching step jumped over
+    inward = None
+    back_end = lo if end == hi else hi
+    if start.lam != back_end:
+        seen.update(prev=None, lam=None, rejoin=None)
+        inward = continue_periodic(
+            start.parameter, start.x, start.lam, back_end, opt, state_callback=rejoined, **continuation
+        )
+    return DoubledBranch(start, br, rejoin, inward)
