@@ -935,6 +935,16 @@ def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicl
     assert branch["stable"][-1]["rpm_to"] == 3100.0 and branch["stable"][-1]["rpm_from"] < 2990.0
     (check,) = branch["spot_checks"]
     assert check["agree"] and check["impact_agree"]
+    # the attractor map: the T-orbit without impacts below the doubling, the period-2 orbit's
+    # single-sided rattle at the top of the range
+    first, last = s["attractor"][0], s["attractor"][-1]
+    assert first["rpm_from"] == 2900.0 and first["responses"] == [
+        {"source": "periodic", "period_multiple": 1, "impact": {"engaged": "none", "unloaded": "none"}}
+    ]
+    assert last["rpm_to"] == 3100.0 and last["responses"] == [
+        {"source": "period-2", "period_multiple": 2, "impact": {"engaged": "none", "unloaded": "single-sided"}}
+    ]
+    assert abs(last["rpm_from"] - band["rpm_from"]) < 1.0 and not last["coexisting"]
     assert set(np.unique(ds["pd_period_multiple"].values)) == {2} and ds["pd_pp_disp"].dims == ("pd_point", "mesh")
     from hbtool.plots.sweep import sweep_plot
 

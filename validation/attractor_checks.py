@@ -27,11 +27,11 @@ import numpy as np
 import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+from hbtool.analysis.sweep.attractors import responses_at
 from hbtool.config import load_vehicle
 from hbtool.driveline.metrics import MESHES, window_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.provenance import code_hash, provenance, provenance_line, source_hash
-from hbtool.results.branch import IMPACT_NAMES
 from hbtool.results.timeseries import write_netcdf
 from hbtool.runtime import limit_worker_threads
 from hbtool.solvers import timedomain as td
@@ -84,53 +84,16 @@ def td_from_rest(name: str, rpm: float) -> dict:
     return out
 
 
-def responses_at(rpm_pts, stable, impact, rpm: float, nu: int, label: str) -> list[dict]:
-    """Every crossing of ``rpm`` by a branch given in point order: the nearer point's stability
-    and impact types (a branch that folds crosses a speed more than once)."""
-    out = []
-    for i in range(len(rpm_pts) - 1):
-        a, b = rpm_pts[i], rpm_pts[i + 1]
-        if min(a, b) <= rpm <= max(a, b) and a != b:
-            j = i if abs(a - rpm) <= abs(b - rpm) else i + 1
-            out.append(
-                {
-                    "branch": label,
-                    "period_multiple": nu,
-                    "stable": bool(stable[j]),
-                    "impact": [IMPACT_NAMES[int(c)] for c in impact[j]],
-                    "rpm_point": float(rpm_pts[j]),
-                }
-            )
-    return out
-
-
-def hb_responses(ds: xr.Dataset, rpm: float) -> list[dict]:
-    """The T-branch's and every period-doubled branch's responses at ``rpm``."""
-    seg = ds["segment"].values
-    out = []
-    for s in np.unique(seg):
-        sel = seg == s
-        out += responses_at(ds["rpm"].values[sel], ds["stable"].values[sel], ds["impact"].values[sel], rpm, 1, "T")
-    if "pd_point" in ds.dims:
-        for k in np.unique(ds["pd_branch"].values):
-            sel = ds["pd_branch"].values == k
-            nu = int(ds["pd_period_multiple"].values[sel][0])
-            out += responses_at(
-                ds["pd_rpm"].values[sel], ds["pd_stable"].values[sel], ds["pd_impact"].values[sel], rpm, nu, f"PD{k}"
-            )
-    return out
-
-
 def row(ds: xr.Dataset, t: dict) -> dict:
     """One speed: the HB responses, the time domain's verdict, and whether they agree."""
     rpm = t["rpm"]
-    hb = hb_responses(ds, rpm)
+    hb = responses_at(ds, rpm)
     stable = [r for r in hb if r["stable"]]
     td_imp = [t["metrics"].get(m, {}).get("impact", "?") for m in MESHES]
     nu = t["period_multiple"]
     if stable:
-        agree = any(r["period_multiple"] == nu and r["impact"][1] == td_imp[1] for r in stable)
-        verdict = ", ".join(f"{r['branch']} ({r['period_multiple']}T): {r['impact'][1]}" for r in stable)
+        agree = any(r["period_multiple"] == nu and r["impact"]["unloaded"] == td_imp[1] for r in stable)
+        verdict = ", ".join(f"{r['source']}: {r['impact']['unloaded']}" for r in stable)
     else:
         agree, verdict = None, "none stable (non-periodic for HB)"
     return {"rpm": rpm, "hb": hb, "verdict": verdict, "td_impact": td_imp, "td": t, "agree": agree}
@@ -178,14 +141,13 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         )
     lines += [
         "",
-        "| r/min | HB responses (branch, period: stable?, unloaded impact) | HB attractor(s) | TD period multiple | "
+        "| r/min | HB responses (source: stable?, unloaded impact) | HB attractor(s) | TD period multiple | "
         "TD unloaded impact | TD periods | agree |",
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         hb = "; ".join(
-            f"{x['branch']} ({x['period_multiple']}T): {'stable' if x['stable'] else 'unstable'}, {x['impact'][1]}"
-            for x in r["hb"]
+            f"{x['source']}: {'stable' if x['stable'] else 'unstable'}, {x['impact']['unloaded']}" for x in r["hb"]
         )
         t = r["td"]
         nu = t["period_multiple"] if t["period_multiple"] is not None else f"not periodic ({t['status']})"

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from hbtool.analysis.sweep.attractors import attractor_bands
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import bands
 from hbtool.solvers.stability import UNIT_CIRCLE_TOL
@@ -154,6 +155,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "harmonics_checks": _json_attr(ds.attrs.get("harmonics_checks", "[]")),
         # the branches of twice the period traced from the period doublings (period_doubling)
         "period_doubled": doubled_summary(ds),
+        # per speed band, every stable response traced there (the T-branch and the doubled ones)
+        "attractor": attractor_bands(ds) if n else [],
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}

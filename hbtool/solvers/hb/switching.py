@@ -373,7 +373,17 @@ def continue_period_doubled(
     back_end = lo if end == hi else hi
     if start.lam != back_end:
         seen.update(prev=None, lam=None, rejoin=None)
+        # steps below the start's distance from the orbit it doubled from (its odd part), so
+        # that the continuation does not jump across that orbit to the shifted copy
+        odd_norm = float(np.linalg.norm((start.x / p2.scale)[odd]))
+        small = min(opt.ds_max, max(opt.ds_min, 0.25 * odd_norm))
         inward = continue_periodic(
-            start.parameter, start.x, start.lam, back_end, opt, state_callback=rejoined, **continuation
+            start.parameter,
+            start.x,
+            start.lam,
+            back_end,
+            replace(opt, ds=min(opt.ds, small), ds_max=small),
+            state_callback=rejoined,
+            **continuation,
         )
     return DoubledBranch(start, br, rejoin, inward)

@@ -1,0 +1,123 @@
+"""The attractor map of a sweep: at each speed, every stable response the sweep traced there.
+
+A sweep dataset holds the T-periodic branch (dim ``point``) and, with
+``SweepOptions.period_doubling``, the branches of twice the period (dim ``pd_point``). A branch
+crosses a speed once, or several times past folds; each crossing is a response, stable or not
+(:func:`responses_at`). The vehicle settles on a stable one: :func:`attractor_bands` merges the
+speeds with the same set of stable responses (source, period multiple, impact type of both
+pairs) into bands, marks where several coexist (a run-up and a run-down may then follow
+different ones) and where none is stable (``non-periodic`` for HB: a torus, chaos, or a branch
+not traced; the time domain decides there).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import xarray as xr
+
+from hbtool.driveline.metrics import MESHES
+from hbtool.results.branch import IMPACT_NAMES
+
+
+def _source(nu: int) -> str:
+    return "periodic" if nu == 1 else f"period-{nu}"
+
+
+def _crossings(rpm: np.ndarray, at: float) -> list[int]:
+    """Indices of the points nearest to where a branch (points in branch order) crosses ``at``."""
+    out: list[int] = []
+    for i in range(rpm.size - 1):
+        a, b = rpm[i], rpm[i + 1]
+        if a != b and min(a, b) <= at <= max(a, b):
+            j = i if abs(a - at) <= abs(b - at) else i + 1
+            if not out or out[-1] != j:
+                out.append(j)
+    if rpm.size == 1 and rpm[0] == at:
+        out.append(0)
+    return out
+
+
+def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
+    """Every response the sweep traced at ``rpm`` [r/min]: per crossing of a branch (the T-branch
+    per continuation segment, each period-doubled branch), its ``source`` (``periodic``,
+    ``period-2``, ...), ``period_multiple``, ``branch`` (0: the T-branch), ``stable``, ``impact``
+    per pair and ``rpm_point`` (the speed of the point it is read at).
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import responses_at
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.zeros((3, 2), np.int8)), "stable": ("point", [1, 1, 0]),
+    ...                  "segment": ("point", [0, 0, 0])}, coords={"rpm": ("point", [1000.0, 1100.0, 1200.0])})
+    >>> [(r["source"], r["stable"], r["impact"]["unloaded"]) for r in responses_at(ds, 1180.0)]
+    [('periodic', False, 'none')]
+    """
+    out: list[dict[str, Any]] = []
+
+    def add(rpm_pts, stable, impact, nu: int, branch: int) -> None:
+        for j in _crossings(np.asarray(rpm_pts, float), float(rpm)):
+            out.append(
+                {
+                    "source": _source(nu),
+                    "period_multiple": nu,
+                    "branch": branch,
+                    "stable": bool(stable[j]),
+                    "impact": {m: IMPACT_NAMES[int(impact[j][k])] for k, m in enumerate(MESHES)},
+                    "rpm_point": float(rpm_pts[j]),
+                }
+            )
+
+    seg = ds["segment"].values if "segment" in ds else np.zeros(ds.sizes.get("point", 0), int)
+    for s in np.unique(seg):
+        sel = seg == s
+        add(ds["rpm"].values[sel], ds["stable"].values[sel], ds["impact"].values[sel], 1, 0)
+    if "pd_point" in ds.dims:
+        for k in np.unique(ds["pd_branch"].values):
+            sel = ds["pd_branch"].values == k
+            nu = int(ds["pd_period_multiple"].values[sel][0])
+            add(ds["pd_rpm"].values[sel], ds["pd_stable"].values[sel], ds["pd_impact"].values[sel], nu, int(k))
+    return out
+
+
+def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
+    """Speed bands of equal attractors, in increasing r/min: ``rpm_from``, ``rpm_to``,
+    ``responses`` (the stable ones: ``source``, ``period_multiple``, ``impact`` per pair),
+    ``coexisting`` (more than one) and ``non_periodic`` (none stable). The speeds looked at
+    are those of every point of every branch.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import attractor_bands
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
+    ...                  "stable": ("point", [1, 1, 0, 0]), "segment": ("point", [0, 0, 0, 0])},
+    ...                 coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])})
+    >>> [(b["rpm_from"], b["rpm_to"], b["non_periodic"], [r["impact"]["unloaded"] for r in b["responses"]])
+    ...  for b in attractor_bands(ds)]
+    [(1000.0, 1000.0, False, ['none']), (1100.0, 1100.0, False, ['single-sided']), (1200.0, 1300.0, True, [])]
+    """
+    speeds = [ds["rpm"].values] + ([ds["pd_rpm"].values] if "pd_point" in ds.dims else [])
+    grid = np.unique(np.concatenate([np.asarray(v, float) for v in speeds])) if speeds else np.zeros(0)
+    bands: list[dict[str, Any]] = []
+    for r in grid:
+        stable = [x for x in responses_at(ds, float(r)) if x["stable"]]
+        resp = sorted(
+            ({"source": x["source"], "period_multiple": x["period_multiple"], "impact": x["impact"]} for x in stable),
+            key=lambda x: (x["period_multiple"], x["impact"]["unloaded"], x["impact"]["engaged"]),
+        )
+        uniq = [x for i, x in enumerate(resp) if x not in resp[:i]]
+        if bands and bands[-1]["responses"] == uniq:
+            bands[-1]["rpm_to"] = float(r)
+            continue
+        bands.append(
+            {
+                "rpm_from": float(r),
+                "rpm_to": float(r),
+                "responses": uniq,
+                "coexisting": len(uniq) > 1,
+                "non_periodic": not uniq,
+            }
+        )
+    return bands
