@@ -956,3 +956,58 @@ def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicl
     ds.to_netcdf(path)
     with xr.open_dataset(path) as back:
         assert sweep_summary(back)["period_doubled"] == s["period_doubled"]
+
+
+def test_attractor_bands_merge_stable_responses_and_take_the_time_domain_where_none_is_stable():
+    """A synthetic sweep: the T-branch stable without impacts, then unstable (single-sided)
+    where a stable period-2 branch takes over, then neither stable: there the time domain's
+    verdict (non_periodic_checks) is the band's response."""
+    from hbtool.analysis.sweep.attractors import attractor_bands
+
+    rpm = np.array([1000.0, 1100.0, 1200.0, 1300.0, 1400.0])
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, 0], [0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
+            "stable": ("point", [1, 1, 0, 0, 0]),
+            "segment": ("point", [0, 0, 0, 0, 0]),
+            "pd_rpm": ("pd_point", [1150.0, 1200.0, 1250.0, 1300.0]),
+            "pd_branch": ("pd_point", [1, 1, 1, 1]),
+            "pd_period_multiple": ("pd_point", [2, 2, 2, 2]),
+            "pd_stable": ("pd_point", [1, 1, 1, 0]),
+            "pd_impact": (("pd_point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
+        },
+        coords={"rpm": ("point", rpm)},
+        attrs={
+            "non_periodic_checks": json.dumps(
+                [{"rpm": 1400.0, "period_multiple": None, "impact": {"engaged": "none", "unloaded": "double-sided"}}]
+            )
+        },
+    )
+    bands = attractor_bands(ds)
+    summary = [
+        (b["rpm_from"], b["rpm_to"], [(r["source"], r["impact"]["unloaded"]) for r in b["responses"]]) for b in bands
+    ]
+    assert summary == [
+        (1000.0, 1100.0, [("periodic", "none")]),
+        # at 1150 r/min both the T-orbit (read at its 1100 r/min point) and the period-2 orbit are stable
+        (1150.0, 1150.0, [("periodic", "none"), ("period-2", "none")]),
+        (1200.0, 1250.0, [("period-2", "single-sided")]),
+        (1300.0, 1400.0, [("time-domain", "double-sided")]),
+    ]
+    assert bands[1]["coexisting"] and not bands[2]["coexisting"]
+    assert bands[-1]["non_periodic"] and bands[-1]["time_domain"]["period_multiple"] is None
+
+
+@pytest.mark.slow
+def test_b_coast_neimark_sacker_band_is_classified_by_the_time_domain(vehicle):
+    """B-coast near 2100 r/min: the T-orbit (double-sided rattle) is unstable by Neimark-Sacker and
+    no other branch is traced: the band is non-periodic for HB, and the time domain from that
+    orbit (100 periods) says double-sided impacts, not periodic. About 200 s: marked slow."""
+    opt = SweepOptions(check_points=0, non_periodic_periods=100)
+    s = sweep_summary(sweep_case(vehicle.case("B", "coast"), 2080.0, 2120.0, opt).dataset)
+    (band,) = s["attractor"]
+    assert band["non_periodic"] and band["rpm_from"] == 2080.0 and band["rpm_to"] == 2120.0
+    assert band["responses"] == [
+        {"source": "time-domain", "period_multiple": None, "impact": {"engaged": "none", "unloaded": "double-sided"}}
+    ]
+    assert band["time_domain"]["status"] == "not_periodic"

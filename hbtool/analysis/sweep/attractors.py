@@ -12,6 +12,7 @@ not traced; the time domain decides there).
 
 from __future__ import annotations
 
+import json
 from typing import Any
 
 import numpy as np
@@ -84,8 +85,10 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
 def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
     """Speed bands of equal attractors, in increasing r/min: ``rpm_from``, ``rpm_to``,
     ``responses`` (the stable ones: ``source``, ``period_multiple``, ``impact`` per pair),
-    ``coexisting`` (more than one) and ``non_periodic`` (none stable). The speeds looked at
-    are those of every point of every branch.
+    ``coexisting`` (more than one) and ``non_periodic`` (none stable; with the sweep's
+    ``non_periodic_checks`` its ``responses`` are then the time domain's verdict, ``source``
+    ``time-domain``, ``period_multiple`` None when it is not periodic, and ``time_domain`` the
+    whole record). The speeds looked at are those of every point of every branch.
 
     Examples
     --------
@@ -120,4 +123,12 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
                 "non_periodic": not uniq,
             }
         )
+    # where none is stable, the time domain's verdict (SweepOptions.non_periodic_periods)
+    checks = ds.attrs.get("non_periodic_checks", "[]")
+    for rec in json.loads(checks) if isinstance(checks, str) and checks else []:
+        for b in bands:
+            if b["non_periodic"] and b["rpm_from"] <= rec["rpm"] <= b["rpm_to"]:
+                nu = rec["period_multiple"]
+                b["responses"] = [{"source": "time-domain", "period_multiple": nu, "impact": rec["impact"]}]
+                b["time_domain"] = rec
     return bands

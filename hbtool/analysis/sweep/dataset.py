@@ -17,20 +17,23 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
+from hbtool.analysis.sweep.attractors import attractor_bands
 from hbtool.analysis.sweep.doubled import DoubledTrace, doubled_variables
 from hbtool.analysis.sweep.laws import samples_at, sweep_system
 from hbtool.analysis.sweep.options import HARMONICS_OUTPUTS, SweepOptions
 from hbtool.analysis.sweep.trace import Trace
-from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics
+from hbtool.driveline.metrics import MESHES, clutch_torque_range, mesh_metrics, window_metrics
 from hbtool.eom.driveline import DrivelineModel
 from hbtool.provenance import stamp
 from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
+from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.check import orbit_check
 from hbtool.solvers.hb.convergence import converge_levels, output_changes, truncation_residual
 from hbtool.solvers.hb.floquet import floquet_of
 from hbtool.solvers.hb.post import orbit
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.hb.solve import solve_periodic
+from hbtool.solvers.timedomain import simulate_steady_state
 from hbtool.status import Status
 
 
@@ -185,6 +188,8 @@ def finish(run: SweepRun) -> SweepResult:
     ds = with_spot_checks(ds, spots)
     if run.doubled is not None:
         ds = with_doubled(ds, run)
+    if opt.non_periodic_periods and not interrupted:
+        ds.attrs["non_periodic_checks"] = json.dumps(non_periodic_checks(run, ds, pts), default=float)
     return SweepResult(ds, status, message, time.perf_counter() - run.t0)
 
 
@@ -362,12 +367,61 @@ def with_doubled(ds: xr.Dataset, run: SweepRun) -> xr.Dataset:
     return out
 
 
+def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[str, Any]]:
+    """Where no traced response is stable (``non_periodic`` attractor bands), the time domain on
+    the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the band's
+    middle: its period multiple (None: not periodic), the impact types and P-P deflections over
+    its last window, and the spread of the unloaded pair's P-P deflection from period to period
+    over that window ((max - min) / mean)."""
+    n_periods = run.opt.non_periodic_periods
+    if not n_periods or not pts:
+        return []
+    out = []
+    rpm = np.asarray(pts["rpm"], float)
+    for band in attractor_bands(ds):
+        if not band["non_periodic"]:
+            continue
+        mid = 0.5 * (band["rpm_from"] + band["rpm_to"])
+        inside = np.flatnonzero((rpm >= band["rpm_from"]) & (rpm <= band["rpm_to"]))
+        if not inside.size:
+            continue
+        i = int(inside[np.argmin(np.abs(rpm[inside] - mid))])
+        h = int(pts["harmonics"][i])
+        coef = pts["coefficients"][i][:, : 2 * h + 1]
+        basis = HarmonicBasis(h, 2 * h + 1)
+        om = run.factor * float(rpm[i])
+        q0, v0 = basis.synthesize(coef)[:, 0], basis.synthesize(basis.derivative(coef, om))[:, 0]
+        res = simulate_steady_state(run.model.system, om, q0=q0, qdot0=v0, max_periods=n_periods, max_period_multiple=4)
+        met = window_metrics(run.model.system, res)
+        spread = math.nan
+        if res.q.shape[1] and res.window_periods:
+            mesh = next(e for e in run.model.system.elements if e.name == "unloaded_mesh")
+            z = np.asarray(mesh.direction) @ res.q
+            per = z[: (z.size // res.window_periods) * res.window_periods].reshape(res.window_periods, -1)
+            pp = per.max(axis=1) - per.min(axis=1)
+            spread = float((pp.max() - pp.min()) / max(pp.mean(), 1e-300))
+        out.append(
+            {
+                "rpm": float(rpm[i]),
+                "band": [band["rpm_from"], band["rpm_to"]],
+                "status": str(res.status),
+                "period_multiple": res.period_multiple,
+                "periods": int(res.periods_simulated),
+                "impact": {k: met.get(k, {}).get("impact", "") for k in MESHES},
+                "pp_disp": {k: float(met.get(k, {}).get("pp_disp", math.nan)) for k in MESHES},
+                "unloaded_pp_disp_spread": spread,
+                "wall_time_s": float(res.wall_time_s),
+            }
+        )
+    return out
+
+
 def doubled_spot_checks(run: SweepRun, pts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """The short time-domain validator at the middle of every rattle band of either pair on
     every period-doubled branch (``spot_checks`` > 0), over whole response periods."""
-    systems, out = _Systems(run.model, run.opt), []
+    out = []
     order = [(k, br, j) for k, d in enumerate(run.doubled, start=1) for br, j in d.points()]
-    for k, d in enumerate(run.doubled, start=1):
+    for k in range(1, len(run.doubled) + 1):
         idx = np.flatnonzero(pts["branch"] == k)
         idx = idx[np.argsort(pts["rpm"][idx], kind="stable")]
         for m in range(len(MESHES)):
@@ -378,9 +432,8 @@ def doubled_spot_checks(run: SweepRun, pts: dict[str, np.ndarray]) -> list[dict[
                 mid = 0.5 * (b["from"] + b["to"])
                 i = min(inside, key=lambda q: abs(pts["rpm"][q] - mid))
                 _, br, j = order[i]
-                sw = systems.at(d.width, d.harmonics)[0]
                 rec = spot_check(
-                    sw,
+                    run.model.system,  # the paper's laws, as the sweep's own spot checks
                     br.coefficients[j],
                     run.factor * float(pts["rpm"][i]),
                     run.opt.spot_check_periods,

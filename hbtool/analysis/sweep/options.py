@@ -82,6 +82,11 @@ class SweepOptions:
         and trace it over the range until it rejoins, with its stability and grazings; stored
         beside the sweep's points (``pd_*`` variables, dim ``pd_point``;
         :mod:`hbtool.analysis.sweep.doubled`).
+    non_periodic_periods : int
+        Where no traced response is stable (a ``non_periodic`` band of the attractor map,
+        :mod:`hbtool.analysis.sweep.attractors`), run the time domain on the paper's laws for
+        this many periods from the unstable T-orbit at the band's middle and take its verdict
+        (``non_periodic_checks`` attribute; 0: none).
     locate_events : bool
         Locate where a mesh grazes a flank (the contact pattern, and with it the impact type,
         changes) by bisection inside each continuation segment, and store both ends of the
@@ -158,6 +163,7 @@ class SweepOptions:
     stability_harmonics: int = 16
     stability_samples: int | None = None
     period_doubling: bool = False
+    non_periodic_periods: int = 0
     locate_events: bool = True
     stretches: int = 1
     bridge_steps: tuple[float, ...] = (2.0, 5.0, 10.0, 25.0, 50.0)
@@ -219,6 +225,7 @@ class SweepOptions:
         integer("check_points", 0)
         integer("spot_checks", 0)
         integer("spot_check_periods", 1)
+        integer("non_periodic_periods", 0)
         if self.harmonics_min is not None:
             integer("harmonics_min", 1)
             if self.harmonics_min > self.harmonics:

@@ -192,7 +192,7 @@ def _trace_both_ways(trace: Trace, laws, opt, start, span: tuple[float, float], 
         trace.extend(back.trace, reverse=True)
         if st != Status.COMPLETE:
             status, message = st, msg + " (tracing from the start point back to the range start)"
-    if status != Status.INTERRUPTED:
+    if status != Status.INTERRUPTED and r0 != rpm_end:  # a start at the range end: the back-trace covered it
         fwd = Tracer(laws, opt, rpm_end, deadline, progress)
         fwd.start(r0, sol.coefficients, sol.harmonics)
         st, msg = fwd.run()

@@ -79,6 +79,14 @@ def register(sub) -> None:
         "(HB branch switching) with its stability and rattle bands",
     )
     p.add_argument(
+        "--non-periodic-periods",
+        type=int,
+        default=0,
+        metavar="N",
+        help="where no traced response is stable, run the time domain N periods from the unstable orbit and "
+        "take its verdict (default 0: none)",
+    )
+    p.add_argument(
         "--no-events",
         action="store_true",
         help="do not locate the rattle-band edges (grazing) by bisection; edges fall on the points",
@@ -126,6 +134,7 @@ def run(args) -> int:
         stability_method=args.stability_method,
         locate_events=not args.no_events,
         period_doubling=args.period_doubling,
+        non_periodic_periods=args.non_periodic_periods,
         stretches=args.stretches,
         check_points=args.check_points,
         max_wall_time=positive_seconds(args.max_wall_time, "--max-wall-time"),
