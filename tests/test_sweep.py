@@ -1011,3 +1011,23 @@ def test_b_coast_neimark_sacker_band_is_classified_by_the_time_domain(vehicle):
         {"source": "time-domain", "period_multiple": None, "impact": {"engaged": "none", "unloaded": "double-sided"}}
     ]
     assert band["time_domain"]["status"] == "not_periodic"
+
+
+def test_a_start_found_only_at_the_end_of_the_range_is_traced_back_over_it(vehicle, monkeypatch):
+    """When the only start that converges is at the last speed, the back-trace covers the range
+    and no empty forward trace is run (it raised a ModelError before)."""
+    import hbtool.analysis.sweep.stretches as st
+
+    real = st._start
+
+    def at_the_end(laws, opt, case, span, initial, deadline):
+        sol, _, tried = real(laws, opt, case, (span[1], span[0]), initial, deadline)
+        return sol, span[1], tried
+
+    monkeypatch.setattr(st, "_start", at_the_end)
+    res = sweep_case(
+        vehicle.case("B", "wot"), 1750.0, 1800.0, SweepOptions(harmonics=12, stability=False, check_points=0)
+    )
+    rpm = res.dataset["rpm"].values
+    assert res.status == "complete" and rpm[0] == pytest.approx(1750.0) and rpm[-1] == pytest.approx(1800.0)
+    assert np.all(np.diff(rpm) > 0)
