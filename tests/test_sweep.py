@@ -958,44 +958,76 @@ def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicl
         assert sweep_summary(back)["period_doubled"] == s["period_doubled"]
 
 
-def test_attractor_bands_merge_stable_responses_and_take_the_time_domain_where_none_is_stable():
-    """A synthetic sweep: the T-branch stable without impacts, then unstable (single-sided)
-    where a stable period-2 branch takes over, then neither stable: there the time domain's
-    verdict (non_periodic_checks) is the band's response."""
+def _attractor_summary(ds):
     from hbtool.analysis.sweep.attractors import attractor_bands
 
-    rpm = np.array([1000.0, 1100.0, 1200.0, 1300.0, 1400.0])
+    bands = attractor_bands(ds)
+    return bands, [
+        (b["rpm_from"], b["rpm_to"], [(r["source"], r["impact"]["unloaded"]) for r in b["responses"]]) for b in bands
+    ]
+
+
+def test_attractor_bands_merge_stable_responses_and_take_the_time_domain_where_none_is_stable():
+    """A synthetic sweep: the T-branch stable without impacts up to a period doubling located at
+    1120 r/min, a stable period-2 branch from 1050 r/min (coexisting below the doubling) with
+    impacts from 1200, unstable at 1300: there neither is stable and the time domain's verdict
+    (non_periodic_checks) is the band's response."""
     ds = xr.Dataset(
         {
             "impact": (("point", "mesh"), np.array([[0, 0], [0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
             "stable": ("point", [1, 1, 0, 0, 0]),
             "segment": ("point", [0, 0, 0, 0, 0]),
-            "pd_rpm": ("pd_point", [1150.0, 1200.0, 1250.0, 1300.0]),
-            "pd_branch": ("pd_point", [1, 1, 1, 1]),
-            "pd_period_multiple": ("pd_point", [2, 2, 2, 2]),
-            "pd_stable": ("pd_point", [1, 1, 1, 0]),
-            "pd_impact": (("pd_point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
+            "special_kind": ("special", ["period-doubling"]),
+            "special_value": ("special", [1120.0]),
+            "special_point": ("special", [1]),
+            "pd_rpm": ("pd_point", [1050.0, 1150.0, 1200.0, 1250.0, 1300.0]),
+            "pd_branch": ("pd_point", [1, 1, 1, 1, 1]),
+            "pd_period_multiple": ("pd_point", [2, 2, 2, 2, 2]),
+            "pd_stable": ("pd_point", [1, 1, 1, 1, 0]),
+            "pd_impact": (("pd_point", "mesh"), np.array([[0, 0], [0, 0], [0, 1], [0, 1], [0, 1]], np.int8)),
         },
-        coords={"rpm": ("point", rpm)},
+        coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0, 1400.0])},
         attrs={
             "non_periodic_checks": json.dumps(
                 [{"rpm": 1400.0, "period_multiple": None, "impact": {"engaged": "none", "unloaded": "double-sided"}}]
             )
         },
     )
-    bands = attractor_bands(ds)
-    summary = [
-        (b["rpm_from"], b["rpm_to"], [(r["source"], r["impact"]["unloaded"]) for r in b["responses"]]) for b in bands
-    ]
+    bands, summary = _attractor_summary(ds)
     assert summary == [
-        (1000.0, 1100.0, [("periodic", "none")]),
-        # at 1150 r/min both the T-orbit (read at its 1100 r/min point) and the period-2 orbit are stable
-        (1150.0, 1150.0, [("periodic", "none"), ("period-2", "none")]),
+        (1000.0, 1000.0, [("periodic", "none")]),
+        (1050.0, 1100.0, [("periodic", "none"), ("period-2", "none")]),
+        # past the located doubling the T-orbit is unstable, although its nearer point is stable
+        (1150.0, 1150.0, [("period-2", "none")]),
         (1200.0, 1250.0, [("period-2", "single-sided")]),
         (1300.0, 1400.0, [("time-domain", "double-sided")]),
     ]
-    assert bands[1]["coexisting"] and not bands[2]["coexisting"]
+    assert [b["coexisting"] for b in bands] == [False, True, False, False, False]
     assert bands[-1]["non_periodic"] and bands[-1]["time_domain"]["period_multiple"] is None
+
+
+def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
+    """An S-shaped T-branch: the lower branch (no impacts) folds at 1300 r/min, the unstable
+    middle one runs back to a fold at 1100, the upper one (single-sided) goes on: between the
+    folds both stable responses are reported (which one a run-up or a run-down follows, the
+    jump speeds at the folds, is not reported yet)."""
+    rpm = [1000.0, 1100.0, 1200.0, 1300.0, 1250.0, 1150.0, 1100.0, 1200.0, 1300.0, 1400.0]
+    impact = [0, 0, 0, 0, 0, 0, 1, 1, 1, 1]
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, c] for c in impact], np.int8)),
+            "stable": ("point", [1, 1, 1, 1, 0, 0, 1, 1, 1, 1]),
+            "segment": ("point", np.zeros(len(rpm), int)),
+        },
+        coords={"rpm": ("point", rpm)},
+    )
+    bands, summary = _attractor_summary(ds)
+    assert summary == [
+        (1000.0, 1000.0, [("periodic", "none")]),
+        (1100.0, 1300.0, [("periodic", "none"), ("periodic", "single-sided")]),
+        (1400.0, 1400.0, [("periodic", "single-sided")]),
+    ]
+    assert [b["coexisting"] for b in bands] == [False, True, False]
 
 
 @pytest.mark.slow

@@ -21,18 +21,27 @@ import xarray as xr
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import IMPACT_NAMES
 
+#: Located special points at which a branch's stability changes.
+STABILITY_CHANGES = ("period-doubling", "neimark-sacker", "fold", "branch-point", "stability-change")
+
 
 def _source(nu: int) -> str:
     return "periodic" if nu == 1 else f"period-{nu}"
 
 
-def _crossings(rpm: np.ndarray, at: float) -> list[int]:
-    """Indices of the points nearest to where a branch (points in branch order) crosses ``at``."""
+def _crossings(rpm: np.ndarray, at: float, changes: dict[int, float] | None = None) -> list[int]:
+    """Indices of the points that say what a branch (points in branch order) is where it crosses
+    ``at``: the nearer of the two points around the crossing, or, where a stability change was
+    located between them (``changes``: local index of the point before -> speed), the point on
+    the same side of it."""
     out: list[int] = []
     for i in range(rpm.size - 1):
         a, b = rpm[i], rpm[i + 1]
         if a != b and min(a, b) <= at <= max(a, b):
-            j = i if abs(a - at) <= abs(b - at) else i + 1
+            if changes and i in changes:
+                j = i if (at - changes[i]) * (a - changes[i]) > 0 else i + 1
+            else:
+                j = i if abs(a - at) <= abs(b - at) else i + 1
             if not out or out[-1] != j:
                 out.append(j)
     if rpm.size == 1 and rpm[0] == at:
@@ -57,8 +66,8 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
     """
     out: list[dict[str, Any]] = []
 
-    def add(rpm_pts, stable, impact, nu: int, branch: int) -> None:
-        for j in _crossings(np.asarray(rpm_pts, float), float(rpm)):
+    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None) -> None:
+        for j in _crossings(np.asarray(rpm_pts, float), float(rpm), changes):
             out.append(
                 {
                     "source": _source(nu),
@@ -71,9 +80,15 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
             )
 
     seg = ds["segment"].values if "segment" in ds else np.zeros(ds.sizes.get("point", 0), int)
+    located = {}
+    if "special" in ds.dims:
+        for kind, val, idx in zip(ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values):
+            if str(kind) in STABILITY_CHANGES:
+                located[int(idx)] = float(val)
     for s in np.unique(seg):
-        sel = seg == s
-        add(ds["rpm"].values[sel], ds["stable"].values[sel], ds["impact"].values[sel], 1, 0)
+        sel = np.flatnonzero(seg == s)
+        changes = {int(g - sel[0]): v for g, v in located.items() if sel[0] <= g < sel[-1]}
+        add(ds["rpm"].values[sel], ds["stable"].values[sel], ds["impact"].values[sel], 1, 0, changes)
     if "pd_point" in ds.dims:
         for k in np.unique(ds["pd_branch"].values):
             sel = ds["pd_branch"].values == k
