@@ -1009,8 +1009,8 @@ def test_attractor_bands_merge_stable_responses_and_take_the_time_domain_where_n
 def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
     """An S-shaped T-branch: the lower branch (no impacts) folds at 1300 r/min, the unstable
     middle one runs back to a fold at 1100, the upper one (single-sided) goes on: between the
-    folds both stable responses are reported (which one a run-up or a run-down follows, the
-    jump speeds at the folds, is not reported yet)."""
+    folds both stable responses are reported, and a run-up and a run-down jump at different
+    folds (hysteresis)."""
     rpm = [1000.0, 1100.0, 1200.0, 1300.0, 1250.0, 1150.0, 1100.0, 1200.0, 1300.0, 1400.0]
     impact = [0, 0, 0, 0, 0, 0, 1, 1, 1, 1]
     ds = xr.Dataset(
@@ -1028,6 +1028,13 @@ def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
         (1400.0, 1400.0, [("periodic", "single-sided")]),
     ]
     assert [b["coexisting"] for b in bands] == [False, True, False]
+    # a run-up stays on the lower response up to the upper fold, a run-down on the upper one down to the lower fold
+    from hbtool.analysis.sweep.attractors import run_jumps
+
+    jumps = run_jumps(bands)
+    ((up,), (down,)) = jumps["run_up"], jumps["run_down"]
+    assert (up["rpm_from"], up["rpm_to"]) == (1300.0, 1400.0) and up["to"]["impact"]["unloaded"] == "single-sided"
+    assert (down["rpm_from"], down["rpm_to"]) == (1000.0, 1100.0) and down["to"]["impact"]["unloaded"] == "none"
 
 
 @pytest.mark.slow

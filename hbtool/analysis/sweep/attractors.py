@@ -147,3 +147,46 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
                 b["responses"] = [{"source": "time-domain", "period_multiple": nu, "impact": rec["impact"]}]
                 b["time_domain"] = rec
     return bands
+
+
+def _key(response: dict[str, Any]) -> tuple:
+    return response["source"], response["period_multiple"], tuple(sorted(response["impact"].items()))
+
+
+def run_jumps(bands: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """Where an engine run-up and a run-down jump between responses: each follows the response
+    it is on (by its source, period multiple and impact types) from band to band while the next
+    band still has it, and jumps to the next band's first response where it has not (past a
+    fold, or where the response loses stability). Each jump: the bracket of speeds it happens in
+    (``rpm_from``, ``rpm_to``: the ends of the two bands), ``from`` and ``to`` (None where the
+    band has no response).
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.attractors import run_jumps
+    >>> none = {"source": "periodic", "period_multiple": 1, "impact": {"engaged": "none", "unloaded": "none"}}
+    >>> rattle = {"source": "periodic", "period_multiple": 1, "impact": {"engaged": "none", "unloaded": "single-sided"}}
+    >>> bands = [{"rpm_from": 1000.0, "rpm_to": 1000.0, "responses": [none]},
+    ...          {"rpm_from": 1100.0, "rpm_to": 1300.0, "responses": [none, rattle]},
+    ...          {"rpm_from": 1400.0, "rpm_to": 1400.0, "responses": [rattle]}]
+    >>> j = run_jumps(bands)
+    >>> [(x["rpm_from"], x["rpm_to"]) for x in j["run_up"]], [(x["rpm_from"], x["rpm_to"]) for x in j["run_down"]]
+    ([(1300.0, 1400.0)], [(1000.0, 1100.0)])
+    """
+
+    def follow(seq: list[dict[str, Any]], up: bool) -> list[dict[str, Any]]:
+        jumps: list[dict[str, Any]] = []
+        current = seq[0]["responses"][0] if seq and seq[0]["responses"] else None
+        for prev, band in zip(seq, seq[1:]):
+            keys = [_key(r) for r in band["responses"]]
+            if current is not None and _key(current) in keys:
+                continue
+            nxt = band["responses"][0] if band["responses"] else None
+            if current is None and nxt is None:
+                continue
+            lo, hi = (prev["rpm_to"], band["rpm_from"]) if up else (band["rpm_to"], prev["rpm_from"])
+            jumps.append({"rpm_from": lo, "rpm_to": hi, "from": current, "to": nxt})
+            current = nxt
+        return jumps
+
+    return {"run_up": follow(bands, True), "run_down": follow(list(reversed(bands)), False)}

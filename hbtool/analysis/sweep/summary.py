@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from hbtool.analysis.sweep.attractors import attractor_bands
+from hbtool.analysis.sweep.attractors import attractor_bands, run_jumps
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import bands
 from hbtool.solvers.stability import UNIT_CIRCLE_TOL
@@ -156,7 +156,9 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         # the branches of twice the period traced from the period doublings (period_doubling)
         "period_doubled": doubled_summary(ds),
         # per speed band, every stable response traced there (the T-branch and the doubled ones)
-        "attractor": attractor_bands(ds) if n else [],
+        "attractor": (bands := attractor_bands(ds) if n else []),
+        # where a run-up and a run-down jump between the attractors (past folds, at losses of stability)
+        "jumps": run_jumps(bands),
         "laws": str(ds.attrs.get("laws", "")),
         "spot_checks": [
             {"rpm": float(r), "agree": bool(a), "impact_agree": bool(ia), "problems": str(pr)}
