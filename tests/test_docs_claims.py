@@ -510,3 +510,33 @@ def test_h_per_stretch_benchmark():
     )
     assert edges(c_a["unloaded rattle bands"])[1] == float(c_end_a)
     assert edges(c_u["unloaded rattle bands"])[1] == float(c_end_u)
+
+
+def test_attractor_checks_quoted_in_the_sweep_docs():
+    path = ROOT / "validation" / "results" / "attractor_checks_B-coast.md"
+    rows = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}
+    agree, total, none_stable, differ, td_periods = quoted(
+        "docs/sweeps.md",
+        r"at every 100 r/min from 2800 to 3800 r/min: agree at (\d+)\s+of (\d+) speeds.*?no stable HB response at (\d+)"
+        r".*?and differ at (\d+): at 3800 r/min the time domain settles on the T-orbit in (\d+) periods",
+    )
+    assert len(rows) == int(total)
+    assert sum(r["agree"] == "yes" for r in rows.values()) == int(agree)
+    assert sum(r["agree"] == "(TD decides)" for r in rows.values()) == int(none_stable)
+    assert sum(r["agree"] == "**no**" for r in rows.values()) == int(differ)
+    r3800 = rows["3800"]
+    assert r3800["agree"] == "**no**" and r3800["TD period multiple"] == "1" and r3800["TD periods"] == td_periods
+    assert "periodic: unstable, none" in r3800["HB responses (source: stable?, unloaded impact)"]
+    for rpm in ("3000", "3100", "3200"):
+        assert rows[rpm]["HB attractor(s)"] == "period-2: single-sided" and rows[rpm]["TD period multiple"] == "2"
+    for rpm in ("3300", "3400", "3500", "3600", "3700"):
+        assert rows[rpm]["TD period multiple"].startswith("not periodic")
+    assert rows["3300"]["TD unloaded impact"] == "single-sided"
+    assert all(rows[r]["TD unloaded impact"] == "none" for r in ("3400", "3500", "3600", "3700"))
+    (mu,) = quoted("docs/sweeps.md", r"which the sweep's sampled monodromy calls unstable \(\|mu\| ([\d.]+)\)")
+    import xarray as xr
+
+    with xr.open_dataset(ROOT / "validation" / "results" / "sweeps" / "B-coast_period_doubling_2800_3800.nc") as ds:
+        i = int(np.argmin(np.abs(ds["rpm"].values - 3800.0)))
+        assert ds["rpm"].values[i] == 3800.0 and not ds["stable"].values[i]
+        assert_rounds_to(mu, float(ds["max_multiplier"].values[i]), "|mu| of the T-orbit at 3800 r/min")
