@@ -774,7 +774,7 @@ def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
 
     out = tmp_path / "int.nc"
     p = subprocess.Popen(
-        [sys.executable, "-m", "hbtool", "sweep", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1450",
+        [sys.executable, "-m", "hbtool", "sweep", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1750",
          "--stretches", "2", "--workers", "2", "--check-points", "0", "--out", str(out), "--json"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -782,7 +782,7 @@ def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
         start_new_session=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    time.sleep(14.0)  # the starts take ~5 s, each stretch ~20 s
+    time.sleep(14.0)  # the starts take ~5 s, each stretch (1150-1450, 1450-1750 r/min) ~20-30 s
     os.killpg(p.pid, signal.SIGINT)
     stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 130, stderr

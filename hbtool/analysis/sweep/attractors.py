@@ -29,14 +29,19 @@ def _source(nu: int) -> str:
     return "periodic" if nu == 1 else f"period-{nu}"
 
 
-def _crossings(rpm: np.ndarray, at: float, changes: dict[int, float] | None = None) -> list[int]:
+def _crossings(
+    rpm: np.ndarray, at: float, changes: dict[int, float] | None = None, breaks: set[int] | None = None
+) -> list[int]:
     """Indices of the points that say what a branch (points in branch order) is where it crosses
     ``at``: the nearer of the two points around the crossing, or, where a stability change was
-    located between them (``changes``: local index of the point before -> speed), the point on
-    the same side of it."""
+    located between them (``changes``: index of the point before -> speed), the point on the
+    same side of it. Intervals in ``breaks`` (index of the point before) are not the branch (a
+    bridged gap)."""
     out: list[int] = []
     for i in range(rpm.size - 1):
         a, b = rpm[i], rpm[i + 1]
+        if breaks and i in breaks:
+            continue
         if a != b and min(a, b) <= at <= max(a, b):
             if changes and i in changes:
                 j = i if (at - changes[i]) * (a - changes[i]) > 0 else i + 1
@@ -51,9 +56,10 @@ def _crossings(rpm: np.ndarray, at: float, changes: dict[int, float] | None = No
 
 def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
     """Every response the sweep traced at ``rpm`` [r/min]: per crossing of a branch (the T-branch
-    per continuation segment, each period-doubled branch), its ``source`` (``periodic``,
-    ``period-2``, ...), ``period_multiple``, ``branch`` (0: the T-branch), ``stable``, ``impact``
-    per pair and ``rpm_point`` (the speed of the point it is read at).
+    across its segments but not across a bridged gap, each period-doubled branch), its
+    ``source`` (``periodic``, ``period-2``, ...), ``period_multiple``, ``branch`` (0: the
+    T-branch), ``stable``, ``impact`` per pair and ``rpm_point`` (the speed of the point it is
+    read at).
 
     Examples
     --------
@@ -66,8 +72,8 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
     """
     out: list[dict[str, Any]] = []
 
-    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None) -> None:
-        for j in _crossings(np.asarray(rpm_pts, float), float(rpm), changes):
+    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None, breaks=None) -> None:
+        for j in _crossings(np.asarray(rpm_pts, float), float(rpm), changes, breaks):
             out.append(
                 {
                     "source": _source(nu),
@@ -79,16 +85,22 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
                 }
             )
 
-    seg = ds["segment"].values if "segment" in ds else np.zeros(ds.sizes.get("point", 0), int)
     located = {}
     if "special" in ds.dims:
         for kind, val, idx in zip(ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values):
             if str(kind) in STABILITY_CHANGES:
                 located[int(idx)] = float(val)
-    for s in np.unique(seg):
-        sel = np.flatnonzero(seg == s)
-        changes = {int(g - sel[0]): v for g, v in located.items() if sel[0] <= g < sel[-1]}
-        add(ds["rpm"].values[sel], ds["stable"].values[sel], ds["impact"].values[sel], 1, 0, changes)
+    # the T-branch is one sequence across its segments, except across a bridged gap
+    r = np.asarray(ds["rpm"].values, float)
+    gaps = ds.attrs.get("gaps_rpm", "[]")
+    gaps = json.loads(gaps) if isinstance(gaps, str) and gaps else list(gaps) if gaps is not None else []
+    breaks = {
+        i
+        for i in range(r.size - 1)
+        for lo, hi in gaps
+        if np.isclose(min(r[i], r[i + 1]), lo, rtol=1e-9) and np.isclose(max(r[i], r[i + 1]), hi, rtol=1e-9)
+    }
+    add(r, ds["stable"].values, ds["impact"].values, 1, 0, located, breaks)
     if "pd_point" in ds.dims:
         for k in np.unique(ds["pd_branch"].values):
             sel = ds["pd_branch"].values == k

@@ -187,7 +187,7 @@ def finish(run: SweepRun) -> SweepResult:
     ds = sweep_dataset(run, pts, mets, np.asarray(trunc, float), checks, status, message)
     ds = with_spot_checks(ds, spots)
     if run.doubled is not None:
-        ds = with_doubled(ds, run)
+        ds = with_doubled(ds, run, checks=not interrupted)
     if opt.non_periodic_periods and not interrupted:
         ds.attrs["non_periodic_checks"] = json.dumps(non_periodic_checks(run, ds, pts), default=float)
     return SweepResult(ds, status, message, time.perf_counter() - run.t0)
@@ -356,13 +356,13 @@ def spot_check(
     }
 
 
-def with_doubled(ds: xr.Dataset, run: SweepRun) -> xr.Dataset:
+def with_doubled(ds: xr.Dataset, run: SweepRun, checks: bool = True) -> xr.Dataset:
     """The sweep dataset with its period-doubled branches (``pd_*`` variables on dim
     ``pd_point``, the attribute ``period_doubled_branches``)."""
     pts = doubled_points(run.model, run.opt, run.factor, run.doubled)
     out = ds.assign({k: xr.Variable(dims, data, attrs) for k, (dims, data, attrs) in doubled_variables(pts).items()})
     out.attrs["period_doubled_branches"] = json.dumps([d.record() for d in run.doubled], default=float)
-    if run.opt.spot_checks:
+    if run.opt.spot_checks and checks:
         out.attrs["period_doubled_checks"] = json.dumps(doubled_spot_checks(run, pts), default=float)
     return out
 

@@ -23,6 +23,7 @@ from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.trace import Trace
 from hbtool.solvers.hb.events import contact_events
 from hbtool.solvers.hb.switching import DoubledBranch, continue_period_doubled, doubled_parameter
+from hbtool.status import Status
 
 #: A period doubling within this speed [r/min] of where an earlier doubled branch rejoined
 #: the T-branch is that branch's other end: it is not traced twice.
@@ -101,8 +102,16 @@ def trace_doubled(
             break
         i = min(max(int(p.index), 0), int(pts["rpm"].size) - 1)
         h, width = int(pts["harmonics"][i]), float(pts["width"][i])
-        exact, smooth = laws.at(h)
+        # at the options' H even where the T-branch was traced at fewer (harmonics_min): the
+        # doubled branch runs into rattle, which needs it (the switch's corrector solves from
+        # the truncated or zero-padded orbit)
+        top = max(h, int(opt.harmonics))
+        exact, smooth = laws.at(top)
         law = smooth if (width > 0 and smooth is not None) else exact
+        x = p.x
+        if top != h:
+            low = laws.at(h)[1] if (width > 0 and laws.at(h)[1] is not None) else laws.at(h)[0]
+            x = law.problem.reduce(low.problem.expand(p.x, factor * float(p.lam)))
         cont = opt.continuation
         if math.isfinite(left):
             cont = replace(cont, max_wall_time=min(cont.max_wall_time, left))
@@ -110,17 +119,19 @@ def trace_doubled(
         t0 = time.perf_counter()
         res = continue_period_doubled(
             law.param,
-            p.x,
+            x,
             float(p.lam),
             (lo, hi),
             cont,
             stability=opt.stability,
             stability_method=opt.stability_method,
             stability_harmonics=opt.stability_harmonics,
-            stability_samples=2 * opt.stability_samples_at(h),
+            stability_samples=2 * opt.stability_samples_at(top),
             events=contact_events(p2) if opt.locate_events else None,
         )
-        out.append(DoubledTrace(float(p.lam), h, float(law.width), res, time.perf_counter() - t0))
+        out.append(DoubledTrace(float(p.lam), top, float(law.width), res, time.perf_counter() - t0))
+        if res.status == Status.INTERRUPTED:  # Ctrl-C inside a continuation: no further branch
+            break
     return out
 
 

@@ -93,6 +93,8 @@ def sweep_case(
             doubled = trace_doubled(model, opt, factor, joined.trace, (float(rpm_start), float(rpm_end)), local)
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, "interrupted while tracing the period-doubled branches"
+        if any(d.result.status == Status.INTERRUPTED for d in doubled):
+            status, message = Status.INTERRUPTED, "interrupted while tracing the period-doubled branches"
     return finish(
         SweepRun(
             case,

@@ -326,9 +326,33 @@ def _report(q, k: int) -> Callable[[float], None]:
     return put
 
 
-def _trace_task(case, span, opt, deadline, initial, k, q) -> StretchTrace:
+#: A pool worker is tracing a stretch (Ctrl-C interrupts it then; an idle worker ignores it).
+_BUSY = False
+
+
+def _interrupt_when_busy(signum, frame) -> None:
+    if _BUSY:
+        raise KeyboardInterrupt
+
+
+def _worker_init() -> None:
+    """A pool worker: one BLAS thread, and Ctrl-C (SIGINT to the process group) ends the
+    stretch it traces as interrupted but leaves an idle worker alone (an idle worker that
+    raised it printed a traceback while the pool shut down)."""
+    import signal
+
     limit_worker_threads()
-    return trace_range(case, span, opt, deadline, None if q is None else _report(q, k), initial)
+    signal.signal(signal.SIGINT, _interrupt_when_busy)
+
+
+def _trace_task(case, span, opt, deadline, initial, k, q) -> StretchTrace:
+    global _BUSY
+    limit_worker_threads()
+    _BUSY = True
+    try:
+        return trace_range(case, span, opt, deadline, None if q is None else _report(q, k), initial)
+    finally:
+        _BUSY = False
 
 
 def trace_stretches(
@@ -376,7 +400,7 @@ def _run_pool(case, spans, opt, deadline, inits, workers: int, covered: _Covered
         q = None
         if covered.progress is not None:
             q = stack.enter_context(multiprocessing.Manager()).Queue()
-        pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers))
+        pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers, initializer=_worker_init))
         futs: dict[Future, int] = {
             pool.submit(_trace_task, case, s, opt, deadline, inits[k], k, q): k for k, s in enumerate(spans)
         }

@@ -189,6 +189,7 @@ class Tracer:
         self.until: float | None = None  # after an escalation in place: where to try H again
         self.next_check: float | None = None  # H chosen per stretch: where to check it next
         self.carry_ds: float | None = None  # first step of the next segment, when it goes on smoothly
+        self.unguarded = False  # the next segment passes a contact-pattern change below the top H
         self.span: Span | None = None  # below the top H: where the span traced at this H started
 
     # ------------------------------------------------------------------ state
@@ -262,7 +263,13 @@ class Tracer:
         :meth:`pattern_changed` goes on from the last of them at the options' H, so that band
         edges are located there."""
         law = self.segment_law = self.law
-        guard = self.opt.adapts_harmonics and self.h == self.base_h and self.h < int(self.opt.harmonics)
+        guard = (
+            self.opt.adapts_harmonics
+            and self.h == self.base_h
+            and self.h < int(self.opt.harmonics)
+            and not self.unguarded
+        )
+        self.unguarded = False
         self.changed_at = None
         start_pattern = contact_pattern(law.problem, law.problem.reduce(self.coef)) if guard else None
 
@@ -318,8 +325,14 @@ class Tracer:
         rec = {"rpm": rpm, "from": self.h, "reason": "the contact pattern changes ahead"}
         self.next_check = rpm + self.direction * self.opt.harmonics_span
         if not s.success:
+            # hold the point at the low H and pass the change without the guard (else the same
+            # segment would stop at the same change again); the next check of H decides
             rec["levels"] = [{"harmonics": h_top, "converged": False}]
             self.trace.failed.append({"rpm": rpm, "what": f"re-solve at H = {h_top}", "status": str(s.status)})
+            point = Segment.from_branch(br, law_low.width, f"{rpm:.1f} r/min (H = {self.h})").head(k + 1).sliced(k)
+            if self.trace.last_rpm != rpm:
+                self.trace.add(point)
+            self.unguarded = True
         else:
             # the low H's orbit here is the last one before its own grazing, so on finer samples
             # it may already touch: the impact types are compared by the contact pattern at each
@@ -419,6 +432,7 @@ class Tracer:
         impacts = any(v["impact"] != "none" for v in ref.values())
         if impacts:
             rec["impacting"] = True
+            ladder = tuple(h for h in ladder if h <= self.h or h == int(opt.harmonics))  # up: straight to the top
         lower = [h for h in ladder if h < self.h] if not impacts else []
         went_down = False
         for h in reversed(lower):
@@ -432,7 +446,7 @@ class Tracer:
                 break
             move(h, law, s.coefficients)
             went_down = True
-        retrace = None
+        retrace, differs = None, False
         if not went_down:
             for h in [h for h in ladder if h > self.h]:
                 law, s = level(h)
@@ -442,13 +456,13 @@ class Tracer:
                 out = self.level_outputs(law, s.coefficients)
                 agree, change = output_changes(ref, out, opt.harmonics_rtol)
                 rec["levels"].append({"harmonics": h, "converged": True, "change": change})
-                if agree:
+                if agree and not impacts:
                     break
-                retrace = h
+                retrace, differs = h, not agree  # impacting below the top: up even where it agrees
                 ref = out
                 held = (law, s.coefficients)
         rpm_check = self.rpm
-        if retrace is not None and not self.retrace_span(retrace, rec):
+        if retrace is not None and not (differs and self.retrace_span(retrace, rec)):
             move(retrace, *held)
         rec["to"] = self.h
         self.trace.harmonics_checks.append(rec)
@@ -500,11 +514,11 @@ class Tracer:
     # ------------------------------------------------------------------ the loop
     def run(self) -> tuple[Status, str]:
         """Trace to the end of the range; returns (status, message) (every point is kept)."""
-        if self.check_due():
-            self.choose_harmonics()
         for _ in range(self.opt.max_segments):
             if self.left() <= 0:
                 return self.out_of_time()
+            if self.check_due():  # at the start, and after a restart that landed past the check
+                self.choose_harmonics()
             br = self.segment()
             if br.status == Status.INTERRUPTED:
                 last = self.trace.last_rpm
@@ -520,8 +534,6 @@ class Tracer:
                     self.back_to_harmonics(br)
                 else:
                     self.rpm, self.coef = float(br.lam[-1]), br.coefficients[-1]
-                if self.check_due():
-                    self.choose_harmonics()
                 continue
             if self.left() <= 0:
                 return self.out_of_time()

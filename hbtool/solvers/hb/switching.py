@@ -290,6 +290,8 @@ class DoubledBranch:
         """The start's failure, ``stopped`` at a rejoin, else the continuation's status."""
         if self.branch is None:
             return self.start.status if not self.start.success else Status.FAILED
+        if self.inward is not None and self.inward.status == Status.INTERRUPTED:
+            return Status.INTERRUPTED
         return self.branch.status
 
     @property
@@ -371,7 +373,7 @@ def continue_period_doubled(
     # back from the start to the bifurcation: the stretch the switching step jumped over
     inward = None
     back_end = lo if end == hi else hi
-    if start.lam != back_end:
+    if start.lam != back_end and br.status != Status.INTERRUPTED:
         seen.update(prev=None, lam=None, rejoin=None)
         # steps below the start's distance from the orbit it doubled from (its odd part), so
         # that the continuation does not jump across that orbit to the shifted copy
