@@ -774,7 +774,7 @@ def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
 
     out = tmp_path / "int.nc"
     p = subprocess.Popen(
-        [sys.executable, "-m", "hbtool", "sweep", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1750",
+        [sys.executable, "-m", "hbtool", "sweep", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1450",
          "--stretches", "2", "--workers", "2", "--check-points", "0", "--out", str(out), "--json"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -782,7 +782,9 @@ def test_ctrl_c_on_a_split_sweep_keeps_every_stretch_s_points(tmp_path):
         start_new_session=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
-    time.sleep(14.0)  # the starts take ~5 s, each stretch (1150-1450, 1450-1750 r/min) ~20-30 s
+    # the starts take ~5 s, each stretch (1150-1300 r/min with the rattle onset, 1300-1450 r/min
+    # in the rattle band) ~15 s on this machine, so both are tracing at the signal
+    time.sleep(9.0)
     os.killpg(p.pid, signal.SIGINT)
     stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 130, stderr
