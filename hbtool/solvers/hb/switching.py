@@ -379,12 +379,14 @@ def continue_period_doubled(
         # that the continuation does not jump across that orbit to the shifted copy
         odd_norm = float(np.linalg.norm((start.x / p2.scale)[odd]))
         small = min(opt.ds_max, max(opt.ds_min, 0.25 * odd_norm))
+        # what is left of the wall-time budget after the outward run, not the whole budget again
+        left = max(opt.max_wall_time - float(br.result.wall_time_s), 1e-3)
         inward = continue_periodic(
             start.parameter,
             start.x,
             start.lam,
             back_end,
-            replace(opt, ds=min(opt.ds, small), ds_max=small),
+            replace(opt, ds=min(opt.ds, small), ds_max=small, max_wall_time=left),
             state_callback=rejoined,
             **continuation,
         )
