@@ -229,6 +229,14 @@ class Tracer:
             self.trace.failed.append({"rpm": float(rpm), "what": what, "status": str(s.status)})
         return s
 
+    def solve_at(self, law: SweepLaw, harmonics: int, rpm: float, coefficients: np.ndarray) -> HBSolution:
+        """A direct HB solve on ``law`` at another H than the tracer's, from ``coefficients``
+        truncated or zero-padded to it (the tracer's state is not changed)."""
+        om, n = self.factor * rpm, samples_at(self.opt, harmonics)
+        return solve_periodic(
+            law.system, om, harmonics=harmonics, samples=n, initial=resized(coefficients, harmonics), tol=self.tol
+        )
+
     # ------------------------------------------------------------------ segments
     def continuation(self, rpm_to: float, state_callback=None) -> HBBranch:
         """A continuation segment from the cursor to ``rpm_to`` on the cursor's law."""
@@ -314,14 +322,7 @@ class Tracer:
         h_top = int(self.opt.harmonics)
         self.rpm, self.coef = rpm, coef
         law = self.law_like(h_top)
-        s = solve_periodic(
-            law.system,
-            self.factor * rpm,
-            harmonics=h_top,
-            samples=samples_at(self.opt, h_top),
-            initial=resized(coef, h_top),
-            tol=self.tol,
-        )
+        s = self.solve_at(law, h_top, rpm, coef)
         rec = {"rpm": rpm, "from": self.h, "reason": "the contact pattern changes ahead"}
         self.next_check = rpm + self.direction * self.opt.harmonics_span
         if not s.success:
@@ -364,14 +365,7 @@ class Tracer:
             return False
         exact, smooth = self.laws.at(harmonics)
         law = smooth if (sp.law.width > 0 and smooth is not None) else exact
-        s = solve_periodic(
-            law.system,
-            self.factor * sp.rpm,
-            harmonics=harmonics,
-            samples=samples_at(self.opt, harmonics),
-            initial=resized(sp.coefficients, harmonics),
-            tol=self.tol,
-        )
+        s = self.solve_at(law, harmonics, sp.rpm, sp.coefficients)
         if not s.success:
             return False
         del tr.segments[sp.n_segments :]
@@ -418,10 +412,7 @@ class Tracer:
 
         def level(h: int):
             law = self.law_like(h)
-            om, n = self.factor * self.rpm, samples_at(opt, h)
-            return law, solve_periodic(
-                law.system, om, harmonics=h, samples=n, initial=resized(self.coef, h), tol=self.tol
-            )
+            return law, self.solve_at(law, h, self.rpm, self.coef)
 
         def move(h: int, law: SweepLaw, coef: np.ndarray) -> None:
             self.set_harmonics(h)
@@ -587,7 +578,15 @@ def raise_harmonics(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     segment that stops at a low H usually stops because the orbit ahead needs more."""
     if not (t.opt.adapts_harmonics and t.h == t.base_h and t.h < int(t.opt.harmonics)):
         return None
-    h2 = 2 * t.h
+    restart = _at_more_harmonics(t, stop, 2 * t.h)
+    if restart is not None:
+        t.base_h = t.h
+    return restart
+
+
+def _at_more_harmonics(t: Tracer, stop: Stop, h2: int) -> Restart | None:
+    """The stop re-solved at ``h2`` from its own orbit (zero-padded) on the cursor's kind of law;
+    on success the tracer goes on at ``h2`` (recorded in ``law_switches``), else it stays."""
     law2 = t.law_like(h2)
     h_before = t.h
     t.set_harmonics(h2)
@@ -595,7 +594,6 @@ def raise_harmonics(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     if not s.success:
         t.set_harmonics(h_before)
         return None
-    t.base_h = h2
     t.trace.law_switches.append({"rpm": stop.rpm, "to": f"H = {h2}", "width_m": law2.width})
     return Restart(stop.rpm, s.coefficients, law2, residual=s.residual)
 
@@ -620,17 +618,11 @@ def escalate_in_place(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
     hs = escalation(t.opt, t.h)
     if len(hs) < 2:
         return None
-    h2 = hs[1]
-    law2 = t.law_like(h2)
-    h_before = t.h
-    t.set_harmonics(h2)
-    s = t.solve(law2.system, stop.rpm, f"re-solve at H = {h2}", initial=resized(stop.coefficients, h2))
-    if not s.success:
-        t.set_harmonics(h_before)
+    restart = _at_more_harmonics(t, stop, hs[1])
+    if restart is None:
         return None
-    t.trace.law_switches.append({"rpm": stop.rpm, "to": f"H = {h2}", "width_m": law2.width})
     t.until = stop.rpm + t.direction * ESCALATED_SPAN
-    return Restart(stop.rpm, s.coefficients, law2, residual=s.residual)
+    return restart
 
 
 def cold_restart(t: Tracer, br: HBBranch, stop: Stop) -> Restart | None:
