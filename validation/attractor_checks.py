@@ -19,69 +19,38 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+from hbtool.analysis.sweep import SweepOptions, sweep_summary
 from hbtool.analysis.sweep.attractors import responses_at
 from hbtool.config import load_vehicle
-from hbtool.driveline.metrics import MESHES, window_metrics
-from hbtool.eom.driveline import driveline_model
-from hbtool.provenance import code_hash, provenance, provenance_line, source_hash
-from hbtool.results.timeseries import write_netcdf
+from hbtool.driveline.metrics import MESHES
+from hbtool.provenance import provenance_line
 from hbtool.runtime import limit_worker_threads
-from hbtool.solvers import timedomain as td
 
-HERE = Path(__file__).resolve().parent / "results"
-SWEEPS, CACHE = HERE / "sweeps", HERE / "cache"
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # sweep_checks.py, beside this script
+import sweep_checks  # noqa: E402
+
+HERE = sweep_checks.HERE
 #: the time domain from rest: B-coast's period-2 orbit is reached after ~1000 periods at 3000 r/min
 TD_SETTINGS = {"max_periods": 2400, "max_period_multiple": 4}
-#: the modules a time-domain run depends on (the cache key), as in sweep_checks.py
-TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
 def load_sweep(vehicle, name: str, rpm_range: tuple[float, float]) -> xr.Dataset:
     """The sweep of ``name`` over ``rpm_range`` with its period-doubled branches, cached per source hash."""
-    SWEEPS.mkdir(parents=True, exist_ok=True)
-    path = SWEEPS / f"{name}_period_doubling_{rpm_range[0]:.0f}_{rpm_range[1]:.0f}.nc"
-    if path.exists():
-        ds = xr.load_dataset(path, engine="scipy")
-        if ds.attrs.get("provenance_source_hash") == source_hash():
-            return ds
-    clutch, cond = name.split("-")
     opt = SweepOptions(period_doubling=True, check_points=0, spot_checks=1)
-    res = sweep_case(vehicle.case(clutch, cond), *rpm_range, opt, labels={"clutch": clutch})
-    write_netcdf(res.dataset, path)
-    return res.dataset
+    file_name = f"{name}_period_doubling_{rpm_range[0]:.0f}_{rpm_range[1]:.0f}.nc"
+    return sweep_checks.load_sweep(vehicle, name, rpm_range, options=opt, file_name=file_name)
 
 
 def td_from_rest(name: str, rpm: float) -> dict:
-    """The time domain from rest at ``rpm`` (cached JSON keyed by case, speed and TD code)."""
-    CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"td_attractor_{name}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
-    if path.exists():
-        out = json.loads(path.read_text())
-        options = (out.get("provenance") or {}).get("options") or {}
-        if all(options.get(k) == v for k, v in TD_SETTINGS.items()):
-            return out
-    clutch, cond = name.split("-")
-    model = driveline_model(load_vehicle().case(clutch, cond).at_rpm(rpm))
-    res = td.simulate_steady_state(model.system, model.firing_omega, **TD_SETTINGS)
-    out = {
-        "rpm": rpm,
-        "status": str(res.status),
-        "period_multiple": res.period_multiple,
-        "periods_simulated": res.periods_simulated,
-        "wall_time_s": res.wall_time_s,
-        "metrics": window_metrics(model.system, res),
-        "provenance": provenance({"case": name, "rpm": rpm, **TD_SETTINGS}),
-    }
-    path.write_text(json.dumps(out, indent=1, default=float))
-    return out
+    """The time domain from rest at ``rpm`` (``sweep_checks.td_point`` with TD_SETTINGS)."""
+    return sweep_checks.td_point(load_vehicle(), name, rpm, TD_SETTINGS, "td_attractor")
 
 
 def row(ds: xr.Dataset, t: dict) -> dict:

@@ -50,42 +50,46 @@ TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
 TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
-def load_sweep(vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0) -> xr.Dataset:
-    """The sweep of ``name`` ("B-wot"), cached as NetCDF and recomputed when the package
-    source changes (the file's ``provenance_source_hash`` is not the current
-    :func:`~hbtool.provenance.source_hash`, or it has none); with ``orbit_points`` its own
-    time-domain spot checks (ORBIT_PERIODS periods from the HB orbit) at that many spread
-    speeds and every rattle band's middle."""
+def load_sweep(
+    vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0, options=None, file_name=None
+) -> xr.Dataset:
+    """The sweep of ``name`` ("B-wot"), cached as NetCDF (``file_name``, default ``<name>.nc``)
+    and recomputed when the package source changes (the file's ``provenance_source_hash`` is not
+    the current :func:`~hbtool.provenance.source_hash`, or it has none); with ``orbit_points``
+    its own time-domain spot checks (ORBIT_PERIODS periods from the HB orbit) at that many spread
+    speeds and every rattle band's middle; ``options`` (a SweepOptions) replace those."""
     SWEEPS.mkdir(parents=True, exist_ok=True)
-    path = SWEEPS / f"{name}.nc"
+    path = SWEEPS / (file_name or f"{name}.nc")
     if path.exists():
         ds = xr.load_dataset(path, engine="scipy")
         if ds.attrs.get("provenance_source_hash") == source_hash():
             return ds
         print(f"{name}: the cached sweep was not made by the current source, recomputing", flush=True)
     clutch, cond = name.split("-")
-    opt = SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
+    opt = options or SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
     res = sweep_case(vehicle.case(clutch, cond), *rpm_range, opt, labels={"clutch": clutch})
     # written with the provenance attributes (sweep_case stamps its options already)
     write_netcdf(res.dataset, path)
     return res.dataset
 
 
-def td_point(vehicle, name: str, rpm: float) -> dict:
-    """Time-domain steady state at ``rpm`` (cached JSON, keyed by the case, the speed and the
-    hash of the code in TD_CODE; a cached run made with other TD_SETTINGS is recomputed)."""
+def td_point(vehicle, name: str, rpm: float, settings=None, prefix: str = "td_sweep") -> dict:
+    """Time-domain steady state at ``rpm`` from rest (cached JSON ``<prefix>_<case>_<rpm>_<hash>``,
+    keyed by the case, the speed and the hash of the code in TD_CODE; a cached run made with
+    other ``settings`` (default TD_SETTINGS) is recomputed)."""
+    settings = TD_SETTINGS if settings is None else settings
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"td_sweep_{name}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
+    path = CACHE / f"{prefix}_{name}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
     if path.exists():
         out = json.loads(path.read_text())
         # the file name does not hold the settings: they are checked against the record
         options = (out.get("provenance") or {}).get("options") or {}
-        if all(options.get(k) == v for k, v in TD_SETTINGS.items()):
+        if all(options.get(k) == v for k, v in settings.items()):
             return out
     clutch, cond = name.split("-")
     case = vehicle.case(clutch, cond).at_rpm(rpm)
     model = driveline_model(case)
-    res = td.simulate_steady_state(model.system, model.firing_omega, **TD_SETTINGS)
+    res = td.simulate_steady_state(model.system, model.firing_omega, **settings)
     met = window_metrics(model.system, res)
     out = {
         "rpm": rpm,
@@ -93,9 +97,10 @@ def td_point(vehicle, name: str, rpm: float) -> dict:
         "message": res.message,
         "period_multiple": res.period_multiple,
         "periodic": bool(res.periodic),
+        "periods_simulated": res.periods_simulated,
         "wall_time_s": res.wall_time_s,
         "metrics": met,
-        "provenance": provenance({"case": name, "rpm": rpm, **TD_SETTINGS}),
+        "provenance": provenance({"case": name, "rpm": rpm, **settings}),
     }
     path.write_text(json.dumps(out, indent=1, default=float))
     return out
