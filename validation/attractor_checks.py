@@ -53,19 +53,54 @@ def td_from_rest(name: str, rpm: float) -> dict:
     return sweep_checks.td_point(load_vehicle(), name, rpm, TD_SETTINGS, "td_attractor")
 
 
-def row(ds: xr.Dataset, t: dict) -> dict:
-    """One speed: the HB responses, the time domain's verdict, and whether they agree."""
+def td_from_neighbour(name: str, rpm: float, neighbour: dict) -> dict:
+    """The time domain at ``rpm`` started on the state the run from rest at a neighbouring
+    speed settled on (a run-up from below, a run-down from above)."""
+    prefix = f"td_attractor_from{neighbour['rpm']:.0f}"
+    return sweep_checks.td_point(load_vehicle(), name, rpm, TD_SETTINGS, prefix, start=neighbour["state"])
+
+
+def coexisting_speeds(ds: xr.Dataset, speeds: list[float]) -> list[float]:
+    """The checked speeds at which the sweep has more than one stable response (past a fold)."""
+    return [r for r in speeds if sum(x["stable"] for x in responses_at(ds, r)) > 1]
+
+
+def _matches(stable: list[dict], t: dict) -> list[int]:
+    """Indices of the stable HB responses with the time domain's period multiple and unloaded impact type."""
+    imp = t["metrics"].get("unloaded", {}).get("impact", "?")
+    return [
+        i
+        for i, r in enumerate(stable)
+        if r["period_multiple"] == t["period_multiple"] and r["impact"]["unloaded"] == imp
+    ]
+
+
+def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None) -> dict:
+    """One speed: the HB responses, the time domain's verdict from rest (and, past a fold, from
+    the neighbouring speeds' attractors: ``others``), and whether they agree: every time-domain
+    run settles on a stable HB response (None where HB has none)."""
     rpm = t["rpm"]
     hb = responses_at(ds, rpm)
     stable = [r for r in hb if r["stable"]]
     td_imp = [t["metrics"].get(m, {}).get("impact", "?") for m in MESHES]
-    nu = t["period_multiple"]
+    others = others or []
     if stable:
-        agree = any(r["period_multiple"] == nu and r["impact"]["unloaded"] == td_imp[1] for r in stable)
+        agree = all(_matches(stable, x) for x in [t, *others])
         verdict = ", ".join(f"{r['source']}: {r['impact']['unloaded']}" for r in stable)
     else:
         agree, verdict = None, "none stable (non-periodic for HB)"
-    return {"rpm": rpm, "hb": hb, "verdict": verdict, "td_impact": td_imp, "td": t, "agree": agree}
+    reached = sorted({i for x in [t, *others] for i in _matches(stable, x)})
+    return {
+        "rpm": rpm,
+        "hb": hb,
+        "verdict": verdict,
+        "td_impact": td_imp,
+        "td": t,
+        "others": others,
+        "reached": reached,
+        "n_stable": len(stable),
+        "agree": agree,
+    }
 
 
 def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options: dict) -> Path:
@@ -121,13 +156,27 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         t = r["td"]
         nu = t["period_multiple"] if t["period_multiple"] is not None else f"not periodic ({t['status']})"
         agree = {True: "yes", False: "**no**", None: "(TD decides)"}[r["agree"]]
-        lines.append(
-            f"| {r['rpm']:.0f} | {hb} | {r['verdict']} | {nu} | {r['td_impact'][1]} | {t['periods_simulated']} | {agree} |"
+        for o in r["others"]:
+            onu = o["period_multiple"] if o["period_multiple"] is not None else "not periodic"
+            nu = f"{nu}; from {o['start_rpm']:.0f}: {onu}"
+        imp = r["td_impact"][1] + "".join(
+            f"; from {o['start_rpm']:.0f}: {o['metrics'].get('unloaded', {}).get('impact', '?')}" for o in r["others"]
         )
+        if r["n_stable"] > 1:
+            agree += f" (time domain reached {len(r['reached'])} of {r['n_stable']})"
+        lines.append(f"| {r['rpm']:.0f} | {hb} | {r['verdict']} | {nu} | {imp} | {t['periods_simulated']} | {agree} |")
     n_yes = sum(r["agree"] is True for r in rows)
     n_no = sum(r["agree"] is False for r in rows)
     n_none = sum(r["agree"] is None for r in rows)
     lines += ["", f"Agree at {n_yes} of {len(rows)} speeds; differ at {n_no}; no stable HB response at {n_none}.", ""]
+    if any(r["others"] for r in rows):
+        lines += [
+            "Where HB has more than one stable response (past a fold), the time domain also starts on "
+            "the state the run from rest settled on at each neighbouring checked speed (`from R`: a "
+            "run-up from below, a run-down from above); agree then means every run settles on a "
+            "stable HB response, and the count says how many of them some run reached.",
+            "",
+        ]
     out = HERE / f"attractor_checks_{name}.md"
     out.write_text("\n".join(lines) + "\n")
     return out
@@ -142,13 +191,28 @@ def main() -> None:
     a = ap.parse_args()
     lo, hi = (float(x) for x in a.rpm.split(":"))
     speeds = [float(x) for x in np.arange(lo, hi + 1e-9, a.step)]
-    with ProcessPoolExecutor(max_workers=a.workers, initializer=limit_worker_threads) as pool:
-        futures = [pool.submit(td_from_rest, a.case, r) for r in speeds]
-        ds = load_sweep(load_vehicle(), a.case, (lo, hi))
+    for case in a.case.split(","):
+        check_case(case, lo, hi, speeds, a.step, a.workers)
+
+
+def check_case(case: str, lo: float, hi: float, speeds: list[float], step: float, workers: int) -> None:
+    """The table of one case: the time domain from rest at every speed (on the pool, while the
+    sweep runs), then, at the speeds with coexisting HB responses, from the neighbours' attractors."""
+    with ProcessPoolExecutor(max_workers=workers, initializer=limit_worker_threads) as pool:
+        futures = [pool.submit(td_from_rest, case, r) for r in speeds]
+        ds = load_sweep(load_vehicle(), case, (lo, hi))
         tds = [f.result() for f in futures]
-    rows = [row(ds, t) for t in tds]
-    options = {"case": a.case, "rpm": [lo, hi], "step": a.step, **TD_SETTINGS}
-    print(write_report(a.case, (lo, hi), ds, rows, options).read_text())
+        by_rpm = {t["rpm"]: t for t in tds}
+        later = {}
+        for r in coexisting_speeds(ds, speeds):
+            for nb in (r - step, r + step):
+                t = by_rpm.get(nb)
+                if t is not None and t.get("state"):
+                    later.setdefault(r, []).append((nb, pool.submit(td_from_neighbour, case, r, t)))
+        others = {r: [{**f.result(), "start_rpm": nb} for nb, f in fs] for r, fs in later.items()}
+    rows = [row(ds, t, others.get(t["rpm"])) for t in tds]
+    options = {"case": case, "rpm": [lo, hi], "step": step, **TD_SETTINGS}
+    print(write_report(case, (lo, hi), ds, rows, options).read_text(), flush=True)
 
 
 if __name__ == "__main__":
