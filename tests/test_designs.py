@@ -139,3 +139,60 @@ def test_run_with_a_study_file_writes_the_report_and_reuses_its_cache(run_cli, t
     assert code == 0
     assert {p.name: p.stat().st_mtime_ns for p in (tmp_path / "cache").glob("*")} == first  # nothing recomputed
     assert "reused from the cache: linear" in (tmp_path / "report.md").read_text()
+
+
+def _sweep(impact, stable, pd=None):
+    """A hand-made sweep at 1000, 1500, 2000 r/min (unloaded impact codes, stability), with a
+    period-2 branch ``pd`` = (rpm, unloaded impact codes), stable, when given."""
+    data = {
+        "impact": (("point", "mesh"), np.array([[0, c] for c in impact], np.int8)),
+        "stable": ("point", np.array(stable, bool)),
+        "max_multiplier": ("point", np.where(stable, 0.5, 1.5)),
+        "pp_accel": (("point", "mesh"), np.array([[1.0, 10.0 + 100.0 * c] for c in impact])),
+        "pp_disp": (("point", "mesh"), np.full((3, 2), 1e-6)),
+        "segment": (("point",), np.zeros(3, np.int32)),
+    }
+    if pd is not None:
+        data |= {
+            "pd_rpm": ("pd_point", np.array(pd[0], float)),
+            "pd_branch": ("pd_point", np.ones(len(pd[0]), int)),
+            "pd_period_multiple": ("pd_point", np.full(len(pd[0]), 2)),
+            "pd_stable": ("pd_point", np.ones(len(pd[0]), bool)),
+            "pd_impact": (("pd_point", "mesh"), np.array([[0, c] for c in pd[1]], np.int8)),
+            "pd_pp_accel": (("pd_point", "mesh"), np.full((len(pd[0]), 2), 2.0)),
+        }
+    return xr.Dataset(
+        data,
+        coords={"rpm": ("point", [1000.0, 1500.0, 2000.0])},
+        attrs={"status": "complete", "stability_method": "sampled-monodromy"},
+    )
+
+
+def test_the_ranking_reads_the_attractor_map():
+    """Three designs with the same T-branch impacts: on one the impacts are on an unstable orbit
+    and the vehicle settles on a quiet period-2 one (rattle-free), on one they are stable
+    (rattles), on one the quiet T-orbit is unstable with no other response traced (undecided:
+    not rattle-free). The worst P-P acceleration is that of the stable responses."""
+    from hbtool.study.batch import TaskResult
+    from hbtool.study.ranking import study_dataset
+
+    s = parse_study(
+        {
+            "study": {"conditions": ["wot"], "rpm": [1000.0, 2000.0], "rpm_points": 3},
+            "variant": [{"name": n, "clutch": "A"} for n in ("doubles", "rattles", "undecided")],
+        }
+    )
+    sweeps = {
+        "doubles": _sweep([0, 1, 1], [1, 0, 0], pd=([1400.0, 2000.0], [0, 0])),
+        "rattles": _sweep([0, 1, 1], [1, 1, 1]),
+        "undecided": _sweep([0, 0, 0], [1, 0, 0]),
+    }
+    res = [TaskResult(f"{n}/wot", n, ds, "", False, 1.0) for n, ds in sweeps.items()]
+    ds = study_dataset(s, res)
+    assert ds["impact"].sel(mesh="unloaded").values.tolist() == [[0, 0, 0], [0, 1, 1], [0, -2, -2]]
+    rows = {r["variant"]: r for r in ranking(ds)}
+    assert [r["variant"] for r in ranking(ds)][0] == "doubles"
+    assert rows["doubles"]["rattle_free_total"] == 1000.0 and rows["doubles"]["worst_impact"] == "none"
+    assert rows["doubles"]["worst_pp_accel"] == 10.0  # the unstable orbits' 110 m/s^2 is not reached
+    assert rows["rattles"]["rattle_free_total"] == 0.0 and rows["rattles"]["worst_impact"] == "single-sided"
+    assert rows["undecided"]["rattle_free_total"] == 0.0 and rows["undecided"]["undecided_points"] == 2

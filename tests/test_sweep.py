@@ -317,7 +317,58 @@ def test_cli_map_json_netcdf_plot(tmp_path):
     ds = xr.load_dataset(out, engine="scipy")
     assert ds["impact"].dims == ("value", "rpm", "mesh")
     assert np.all(ds["impact"].values >= 0)  # the short sweeps cover the whole grid
+    assert ds["coexisting"].dims == ("value", "rpm") and s["coexisting_points"] == 0
+    assert s["no_stable_response_points"] == 0
     assert png.stat().st_size > 0
+
+
+def _fold_and_doubling_sweep(shift: float) -> xr.Dataset:
+    """A synthetic sweep shifted by ``shift`` r/min: the T-branch rattles single-sided only on an
+    unstable stretch (1100-1200 r/min, where a stable period-2 branch rattles double-sided), and
+    past 1300 r/min two stable T-orbits coexist, one quiet, one single-sided."""
+    rpm = np.array([1000.0, 1100.0, 1200.0, 1300.0, 1400.0, 1350.0, 1300.0, 1400.0, 1500.0]) + shift
+    impact = [0, 1, 1, 0, 0, 0, 1, 1, 1]
+    return xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, c] for c in impact], np.int8)),
+            "stable": ("point", [1, 0, 0, 1, 1, 0, 1, 1, 1]),
+            "max_multiplier": ("point", [0.5, 1.2, 1.2, 0.5, 0.9, 1.1, 0.9, 0.5, 0.5]),
+            "segment": ("point", np.zeros(rpm.size, int)),
+            "pd_rpm": ("pd_point", np.array([1100.0, 1200.0, 1280.0]) + shift),
+            "pd_branch": ("pd_point", [1, 1, 1]),
+            "pd_period_multiple": ("pd_point", [2, 2, 2]),
+            "pd_stable": ("pd_point", [1, 1, 1]),
+            "pd_impact": (("pd_point", "mesh"), np.array([[0, 2], [0, 2], [0, 2]], np.int8)),
+        },
+        coords={"rpm": ("point", rpm)},
+        attrs={"stability_method": "sampled-monodromy", "status": "complete"},
+    )
+
+
+def test_rattle_map_reads_the_attractor_map(monkeypatch):
+    """The map's impact codes are the attractors': the period-2 orbit's double-sided rattle where
+    the T-orbit is unstable (not the unstable orbit's single-sided impacts), the worst of two
+    coexisting responses past the fold, flagged as coexisting."""
+    import types
+
+    import hbtool.analysis.rattle_map as rm
+
+    def fake_sweep(case, lo, hi, opt):
+        return types.SimpleNamespace(dataset=_fold_and_doubling_sweep(case), status="complete", wall_time_s=0.0)
+
+    monkeypatch.setattr(rm, "sweep_case", fake_sweep)
+    ds = rm.rattle_map(lambda v: v, "shift", [0.0, 50.0], (1000.0, 1500.0), rpm_points=11)
+    unl = ds["impact"].sel(mesh="unloaded").values
+    assert unl[0].tolist() == [0, 0, 2, 2, 2, 2, 1, 1, 1, 1, 1]
+    assert ds["coexisting"].values[0].tolist() == [False] * 6 + [True, True, True, False, False]
+    assert unl[1, :3].tolist() == [-1, 0, 0]  # shifted by 50 r/min: 1000 is not reached
+    assert ds["impact"].attrs["flag_meanings"].split()[0] == "no_stable_response"
+
+
+def test_cli_map_period_doubling_needs_stability():
+    r = run_cli("map", "--rpm", "1750:1800", "--vary", "driveline.inertia.flywheel", "--range", "0.15:0.2",
+                "--period-doubling", "--no-stability")  # fmt: skip
+    assert r.returncode == 3 and "--period-doubling" in r.stderr and "Traceback" not in r.stderr
 
 
 @pytest.mark.parametrize(
@@ -927,7 +978,7 @@ def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicl
     assert s["status"] == "complete"
     pd = [b for b in s["bifurcations"] if b["type"] == "period-doubling"]
     assert len(pd) == 1 and 2900.0 < pd[0]["rpm"] < 2950.0
-    assert s["rattle"]["unloaded"] == [] and not ds["stable"].values[-1]  # the T-orbit: no impacts, unstable
+    assert s["rattle_branch"]["unloaded"] == [] and not ds["stable"].values[-1]  # the T-orbit: no impacts, unstable
     (branch,) = s["period_doubled"]
     assert branch["period_multiple"] == 2 and branch["from_rpm"] == pytest.approx(pd[0]["rpm"])
     assert branch["status"] == "complete" and branch["harmonics"] == 256
@@ -947,6 +998,15 @@ def test_b_coast_rattles_on_the_period_2_branch_where_the_t_orbit_doubles(vehicl
         {"source": "period-2", "period_multiple": 2, "impact": {"engaged": "none", "unloaded": "single-sided"}}
     ]
     assert abs(last["rpm_from"] - band["rpm_from"]) < 1.0 and not last["coexisting"]
+    # so the sweep's rattle is the period-2 orbit's: single-sided, up to the end of the range
+    # (a few r/min past the doubling, where the doubled branch starts, neither branch is stable
+    # by the sampled monodromy: that band is "unknown", not rattle-free)
+    (rattle,) = [b for b in s["rattle"]["unloaded"] if b["impact"] != "unknown"]
+    assert (rattle["impact"], rattle["source"], rattle["period_multiple"]) == ("single-sided", "period-2", 2)
+    assert rattle["rpm_from"] == last["rpm_from"] and rattle["rpm_to"] == 3100.0 and rattle["coexisting"] == []
+    unknown = [b for b in s["rattle"]["unloaded"] if b["impact"] == "unknown"]
+    assert all(pd[0]["rpm"] < b["rpm_from"] <= b["rpm_to"] < pd[0]["rpm"] + 20.0 for b in unknown)
+    assert [b["impact"] for b in s["rattle"]["engaged"]] == ["unknown"] * len(unknown)
     assert set(np.unique(ds["pd_period_multiple"].values)) == {2} and ds["pd_pp_disp"].dims == ("pd_point", "mesh")
     from hbtool.plots.sweep import sweep_plot
 
@@ -1006,6 +1066,49 @@ def test_attractor_bands_merge_stable_responses_and_take_the_time_domain_where_n
     ]
     assert [b["coexisting"] for b in bands] == [False, True, False, False, False]
     assert bands[-1]["non_periodic"] and bands[-1]["time_domain"]["period_multiple"] is None
+    # the rattle bands: the period-2 orbit's single-sided impacts, then the time domain's verdict
+    from hbtool.analysis.sweep import attractor_bands, attractor_codes, attractor_rattle
+
+    rattle = attractor_rattle(bands)
+    assert [
+        (b["rpm_from"], b["rpm_to"], b["impact"], b["source"], b["period_multiple"]) for b in rattle["unloaded"]
+    ] == [
+        (1200.0, 1250.0, "single-sided", "period-2", 2),
+        (1300.0, 1400.0, "double-sided", "time-domain", None),
+    ]
+    assert rattle["engaged"] == []
+    codes, both = attractor_codes(ds, np.array([1000.0, 1075.0, 1225.0, 1350.0, 1500.0]))
+    assert codes[:, 1].tolist() == [0, 0, 1, 2, -1] and both.tolist() == [False, True, False, False, False]
+    # without the time domain's verdict the band is unknown, not rattle-free
+    ds.attrs["non_periodic_checks"] = "[]"
+    (*_, last) = attractor_rattle(attractor_bands(ds))["unloaded"]
+    assert (last["rpm_from"], last["rpm_to"], last["impact"], last["source"]) == (1300.0, 1400.0, "unknown", "none")
+    assert attractor_codes(ds, np.array([1350.0]))[0].tolist() == [[-2, -2]]
+
+
+def test_attractor_rattle_without_stability_is_the_branch_rattle_marked_not_computed():
+    """A sweep without stability: every traced response counts, the rattle bands are the
+    T-branch's, and each says its stability was not computed."""
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1], [0, 0]], np.int8)),
+            "stable": ("point", np.zeros(4, bool)),
+            "max_multiplier": ("point", np.full(4, np.nan)),
+            "segment": ("point", np.zeros(4, int)),
+        },
+        coords={"rpm": ("point", [1000.0, 1100.0, 1200.0, 1300.0])},
+        attrs={"stability_method": "none"},
+    )
+    s = sweep_summary(ds)
+    (band,) = s["rattle"]["unloaded"]
+    assert (band["rpm_from"], band["rpm_to"], band["impact"], band["stability"]) == (
+        1100.0,
+        1200.0,
+        "single-sided",
+        "not computed",
+    )
+    assert [(b["rpm_from"], b["rpm_to"]) for b in s["rattle_branch"]["unloaded"]] == [(1100.0, 1200.0)]
+    assert all(b["stability"] == "not computed" and not b["non_periodic"] for b in s["attractor"])
 
 
 def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
@@ -1030,6 +1133,17 @@ def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
         (1400.0, 1400.0, [("periodic", "single-sided")]),
     ]
     assert [b["coexisting"] for b in bands] == [False, True, False]
+    # the rattle: the upper response's single-sided impacts, coexisting with the quiet one between the folds
+    from hbtool.analysis.sweep import attractor_rattle
+
+    (with_other, alone) = attractor_rattle(bands)["unloaded"]
+    assert (with_other["rpm_from"], with_other["rpm_to"], alone["rpm_from"], alone["rpm_to"]) == (
+        1100.0,
+        1300.0,
+        1400.0,
+        1400.0,
+    )
+    assert [c["impact"]["unloaded"] for c in with_other["coexisting"]] == ["none"] and alone["coexisting"] == []
     # a run-up stays on the lower response up to the upper fold, a run-down on the upper one down to the lower fold
     from hbtool.analysis.sweep.attractors import run_jumps
 

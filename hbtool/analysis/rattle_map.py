@@ -12,13 +12,23 @@ import numpy as np
 import xarray as xr
 
 from hbtool.analysis.sweep import MESHES, SweepOptions, sweep_case
+from hbtool.analysis.sweep.attractors import NOT_TRACED, UNKNOWN, attractor_codes
 from hbtool.exceptions import ModelError
 
-NO_SOLUTION = -1
+NO_SOLUTION = NOT_TRACED
+#: Attributes of an ``impact`` variable of attractor-map codes (:func:`attractor_codes`).
+ATTRACTOR_IMPACT_ATTRS = {
+    "units": "1",
+    "long_name": "impact type of the attractor map (the worst of coexisting stable responses)",
+    "flag_values": np.array([UNKNOWN, NO_SOLUTION, 0, 1, 2], np.int8),
+    "flag_meanings": "no_stable_response no_solution none single-sided double-sided",
+}
 
 
 def grid_codes(ds: xr.Dataset, rpm_grid: np.ndarray) -> np.ndarray:
-    """Impact codes of a sweep on an engine-speed grid, shape (n_rpm, n_mesh).
+    """Impact codes of a sweep's traced T-periodic branch (stable or not) on an engine-speed
+    grid, shape (n_rpm, n_mesh). The map and the design ranking use the attractor map's codes
+    instead (:func:`~hbtool.analysis.sweep.attractors.attractor_codes`).
 
     A grid speed between two consecutive points of one continuation segment takes the code
     of the nearer of the two (the first segment covering it wins where a branch folds back);
@@ -90,7 +100,9 @@ def rattle_map(
     Returns
     -------
     xarray.Dataset
-        Dims ``value``, ``rpm``, ``mesh``: ``impact`` (int8, -1 where no solution), and per value
+        Dims ``value``, ``rpm``, ``mesh``: ``impact`` (int8: the attractor map's, the worst of
+        coexisting stable responses; -1 where no solution, -2 where no traced response is stable
+        and the time domain did not decide), ``coexisting`` (value, rpm), and per value
         the sweep ``status``, ``points`` and ``wall_time_s``. A sweep that fails is recorded as
         such; the map keeps the others. Ctrl-C returns the values finished so far.
 
@@ -113,7 +125,7 @@ def rattle_map(
         raise ModelError(f"need finite values of {key}, got {values!r}")
     lo, hi = rpm_range
     grid = np.linspace(lo, hi, int(rpm_points))
-    codes, status, points, walls, done = [], [], [], [], []
+    codes, coexist, status, points, walls, done = [], [], [], [], [], []
     t0 = time.perf_counter()
     opt = options or SweepOptions()
     ended = ""
@@ -126,6 +138,7 @@ def rattle_map(
             res = sweep_case(build_case(v), lo, hi, replace(opt, max_wall_time=min(opt.max_wall_time, left)))
         except ModelError as exc:
             codes.append(np.full((grid.size, len(MESHES)), NO_SOLUTION, np.int8))
+            coexist.append(np.zeros(grid.size, bool))
             status.append(f"invalid: {exc}")
             points.append(0)
             walls.append(0.0)
@@ -134,7 +147,9 @@ def rattle_map(
         except KeyboardInterrupt:
             ended = "interrupted"
             break
-        codes.append(grid_codes(res.dataset, grid))
+        c, both = attractor_codes(res.dataset, grid)
+        codes.append(c)
+        coexist.append(both)
         status.append(res.status)
         points.append(res.dataset.sizes["point"])
         walls.append(res.wall_time_s)
@@ -148,15 +163,11 @@ def rattle_map(
     arr = np.array(codes, dtype=np.int8).reshape(n, grid.size, len(MESHES))
     return xr.Dataset(
         {
-            "impact": (
-                ("value", "rpm", "mesh"),
-                arr,
-                {
-                    "units": "1",
-                    "long_name": "impact type",
-                    "flag_values": np.array([-1, 0, 1, 2], np.int8),
-                    "flag_meanings": "no_solution none single-sided double-sided",
-                },
+            "impact": (("value", "rpm", "mesh"), arr, ATTRACTOR_IMPACT_ATTRS),
+            "coexisting": (
+                ("value", "rpm"),
+                np.array(coexist, bool).reshape(n, grid.size),
+                {"units": "1", "long_name": "several stable responses coexist (impact: the worst of them)"},
             ),
             "sweep_status": (
                 ("value",),

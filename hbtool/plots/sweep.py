@@ -9,23 +9,25 @@ from hbtool.plots.style import new_axes
 
 MESH_COLORS = {"engaged": "C0", "unloaded": "C3"}
 ZONE_COLORS = {"single-sided": "#f6c9a0", "double-sided": "#e88a8a"}
-IMPACT_LABELS = ("no solution", "none", "single-sided", "double-sided")  # codes -1, 0, 1, 2
+IMPACT_LABELS = ("no stable response", "no solution", "none", "single-sided", "double-sided")  # codes -2 .. 2
 
 
 def impact_colormap():
-    """(cmap, norm) of the impact codes -1 (no solution), 0, 1, 2 for pcolormesh.
+    """(cmap, norm) of the impact codes -2 (no stable response, the time domain did not decide),
+    -1 (no solution), 0, 1, 2 for pcolormesh.
 
     Examples
     --------
     >>> from hbtool.plots.sweep import impact_colormap
     >>> cmap, norm = impact_colormap()
-    >>> cmap.N, [int(norm(c)) for c in (-1, 0, 1, 2)]
-    (4, [0, 1, 2, 3])
+    >>> cmap.N, [int(norm(c)) for c in (-2, -1, 0, 1, 2)]
+    (5, [0, 1, 2, 3, 4])
     """
     from matplotlib.colors import BoundaryNorm, ListedColormap
 
-    cmap = ListedColormap(["#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"]])
-    return cmap, BoundaryNorm([-1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
+    colors = ["#c9b3e6", "#bbbbbb", "#9fd49f", ZONE_COLORS["single-sided"], ZONE_COLORS["double-sided"]]
+    cmap = ListedColormap(colors)
+    return cmap, BoundaryNorm([-2.5, -1.5, -0.5, 0.5, 1.5, 2.5], cmap.N)
 
 
 def impact_colorbar(fig, image, ax, **kw):
@@ -39,22 +41,32 @@ def impact_colorbar(fig, image, ax, **kw):
     >>> cmap, norm = impact_colormap()
     >>> im = ax.pcolormesh([[0, 1], [2, -1]], cmap=cmap, norm=norm)
     >>> [t.get_text() for t in impact_colorbar(fig, im, ax).ax.get_yticklabels()]
-    ['no solution', 'none', 'single-sided', 'double-sided']
+    ['no stable response', 'no solution', 'none', 'single-sided', 'double-sided']
     >>> plt.close(fig)
     """
-    cb = fig.colorbar(image, ax=ax, ticks=[-1, 0, 1, 2], **kw)
+    cb = fig.colorbar(image, ax=ax, ticks=[-2, -1, 0, 1, 2], **kw)
     cb.ax.set_yticklabels(list(IMPACT_LABELS))
     return cb
 
 
 def _shade_zones(ax, ds) -> None:
-    from hbtool.analysis.sweep import rattle_bands
+    """The unloaded pair's rattle bands of the attractor map, shaded by impact type: from a
+    stable T-periodic response plain, from a period-nu response or the time domain's verdict
+    (where none is stable) hatched; the bands where no response is stable and the time domain
+    did not look grey and hatched."""
+    from hbtool.analysis.sweep import attractor_bands, attractor_rattle
 
     seen = set()
-    for band in rattle_bands(ds)["unloaded"]:
-        lab = None if band["impact"] in seen else f"unloaded rattle: {band['impact']}"
-        seen.add(band["impact"])
-        ax.axvspan(band["rpm_from"], band["rpm_to"], color=ZONE_COLORS[band["impact"]], alpha=0.5, lw=0, label=lab)
+    for band in attractor_rattle(attractor_bands(ds))["unloaded"]:
+        src, imp = band["source"], band["impact"]
+        name = f"unloaded rattle: {imp}" + ("" if src == "periodic" else f" ({src})")
+        if imp == "unknown":
+            name = "no stable response (not checked)"
+        lab = None if name in seen else name
+        seen.add(name)
+        kw = {"hatch": "xx" if imp == "unknown" else "//", "edgecolor": "#777777"} if src != "periodic" else {}
+        color = ZONE_COLORS.get(imp, "#dddddd")
+        ax.axvspan(band["rpm_from"], band["rpm_to"], facecolor=color, alpha=0.5, lw=0, label=lab, **kw)
 
 
 #: Colours of the period-doubled branches' curves, per mesh (lighter than the T-branch's).
@@ -173,7 +185,7 @@ def sweep_plot(ds, title: str | None = None):
     return fig
 
 
-def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", ax=None):
+def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", ax=None, coexisting=None):
     """Two-parameter rattle map: impact type of one mesh over engine speed x a design parameter.
 
     Parameters
@@ -182,9 +194,12 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
     values : array_like, shape (n_values,)
         Design-parameter values (rows).
     codes : array_like, shape (n_values, n_rpm)
-        Impact codes (0 none, 1 single-sided, 2 double-sided, -1 no solution).
+        Impact codes (0 none, 1 single-sided, 2 double-sided, -1 no solution, -2 no stable
+        response and the time domain did not decide).
     parameter : str
         Axis label of the design parameter.
+    coexisting : array_like of bool, shape (n_values, n_rpm), optional
+        Cells where several stable responses coexist (the code is the worst of them): dotted.
 
     Returns
     -------
@@ -213,6 +228,10 @@ def rattle_map_plot(rpm, values, codes, parameter: str, mesh: str = "unloaded", 
         shading="nearest",
     )
     impact_colorbar(ax.figure, im, ax)
+    if coexisting is not None and np.any(coexisting):
+        vi, ri = np.nonzero(np.asarray(coexisting, bool))
+        ax.plot(np.asarray(rpm, float)[ri], np.asarray(values, float)[vi], "k.", ms=3, label="responses coexist")
+        ax.legend(loc="upper right", fontsize=7)
     # the axes end at the outer cell edges (autoscaling leaves wide margins around the cells)
     ax.set_xlim(*_cell_edges(rpm))
     ax.set_ylim(*_cell_edges(values))

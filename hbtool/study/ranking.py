@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from hbtool.analysis.rattle_map import NO_SOLUTION, grid_codes
+from hbtool.analysis.rattle_map import ATTRACTOR_IMPACT_ATTRS, NO_SOLUTION
+from hbtool.analysis.sweep.attractors import UNKNOWN, attractor_codes, attractor_peak
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import IMPACT_NAMES
 from hbtool.study.batch import TaskResult
@@ -46,10 +47,10 @@ def _per_case(study: Study, results: list[TaskResult], grid: np.ndarray) -> dict
             out["error"].append(r.error if r is not None else "not run")
             continue
         ds = r.dataset
-        out["impact"][i] = grid_codes(ds, grid)
+        out["impact"][i] = attractor_codes(ds, grid)[0]
         if ds.sizes.get("point", 0):
-            out["pp_accel"][i] = np.nanmax(ds["pp_accel"].values, axis=0)
-            out["pp_disp"][i] = np.nanmax(ds["pp_disp"].values, axis=0)
+            out["pp_accel"][i] = attractor_peak(ds, "pp_accel")
+            out["pp_disp"][i] = attractor_peak(ds, "pp_disp")
         out["free"][i] = _free_length(out["impact"][i], grid)
         out["status"].append(str(ds.attrs.get("status", "")))
         out["message"].append(str(ds.attrs.get("message", "")))
@@ -62,8 +63,10 @@ def _per_case(study: Study, results: list[TaskResult], grid: np.ndarray) -> dict
 def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
     """The finished sweeps combined along ``case`` on the study's engine-speed grid.
 
-    Variables: ``impact`` (case, rpm, mesh; -1 where no sweep point covers the speed),
-    ``pp_accel_max`` and ``pp_disp_max`` (case, mesh; the largest over the sweep),
+    Variables: ``impact`` (case, rpm, mesh; the attractor map's codes: the worst of the stable
+    responses, -1 where no sweep point covers the speed, -2 where none is stable and the time
+    domain did not decide), ``pp_accel_max`` and ``pp_disp_max`` (case, mesh; the largest over
+    the sweep's stable responses, :func:`~hbtool.analysis.sweep.attractors.attractor_peak`),
     ``rattle_free_rpm`` (case), the sweep ``status``/``message``/``points``/``wall_time_s``
     and the error of a failed task; coordinates ``variant``, ``condition``, ``clutch`` and one
     per grid key (NaN for variants that do not vary it).
@@ -115,25 +118,19 @@ def study_dataset(study: Study, results: list[TaskResult]) -> xr.Dataset:
         )
     return xr.Dataset(
         {
-            "impact": (
-                ("case", "rpm", "mesh"),
-                impact,
-                {
-                    "units": "1",
-                    "long_name": "impact type",
-                    "flag_values": np.array([-1, 0, 1, 2], np.int8),
-                    "flag_meanings": "no_solution none single-sided double-sided",
-                },
-            ),
+            "impact": (("case", "rpm", "mesh"), impact, ATTRACTOR_IMPACT_ATTRS),
             "pp_accel_max": (
                 ("case", "mesh"),
                 ppa,
-                {"units": "m s-2", "long_name": "largest peak-to-peak mesh acceleration over the sweep"},
+                {
+                    "units": "m s-2",
+                    "long_name": "largest peak-to-peak mesh acceleration of the sweep's stable responses",
+                },
             ),
             "pp_disp_max": (
                 ("case", "mesh"),
                 ppd,
-                {"units": "m", "long_name": "largest peak-to-peak mesh deflection over the sweep"},
+                {"units": "m", "long_name": "largest peak-to-peak mesh deflection of the sweep's stable responses"},
             ),
             "rattle_free_rpm": (
                 ("case",),
@@ -169,7 +166,9 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
     -------
     list of dict
         ``variant``, ``rattle_free_rpm`` (per condition), ``rattle_free_total``,
-        ``worst_pp_accel`` [m/s^2], ``worst_impact`` (name), ``complete`` (every sweep complete).
+        ``worst_pp_accel`` [m/s^2], ``worst_impact`` (name; of the stable responses),
+        ``undecided_points`` (grid speeds of any condition where no traced response is stable and
+        the time domain did not decide: not rattle-free), ``complete`` (every sweep complete).
 
     Examples
     --------
@@ -204,7 +203,8 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
         sel = ds.isel(case=np.flatnonzero(ds["variant"].values == v))
         free = {str(c): float(f) for c, f in zip(sel["condition"].values, sel["rattle_free_rpm"].values)}
         codes = sel["impact"].values
-        worst = int(codes.max()) if codes.size else NO_SOLUTION
+        known = codes[codes >= 0]
+        worst = int(known.max()) if known.size else NO_SOLUTION
         acc = sel["pp_accel_max"].values[:, unl]
         rows.append(
             {
@@ -213,6 +213,8 @@ def ranking(ds: xr.Dataset) -> list[dict[str, Any]]:
                 "rattle_free_total": float(sum(free.values())),
                 "worst_pp_accel": float(np.nanmax(acc)) if np.isfinite(acc).any() else math.nan,
                 "worst_impact": IMPACT_NAMES.get(worst, "no solution"),
+                # grid speeds where no response is stable and the time domain did not decide
+                "undecided_points": int(np.any(codes == UNKNOWN, axis=-1).sum()),
                 "complete": bool(all(s == "complete" for s in sel["sweep_status"].values)),
             }
         )

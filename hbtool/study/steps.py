@@ -244,6 +244,9 @@ def step_sweeps(study, design, out: Path) -> StepResult:
             else ", no stability"
         )
         + (", rattle-band edges located (grazing events)" if opt.locate_events else "")
+        + "; rattle bands from the attractor map: the stable responses at each speed"
+        + (", with the period-2 branches switched to at period doublings" if opt.period_doubling else "")
+        + " (an unstable orbit's impacts are not rattle; where no response is stable the band says so)"
         + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
         "started on the HB orbit, at the middle of every rattle band and at "
         f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
@@ -284,12 +287,17 @@ def step_sweeps(study, design, out: Path) -> StepResult:
 
 def _sweep_row(case, ds, sm: dict) -> str:
     """The report row of one sweep (its summary ``sm``)."""
-    from hbtool.analysis.rattle_map import grid_codes
+    from hbtool.analysis.sweep.attractors import UNKNOWN, attractor_codes
+    from hbtool.analysis.sweep.summary import rattle_text
     from hbtool.model.reference import TABLE4
     from hbtool.results.branch import IMPACT_NAMES
 
     def fmt(bands):
-        return ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} {b['impact']}" for b in bands) or "none"
+        if len(bands) > 6:  # e.g. a Neimark-Sacker stretch: stable and unknown bands alternate
+            head = ", ".join(rattle_text(b, unit="") for b in bands[:3])
+            rest = bands[3:]
+            return f"{head}, and {len(rest)} more bands in {rest[0]['rpm_from']:.0f}-{rest[-1]['rpm_to']:.0f}"
+        return ", ".join(rattle_text(b, unit="") for b in bands) or "none"
 
     bif = ", ".join(_grouped(sm["bifurcations"])) or "none"
     ub = sm["unstable"]
@@ -307,8 +315,8 @@ def _sweep_row(case, ds, sm: dict) -> str:
     ref = TABLE4.get((case.clutch, case.condition))
     if ref is not None and sm["points"]:
         rpm_ref = 1800.0 if case.condition == "wot" else 3000.0
-        code = int(grid_codes(ds, np.array([rpm_ref]))[0, list(ds["mesh"].values).index("unloaded")])
-        ours = IMPACT_NAMES.get(code, "not reached")
+        code = int(attractor_codes(ds, np.array([rpm_ref]))[0][0, list(ds["mesh"].values).index("unloaded")])
+        ours = "no stable response" if code == UNKNOWN else IMPACT_NAMES.get(code, "not reached")
         paper = f"{ours} / {ref[2]} ({rpm_ref:.0f} r/min, unloaded pair)"
     return (
         f"| {case.name} | {sm['status']} | {sm['points']} | {fmt(sm['rattle']['unloaded'])} | "

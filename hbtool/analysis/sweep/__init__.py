@@ -34,15 +34,22 @@ Method (what every result states in its attributes):
 - **Stability.** The monodromy matrix of the linearisation sampled along the orbit at every
   point (``stability_method``), Hill's method on ``stability_harmonics`` harmonics as the
   check at the check points.
+- **Attractors.** The rattle a sweep reports (``rattle`` of :func:`sweep_summary`) is that of
+  the attractor map: at each speed the stable responses of every traced branch (the T-branch,
+  the period-doubled ones with ``period_doubling``), the time domain's verdict where none is
+  stable (``non_periodic_periods``); the T-branch's own impacts, stable or not, are
+  ``rattle_branch``.
 - **Stretches.** ``stretches`` cuts the range into stretches traced from their own starts,
   on ``workers`` processes, joined where they meet on one orbit (traced again where not).
 
 Modules: ``options`` (:class:`SweepOptions`), ``laws`` (exact and impact laws), ``trace``
 (points by segment), ``tracer`` (continuation segments and the restart policies),
 ``stretches`` (the range as stretches, serial or concurrent, and their join), ``dataset``
-(post-processing into xarray), ``summary`` (bands, JSON), ``run`` (:func:`sweep_case`).
+(post-processing into xarray), ``attractors`` (the attractor map), ``summary`` (bands, JSON),
+``run`` (:func:`sweep_case`).
 """
 
+from hbtool.analysis.sweep.attractors import attractor_bands, attractor_codes, attractor_rattle
 from hbtool.analysis.sweep.dataset import SweepResult, sweep_dataset
 from hbtool.analysis.sweep.laws import sweep_law_width, sweep_system
 from hbtool.analysis.sweep.options import IMPACT_LAW_CLEARANCE, LONG_WARMUP_PERIODS, SWEEP_CONTINUATION, SweepOptions
@@ -58,6 +65,9 @@ __all__ = [
     "SWEEP_CONTINUATION",
     "SweepOptions",
     "SweepResult",
+    "attractor_bands",
+    "attractor_codes",
+    "attractor_rattle",
     "rattle_bands",
     "sweep_case",
     "sweep_dataset",

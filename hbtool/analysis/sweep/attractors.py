@@ -21,6 +21,14 @@ import xarray as xr
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import IMPACT_NAMES
 
+#: Code of a speed no traced branch reaches (as ``hbtool.analysis.rattle_map.NO_SOLUTION``).
+NOT_TRACED = -1
+#: Code of a speed where no traced response is stable and the time domain did not decide.
+UNKNOWN = -2
+
+#: Speeds closer than this [r/min] are the same speed.
+RPM_TOL = 1e-6
+
 #: Located special points at which a branch's stability changes.
 STABILITY_CHANGES = ("period-doubling", "neimark-sacker", "fold", "branch-point", "stability-change")
 
@@ -37,20 +45,21 @@ def _crossings(
     located between them (``changes``: index of the point before -> speed), the point on the
     same side of it. Intervals in ``breaks`` (index of the point before) are not the branch (a
     bridged gap)."""
+    if rpm.size == 1:
+        return [0] if abs(rpm[0] - at) <= RPM_TOL else []
+    a, b = rpm[:-1], rpm[1:]
+    # the tolerance: a sweep's last point may fall short of its range end by rounding
+    hit = (a != b) & (np.minimum(a, b) - RPM_TOL <= at) & (at <= np.maximum(a, b) + RPM_TOL)
+    if breaks:
+        hit[[i for i in breaks if i < hit.size]] = False
     out: list[int] = []
-    for i in range(rpm.size - 1):
-        a, b = rpm[i], rpm[i + 1]
-        if breaks and i in breaks:
-            continue
-        if a != b and min(a, b) <= at <= max(a, b):
-            if changes and i in changes:
-                j = i if (at - changes[i]) * (a - changes[i]) > 0 else i + 1
-            else:
-                j = i if abs(a - at) <= abs(b - at) else i + 1
-            if not out or out[-1] != j:
-                out.append(j)
-    if rpm.size == 1 and rpm[0] == at:
-        out.append(0)
+    for i in np.flatnonzero(hit):
+        if changes and i in changes:
+            j = int(i) if (at - changes[i]) * (a[i] - changes[i]) > 0 else int(i) + 1
+        else:
+            j = int(i) if abs(a[i] - at) <= abs(b[i] - at) else int(i) + 1
+        if not out or out[-1] != j:
+            out.append(j)
     return out
 
 
@@ -71,15 +80,17 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
     [('periodic', False, 'none')]
     """
     out: list[dict[str, Any]] = []
+    computed = "stable" in ds and ds.attrs.get("stability_method", "") != "none"
 
-    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None, breaks=None) -> None:
+    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None, breaks=None, mu=None) -> None:
         for j in _crossings(np.asarray(rpm_pts, float), float(rpm), changes, breaks):
+            known = computed and (mu is None or np.isfinite(mu[j]))
             out.append(
                 {
                     "source": _source(nu),
                     "period_multiple": nu,
                     "branch": branch,
-                    "stable": bool(stable[j]),
+                    "stable": bool(stable[j]) if known else None,
                     "impact": {m: IMPACT_NAMES[int(impact[j][k])] for k, m in enumerate(MESHES)},
                     "rpm_point": float(rpm_pts[j]),
                 }
@@ -100,13 +111,47 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
         for lo, hi in gaps
         if np.isclose(min(r[i], r[i + 1]), lo, rtol=1e-9) and np.isclose(max(r[i], r[i + 1]), hi, rtol=1e-9)
     }
-    add(r, ds["stable"].values, ds["impact"].values, 1, 0, located, breaks)
+    mu = ds["max_multiplier"].values if "max_multiplier" in ds else None
+    add(r, ds["stable"].values if computed else np.zeros(r.size, bool), ds["impact"].values, 1, 0, located, breaks, mu)
     if "pd_point" in ds.dims:
         for k in np.unique(ds["pd_branch"].values):
             sel = ds["pd_branch"].values == k
             nu = int(ds["pd_period_multiple"].values[sel][0])
-            add(ds["pd_rpm"].values[sel], ds["pd_stable"].values[sel], ds["pd_impact"].values[sel], nu, int(k))
+            pmu = ds["pd_max_multiplier"].values[sel] if "pd_max_multiplier" in ds else None
+            add(ds["pd_rpm"].values[sel], ds["pd_stable"].values[sel], ds["pd_impact"].values[sel], nu, int(k), mu=pmu)
     return out
+
+
+def attractors_at(ds: xr.Dataset, rpm: float) -> tuple[list[dict[str, Any]], str]:
+    """What the vehicle may settle on at ``rpm`` [r/min] by the sweep's branches: the stable
+    responses (``source``, ``period_multiple``, ``impact`` per pair; one entry per distinct
+    response) and what they are: ``"stable"``, ``"not computed"`` (no stable one, but some whose
+    stability the sweep did not compute: they are all returned), ``"none stable"`` (every
+    response there is unstable: non-periodic for HB) or ``"not traced"`` (no branch reaches
+    ``rpm``).
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import attractors_at
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.zeros((2, 2), np.int8)), "stable": ("point", [1, 0])},
+    ...                 coords={"rpm": ("point", [1000.0, 1100.0])})
+    >>> attractors_at(ds, 1010.0)[1], attractors_at(ds, 1090.0)[1], attractors_at(ds, 1200.0)[1]
+    ('stable', 'none stable', 'not traced')
+    """
+    every = responses_at(ds, rpm)
+    if not every:
+        return [], "not traced"
+    stable = [x for x in every if x["stable"]]
+    kind = "stable"
+    if not stable:
+        stable = [x for x in every if x["stable"] is None]
+        kind = "not computed" if stable else "none stable"
+    resp = sorted(
+        ({"source": x["source"], "period_multiple": x["period_multiple"], "impact": x["impact"]} for x in stable),
+        key=lambda x: (x["period_multiple"], x["impact"]["unloaded"], x["impact"]["engaged"]),
+    )
+    return [x for i, x in enumerate(resp) if x not in resp[:i]], kind
 
 
 def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
@@ -132,13 +177,8 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
     grid = np.unique(np.concatenate([np.asarray(v, float) for v in speeds])) if speeds else np.zeros(0)
     bands: list[dict[str, Any]] = []
     for r in grid:
-        stable = [x for x in responses_at(ds, float(r)) if x["stable"]]
-        resp = sorted(
-            ({"source": x["source"], "period_multiple": x["period_multiple"], "impact": x["impact"]} for x in stable),
-            key=lambda x: (x["period_multiple"], x["impact"]["unloaded"], x["impact"]["engaged"]),
-        )
-        uniq = [x for i, x in enumerate(resp) if x not in resp[:i]]
-        if bands and bands[-1]["responses"] == uniq:
+        uniq, kind = attractors_at(ds, float(r))
+        if bands and bands[-1]["responses"] == uniq and bands[-1]["stability"] == kind:
             bands[-1]["rpm_to"] = float(r)
             continue
         bands.append(
@@ -147,18 +187,124 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
                 "rpm_to": float(r),
                 "responses": uniq,
                 "coexisting": len(uniq) > 1,
-                "non_periodic": not uniq,
+                "non_periodic": kind == "none stable",
+                "stability": kind,
             }
         )
     # where none is stable, the time domain's verdict (SweepOptions.non_periodic_periods)
-    checks = ds.attrs.get("non_periodic_checks", "[]")
-    for rec in json.loads(checks) if isinstance(checks, str) and checks else []:
+    for rec in _time_domain_verdicts(ds):
         for b in bands:
             if b["non_periodic"] and b["rpm_from"] <= rec["rpm"] <= b["rpm_to"]:
-                nu = rec["period_multiple"]
-                b["responses"] = [{"source": "time-domain", "period_multiple": nu, "impact": rec["impact"]}]
+                b["responses"] = [_verdict(rec)]
                 b["time_domain"] = rec
     return bands
+
+
+def _time_domain_verdicts(ds: xr.Dataset) -> list[dict[str, Any]]:
+    checks = ds.attrs.get("non_periodic_checks", "[]")
+    return json.loads(checks) if isinstance(checks, str) and checks else []
+
+
+def _verdict(rec: dict[str, Any]) -> dict[str, Any]:
+    return {"source": "time-domain", "period_multiple": rec["period_multiple"], "impact": rec["impact"]}
+
+
+def attractor_rattle(bands: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
+    """Rattle bands per pair from the attractor map (:func:`attractor_bands`): where a stable
+    response (or, where none is stable, the time domain's verdict) has impacts on the pair.
+    Each: ``rpm_from``, ``rpm_to``, ``impact``, ``source`` (``periodic``, ``period-2``, ...,
+    ``time-domain``), ``period_multiple`` (None: the time domain found no period),
+    ``coexisting`` (the other responses at those speeds: ``source``, ``period_multiple``,
+    ``impact`` per pair; empty where this one is the only one) and ``stability`` (``stable``,
+    or ``not computed`` when the sweep computed no stability there). Where no response is stable
+    and the time domain did not look (``non_periodic_periods`` = 0) the pair's behaviour is
+    unknown: such a band has ``impact`` ``unknown`` and ``source`` ``none``.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.attractors import attractor_rattle
+    >>> quiet = {"source": "periodic", "period_multiple": 1, "impact": {"engaged": "none", "unloaded": "none"}}
+    >>> p2 = {"source": "period-2", "period_multiple": 2, "impact": {"engaged": "none", "unloaded": "single-sided"}}
+    >>> bands = [{"rpm_from": 1000.0, "rpm_to": 1100.0, "responses": [quiet], "stability": "stable"},
+    ...          {"rpm_from": 1150.0, "rpm_to": 1300.0, "responses": [p2], "stability": "stable"},
+    ...          {"rpm_from": 1350.0, "rpm_to": 1400.0, "responses": [], "stability": "none stable"}]
+    >>> [(b["rpm_from"], b["rpm_to"], b["impact"], b["source"]) for b in attractor_rattle(bands)["unloaded"]]
+    [(1150.0, 1300.0, 'single-sided', 'period-2'), (1350.0, 1400.0, 'unknown', 'none')]
+    """
+    out: dict[str, list[dict[str, Any]]] = {m: [] for m in MESHES}
+    for mesh in MESHES:
+        open_: list[dict[str, Any]] = []  # the entries of the band before, to extend
+        for band in bands:
+            now = []
+            responses = band["responses"]
+            if not responses and band.get("stability") == "none stable":
+                key = {"impact": "unknown", "source": "none", "period_multiple": None, "coexisting": []}
+                now.append({**key, "stability": "none stable"})
+            for r in responses:
+                if r["impact"].get(mesh, "none") in ("none", ""):
+                    continue
+                others = [x for x in responses if x is not r]
+                now.append(
+                    {
+                        "impact": r["impact"][mesh],
+                        "source": r["source"],
+                        "period_multiple": r["period_multiple"],
+                        "coexisting": others,
+                        "stability": "stable" if r["source"] == "time-domain" else band.get("stability", "stable"),
+                    }
+                )
+            nxt = []
+            for e in now:
+                prev = next((x for x in open_ if all(x[k] == e[k] for k in e)), None)
+                if prev is not None:
+                    prev["rpm_to"] = band["rpm_to"]
+                    nxt.append(prev)
+                else:
+                    entry = {"rpm_from": band["rpm_from"], "rpm_to": band["rpm_to"], **e}
+                    out[mesh].append(entry)
+                    nxt.append(entry)
+            open_ = nxt
+    return out
+
+
+def attractor_codes(ds: xr.Dataset, rpm_grid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Impact codes of the attractor map on an engine-speed grid: shape (n_rpm, n_mesh), per
+    speed the worst impact of the responses :func:`attractors_at` finds there (where several
+    coexist the vehicle may be on any of them), where none is stable the time domain's verdict
+    (``non_periodic_checks``) or :data:`UNKNOWN` without one, :data:`NOT_TRACED` where no branch
+    reaches the speed; and whether responses coexist (shape (n_rpm,)).
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import attractor_codes
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.array([[0, 0], [0, 1], [0, 1]], np.int8)),
+    ...                  "stable": ("point", [1, 1, 0])}, coords={"rpm": ("point", [1000.0, 1100.0, 1200.0])})
+    >>> codes, both = attractor_codes(ds, np.array([900.0, 1000.0, 1100.0, 1200.0]))
+    >>> codes[:, 1].tolist(), both.tolist()
+    ([-1, 0, 1, -2], [False, False, False, False])
+    """
+    from hbtool.results.branch import IMPACT_CODES
+
+    codes = np.full((rpm_grid.size, len(MESHES)), NOT_TRACED, np.int8)
+    coexisting = np.zeros(rpm_grid.size, bool)
+    verdicts = _time_domain_verdicts(ds)
+    bands = attractor_bands(ds) if verdicts else []
+    for i, r in enumerate(np.asarray(rpm_grid, float)):
+        resp, kind = attractors_at(ds, float(r))
+        if kind == "not traced":
+            continue
+        if kind == "none stable":
+            # the verdict of the band around r (bands run between point speeds: the nearest one)
+            b = min(bands, key=lambda b: max(b["rpm_from"] - r, r - b["rpm_to"], 0.0)) if bands else None
+            resp = [_verdict(b["time_domain"])] if b is not None and "time_domain" in b else []
+            if not resp:
+                codes[i] = UNKNOWN
+                continue
+        coexisting[i] = len(resp) > 1
+        for j, m in enumerate(MESHES):
+            codes[i, j] = max(IMPACT_CODES.get(x["impact"].get(m, ""), UNKNOWN) for x in resp)
+    return codes, coexisting
 
 
 def _key(response: dict[str, Any]) -> tuple:
@@ -202,3 +348,31 @@ def run_jumps(bands: list[dict[str, Any]]) -> dict[str, list[dict[str, Any]]]:
         return jumps
 
     return {"run_up": follow(bands, True), "run_down": follow(list(reversed(bands)), False)}
+
+
+def attractor_peak(ds: xr.Dataset, var: str) -> np.ndarray:
+    """The largest ``var`` (``pp_accel``, ``pp_disp``; per pair, shape (n_mesh,)) over the points
+    of every branch that are stable or whose stability was not computed: what the vehicle can
+    reach, not the unstable orbits. NaN where there is none.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import attractor_peak
+    >>> ds = xr.Dataset({"pp_accel": (("point", "mesh"), [[1.0, 5.0], [2.0, 50.0]]), "stable": ("point", [1, 0])},
+    ...                 coords={"rpm": ("point", [1000.0, 1100.0])})
+    >>> attractor_peak(ds, "pp_accel").tolist()
+    [1.0, 5.0]
+    """
+    computed = "stable" in ds and ds.attrs.get("stability_method", "") != "none"
+    vals = [np.asarray(ds[var].values, float)]
+    keep = [np.asarray(ds["stable"].values, bool) if computed else np.ones(vals[0].shape[0], bool)]
+    if "pd_point" in ds.dims and f"pd_{var}" in ds:
+        vals.append(np.asarray(ds[f"pd_{var}"].values, float))
+        keep.append(np.asarray(ds["pd_stable"].values, bool))
+    if computed and "max_multiplier" in ds:
+        keep[0] |= ~np.isfinite(np.asarray(ds["max_multiplier"].values, float))
+    v = np.concatenate([x[k] for x, k in zip(vals, keep)], axis=0)
+    if not v.shape[0] or np.all(np.isnan(v)):
+        return np.full(v.shape[1] if v.ndim == 2 else len(MESHES), np.nan)
+    return np.nanmax(v, axis=0)

@@ -9,14 +9,17 @@ from typing import Any
 import numpy as np
 import xarray as xr
 
-from hbtool.analysis.sweep.attractors import attractor_bands, run_jumps
+from hbtool.analysis.sweep.attractors import attractor_bands, attractor_rattle, run_jumps
 from hbtool.driveline.metrics import MESHES
 from hbtool.results.branch import bands
 from hbtool.solvers.stability import UNIT_CIRCLE_TOL
 
 
 def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
-    """Engine-speed bands with impacts, per mesh: ``{"unloaded": [{"rpm_from", "rpm_to", "impact"}], ...}``.
+    """Engine-speed bands where the traced T-periodic branch has impacts, stable or not, per mesh:
+    ``{"unloaded": [{"rpm_from", "rpm_to", "impact"}], ...}``. What the vehicle does is the
+    attractor map's rattle (:func:`~hbtool.analysis.sweep.attractors.attractor_rattle`, the
+    ``rattle`` key of :func:`sweep_summary`); these are its ``rattle_branch``.
 
     Examples
     --------
@@ -34,6 +37,28 @@ def rattle_bands(ds: xr.Dataset) -> dict[str, list[dict[str, Any]]]:
         b = bands(ds["rpm"].values[order] if order.size else [], codes)
         out[k] = [{"rpm_from": x["from"], "rpm_to": x["to"], "impact": x["impact"]} for x in b]
     return out
+
+
+def rattle_text(band: dict[str, Any], unit: str = " r/min") -> str:
+    """One rattle band of :func:`sweep_summary`'s ``rattle`` as text: speeds, impact type, and
+    where it is not the only stable T-periodic response, its source and the coexisting ones.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.summary import rattle_text
+    >>> rattle_text({"rpm_from": 2996.2, "rpm_to": 3251.9, "impact": "single-sided", "source": "period-2",
+    ...              "coexisting": [], "stability": "stable"})
+    '2996-3252 r/min single-sided (period-2)'
+    """
+    notes = [] if band.get("source", "periodic") == "periodic" else [str(band["source"])]
+    if band.get("impact") == "unknown":
+        notes = ["no stable response, not checked"]
+    if band.get("coexisting"):
+        notes.append(f"coexists with {len(band['coexisting'])} other")
+    if band.get("stability") == "not computed":
+        notes.append("stability not computed")
+    text = f"{band['rpm_from']:.0f}-{band['rpm_to']:.0f}{unit} {band['impact']}"
+    return text + (f" ({', '.join(notes)})" if notes else "")
 
 
 #: Stable stretches between two unstable ones whose largest multiplier stays within this
@@ -143,7 +168,11 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "status": str(ds.attrs.get("status", "")),
         "message": str(ds.attrs.get("message", "")),
         "bifurcations": bif,
-        "rattle": rattle_bands(ds),
+        # what the vehicle does: rattle bands of the attractor map (the stable responses, the
+        # time domain's verdict where none is stable), each with its source and period multiple
+        "rattle": attractor_rattle(bands := attractor_bands(ds) if n else []),
+        # the traced T-periodic branch's impacts, stable or not
+        "rattle_branch": rattle_bands(ds),
         "unstable": unstable_bands(ds),
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
         "stretches": _json_attr(ds.attrs.get("stretches", "[]")),
@@ -156,7 +185,7 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         # the branches of twice the period traced from the period doublings (period_doubling)
         "period_doubled": doubled_summary(ds),
         # per speed band, every stable response traced there (the T-branch and the doubled ones)
-        "attractor": (bands := attractor_bands(ds) if n else []),
+        "attractor": bands,
         # where a run-up and a run-down jump between the attractors (past folds, at losses of stability)
         "jumps": run_jumps(bands),
         "laws": str(ds.attrs.get("laws", "")),

@@ -39,6 +39,12 @@ def register(sub) -> None:
     add_model_options(p)
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
     p.add_argument("--no-stability", action="store_true", help="skip Hill's method in the sweeps")
+    p.add_argument(
+        "--period-doubling",
+        action="store_true",
+        help="trace the period-2 branches from the period doublings, so that the map shows their rattle "
+        "where the T-periodic orbit is unstable",
+    )
     p.add_argument("--out", metavar="FILE.nc", help="write the map as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure (unloaded and engaged pairs)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -71,7 +77,14 @@ def run(args) -> int:
     for v in values:  # every value must give a valid vehicle before any sweep runs
         build(v)
 
-    opt = SweepOptions(harmonics=args.harmonics, stability=not args.no_stability, check_points=0)
+    if args.period_doubling and args.no_stability:
+        raise ModelError("--period-doubling needs the stability of the sweeps (drop --no-stability)")
+    opt = SweepOptions(
+        harmonics=args.harmonics,
+        stability=not args.no_stability,
+        check_points=0,
+        period_doubling=args.period_doubling,
+    )
     budget = positive_seconds(args.max_wall_time, "--max-wall-time")
     update, close = count_bar(len(values), f"map {args.vary}", args.no_progress or args.json)
     try:
@@ -93,6 +106,7 @@ def run(args) -> int:
                 args.vary,
                 mesh=str(ds["mesh"].values[j]),
                 ax=ax,
+                coexisting=ds["coexisting"].values,
             )
         save_plot(fig, args.plot)
     summary = {
@@ -105,6 +119,10 @@ def run(args) -> int:
         "map_status": ds.attrs["status"],
         "message": ds.attrs["message"],
         "wall_time_s": ds.attrs["wall_time_s"],
+        # (value, rpm) cells where several stable responses coexist (impact: the worst of them)
+        "coexisting_points": int(ds["coexisting"].values.sum()),
+        # cells where no traced response is stable (impact code -2)
+        "no_stable_response_points": int((ds["impact"].values == -2).any(axis=-1).sum()),
     }
     if args.json:
         print_json(summary)

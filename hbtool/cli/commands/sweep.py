@@ -120,6 +120,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from hbtool.analysis.sweep import SweepOptions, sweep_case, sweep_summary
+    from hbtool.analysis.sweep.summary import rattle_text
 
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
@@ -164,9 +165,7 @@ def run(args) -> int:
             f"{summary['points']} points, H = {hs or summary['harmonics']}, {res.wall_time_s:.1f} s"
         )
         for mesh, bands in summary["rattle"].items():
-            text = (
-                ", ".join(f"{b['rpm_from']:.0f}-{b['rpm_to']:.0f} r/min {b['impact']}" for b in bands) or "no impacts"
-            )
+            text = ", ".join(rattle_text(b) for b in bands) or "no impacts"
             print(f"  {mesh:9s}: {text}")
         if ds.attrs.get("stability_method", "none") != "none":
             text = (
