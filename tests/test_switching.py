@@ -130,3 +130,62 @@ def test_switching_where_nothing_doubles_fails_clearly(t_branch):
     assert start.message.startswith("no orbit of the doubled period") and "not a period doubling" in start.message
     res = continue_period_doubled(par, par.problem.reduce(br.coefficients[i]), float(br.lam[i]), (1.2, 1.5))
     assert res.branch is None and str(res.status) == "failed"
+
+
+#: The twin-well Duffing oscillator q'' + 0.15 q' - q + q^3 = 0.3 cos(omega t): as omega falls,
+#: its in-well orbit doubles near 1.372 and doubles again near 1.335 (a cascade: the time domain
+#: from rest, scanned in omega, shows period 2 over 1.336-1.373, period 4 over 1.330-1.335,
+#: period 8 at 1.329 and no period below)
+TWIN_WELL = MechanicalSystem(
+    mass=[[1.0]],
+    damping=[[0.15]],
+    stiffness=[[-1.0]],
+    elements=(CubicSpring([1.0], 1.0),),
+    excitation=HarmonicExcitation([0.0], [[0.3]], [[0.0]]),
+)
+
+
+def test_a_cascade_switches_again_at_the_period_2_branchs_doubling_and_the_period_4_orbit_is_the_time_domains():
+    """From the T-branch's doubling the period-2 branch, from its doubling the period-4 one;
+    at 1.3315 the stable period-4 HB orbit is what the time domain from q = 1 settles on (period
+    multiple 4, the same P-P and extremes, in the mirror well), and its largest multiplier is
+    the monodromy matrix's over 4T."""
+    from hbtool.solvers.continuation import ContinuationOptions
+    from hbtool.solvers.hb.switching import continue_cascade
+
+    h = 20
+    start = np.zeros((1, 2 * h + 1))
+    start[0, 0] = 1.0  # the right-hand well
+    par = FrequencyParameter(HBProblem(TWIN_WELL, harmonics=h))
+    x0 = par.problem.reduce(solve_periodic(TWIN_WELL, 1.45, harmonics=h, initial=start).coefficients)
+    t = continue_periodic(par, x0, 1.45, 1.32, stability_method="sampled-monodromy")
+    (pd,) = [p for p in t.special_points if p.kind == "period-doubling"]
+    assert pd.lam == pytest.approx(1.3735, abs=2e-3)
+    cascade = continue_cascade(
+        par,
+        pd.x,
+        pd.lam,
+        (1.32, 1.45),
+        ContinuationOptions(ds=0.01, ds_max=0.02),
+        stability_method="sampled-monodromy",
+        stability_samples=2048,
+    )
+    assert [(c.parent, c.period_multiple) for c in cascade] == [(-1, 2), (0, 4)]
+    assert cascade[1].from_lam == pytest.approx(1.3355, abs=2e-3)  # the time domain's 1.335-1.336
+    br = cascade[1].doubled.branch
+    assert br.subharmonic == 4 and br.harmonics == 4 * h
+    i = int(np.argmin(np.abs(br.lam - 1.332)))
+    omega = float(br.lam[i])
+    assert 1.330 < omega < 1.334 and br.stable[i]
+    td = simulate_steady_state(TWIN_WELL, omega, q0=[1.0], max_period_multiple=8, max_periods=3000)
+    assert td.periodic and td.period_multiple == 4
+    n = td.q.shape[1]
+    hb = HarmonicBasis(4 * h, n).synthesize(br.coefficients[i])[0]
+    q = td.q[0]
+    assert np.ptp(q) == pytest.approx(np.ptp(hb), rel=1e-3)
+    assert sorted(np.abs([q.max(), q.min()])) == pytest.approx(sorted(np.abs([hb.max(), hb.min()])), rel=1e-3)
+    b = HarmonicBasis(4 * h, 8 * h + 1)
+    c = br.coefficients[i]
+    q0, v0 = b.synthesize(c)[:, 0], b.synthesize(b.derivative(c, br.omega[i] / 4))[:, 0]
+    mono = monodromy_multipliers(TWIN_WELL, br.omega[i], q0, v0, periods=4)
+    assert br.floquet[i].max_multiplier == pytest.approx(mono.max_multiplier, abs=2e-3) and mono.stable

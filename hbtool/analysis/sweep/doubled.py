@@ -1,6 +1,7 @@
 """The period-doubled branches of a sweep: traced from every period doubling located on the
-T-periodic branch (:func:`hbtool.solvers.hb.switching.continue_period_doubled`), post-processed
-like the sweep's own points, and stored beside them (``SweepOptions.period_doubling``).
+T-periodic branch (:func:`hbtool.solvers.hb.switching.continue_cascade`: at a period doubling
+of a doubled branch the branch of twice its period, up to :data:`MAX_PERIOD_MULTIPLE`),
+post-processed like the sweep's own points, and stored beside them (``SweepOptions.period_doubling``).
 
 Where the T-periodic response is unstable by period doubling the vehicle does not follow it:
 the time domain settles on the orbit of twice the period that bifurcates there (B-coast near
@@ -22,8 +23,13 @@ from hbtool.analysis.sweep.laws import SweepLaws
 from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.trace import Trace
 from hbtool.solvers.hb.events import contact_events
-from hbtool.solvers.hb.switching import DoubledBranch, continue_period_doubled, doubled_parameter
+from hbtool.solvers.hb.switching import DoubledBranch, continue_cascade
 from hbtool.status import Status
+
+#: The longest period of a cascade traced (in excitation periods): at H = 128 the period-4
+#: branch has 512 harmonics of omega / 4 (a dense Jacobian of 6150 unknowns); a further
+#: doubling is located and reported, not switched at.
+MAX_PERIOD_MULTIPLE = 4
 
 #: A period doubling within this speed [r/min] of where an earlier doubled branch rejoined
 #: the T-branch is that branch's other end: it is not traced twice.
@@ -37,13 +43,17 @@ class DoubledTrace:
     Attributes
     ----------
     from_rpm : float
-        The period doubling on the T-branch it was switched at [r/min].
+        The period doubling it was switched at [r/min] (on the T-branch, or on the branch
+        ``parent`` in a cascade).
     harmonics : int
-        H of the T-branch there (the doubled branch has 2H harmonics of omega / 2).
+        H of the branch it doubled from, in harmonics of that branch's fundamental (the
+        doubled branch has 2H harmonics of half that frequency).
     width : float
         Softplus width of the contact laws [m] (0: exact).
     result : DoubledBranch
     seconds : float
+    parent : int
+        The branch it doubled from: 0 the T-branch, k the sweep's k-th doubled branch.
     """
 
     from_rpm: float
@@ -51,6 +61,7 @@ class DoubledTrace:
     width: float
     result: DoubledBranch
     seconds: float
+    parent: int = 0
 
     def points(self) -> list[tuple[Any, int]]:
         """(branch, index) of its points in order along it: from the bifurcation (the inward
@@ -65,10 +76,10 @@ class DoubledTrace:
 
     def record(self) -> dict[str, Any]:
         """What the dataset attribute ``period_doubled_branches`` says about it."""
-        br = self.result.branch
         return {
             "from_rpm": self.from_rpm,
-            "period_multiple": int(br.subharmonic) if br is not None else 2,
+            "from_branch": self.parent,
+            "period_multiple": int(self.result.start.parameter.problem.subharmonic),
             "harmonics": 2 * self.harmonics,
             "status": str(self.result.status),
             "message": self.result.message,
@@ -95,7 +106,10 @@ def trace_doubled(
     for p in trace.specials:
         if p.kind != "period-doubling" or p.x is None:
             continue
-        if any(d.result.rejoin_lam is not None and abs(d.result.rejoin_lam - p.lam) < SAME_DOUBLING_RPM for d in out):
+        if any(
+            d.parent == 0 and d.result.rejoin_lam is not None and abs(d.result.rejoin_lam - p.lam) < SAME_DOUBLING_RPM
+            for d in out
+        ):
             continue
         left = deadline - time.perf_counter()
         if left <= 0:
@@ -115,24 +129,43 @@ def trace_doubled(
         cont = opt.continuation
         if math.isfinite(left):
             cont = replace(cont, max_wall_time=min(cont.max_wall_time, left))
-        p2 = doubled_parameter(law.param).problem
-        t0 = time.perf_counter()
-        res = continue_period_doubled(
+
+        def level(p2, top=top):
+            # per level of the cascade: the samples of the stability method and the events of
+            # the problem of that period (2T, 4T, ...)
+            nu = int(p2.problem.subharmonic)
+            return {
+                "stability_samples": nu * opt.stability_samples_at(top),
+                "events": contact_events(p2.problem) if opt.locate_events else None,
+            }
+
+        cascade = continue_cascade(
             law.param,
             x,
             float(p.lam),
             (lo, hi),
             cont,
+            max_period_multiple=MAX_PERIOD_MULTIPLE,
+            level_options=level,
             stability=opt.stability,
             stability_method=opt.stability_method,
             stability_harmonics=opt.stability_harmonics,
-            stability_samples=2 * opt.stability_samples_at(top),
-            events=contact_events(p2) if opt.locate_events else None,
         )
-        out.append(DoubledTrace(float(p.lam), top, float(law.width), res, time.perf_counter() - t0))
-        if res.status == Status.INTERRUPTED:  # Ctrl-C inside a continuation: no further branch
+        first = len(out)
+        for c in cascade:
+            parent = 0 if c.parent < 0 else first + c.parent + 1
+            h_from = top * max(c.period_multiple // 2, 1)  # H of the branch it doubled from
+            out.append(
+                DoubledTrace(float(c.from_lam), h_from, float(law.width), c.doubled, _seconds(c.doubled), parent)
+            )
+        if any(c.doubled.status == Status.INTERRUPTED for c in cascade):  # Ctrl-C: no further branch
             break
     return out
+
+
+def _seconds(d: DoubledBranch) -> float:
+    """Wall time [s] of a doubled branch's continuations (outward and inward)."""
+    return float(sum(br.result.wall_time_s for br in (d.branch, d.inward) if br is not None))
 
 
 def doubled_variables(points: dict[str, np.ndarray]) -> dict[str, tuple]:

@@ -21,6 +21,7 @@ period doubling of the new branch is switched at in the same way (nu -> 2 nu: a 
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -391,3 +392,121 @@ def continue_period_doubled(
             **continuation,
         )
     return DoubledBranch(start, br, rejoin, inward)
+
+
+#: A period doubling within this fraction of the parameter from where a sibling branch
+#: rejoined their parent is that branch's other end: it is not switched at twice.
+SAME_DOUBLING_REL = 1e-3
+
+
+@dataclass(frozen=True, eq=False)
+class CascadeBranch:
+    """One branch of a period-doubling cascade (:func:`continue_cascade`).
+
+    Attributes
+    ----------
+    parent : int
+        Index, in the cascade's list, of the branch it doubled from; -1 for the orbit the
+        cascade started on.
+    from_lam : float
+        The period doubling it was switched at.
+    doubled : DoubledBranch
+    """
+
+    parent: int
+    from_lam: float
+    doubled: DoubledBranch
+
+    @property
+    def period_multiple(self) -> int:
+        """Its period in periods of the excitation (2, 4, ...)."""
+        return int(self.doubled.start.parameter.problem.subharmonic)
+
+
+def _doublings(d: DoubledBranch) -> list:
+    """The period doublings located on a doubled branch (outward and inward), by parameter."""
+    pts = []
+    for br in (d.branch, d.inward):
+        if br is not None:
+            pts += [p for p in br.special_points if p.kind == "period-doubling" and p.x is not None]
+    return pts
+
+
+def continue_cascade(
+    parameter: FrequencyParameter,
+    x: NDArray,
+    lam: float,
+    lam_bounds: tuple[float, float],
+    options: ContinuationOptions | None = None,
+    max_period_multiple: int = 4,
+    level_options=None,
+    **continuation: object,
+) -> list[CascadeBranch]:
+    """From a period doubling of an orbit, the doubled branch (:func:`continue_period_doubled`)
+    and, at every period doubling located on it, the branch of twice its period, and so on up
+    to ``max_period_multiple`` times the excitation period (a cascade: nu = 2, 4, ...).
+
+    The wall-time budget of ``options`` is shared: each branch gets what is left of it.
+    ``level_options(parameter2)``, when given, returns extra keyword arguments for the
+    continuation of the branch whose doubled parameter is ``parameter2`` (sample counts of
+    the stability method, events of its problem), on top of ``continuation``.
+
+    Returns
+    -------
+    list of CascadeBranch
+        In the order traced (parents before their children).
+
+    Examples
+    --------
+    The twin-well Duffing oscillator q'' + 0.15 q' - q + q^3 = 0.3 cos(omega t): below
+    omega = 1.372 its in-well orbit doubles, below 1.335 the period-2 orbit doubles again
+    (period 4; the time domain from rest shows period 2 at 1.34 and period 4 at 1.332).
+
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import CubicSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.continuation import FrequencyParameter, continue_periodic
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> from hbtool.solvers.hb.solve import solve_periodic
+    >>> from hbtool.solvers.hb.switching import continue_cascade
+    >>> well = MechanicalSystem(mass=[[1.0]], damping=[[0.15]], stiffness=[[-1.0]],
+    ...                         elements=(CubicSpring([1.0], 1.0),),
+    ...                         excitation=HarmonicExcitation([0.0], [[0.3]], [[0.0]]))
+    >>> start = np.zeros((1, 41)); start[0, 0] = 1.0                 # in the right-hand well
+    >>> sol = solve_periodic(well, 1.45, harmonics=20, initial=start)
+    >>> par = FrequencyParameter(HBProblem(well, harmonics=20))
+    >>> t = continue_periodic(par, par.problem.reduce(sol.coefficients), 1.45, 1.32,
+    ...                       stability_method="sampled-monodromy")
+    >>> (pd,) = [p for p in t.special_points if p.kind == "period-doubling"]
+    >>> cascade = continue_cascade(par, pd.x, pd.lam, (1.32, 1.45), stability_method="sampled-monodromy")
+    >>> [(c.parent, c.period_multiple, round(c.from_lam, 3)) for c in cascade]
+    [(-1, 2, 1.372), (0, 4, 1.335)]
+    """
+    opt = options or ContinuationOptions()
+    t_end = time.perf_counter() + opt.max_wall_time if math.isfinite(opt.max_wall_time) else math.inf
+    out: list[CascadeBranch] = []
+    queue = [(-1, parameter, np.asarray(x, float), float(lam))]
+    while queue:
+        parent, par, xx, at = queue.pop(0)
+        if any(
+            c.parent == parent
+            and c.doubled.rejoin_lam is not None
+            and abs(c.doubled.rejoin_lam - at) <= SAME_DOUBLING_REL * abs(at)
+            for c in out
+        ):
+            continue
+        left = t_end - time.perf_counter()
+        if left <= 0:
+            break
+        kw = dict(continuation)
+        if level_options is not None:
+            kw.update(level_options(doubled_parameter(par)))
+        run_opt = replace(opt, max_wall_time=left) if math.isfinite(left) else opt
+        d = continue_period_doubled(par, xx, at, lam_bounds, run_opt, **kw)
+        out.append(CascadeBranch(parent, at, d))
+        if d.status == Status.INTERRUPTED:
+            break
+        if d.branch is not None and 2 * int(d.branch.subharmonic) <= max_period_multiple:
+            me = len(out) - 1
+            queue += [(me, d.start.parameter, p.x, float(p.lam)) for p in _doublings(d)]
+    return out
