@@ -1186,3 +1186,62 @@ def test_a_start_found_only_at_the_end_of_the_range_is_traced_back_over_it(vehic
     rpm = res.dataset["rpm"].values
     assert res.status == "complete" and rpm[0] == pytest.approx(1750.0) and rpm[-1] == pytest.approx(1800.0)
     assert np.all(np.diff(rpm) > 0)
+
+
+def test_doublings_past_the_budget_are_listed_as_skipped(monkeypatch):
+    """With the wall-time budget used up, trace_doubled switches at no doubling and lists each
+    one it left, instead of dropping it silently."""
+    import time
+    import types
+
+    import hbtool.analysis.sweep.doubled as dbl
+
+    def never(*a, **k):
+        raise AssertionError("no branch is traced past the deadline")
+
+    monkeypatch.setattr(dbl, "continue_cascade", never)
+    pd = [types.SimpleNamespace(kind="period-doubling", x=np.zeros(3), lam=lam, index=0) for lam in (2927.0, 3640.0)]
+    trace = types.SimpleNamespace(concatenated=lambda: {"rpm": np.array([2900.0, 3700.0])}, specials=pd)
+    skipped: list[float] = []
+    out = dbl.trace_doubled(None, SweepOptions(), 1.0, trace, (2900.0, 3700.0), time.perf_counter() - 1.0, skipped)
+    assert out == [] and skipped == [2927.0, 3640.0]
+
+
+def test_non_periodic_checks_past_the_budget_are_skipped_and_give_no_verdict():
+    """A time-domain check the budget has no time left for is recorded as skipped; the band then
+    stays without a response (its rattle "unknown"), not "no impacts"."""
+    import types
+
+    from hbtool.analysis.sweep.attractors import attractor_bands, attractor_rattle
+    from hbtool.analysis.sweep.dataset import non_periodic_checks
+
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, 0], [0, 2], [0, 2]], np.int8)),
+            "stable": ("point", [1, 0, 0]),
+            "segment": ("point", [0, 0, 0]),
+        },
+        coords={"rpm": ("point", [1000.0, 1100.0, 1200.0])},
+    )
+    run = types.SimpleNamespace(opt=SweepOptions(non_periodic_periods=50), seconds_left=lambda: 0.0)
+    (rec,) = non_periodic_checks(run, ds, {"rpm": np.array([1000.0, 1100.0, 1200.0])})
+    assert rec["status"] == "skipped" and rec["band"] == [1100.0, 1200.0]
+    ds.attrs["non_periodic_checks"] = json.dumps([rec])
+    band = attractor_bands(ds)[-1]
+    assert band["non_periodic"] and band["responses"] == [] and "time_domain" not in band
+    assert attractor_rattle(attractor_bands(ds))["unloaded"][-1]["impact"] == "unknown"
+
+
+def test_ctrl_c_while_post_processing_the_doubled_branches_keeps_the_sweep(vehicle, monkeypatch):
+    """Ctrl-C in the doubled branches' post-processing: the T-branch's points are kept and the
+    status says interrupted (the KeyboardInterrupt lost the whole sweep before)."""
+    import hbtool.analysis.sweep.dataset as dsm
+
+    def interrupted(*a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(dsm, "with_doubled", interrupted)
+    opt = SweepOptions(harmonics=12, check_points=0, period_doubling=True, stability_harmonics=4)
+    res = sweep_case(vehicle.case("B", "wot"), 1800.0, 1850.0, opt)
+    assert res.status == "interrupted" and res.dataset.sizes["point"] > 2
+    assert res.dataset.attrs["status"] == "interrupted" and "period-doubled" in res.dataset.attrs["message"]

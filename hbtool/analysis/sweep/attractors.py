@@ -200,9 +200,15 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
     return bands
 
 
+#: Statuses of a time-domain check that give no verdict (it did not run to its end).
+NO_VERDICT = ("skipped", "timeout", "failed", "interrupted")
+
+
 def _time_domain_verdicts(ds: xr.Dataset) -> list[dict[str, Any]]:
+    """The sweep's ``non_periodic_checks`` that ran to their end."""
     checks = ds.attrs.get("non_periodic_checks", "[]")
-    return json.loads(checks) if isinstance(checks, str) and checks else []
+    recs = json.loads(checks) if isinstance(checks, str) and checks else []
+    return [r for r in recs if str(r.get("status", "")) not in NO_VERDICT]
 
 
 def _verdict(rec: dict[str, Any]) -> dict[str, Any]:

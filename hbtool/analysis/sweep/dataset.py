@@ -96,6 +96,11 @@ class SweepRun:
     stretches: list | None = None  # per stretch: span, status, seconds, points
     joins: list | None = None  # per cut between stretches: rpm, orbit distance, action
     doubled: list | None = None  # DoubledTrace per period-doubled branch
+    doubled_skipped: list | None = None  # speeds of the period doublings not switched at (out of time)
+
+    def seconds_left(self) -> float:
+        """What is left of the sweep's wall-time budget [s] (inf without one)."""
+        return self.opt.max_wall_time - (time.perf_counter() - self.t0)
 
 
 def point_metrics(system, coefficients, omega: float, samples: int, subharmonic: int = 1) -> dict[str, Any]:
@@ -186,10 +191,16 @@ def finish(run: SweepRun) -> SweepResult:
         spots = spot_checks(run, pts, mets, mapper) if (n_pts and opt.spot_checks and not interrupted) else []
     ds = sweep_dataset(run, pts, mets, np.asarray(trunc, float), checks, status, message)
     ds = with_spot_checks(ds, spots)
-    if run.doubled is not None:
-        ds = with_doubled(ds, run, checks=not interrupted)
-    if opt.non_periodic_periods and not interrupted:
-        ds.attrs["non_periodic_checks"] = json.dumps(non_periodic_checks(run, ds, pts), default=float)
+    try:
+        if run.doubled is not None:
+            ds = with_doubled(ds, run, checks=not interrupted)
+        if opt.non_periodic_periods and not interrupted:
+            ds.attrs["non_periodic_checks"] = json.dumps(non_periodic_checks(run, ds, pts), default=float)
+    except KeyboardInterrupt:
+        # the T-branch is kept; what the doubled branches or the time-domain checks had not
+        # finished is left out, and the status says so
+        status, message = Status.INTERRUPTED, "interrupted while post-processing the period-doubled branches"
+        ds.attrs.update(status=str(status), message=message, success=status.success)
     return SweepResult(ds, status, message, time.perf_counter() - run.t0)
 
 
@@ -362,6 +373,10 @@ def with_doubled(ds: xr.Dataset, run: SweepRun, checks: bool = True) -> xr.Datas
     pts = doubled_points(run.model, run.opt, run.factor, run.doubled)
     out = ds.assign({k: xr.Variable(dims, data, attrs) for k, (dims, data, attrs) in doubled_variables(pts).items()})
     out.attrs["period_doubled_branches"] = json.dumps([d.record() for d in run.doubled], default=float)
+    # doublings located on the T-branch but not switched at: the budget ran out before them
+    out.attrs["period_doubled_skipped"] = json.dumps(
+        [{"rpm": r, "reason": "wall-time budget used up"} for r in run.doubled_skipped or []]
+    )
     if run.opt.spot_checks and checks:
         out.attrs["period_doubled_checks"] = json.dumps(doubled_spot_checks(run, pts), default=float)
     return out
@@ -372,7 +387,8 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
     the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the band's
     middle: its period multiple (None: not periodic), the impact types and P-P deflections over
     its last window, and the spread of the unloaded pair's P-P deflection from period to period
-    over that window ((max - min) / mean)."""
+    over that window ((max - min) / mean). Within what is left of the sweep's wall-time budget:
+    a run cut short has status ``timeout``, one not started ``skipped``; neither is a verdict."""
     n_periods = run.opt.non_periodic_periods
     if not n_periods or not pts:
         return []
@@ -386,12 +402,26 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
         if not inside.size:
             continue
         i = int(inside[np.argmin(np.abs(rpm[inside] - mid))])
+        left = run.seconds_left()
+        if left <= 0:
+            out.append({"rpm": float(rpm[i]), "band": [band["rpm_from"], band["rpm_to"]], "status": "skipped",
+                        "message": "wall-time budget used up", "period_multiple": None,
+                        "impact": {k: "" for k in MESHES}})  # fmt: skip
+            continue
         h = int(pts["harmonics"][i])
         coef = pts["coefficients"][i][:, : 2 * h + 1]
         basis = HarmonicBasis(h, 2 * h + 1)
         om = run.factor * float(rpm[i])
         q0, v0 = basis.synthesize(coef)[:, 0], basis.synthesize(basis.derivative(coef, om))[:, 0]
-        res = simulate_steady_state(run.model.system, om, q0=q0, qdot0=v0, max_periods=n_periods, max_period_multiple=4)
+        res = simulate_steady_state(
+            run.model.system,
+            om,
+            q0=q0,
+            qdot0=v0,
+            max_periods=n_periods,
+            max_period_multiple=4,
+            max_wall_time=left if math.isfinite(left) else math.inf,
+        )
         met = window_metrics(run.model.system, res)
         spread = math.nan
         if res.q.shape[1] and res.window_periods:

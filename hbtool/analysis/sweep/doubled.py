@@ -91,15 +91,24 @@ class DoubledTrace:
 
 
 def trace_doubled(
-    model, opt: SweepOptions, factor: float, trace: Trace, rpm_range: tuple[float, float], deadline: float
+    model,
+    opt: SweepOptions,
+    factor: float,
+    trace: Trace,
+    rpm_range: tuple[float, float],
+    deadline: float,
+    skipped: list[float] | None = None,
 ):
     """Every period-doubled branch of a traced sweep, in the order of the doublings along it.
 
     ``deadline`` is a ``time.perf_counter()`` value; a branch that runs out of it ends with
-    status ``timeout`` and its points, and no further branch is started."""
+    status ``timeout`` and its points, and no further branch is started: the doublings left
+    are listed in ``skipped`` (their speeds [r/min]; pass a list to have them)."""
     pts = trace.concatenated()
     if not pts:
         return []
+    if skipped is None:
+        skipped = []
     laws = SweepLaws(model, opt, factor)
     lo, hi = min(rpm_range), max(rpm_range)
     out: list[DoubledTrace] = []
@@ -112,8 +121,9 @@ def trace_doubled(
         ):
             continue
         left = deadline - time.perf_counter()
-        if left <= 0:
-            break
+        if left <= 0 or (out and out[-1].result.status == Status.TIMEOUT):
+            skipped.append(float(p.lam))
+            continue
         i = min(max(int(p.index), 0), int(pts["rpm"].size) - 1)
         h, width = int(pts["harmonics"][i]), float(pts["width"][i])
         # at the options' H even where the T-branch was traced at fewer (harmonics_min): the

@@ -86,11 +86,13 @@ def sweep_case(
     deadline = time.time() + opt.max_wall_time
     joined = trace_stretches(case, float(rpm_start), float(rpm_end), opt, deadline, int(workers), progress, initial)
     doubled, status, message = None, joined.status, joined.message
+    skipped: list[float] = []
     if opt.period_doubling and status != Status.INTERRUPTED:
         doubled = []
         try:
             local = time.perf_counter() + (deadline - time.time())
-            doubled = trace_doubled(model, opt, factor, joined.trace, (float(rpm_start), float(rpm_end)), local)
+            span = (float(rpm_start), float(rpm_end))
+            doubled = trace_doubled(model, opt, factor, joined.trace, span, local, skipped)
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, "interrupted while tracing the period-doubled branches"
         if any(d.result.status == Status.INTERRUPTED for d in doubled):
@@ -110,6 +112,7 @@ def sweep_case(
             joined.stretches,
             joined.joins,
             doubled,
+            skipped,
         )
     )
 

@@ -184,6 +184,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "harmonics_checks": _json_attr(ds.attrs.get("harmonics_checks", "[]")),
         # the branches of twice the period traced from the period doublings (period_doubling)
         "period_doubled": doubled_summary(ds),
+        # period doublings of the T-branch not switched at (the wall-time budget ran out first)
+        "period_doubled_skipped": _json_attr(ds.attrs.get("period_doubled_skipped", "[]")),
         # per speed band, every stable response traced there (the T-branch and the doubled ones)
         "attractor": bands,
         # where a run-up and a run-down jump between the attractors (past folds, at losses of stability)

@@ -233,8 +233,16 @@ class Tracer:
         """A direct HB solve on ``law`` at another H than the tracer's, from ``coefficients``
         truncated or zero-padded to it (the tracer's state is not changed)."""
         om, n = self.factor * rpm, samples_at(self.opt, harmonics)
+        # within the sweep's budget: a solve past it ends with status timeout, as a segment does
+        budget = {"max_wall_time": max(self.left(), 1e-3)} if math.isfinite(self.left()) else {}
         return solve_periodic(
-            law.system, om, harmonics=harmonics, samples=n, initial=resized(coefficients, harmonics), tol=self.tol
+            law.system,
+            om,
+            harmonics=harmonics,
+            samples=n,
+            initial=resized(coefficients, harmonics),
+            tol=self.tol,
+            **budget,
         )
 
     # ------------------------------------------------------------------ segments
