@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -69,6 +69,9 @@ class SweepResult:
     status: Status
     message: str
     wall_time_s: float
+    #: the traced points with their HB coefficients (not stored in the dataset): where a
+    #: boundary continuation starts from a located grazing
+    trace: Trace | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "status", Status(self.status))
@@ -201,7 +204,7 @@ def finish(run: SweepRun) -> SweepResult:
         # finished is left out, and the status says so
         status, message = Status.INTERRUPTED, "interrupted while post-processing the period-doubled branches"
         ds.attrs.update(status=str(status), message=message, success=status.success)
-    return SweepResult(ds, status, message, time.perf_counter() - run.t0)
+    return SweepResult(ds, status, message, time.perf_counter() - run.t0, run.trace)
 
 
 def doubled_points(model, opt: SweepOptions, factor: float, doubled: list[DoubledTrace]) -> dict[str, np.ndarray]:

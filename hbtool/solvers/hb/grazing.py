@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from hbtool.eom.elements import Backlash, UnilateralSpring
 from hbtool.exceptions import ModelError
-from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, continue_branch
+from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, continue_branch, newton_fixed
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.status import Status
 
@@ -340,3 +340,43 @@ def continue_grazing(
     om = res.x[:, n] * ext.om_ref if res.x.size else np.zeros(0)
     message = left["message"] or res.message
     return GrazingCurve(condition, res.lam * ext.p_ref, om, x, res, res.status, message)
+
+
+def solve_grazing(
+    build: Callable[[float], HBProblem],
+    condition: GrazingCondition,
+    x0: NDArray,
+    omega0: float,
+    p: float,
+    tol: float = 1e-9,
+    max_iter: int = 20,
+) -> tuple[NDArray, float, bool]:
+    """The grazing orbit at a fixed parameter value ``p``: Newton on the extended system with
+    the frequency free, from ``x0`` at ``omega0`` (e.g. the nearest point of a traced curve).
+
+    Returns
+    -------
+    (x, omega, converged)
+        HB unknowns (physical units), the grazing frequency [rad/s], and whether Newton met
+        ``tol`` (scaled residual max-norm).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import UnilateralSpring
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.grazing import GrazingCondition, solve_grazing
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> def build(force):                 # q'' + 0.1 q' + q = F cos(omega t), a stop at q = 1
+    ...     return HBProblem(MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                      elements=(UnilateralSpring([1.0], 100.0, 1.0),),
+    ...                      excitation=HarmonicExcitation([0.0], [[force]], [[0.0]])), harmonics=3)
+    >>> x, omega, ok = solve_grazing(build, GrazingCondition(0, 1, "free"), np.eye(7)[1], 0.5, 0.75)
+    >>> ok, round(omega, 9), round(abs(1 - omega**2 + 0.1j * omega), 9)    # F = 0.75 there
+    (True, 0.501676934, 0.75)
+    """
+    x0 = np.asarray(x0, float)
+    ext = _Extended(build, condition, x0, float(omega0), float(p), 1e-6, 1e-3)
+    u, _, _, ok = newton_fixed(ext, ext.scaled(x0, float(omega0)), float(p) / ext.p_ref, tol, max_iter)
+    x, om, _ = ext.physical(u, float(p) / ext.p_ref)
+    return x, om, bool(ok)

@@ -1,0 +1,106 @@
+"""``hbtool boundary``: rattle boundaries continued over engine speed x a design parameter."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hbtool.cli.common import (
+    add_model_options,
+    add_wall_time_option,
+    check_speed,
+    parse_range,
+    positive_seconds,
+    print_json,
+    save_dataset,
+    save_plot,
+)
+from hbtool.exceptions import ModelError
+
+#: values of the parameter at which the vehicle is built before any work (the whole range must be valid)
+RANGE_CHECKS = 5
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "boundary",
+        help="rattle boundaries: grazing curves continued over engine speed x a design parameter",
+        description="Sweep engine speed at the first value of a config key, then continue every located "
+        "rattle-band edge (a grazing of a gear-pair flank) in the key with the engine speed free: one curve "
+        "per edge, instead of one sweep per value (`hbtool map`).",
+        epilog="example: hbtool boundary --clutch C --condition wot --rpm 1800:3400 "
+        "--vary 'clutch.C.stiffness[3]' --range 400:900 --json",
+    )
+    p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
+    p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
+    p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
+    p.add_argument("--vary", required=True, metavar="KEY", help="dotted config key (as for --set)")
+    p.add_argument("--range", required=True, metavar="FROM:TO", help="values of KEY: the start sweep runs at FROM")
+    add_model_options(p)
+    p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
+    p.add_argument("--out", metavar="FILE.nc", help="write the curves as NetCDF")
+    p.add_argument("--plot", metavar="FILE.png", help="write the figure")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    add_wall_time_option(p, "of the whole run: the curves then end with status timeout, every point kept")
+    p.add_argument("--no-progress", action="store_true", help="no progress messages")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import sys
+
+    from hbtool.analysis.boundary import boundary_dataset, rattle_boundaries
+    from hbtool.analysis.sweep import SweepOptions
+
+    lo, hi = parse_range(args.rpm, "--rpm")
+    check_speed(lo), check_speed(hi)
+    if lo <= 0:
+        raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
+    v0, v1 = _values(args.range)
+    if args.harmonics < 1:
+        raise ModelError(f"--harmonics must be >= 1, got {args.harmonics}")
+
+    def build(v):
+        from hbtool.config import load_vehicle
+
+        return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
+            args.clutch, args.condition, lo
+        )
+
+    for v in np.linspace(v0, v1, RANGE_CHECKS):  # the whole range must give valid vehicles before any work
+        build(v)
+    budget = positive_seconds(args.max_wall_time, "--max-wall-time")
+
+    def say(text: str) -> None:
+        if not (args.no_progress or args.json):
+            print(text, file=sys.stderr, flush=True)
+
+    opt = SweepOptions(harmonics=args.harmonics)
+    res = rattle_boundaries(build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say)
+    if args.out:
+        save_dataset(boundary_dataset(res), args.out)
+    if args.plot:
+        from hbtool.plots.boundary import boundary_plot
+
+        save_plot(boundary_plot(res).figure, args.plot)
+    if args.json:
+        print_json(res)
+    else:
+        print(f"{args.vary} {v0:g} -> {v1:g}, {lo:g}-{hi:g} r/min: {res['status']} ({res['message']}), "
+              f"{res['wall_time_s']:.1f} s")  # fmt: skip
+        for c in res["curves"]:
+            pts = c["points"]
+            ends = f"{pts[0]['rpm']:.1f} -> {pts[-1]['rpm']:.1f} r/min at {pts[-1]['value']:g}" if pts else "no points"
+            print(f"  {c['pair']:9s} {c['kind']:15s} from {c['start_rpm']:.1f} r/min: {ends} ({c['status']})")
+    return 0 if res["status"] == "complete" else 1
+
+
+def _values(text: str) -> tuple[float, float]:
+    """FROM:TO of --range; FROM may be above TO (the curves are continued downwards)."""
+    parts = str(text).split(":")
+    try:
+        v0, v1 = (float(x) for x in parts)
+    except ValueError:
+        raise ModelError(f"--range must be FROM:TO (two numbers), got {text!r}") from None
+    if not (np.isfinite(v0) and np.isfinite(v1)) or v0 == v1:
+        raise ModelError(f"--range needs two different finite values, got {text!r}")
+    return v0, v1

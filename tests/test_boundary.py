@@ -1,0 +1,92 @@
+"""Rattle boundaries of the driveline (hbtool.analysis.boundary, ``hbtool boundary``): a curve
+continued from the start sweep's band edge passes through the band edge that a sweep at another
+parameter value locates; the CLI's output and bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+import xarray as xr
+
+from hbtool.analysis.boundary import rattle_boundaries
+from hbtool.analysis.sweep import SweepOptions, sweep_case
+from hbtool.config import load_vehicle
+
+KEY = "clutch.C.stiffness[3]"
+#: H = 32 keeps the test short; the boundary and the sweep use the same laws and H
+OPT = SweepOptions(harmonics=32)
+
+
+def _case(value: float):
+    return load_vehicle(overrides=[f"{KEY}={value!r}"]).case("C", "wot", 2200.0)
+
+
+def test_the_continued_onset_is_where_a_sweep_at_another_stiffness_finds_it():
+    """C-WOT, the unloaded pair's onset of single-sided rattle near 2304 r/min at a last-stage
+    stiffness of 400: continued to 560, the curve ends where the sweep at 560 locates its
+    onset (both on the exact laws at H = 32; the sweep's edge is located to ~2e-3 r/min)."""
+    res = rattle_boundaries(_case, KEY, (400.0, 560.0), (2200.0, 2400.0), OPT)
+    assert res["status"] == "complete" and res["sweep"]["status"] == "complete"
+    (curve,) = res["curves"]
+    assert (curve["kind"], curve["pair"], curve["flank"], curve["held"]) == (
+        "grazing-single",
+        "unloaded",
+        "upper",
+        "contact",
+    )
+    assert curve["points"][0]["value"] == 400.0 and 2300.0 < curve["start_rpm"] < 2310.0
+    end = curve["points"][-1]
+    assert end["value"] == pytest.approx(560.0, abs=1e-9)
+    sweep = sweep_case(_case(560.0), 2200.0, 2400.0, SweepOptions(harmonics=32, stability=False, check_points=0))
+    ds = sweep.dataset
+    edges = [float(v) for k, v in zip(ds["special_kind"].values, ds["special_value"].values) if "unloaded" in str(k)]
+    assert len(edges) == 1
+    assert end["rpm"] == pytest.approx(edges[0], abs=0.05)
+    assert abs(end["rpm"] - curve["start_rpm"]) > 20.0  # the stiffness moved the onset
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "hbtool", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_cli_boundary_json_netcdf_plot(tmp_path):
+    out, png = tmp_path / "b.nc", tmp_path / "b.png"
+    r = run_cli("boundary", "--clutch", "C", "--condition", "wot", "--rpm", "2200:2400", "--vary", KEY,
+                "--range", "400:450", "--harmonics", "32", "--json", "--out", str(out), "--plot", str(png))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["status"] == "complete" and s["parameter"] == KEY and s["wall_time_s"] > 0
+    (c,) = s["curves"]
+    assert c["kind"] == "grazing-single" and c["pair"] == "unloaded" and c["status"] == "complete"
+    assert {"rpm", "value"} == set(c["points"][0]) and c["points"][-1]["value"] == pytest.approx(450.0)
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["rpm"].attrs["units"] == "r/min" and ds.sizes["boundary_point"] == len(c["points"])
+    assert json.loads(ds.attrs["curves"])[0]["kind"] == "grazing-single"
+    assert png.stat().st_size > 0
+
+
+def test_cli_boundary_without_a_grazing_exits_1_with_a_status():
+    r = run_cli("boundary", "--clutch", "C", "--condition", "wot", "--rpm", "3000:3100", "--vary", KEY,
+                "--range", "400:450", "--harmonics", "16", "--json")  # fmt: skip
+    assert r.returncode == 1, r.stderr
+    s = json.loads(r.stdout)
+    assert s["status"] == "no grazing" and s["curves"] == [] and "locates no grazing" in s["message"]
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--vary", "clutch.C.no_such_key", "--range", "1:2"), "no_such_key"),
+        (("--vary", KEY, "--range", "400:abc"), "--range"),
+        (("--vary", KEY, "--range", "400:400"), "--range"),
+        (("--vary", KEY, "--range", "400:-5"), "stiffness"),
+        (("--vary", KEY, "--range", "400:900", "--rpm", "0:2000"), "r/min"),
+    ],
+)
+def test_cli_boundary_bad_input_exits_3_before_any_work(args, words):
+    r = run_cli("boundary", "--clutch", "C", *args)
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    assert words in r.stderr and "Traceback" not in r.stderr
