@@ -55,13 +55,20 @@ def run_cli(*args):
 def test_cli_boundary_json_netcdf_plot(tmp_path):
     out, png = tmp_path / "b.nc", tmp_path / "b.png"
     r = run_cli("boundary", "--clutch", "C", "--condition", "wot", "--rpm", "2200:2400", "--vary", KEY,
-                "--range", "400:450", "--harmonics", "32", "--json", "--out", str(out), "--plot", str(png))  # fmt: skip
+                "--range", "400:450", "--harmonics", "32", "--json", "--out", str(out), "--plot", str(png),
+                "--at", "420,999")  # fmt: skip
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["status"] == "complete" and s["parameter"] == KEY and s["wall_time_s"] > 0
     (c,) = s["curves"]
     assert c["kind"] == "grazing-single" and c["pair"] == "unloaded" and c["status"] == "complete"
     assert {"rpm", "value"} == set(c["points"][0]) and c["points"][-1]["value"] == pytest.approx(450.0)
+    assert (c["below"], c["above"]) == ("none", "single-sided")
+    # solved exactly at 420 (between traced points); 999 is outside the curve: left out
+    (a,) = c["at_values"]
+    assert a["value"] == 420.0 and a["converged"]
+    near = sorted(c["points"], key=lambda p: abs(p["value"] - 420.0))[:2]
+    assert min(p["rpm"] for p in near) - 1.0 < a["rpm"] < max(p["rpm"] for p in near) + 1.0
     ds = xr.load_dataset(out, engine="scipy")
     assert ds["rpm"].attrs["units"] == "r/min" and ds.sizes["boundary_point"] == len(c["points"])
     assert json.loads(ds.attrs["curves"])[0]["kind"] == "grazing-single"
@@ -84,6 +91,7 @@ def test_cli_boundary_without_a_grazing_exits_1_with_a_status():
         (("--vary", KEY, "--range", "400:400"), "--range"),
         (("--vary", KEY, "--range", "400:-5"), "stiffness"),
         (("--vary", KEY, "--range", "400:900", "--rpm", "0:2000"), "r/min"),
+        (("--vary", KEY, "--range", "400:900", "--at", "5x"), "--at"),
     ],
 )
 def test_cli_boundary_bad_input_exits_3_before_any_work(args, words):

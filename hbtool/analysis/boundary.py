@@ -30,7 +30,7 @@ from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_NAMES
 from hbtool.solvers.continuation import ContinuationOptions
-from hbtool.solvers.hb.grazing import GrazingCondition, continue_grazing
+from hbtool.solvers.hb.grazing import GrazingCondition, continue_grazing, solve_grazing
 from hbtool.status import Status
 
 #: (flank, held side) of the sweep's grazing events (hbtool.solvers.hb.events.GRAZINGS)
@@ -48,9 +48,12 @@ BOUNDARY_CONTINUATION = ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=400)
 
 @dataclass(frozen=True)
 class BoundaryStart:
-    """A located grazing of the start sweep: where a boundary curve starts."""
+    """A located grazing of the start sweep: where a boundary curve starts, and the impact
+    types of the pair just below and above it in engine speed."""
 
     kind: str
+    below: str
+    above: str
     pair: str
     element: int
     condition: GrazingCondition
@@ -90,9 +93,14 @@ def grazing_starts(result) -> list[BoundaryStart]:
         j = meshes.index(PAIRS[parts[1]])
         codes = ds["impact"].values[[i, i + 1], j]
         flank, held = EVENT_CONDITIONS[parts[2]]
+        names = [IMPACT_NAMES[int(c)] for c in codes]
+        if ds["rpm"].values[i] > ds["rpm"].values[i + 1]:  # a stretch traced downwards
+            names.reverse()
         out.append(
             BoundaryStart(
-                kind=_kind(IMPACT_NAMES[int(codes[0])], IMPACT_NAMES[int(codes[1])]),
+                kind=_kind(*names),
+                below=names[0],
+                above=names[1],
                 pair=PAIRS[parts[1]],
                 element=-1,  # resolved against the problem's elements by name
                 condition=GrazingCondition(-1, flank, held),
@@ -112,6 +120,7 @@ def rattle_boundaries(
     options: SweepOptions | None = None,
     max_wall_time: float = math.inf,
     progress: Callable[[str], None] | None = None,
+    at_values: tuple[float, ...] = (),
 ) -> dict[str, Any]:
     """The rattle boundaries over (engine speed, ``key``) from the grazings of one sweep.
 
@@ -132,6 +141,11 @@ def rattle_boundaries(
         Budget [s] of the whole run: the sweep and every curve get what is left.
     progress : callable, optional
         ``progress(text)`` after the sweep and after each curve.
+    at_values : tuple of float
+        Parameter values at which every curve is also solved exactly (Newton on the grazing
+        system from the nearest traced point, :func:`~hbtool.solvers.hb.grazing.solve_grazing`):
+        each curve's ``at_values`` lists ``value``, ``rpm``, ``converged`` (empty where the curve
+        does not reach the value).
 
     Returns
     -------
@@ -140,8 +154,9 @@ def rattle_boundaries(
         continued to the end of the parameter range or out of the speed range; ``partial``;
         ``no grazing``: the start sweep located none; ``failed``: the start sweep failed),
         ``message``, ``sweep`` (the start sweep's status, points and wall time), ``curves`` (per
-        curve ``kind``, ``pair``, ``flank``, ``held``, ``start_rpm``, ``points`` as
-        ``[{"rpm", "value"}]``, ``status``, ``message``), ``wall_time_s``.
+        curve ``kind``, ``pair``, ``flank``, ``held``, ``start_rpm``, ``below`` and ``above``
+        (the pair's impact type just below and above the start in engine speed), ``points`` as
+        ``[{"rpm", "value"}]``, ``at_values``, ``status``, ``message``), ``wall_time_s``.
     """
     t0 = time.perf_counter()
     lo, hi = (float(v) for v in rpm_range)
@@ -210,6 +225,8 @@ def rattle_boundaries(
             p_bounds=(min(p0, p1), max(p0, p1)),
         )
         rec = _curve_record(s, curve, str(curve.status), curve.message, factor)
+        rec["at_values"] = [_solved_at(lambda p, h=s.harmonics: build(p, h), cond, curve, v, factor) for v in at_values]
+        rec["at_values"] = [a for a in rec["at_values"] if a is not None]
         out["curves"].append(rec)
         if progress is not None:
             progress(f"{rec['kind']} of the {s.pair} pair from {s.rpm:.1f} r/min: {rec['status']}")
@@ -226,6 +243,17 @@ def rattle_boundaries(
     return out
 
 
+def _solved_at(build, cond: GrazingCondition, curve, value: float, factor: float) -> dict[str, Any] | None:
+    """The curve solved exactly at ``value`` from its nearest traced point, where the traced
+    points bracket the value (None where they do not)."""
+    p = curve.parameter
+    if p.size < 2 or not (p.min() <= value <= p.max()):
+        return None
+    k = int(np.argmin(np.abs(p - value)))
+    x, om, ok = solve_grazing(build, cond, curve.coefficients[k], float(curve.omega[k]), float(value))
+    return {"value": float(value), "rpm": float(om / factor), "converged": ok}
+
+
 def _curve_record(start: BoundaryStart, curve, status: str, message: str, factor: float = 1.0) -> dict[str, Any]:
     """One curve of :func:`rattle_boundaries` (the JSON form)."""
     pts = [] if curve is None else [
@@ -238,7 +266,10 @@ def _curve_record(start: BoundaryStart, curve, status: str, message: str, factor
         "flank": "upper" if start.condition.flank > 0 else "lower",
         "held": start.condition.held,
         "start_rpm": start.rpm,
+        "below": start.below,
+        "above": start.above,
         "points": pts,
+        "at_values": [],
         "status": status,
         "message": message,
     }

@@ -37,6 +37,12 @@ def register(sub) -> None:
     p.add_argument("--range", required=True, metavar="FROM:TO", help="values of KEY: the start sweep runs at FROM")
     add_model_options(p)
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
+    p.add_argument(
+        "--at",
+        default="",
+        metavar="V1,V2,...",
+        help="also solve every curve exactly at these values of KEY (each curve's at_values: value, rpm)",
+    )
     p.add_argument("--out", metavar="FILE.nc", help="write the curves as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -75,7 +81,11 @@ def run(args) -> int:
             print(text, file=sys.stderr, flush=True)
 
     opt = SweepOptions(harmonics=args.harmonics)
-    res = rattle_boundaries(build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say)
+    try:
+        at = tuple(float(v) for v in args.at.split(",") if v.strip())
+    except ValueError:
+        raise ModelError(f"--at must be comma-separated numbers, got {args.at!r}") from None
+    res = rattle_boundaries(build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say, at_values=at)
     if args.out:
         save_dataset(boundary_dataset(res), args.out)
     if args.plot:
@@ -91,6 +101,8 @@ def run(args) -> int:
             pts = c["points"]
             ends = f"{pts[0]['rpm']:.1f} -> {pts[-1]['rpm']:.1f} r/min at {pts[-1]['value']:g}" if pts else "no points"
             print(f"  {c['pair']:9s} {c['kind']:15s} from {c['start_rpm']:.1f} r/min: {ends} ({c['status']})")
+            for a in c["at_values"]:
+                print(f"    at {a['value']:g}: {a['rpm']:.2f} r/min" + ("" if a["converged"] else " (not converged)"))
     return 0 if res["status"] == "complete" else 1
 
 

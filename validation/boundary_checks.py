@@ -1,0 +1,253 @@
+"""Rattle boundaries continued in two parameters against brute force and the time domain ->
+validation/results/boundary_checks.md, benchmarks/results/boundary.md.
+
+Clutch C under WOT, engine speed 1800-3400 r/min x the last-stage stiffness
+``clutch.C.stiffness[3]`` 400-900 N m/rad (the issue's example):
+
+1. ``rattle_boundaries``: the start sweep at 400 and every located band edge of the unloaded
+   pair continued to 900 (timed).
+2. Brute force: the uniform grid of stiffness values that a map needs so that its band edges,
+   joined linearly between values, stay within ``--resolution`` r/min (5) of the continued
+   curves; one sweep per value with the same options as the start sweep (timed, one run, the
+   same machine load): the speed ratio. At each grid value, the sweep's located band edges
+   against the curves solved exactly there (``at_values``).
+3. The time domain from rest (up to 600 periods, paper's laws) 20 r/min below and above every
+   curve at every grid value: the unloaded pair's impact types against those the curve
+   separates (cached per speed and value by the hash of the time-domain code).
+
+Usage::
+
+    python validation/boundary_checks.py [--resolution 5] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from hbtool.analysis.boundary import rattle_boundaries  # noqa: E402
+from hbtool.analysis.sweep import SweepOptions, sweep_case  # noqa: E402
+from hbtool.config import load_vehicle  # noqa: E402
+from hbtool.driveline.metrics import window_metrics  # noqa: E402
+from hbtool.eom.driveline import driveline_model  # noqa: E402
+from hbtool.provenance import code_hash, provenance, provenance_line  # noqa: E402
+from hbtool.runtime import limit_worker_threads  # noqa: E402
+from hbtool.solvers import timedomain as td  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sweep_checks import CACHE, TD_CODE  # noqa: E402
+
+HERE = Path(__file__).resolve().parent / "results"
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "boundary.md"
+KEY = "clutch.C.stiffness[3]"
+VALUES = (400.0, 900.0)
+RPM = (1800.0, 3400.0)
+TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
+OFFSET = 20.0  # r/min either side of a curve for the time domain
+
+
+def case_at(value: float):
+    return load_vehicle(overrides=[f"{KEY}={value!r}"]).case("C", "wot", RPM[0])
+
+
+def sweep_options() -> SweepOptions:
+    """What rattle_boundaries runs its start sweep with: the brute-force map's sweeps match it."""
+    return SweepOptions(stability=False, check_points=0, spot_checks=0)
+
+
+def grid_needed(curves: list[dict], resolution: float) -> int:
+    """Fewest uniformly spaced values over VALUES whose curve speeds, joined linearly, stay
+    within ``resolution`` r/min of every curve (evaluated on a cubic through its traced points)."""
+    from scipy.interpolate import CubicSpline
+
+    dense = []
+    for c in curves:
+        v = np.array([p["value"] for p in c["points"]])
+        r = np.array([p["rpm"] for p in c["points"]])
+        order = np.argsort(v)
+        v, r = v[order], r[order]
+        keep = np.concatenate([[True], np.diff(v) > 0])
+        dense.append(CubicSpline(v[keep], r[keep]))
+    fine = np.linspace(*VALUES, 2001)
+    for n in range(2, 200):
+        nodes = np.linspace(*VALUES, n)
+        if all(np.max(np.abs(np.interp(fine, nodes, f(nodes)) - f(fine))) <= resolution for f in dense):
+            return n
+    return 200
+
+
+def td_point(value: float, rpm: float) -> dict:
+    """The time domain from rest at (value, rpm), cached by the hash of the time-domain code."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    path = CACHE / f"td_boundary_{value:.2f}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    model = driveline_model(case_at(value).at_rpm(rpm))
+    res = td.simulate_steady_state(model.system, model.firing_omega, **TD_SETTINGS)
+    met = window_metrics(model.system, res)
+    out = {
+        "value": value,
+        "rpm": rpm,
+        "status": str(res.status),
+        "period_multiple": res.period_multiple,
+        "periods": res.periods_simulated,
+        "impact": {k: met.get(k, {}).get("impact", "") for k in ("engaged", "unloaded")},
+        "provenance": provenance({"value": value, "rpm": rpm, **TD_SETTINGS}),
+    }
+    path.write_text(json.dumps(out, indent=1, default=float))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--resolution", type=float, default=5.0, help="r/min")
+    ap.add_argument("--workers", type=int, default=2)
+    a = ap.parse_args()
+    load = [os.getloadavg()[0]]
+    # 1. the boundaries (a first run traces the curves; the grid needs them)
+    t0 = time.perf_counter()
+    first = rattle_boundaries(case_at, KEY, VALUES, RPM, sweep_options())
+    t_boundary = time.perf_counter() - t0
+    unloaded = [c for c in first["curves"] if c["pair"] == "unloaded" and c["points"]]
+    n = grid_needed(unloaded, a.resolution)
+    grid = [float(v) for v in np.linspace(*VALUES, n)]
+    # the same curves solved exactly at the grid values (untimed: the brute force's grid is the check)
+    res = rattle_boundaries(case_at, KEY, VALUES, RPM, sweep_options(), at_values=tuple(grid))
+    # 2. brute force: one sweep per grid value (timed)
+    edges, t_sweeps = {}, []
+    for v in grid:
+        t1 = time.perf_counter()
+        ds = sweep_case(case_at(v), *RPM, sweep_options()).dataset
+        t_sweeps.append(time.perf_counter() - t1)
+        edges[v] = [
+            float(val)
+            for kind, val in zip(ds["special_kind"].values, ds["special_value"].values)
+            if str(kind).startswith("graze:unloaded_mesh:")
+        ]
+    load.append(os.getloadavg()[0])
+    # 3. the time domain on either side of every curve at every grid value
+    jobs = [(v, k, side, at["rpm"] + (OFFSET if side == "above" else -OFFSET))
+            for k, c in enumerate(res["curves"]) if c["pair"] == "unloaded"
+            for at in c["at_values"] for v in [at["value"]] for side in ("below", "above")]  # fmt: skip
+    with ProcessPoolExecutor(max_workers=a.workers, initializer=limit_worker_threads) as pool:
+        tds = list(pool.map(td_point, [j[0] for j in jobs], [j[3] for j in jobs]))
+    verdicts = {(v, k, side): t for (v, k, side, _), t in zip(jobs, tds)}
+    options = {"key": KEY, "values": list(VALUES), "rpm": list(RPM), "resolution": a.resolution, "grid": n,
+               **TD_SETTINGS}  # fmt: skip
+    write_validation(res, grid, edges, verdicts, options)
+    write_benchmark(first, t_boundary, grid, t_sweeps, n, a.resolution, load, options)
+    figure(res, edges)
+
+
+def write_validation(res, grid, edges, verdicts, options) -> None:
+    lines = [
+        "# Rattle boundaries continued in two parameters: clutch C, WOT, last-stage stiffness",
+        "",
+        provenance_line(options),
+        "",
+        "Generated by `validation/boundary_checks.py`. Boundaries: `rattle_boundaries` (H = 128, exact laws, "
+        f"clutch friction at the sweep's rate scale), the start sweep at {KEY} = {VALUES[0]:g} N m/rad over "
+        f"{RPM[0]:g}-{RPM[1]:g} r/min, each located band edge of the unloaded pair continued to {VALUES[1]:g}; "
+        "the curve solved exactly at each value of the brute-force grid (`at_values`). Brute force: one sweep "
+        "per grid value with the same options, its located band edges (`locate_events`). Time domain: "
+        f"`simulate_steady_state` from rest on the paper's laws, up to {TD_SETTINGS['max_periods']} periods, "
+        f"{OFFSET:g} r/min below and above the curve; expected: the impact types the curve separates at the "
+        "start sweep.",
+        "",
+        "| stiffness [N m/rad] | curve (kind, start) | continued [r/min] | sweep edge [r/min] | difference [r/min] | "
+        f"TD -{OFFSET:g} r/min: expected / got | TD +{OFFSET:g} r/min: expected / got |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    worst, td_ok, td_n = 0.0, 0, 0
+    for k, c in enumerate(res["curves"]):
+        if c["pair"] != "unloaded":
+            continue
+        for at in c["at_values"]:
+            v = at["value"]
+            near = min(edges.get(v, []), key=lambda e: abs(e - at["rpm"]), default=None)
+            diff = abs(near - at["rpm"]) if near is not None else float("nan")
+            worst = max(worst, diff) if near is not None else worst
+            cells = []
+            for side in ("below", "above"):
+                t = verdicts[(v, k, side)]
+                got = t["impact"]["unloaded"] + ("" if t["status"] == "periodic" else f" ({t['status']})")
+                td_n += 1
+                td_ok += int(t["impact"]["unloaded"] == c[side])
+                cells.append(f"{c[side]} / {got}" + ("" if t["impact"]["unloaded"] == c[side] else " **differs**"))
+            lines.append(
+                f"| {v:.1f} | {c['kind']} from {c['start_rpm']:.1f} | {at['rpm']:.2f} | "
+                + (f"{near:.2f} | {diff:.3f}" if near is not None else "none | -")
+                + f" | {cells[0]} | {cells[1]} |"
+            )
+    lines += [
+        "",
+        f"Largest difference between a continued curve and the brute-force sweep's band edge: {worst:.3f} r/min "
+        f"over {len(grid)} stiffness values; the time domain shows the expected impact type at {td_ok} of {td_n} "
+        "speeds.",
+        "",
+        "Curves: "
+        + "; ".join(
+            f"{c['kind']} of the {c['pair']} pair from {c['start_rpm']:.1f} r/min: {len(c['points'])} points, "
+            f"{c['status']} ({c['message']})"
+            for c in res["curves"]
+        )  # fmt: skip
+        + ".",
+        "",
+    ]
+    (HERE / "boundary_checks.md").write_text("\n".join(lines))
+    (HERE / "boundary_checks.json").write_text(
+        json.dumps({"provenance": provenance(options), "result": res, "edges": {str(k): v for k, v in edges.items()},
+                    "largest_difference_rpm": worst, "td_agree": td_ok, "td_checked": td_n}, indent=1, default=float)
+    )  # fmt: skip
+
+
+def write_benchmark(res, t_boundary, grid, t_sweeps, n, resolution, load, options) -> None:
+    brute = float(sum(t_sweeps))
+    curves = [c for c in res["curves"] if c["pair"] == "unloaded"]
+    lines = [
+        "# Rattle boundary by continuation against the brute-force map",
+        "",
+        provenance_line(options),
+        "",
+        f"Generated by `validation/boundary_checks.py`, one run, serial, load average {load[0]:.1f} at the start and "
+        f"{load[-1]:.1f} after the sweeps. Clutch C, WOT, {RPM[0]:g}-{RPM[1]:g} r/min x {KEY} "
+        f"{VALUES[0]:g}-{VALUES[1]:g}, H = 128. The brute-force map resolves the curves to {resolution:g} r/min "
+        f"when it has {n} uniformly spaced values (its edges joined linearly between values, against the "
+        "continued curves); it was run, one sweep per value with the start sweep's options.",
+        "",
+        "| method | runs | wall [s] |",
+        "|---|---|---|",
+        f"| continuation (start sweep + {len(curves)} curves) | 1 sweep, {len(curves)} curves | {t_boundary:.1f} |",
+        f"| brute-force map | {len(grid)} sweeps | {brute:.1f} |",
+        "",
+        f"Speed-up: {brute / t_boundary:.1f}x (start sweep {res['sweep']['wall_time_s']:.1f} s of the continuation's "
+        f"{t_boundary:.1f} s; sweeps of the map {min(t_sweeps):.1f}-{max(t_sweeps):.1f} s each).",
+        "",
+    ]
+    BENCH.write_text("\n".join(lines))
+
+
+def figure(res, edges) -> None:
+    from hbtool.plots.boundary import boundary_plot
+    from hbtool.plots.style import save_figure
+
+    ax = boundary_plot(res)
+    for v, es in edges.items():
+        ax.plot(es, [v] * len(es), "kx", ms=5, label=None)
+    ax.plot([], [], "kx", label="brute-force sweep's band edges")
+    ax.legend(fontsize=8)
+    save_figure(ax.figure, HERE / "boundary_C-wot.png")
+
+
+if __name__ == "__main__":
+    main()
