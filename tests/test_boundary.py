@@ -8,6 +8,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import xarray as xr
 
@@ -96,5 +97,56 @@ def test_cli_boundary_without_a_grazing_exits_1_with_a_status():
 )
 def test_cli_boundary_bad_input_exits_3_before_any_work(args, words):
     r = run_cli("boundary", "--clutch", "C", *args)
+    assert r.returncode == 3, (r.returncode, r.stderr)
+    assert words in r.stderr and "Traceback" not in r.stderr
+
+
+def test_continuation_in_the_stiffness_meets_the_sweep_and_the_boundary():
+    """At 2280 r/min, the response continued in the last-stage stiffness from 400: at one of its
+    points it is the speed sweep's orbit at that stiffness (P-P within 1e-6); its located onset
+    of single-sided rattle is where the boundary curve, solved at that stiffness, crosses
+    2280 r/min (three continuations, one grazing)."""
+    from hbtool.analysis.vary import vary_parameter, vary_summary
+
+    ds = vary_parameter(_case, KEY, (400.0, 600.0), 2280.0, OPT)
+    s = vary_summary(ds)
+    assert s["parameter"] == KEY and s["rpm"] == 2280.0 and s["points"] > 3
+    assert ds["value"].values[0] == 400.0 and ds["pp_disp"].dims == ("point", "mesh")
+    (graze,) = [g for g in s["grazings"] if g["pair"] == "unloaded"]
+    assert graze["which"] == "leaves-upper" and 450.0 < graze["value"] < 580.0
+    assert s["rattle"]["unloaded"][0]["impact"] == "single-sided"
+    j = int(np.flatnonzero(ds["value"].values < graze["value"])[-1] // 2)  # a point before the onset
+    v = float(ds["value"].values[j])
+    sweep = sweep_case(_case(v), 2280.0, 2282.0, SweepOptions(harmonics=32, stability=False, check_points=0))
+    np.testing.assert_allclose(sweep.dataset["pp_disp"].values[0], ds["pp_disp"].values[j], rtol=1e-6)
+    res = rattle_boundaries(_case, KEY, (400.0, 600.0), (2200.0, 2400.0), OPT, at_values=(graze["value"],))
+    (at,) = res["curves"][0]["at_values"]
+    assert at["converged"] and at["rpm"] == pytest.approx(2280.0, abs=0.05)
+
+
+def test_cli_vary_json_netcdf_plot(tmp_path):
+    out, png = tmp_path / "v.nc", tmp_path / "v.png"
+    r = run_cli("vary", "--clutch", "C", "--condition", "wot", "--rpm", "2280", "--vary", KEY, "--range", "400:480",
+                "--harmonics", "32", "--json", "--out", str(out), "--plot", str(png))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["status"] == "complete" and s["grazings"] == [] and s["rattle"]["unloaded"] == []
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["value"].values[0] == 400.0 and ds["value"].values[-1] == pytest.approx(480.0)
+    assert ds.attrs["parameter"] == KEY and "provenance_commit" in ds.attrs
+    assert png.stat().st_size > 0
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (("--rpm", "2280", "--vary", KEY, "--range", "400"), "--range"),
+        (("--rpm", "0", "--vary", KEY, "--range", "400:500"), "r/min"),
+        (("--rpm", "2280", "--vary", "clutch.C.nope", "--range", "400:500"), "nope"),
+        (("--rpm", "2280", "--vary", KEY, "--range", "400:-1"), "stiffness"),
+    ],
+)
+def test_cli_vary_bad_input_exits_3(args, words):
+    r = run_cli("vary", "--clutch", "C", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
     assert words in r.stderr and "Traceback" not in r.stderr

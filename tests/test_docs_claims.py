@@ -540,3 +540,12 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
         i = int(np.argmin(np.abs(ds["rpm"].values - 3800.0)))
         assert ds["rpm"].values[i] == 3800.0 and not ds["stable"].values[i]
         assert_rounds_to(mu, float(ds["max_multiplier"].values[i]), "|mu| of the T-orbit at 3800 r/min")
+
+
+def test_b_wot_attractor_checks_quoted_in_the_sweep_docs():
+    path = ROOT / "validation" / "results" / "attractor_checks_B-wot.md"
+    rows = markdown_table(path, "r/min", 0)
+    agree, total = quoted("docs/sweeps.md", r"domain from rest agree at (\d+) of (\d+) speeds, period multiple")
+    assert len(rows) == int(total) == 31
+    assert sum(r["agree"] == "yes" for r in rows) == int(agree)
+    assert [float(r["r/min"]) for r in rows] == [1000.0 + 100.0 * k for k in range(31)]

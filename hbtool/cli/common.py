@@ -93,6 +93,18 @@ def parse_range(text: str, name: str = "range") -> tuple[float, float]:
     return lo, hi
 
 
+def parse_from_to(text: str, name: str = "--range") -> tuple[float, float]:
+    """``FROM:TO`` -> (from, to): two different finite numbers, in either order (a
+    continuation runs from FROM towards TO)."""
+    try:
+        v0, v1 = (float(x) for x in str(text).split(":"))
+    except ValueError:
+        raise ModelError(f"{name} must be FROM:TO (two numbers), got {text!r}") from None
+    if not (math.isfinite(v0) and math.isfinite(v1)) or v0 == v1:
+        raise ModelError(f"{name} needs two different finite values, got {text!r}")
+    return v0, v1
+
+
 def _jsonable(x: Any) -> Any:
     import numpy as np
 

@@ -8,6 +8,7 @@ from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
     check_speed,
+    parse_from_to,
     parse_range,
     positive_seconds,
     print_json,
@@ -61,7 +62,7 @@ def run(args) -> int:
     check_speed(lo), check_speed(hi)
     if lo <= 0:
         raise ModelError(f"engine speeds must be > 0 r/min, got --rpm {args.rpm}")
-    v0, v1 = _values(args.range)
+    v0, v1 = parse_from_to(args.range)
     if args.harmonics < 1:
         raise ModelError(f"--harmonics must be >= 1, got {args.harmonics}")
 
@@ -104,15 +105,3 @@ def run(args) -> int:
             for a in c["at_values"]:
                 print(f"    at {a['value']:g}: {a['rpm']:.2f} r/min" + ("" if a["converged"] else " (not converged)"))
     return 0 if res["status"] == "complete" else 1
-
-
-def _values(text: str) -> tuple[float, float]:
-    """FROM:TO of --range; FROM may be above TO (the curves are continued downwards)."""
-    parts = str(text).split(":")
-    try:
-        v0, v1 = (float(x) for x in parts)
-    except ValueError:
-        raise ModelError(f"--range must be FROM:TO (two numbers), got {text!r}") from None
-    if not (np.isfinite(v0) and np.isfinite(v1)) or v0 == v1:
-        raise ModelError(f"--range needs two different finite values, got {text!r}")
-    return v0, v1
