@@ -17,7 +17,7 @@ Clutch C under WOT, engine speed 1800-3400 r/min x the last-stage stiffness
 
 Usage::
 
-    python validation/boundary_checks.py [--resolution 5] [--workers 2]
+    python validation/boundary_checks.py [--resolution 5] [--workers 2] [--no-benchmark]
 """
 
 from __future__ import annotations
@@ -31,18 +31,21 @@ import json  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 from concurrent.futures import ProcessPoolExecutor  # noqa: E402
+from dataclasses import replace  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
 from hbtool.analysis.boundary import rattle_boundaries  # noqa: E402
 from hbtool.analysis.sweep import SweepOptions, sweep_case  # noqa: E402
+from hbtool.analysis.sweep.laws import SweepLaws, samples_at  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
-from hbtool.driveline.metrics import window_metrics  # noqa: E402
+from hbtool.driveline.metrics import orbit_mesh_metrics, window_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.provenance import code_hash, provenance, provenance_line  # noqa: E402
 from hbtool.runtime import limit_worker_threads  # noqa: E402
 from hbtool.solvers import timedomain as td  # noqa: E402
+from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from sweep_checks import CACHE, TD_CODE  # noqa: E402
@@ -108,10 +111,40 @@ def td_point(value: float, rpm: float) -> dict:
     return out
 
 
+def hb_margin(result, rpm: float, friction_rate: float | None = None) -> dict:
+    """The HB orbit of a brute-force sweep at ``rpm`` (solved there on the sweep's exact law from
+    its nearest point): the unloaded pair's impact type and its margin, the distance [m] of its
+    extreme deflections to the nearer flank edge (small: the impact type is at the resolution
+    limit, ``sweep_checks.GRAZING_M``). ``friction_rate`` 1: on the paper's clutch friction
+    law (the time domain's) instead of the sweep's rate-scaled one."""
+    pts = result.trace.concatenated()
+    i = int(np.argmin(np.abs(pts["rpm"] - rpm)))
+    model = driveline_model(case_at(float(result.dataset.attrs["value"])).at_rpm(RPM[0]))
+    factor = model.firing_omega / RPM[0]
+    opt = sweep_options()
+    if friction_rate is not None:
+        opt = replace(opt, friction_rate=friction_rate)
+    law = SweepLaws(model, opt, factor).at(int(pts["harmonics"][i]))[0]
+    sol = solve_periodic(law.system, factor * rpm, harmonics=int(pts["harmonics"][i]),
+                         samples=samples_at(opt, int(pts["harmonics"][i])), initial=pts["coefficients"][i])  # fmt: skip
+    if not sol.success:
+        return {"impact": "not converged", "margin_m": float("nan"), "half_gap_m": float("nan")}
+    met = orbit_mesh_metrics(law.system, sol.coefficients, factor * rpm)["unloaded"]
+    g = 0.5 * model.case.driveline.mesh.backlash
+    lo, hi = met["min_disp"], met["max_disp"]
+    margin = float(min(abs(lo - g), abs(lo + g), abs(hi - g), abs(hi + g)))
+    return {"impact": met["impact"], "margin_m": margin, "half_gap_m": g}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--resolution", type=float, default=5.0, help="r/min")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument(
+        "--no-benchmark",
+        action="store_true",
+        help="leave benchmarks/results/boundary.md as it is (its timings need a quiet machine)",
+    )
     a = ap.parse_args()
     load = [os.getloadavg()[0]]
     # 1. the boundaries (a first run traces the curves; the grid needs them)
@@ -124,11 +157,12 @@ def main() -> None:
     # the same curves solved exactly at the grid values (untimed: the brute force's grid is the check)
     res = rattle_boundaries(case_at, KEY, VALUES, RPM, sweep_options(), at_values=tuple(grid))
     # 2. brute force: one sweep per grid value (timed)
-    edges, t_sweeps = {}, []
+    edges, t_sweeps, sweeps = {}, [], {}
     for v in grid:
         t1 = time.perf_counter()
-        ds = sweep_case(case_at(v), *RPM, sweep_options()).dataset
+        sweeps[v] = sweep_case(case_at(v), *RPM, sweep_options(), labels={"value": v})
         t_sweeps.append(time.perf_counter() - t1)
+        ds = sweeps[v].dataset
         edges[v] = [
             float(val)
             for kind, val in zip(ds["special_kind"].values, ds["special_value"].values)
@@ -142,10 +176,14 @@ def main() -> None:
     with ProcessPoolExecutor(max_workers=a.workers, initializer=limit_worker_threads) as pool:
         tds = list(pool.map(td_point, [j[0] for j in jobs], [j[3] for j in jobs]))
     verdicts = {(v, k, side): t for (v, k, side, _), t in zip(jobs, tds)}
+    for v, k, side, r in jobs:  # the HB orbit at the same speed, its margin to the flanks
+        paper = hb_margin(sweeps[v], r, friction_rate=1.0)
+        verdicts[(v, k, side)] = {**verdicts[(v, k, side)], "hb": {**hb_margin(sweeps[v], r), "paper": paper}}
     options = {"key": KEY, "values": list(VALUES), "rpm": list(RPM), "resolution": a.resolution, "grid": n,
                **TD_SETTINGS}  # fmt: skip
     write_validation(res, grid, edges, verdicts, options)
-    write_benchmark(first, t_boundary, grid, t_sweeps, n, a.resolution, load, options)
+    if not a.no_benchmark:
+        write_benchmark(first, t_boundary, grid, t_sweeps, n, a.resolution, load, options)
     figure(res, edges)
 
 
@@ -168,7 +206,7 @@ def write_validation(res, grid, edges, verdicts, options) -> None:
         f"TD -{OFFSET:g} r/min: expected / got | TD +{OFFSET:g} r/min: expected / got |",
         "|---|---|---|---|---|---|---|",
     ]
-    worst, td_ok, td_n = 0.0, 0, 0
+    worst, td_ok, td_n, differ = 0.0, 0, 0, []
     for k, c in enumerate(res["curves"]):
         if c["pair"] != "unloaded":
             continue
@@ -183,7 +221,15 @@ def write_validation(res, grid, edges, verdicts, options) -> None:
                 got = t["impact"]["unloaded"] + ("" if t["status"] == "periodic" else f" ({t['status']})")
                 td_n += 1
                 td_ok += int(t["impact"]["unloaded"] == c[side])
-                cells.append(f"{c[side]} / {got}" + ("" if t["impact"]["unloaded"] == c[side] else " **differs**"))
+                note = ""
+                if t["impact"]["unloaded"] != c[side]:
+                    hb = t["hb"]
+                    note = (
+                        f" **differs** (HB there: {hb['impact']}, {hb['margin_m']:.1e} m from a flank edge; on the "
+                        f"paper's friction law {hb['paper']['impact']}, {hb['paper']['margin_m']:.1e} m)"
+                    )
+                    differ.append((v, t["rpm"], hb))
+                cells.append(f"{c[side]} / {got}{note}")
             lines.append(
                 f"| {v:.1f} | {c['kind']} from {c['start_rpm']:.1f} | {at['rpm']:.2f} | "
                 + (f"{near:.2f} | {diff:.3f}" if near is not None else "none | -")
@@ -193,7 +239,20 @@ def write_validation(res, grid, edges, verdicts, options) -> None:
         "",
         f"Largest difference between a continued curve and the brute-force sweep's band edge: {worst:.3f} r/min "
         f"over {len(grid)} stiffness values; the time domain shows the expected impact type at {td_ok} of {td_n} "
-        "speeds.",
+        "speeds."
+        + "".join(
+            f" At {v:g} N m/rad, {r:.1f} r/min the HB orbit ({hb['impact']}) is {hb['margin_m']:.1e} m from a flank "
+            f"edge ({hb['margin_m'] / hb['half_gap_m']:.1e} of b/2) on the sweep's clutch friction, "
+            f"{hb['paper']['margin_m']:.1e} m on the paper's (the time domain's)"
+            + (
+                ": the friction's rate scaling moves the margin by a large part of itself, so the impact type there "
+                "has no reliable sign (past the end of the band the pair stays on its flank by nanometres for tens "
+                "of r/min)."
+                if abs(hb["margin_m"] - hb["paper"]["margin_m"]) >= 0.3 * hb["margin_m"]
+                else "; not explained."
+            )
+            for v, r, hb in differ
+        ),
         "",
         "Curves: "
         + "; ".join(
