@@ -549,3 +549,32 @@ def test_b_wot_attractor_checks_quoted_in_the_sweep_docs():
     assert len(rows) == int(total) == 31
     assert sum(r["agree"] == "yes" for r in rows) == int(agree)
     assert [float(r["r/min"]) for r in rows] == [1000.0 + 100.0 * k for k in range(31)]
+
+
+def test_boundary_numbers_quoted_in_the_boundary_docs():
+    """docs/boundaries.md quotes validation/results/boundary_checks.md and benchmarks/results/boundary.md."""
+    val = (ROOT / "validation" / "results" / "boundary_checks.md").read_text()
+    bench = (ROOT / "benchmarks" / "results" / "boundary.md").read_text()
+    n, worst, onset, ok, total = quoted(
+        "docs/boundaries.md",
+        r"map needs (\d+) stiffness values.*?At those\s+\d+ values the curves are within ([\d.]+) r/min.*?"
+        r"at most ([\d.]+)\s+r/min on the onset curve.*?expected impact type at (\d+)\s+of (\d+) speeds",
+    )
+    m = re.search(r"band edge: ([\d.]+) r/min over (\d+) stiffness values; the time domain shows the expected "
+                  r"impact type at (\d+) of (\d+) speeds", val)  # fmt: skip
+    assert m and m.groups() == (worst, n, ok, total)
+    rows = markdown_table(ROOT / "validation" / "results" / "boundary_checks.md", "stiffness [N m/rad]", 0)
+    onset_rows = [r for r in rows if "from 2301" in r["curve (kind, start)"]]
+    assert len(onset_rows) == int(n) and max(float(r["difference [r/min]"]) for r in onset_rows) == float(onset)
+    cont, brute, ratio, start = quoted(
+        "docs/boundaries.md",
+        r"([\d.]+) s for the start sweep and both curves against ([\d.]+) s for the 11 sweeps of the map,\s+"
+        r"([\d.]+)x\..*?the start sweep \(([\d.]+) s",
+    )
+    assert f"| continuation (start sweep + 2 curves) | 1 sweep, 2 curves | {cont} |" in bench
+    assert f"| brute-force map | {n} sweeps | {brute} |" in bench
+    assert f"Speed-up: {ratio}x (start sweep {start} s" in bench
+    (curves_only,) = quoted("docs/boundaries.md", r"costs its curves alone \(([\d.]+) s here")
+    assert_rounds_to(curves_only, float(cont) - float(start), "the curves' share of the continuation")
+    lo, hi = quoted("docs/boundaries.md", r"load average ([\d.]+) falling to ([\d.]+)\)")
+    assert f"load average {lo} at the start and {hi} after the sweeps" in bench
