@@ -150,3 +150,28 @@ def test_cli_vary_bad_input_exits_3(args, words):
     r = run_cli("vary", "--clutch", "C", *args)
     assert r.returncode == 3, (r.returncode, r.stderr)
     assert words in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_boundary_from_a_stored_sweep_is_the_same_without_running_one(tmp_path):
+    """``hbtool sweep --out`` stores the orbit at every located band edge (``grazing_orbit``);
+    ``hbtool boundary --from-sweep`` starts from it, runs no sweep and traces the same curve. A
+    sweep made at another stiffness is caught: its edge is not where the grazing is."""
+    out = tmp_path / "s.nc"
+    r = run_cli("sweep", "--clutch", "C", "--condition", "wot", "--rpm", "2200:2400", "--harmonics", "32",
+                "--set", f"{KEY}=400.0", "--no-stability", "--check-points", "0", "--out", str(out), "--json",
+                "--no-progress")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["grazing_orbit"].dims == ("special", "orbit_dof", "orbit_coefficient")
+    stored = rattle_boundaries(_case, KEY, (400.0, 450.0), (2200.0, 2400.0), OPT, start_sweep=ds)
+    fresh = rattle_boundaries(_case, KEY, (400.0, 450.0), (2200.0, 2400.0), OPT)
+    assert stored["sweep"]["wall_time_s"] == 0.0 and stored["status"] == "complete"
+    (a,), (b,) = stored["curves"], fresh["curves"]
+    assert a["points"][-1]["rpm"] == pytest.approx(b["points"][-1]["rpm"], abs=1e-6)
+    wrong = rattle_boundaries(_case, KEY, (600.0, 650.0), (2200.0, 2400.0), OPT, start_sweep=ds)
+    assert (
+        wrong["curves"][0]["status"] == "failed" and "was the sweep made at that value" in wrong["curves"][0]["message"]
+    )
+    r = run_cli("boundary", "--clutch", "C", "--condition", "coast", "--rpm", "2200:2400", "--vary", KEY,
+                "--range", "400:450", "--from-sweep", str(out))  # fmt: skip
+    assert r.returncode == 3 and "not coast" in r.stderr

@@ -42,6 +42,9 @@ EVENT_CONDITIONS = {
 }
 #: the gear pairs by element name
 PAIRS = {"engaged_mesh": "engaged", "unloaded_mesh": "unloaded"}
+#: largest distance [r/min] between a start sweep's band edge and the grazing a curve's first
+#: Newton finds from it (the edge is located to ~1e-3 r/min on the same laws)
+START_RPM_TOL = 1.0
 #: continuation of a boundary in the scaled parameter p / |p_start| (steps of a few % of it)
 BOUNDARY_CONTINUATION = ContinuationOptions(ds=0.02, ds_max=0.1, max_steps=400)
 
@@ -71,44 +74,38 @@ def _kind(before: str, after: str) -> str:
     return "grazing"
 
 
-def grazing_starts(result) -> list[BoundaryStart]:
-    """The located grazings of a sweep result (its trace's special points of kind
-    ``graze:<element>:<which>``), each with the orbit at the located point and what changes
-    across it."""
-    trace = result.trace
-    if trace is None:
+def grazing_starts(ds: xr.Dataset) -> list[BoundaryStart]:
+    """The located grazings of a sweep dataset (special points of kind ``graze:<element>:<which>``
+    with their ``grazing_orbit``), each with what changes across it.
+
+    Examples
+    --------
+    >>> import xarray as xr
+    >>> from hbtool.analysis.boundary import grazing_starts
+    >>> grazing_starts(xr.Dataset())
+    []
+    """
+    if "grazing_orbit" not in ds or "special" not in ds.dims:
         return []
-    pts = trace.concatenated()
-    if not pts:
-        return []
-    ds = result.dataset
     meshes = list(ds["mesh"].values)
+    rpm, n = ds["rpm"].values, ds.sizes["point"]
     out = []
-    for sp in trace.specials:
-        parts = str(sp.kind).split(":")
+    specials = zip(ds["special_kind"].values, ds["special_value"].values, ds["special_point"].values)
+    for k, (kind, lam, idx) in enumerate(specials):
+        parts = str(kind).split(":")
         if len(parts) != 3 or parts[0] != "graze" or parts[1] not in PAIRS or parts[2] not in EVENT_CONDITIONS:
             continue
         # the located bracket's two ends are the points after the one the event is indexed by
-        i = min(max(int(sp.index) + 1, 0), int(pts["rpm"].size) - 2)
-        j = meshes.index(PAIRS[parts[1]])
-        codes = ds["impact"].values[[i, i + 1], j]
-        flank, held = EVENT_CONDITIONS[parts[2]]
+        i = min(max(int(idx) + 1, 0), n - 2)
+        codes = ds["impact"].values[[i, i + 1], meshes.index(PAIRS[parts[1]])]
         names = [IMPACT_NAMES[int(c)] for c in codes]
-        if ds["rpm"].values[i] > ds["rpm"].values[i + 1]:  # a stretch traced downwards
+        if rpm[i] > rpm[i + 1]:  # a stretch traced downwards
             names.reverse()
-        out.append(
-            BoundaryStart(
-                kind=_kind(*names),
-                below=names[0],
-                above=names[1],
-                pair=PAIRS[parts[1]],
-                element=-1,  # resolved against the problem's elements by name
-                condition=GrazingCondition(-1, flank, held),
-                rpm=float(sp.lam),
-                coefficients=np.asarray(pts["coefficients"][i], float),
-                harmonics=int(pts["harmonics"][i]),
-            )
-        )
+        flank, held = EVENT_CONDITIONS[parts[2]]
+        h = int(ds["harmonics"].values[i]) if "harmonics" in ds else int(ds.attrs["harmonics"])
+        coef = np.asarray(ds["grazing_orbit"].values[k], float)[:, : 2 * h + 1]
+        out.append(BoundaryStart(_kind(*names), names[0], names[1], PAIRS[parts[1]], -1,
+                                 GrazingCondition(-1, flank, held), float(lam), coef, h))  # fmt: skip
     return out
 
 
@@ -121,6 +118,7 @@ def rattle_boundaries(
     max_wall_time: float = math.inf,
     progress: Callable[[str], None] | None = None,
     at_values: tuple[float, ...] = (),
+    start_sweep: xr.Dataset | None = None,
 ) -> dict[str, Any]:
     """The rattle boundaries over (engine speed, ``key``) from the grazings of one sweep.
 
@@ -141,6 +139,11 @@ def rattle_boundaries(
         Budget [s] of the whole run: the sweep and every curve get what is left.
     progress : callable, optional
         ``progress(text)`` after the sweep and after each curve.
+    start_sweep : xarray.Dataset, optional
+        A sweep already made at the first value of the parameter (``hbtool sweep --out F.nc``, with
+        its located band edges and their ``grazing_orbit``): the curves start from its band
+        edges in ``rpm_range`` and no sweep is run. A curve whose first point is not within
+        :data:`START_RPM_TOL` of its edge says so (the sweep was not made at that value).
     at_values : tuple of float
         Parameter values at which every curve is also solved exactly (Newton on the grazing
         system from the nearest traced point, :func:`~hbtool.solvers.hb.grazing.solve_grazing`):
@@ -173,19 +176,20 @@ def rattle_boundaries(
         "rpm_range": [lo, hi],
         "curves": [],
     }
-    res = sweep_case(build_case(p0), lo, hi, opt)
-    out["sweep"] = {
-        "status": str(res.status),
-        "points": int(res.dataset.sizes["point"]),
-        "wall_time_s": res.wall_time_s,
-    }
-    if progress is not None:
-        progress(f"start sweep at {key} = {p0:g}: {res.status}")
-    if not res.dataset.sizes["point"]:
-        out.update(status="failed", message=f"the start sweep found no solution: {res.message}")
+    if start_sweep is None:
+        res = sweep_case(build_case(p0), lo, hi, opt)
+        start_sweep, wall = res.dataset, res.wall_time_s
+        if progress is not None:
+            progress(f"start sweep at {key} = {p0:g}: {res.status}")
+    else:
+        wall = 0.0  # the caller's sweep: not run here
+    n_points = int(start_sweep.sizes.get("point", 0))
+    out["sweep"] = {"status": str(start_sweep.attrs.get("status", "")), "points": n_points, "wall_time_s": wall}
+    if not n_points:
+        out.update(status="failed", message=f"the start sweep found no solution: {start_sweep.attrs.get('message')}")
         out["wall_time_s"] = time.perf_counter() - t0
         return out
-    starts = grazing_starts(res)
+    starts = [s for s in grazing_starts(start_sweep) if lo <= s.rpm <= hi]
     if not starts:
         out.update(status="no grazing", message=f"the start sweep at {key} = {p0:g} locates no grazing in the range")
         out["wall_time_s"] = time.perf_counter() - t0
@@ -224,7 +228,12 @@ def rattle_boundaries(
             omega_bounds=(factor * lo, factor * hi),
             p_bounds=(min(p0, p1), max(p0, p1)),
         )
-        rec = _curve_record(s, curve, str(curve.status), curve.message, factor)
+        status, message = str(curve.status), curve.message
+        if curve.omega.size and abs(curve.omega[0] / factor - s.rpm) > START_RPM_TOL:
+            status = "failed"
+            message = (f"the grazing at {key} = {p0:g} is at {curve.omega[0] / factor:.1f} r/min, not at the start "
+                       f"sweep's edge {s.rpm:.1f}: was the sweep made at that value?")  # fmt: skip
+        rec = _curve_record(s, curve, status, message, factor)
         rec["at_values"] = [_solved_at(lambda p, h=s.harmonics: build(p, h), cond, curve, v, factor) for v in at_values]
         rec["at_values"] = [a for a in rec["at_values"] if a is not None]
         out["curves"].append(rec)

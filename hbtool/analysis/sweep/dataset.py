@@ -680,6 +680,7 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
         attrs=attrs,
     )
+    ds = _with_grazing_orbits(ds, pts, trace.specials)
     if opt.adapts_harmonics:
         for name in HARMONICS_OUTPUTS:
             ds[name].attrs["convergence_in_h"] = (
@@ -689,6 +690,23 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
                 "it may be far from converged"
             )
     return stamp(ds, opt)
+
+
+def _with_grazing_orbits(ds: xr.Dataset, pts: dict, specials) -> xr.Dataset:
+    """The orbit at every located grazing (the first point of its bracket, HB coefficients of
+    every coordinate, NaN for other special points): ``grazing_orbit`` on dims (special,
+    orbit_dof, orbit_coefficient), so that a boundary continuation can start from a stored
+    sweep (:func:`hbtool.analysis.boundary.rattle_boundaries`)."""
+    if not pts or not any(str(p.kind).startswith("graze:") for p in specials):
+        return ds
+    coef = np.asarray(pts["coefficients"], float)
+    out = np.full((len(specials), coef.shape[1], coef.shape[2]), np.nan)
+    for k, p in enumerate(specials):
+        i = int(p.index) + 1
+        if str(p.kind).startswith("graze:") and 0 <= i < coef.shape[0]:
+            out[k] = coef[i]
+    attrs = {"units": "model units", "long_name": "HB coefficients (a0, a1, b1, ...) at the grazing"}
+    return ds.assign(grazing_orbit=(("special", "orbit_dof", "orbit_coefficient"), out, attrs))
 
 
 def _harmonics_text(opt: SweepOptions) -> str:

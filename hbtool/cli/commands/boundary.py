@@ -44,6 +44,12 @@ def register(sub) -> None:
         metavar="V1,V2,...",
         help="also solve every curve exactly at these values of KEY (each curve's at_values: value, rpm)",
     )
+    p.add_argument(
+        "--from-sweep",
+        metavar="SWEEP.nc",
+        help="start from the band edges of this sweep (hbtool sweep --out, made at FROM with the same "
+        "clutch, condition and config) instead of running the start sweep",
+    )
     p.add_argument("--out", metavar="FILE.nc", help="write the curves as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -81,12 +87,15 @@ def run(args) -> int:
         if not (args.no_progress or args.json):
             print(text, file=sys.stderr, flush=True)
 
+    start = _start_sweep(args.from_sweep, args.condition) if args.from_sweep else None
     opt = SweepOptions(harmonics=args.harmonics)
     try:
         at = tuple(float(v) for v in args.at.split(",") if v.strip())
     except ValueError:
         raise ModelError(f"--at must be comma-separated numbers, got {args.at!r}") from None
-    res = rattle_boundaries(build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say, at_values=at)
+    res = rattle_boundaries(
+        build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say, at_values=at, start_sweep=start
+    )
     if args.out:
         save_dataset(boundary_dataset(res), args.out)
     if args.plot:
@@ -105,3 +114,24 @@ def run(args) -> int:
             for a in c["at_values"]:
                 print(f"    at {a['value']:g}: {a['rpm']:.2f} r/min" + ("" if a["converged"] else " (not converged)"))
     return 0 if res["status"] == "complete" else 1
+
+
+def _start_sweep(path: str, condition: str):
+    """The sweep of ``--from-sweep``, checked to be one of ``condition`` with located band edges."""
+    from pathlib import Path
+
+    import xarray as xr
+
+    if not Path(path).is_file():
+        raise ModelError(f"--from-sweep: no such file {path!r}")
+    try:
+        ds = xr.load_dataset(path, engine="scipy")
+    except (OSError, ValueError, TypeError) as exc:
+        raise ModelError(f"--from-sweep: {path!r} is not a NetCDF sweep ({exc})") from None
+    if "rpm" not in ds or "impact" not in ds:
+        raise ModelError(f"--from-sweep: {path!r} is not a sweep (hbtool sweep --out)")
+    if str(ds.attrs.get("condition", condition)) != condition:
+        raise ModelError(f"--from-sweep: {path!r} is a {ds.attrs.get('condition')} sweep, not {condition}")
+    if "grazing_orbit" not in ds:
+        raise ModelError(f"--from-sweep: {path!r} has no located band edges (grazing_orbit)")
+    return ds
