@@ -105,7 +105,7 @@ def stiffer_clutch() -> list[str]:
         "",
         "The clutch's last stage has a hysteresis (friction) torque of "
         f"{case.clutch.hysteresis[-1]:g} N m. On the default vehicle's HB orbits (stored sweep "
-        "`validation/results/sweeps/C-wot.nc`) the clutch torque stays within the last stage and oscillates by:",
+        "`validation/results/sweeps/C-wot.nc`) the clutch torque ranges over:",
         "",
         "| r/min | clutch torque min / max [N m] | unloaded impact |",
         "|---|---|---|",
