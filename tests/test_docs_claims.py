@@ -578,3 +578,15 @@ def test_boundary_numbers_quoted_in_the_boundary_docs():
     assert_rounds_to(curves_only, float(cont) - float(start), "the curves' share of the continuation")
     lo, hi = quoted("docs/boundaries.md", r"load average ([\d.]+) falling to ([\d.]+)\)")
     assert f"load average {lo} at the start and {hi} after the sweeps" in bench
+
+
+def test_the_criterion_comparison_quoted_in_the_boundary_docs():
+    """docs/boundaries.md: at every stiffness and in each of its three forms the criterion
+    predicts no rattle in 1800-3400 r/min, where the nonlinear model has its band."""
+    path = ROOT / "validation" / "results" / "boundary_vs_criterion.md"
+    rows = markdown_table(path, "stiffness [N m/rad]", 0)
+    assert len(rows) == 11
+    crit = [k for k in rows[0] if k.startswith("criterion, ")]
+    assert len(crit) == 3 and all(r[k] == "none" for r in rows for k in crit)
+    assert all(r["nonlinear rattle [r/min]"] != "none" for r in rows)
+    assert all(r["criterion's clutch stiffness [N m/rad]"] == f"{float(r['stiffness [N m/rad]']):.1f}" for r in rows)
