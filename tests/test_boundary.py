@@ -175,3 +175,39 @@ def test_a_boundary_from_a_stored_sweep_is_the_same_without_running_one(tmp_path
     r = run_cli("boundary", "--clutch", "C", "--condition", "coast", "--rpm", "2200:2400", "--vary", KEY,
                 "--range", "400:450", "--from-sweep", str(out))  # fmt: skip
     assert r.returncode == 3 and "not coast" in r.stderr
+
+
+def test_part_load_scales_the_torque_and_rebalances_the_drags():
+    """condition.wot.load: mean and harmonics scale with it, the drags are rebalanced on the mean;
+    a load the steady drag balance cannot carry (the road load alone exceeds the mean torque) and
+    a load outside (0, 1] are errors naming their cause."""
+    from hbtool.exceptions import ModelError
+
+    full = load_vehicle().case("C", "wot", 1800.0)
+    part = load_vehicle(overrides=["condition.wot.load=0.9"]).case("C", "wot", 1800.0)
+    assert part.torque.mean == pytest.approx(0.9 * full.torque.mean)
+    assert part.torque.amplitudes == pytest.approx(tuple(0.9 * a for a in full.torque.amplitudes))
+    assert part.torque.phases == full.torque.phases
+    assert part.drags.unloaded_gear < full.drags.unloaded_gear  # less gearbox drag left at part load
+    total = lambda c: c.drags.input_shaft + c.drags.unloaded_gear + c.drags.output_shaft  # noqa: E731
+    assert total(part) < total(full)
+    assert load_vehicle(overrides=["condition.wot.load=0.75"]).case("C", "wot").drags.unloaded_gear > 0.0
+    with pytest.raises(ModelError, match="no steady drag balance"):
+        load_vehicle(overrides=["condition.wot.load=0.7"])
+    with pytest.raises(ModelError, match=r"condition.wot.load must be in \(0, 1\]"):
+        load_vehicle(overrides=["condition.wot.load=1.5"])
+
+
+def test_cli_boundary_over_the_engine_load():
+    """``--vary load``: the onset of single-sided rattle moves down in engine speed as the load
+    (and with it the unloaded gear's drag) falls; at coast --vary load is refused."""
+    r = run_cli("boundary", "--clutch", "C", "--condition", "wot", "--rpm", "2150:2350", "--vary", "load",
+                "--range", "1.0:0.99", "--harmonics", "32", "--json")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    assert s["parameter"] == "condition.wot.load" and s["status"] == "complete"
+    (c,) = s["curves"]
+    assert c["kind"] == "grazing-single" and c["points"][0]["value"] == 1.0
+    assert c["points"][-1]["value"] == pytest.approx(0.99) and c["points"][-1]["rpm"] < c["points"][0]["rpm"] - 5.0
+    r = run_cli("vary", "--clutch", "C", "--condition", "coast", "--rpm", "2280", "--vary", "load", "--range", "1:0.9")
+    assert r.returncode == 3 and "applies to the wot condition" in r.stderr

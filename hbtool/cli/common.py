@@ -105,6 +105,18 @@ def parse_from_to(text: str, name: str = "--range") -> tuple[float, float]:
     return v0, v1
 
 
+def vary_key(vary: str, condition: str) -> str:
+    """The config key of ``--vary``: ``load`` is the engine load of the WOT condition
+    (``condition.wot.load``, a fraction of full load); any other value is a config key as is."""
+    if vary != "load":
+        return vary
+    if condition != "wot":
+        raise ModelError(
+            f"--vary load applies to the wot condition (the coast torque is the tip-out's), not {condition}"
+        )
+    return "condition.wot.load"
+
+
 def _jsonable(x: Any) -> Any:
     import numpy as np
 

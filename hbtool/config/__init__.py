@@ -22,7 +22,7 @@ from hbtool.model.backlash import GearMesh
 from hbtool.model.clutch import ClutchDamper
 from hbtool.model.drag import VehicleLoad
 from hbtool.model.driveline import Driveline, GearRadii, Inertias
-from hbtool.model.engine import EngineTorque, EngineTorqueMap
+from hbtool.model.engine import EngineTorque, EngineTorqueMap, load_fraction
 from hbtool.model.vehicle import Damping, Vehicle, build_conditions
 
 __all__ = [
@@ -292,7 +292,7 @@ def _clutch(name: str, t: dict) -> ClutchDamper:
 def _condition_args(cw: dict, cc: dict) -> tuple[tuple, tuple]:
     wot = (
         _number(cw["rpm"], "condition.wot.rpm"),
-        _engine_torque(cw, "condition.wot"),
+        _engine_torque(cw, "condition.wot").at_load(_wot_load(cw)),
         _bool(cw["stoppers"], "condition.wot.stoppers"),
     )
     coast = (
@@ -304,6 +304,11 @@ def _condition_args(cw: dict, cc: dict) -> tuple[tuple, tuple]:
         cc["drag"],
     )
     return wot, coast
+
+
+def _wot_load(cw: dict) -> float:
+    """``condition.wot.load``: the fraction of full load (1 = the paper's WOT)."""
+    return load_fraction("condition.wot.load", _number(cw.get("load", 1.0), "condition.wot.load"))
 
 
 def _torque_map(table: dict, path: str) -> EngineTorqueMap | None:
@@ -375,6 +380,8 @@ def vehicle_from_config(cfg: dict[str, Any]) -> Vehicle:
     load = VehicleLoad(**{k: _number(x, f"drag.{k}") for k, x in cfg["drag"].items()})
     cw, cc = cfg["condition"]["wot"], cfg["condition"]["coast"]
     maps = {name: _torque_map(cfg["condition"][name], f"condition.{name}") for name in ("wot", "coast")}
+    if maps["wot"] is not None:
+        maps["wot"] = maps["wot"].at_load(_wot_load(cw))
     conditions = build_conditions(
         driveline,
         load,

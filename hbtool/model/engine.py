@@ -17,6 +17,24 @@ from hbtool.model import validate as v
 CONDITIONS = ("wot", "coast")
 
 
+#: How the engine torque changes with load (``condition.wot.load``): the firing harmonics of a
+#: spark-ignition engine at 1800 r/min are dominated by the gas-pressure torque, which scales
+#: with the cylinder pressure and so, roughly, with the mean (indicated) torque; the inertia
+#: torque of the reciprocating masses, which does not, is not separated in the paper's data.
+PART_LOAD_RULE = (
+    "mean torque and every firing-harmonic amplitude scale with the load fraction, phases kept "
+    "(gas-pressure torque assumed to dominate the harmonics; the inertia torque is not separated)"
+)
+
+
+def load_fraction(name: str, value: float) -> float:
+    """``value`` checked as a fraction of full load in (0, 1]."""
+    x = v.finite(name, value)
+    if not 0.0 < x <= 1.0:
+        raise ModelError(f"{name} must be in (0, 1] (a fraction of full load), got {value!r}")
+    return x
+
+
 @dataclass(frozen=True)
 class EngineTorque:
     """Mean torque plus a series of firing harmonics.
@@ -84,6 +102,23 @@ class EngineTorque:
         for i, (a, p) in enumerate(zip(self.amplitudes, self.phases), start=1):
             out = out + a * np.cos(i * firing_omega * t + p)
         return out
+
+    def at_load(self, fraction: float) -> EngineTorque:
+        """The torque at part load: the mean and every firing harmonic scaled by ``fraction``
+        of full load (the part-load rule of :data:`PART_LOAD_RULE`), phases kept.
+
+        Examples
+        --------
+        >>> from hbtool.model.engine import EngineTorque
+        >>> EngineTorque(160.0, (200.0, 80.0), (0.5, -1.0)).at_load(0.5)
+        EngineTorque(mean=80.0, amplitudes=(100.0, 40.0), phases=(0.5, -1.0), _field='engine')
+        >>> EngineTorque(160.0, (200.0,), (0.0,)).at_load(0.0)
+        Traceback (most recent call last):
+        ...
+        hbtool.exceptions.ModelError: engine load must be in (0, 1] (a fraction of full load), got 0.0
+        """
+        f = load_fraction(f"{self._field} load", fraction)
+        return EngineTorque(self.mean * f, tuple(a * f for a in self.amplitudes), self.phases, self._field)
 
     @classmethod
     def from_complex(cls, mean: float, amplitudes: ArrayLike, field: str = "engine") -> EngineTorque:
@@ -245,6 +280,26 @@ class EngineTorqueMap:
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "amplitudes", rows[0])
         object.__setattr__(self, "phases", rows[1])
+
+    def at_load(self, fraction: float) -> EngineTorqueMap:
+        """The map at part load (:meth:`EngineTorque.at_load` at every speed).
+
+        Examples
+        --------
+        >>> from hbtool.model.engine import EngineTorqueMap
+        >>> m = EngineTorqueMap(rpm=(1000.0, 2000.0), mean=(100.0, 200.0), amplitudes=((10.0,), (30.0,)),
+        ...                     phases=((0.0,), (0.0,))).at_load(0.5)
+        >>> m.mean, m.amplitudes
+        ((50.0, 100.0), ((5.0,), (15.0,)))
+        """
+        f = load_fraction(f"{self._field} load", fraction)
+        return EngineTorqueMap(
+            self.rpm,
+            tuple(x * f for x in self.mean),
+            tuple(tuple(a * f for a in row) for row in self.amplitudes),
+            self.phases,
+            self._field,
+        )
 
     def __call__(self, rpm: float) -> EngineTorque:
         """The interpolated torque series at ``rpm`` [r/min]."""

@@ -14,6 +14,7 @@ from hbtool.cli.common import (
     print_json,
     save_dataset,
     save_plot,
+    vary_key,
 )
 from hbtool.exceptions import ModelError
 
@@ -34,7 +35,12 @@ def register(sub) -> None:
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
-    p.add_argument("--vary", required=True, metavar="KEY", help="dotted config key (as for --set)")
+    p.add_argument(
+        "--vary",
+        required=True,
+        metavar="KEY",
+        help="dotted config key (as for --set), or load: the WOT engine load (condition.wot.load)",
+    )
     p.add_argument("--range", required=True, metavar="FROM:TO", help="values of KEY: the start sweep runs at FROM")
     add_model_options(p)
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
@@ -64,6 +70,7 @@ def run(args) -> int:
     from hbtool.analysis.boundary import boundary_dataset, rattle_boundaries
     from hbtool.analysis.sweep import SweepOptions
 
+    args.vary = vary_key(args.vary, args.condition)
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
     if lo <= 0:

@@ -15,6 +15,7 @@ from hbtool.cli.common import (
     print_json,
     save_dataset,
     save_plot,
+    vary_key,
 )
 from hbtool.exceptions import ModelError
 
@@ -32,7 +33,10 @@ def register(sub) -> None:
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min]")
     p.add_argument(
-        "--vary", required=True, metavar="KEY", help="dotted config key (as for --set), e.g. driveline.inertia.flywheel"
+        "--vary",
+        required=True,
+        metavar="KEY",
+        help="dotted config key (as for --set), e.g. driveline.inertia.flywheel, or load: the WOT engine load",
     )
     p.add_argument("--range", required=True, metavar="LO:HI", help="values of KEY")
     p.add_argument("--values", type=int, default=5, help="number of values of KEY (default 5)")
@@ -57,6 +61,7 @@ def run(args) -> int:
     from hbtool.analysis.rattle_map import rattle_map
     from hbtool.analysis.sweep import SweepOptions
 
+    args.vary = vary_key(args.vary, args.condition)
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
     if lo <= 0:

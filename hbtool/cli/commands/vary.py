@@ -13,6 +13,7 @@ from hbtool.cli.common import (
     print_json,
     save_dataset,
     save_plot,
+    vary_key,
 )
 from hbtool.exceptions import ModelError
 
@@ -33,7 +34,12 @@ def register(sub) -> None:
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", required=True, type=float, help="engine speed [r/min]")
-    p.add_argument("--vary", required=True, metavar="KEY", help="dotted config key (as for --set)")
+    p.add_argument(
+        "--vary",
+        required=True,
+        metavar="KEY",
+        help="dotted config key (as for --set), or load: the WOT engine load (condition.wot.load)",
+    )
     p.add_argument("--range", required=True, metavar="FROM:TO", help="values of KEY, continued from FROM")
     add_model_options(p)
     p.add_argument("--harmonics", type=int, default=128, help="harmonics H (default 128)")
@@ -49,6 +55,7 @@ def run(args) -> int:
     from hbtool.analysis.sweep import SweepOptions
     from hbtool.analysis.vary import vary_parameter, vary_summary
 
+    args.vary = vary_key(args.vary, args.condition)
     check_speed(args.rpm)
     if args.rpm <= 0:
         raise ModelError(f"the engine speed must be > 0 r/min, got --rpm {args.rpm:g}")

@@ -91,6 +91,41 @@ class FrequencyParameter:
         return r, jx, jw * self.factor
 
 
+def model_derivative(residual_at: Callable[[float], NDArray], p: float, r: NDArray, h: float) -> NDArray:
+    """dR/dp by a central difference of ``residual_at`` (the residual of the model built at a
+    parameter value) with step ``h``; one-sided (from ``r`` = R at p) where the model cannot be
+    built on one side of p (a parameter at the end of its valid range, e.g. a load fraction of
+    1: ``ModelError`` there).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.exceptions import ModelError
+    >>> from hbtool.solvers.hb.continuation import model_derivative
+    >>> def res(q):                                  # R = q^2, valid for q <= 1 only
+    ...     if q > 1.0:
+    ...         raise ModelError("beyond 1")
+    ...     return np.array([q * q])
+    >>> [round(float(model_derivative(res, q, res(q), 1e-6)[0]), 5) for q in (0.5, 1.0)]
+    [1.0, 2.0]
+    """
+    try:
+        rp = residual_at(p + h)
+    except ModelError:
+        rp = None
+    try:
+        rm = residual_at(p - h)
+    except ModelError:
+        rm = None
+    if rp is not None and rm is not None:
+        return (rp - rm) / (2 * h)
+    if rp is not None:
+        return (rp - r) / h
+    if rm is not None:
+        return (r - rm) / h
+    raise ModelError(f"the model cannot be built on either side of the parameter value {p!r}")
+
+
 @dataclass(frozen=True, eq=False)
 class ModelParameter:
     """lam -> a model parameter: ``build(lam)`` returns the problem at that value.
@@ -141,11 +176,19 @@ class ModelParameter:
 
     def residual(self, x: NDArray, lam: float) -> tuple[NDArray, NDArray, NDArray]:
         """R, dR/dx (exact), dR/dlam (central difference)."""
-        r, jx, _ = self.problem_at(lam).residual(x, self.omega(lam))
+        try:
+            prob = self.problem_at(lam)
+        except ModelError:
+            # a trial point outside the parameter's valid range: a failed corrector step, not an error
+            n = np.asarray(x).size
+            return np.full(n, np.inf), np.eye(n), np.zeros(n)
+        r, jx, _ = prob.residual(x, self.omega(lam))
         h = self.rel_step * max(abs(lam), self.abs_floor)
-        rp, _, _ = self.problem_at(lam + h).residual(x, self.omega(lam + h), jacobian=False)
-        rm, _, _ = self.problem_at(lam - h).residual(x, self.omega(lam - h), jacobian=False)
-        return r, jx, (rp - rm) / (2 * h)
+
+        def at(q: float) -> NDArray:
+            return self.problem_at(q).residual(x, self.omega(q), jacobian=False)[0]
+
+        return r, jx, model_derivative(at, float(lam), r, h)
 
 
 @dataclass(frozen=True, eq=False)

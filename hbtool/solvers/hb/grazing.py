@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from hbtool.eom.elements import Backlash, UnilateralSpring
 from hbtool.exceptions import ModelError
 from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, continue_branch, newton_fixed
+from hbtool.solvers.hb.continuation import model_derivative
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.status import Status
 
@@ -246,7 +247,11 @@ class _Extended:
 
     def __call__(self, u: NDArray, mu: float):
         x, om, p = self.physical(u, mu)
-        prob, gamma = self.at(p)
+        try:
+            prob, gamma = self.at(p)
+        except ModelError:
+            # a trial point outside the parameter's valid range: a failed corrector step, not an error
+            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
         r, jx, jw = prob.residual(x, om)
         g, dg = gamma(x)
         n = x.size
@@ -254,10 +259,9 @@ class _Extended:
         jac[:n, :n] = jx * self.xs[None, :] / self.f[:, None]
         jac[:n, n] = jw * self.om_ref / self.f
         jac[n, :n] = dg * self.xs
-        hp = self.rel_step * max(abs(p), self.abs_floor)
-        rp = self.at(p + hp)[0].residual(x, om, jacobian=False)[0]
-        rm = self.at(p - hp)[0].residual(x, om, jacobian=False)[0]
-        dmu = np.concatenate([(rp - rm) / (2 * hp) * self.p_ref / self.f, [0.0]])
+        drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r,
+                                self.rel_step * max(abs(p), self.abs_floor))  # fmt: skip
+        dmu = np.concatenate([drdp * self.p_ref / self.f, [0.0]])
         return np.concatenate([r / self.f, [g]]), jac, dmu
 
 
