@@ -590,3 +590,24 @@ def test_the_criterion_comparison_quoted_in_the_boundary_docs():
     assert len(crit) == 3 and all(r[k] == "none" for r in rows for k in crit)
     assert all(r["nonlinear rattle [r/min]"] != "none" for r in rows)
     assert all(r["criterion's clutch stiffness [N m/rad]"] == f"{float(r['stiffness [N m/rad]']):.1f}" for r in rows)
+
+
+def test_c_wot_attractor_checks_quoted_in_the_sweep_docs():
+    """30 of 31 agree; the 4000 r/min row's "no stable HB response" is the old range-end reading:
+    the attractor map now finds the stored sweep's stable T-orbit there, the time domain's verdict."""
+    import xarray as xr
+
+    from hbtool.analysis.sweep.attractors import attractors_at
+
+    path = ROOT / "validation" / "results" / "attractor_checks_C-wot.md"
+    rows = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}
+    agree, total = quoted("docs/sweeps.md", r"\(`attractor_checks_C-wot.md`, made at an earlier commit\) they agree at "
+                                            r"(\d+) of (\d+)")  # fmt: skip
+    assert len(rows) == int(total) and sum(r["agree"] == "yes" for r in rows.values()) == int(agree)
+    (last,) = [k for k, r in rows.items() if r["agree"] != "yes"]
+    assert last == "4000" and rows[last]["agree"] == "(TD decides)" and rows[last]["TD unloaded impact"] == "none"
+    (end,) = quoted("docs/sweeps.md", r"the\s+sweep's last point is at ([\d.]+) r/min")
+    with xr.open_dataset(ROOT / "validation" / "results" / "sweeps" / "C-wot_period_doubling_1000_4000.nc") as ds:
+        assert repr(float(ds["rpm"].values.max())) == end
+        resp, kind = attractors_at(ds, 4000.0)
+    assert kind == "stable" and [(r["period_multiple"], r["impact"]["unloaded"]) for r in resp] == [(1, "none")]
