@@ -1245,3 +1245,23 @@ def test_ctrl_c_while_post_processing_the_doubled_branches_keeps_the_sweep(vehic
     res = sweep_case(vehicle.case("B", "wot"), 1800.0, 1850.0, opt)
     assert res.status == "interrupted" and res.dataset.sizes["point"] > 2
     assert res.dataset.attrs["status"] == "interrupted" and "period-doubled" in res.dataset.attrs["message"]
+
+
+def test_a_point_between_two_bridged_gaps_is_a_response_and_the_rattle_band_spans_the_gaps():
+    """A direct solve between two bridged gaps (the T-branch broken on both sides of it) is the
+    branch at its own speed, and the rattle band on both sides of the gaps is one band."""
+    from hbtool.analysis.sweep.attractors import responses_at
+
+    ds = xr.Dataset(
+        {
+            "impact": (("point", "mesh"), np.array([[0, 1]] * 5, np.int8)),
+            "stable": ("point", np.ones(5, bool)),
+            "segment": ("point", [0, 0, 1, 2, 2]),
+        },
+        coords={"rpm": ("point", [1000.0, 1100.0, 1150.0, 1200.0, 1250.0])},
+        attrs={"gaps_rpm": json.dumps([[1100.0, 1150.0], [1150.0, 1200.0]])},
+    )
+    assert [r["rpm_point"] for r in responses_at(ds, 1150.0)] == [1150.0]
+    assert responses_at(ds, 1125.0) == []  # inside a gap: not traced
+    ((band,),) = [sweep_summary(ds)["rattle"]["unloaded"]]
+    assert (band["rpm_from"], band["rpm_to"], band["impact"]) == (1000.0, 1250.0, "single-sided")

@@ -13,6 +13,7 @@ not traced; the time domain decides there).
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -60,41 +61,36 @@ def _crossings(
             j = int(i) if abs(a[i] - at) <= abs(b[i] - at) else int(i) + 1
         if not out or out[-1] != j:
             out.append(j)
+    # a point between two bridged gaps (a direct solve on its own) is the branch at its speed
+    for j in np.flatnonzero(np.abs(rpm - at) <= RPM_TOL):
+        if int(j) not in out:
+            out.append(int(j))
     return out
 
 
-def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
-    """Every response the sweep traced at ``rpm`` [r/min]: per crossing of a branch (the T-branch
-    across its segments but not across a bridged gap, each period-doubled branch), its
-    ``source`` (``periodic``, ``period-2``, ...), ``period_multiple``, ``branch`` (0: the
-    T-branch), ``stable``, ``impact`` per pair and ``rpm_point`` (the speed of the point it is
-    read at).
+@dataclass(frozen=True)
+class _Branch:
+    """One traced branch of a sweep, as the crossing test reads it."""
 
-    Examples
-    --------
-    >>> import numpy as np, xarray as xr
-    >>> from hbtool.analysis.sweep.attractors import responses_at
-    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.zeros((3, 2), np.int8)), "stable": ("point", [1, 1, 0]),
-    ...                  "segment": ("point", [0, 0, 0])}, coords={"rpm": ("point", [1000.0, 1100.0, 1200.0])})
-    >>> [(r["source"], r["stable"], r["impact"]["unloaded"]) for r in responses_at(ds, 1180.0)]
-    [('periodic', False, 'none')]
-    """
-    out: list[dict[str, Any]] = []
+    rpm: np.ndarray
+    stable: np.ndarray
+    impact: np.ndarray
+    period_multiple: int
+    index: int
+    known: np.ndarray  # stability computed at the point
+    changes: dict[int, float] | None = None
+    breaks: set[int] | None = None
+
+
+def branches_of(ds: xr.Dataset) -> list[_Branch]:
+    """The sweep's branches (the T-branch, each period-doubled one) read once, for many
+    :func:`responses_at` calls (an attractor map reads every point's speed)."""
     computed = "stable" in ds and ds.attrs.get("stability_method", "") != "none"
 
-    def add(rpm_pts, stable, impact, nu: int, branch: int, changes=None, breaks=None, mu=None) -> None:
-        for j in _crossings(np.asarray(rpm_pts, float), float(rpm), changes, breaks):
-            known = computed and (mu is None or np.isfinite(mu[j]))
-            out.append(
-                {
-                    "source": _source(nu),
-                    "period_multiple": nu,
-                    "branch": branch,
-                    "stable": bool(stable[j]) if known else None,
-                    "impact": {m: IMPACT_NAMES[int(impact[j][k])] for k, m in enumerate(MESHES)},
-                    "rpm_point": float(rpm_pts[j]),
-                }
-            )
+    def known(mu, n):
+        if not computed:
+            return np.zeros(n, bool)
+        return np.ones(n, bool) if mu is None else np.isfinite(np.asarray(mu, float))
 
     located = {}
     if "special" in ds.dims:
@@ -105,24 +101,60 @@ def responses_at(ds: xr.Dataset, rpm: float) -> list[dict[str, Any]]:
     r = np.asarray(ds["rpm"].values, float)
     gaps = ds.attrs.get("gaps_rpm", "[]")
     gaps = json.loads(gaps) if isinstance(gaps, str) and gaps else list(gaps) if gaps is not None else []
-    breaks = {
-        i
-        for i in range(r.size - 1)
-        for lo, hi in gaps
-        if np.isclose(min(r[i], r[i + 1]), lo, rtol=1e-9) and np.isclose(max(r[i], r[i + 1]), hi, rtol=1e-9)
-    }
+    lo_i, hi_i = np.minimum(r[:-1], r[1:]), np.maximum(r[:-1], r[1:])
+    broken = np.zeros(max(r.size - 1, 0), bool)
+    for lo, hi in gaps:
+        broken |= np.isclose(lo_i, lo, rtol=1e-9) & np.isclose(hi_i, hi, rtol=1e-9)
     mu = ds["max_multiplier"].values if "max_multiplier" in ds else None
-    add(r, ds["stable"].values if computed else np.zeros(r.size, bool), ds["impact"].values, 1, 0, located, breaks, mu)
+    stable = np.asarray(ds["stable"].values, bool) if computed else np.zeros(r.size, bool)
+    out = [_Branch(r, stable, ds["impact"].values, 1, 0, known(mu, r.size), located,
+                   {int(i) for i in np.flatnonzero(broken)})]  # fmt: skip
     if "pd_point" in ds.dims:
         for k in np.unique(ds["pd_branch"].values):
             sel = ds["pd_branch"].values == k
             nu = int(ds["pd_period_multiple"].values[sel][0])
             pmu = ds["pd_max_multiplier"].values[sel] if "pd_max_multiplier" in ds else None
-            add(ds["pd_rpm"].values[sel], ds["pd_stable"].values[sel], ds["pd_impact"].values[sel], nu, int(k), mu=pmu)
+            rr = np.asarray(ds["pd_rpm"].values[sel], float)
+            out.append(_Branch(rr, np.asarray(ds["pd_stable"].values[sel], bool), ds["pd_impact"].values[sel], nu,
+                               int(k), known(pmu, rr.size)))  # fmt: skip
     return out
 
 
-def attractors_at(ds: xr.Dataset, rpm: float) -> tuple[list[dict[str, Any]], str]:
+def responses_at(ds: xr.Dataset | list[_Branch], rpm: float) -> list[dict[str, Any]]:
+    """Every response the sweep traced at ``rpm`` [r/min]: per crossing of a branch (the T-branch
+    across its segments but not across a bridged gap, each period-doubled branch), its
+    ``source`` (``periodic``, ``period-2``, ...), ``period_multiple``, ``branch`` (0: the
+    T-branch), ``stable`` (None where the sweep did not compute it), ``impact`` per pair and
+    ``rpm_point`` (the speed of the point it is read at). ``ds`` may be the
+    :func:`branches_of` of a sweep, read once for many speeds.
+
+    Examples
+    --------
+    >>> import numpy as np, xarray as xr
+    >>> from hbtool.analysis.sweep.attractors import responses_at
+    >>> ds = xr.Dataset({"impact": (("point", "mesh"), np.zeros((3, 2), np.int8)), "stable": ("point", [1, 1, 0]),
+    ...                  "segment": ("point", [0, 0, 0])}, coords={"rpm": ("point", [1000.0, 1100.0, 1200.0])})
+    >>> [(r["source"], r["stable"], r["impact"]["unloaded"]) for r in responses_at(ds, 1180.0)]
+    [('periodic', False, 'none')]
+    """
+    branches = branches_of(ds) if isinstance(ds, xr.Dataset) else ds
+    out: list[dict[str, Any]] = []
+    for b in branches:
+        for j in _crossings(b.rpm, float(rpm), b.changes, b.breaks):
+            out.append(
+                {
+                    "source": _source(b.period_multiple),
+                    "period_multiple": b.period_multiple,
+                    "branch": b.index,
+                    "stable": bool(b.stable[j]) if b.known[j] else None,
+                    "impact": {m: IMPACT_NAMES[int(b.impact[j][k])] for k, m in enumerate(MESHES)},
+                    "rpm_point": float(b.rpm[j]),
+                }
+            )
+    return out
+
+
+def attractors_at(ds: xr.Dataset | list[_Branch], rpm: float) -> tuple[list[dict[str, Any]], str]:
     """What the vehicle may settle on at ``rpm`` [r/min] by the sweep's branches: the stable
     responses (``source``, ``period_multiple``, ``impact`` per pair; one entry per distinct
     response) and what they are: ``"stable"``, ``"not computed"`` (no stable one, but some whose
@@ -176,8 +208,9 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
     speeds = [ds["rpm"].values] + ([ds["pd_rpm"].values] if "pd_point" in ds.dims else [])
     grid = np.unique(np.concatenate([np.asarray(v, float) for v in speeds])) if speeds else np.zeros(0)
     bands: list[dict[str, Any]] = []
+    branches = branches_of(ds)
     for r in grid:
-        uniq, kind = attractors_at(ds, float(r))
+        uniq, kind = attractors_at(branches, float(r))
         if bands and bands[-1]["responses"] == uniq and bands[-1]["stability"] == kind:
             bands[-1]["rpm_to"] = float(r)
             continue
@@ -241,6 +274,8 @@ def attractor_rattle(bands: list[dict[str, Any]]) -> dict[str, list[dict[str, An
     for mesh in MESHES:
         open_: list[dict[str, Any]] = []  # the entries of the band before, to extend
         for band in bands:
+            if band.get("stability") == "not traced":
+                continue  # a bridged gap: the bands on its two sides join where they are the same
             now = []
             responses = band["responses"]
             if not responses and band.get("stability") == "none stable":
@@ -296,8 +331,9 @@ def attractor_codes(ds: xr.Dataset, rpm_grid: np.ndarray) -> tuple[np.ndarray, n
     coexisting = np.zeros(rpm_grid.size, bool)
     verdicts = _time_domain_verdicts(ds)
     bands = attractor_bands(ds) if verdicts else []
+    branches = branches_of(ds)
     for i, r in enumerate(np.asarray(rpm_grid, float)):
-        resp, kind = attractors_at(ds, float(r))
+        resp, kind = attractors_at(branches, float(r))
         if kind == "not traced":
             continue
         if kind == "none stable":
