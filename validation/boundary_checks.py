@@ -17,7 +17,7 @@ Clutch C under WOT, engine speed 1800-3400 r/min x the last-stage stiffness
 
 Usage::
 
-    python validation/boundary_checks.py [--resolution 5] [--workers 2] [--no-benchmark]
+    python validation/boundary_checks.py [--resolution 5] [--workers 2] [--no-benchmark | --benchmark-only]
 """
 
 from __future__ import annotations
@@ -158,6 +158,11 @@ def main() -> None:
         action="store_true",
         help="leave benchmarks/results/boundary.md as it is (its timings need a quiet machine)",
     )
+    ap.add_argument(
+        "--benchmark-only",
+        action="store_true",
+        help="time the boundaries and the map only (no time-domain checks, no validation table)",
+    )
     ap.add_argument("--key", default=KEY, help="config key varied (default the last-stage stiffness)")
     ap.add_argument("--values", default=f"{VALUES[0]:g}:{VALUES[1]:g}", metavar="FROM:TO")
     ap.add_argument("--rpm", default=f"{RPM[0]:g}:{RPM[1]:g}", metavar="LO:HI")
@@ -197,6 +202,10 @@ def main() -> None:
     t_curves = time.perf_counter() - t2
     same = [c["points"] for c in again["curves"]] == [c["points"] for c in first["curves"]]
     load.append(os.getloadavg()[0])
+    options = {"key": KEY, "values": list(VALUES), "rpm": list(RPM), "resolution": a.resolution, "grid": n}
+    if a.benchmark_only:
+        write_benchmark(first, t_boundary, (t_curves, same), grid, t_sweeps, n, a.resolution, load, options)
+        return
     # 3. the time domain on either side of every curve at every grid value
     jobs = [(v, k, side, at["rpm"] + (OFFSET if side == "above" else -OFFSET))
             for k, c in enumerate(res["curves"]) if c["pair"] == "unloaded"
