@@ -575,7 +575,8 @@ def test_boundary_numbers_quoted_in_the_boundary_docs():
     assert f"| brute-force map | {n} sweeps | {brute} |" in bench
     assert f"Speed-up: {ratio}x (start sweep {start} s" in bench
     curves_only, ratio2 = quoted("docs/boundaries.md", r"the curves alone took\s+([\d.]+) s, ([\d.]+)x the map")
-    assert f"| continuation from a stored sweep (`--from-sweep`: the curves alone) | 2 curves | {curves_only} |" in bench
+    row = "| continuation from a stored sweep (`--from-sweep`: the curves alone) | 2 curves |"
+    assert f"{row} {curves_only} |" in bench
     assert f"from a stored sweep {ratio2}x (its curves the same points as the continuation's own)" in bench
     lo, hi = quoted("docs/boundaries.md", r"load average ([\d.]+) at the start and ([\d.]+)\s+after the sweeps\)")
     assert f"load average {lo} at the start and {hi} after the sweeps" in bench
