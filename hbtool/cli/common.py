@@ -117,6 +117,21 @@ def vary_key(vary: str, condition: str) -> str:
     return "condition.wot.load"
 
 
+def case_builder(args, rpm: float, checked_values):
+    """``build(value) -> DrivelineCase``: the vehicle of ``--config``/``--set`` with ``args.vary``
+    set to ``value``, as ``args.clutch``/``args.condition`` at ``rpm``; built first at every one of
+    ``checked_values``, so that a key or a range that leaves the valid model fails before any work."""
+    from hbtool.config import load_vehicle
+
+    def build(value: float):
+        overrides = list(args.overrides) + [f"{args.vary}={float(value)!r}"]
+        return load_vehicle(args.config, overrides).case(args.clutch, args.condition, rpm)
+
+    for v in checked_values:
+        build(v)
+    return build
+
+
 def _jsonable(x: Any) -> Any:
     import numpy as np
 

@@ -7,6 +7,7 @@ import numpy as np
 from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
+    case_builder,
     check_memory,
     check_speed,
     count_bar,
@@ -72,15 +73,8 @@ def run(args) -> int:
     check_memory("--values", args.values, 1 << 16, "value")  # a vehicle, a sweep's result and the map's row each
     values = np.linspace(vlo, vhi, args.values)
 
-    def build(v):
-        from hbtool.config import load_vehicle
-
-        return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
-            args.clutch, args.condition, lo
-        )
-
-    for v in values:  # every value must give a valid vehicle before any sweep runs
-        build(v)
+    # the whole range must give valid vehicles before any work
+    build = case_builder(args, lo, values)
 
     if args.period_doubling and args.no_stability:
         raise ModelError("--period-doubling needs the stability of the sweeps (drop --no-stability)")

@@ -7,6 +7,7 @@ import numpy as np
 from hbtool.cli.common import (
     add_model_options,
     add_wall_time_option,
+    case_builder,
     check_speed,
     parse_from_to,
     positive_seconds,
@@ -63,15 +64,8 @@ def run(args) -> int:
     if args.harmonics < 1:
         raise ModelError(f"--harmonics must be >= 1, got {args.harmonics}")
 
-    def build(v):
-        from hbtool.config import load_vehicle
-
-        return load_vehicle(args.config, list(args.overrides) + [f"{args.vary}={float(v)!r}"]).case(
-            args.clutch, args.condition, args.rpm
-        )
-
-    for v in np.linspace(v0, v1, RANGE_CHECKS):  # the whole range must give valid vehicles before any work
-        build(v)
+    # the whole range must give valid vehicles before any work
+    build = case_builder(args, args.rpm, np.linspace(v0, v1, RANGE_CHECKS))
     budget = positive_seconds(args.max_wall_time, "--max-wall-time")
     opt = SweepOptions(harmonics=args.harmonics, stability=not args.no_stability)
     ds = vary_parameter(build, args.vary, (v0, v1), args.rpm, opt, max_wall_time=budget)
