@@ -14,15 +14,18 @@ import xarray as xr
 
 from hbtool.analysis.boundary import rattle_boundaries
 from hbtool.analysis.sweep import SweepOptions, sweep_case
-from hbtool.config import load_vehicle
+from hbtool.config import load_vehicle, vehicle_builder
 
 KEY = "clutch.C.stiffness[3]"
 #: H = 32 keeps the test short; the boundary and the sweep use the same laws and H
 OPT = SweepOptions(harmonics=32)
 
 
+_VEHICLE_AT = vehicle_builder(KEY)
+
+
 def _case(value: float):
-    return load_vehicle(overrides=[f"{KEY}={value!r}"]).case("C", "wot", 2200.0)
+    return _VEHICLE_AT(value).case("C", "wot", 2200.0)
 
 
 def test_the_continued_onset_is_where_a_sweep_at_another_stiffness_finds_it():

@@ -119,3 +119,19 @@ def test_firing_frequency(vehicle):
     assert vehicle.case("A", "wot", 1800).operating.firing_frequency == pytest.approx(60.0)
     assert vehicle.case("A", "coast").operating.firing_frequency == pytest.approx(100.0)
     assert np.isclose(vehicle.case("A", "wot", 1800).operating.firing_omega, 2 * np.pi * 60)
+
+
+def test_vehicle_builder_builds_what_load_vehicle_builds_and_names_a_bad_key():
+    """The parse-once builder of a parameter continuation: the same vehicle as load_vehicle with
+    the override, over the file and the other overrides; a bad value names the key."""
+    from hbtool.config import vehicle_builder
+
+    at = vehicle_builder("clutch.C.stiffness[3]", overrides=["driveline.inertia.flywheel=0.2"])
+    for value in (450.0, 900.0):
+        ref = load_vehicle(overrides=["driveline.inertia.flywheel=0.2", f"clutch.C.stiffness[3]={value!r}"])
+        assert at(value).config == ref.config
+        assert at(value).clutches["C"].stiffness[3] == value and at(value).driveline.inertia.flywheel == 0.2
+    with pytest.raises(ModelError, match="stiffness"):
+        at(-1.0)
+    with pytest.raises(ConfigError, match="nonsense"):
+        vehicle_builder("clutch.C.nonsense")(1.0)

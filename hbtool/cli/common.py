@@ -121,11 +121,12 @@ def case_builder(args, rpm: float, checked_values):
     """``build(value) -> DrivelineCase``: the vehicle of ``--config``/``--set`` with ``args.vary``
     set to ``value``, as ``args.clutch``/``args.condition`` at ``rpm``; built first at every one of
     ``checked_values``, so that a key or a range that leaves the valid model fails before any work."""
-    from hbtool.config import load_vehicle
+    from hbtool.config import vehicle_builder
+
+    vehicle_at = vehicle_builder(args.vary, args.config, args.overrides)
 
     def build(value: float):
-        overrides = list(args.overrides) + [f"{args.vary}={float(value)!r}"]
-        return load_vehicle(args.config, overrides).case(args.clutch, args.condition, rpm)
+        return vehicle_at(value).case(args.clutch, args.condition, rpm)
 
     for v in checked_values:
         build(v)

@@ -12,7 +12,7 @@ import copy
 import math
 import re
 import tomllib
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -420,8 +420,35 @@ def load_vehicle(path: str | Path | None = None, overrides: Iterable[str] = ()) 
     >>> v.driveline.inertia.flywheel
     0.2
     """
+    return _vehicle(lambda: load_config(path, overrides), path)
+
+
+def vehicle_builder(
+    key: str, path: str | Path | None = None, overrides: Iterable[str] = ()
+) -> Callable[[float], Vehicle]:
+    """``at(value) -> Vehicle``: :func:`load_vehicle` of ``path`` and ``overrides`` with ``key``
+    set to ``value``, the files and overrides read once (a continuation in ``key`` builds the
+    vehicle at every iterate; parsing the TOML each time was half of its cost).
+
+    Examples
+    --------
+    >>> at = vehicle_builder("driveline.inertia.flywheel", overrides=["driveline.inertia.vehicle=3.0"])
+    >>> v = at(0.2)
+    >>> v.driveline.inertia.flywheel, v.driveline.inertia.vehicle
+    (0.2, 3.0)
+    """
+    base = load_config(path, overrides)
+
+    def at(value: float) -> Vehicle:
+        return _vehicle(lambda: apply_override(base, f"{key}={float(value)!r}"), path)
+
+    return at
+
+
+def _vehicle(config: Callable[[], dict[str, Any]], path: str | Path | None) -> Vehicle:
+    """The vehicle of ``config()``, a file's error named by the file."""
     try:
-        return vehicle_from_config(load_config(path, overrides))
+        return vehicle_from_config(config())
     except ModelError as exc:
         if path is None or str(path) in str(exc) or _file_error(path) != str(exc):
             raise  # the default, a message that names the file already, or an override's (named by its key)

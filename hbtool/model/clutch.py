@@ -13,6 +13,7 @@ the sharp, piecewise-linear limit.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -206,7 +207,22 @@ def _with_sharpness(c: ClutchDamper, s: float) -> ClutchDamper:
     return replace(c, sharpness=s)
 
 
-def elastic_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
+def _switch_signs(d: NDArray, sharpness: float) -> Callable[[float], tuple[NDArray, NDArray]]:
+    """``sign(angle) -> smooth_sign(d - angle)``, each angle evaluated once: the elastic, the
+    hysteresis and the pre-load parts switch at the same stage angles, and the switch is most
+    of the clutch law's cost."""
+    memo: dict[float, tuple[NDArray, NDArray]] = {}
+
+    def sign(angle: float) -> tuple[NDArray, NDArray]:
+        key = float(angle)
+        if key not in memo:
+            memo[key] = smooth_sign(d - key, sharpness)
+        return memo[key]
+
+    return sign
+
+
+def elastic_torque(c: ClutchDamper, d: ArrayLike, sign=None) -> tuple[NDArray, NDArray]:
     """Elastic (stiffness) part T_S(d) of eq. 17 and dT_S/dd.
 
     Parameters
@@ -214,6 +230,8 @@ def elastic_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
     c : ClutchDamper
     d : array_like
         Clutch deflection measured from the pre-load angle [rad].
+    sign : callable, optional
+        Switch functions of ``d`` shared with the other parts (``_switch_signs``).
 
     Returns
     -------
@@ -231,26 +249,27 @@ def elastic_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
     ([0.5, 11.0], [10.0, 100.0])
     """
     d = np.asarray(d, dtype=float)
-    s = c.sharpness
+    sign = sign or _switch_signs(d, c.sharpness)
     phi_p, phi_n, dk_p, dk_n = c._switches()
     t = c.stiffness[0] * d
     dt = np.full_like(d, c.stiffness[0])
     for pp, pn, kp, kn in zip(phi_p, phi_n, dk_p, dk_n):
         if kp:
             u = d - pp
-            th, dth = smooth_sign(u, s)
+            th, dth = sign(pp)
             t = t + 0.5 * kp * u * (th + 1.0)
             dt = dt + 0.5 * kp * ((th + 1.0) + u * dth)
         if kn:
             u = d + pn
-            th, dth = smooth_sign(u, s)
+            th, dth = sign(-pn)
             t = t - 0.5 * kn * u * (th - 1.0)
             dt = dt - 0.5 * kn * ((th - 1.0) + u * dth)
     return t, dt
 
 
-def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
-    """Dry-friction hysteresis part T_H(d, ddot) of eqs. 18-21 and its two partials.
+def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike, sign=None) -> tuple[NDArray, NDArray, NDArray]:
+    """Dry-friction hysteresis part T_H(d, ddot) of eqs. 18-21 and its two partials (``sign``:
+    as in :func:`elastic_torque`).
 
     Returns
     -------
@@ -270,6 +289,7 @@ def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[N
     """
     d, ddot = np.broadcast_arrays(np.asarray(d, float), np.asarray(ddot, float))
     s = c.sharpness
+    sign = sign or _switch_signs(d, s)
     h = np.asarray(c.hysteresis)
     sv, dsv = smooth_sign(ddot, s)
     phi_p = np.asarray(c.positive_angles[:-1])
@@ -282,8 +302,8 @@ def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[N
         for pp, pn, dhj in zip(phi_p, phi_n, dh):
             if not dhj:
                 continue
-            a, da = smooth_sign(d - pp, s)
-            b, db = smooth_sign(d + pn, s)
+            a, da = sign(pp)
+            b, db = sign(-pn)
             q = 0.25 * dhj
             t = t + q * (a * (1.0 + sv) + b * (1.0 - sv))
             dt_dd = dt_dd + q * (da * (1.0 + sv) + db * (1.0 - sv))
@@ -302,8 +322,9 @@ def hysteresis_torque(c: ClutchDamper, d: ArrayLike, ddot: ArrayLike) -> tuple[N
     return 0.5 * band * sv, 0.5 * dband * sv, 0.5 * band * dsv
 
 
-def preload_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
-    """Pre-load part T_Pr(d) of eq. 22 and its derivative; zero without a pre-load.
+def preload_torque(c: ClutchDamper, d: ArrayLike, sign=None) -> tuple[NDArray, NDArray]:
+    """Pre-load part T_Pr(d) of eq. 22 and its derivative; zero without a pre-load (``sign``: as
+    in :func:`elastic_torque`).
 
     Examples
     --------
@@ -319,7 +340,7 @@ def preload_torque(c: ClutchDamper, d: ArrayLike) -> tuple[NDArray, NDArray]:
     d = np.asarray(d, dtype=float)
     if not (c.preload_positive or c.preload_negative):
         return np.zeros_like(d), np.zeros_like(d)
-    th, dth = smooth_sign(d, c.sharpness)
+    th, dth = (sign or _switch_signs(d, c.sharpness))(0.0)
     t = 0.5 * c.preload_positive * (th + 1.0) + 0.5 * c.preload_negative * (1.0 - th)
     return t, 0.5 * (c.preload_positive - c.preload_negative) * dth
 
@@ -357,7 +378,8 @@ def clutch_torque(c: ClutchDamper, d1: ArrayLike, d1dot: ArrayLike) -> tuple[NDA
     """
     d = np.asarray(d1, dtype=float) - c.preload_angle
     d, ddot = np.broadcast_arrays(d, np.asarray(d1dot, dtype=float))
-    ts, dts = elastic_torque(c, d)
-    th, dth_dd, dth_dv = hysteresis_torque(c, d, ddot)
-    tp, dtp = preload_torque(c, d)
+    sign = _switch_signs(d, c.sharpness)
+    ts, dts = elastic_torque(c, d, sign)
+    th, dth_dd, dth_dv = hysteresis_torque(c, d, ddot, sign)
+    tp, dtp = preload_torque(c, d, sign)
     return ts + th + tp, dts + dth_dd + dtp, dth_dv

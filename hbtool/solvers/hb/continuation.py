@@ -91,11 +91,15 @@ class FrequencyParameter:
         return r, jx, jw * self.factor
 
 
-def model_derivative(residual_at: Callable[[float], NDArray], p: float, r: NDArray, h: float) -> NDArray:
+def model_derivative(
+    residual_at: Callable[[float], NDArray], p: float, r: NDArray, h: float, central: bool = True
+) -> NDArray:
     """dR/dp by a central difference of ``residual_at`` (the residual of the model built at a
     parameter value) with step ``h``; one-sided (from ``r`` = R at p) where the model cannot be
     built on one side of p (a parameter at the end of its valid range, e.g. a load fraction of
-    1: ``ModelError`` there).
+    1: ``ModelError`` there), or everywhere with ``central=False`` (forward first): one model
+    build instead of two where dR/dp only steers Newton and the predictor (its O(h) error
+    moves no converged point).
 
     Examples
     --------
@@ -108,11 +112,15 @@ def model_derivative(residual_at: Callable[[float], NDArray], p: float, r: NDArr
     ...     return np.array([q * q])
     >>> [round(float(model_derivative(res, q, res(q), 1e-6)[0]), 5) for q in (0.5, 1.0)]
     [1.0, 2.0]
+    >>> [round(float(model_derivative(res, q, res(q), 1e-6, central=False)[0]), 5) for q in (0.5, 1.0)]
+    [1.0, 2.0]
     """
     try:
         rp = residual_at(p + h)
     except ModelError:
         rp = None
+    if rp is not None and not central:
+        return (rp - r) / h
     try:
         rm = residual_at(p - h)
     except ModelError:
@@ -138,7 +146,8 @@ class ModelParameter:
         ``omega(lam) -> float``, the excitation frequency [rad/s] (constant for a design
         parameter at fixed engine speed).
     rel_step : float
-        dR/dlam by central differences with step rel_step * max(|lam|, abs_floor).
+        dR/dlam by a forward difference (backward at the end of the valid range) with step
+        rel_step * max(|lam|, abs_floor).
     abs_floor : float
         Floor of the step's scale (a parameter that passes through zero).
 
@@ -175,7 +184,7 @@ class ModelParameter:
         return self._cache[key]
 
     def residual(self, x: NDArray, lam: float) -> tuple[NDArray, NDArray, NDArray]:
-        """R, dR/dx (exact), dR/dlam (central difference)."""
+        """R, dR/dx (exact), dR/dlam (forward difference, :func:`model_derivative`)."""
         try:
             prob = self.problem_at(lam)
         except ModelError:
@@ -188,7 +197,7 @@ class ModelParameter:
         def at(q: float) -> NDArray:
             return self.problem_at(q).residual(x, self.omega(q), jacobian=False)[0]
 
-        return r, jx, model_derivative(at, float(lam), r, h)
+        return r, jx, model_derivative(at, float(lam), r, h, central=False)
 
 
 @dataclass(frozen=True, eq=False)

@@ -217,7 +217,7 @@ class GrazingCurve:
 
 class _Extended:
     """F(u, mu) = [R_held / f; gamma] in scaled unknowns u = (x / s, omega / omega_ref), mu =
-    p / p_ref, with its exact Jacobian in u and dF/dmu by central differences of the build."""
+    p / p_ref, with its exact Jacobian in u and dF/dmu by a forward difference of the build."""
 
     def __init__(self, build, condition, x0, omega0, p0, rel_step, abs_floor):
         self.build, self.condition = build, condition
@@ -260,7 +260,7 @@ class _Extended:
         jac[:n, n] = jw * self.om_ref / self.f
         jac[n, :n] = dg * self.xs
         drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r,
-                                self.rel_step * max(abs(p), self.abs_floor))  # fmt: skip
+                                self.rel_step * max(abs(p), self.abs_floor), central=False)  # fmt: skip
         dmu = np.concatenate([drdp * self.p_ref / self.f, [0.0]])
         return np.concatenate([r / self.f, [g]]), jac, dmu
 
@@ -295,7 +295,8 @@ def continue_grazing(
     options : ContinuationOptions, optional
     omega_bounds, p_bounds : (float, float), optional
     rel_step, abs_floor : float
-        dR/dp by central differences with step rel_step * max(|p|, abs_floor).
+        dR/dp by a forward difference (backward at the end of the valid range) with step
+        rel_step * max(|p|, abs_floor).
 
     Returns
     -------
