@@ -156,7 +156,7 @@ def test_cli_vary_bad_input_exits_3(args, words):
 
 
 def test_a_boundary_from_a_stored_sweep_is_the_same_without_running_one(tmp_path):
-    """``hbtool sweep --out`` stores the orbit at every located band edge (``grazing_orbit``);
+    """``hbtool sweep --out`` stores the orbit at every located band edge (``special_orbit``);
     ``hbtool boundary --from-sweep`` starts from it, runs no sweep and traces the same curve. A
     sweep made at another stiffness is caught: its edge is not where the grazing is."""
     out = tmp_path / "s.nc"
@@ -165,7 +165,7 @@ def test_a_boundary_from_a_stored_sweep_is_the_same_without_running_one(tmp_path
                 "--no-progress")  # fmt: skip
     assert r.returncode == 0, r.stderr
     ds = xr.load_dataset(out, engine="scipy")
-    assert ds["grazing_orbit"].dims == ("special", "orbit_dof", "orbit_coefficient")
+    assert ds["special_orbit"].dims == ("special", "orbit_dof", "orbit_coefficient")
     stored = rattle_boundaries(_case, KEY, (400.0, 450.0), (2200.0, 2400.0), OPT, start_sweep=ds)
     fresh = rattle_boundaries(_case, KEY, (400.0, 450.0), (2200.0, 2400.0), OPT)
     assert stored["sweep"]["wall_time_s"] == 0.0 and stored["status"] == "complete"
@@ -214,3 +214,31 @@ def test_cli_boundary_over_the_engine_load():
     assert c["points"][-1]["value"] == pytest.approx(0.99) and c["points"][-1]["rpm"] < c["points"][0]["rpm"] - 5.0
     r = run_cli("vary", "--clutch", "C", "--condition", "coast", "--rpm", "2280", "--vary", "load", "--range", "1:0.9")
     assert r.returncode == 3 and "applies to the wot condition" in r.stderr
+
+
+def test_a_period_doubling_curve_meets_the_doubling_a_sweep_at_another_damping_locates():
+    """B-coast doubles its period near 2930 r/min. With stability the start sweep at damping
+    ratio 0.05 locates it and the doubling is continued in the ratio with the speed free; at
+    0.06 the curve (the doubled HB problem's odd block singular) is where the sweep at 0.06
+    locates its doubling (the sampled monodromy's multiplier through -1) within 10 r/min, above
+    it by about the 4.8 r/min the two test functions differ by at the start
+    (validation/results/doubling_boundary_checks.md)."""
+    at = vehicle_builder("damping.ratio")
+
+    def case(v):
+        return at(v).case("B", "coast", 2850.0)
+
+    opt = SweepOptions(harmonics=128, check_points=0)
+    res = rattle_boundaries(case, "damping.ratio", (0.05, 0.06), (2850.0, 3100.0), opt, at_values=(0.06,),
+                            stability=True)  # fmt: skip
+    assert res["status"] == "complete"
+    (curve,) = [c for c in res["curves"] if c["kind"] == "period-doubling"]
+    assert curve["pair"] is None and curve["status"] == "complete"
+    assert abs(curve["points"][0]["rpm"] - curve["start_rpm"]) < 10.0
+    (solved,) = curve["at_values"]
+    assert solved["converged"] and solved["value"] == 0.06
+    ds = sweep_case(case(0.06), 2850.0, 3100.0, opt).dataset
+    (pd,) = [float(v) for k, v in zip(ds["special_kind"].values, ds["special_value"].values) if k == "period-doubling"]
+    assert 0.0 < solved["rpm"] - pd < 10.0
+    # the curve moved with the damping by more than that difference: the test can tell
+    assert solved["rpm"] - curve["points"][0]["rpm"] > 10.0

@@ -56,7 +56,9 @@ def test_leaving_the_bounds_stops_with_status_and_keeps_the_points():
         circle, np.array([math.sqrt(0.75)]), -0.5, 2.0, ContinuationOptions(lam_bounds=(-0.6, 2.0), max_steps=2000)
     )
     assert not res.success and res.status == "out_of_bounds"
-    assert "outside" in res.message
+    # it lands exactly on the end of the range it came back to (on the circle)
+    assert "came back to the end of the range at lam=-0.6" in res.message
+    assert res.lam[-1] == pytest.approx(-0.6, abs=1e-12) and res.lam.min() >= -0.6 - 1e-12
     assert res.lam.max() == pytest.approx(1.0, abs=1e-3)
     assert res.n_points > 10
     np.testing.assert_allclose(res.x[:, 0] ** 2 + res.lam**2, 1.0, atol=1e-8)

@@ -220,10 +220,11 @@ def main() -> None:
     again = rattle_boundaries(case_at, KEY, VALUES, RPM, sweep_options(), start_sweep=sweeps[grid[0]].dataset)
     t_curves = time.perf_counter() - t2
     same = [c["points"] for c in again["curves"]] == [c["points"] for c in first["curves"]]
+    t_one = max(c["wall_time_s"] for c in again["curves"] if c["pair"] == "unloaded")
     load.append(os.getloadavg()[0])
     options = {"key": KEY, "values": list(VALUES), "rpm": list(RPM), "resolution": a.resolution, "grid": n}
     if a.benchmark_only:
-        write_benchmark(first, t_boundary, (t_curves, same), grid, t_sweeps, n, a.resolution, load, options)
+        write_benchmark(first, t_boundary, (t_curves, same, t_one), grid, t_sweeps, n, a.resolution, load, options)
         return
     # 3. the time domain on either side of every curve at every grid value
     jobs = [(v, k, side, at["rpm"] + (OFFSET if side == "above" else -OFFSET))
@@ -239,7 +240,7 @@ def main() -> None:
                **TD_SETTINGS}  # fmt: skip
     write_validation(res, grid, edges, verdicts, options)
     if not a.no_benchmark:
-        write_benchmark(first, t_boundary, (t_curves, same), grid, t_sweeps, n, a.resolution, load, options)
+        write_benchmark(first, t_boundary, (t_curves, same, t_one), grid, t_sweeps, n, a.resolution, load, options)
     figure(res, edges)
 
 
@@ -329,7 +330,7 @@ def write_validation(res, grid, edges, verdicts, options) -> None:
 
 def write_benchmark(res, t_boundary, t_curves, grid, t_sweeps, n, resolution, load, options) -> None:
     brute = float(sum(t_sweeps))
-    t_curves, same = t_curves
+    t_curves, same, t_one = t_curves
     curves = [c for c in res["curves"] if c["pair"] == "unloaded"]
     lines = [
         "# Rattle boundary by continuation against the brute-force map",
@@ -347,13 +348,14 @@ def write_benchmark(res, t_boundary, t_curves, grid, t_sweeps, n, resolution, lo
         f"| continuation (start sweep + {len(curves)} curves) | 1 sweep, {len(curves)} curves | {t_boundary:.1f} |",
         f"| continuation from a stored sweep (`--from-sweep`: the curves alone) | {len(curves)} curves | "
         f"{t_curves:.1f} |",
+        f"| one curve from a stored sweep (the slower of the {len(curves)}) | 1 curve | {t_one:.1f} |",
         f"| brute-force map | {len(grid)} sweeps | {brute:.1f} |",
         "",
         f"Speed-up: {brute / t_boundary:.1f}x (start sweep {res['sweep']['wall_time_s']:.1f} s of the continuation's "
         f"{t_boundary:.1f} s; sweeps of the map {min(t_sweeps):.1f}-{max(t_sweeps):.1f} s each); from a stored "
         f"sweep {brute / t_curves:.1f}x (its curves "
         + ("the same points as the continuation's own" if same else "**not the same** as the continuation's own")
-        + ").",
+        + f"); one curve {brute / t_one:.1f}x.",
         "",
     ]
     BENCH.write_text("\n".join(lines))

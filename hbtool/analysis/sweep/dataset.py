@@ -680,7 +680,7 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
         coords={"mesh": ("mesh", list(MESHES), {"units": "1", "long_name": "gear pair"})},
         attrs=attrs,
     )
-    ds = _with_grazing_orbits(ds, pts, trace.specials)
+    ds = _with_special_orbits(ds, pts, trace.specials)
     if opt.adapts_harmonics:
         for name in HARMONICS_OUTPUTS:
             ds[name].attrs["convergence_in_h"] = (
@@ -692,21 +692,26 @@ def sweep_dataset(run: SweepRun, pts: dict, mets: list, trunc, checks, status: S
     return stamp(ds, opt)
 
 
-def _with_grazing_orbits(ds: xr.Dataset, pts: dict, specials) -> xr.Dataset:
-    """The orbit at every located grazing (the first point of its bracket, HB coefficients of
-    every coordinate, NaN for other special points): ``grazing_orbit`` on dims (special,
-    orbit_dof, orbit_coefficient), so that a boundary continuation can start from a stored
-    sweep (:func:`hbtool.analysis.boundary.rattle_boundaries`)."""
-    if not pts or not any(str(p.kind).startswith("graze:") for p in specials):
+def _with_special_orbits(ds: xr.Dataset, pts: dict, specials) -> xr.Dataset:
+    """The orbit at every located grazing, fold and period doubling (the first point of its
+    bracket, HB coefficients of every coordinate, NaN for other special points):
+    ``special_orbit`` on dims (special, orbit_dof, orbit_coefficient), so that a boundary
+    continuation can start from a stored sweep (:func:`hbtool.analysis.boundary.rattle_boundaries`)."""
+    if not pts or not any(_continued(p.kind) for p in specials):
         return ds
     coef = np.asarray(pts["coefficients"], float)
     out = np.full((len(specials), coef.shape[1], coef.shape[2]), np.nan)
     for k, p in enumerate(specials):
         i = int(p.index) + 1
-        if str(p.kind).startswith("graze:") and 0 <= i < coef.shape[0]:
+        if _continued(p.kind) and 0 <= i < coef.shape[0]:
             out[k] = coef[i]
-    attrs = {"units": "model units", "long_name": "HB coefficients (a0, a1, b1, ...) at the grazing"}
-    return ds.assign(grazing_orbit=(("special", "orbit_dof", "orbit_coefficient"), out, attrs))
+    attrs = {"units": "model units", "long_name": "HB coefficients (a0, a1, b1, ...) at the special point"}
+    return ds.assign(special_orbit=(("special", "orbit_dof", "orbit_coefficient"), out, attrs))
+
+
+def _continued(kind: str) -> bool:
+    """A special point a boundary curve can start from."""
+    return str(kind).startswith("graze:") or str(kind) in ("fold", "period-doubling")
 
 
 def _harmonics_text(opt: SweepOptions) -> str:

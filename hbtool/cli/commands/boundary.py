@@ -26,10 +26,11 @@ RANGE_CHECKS = 5
 def register(sub) -> None:
     p = sub.add_parser(
         "boundary",
-        help="rattle boundaries: grazing curves continued over engine speed x a design parameter",
+        help="rattle boundaries: grazing, fold and period-doubling curves over engine speed x a design parameter",
         description="Sweep engine speed at the first value of a config key, then continue every located "
-        "rattle-band edge (a grazing of a gear-pair flank) in the key with the engine speed free: one curve "
-        "per edge, instead of one sweep per value (`hbtool map`).",
+        "rattle-band edge (a grazing of a gear-pair flank), fold (a jump of the response) and, with --stability, "
+        "period doubling in the key with the engine speed free: one curve per edge, jump or doubling, instead "
+        "of one sweep per value (`hbtool map`).",
         epilog="example: hbtool boundary --clutch C --condition wot --rpm 1800:3400 "
         "--vary 'clutch.C.stiffness[3]' --range 400:900 --json",
     )
@@ -56,6 +57,11 @@ def register(sub) -> None:
         metavar="SWEEP.nc",
         help="start from the band edges of this sweep (hbtool sweep --out, made at FROM with the same "
         "clutch, condition and config) instead of running the start sweep",
+    )
+    p.add_argument(
+        "--stability",
+        action="store_true",
+        help="compute the start sweep's stability, so that its period doublings start curves too",
     )
     p.add_argument("--out", metavar="FILE.nc", help="write the curves as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
@@ -95,7 +101,16 @@ def run(args) -> int:
     except ValueError:
         raise ModelError(f"--at must be comma-separated numbers, got {args.at!r}") from None
     res = rattle_boundaries(
-        build, args.vary, (v0, v1), (lo, hi), opt, max_wall_time=budget, progress=say, at_values=at, start_sweep=start
+        build,
+        args.vary,
+        (v0, v1),
+        (lo, hi),
+        opt,
+        max_wall_time=budget,
+        progress=say,
+        at_values=at,
+        start_sweep=start,
+        stability=args.stability,
     )
     if args.out:
         save_dataset(boundary_dataset(res), args.out)
@@ -111,7 +126,7 @@ def run(args) -> int:
         for c in res["curves"]:
             pts = c["points"]
             ends = f"{pts[0]['rpm']:.1f} -> {pts[-1]['rpm']:.1f} r/min at {pts[-1]['value']:g}" if pts else "no points"
-            print(f"  {c['pair']:9s} {c['kind']:15s} from {c['start_rpm']:.1f} r/min: {ends} ({c['status']})")
+            print(f"  {c['pair'] or '':9s} {c['kind']:15s} from {c['start_rpm']:.1f} r/min: {ends} ({c['status']})")
             for a in c["at_values"]:
                 print(f"    at {a['value']:g}: {a['rpm']:.2f} r/min" + ("" if a["converged"] else " (not converged)"))
     return 0 if res["status"] == "complete" else 1
@@ -133,6 +148,6 @@ def _start_sweep(path: str, condition: str):
         raise ModelError(f"--from-sweep: {path!r} is not a sweep (hbtool sweep --out)")
     if str(ds.attrs.get("condition", condition)) != condition:
         raise ModelError(f"--from-sweep: {path!r} is a {ds.attrs.get('condition')} sweep, not {condition}")
-    if "grazing_orbit" not in ds:
-        raise ModelError(f"--from-sweep: {path!r} has no located band edges (grazing_orbit)")
+    if "special_orbit" not in ds:
+        raise ModelError(f"--from-sweep: {path!r} has no located band edges, folds or doublings (special_orbit)")
     return ds

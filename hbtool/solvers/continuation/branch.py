@@ -111,6 +111,15 @@ def continue_branch(
                     last, _ = _detect(fun, opt, run, p, pe, _distance(p, pe, opt.param_weight))
                     run.accept(pe, ite, nre, _distance(last, pe, opt.param_weight))
                     return run.finish(Status.COMPLETE)
+            # the other end of the range (a branch that turned in lam): land exactly on it too
+            bound = lo if pn.lam < lo else hi if pn.lam > hi else None
+            if bound is not None and lo <= p.lam <= hi and bound != lam_end:
+                landed = _land(fun, opt, p, pn, bound)
+                if landed is not None:
+                    pe, ite, nre = landed
+                    last, _ = _detect(fun, opt, run, p, pe, _distance(p, pe, opt.param_weight))
+                    run.accept(pe, ite, nre, _distance(last, pe, opt.param_weight))
+                    return run.finish(Status.OUT_OF_BOUNDS, f"came back to the end of the range at lam={bound:g}")
             last, stop_at_event = _detect(fun, opt, run, p, pn, _distance(p, pn, opt.param_weight))
             stop = run.accept(pn, itn, nrn, _distance(last, pn, opt.param_weight)) or stop_at_event
             p = pn
