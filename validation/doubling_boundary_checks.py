@@ -9,7 +9,7 @@ period-doubling curve over engine speed x the modal damping ratio ``damping.rati
    solved exactly at the grid values.
 2. Brute force: a sweep with stability at each grid value, its located doubling (the sampled
    monodromy's multiplier through -1).
-3. The time domain from rest (paper's laws, up to 600 periods, period multiple up to 4) 20 r/min
+3. The time domain from rest (paper's laws, up to 2400 periods, period multiple up to 4) 20 r/min
    below and above the curve at each value: period 1 expected below, 2 above (cached per point
    by the hash of the time-domain code).
 
@@ -44,7 +44,8 @@ from sweep_checks import CACHE, TD_CODE  # noqa: E402
 HERE = Path(__file__).resolve().parent / "results"
 KEY, VALUES, RPM = "damping.ratio", (0.05, 0.08), (2850.0, 3100.0)
 GRID = (0.05, 0.06, 0.07, 0.08)
-TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
+#: B-coast's period-2 orbit takes ~1000 periods from rest at 3000 r/min (attractor_checks.py)
+TD_SETTINGS = {"max_periods": 2400, "max_period_multiple": 4}
 OFFSET = 20.0  # r/min either side of the curve for the time domain
 _VEHICLE_AT = vehicle_builder(KEY)
 
