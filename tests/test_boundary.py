@@ -242,3 +242,17 @@ def test_a_period_doubling_curve_meets_the_doubling_a_sweep_at_another_damping_l
     assert 0.0 < solved["rpm"] - pd < 10.0
     # the curve moved with the damping by more than that difference: the test can tell
     assert solved["rpm"] - curve["points"][0]["rpm"] > 10.0
+
+
+def test_cli_boundary_with_stability_traces_the_period_doubling(tmp_path):
+    """``--stability``: the start sweep's doubling starts a curve; JSON pair null, NetCDF pair ''."""
+    out = tmp_path / "pd.nc"
+    r = run_cli("boundary", "--clutch", "B", "--condition", "coast", "--rpm", "2900:2960", "--vary", "damping.ratio",
+                "--range", "0.05:0.052", "--stability", "--json", "--out", str(out))  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    (c,) = s["curves"]
+    assert (c["kind"], c["pair"], c["flank"], c["status"]) == ("period-doubling", None, None, "complete")
+    assert c["points"][-1]["value"] == pytest.approx(0.052) and c["wall_time_s"] > 0
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["kind"].values.tolist() == ["period-doubling"] and ds["pair"].values.tolist() == [""]

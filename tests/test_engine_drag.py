@@ -112,3 +112,94 @@ def test_bad_torque_map_is_rejected():
         load_vehicle(overrides=bad)
     with pytest.raises(ModelError, match="condition.wot.torque must be"):
         load_vehicle(overrides=["condition.wot.torque=table"])
+
+
+MAP3 = [
+    "condition.wot.torque=map",
+    "condition.wot.map.rpm=[1000, 2000, 4000]",
+    "condition.wot.map.mean=[130, 170, 160]",
+    "condition.wot.map.amplitudes=[[200, 100], [260, 110], [300, 120]]",
+    "condition.wot.map.phases=[[-1.9, -2.5], [-1.9, -2.6], [-1.8, -2.4]]",
+]
+
+
+def test_torque_map_is_c1_through_its_table_and_holds_its_nodes():
+    """PCHIP: through the table values, the slope continuous at an inner table speed (one-sided
+    differences from both sides agree), no overshoot of monotone data."""
+    from hbtool.config import load_vehicle
+
+    tmap = load_vehicle(overrides=MAP3).conditions["wot"].torque_map
+    assert tmap(2000.0).mean == pytest.approx(170.0) and tmap(1000.0).amplitudes[0] == pytest.approx(200.0)
+    h = 1e-3
+    left = (tmap(2000.0).mean - tmap(2000.0 - h).mean) / h
+    right = (tmap(2000.0 + h).mean - tmap(2000.0).mean) / h
+    assert left == pytest.approx(right, abs=1e-4)
+    # the linear interpolation's slopes there would be 0.04 and -0.005 N m per r/min
+    assert abs(left - 0.04) > 0.01
+    means = np.array([tmap(r).mean for r in np.linspace(1000, 4000, 301)])
+    assert means.max() <= 170.0 + 1e-9 and means.min() >= 130.0 - 1e-9  # no overshoot of the table
+
+
+def test_a_sweep_with_a_torque_map_solves_the_forcing_at_each_speed():
+    """The forcing follows the map along the sweep (the drags rebalanced at every speed): every
+    point is the periodic orbit of the model built at its own speed, and the continuation's
+    dR/d(rpm) holds the forcing's derivative (against a difference of the residual)."""
+    from hbtool.analysis.sweep import SweepOptions, sweep_case
+    from hbtool.analysis.sweep.laws import SweepLaws, sweep_system
+    from hbtool.config import load_vehicle
+    from hbtool.eom.driveline import driveline_model
+    from hbtool.solvers.hb.solve import solve_periodic
+
+    case = load_vehicle(overrides=MAP3).case("B", "wot", 3000.0)
+    opt = SweepOptions(harmonics=16, stability=False, check_points=0)
+    res = sweep_case(case, 3000.0, 3400.0, opt)
+    assert res.status == "complete", res.message
+    pts = res.trace.concatenated()
+    for i in (0, len(pts["rpm"]) // 2, len(pts["rpm"]) - 1):
+        rpm = float(pts["rpm"][i])
+        model = driveline_model(case.at_rpm(rpm))
+        assert model.system.excitation_schedule is not None
+        # the sweep's laws (its rate-scaled friction) with the forcing frozen at this speed
+        fixed = replace_schedule(sweep_system(model, opt))
+        sol = solve_periodic(fixed, model.firing_omega, harmonics=16, samples=opt.time_samples * 16 // opt.harmonics,
+                             initial=pts["coefficients"][i][:, :33])  # fmt: skip
+        assert sol.success
+        scale = fixed.dof_scale[:, None]
+        assert np.max(np.abs(sol.coefficients - pts["coefficients"][i][:, :33]) / scale) < 1e-6
+    # the forcing held at the first speed instead gives another orbit at the last one
+    start = replace_schedule(sweep_system(driveline_model(case.at_rpm(float(pts["rpm"][0]))), opt))
+    held = solve_periodic(start, model.firing_omega, harmonics=16, samples=opt.time_samples * 16 // opt.harmonics,
+                          initial=pts["coefficients"][i][:, :33])  # fmt: skip
+    assert held.success and np.max(np.abs(held.coefficients - pts["coefficients"][i][:, :33]) / scale) > 1e-3
+    # dR/dlam of the sweep's law against a central difference in the engine speed
+    model = driveline_model(case.at_rpm(3000.0))
+    law = SweepLaws(model, opt, model.firing_omega / 3000.0).at(16)[0]
+    x = law.problem.reduce(pts["coefficients"][len(pts["rpm"]) // 2][:, :33])
+    lam = float(pts["rpm"][len(pts["rpm"]) // 2])
+    _, _, dlam = law.param.residual(x, lam)
+    fd = (law.param.residual(x, lam + 1e-3)[0] - law.param.residual(x, lam - 1e-3)[0]) / 2e-3
+    assert np.max(np.abs(dlam - fd)) < 1e-5 * np.max(np.abs(fd))
+    # the map's part of it is not negligible: without it the derivative is off
+    from dataclasses import replace
+
+    frozen_model = replace(model, system=replace_schedule(model.system))
+    frozen = SweepLaws(frozen_model, opt, model.firing_omega / 3000.0).at(16)[0]
+    r0 = frozen.problem.residual(x, law.param.omega(lam))[2] * law.param.factor
+    assert np.max(np.abs(r0 - fd)) > 1e-3 * np.max(np.abs(fd))
+
+
+def replace_schedule(system):
+    """The system with its forcing fixed at the reference speed."""
+    from dataclasses import replace
+
+    return replace(system, excitation_schedule=None)
+
+
+def test_a_sweep_beyond_the_torque_map_is_refused():
+    from hbtool.analysis.sweep import sweep_case
+    from hbtool.config import load_vehicle
+    from hbtool.exceptions import ModelError
+
+    case = load_vehicle(overrides=MAP3).case("B", "wot", 3000.0)
+    with pytest.raises(ModelError, match="leaves the engine torque map"):
+        sweep_case(case, 3000.0, 4500.0)

@@ -24,6 +24,7 @@ elements and the input shaft and axle as linear springs, is a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -326,8 +327,21 @@ def driveline_model(case: DrivelineCase) -> DrivelineModel:
         Backlash(unit[ENGAGED], mesh.stiffness, 0.5 * mesh.backlash, mesh.law, mesh.sharpness, name="engaged_mesh"),
         Backlash(unit[UNLOADED], mesh.stiffness, 0.5 * mesh.backlash, mesh.law, mesh.sharpness, name="unloaded_mesh"),
     )
-    mean, cos, sin = body_torques(case)
-    excitation = HarmonicExcitation(load @ mean, cos @ load.T, sin @ load.T)
+
+    def forcing(c: DrivelineCase) -> HarmonicExcitation:
+        mean, cos, sin = body_torques(c)
+        return HarmonicExcitation(load @ mean, cos @ load.T, sin @ load.T)
+
+    excitation = forcing(case)
+    schedule = None
+    if case.torque_map is not None:
+        # the torque map's harmonics (and at WOT the rebalanced drags) at the speed of each frequency
+        per_rpm = case.operating.firing_omega / case.operating.rpm
+
+        @lru_cache(maxsize=16)
+        def schedule(omega: float) -> HarmonicExcitation:
+            return forcing(case.at_rpm(float(omega) / per_rpm))
+
     half_gap = max(0.5 * mesh.backlash, 1e-6)
     system = MechanicalSystem(
         mass=mr,
@@ -338,5 +352,6 @@ def driveline_model(case: DrivelineCase) -> DrivelineModel:
         dof_names=ELEMENT_NAMES,
         dof_units=ELEMENT_UNITS,
         dof_scale=np.array([0.1, 0.01, half_gap, half_gap, 0.1]),
+        excitation_schedule=schedule,
     )
     return DrivelineModel(case, system, p, m, stiffness_matrix(dl), p.T @ cd @ p, load)

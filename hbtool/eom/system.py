@@ -9,6 +9,7 @@ harmonic balance, continuation, stability) works on this description.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -105,6 +106,12 @@ class MechanicalSystem:
         Labels and units of the coordinates q.
     dof_scale : array_like, shape (n,)
         Typical magnitude of each coordinate (solvers scale unknowns by it).
+    excitation_schedule : callable, optional
+        ``schedule(omega) -> HarmonicExcitation``: forcing that changes with the excitation
+        frequency itself (an engine torque map over speed, the drags rebalanced at every speed);
+        ``excitation`` is then its value at the reference frequency, and every solver evaluates
+        the forcing at its own frequency (:meth:`excitation_at`), HB continuation with its
+        derivative in the tangent (:meth:`excitation_rate`).
 
     Examples
     --------
@@ -131,6 +138,7 @@ class MechanicalSystem:
     dof_names: tuple[str, ...] = ()
     dof_units: tuple[str, ...] = ()
     dof_scale: NDArray[np.float64] | None = None
+    excitation_schedule: Callable[[float], HarmonicExcitation] | None = field(default=None, compare=False, repr=False)
     _w: NDArray[np.float64] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -170,6 +178,35 @@ class MechanicalSystem:
         w = np.array([e.direction for e in els]).reshape(len(els), n)
         w.setflags(write=False)
         object.__setattr__(self, "_w", w)
+
+    def excitation_at(self, omega: float) -> HarmonicExcitation:
+        """The forcing at excitation frequency ``omega`` [rad/s] (``excitation`` without a schedule).
+
+        Examples
+        --------
+        >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+        >>> def schedule(omega):                       # amplitude growing with frequency
+        ...     return HarmonicExcitation([0.0], [[0.5 * omega]], [[0.0]])
+        >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=(),
+        ...                        excitation=schedule(1.0), excitation_schedule=schedule)
+        >>> osc.excitation_at(2.0).cos.tolist(), osc.excitation_rate(2.0)[1].round(9).tolist()
+        ([[1.0]], [[0.5]])
+        """
+        if self.excitation_schedule is None:
+            return self.excitation
+        exc = self.excitation_schedule(float(omega))
+        if exc.mean.shape != self.excitation.mean.shape or exc.cos.shape != self.excitation.cos.shape:
+            raise ModelError(f"the excitation schedule changed the forcing's shape at omega = {omega!r} rad/s")
+        return exc
+
+    def excitation_rate(self, omega: float) -> tuple[NDArray, NDArray, NDArray] | None:
+        """d(mean, cos, sin)/d omega of the scheduled forcing (central difference, step 1e-6
+        omega); None without a schedule."""
+        if self.excitation_schedule is None:
+            return None
+        h = 1e-6 * max(abs(float(omega)), 1e-12)
+        up, dn = self.excitation_at(omega + h), self.excitation_at(omega - h)
+        return tuple((getattr(up, k) - getattr(dn, k)) / (2 * h) for k in ("mean", "cos", "sin"))
 
     @property
     def n_dof(self) -> int:
@@ -214,7 +251,7 @@ class MechanicalSystem:
         q = np.asarray(q, dtype=float)
         qdot = np.asarray(qdot, dtype=float)
         force = (
-            self.excitation(t, omega).reshape(q.shape)
+            self.excitation_at(omega)(t, omega).reshape(q.shape)
             - np.tensordot(self.damping, qdot, axes=(1, 0))
             - np.tensordot(self.stiffness, q, axes=(1, 0))
             - self.nonlinear_force(q, qdot)

@@ -224,11 +224,13 @@ class OperatingCondition:
 
 @dataclass(frozen=True)
 class EngineTorqueMap:
-    """Engine torque harmonics tabulated against engine speed, interpolated linearly.
+    """Engine torque harmonics tabulated against engine speed, interpolated C1 (piecewise-cubic
+    Hermite, PCHIP: continuous slopes, so that a continuation in engine speed has the forcing's
+    derivative everywhere, and no overshoot between table speeds).
 
     Amplitudes and phases are interpolated through the complex amplitudes
     T~_i = T_pi exp(i phi_pi) (so a phase wrap between two table speeds does no harm);
-    outside the table the end values are held.
+    outside the table the end values are held (sweeps stay inside it).
 
     Parameters
     ----------
@@ -303,10 +305,11 @@ class EngineTorqueMap:
 
     def __call__(self, rpm: float) -> EngineTorque:
         """The interpolated torque series at ``rpm`` [r/min]."""
+        from scipy.interpolate import PchipInterpolator
+
         x = np.asarray(self.rpm)
         c = np.asarray(self.amplitudes) * np.exp(1j * np.asarray(self.phases))
-        re = [np.interp(rpm, x, col) for col in c.real.T]
-        im = [np.interp(rpm, x, col) for col in c.imag.T]
-        return EngineTorque.from_complex(
-            float(np.interp(rpm, x, self.mean)), np.array(re) + 1j * np.array(im), field=self._field
-        )
+        table = np.column_stack([np.asarray(self.mean), c.real, c.imag])
+        row = PchipInterpolator(x, table, axis=0)(float(np.clip(rpm, x[0], x[-1])))
+        h = c.shape[1]
+        return EngineTorque.from_complex(float(row[0]), row[1 : 1 + h] + 1j * row[1 + h :], field=self._field)

@@ -1,4 +1,5 @@
-"""Rattle-boundary figures: the continued grazing curves over (engine speed, parameter)."""
+"""Rattle-boundary figures: the continued grazing, fold and period-doubling curves over (engine
+speed, parameter)."""
 
 from __future__ import annotations
 
@@ -7,14 +8,17 @@ from typing import Any
 from hbtool.plots.style import new_axes
 
 #: line style per boundary kind, colour per pair
-KIND_STYLES = {"grazing-single": "-", "grazing-double": "--", "grazing": ":"}
+KIND_STYLES = {"grazing-single": "-", "grazing-double": "--", "grazing": ":", "fold": "-.", "period-doubling": "-."}
 PAIR_COLORS = {"unloaded": "C3", "engaged": "C0"}
+#: colour of the curves that belong to no pair
+KIND_COLORS = {"fold": "C2", "period-doubling": "C4"}
 
 
 def boundary_plot(result: dict[str, Any], ax=None):
     """The curves of :func:`hbtool.analysis.boundary.rattle_boundaries` (or the ``curves`` of
     ``hbtool boundary --json``): engine speed on x, the parameter on y, one line per curve
-    (solid: onset of single-sided impacts, dashed: of double-sided ones), its start marked.
+    (solid: onset of single-sided impacts, dashed: of double-sided ones; dash-dotted: a fold, where
+    the response jumps, or a period doubling), its start marked.
 
     Examples
     --------
@@ -35,19 +39,14 @@ def boundary_plot(result: dict[str, Any], ax=None):
             continue
         rpm = [p["rpm"] for p in c["points"]]
         val = [p["value"] for p in c["points"]]
-        label = f"{c['pair']} pair: {c['kind']}"
-        ax.plot(
-            rpm,
-            val,
-            KIND_STYLES.get(c["kind"], "-."),
-            color=PAIR_COLORS.get(c["pair"], "k"),
-            label=None if label in seen else label,
-        )
+        label = f"{c['pair']} pair: {c['kind']}" if c.get("pair") else c["kind"].replace("-", " ")
+        color = PAIR_COLORS.get(c.get("pair"), KIND_COLORS.get(c["kind"], "k"))
+        ax.plot(rpm, val, KIND_STYLES.get(c["kind"], "-."), color=color, label=None if label in seen else label)
         seen.add(label)
-        ax.plot(rpm[0], val[0], "o", color=PAIR_COLORS.get(c["pair"], "k"), ms=4)
+        ax.plot(rpm[0], val[0], "o", color=color, ms=4)
     ax.set_xlabel("engine speed [r/min]")
     ax.set_ylabel(result["parameter"])
-    ax.set_title("rattle boundaries (grazing of a flank, continued from the start sweep's band edges)", fontsize=9)
+    ax.set_title("rattle boundaries (continued from the start sweep's band edges, folds and doublings)", fontsize=9)
     if seen:
         ax.legend(fontsize=8)
     return ax

@@ -77,10 +77,7 @@ def sweep_case(
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ModelError(f"workers must be an integer >= 1, got {workers!r}")
     if case.torque_map is not None:
-        raise ModelError(
-            "sweeps with an engine torque map vary the excitation amplitude with speed; "
-            "not supported by the frequency continuation yet (use the held torque)"
-        )
+        _check_torque_map_range(case, float(rpm_start), float(rpm_end))
     model = driveline_model(case.at_rpm(float(rpm_start)))
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
     deadline = time.time() + opt.max_wall_time
@@ -126,3 +123,18 @@ def _checked_options(options: SweepOptions | None) -> SweepOptions:
             "(a [sweep] table: SweepOptions.from_table(table))"
         )
     return options
+
+
+def _check_torque_map_range(case, rpm_start: float, rpm_end: float) -> None:
+    """A sweep with an engine torque map stays inside its table (beyond it the map holds its end
+    values, which no engine does), and every speed of the range has a drag balance: checked at
+    the ends and at every table speed between them, before any work."""
+    table = case.torque_map.rpm
+    lo, hi = sorted((rpm_start, rpm_end))
+    if lo < table[0] or hi > table[-1]:
+        raise ModelError(
+            f"the sweep {lo:g}-{hi:g} r/min leaves the engine torque map ({table[0]:g}-{table[-1]:g} r/min): "
+            "extend the map's rpm or narrow the range"
+        )
+    for rpm in [lo, *(r for r in table if lo < r < hi), hi]:
+        driveline_model(case.at_rpm(rpm))  # the drag balance and the clutch's static equilibrium

@@ -281,14 +281,22 @@ class HBProblem:
         return np.repeat(self.system.dof_scale[self.retained], self.basis.n_coef)
 
     # ------------------------------------------------------------------ linear part
-    def _excitation(self) -> NDArray[np.complex128]:
-        exc = self.system.excitation
-        p = np.zeros((self.harmonics + 1, self.system.n_dof), dtype=complex)
-        p[0] = exc.mean
-        kk = np.arange(1, exc.n_harmonics + 1) * self.subharmonic
-        ok = kk <= self.harmonics
-        p[kk[ok]] = exc.cos[ok] - 1j * exc.sin[ok]
-        return p
+    def _excitation(self, omega: float) -> tuple[NDArray[np.complex128], NDArray[np.complex128]]:
+        """Complex load per harmonic at ``omega`` and its derivative in omega (zero unless the
+        system's forcing is scheduled over frequency)."""
+
+        def per_harmonic(mean, cos, sin):
+            p = np.zeros((self.harmonics + 1, self.system.n_dof), dtype=complex)
+            p[0] = mean
+            kk = np.arange(1, cos.shape[0] + 1) * self.subharmonic
+            ok = kk <= self.harmonics
+            p[kk[ok]] = cos[ok] - 1j * sin[ok]
+            return p
+
+        exc = self.system.excitation_at(omega)
+        rate = self.system.excitation_rate(omega)
+        pk = per_harmonic(exc.mean, exc.cos, exc.sin)
+        return pk, (np.zeros_like(pk) if rate is None else per_harmonic(*rate))
 
     def linear_blocks(self, omega: float) -> LinearBlocks:
         """Per-harmonic linear operator and load at excitation frequency ``omega`` [rad/s]."""
@@ -307,10 +315,10 @@ class HBProblem:
         # d/domega of S_k, with k Omega = k omega / nu
         kn = np.arange(self.harmonics + 1) / nu
         ds = (-2.0 * wk * kn)[:, None, None] * sysm.mass[None] + 1j * kn[:, None, None] * sysm.damping[None]
-        pk = self._excitation()
+        pk, dpk = self._excitation(omega)
         r = self.retained
         if not self.condensed:
-            lb = LinearBlocks(omega, s, pk, ds, np.zeros_like(pk), None, None)
+            lb = LinearBlocks(omega, s, pk, ds, dpk, None, None)
         else:
             li = self._lin
             snn, snl = s[:, r][:, :, r], s[:, r][:, :, li]
@@ -323,12 +331,13 @@ class HBProblem:
             op = snn - snl @ x1
             rhs = pn - np.einsum("kij,kj->ki", snl, x2)
             # derivatives of the Schur complement: d(S_ll^-1) = -S_ll^-1 dS_ll S_ll^-1
+            dpn, dpl = dpk[:, r], dpk[:, li]
             y = np.linalg.solve(
-                sll, np.concatenate([dln - dll @ x1, -np.einsum("kij,kj->ki", dll, x2)[:, :, None]], axis=2)
+                sll, np.concatenate([dln - dll @ x1, (dpl - np.einsum("kij,kj->ki", dll, x2))[:, :, None]], axis=2)
             )
             y1, y2 = y[:, :, :-1], y[:, :, -1]
             dop = dnn - dnl @ x1 - snl @ y1
-            drhs = -np.einsum("kij,kj->ki", dnl, x2) - np.einsum("kij,kj->ki", snl, y2)
+            drhs = dpn - np.einsum("kij,kj->ki", dnl, x2) - np.einsum("kij,kj->ki", snl, y2)
             lb = LinearBlocks(omega, op, rhs, dop, drhs, x1, x2)
         self._cache["lin"] = lb
         return lb

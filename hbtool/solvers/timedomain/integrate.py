@@ -49,7 +49,7 @@ class FirstOrderSystem:
         self.a_c = -minv @ system.damping
         self.w = np.asarray(system.directions, dtype=float)
         self.b = -minv @ self.w.T  # (n, n_el)
-        exc = system.excitation
+        exc = system.excitation_at(omega)
         self.f0 = minv @ exc.mean
         self.fc = exc.cos @ minv.T  # (H, n)
         self.fs = exc.sin @ minv.T
