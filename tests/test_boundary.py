@@ -256,3 +256,29 @@ def test_cli_boundary_with_stability_traces_the_period_doubling(tmp_path):
     assert c["points"][-1]["value"] == pytest.approx(0.052) and c["wall_time_s"] > 0
     ds = xr.load_dataset(out, engine="scipy")
     assert ds["kind"].values.tolist() == ["period-doubling"] and ds["pair"].values.tolist() == [""]
+
+
+def test_cli_map_with_boundaries_draws_the_continued_curve_over_the_sweeps(tmp_path):
+    """``hbtool map --boundaries``: the first sweep's onset continued over the values (no sweep
+    more), in the JSON, the NetCDF and over the map's cells; the curve passes within a grid step
+    of where the map's cells change from no impacts to single-sided."""
+    out, png = tmp_path / "m.nc", tmp_path / "m.png"
+    r = run_cli("map", "--clutch", "C", "--condition", "wot", "--rpm", "2200:2400", "--vary", KEY, "--range",
+                "400:450", "--values", "3", "--harmonics", "32", "--no-stability", "--boundaries", "--json",
+                "--out", str(out), "--plot", str(png), "--no-progress")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    s = json.loads(r.stdout)
+    b = s["boundaries"]
+    assert b["status"] == "complete"
+    (c,) = b["curves"]
+    assert (c["kind"], c["pair"]) == ("grazing-single", "unloaded")
+    assert c["points"][0]["value"] == 400.0 and c["points"][-1]["value"] == pytest.approx(450.0)
+    ds = xr.load_dataset(out, engine="scipy")
+    assert ds["boundary_rpm"].attrs["units"] == "r/min" and ds.sizes["boundary_point"] == len(c["points"])
+    step = float(ds["rpm"].values[1] - ds["rpm"].values[0])
+    curve_v = np.array([p["value"] for p in c["points"]])
+    curve_r = np.array([p["rpm"] for p in c["points"]])
+    for v, row in zip(ds["value"].values, ds["impact"].sel(mesh="unloaded").values):
+        onset = float(ds["rpm"].values[np.argmax(row == 1)])  # the first single-sided cell
+        assert abs(float(np.interp(v, curve_v, curve_r)) - onset) <= step + 1e-9
+    assert png.stat().st_size > 0

@@ -613,3 +613,26 @@ def test_c_wot_attractor_checks_quoted_in_the_sweep_docs():
         assert repr(float(ds["rpm"].values.max())) == end
         resp, kind = attractors_at(ds, 4000.0)
     assert kind == "stable" and [(r["period_multiple"], r["impact"]["unloaded"]) for r in resp] == [(1, "none")]
+
+
+def test_doubling_boundary_numbers_quoted_in_the_boundary_docs():
+    """docs/boundaries.md, "Period doubling": the curve's ends, its distance to the sweeps'
+    doublings and the time-domain count come from validation/results/doubling_boundary_checks.md,
+    the multiplier comparison from validation/results/fd_monodromy.md."""
+    path = ROOT / "validation" / "results" / "doubling_boundary_checks.md"
+    rows = markdown_table(path, "damping ratio", 0)
+    first, last, lo, hi, ok, total = quoted(
+        "docs/boundaries.md",
+        r"the curve moves from ([\d.]+) to ([\d.]+) r/min.*?doublings \+([\d.]+) to \+([\d.]+) r/min below the "
+        r"curve.*?period 1 and period 2 at (\d+) of (\d+) speeds",
+    )
+    assert (rows[0]["curve [r/min]"], rows[-1]["curve [r/min]"]) == (first, last)
+    diffs = [float(r["curve - sweep [r/min]"]) for r in rows]
+    assert (f"{min(diffs):.2f}", f"{max(diffs):.2f}") == (lo, hi)
+    assert f"the time domain shows the expected period multiple at {ok} of {total} speeds" in path.read_text()
+    assert int(total) == 2 * len(rows)
+    (pct,) = quoted("docs/boundaries.md", r"put the multiplier ([\d.]+) %\s+inside\s+the sampled monodromy's")
+    mono = markdown_table(ROOT / "validation" / "results" / "fd_monodromy.md", "method", 0)
+    fd = abs(complex(mono[0]["multipliers"].split(",")[0]))
+    sampled = abs(complex(mono[1]["multipliers"].split(",")[0]))
+    assert_rounds_to(pct, 100 * (sampled - fd) / sampled, "the multiplier's difference")

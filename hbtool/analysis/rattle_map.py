@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -75,6 +76,7 @@ def rattle_map(
     rpm_points: int = 121,
     progress: Callable[[int, float], None] | None = None,
     max_wall_time: float = math.inf,
+    boundaries: bool = False,
 ) -> xr.Dataset:
     """Sweep engine speed at each value of a design parameter; impact types on a common grid.
 
@@ -96,6 +98,11 @@ def rattle_map(
         Wall-time budget [s] of the whole map: each sweep gets what is left (and stops with
         status ``timeout`` when it runs out); values not reached are left out, and the map says
         so (attribute ``status`` ``timeout``).
+    boundaries : bool
+        Also continue the band edges, folds and doublings of the first value's sweep over the
+        values (:func:`hbtool.analysis.boundary.rattle_boundaries` from that sweep, no sweep
+        more): the curves to draw over the map, in variables ``boundary_*`` (dims
+        ``boundary_point``, ``curve``) and the attribute ``boundaries`` (the curves' records).
 
     Returns
     -------
@@ -129,6 +136,7 @@ def rattle_map(
     t0 = time.perf_counter()
     opt = options or SweepOptions()
     ended = ""
+    first = None
     for k, v in enumerate(vals):
         left = max_wall_time - (time.perf_counter() - t0)
         if left <= 0:
@@ -147,6 +155,8 @@ def rattle_map(
         except KeyboardInterrupt:
             ended = "interrupted"
             break
+        if k == 0:
+            first = res.dataset
         c, both = attractor_codes(res.dataset, grid)
         codes.append(c)
         coexist.append(both)
@@ -161,7 +171,7 @@ def rattle_map(
             break
     n = len(done)
     arr = np.array(codes, dtype=np.int8).reshape(n, grid.size, len(MESHES))
-    return xr.Dataset(
+    ds = xr.Dataset(
         {
             "impact": (("value", "rpm", "mesh"), arr, ATTRACTOR_IMPACT_ATTRS),
             "coexisting": (
@@ -190,3 +200,40 @@ def rattle_map(
             "wall_time_s": time.perf_counter() - t0,
         },
     )
+    if boundaries and first is not None and len(vals) > 1 and not ended:
+        left = max_wall_time - (time.perf_counter() - t0)
+        ds = with_boundaries(ds, build_case, key, (vals[0], vals[-1]), rpm_range, opt, first, left)
+        ds.attrs["wall_time_s"] = time.perf_counter() - t0
+    return ds
+
+
+#: the boundary dataset's variables in a map (prefixed: the map has its own rpm and value)
+BOUNDARY_NAMES = {"curve": "boundary_curve", "rpm": "boundary_rpm", "value": "boundary_value",
+                  "kind": "boundary_kind", "pair": "boundary_pair", "curve_status": "boundary_status"}  # fmt: skip
+
+
+def with_boundaries(ds, build_case, key, value_range, rpm_range, options, first_sweep, max_wall_time) -> xr.Dataset:
+    """The map with the boundary curves continued from its first sweep (see :func:`rattle_map`)."""
+    from hbtool.analysis.boundary import boundary_dataset, rattle_boundaries
+
+    res = rattle_boundaries(build_case, key, value_range, rpm_range, options, max_wall_time=max_wall_time,
+                            start_sweep=first_sweep, stability=options.stability)  # fmt: skip
+    bds = boundary_dataset(res).rename(BOUNDARY_NAMES)
+    out = ds.assign({name: bds[name] for name in BOUNDARY_NAMES.values()})
+    records = [{k: v for k, v in c.items() if k != "points"} for c in res["curves"]]
+    out.attrs.update(boundaries=json.dumps(records, default=float), boundaries_status=res["status"],
+                     boundaries_message=res["message"])  # fmt: skip
+    return out
+
+
+def boundary_curves(ds: xr.Dataset) -> list[dict]:
+    """The boundary curves stored in a map (``rattle_map(..., boundaries=True)``) as records with
+    ``points`` (``[{rpm, value}]``), the form :func:`hbtool.plots.boundary.boundary_plot` draws;
+    [] without them."""
+    if "boundaries" not in ds.attrs:
+        return []
+    curves = json.loads(ds.attrs["boundaries"])
+    idx, rpm, val = (ds[n].values for n in ("boundary_curve", "boundary_rpm", "boundary_value"))
+    for k, c in enumerate(curves):
+        c["points"] = [{"rpm": float(r), "value": float(v)} for r, v in zip(rpm[idx == k], val[idx == k])]
+    return curves

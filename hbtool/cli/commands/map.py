@@ -50,6 +50,12 @@ def register(sub) -> None:
         help="trace the period-2 branches from the period doublings, so that the map shows their rattle "
         "where the T-periodic orbit is unstable",
     )
+    p.add_argument(
+        "--boundaries",
+        action="store_true",
+        help="also continue the first sweep's band edges, folds and doublings over the range (hbtool boundary "
+        "from that sweep) and draw them over the map",
+    )
     p.add_argument("--out", metavar="FILE.nc", help="write the map as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure (unloaded and engaged pairs)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -87,26 +93,36 @@ def run(args) -> int:
     budget = positive_seconds(args.max_wall_time, "--max-wall-time")
     update, close = count_bar(len(values), f"map {args.vary}", args.no_progress or args.json)
     try:
-        ds = rattle_map(build, args.vary, values, (lo, hi), opt, progress=update, max_wall_time=budget)
+        ds = rattle_map(build, args.vary, values, (lo, hi), opt, progress=update, max_wall_time=budget,
+                        boundaries=args.boundaries)  # fmt: skip
     finally:
         close()
     if args.out:
         save_dataset(ds, args.out)
     if args.plot:
+        from hbtool.analysis.rattle_map import boundary_curves
+        from hbtool.plots.boundary import boundary_plot
         from hbtool.plots.style import new_axes
         from hbtool.plots.sweep import rattle_map_plot
 
         fig, axes = new_axes(2, 1, figsize=(8.0, 7.0), sharex=True)
+        curves = boundary_curves(ds)
         for ax, j in zip(axes, (1, 0)):
+            mesh = str(ds["mesh"].values[j])
             rattle_map_plot(
                 ds["rpm"].values,
                 ds["value"].values,
                 ds["impact"].values[:, :, j],
                 args.vary,
-                mesh=str(ds["mesh"].values[j]),
+                mesh=mesh,
                 ax=ax,
                 coexisting=ds["coexisting"].values,
             )
+            mine = [c for c in curves if c["pair"] in (None, mesh)]
+            if mine:  # the continued curves over the brute-force cells
+                title = ax.get_title()
+                boundary_plot({"parameter": args.vary, "curves": mine}, ax=ax)
+                ax.set_title(title + " and continued boundaries", fontsize=9)
         save_plot(fig, args.plot)
     summary = {
         "parameter": args.vary,
@@ -123,6 +139,14 @@ def run(args) -> int:
         # cells where no traced response is stable (impact code -2)
         "no_stable_response_points": int((ds["impact"].values == -2).any(axis=-1).sum()),
     }
+    if args.boundaries:
+        from hbtool.analysis.rattle_map import boundary_curves
+
+        summary["boundaries"] = {
+            "status": ds.attrs.get("boundaries_status", "not run"),
+            "message": ds.attrs.get("boundaries_message", "the first sweep did not finish"),
+            "curves": boundary_curves(ds),
+        }
     if args.json:
         print_json(summary)
     else:
