@@ -574,7 +574,10 @@ def test_boundary_numbers_quoted_in_the_boundary_docs():
     assert f"| continuation (start sweep + 2 curves) | 1 sweep, 2 curves | {cont} |" in bench
     assert f"| brute-force map | {n} sweeps | {brute} |" in bench
     assert f"Speed-up: {ratio}x (start sweep {start} s" in bench
-    curves_only, ratio2 = quoted("docs/boundaries.md", r"the curves alone took\s+([\d.]+) s, ([\d.]+)x the map")
+    one, ratio1 = quoted("docs/boundaries.md", r"one curve\s+took ([\d.]+) s, ([\d.]+)x the map")
+    assert f"| one curve from a stored sweep (the slower of the 2) | 1 curve | {one} |" in bench
+    assert f"one curve {ratio1}x." in bench
+    curves_only, ratio2 = quoted("docs/boundaries.md", r"both curves alone took\s+([\d.]+) s, ([\d.]+)x the map")
     row = "| continuation from a stored sweep (`--from-sweep`: the curves alone) | 2 curves |"
     assert f"{row} {curves_only} |" in bench
     assert f"from a stored sweep {ratio2}x (its curves the same points as the continuation's own)" in bench
@@ -636,3 +639,25 @@ def test_doubling_boundary_numbers_quoted_in_the_boundary_docs():
     fd = abs(complex(mono[0]["multipliers"].split(",")[0]))
     sampled = abs(complex(mono[1]["multipliers"].split(",")[0]))
     assert_rounds_to(pct, 100 * (sampled - fd) / sampled, "the multiplier's difference")
+
+
+def test_load_boundary_numbers_quoted_in_the_boundary_docs():
+    """docs/boundaries.md, "Engine load": the curves' ends, the largest difference to the
+    brute-force edges and the time-domain count come from validation/results/boundary_checks_load.md."""
+    path = ROOT / "validation" / "results" / "boundary_checks_load.md"
+    rows = markdown_table(path, "load [1]", 0)
+    on0, on1, end0, end1, worst, ok, total = quoted(
+        "docs/boundaries.md",
+        r"the onset from ([\d.]+) to ([\d.]+) r/min and the end from\s+([\d.]+) to ([\d.]+) r/min.*?curves are within "
+        r"([\d.]+) r/min of the\s+sweeps' located band edges, and the time domain from rest shows the expected impact "
+        r"type at (\d+)\s+of (\d+) speeds",
+    )
+    onset = [r for r in rows if "from 2262" in r["curve (kind, start)"]]
+    end = [r for r in rows if "from 2783" in r["curve (kind, start)"]]
+    assert len(onset) == len(end) == 6
+    assert (onset[0]["continued [r/min]"], onset[-1]["continued [r/min]"]) == (on0, on1)
+    assert (end[0]["continued [r/min]"], end[-1]["continued [r/min]"]) == (end0, end1)
+    assert f"{max(float(r['difference [r/min]']) for r in rows):.3f}" == worst
+    text = path.read_text()
+    assert f"band edge: {worst} r/min over 6 load values; the time domain shows the expected impact type at {ok} of " \
+           f"{total} speeds" in text  # fmt: skip

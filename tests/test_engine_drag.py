@@ -203,3 +203,22 @@ def test_a_sweep_beyond_the_torque_map_is_refused():
     case = load_vehicle(overrides=MAP3).case("B", "wot", 3000.0)
     with pytest.raises(ModelError, match="leaves the engine torque map"):
         sweep_case(case, 3000.0, 4500.0)
+
+
+def test_a_map_system_pickles_and_starts_from_the_equilibrium_at_its_own_speed():
+    """Process pools send the model: the map's forcing pickles with it. The static start at
+    another speed is the equilibrium under that speed's mean torque and drags."""
+    import pickle
+
+    from hbtool.config import load_vehicle
+    from hbtool.eom.driveline import driveline_model
+    from hbtool.solvers.timedomain import static_solution
+
+    case = load_vehicle(overrides=MAP3).case("B", "wot", 3000.0)
+    model = driveline_model(case)
+    again = pickle.loads(pickle.dumps(model))
+    om = 1.2 * model.firing_omega
+    assert np.array_equal(again.system.excitation_at(om).mean, model.system.excitation_at(om).mean)
+    there = driveline_model(case.at_rpm(3600.0))
+    assert np.allclose(static_solution(model.system, omega=there.firing_omega), static_solution(there.system))
+    assert not np.allclose(static_solution(model.system), static_solution(there.system))

@@ -30,6 +30,7 @@ import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_case
 from hbtool.analysis.sweep.laws import SweepLaw, SweepLaws
+from hbtool.analysis.sweep.run import check_torque_map_range
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.results.branch import IMPACT_NAMES
@@ -99,6 +100,8 @@ def grazing_starts(ds: xr.Dataset, bifurcations: bool = True) -> list[BoundarySt
     >>> grazing_starts(xr.Dataset())
     []
     """
+    if "special_orbit" not in ds and "grazing_orbit" in ds:  # a sweep stored before the rename
+        ds = ds.rename({"grazing_orbit": "special_orbit"})
     if "special_orbit" not in ds or "special" not in ds.dims:
         return []
     meshes = list(ds["mesh"].values)
@@ -142,6 +145,7 @@ def rattle_boundaries(
     at_values: tuple[float, ...] = (),
     start_sweep: xr.Dataset | None = None,
     stability: bool = False,
+    folds: bool = False,
 ) -> dict[str, Any]:
     """The rattle boundaries over (engine speed, ``key``) from the grazings, folds and period
     doublings of one sweep.
@@ -175,6 +179,9 @@ def rattle_boundaries(
     stability : bool
         Run the start sweep with its stability (sampled monodromy), so that its period doublings
         start curves too (a stored sweep has them when it was made with stability).
+    folds : bool
+        Also continue the start sweep's folds (off by default: on the paper's cases they are the
+        kinks of impacting branches, docs/boundaries.md).
 
     Returns
     -------
@@ -198,6 +205,10 @@ def rattle_boundaries(
     # the sweep locates the grazings on the exact laws; its checks are not needed here
     opt = replace(opt, stability=stability, check_points=0, spot_checks=0, locate_events=True, period_doubling=False)
     opt = replace(opt, max_wall_time=min(opt.max_wall_time, max_wall_time))
+    for v in np.linspace(p0, p1, 5):  # an engine torque map must hold over the whole range
+        case = build_case(float(v))
+        if case.torque_map is not None:
+            check_torque_map_range(case, lo, hi)
     out: dict[str, Any] = {
         "parameter": key,
         "value_range": [p0, p1],
@@ -217,7 +228,8 @@ def rattle_boundaries(
         out.update(status="failed", message=f"the start sweep found no solution: {start_sweep.attrs.get('message')}")
         out["wall_time_s"] = time.perf_counter() - t0
         return out
-    starts = [s for s in grazing_starts(start_sweep) if lo <= s.rpm <= hi]
+    kinds = {"period-doubling"} | ({"fold"} if folds else set())
+    starts = [s for s in grazing_starts(start_sweep) if lo <= s.rpm <= hi and (s.condition or s.kind in kinds)]
     if not starts:
         message = f"the start sweep at {key} = {p0:g} locates no grazing, fold or doubling in the range"
         out.update(status="no grazing", message=message)

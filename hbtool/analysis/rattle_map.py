@@ -99,7 +99,7 @@ def rattle_map(
         status ``timeout`` when it runs out); values not reached are left out, and the map says
         so (attribute ``status`` ``timeout``).
     boundaries : bool
-        Also continue the band edges, folds and doublings of the first value's sweep over the
+        Also continue the band edges and doublings of the first value's sweep over the
         values (:func:`hbtool.analysis.boundary.rattle_boundaries` from that sweep, no sweep
         more): the curves to draw over the map, in variables ``boundary_*`` (dims
         ``boundary_point``, ``curve``) and the attribute ``boundaries`` (the curves' records).

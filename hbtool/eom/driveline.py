@@ -24,7 +24,6 @@ elements and the input shaft and axle as linear springs, is a
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -292,6 +291,34 @@ def check_static_balance(case: DrivelineCase) -> None:
     )
 
 
+def _forcing(case: DrivelineCase, load: NDArray) -> HarmonicExcitation:
+    """The generalised forcing of a case: engine torque and drags mapped onto the coordinates."""
+    mean, cos, sin = body_torques(case)
+    return HarmonicExcitation(load @ mean, cos @ load.T, sin @ load.T)
+
+
+class _MapForcing:
+    """``omega -> HarmonicExcitation`` of a case with an engine torque map: the map's harmonics
+    (and at WOT the drags rebalanced against its mean) at the engine speed of each firing
+    frequency. A class, not a closure, so that a system carrying it pickles (process pools)."""
+
+    def __init__(self, case: DrivelineCase, load: NDArray) -> None:
+        self.case, self.load = case, load
+        self.per_rpm = case.operating.firing_omega / case.operating.rpm
+        self._memo: dict[float, HarmonicExcitation] = {}
+
+    def __call__(self, omega: float) -> HarmonicExcitation:
+        key = float(omega)
+        if key not in self._memo:
+            if len(self._memo) > 16:
+                self._memo.pop(next(iter(self._memo)))
+            self._memo[key] = _forcing(self.case.at_rpm(key / self.per_rpm), self.load)
+        return self._memo[key]
+
+    def __getstate__(self) -> dict:
+        return {"case": self.case, "load": self.load, "per_rpm": self.per_rpm, "_memo": {}}
+
+
 def driveline_model(case: DrivelineCase) -> DrivelineModel:
     """Build the equations of motion of a case.
 
@@ -328,20 +355,8 @@ def driveline_model(case: DrivelineCase) -> DrivelineModel:
         Backlash(unit[UNLOADED], mesh.stiffness, 0.5 * mesh.backlash, mesh.law, mesh.sharpness, name="unloaded_mesh"),
     )
 
-    def forcing(c: DrivelineCase) -> HarmonicExcitation:
-        mean, cos, sin = body_torques(c)
-        return HarmonicExcitation(load @ mean, cos @ load.T, sin @ load.T)
-
-    excitation = forcing(case)
-    schedule = None
-    if case.torque_map is not None:
-        # the torque map's harmonics (and at WOT the rebalanced drags) at the speed of each frequency
-        per_rpm = case.operating.firing_omega / case.operating.rpm
-
-        @lru_cache(maxsize=16)
-        def schedule(omega: float) -> HarmonicExcitation:
-            return forcing(case.at_rpm(float(omega) / per_rpm))
-
+    excitation = _forcing(case, load)
+    schedule = _MapForcing(case, load) if case.torque_map is not None else None
     half_gap = max(0.5 * mesh.backlash, 1e-6)
     system = MechanicalSystem(
         mass=mr,

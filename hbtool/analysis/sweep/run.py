@@ -77,7 +77,7 @@ def sweep_case(
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ModelError(f"workers must be an integer >= 1, got {workers!r}")
     if case.torque_map is not None:
-        _check_torque_map_range(case, float(rpm_start), float(rpm_end))
+        check_torque_map_range(case, float(rpm_start), float(rpm_end))
     model = driveline_model(case.at_rpm(float(rpm_start)))
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
     deadline = time.time() + opt.max_wall_time
@@ -125,10 +125,11 @@ def _checked_options(options: SweepOptions | None) -> SweepOptions:
     return options
 
 
-def _check_torque_map_range(case, rpm_start: float, rpm_end: float) -> None:
+def check_torque_map_range(case, rpm_start: float, rpm_end: float) -> None:
     """A sweep with an engine torque map stays inside its table (beyond it the map holds its end
-    values, which no engine does), and every speed of the range has a drag balance: checked at
-    the ends and at every table speed between them, before any work."""
+    values, which no engine does), and has a drag balance at the ends of the range and at every
+    table speed between them (a sampled check: a speed in between without one ends the
+    continuation there with its status), before any work."""
     table = case.torque_map.rpm
     lo, hi = sorted((rpm_start, rpm_end))
     if lo < table[0] or hi > table[-1]:

@@ -63,6 +63,7 @@ def register(sub) -> None:
         action="store_true",
         help="compute the start sweep's stability, so that its period doublings start curves too",
     )
+    p.add_argument("--folds", action="store_true", help="also continue the start sweep's folds (jumps)")
     p.add_argument("--out", metavar="FILE.nc", help="write the curves as NetCDF")
     p.add_argument("--plot", metavar="FILE.png", help="write the figure")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -111,6 +112,7 @@ def run(args) -> int:
         at_values=at,
         start_sweep=start,
         stability=args.stability,
+        folds=args.folds,
     )
     if args.out:
         save_dataset(boundary_dataset(res), args.out)
@@ -148,6 +150,6 @@ def _start_sweep(path: str, condition: str):
         raise ModelError(f"--from-sweep: {path!r} is not a sweep (hbtool sweep --out)")
     if str(ds.attrs.get("condition", condition)) != condition:
         raise ModelError(f"--from-sweep: {path!r} is a {ds.attrs.get('condition')} sweep, not {condition}")
-    if "special_orbit" not in ds:
+    if "special_orbit" not in ds and "grazing_orbit" not in ds:  # (the name before folds and doublings)
         raise ModelError(f"--from-sweep: {path!r} has no located band edges, folds or doublings (special_orbit)")
     return ds

@@ -53,7 +53,7 @@ def register(sub) -> None:
     p.add_argument(
         "--boundaries",
         action="store_true",
-        help="also continue the first sweep's band edges, folds and doublings over the range (hbtool boundary "
+        help="also continue the first sweep's band edges and doublings over the range (hbtool boundary "
         "from that sweep) and draw them over the map",
     )
     p.add_argument("--out", metavar="FILE.nc", help="write the map as NetCDF")

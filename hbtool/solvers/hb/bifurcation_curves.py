@@ -215,15 +215,19 @@ class _Extended:
         except ModelError:
             # a trial point outside the parameter's valid range: a failed corrector step
             return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
-        r, jx, jw = prob.residual(x, om)
-        g, g_u, g_om, g_p = self.test(p, x, om, jx=jx)
+        try:
+            r, jx, jw = prob.residual(x, om)
+            g, g_u, g_om, g_p = self.test(p, x, om, jx=jx)
+            h = self.rel_step * max(abs(p), self.abs_floor)
+            drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r, h, central=False)
+        except ModelError:
+            # the forcing has no valid operating point there (a drag balance at a trial speed)
+            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
         n = x.size
         jac = np.zeros((n + 1, n + 1))
         jac[:n, :n] = jx * self.xs[None, :] / self.f[:, None]
         jac[:n, n] = jw * self.om_ref / self.f
         jac[n, :n], jac[n, n] = g_u, g_om
-        h = self.rel_step * max(abs(p), self.abs_floor)
-        drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r, h, central=False)
         dmu = np.concatenate([drdp * self.p_ref / self.f, [g_p]])
         return np.concatenate([r / self.f, [g]]), jac, dmu
 
@@ -269,7 +273,9 @@ def continue_bifurcation_curve(
     Returns
     -------
     BifurcationCurve
-        Every point traced, whatever ended the run; never raises on numerical failure.
+        Every point traced, whatever ended the run (``out_of_bounds`` when it turned in p and
+        came back to the end of the p range it started from, landed exactly on it); never raises
+        on numerical failure.
 
     Examples
     --------

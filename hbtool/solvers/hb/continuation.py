@@ -191,13 +191,17 @@ class ModelParameter:
             # a trial point outside the parameter's valid range: a failed corrector step, not an error
             n = np.asarray(x).size
             return np.full(n, np.inf), np.eye(n), np.zeros(n)
-        r, jx, _ = prob.residual(x, self.omega(lam))
         h = self.rel_step * max(abs(lam), self.abs_floor)
 
         def at(q: float) -> NDArray:
             return self.problem_at(q).residual(x, self.omega(q), jacobian=False)[0]
 
-        return r, jx, model_derivative(at, float(lam), r, h, central=False)
+        try:
+            r, jx, _ = prob.residual(x, self.omega(lam))
+            return r, jx, model_derivative(at, float(lam), r, h, central=False)
+        except ModelError:  # the forcing has no valid operating point there
+            n = np.asarray(x).size
+            return np.full(n, np.inf), np.eye(n), np.zeros(n)
 
 
 @dataclass(frozen=True, eq=False)

@@ -252,15 +252,19 @@ class _Extended:
         except ModelError:
             # a trial point outside the parameter's valid range: a failed corrector step, not an error
             return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
-        r, jx, jw = prob.residual(x, om)
+        try:
+            r, jx, jw = prob.residual(x, om)
+            drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r,
+                                    self.rel_step * max(abs(p), self.abs_floor), central=False)  # fmt: skip
+        except ModelError:
+            # the forcing has no valid operating point there (a drag balance at a trial speed)
+            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
         g, dg = gamma(x)
         n = x.size
         jac = np.zeros((n + 1, n + 1))
         jac[:n, :n] = jx * self.xs[None, :] / self.f[:, None]
         jac[:n, n] = jw * self.om_ref / self.f
         jac[n, :n] = dg * self.xs
-        drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r,
-                                self.rel_step * max(abs(p), self.abs_floor), central=False)  # fmt: skip
         dmu = np.concatenate([drdp * self.p_ref / self.f, [0.0]])
         return np.concatenate([r / self.f, [g]]), jac, dmu
 

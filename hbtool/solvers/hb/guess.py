@@ -19,8 +19,9 @@ from hbtool.solvers.hb.residual import HBProblem
 from hbtool.solvers.timedomain import TimeDomainResult, simulate_steady_state, static_solution
 
 
-def static_guess(system: MechanicalSystem) -> NDArray[np.float64]:
-    """The static equilibrium (:func:`hbtool.solvers.timedomain.static_solution`), shape (n,).
+def static_guess(system: MechanicalSystem, omega: float | None = None) -> NDArray[np.float64]:
+    """The static equilibrium (:func:`hbtool.solvers.timedomain.static_solution`; under the forcing
+    at ``omega`` for a forcing scheduled over frequency), shape (n,).
 
     Its non-convergence warning is silenced: it is only a starting point for Newton.
 
@@ -39,7 +40,7 @@ def static_guess(system: MechanicalSystem) -> NDArray[np.float64]:
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        return static_solution(system)
+        return static_solution(system, omega=omega)
 
 
 def warmup_guess(

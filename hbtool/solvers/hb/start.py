@@ -130,7 +130,7 @@ def time_guess(ctx: StartContext) -> NDArray[np.float64]:
     q, _ = warmup_guess(ctx.system, ctx.omega, opt.warmup_periods * opt.subharmonic, q0, v0, max(left, 1e-3))
     if q.shape[1] < 16:  # no period to analyse (the run failed or ran out of time): the static state
         cs = np.zeros((ctx.system.n_dof, 1))
-        cs[:, 0] = static_guess(ctx.system)
+        cs[:, 0] = static_guess(ctx.system, ctx.omega)
         return cs
     hb = min(opt.harmonics, (q.shape[1] - 1) // 2)
     return HarmonicBasis(hb, q.shape[1]).analyze(q)
@@ -178,7 +178,7 @@ def _stepped(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
 
 def _static(ctx: StartContext, c0, initial_omega, previous) -> Attempt:
     cs = np.zeros((ctx.system.n_dof, 1))
-    cs[:, 0] = static_guess(ctx.system)
+    cs[:, 0] = static_guess(ctx.system, ctx.omega)
     return judge(ctx, ctx.run(cs, homotopy_path(ctx.system, ctx.options.harmonics, cold=True)), "static")
 
 

@@ -135,9 +135,16 @@ def state_scale(system: MechanicalSystem, omega: float) -> NDArray[np.float64]:
 
 # --------------------------------------------------------------------------- static solution
 def static_solution(
-    system: MechanicalSystem, q0: ArrayLike | None = None, *, tol: float = 1e-12, max_iter: int = 200
+    system: MechanicalSystem,
+    q0: ArrayLike | None = None,
+    *,
+    tol: float = 1e-12,
+    max_iter: int = 200,
+    omega: float | None = None,
 ) -> NDArray[np.float64]:
-    """Equilibrium under the mean excitation: K q + sum_e w_e f_e(w_e^T q, 0) = F_0.
+    """Equilibrium under the mean excitation: K q + sum_e w_e f_e(w_e^T q, 0) = F_0 (the forcing
+    at excitation frequency ``omega`` when the system's forcing is scheduled over frequency; its
+    reference forcing otherwise).
 
     Solved in coordinates scaled by ``dof_scale`` and equations scaled by their typical
     force (|mean| plus the excitation amplitudes of that equation) with pseudo-transient
@@ -176,7 +183,7 @@ def static_solution(
     [1.0]
     """
     s = np.asarray(system.dof_scale, dtype=float)
-    exc = system.excitation
+    exc = system.excitation if omega is None else system.excitation_at(omega)
     rs = np.abs(exc.mean) + np.sum(np.hypot(exc.cos, exc.sin), axis=0)
     rs = np.where(rs > 0, rs, 1.0)
     w = system.directions

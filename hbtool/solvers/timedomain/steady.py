@@ -91,7 +91,7 @@ def simulate_steady_state(
         "start": "static solution" if q0 is None else "given state",
     }
     qd_init = initial_state(system, "qdot0", qdot0)
-    q_init = static_solution(system) if q0 is None else initial_state(system, "q0", q0)
+    q_init = static_solution(system, omega=omega) if q0 is None else initial_state(system, "q0", q0)
     run = _SteadyRun(system, omega, settings, np.concatenate([q_init, qd_init]), start + opt.max_wall_time)
     while run.done < settings["max_periods"]:
         found = run.advance() if time.perf_counter() < run.rhs.deadline else run.out_of_time()
