@@ -96,6 +96,29 @@ def test_cli_boundary_without_a_grazing_exits_1_with_a_status():
         (("--vary", KEY, "--range", "400:-5"), "stiffness"),
         (("--vary", KEY, "--range", "400:900", "--rpm", "0:2000"), "r/min"),
         (("--vary", KEY, "--range", "400:900", "--at", "5x"), "--at"),
+        (("--vary", "load", "--range", "1:1.2"), "condition.wot.load"),
+        # an engine torque map that does not cover the speed range
+        (
+            (
+                "--vary",
+                KEY,
+                "--range",
+                "400:900",
+                "--rpm",
+                "1800:3400",
+                "--set",
+                "condition.wot.torque=map",
+                "--set",
+                "condition.wot.map.rpm=[1000, 2000]",
+                "--set",
+                "condition.wot.map.mean=[150, 160]",
+                "--set",
+                "condition.wot.map.amplitudes=[[250], [260]]",
+                "--set",
+                "condition.wot.map.phases=[[-1.9], [-1.9]]",
+            ),
+            "leaves the engine torque map",
+        ),
     ],
 )
 def test_cli_boundary_bad_input_exits_3_before_any_work(args, words):
