@@ -222,3 +222,19 @@ def test_a_map_system_pickles_and_starts_from_the_equilibrium_at_its_own_speed()
     there = driveline_model(case.at_rpm(3600.0))
     assert np.allclose(static_solution(model.system, omega=there.firing_omega), static_solution(there.system))
     assert not np.allclose(static_solution(model.system), static_solution(there.system))
+
+
+def test_the_map_forcing_slope_at_the_end_of_the_table_is_one_sided():
+    """At a table end the forcing's derivative is the one-sided slope inside the map (a central
+    difference across the end would see the held end value and halve it)."""
+    from hbtool.config import load_vehicle
+    from hbtool.eom.driveline import driveline_model
+
+    case = load_vehicle(overrides=MAP3).case("B", "wot", 4000.0)
+    model = driveline_model(case)
+    om = model.firing_omega
+    rate = model.system.excitation_rate(om)[1]
+    h = 1e-5 * om
+    inside = (model.system.excitation_at(om).cos - model.system.excitation_at(om - h).cos) / h
+    assert np.allclose(rate, inside, rtol=1e-3, atol=1e-9 * np.max(np.abs(inside)))
+    assert np.max(np.abs(rate)) > 0

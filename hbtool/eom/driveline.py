@@ -315,6 +315,16 @@ class _MapForcing:
             self._memo[key] = _forcing(self.case.at_rpm(key / self.per_rpm), self.load)
         return self._memo[key]
 
+    def rate(self, omega: float) -> tuple[NDArray, NDArray, NDArray]:
+        """d(mean, cos, sin)/d omega: central inside the map, one-sided at its end speeds (beyond
+        them the map holds its end values, and a difference across the end would halve the slope)."""
+        rpm, table = float(omega) / self.per_rpm, self.case.torque_map.rpm
+        h = 1e-6 * max(abs(rpm), 1e-12)
+        up, dn = min(rpm + h, table[-1]), max(rpm - h, table[0])
+        a, b = self(up * self.per_rpm), self(dn * self.per_rpm)
+        step = (up - dn) * self.per_rpm
+        return tuple((getattr(a, k) - getattr(b, k)) / step for k in ("mean", "cos", "sin"))
+
     def __getstate__(self) -> dict:
         return {"case": self.case, "load": self.load, "per_rpm": self.per_rpm, "_memo": {}}
 

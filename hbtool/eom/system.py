@@ -200,10 +200,14 @@ class MechanicalSystem:
         return exc
 
     def excitation_rate(self, omega: float) -> tuple[NDArray, NDArray, NDArray] | None:
-        """d(mean, cos, sin)/d omega of the scheduled forcing (central difference, step 1e-6
+        """d(mean, cos, sin)/d omega of the scheduled forcing: the schedule's own ``rate(omega)``
+        where it has one (it knows where its table ends), else a central difference (step 1e-6
         omega); None without a schedule."""
         if self.excitation_schedule is None:
             return None
+        rate = getattr(self.excitation_schedule, "rate", None)
+        if rate is not None:
+            return rate(float(omega))
         h = 1e-6 * max(abs(float(omega)), 1e-12)
         up, dn = self.excitation_at(omega + h), self.excitation_at(omega - h)
         return tuple((getattr(up, k) - getattr(dn, k)) / (2 * h) for k in ("mean", "cos", "sin"))
