@@ -551,6 +551,19 @@ def test_b_wot_attractor_checks_quoted_in_the_sweep_docs():
     assert [float(r["r/min"]) for r in rows] == [1000.0 + 100.0 * k for k in range(31)]
 
 
+def test_a_wot_attractor_checks_quoted_in_the_sweep_docs():
+    path = ROOT / "validation" / "results" / "attractor_checks_A-wot.md"
+    rows = markdown_table(path, "r/min", 0)
+    agree, total = quoted("docs/sweeps.md", r"On A-WOT .*?domain from rest\s+agree at (\d+) of (\d+) speeds")
+    assert len(rows) == int(total) == 31
+    assert sum(r["agree"] == "yes" for r in rows) == int(agree)
+    assert [float(r["r/min"]) for r in rows] == [1000.0 + 100.0 * k for k in range(31)]
+    # the bands it passes through: none, single-, double-, single-sided, none
+    kinds = [r["TD unloaded impact"] for r in rows]
+    assert [k for i, k in enumerate(kinds) if i == 0 or k != kinds[i - 1]] == [
+        "none", "single-sided", "double-sided", "single-sided", "none"]  # fmt: skip
+
+
 def test_boundary_numbers_quoted_in_the_boundary_docs():
     """docs/boundaries.md quotes validation/results/boundary_checks.md and benchmarks/results/boundary.md."""
     val = (ROOT / "validation" / "results" / "boundary_checks.md").read_text()
