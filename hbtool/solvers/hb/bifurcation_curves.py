@@ -22,42 +22,23 @@ law its branch was traced with (the sweep's smoothed impact law where it used on
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lu_factor, lu_solve
 
 from hbtool.exceptions import ModelError
-from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, continue_branch
-from hbtool.solvers.continuation.arclength import newton_fixed
+from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult
 from hbtool.solvers.hb.continuation import model_derivative
+from hbtool.solvers.hb.extended import ScaledExtension, continue_in_parameter, solve_at_parameter
 from hbtool.solvers.hb.residual import HBProblem
-from hbtool.solvers.hb.switching import odd_harmonics
+from hbtool.solvers.hb.switching import doubled_problem, odd_harmonics
 from hbtool.status import Status
 
 #: the conditions a curve can continue
 KINDS = ("fold", "period-doubling")
-
-
-def doubled_problem(problem: HBProblem) -> HBProblem:
-    """``problem`` in the basis of twice its period (2H harmonics of omega / 2, twice the samples).
-
-    Examples
-    --------
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.hb.bifurcation_curves import doubled_problem
-    >>> from hbtool.solvers.hb.residual import HBProblem
-    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=(),
-    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
-    >>> p2 = doubled_problem(HBProblem(osc, harmonics=3, samples=16))
-    >>> p2.harmonics, p2.basis.samples, p2.subharmonic
-    (6, 32, 2)
-    """
-    return replace(problem, harmonics=2 * problem.harmonics, samples=2 * problem.basis.samples,
-                   subharmonic=2 * problem.subharmonic)  # fmt: skip
 
 
 def _embedding(problem: HBProblem) -> NDArray[np.int64]:
@@ -122,7 +103,7 @@ class BifurcationCurve:
     message: str
 
 
-class _Extended:
+class _Extended(ScaledExtension):
     """F(u, mu) = [R / f; g] in scaled unknowns u = (x / s, omega / omega_ref), mu = p / p_ref,
     with its Jacobian (exact in R, the test function's from Jacobians at displaced points) and
     dF/dmu (forward differences of the build)."""
@@ -132,11 +113,14 @@ class _Extended:
             raise ModelError(f"unknown bifurcation curve kind {kind!r}; one of {', '.join(KINDS)}")
         self.build, self.kind = build, kind
         self.rel_step, self.abs_floor = rel_step, abs_floor
-        self._cache: dict[float, tuple[HBProblem, HBProblem | None]] = {}
-        prob, prob2 = self.at(p0)
-        self.xs = prob.scale
-        self.om_ref = abs(float(omega0))
-        self.p_ref = max(abs(float(p0)), abs_floor)
+
+        def make(p: float) -> tuple[HBProblem, HBProblem | None]:
+            prob = build(p)
+            return prob, (doubled_problem(prob) if kind == "period-doubling" else None)
+
+        prob, prob2 = make(float(p0))
+        super().__init__(make, prob.scale, omega0, p0, abs_floor)
+        self._cache[float(p0)] = (prob, prob2)
         self.f = prob.force_scale(x0, omega0)
         if prob2 is not None:
             self.emb = _embedding(prob)
@@ -145,15 +129,6 @@ class _Extended:
             self.n2 = prob2.n_retained * prob2.basis.n_coef
             self.f2 = prob2.force_scale(self.embed(x0), omega0)
         self.border = _Bordered(self.block(p0, np.asarray(x0, float), float(omega0))[0])
-
-    def at(self, p: float) -> tuple[HBProblem, HBProblem | None]:
-        key = float(p)
-        if key not in self._cache:
-            if len(self._cache) > 6:
-                self._cache.pop(next(iter(self._cache)))
-            prob = self.build(key)
-            self._cache[key] = (prob, doubled_problem(prob) if self.kind == "period-doubling" else None)
-        return self._cache[key]
 
     def embed(self, x: NDArray) -> NDArray:
         y = np.zeros(self.n2)
@@ -178,13 +153,6 @@ class _Extended:
             y[self.odd] += shift * self.xs2[self.odd]
         j2 = prob2.residual(y, om)[1] * self.xs2[None, :] / self.f2[:, None]
         return j2[np.ix_(self.odd, self.odd)], j2[self.odd][:, self.emb]
-
-    def physical(self, u: NDArray, mu: float) -> tuple[NDArray, float, float]:
-        n = self.xs.size
-        return u[:n] * self.xs, float(u[n]) * self.om_ref, float(mu) * self.p_ref
-
-    def scaled(self, x: NDArray, omega: float) -> NDArray:
-        return np.concatenate([np.asarray(x, float) / self.xs, [omega / self.om_ref]])
 
     def _dx_scale(self) -> NDArray:
         """d(block unknowns, scaled) / d(u): 1 for a fold; s_x / s_y at the embedded even
@@ -213,16 +181,14 @@ class _Extended:
         try:
             prob, _ = self.at(p)
         except ModelError:
-            # a trial point outside the parameter's valid range: a failed corrector step
-            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
+            return self.failed_step(u.size)  # a trial point outside the parameter's valid range
         try:
             r, jx, jw = prob.residual(x, om)
             g, g_u, g_om, g_p = self.test(p, x, om, jx=jx)
             h = self.rel_step * max(abs(p), self.abs_floor)
             drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r, h, central=False)
         except ModelError:
-            # the forcing has no valid operating point there (a drag balance at a trial speed)
-            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
+            return self.failed_step(u.size)  # the forcing has no operating point at the trial speed
         n = x.size
         jac = np.zeros((n + 1, n + 1))
         jac[:n, :n] = jx * self.xs[None, :] / self.f[:, None]
@@ -306,27 +272,9 @@ def continue_bifurcation_curve(
     except (ModelError, np.linalg.LinAlgError, ValueError) as exc:
         return BifurcationCurve(kind, np.zeros(0), np.zeros(0), np.zeros((0, x0.size)), np.zeros(0),
                                 None, Status.FAILED, f"the {kind} curve cannot start: {exc}")  # fmt: skip
-    lo, hi = p_bounds if p_bounds is not None else (min(p0, p_end), max(p0, p_end))
-    opt = options or ContinuationOptions()
-    opt = replace(opt, lam_bounds=(lo / ext.p_ref, hi / ext.p_ref))
-    left = {"message": ""}
-
-    def inside(i: int, u: NDArray, mu: float) -> bool:
-        om = float(u[-1]) * ext.om_ref
-        if omega_bounds is not None and not omega_bounds[0] <= om <= omega_bounds[1]:
-            left["message"] = f"left the frequency range at omega = {om:.6g} rad/s"
-            return True
-        return False
-
-    res = continue_branch(
-        ext, ext.scaled(x0, float(omega0)), float(p0) / ext.p_ref, float(p_end) / ext.p_ref, opt, callback=inside
-    )
-    n = ext.xs.size
-    x = res.x[:, :n] * ext.xs if res.x.size else np.zeros((0, n))
-    om = res.x[:, n] * ext.om_ref if res.x.size else np.zeros(0)
-    par = res.lam * ext.p_ref
+    res, x, om, par, message = continue_in_parameter(ext, x0, omega0, p0, p_end, options, omega_bounds, p_bounds)
     test = np.array([ext.smallest_singular_value(xi, oi, pi) for xi, oi, pi in zip(x, om, par)])
-    return BifurcationCurve(kind, par, om, x, test, res, res.status, left["message"] or res.message)
+    return BifurcationCurve(kind, par, om, x, test, res, res.status, message)
 
 
 def solve_bifurcation(
@@ -347,6 +295,4 @@ def solve_bifurcation(
     """
     x0 = np.asarray(x0, float)
     ext = _Extended(build, kind, x0, float(omega0), float(p), 1e-6, 1e-3)
-    u, _, _, ok = newton_fixed(ext, ext.scaled(x0, float(omega0)), float(p) / ext.p_ref, tol, max_iter)
-    x, om, _ = ext.physical(u, float(p) / ext.p_ref)
-    return x, om, bool(ok) and math.isfinite(om)
+    return solve_at_parameter(ext, x0, omega0, p, tol, max_iter)

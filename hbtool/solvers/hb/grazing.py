@@ -32,8 +32,9 @@ from numpy.typing import NDArray
 
 from hbtool.eom.elements import Backlash, UnilateralSpring
 from hbtool.exceptions import ModelError
-from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult, continue_branch, newton_fixed
+from hbtool.solvers.continuation import ContinuationOptions, ContinuationResult
 from hbtool.solvers.hb.continuation import model_derivative
+from hbtool.solvers.hb.extended import ScaledExtension, continue_in_parameter, solve_at_parameter
 from hbtool.solvers.hb.residual import HBProblem
 from hbtool.status import Status
 
@@ -215,50 +216,35 @@ class GrazingCurve:
     message: str
 
 
-class _Extended:
+class _Extended(ScaledExtension):
     """F(u, mu) = [R_held / f; gamma] in scaled unknowns u = (x / s, omega / omega_ref), mu =
     p / p_ref, with its exact Jacobian in u and dF/dmu by a forward difference of the build."""
 
     def __init__(self, build, condition, x0, omega0, p0, rel_step, abs_floor):
         self.build, self.condition = build, condition
         self.rel_step, self.abs_floor = rel_step, abs_floor
-        self._cache: dict[float, tuple[HBProblem, Callable]] = {}
-        prob, _ = self.at(p0)
-        self.xs = prob.scale
-        self.om_ref = abs(float(omega0))
-        self.p_ref = max(abs(float(p0)), abs_floor)
+
+        def make(p: float) -> tuple[HBProblem, Callable]:
+            prob = held_problem(build(p), condition)
+            return prob, grazing_function(prob, condition)
+
+        prob = held_problem(build(float(p0)), condition)
+        super().__init__(make, prob.scale, omega0, p0, abs_floor)
+        self._cache[float(p0)] = (prob, grazing_function(prob, condition))
         self.f = prob.force_scale(x0, omega0)
-
-    def at(self, p: float) -> tuple[HBProblem, Callable]:
-        key = float(p)
-        if key not in self._cache:
-            if len(self._cache) > 6:
-                self._cache.pop(next(iter(self._cache)))
-            prob = held_problem(self.build(key), self.condition)
-            self._cache[key] = (prob, grazing_function(prob, self.condition))
-        return self._cache[key]
-
-    def physical(self, u: NDArray, mu: float) -> tuple[NDArray, float, float]:
-        n = self.xs.size
-        return u[:n] * self.xs, float(u[n]) * self.om_ref, float(mu) * self.p_ref
-
-    def scaled(self, x: NDArray, omega: float) -> NDArray:
-        return np.concatenate([np.asarray(x, float) / self.xs, [omega / self.om_ref]])
 
     def __call__(self, u: NDArray, mu: float):
         x, om, p = self.physical(u, mu)
         try:
             prob, gamma = self.at(p)
         except ModelError:
-            # a trial point outside the parameter's valid range: a failed corrector step, not an error
-            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
+            return self.failed_step(u.size)  # a trial point outside the parameter's valid range
         try:
             r, jx, jw = prob.residual(x, om)
             drdp = model_derivative(lambda q: self.at(q)[0].residual(x, om, jacobian=False)[0], p, r,
                                     self.rel_step * max(abs(p), self.abs_floor), central=False)  # fmt: skip
         except ModelError:
-            # the forcing has no valid operating point there (a drag balance at a trial speed)
-            return np.full(u.size, np.inf), np.eye(u.size), np.zeros(u.size)
+            return self.failed_step(u.size)  # the forcing has no operating point at the trial speed
         g, dg = gamma(x)
         n = x.size
         jac = np.zeros((n + 1, n + 1))
@@ -329,26 +315,8 @@ def continue_grazing(
     """
     x0 = np.asarray(x0, float)
     ext = _Extended(build, condition, x0, float(omega0), float(p0), rel_step, abs_floor)
-    lo, hi = p_bounds if p_bounds is not None else (min(p0, p_end), max(p0, p_end))
-    opt = options or ContinuationOptions()
-    opt = replace(opt, lam_bounds=(lo / ext.p_ref, hi / ext.p_ref))
-    left = {"message": ""}
-
-    def inside(i: int, u: NDArray, mu: float) -> bool:
-        om = float(u[-1]) * ext.om_ref
-        if omega_bounds is not None and not omega_bounds[0] <= om <= omega_bounds[1]:
-            left["message"] = f"left the frequency range at omega = {om:.6g} rad/s"
-            return True
-        return False
-
-    res = continue_branch(
-        ext, ext.scaled(x0, float(omega0)), float(p0) / ext.p_ref, float(p_end) / ext.p_ref, opt, callback=inside
-    )
-    n = ext.xs.size
-    x = res.x[:, :n] * ext.xs if res.x.size else np.zeros((0, n))
-    om = res.x[:, n] * ext.om_ref if res.x.size else np.zeros(0)
-    message = left["message"] or res.message
-    return GrazingCurve(condition, res.lam * ext.p_ref, om, x, res, res.status, message)
+    res, x, om, par, message = continue_in_parameter(ext, x0, omega0, p0, p_end, options, omega_bounds, p_bounds)
+    return GrazingCurve(condition, par, om, x, res, res.status, message)
 
 
 def solve_grazing(
@@ -386,6 +354,4 @@ def solve_grazing(
     """
     x0 = np.asarray(x0, float)
     ext = _Extended(build, condition, x0, float(omega0), float(p), 1e-6, 1e-3)
-    u, _, _, ok = newton_fixed(ext, ext.scaled(x0, float(omega0)), float(p) / ext.p_ref, tol, max_iter)
-    x, om, _ = ext.physical(u, float(p) / ext.p_ref)
-    return x, om, bool(ok)
+    return solve_at_parameter(ext, x0, omega0, p, tol, max_iter)

@@ -87,14 +87,30 @@ def odd_harmonics(problem: HBProblem) -> NDArray[np.bool_]:
     return np.tile(k % 2 == 1, problem.n_retained)
 
 
+def doubled_problem(problem: HBProblem) -> HBProblem:
+    """``problem`` in the basis of twice its period (2H harmonics of omega / 2, twice the samples).
+
+    Examples
+    --------
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.hb.switching import doubled_problem
+    >>> from hbtool.solvers.hb.residual import HBProblem
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> p2 = doubled_problem(HBProblem(osc, harmonics=3, samples=16))
+    >>> p2.harmonics, p2.basis.samples, p2.subharmonic
+    (6, 32, 2)
+    """
+    return replace(problem, harmonics=2 * problem.harmonics, samples=2 * problem.basis.samples,
+                   subharmonic=2 * problem.subharmonic)  # fmt: skip
+
+
 def doubled_parameter(parameter: FrequencyParameter) -> FrequencyParameter:
     """The same frequency parameter on the problem of twice the period (2H harmonics of
     omega / 2 nu, twice the samples)."""
     if not isinstance(parameter, FrequencyParameter):
         raise ModelError("branch switching at a period doubling needs a FrequencyParameter (a frequency sweep)")
-    p = parameter.problem
-    p2 = replace(p, harmonics=2 * p.harmonics, samples=2 * p.basis.samples, subharmonic=2 * p.subharmonic)
-    return replace(parameter, problem=p2)
+    return replace(parameter, problem=doubled_problem(parameter.problem))
 
 
 def _scaled(parameter: FrequencyParameter, x: NDArray, lam: float):
