@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from hbtool.model.clutch import ClutchDamper, clutch_torque, elastic_torque
+from hbtool.model.clutch import ClutchDamper, ScalarClutchLaw, clutch_torque, elastic_torque
 
 
 def sharp(c):
@@ -167,6 +167,30 @@ def test_derivatives_against_finite_differences(vehicle, name, law):
     scale_v = max(c.hysteresis) * c.sharpness
     np.testing.assert_allclose(dd, fd_d, atol=1e-5 * scale_d)
     np.testing.assert_allclose(dv, fd_v, atol=1e-5 * scale_v)
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C"])
+@pytest.mark.parametrize("variant", ["paper", "symmetric", "sharp", "stoppers"])
+def test_scalar_law_equals_the_array_law(vehicle, name, variant):
+    """The float law of the ODE right-hand side against the array law, near every switch
+    (within a few tanh widths, where the switches overlap), at random points and at the
+    switches themselves."""
+    c = vehicle.clutches[name]
+    c = {
+        "paper": c,
+        "symmetric": replace(c, hysteresis_law="symmetric"),
+        "sharp": sharp(c),
+        "stoppers": replace(c, stopper_negative=True, stopper_positive=True),
+    }[variant]
+    rng = np.random.default_rng(3)
+    switches = np.array(c.positive_angles + c.negative_angles + (0.0,)) + c.preload_angle
+    d = np.concatenate([switches, switches + rng.uniform(-3e-3, 3e-3, switches.size), rng.uniform(-0.7, 0.7, 200)])
+    v = np.concatenate([np.zeros(switches.size), rng.uniform(-3e-3, 3e-3, switches.size), rng.uniform(-5, 5, 200)])
+    law = ScalarClutchLaw(c)
+    got = np.array([law(a, b) for a, b in zip(d, v)])
+    assert all(isinstance(x, float) for x in law(0.1, 0.2))
+    want = np.array(clutch_torque(c, d, v)).T
+    np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-9)
 
 
 def test_mean_stage_stiffness_of_clutch_a_at_wot_mean_torque(vehicle):

@@ -50,6 +50,20 @@ def test_tanh_law_derivative_against_finite_differences():
     np.testing.assert_allclose(k, fd, atol=1e-4 * K)
 
 
+def test_scalar_exact_law_equals_the_array_law():
+    from hbtool.eom.elements import Backlash, scalar_law
+
+    mesh = Backlash([1.0], stiffness=K, gap=B / 2)
+    law = scalar_law(mesh)
+    r = np.concatenate([np.linspace(-3e-4, 3e-4, 601), [B / 2, -B / 2, 0.0]])
+    got = np.array([law(x, 0.0) for x in r])
+    f, k = mesh_force(r, K, B)
+    np.testing.assert_array_equal(got, np.stack([f, k, np.zeros_like(f)], axis=1))
+    # the smoothed laws keep their array law
+    smooth = Backlash([1.0], stiffness=K, gap=B / 2, law_type="tanh", sharpness=1e10)
+    assert scalar_law(smooth) == smooth.law
+
+
 def test_zero_backlash_is_linear():
     r = np.linspace(-1e-4, 1e-4, 11)
     f, k = mesh_force(r, K, 0.0)

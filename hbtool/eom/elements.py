@@ -9,6 +9,8 @@ sampling rule) and ``None`` for nonsmooth or non-polynomial laws.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -18,7 +20,7 @@ from numpy.typing import NDArray
 from hbtool.exceptions import ModelError
 from hbtool.model import validate as v
 from hbtool.model.backlash import mesh_force
-from hbtool.model.clutch import ClutchDamper, clutch_torque
+from hbtool.model.clutch import ClutchDamper, ScalarClutchLaw, clutch_torque
 from hbtool.model.smooth import smooth_sign
 
 Law = tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]
@@ -172,6 +174,10 @@ class Backlash:
         f, k = mesh_force(z, self.stiffness, 2.0 * self.gap, self.law_type, self.sharpness)
         return f, k, np.zeros_like(f)
 
+    def scalar_law(self) -> ScalarLaw | None:
+        """The exact law on floats (see :func:`scalar_law`); None for the smoothed laws."""
+        return _ScalarBacklash(self.stiffness, self.gap) if self.law_type == "exact" else None
+
 
 @dataclass(frozen=True, eq=False)
 class TanhFriction:
@@ -233,6 +239,45 @@ class ClutchElement:
 
     def law(self, z, zdot) -> Law:
         return clutch_torque(self.clutch, z, zdot)
+
+    def scalar_law(self) -> ScalarLaw:
+        """The law on floats (see :func:`scalar_law`)."""
+        return ScalarClutchLaw(self.clutch)
+
+
+#: f, df/dz, df/dzdot of one (z, zdot) pair of floats
+ScalarLaw = Callable[[float, float], tuple[float, float, float]]
+
+
+class _ScalarBacklash:
+    """The exact backlash law on floats (the same operations as :func:`mesh_force`)."""
+
+    def __init__(self, stiffness: float, gap: float) -> None:
+        self.k, self.h = float(stiffness), float(gap)
+
+    def __call__(self, z: float, zdot: float) -> tuple[float, float, float]:
+        if abs(z) > self.h:
+            return self.k * (z - math.copysign(self.h, z)), self.k, 0.0
+        return 0.0, 0.0, 0.0
+
+
+def scalar_law(element) -> ScalarLaw:
+    """``element``'s law on one (z, zdot) pair of floats, for one-state-at-a-time callers (an
+    ODE right-hand side): its own ``scalar_law()`` where it has one (the clutch, the exact
+    backlash; the array laws spend most of a scalar call creating arrays), else its array
+    law, whose 0-d results the caller reads as floats.
+
+    Examples
+    --------
+    >>> from hbtool.eom.elements import Backlash, CubicSpring, scalar_law
+    >>> scalar_law(Backlash([1.0], stiffness=10.0, gap=1.0))(3.0, 0.0)
+    (20.0, 10.0, 0.0)
+    >>> [float(x) for x in scalar_law(CubicSpring([1.0], 2.0))(1.0, 0.0)]
+    [2.0, 6.0, 0.0]
+    """
+    own = getattr(element, "scalar_law", None)
+    law = own() if own is not None else None
+    return law if law is not None else element.law
 
 
 def smoothed_contacts(elements, width: float, law: str = "softplus") -> tuple:

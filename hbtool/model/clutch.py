@@ -383,3 +383,97 @@ def clutch_torque(c: ClutchDamper, d1: ArrayLike, d1dot: ArrayLike) -> tuple[NDA
     th, dth_dd, dth_dv = hysteresis_torque(c, d, ddot, sign)
     tp, dtp = preload_torque(c, d, sign)
     return ts + th + tp, dts + dth_dd + dtp, dth_dv
+
+
+def _scalar_sign(x: float, sharpness: float) -> tuple[float, float]:
+    """:func:`~hbtool.model.smooth.smooth_sign` on one float (same formula, no arrays)."""
+    if sharpness == math.inf:
+        return float((x > 0) - (x < 0)), 0.0
+    u = sharpness * x
+    e = math.exp(-2.0 * abs(u))
+    inv = 1.0 / (1.0 + e)
+    return math.copysign((1.0 - e) * inv, u), sharpness * 4.0 * e * inv * inv
+
+
+class ScalarClutchLaw:
+    """:func:`clutch_torque` of one damper on one (d1, d1dot) pair of floats.
+
+    An ODE right-hand side evaluates the law at one state per call; there the array version
+    spends nearly all its time creating arrays (measured on A-coast at 1000 r/min: 165 of the
+    right-hand side's 230 us). This evaluates the same terms in the same order with floats,
+    the switch angles and increments taken out of the damper once.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.model.clutch import ClutchDamper, ScalarClutchLaw, clutch_torque
+    >>> c = ClutchDamper("X", stiffness=(10.0, 100.0), hysteresis=(1.0, 4.0),
+    ...                  positive_angles=(0.1, 0.3), negative_angles=(-0.1, -0.3))
+    >>> law = ScalarClutchLaw(c)
+    >>> np.allclose(law(0.2, 1.0), [float(x) for x in clutch_torque(c, 0.2, 1.0)], rtol=1e-14)
+    True
+    """
+
+    def __init__(self, c: ClutchDamper) -> None:
+        self.s = float(c.sharpness)
+        self.offset = float(c.preload_angle)
+        phi_p, phi_n, dk_p, dk_n = c._switches()
+        self.k0 = float(c.stiffness[0])
+        self.elastic = [(float(a), float(b), float(kp), float(kn)) for a, b, kp, kn in zip(phi_p, phi_n, dk_p, dk_n)]
+        h = [float(x) for x in c.hysteresis]
+        self.h0, self.h_last = h[0], h[-1]
+        self.paper = c.hysteresis_law == "paper"
+        pa = [float(x) for x in c.positive_angles[:-1]]
+        na = [-float(x) for x in c.negative_angles[:-1]]
+        self.friction = [(pp, pn, h[j + 1] - h[j]) for j, (pp, pn) in enumerate(zip(pa, na)) if h[j + 1] - h[j]]
+        self.tp, self.tn = float(c.preload_positive), float(c.preload_negative)
+
+    def __call__(self, d1: float, d1dot: float) -> tuple[float, float, float]:
+        s = self.s
+        d = float(d1) - self.offset
+        memo: dict[float, tuple[float, float]] = {}
+
+        def sign(angle: float) -> tuple[float, float]:
+            if angle not in memo:
+                memo[angle] = _scalar_sign(d - angle, s)
+            return memo[angle]
+
+        t = self.k0 * d
+        dt = self.k0
+        for pp, pn, kp, kn in self.elastic:
+            if kp:
+                u = d - pp
+                th, dth = sign(pp)
+                t = t + 0.5 * kp * u * (th + 1.0)
+                dt = dt + 0.5 * kp * ((th + 1.0) + u * dth)
+            if kn:
+                u = d + pn
+                th, dth = sign(-pn)
+                t = t - 0.5 * kn * u * (th - 1.0)
+                dt = dt - 0.5 * kn * ((th - 1.0) + u * dth)
+        sv, dsv = _scalar_sign(float(d1dot), s)
+        if self.paper:
+            th_ = 0.5 * self.h_last * sv
+            dh_dv = 0.5 * self.h_last * dsv
+            dh_dd = 0.0
+            for pp, pn, dhj in self.friction:
+                a, da = sign(pp)
+                b, db = sign(-pn)
+                q = 0.25 * dhj
+                th_ = th_ + q * (a * (1.0 + sv) + b * (1.0 - sv))
+                dh_dd = dh_dd + q * (da * (1.0 + sv) + db * (1.0 - sv))
+                dh_dv = dh_dv + q * (a - b) * dsv
+        else:
+            band, dband = self.h0, 0.0
+            for pp, pn, dhj in self.friction:
+                a, da = _scalar_sign(d - pp, s)
+                b, db = _scalar_sign(d + pn, s)
+                band = band + dhj * (0.5 * (1.0 + a) + 0.5 * (1.0 - b))
+                dband = dband + dhj * 0.5 * (da - db)
+            th_, dh_dd, dh_dv = 0.5 * band * sv, 0.5 * dband * sv, 0.5 * band * dsv
+        tpr = dtpr = 0.0
+        if self.tp or self.tn:
+            th, dth = sign(0.0)
+            tpr = 0.5 * self.tp * (th + 1.0) + 0.5 * self.tn * (1.0 - th)
+            dtpr = 0.5 * (self.tp - self.tn) * dth
+        return t + th_ + tpr, dt + dh_dd + dtpr, dh_dv

@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import odeint, solve_ivp
 
+from hbtool.eom.elements import scalar_law
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.timedomain.results import TimeDomainResult
@@ -32,8 +33,9 @@ class FirstOrderSystem:
     """y' = g(t, y) of the system, y = [q, q'], with the exact Jacobian.
 
     Precomputes M^-1 applied to every constant operator, evaluates the element laws one by
-    one on scalars (the generic ``element_forces`` pays array-stacking overhead on every
-    call, which dominates an ODE right-hand side), and keeps the last laws' partials so that
+    one on floats (:func:`~hbtool.eom.elements.scalar_law`: the array laws and the generic
+    ``element_forces`` pay array overhead on every call, which dominates an ODE right-hand
+    side), and keeps the last laws' partials so that
     a Jacobian request at the state just evaluated costs nothing. Past ``deadline`` (a
     ``time.perf_counter()`` value) an evaluation aborts the integration: one integrator call
     can otherwise take minutes on a very stiff system.
@@ -54,7 +56,7 @@ class FirstOrderSystem:
         self.fc = exc.cos @ minv.T  # (H, n)
         self.fs = exc.sin @ minv.T
         self.harm = omega * np.arange(1, exc.n_harmonics + 1)
-        self.laws = tuple(e.law for e in system.elements)
+        self.laws = tuple(scalar_law(e) for e in system.elements)
         self.n_rhs = 0
         self.n_jac = 0
         self._key: bytes | None = None
