@@ -2,18 +2,20 @@
 
 For a case and speed range, the sweep with its period-doubled branches
 (``SweepOptions(period_doubling=True)``; cached in ``validation/results/sweeps/`` per source
-hash) gives at each checked speed every response it traced there: the T-periodic branch and
+hash and options) gives at each checked speed every response it traced there: the T-periodic branch and
 the branches of twice the period, each stable or not, with the impact type of both pairs. The
 time-domain validator from rest (``simulate_steady_state``, up to ``TD_SETTINGS`` periods,
 period multiples up to 4; cached per speed in ``validation/results/cache/`` by the hash of the
 time-domain code) says what the vehicle settles on: its period multiple and impact types. A
 speed agrees when the time domain's (period multiple, unloaded impact type) is that of a stable
 HB response there; where no traced response is stable the band is non-periodic for HB (torus,
-chaos, or a branch not traced) and the time domain's verdict is the answer.
+chaos, or a branch not traced) and the map's answer is the sweep's own time-domain verdict for
+the band (``NON_PERIODIC_PERIODS`` periods from the unstable T-orbit at the band's middle),
+checked against the run from rest on the unloaded impact type.
 
 Usage::
 
-    python validation/attractor_checks.py --case B-coast --rpm 2800:3800 --step 100 --workers 2
+    python validation/attractor_checks.py --case B-coast --rpm 1000:4000 --step 100 --workers 2
 """
 
 from __future__ import annotations
@@ -27,10 +29,11 @@ import numpy as np
 import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_summary
-from hbtool.analysis.sweep.attractors import responses_at
+from hbtool.analysis.sweep.attractors import UNKNOWN, attractor_codes, responses_at
 from hbtool.config import load_vehicle
 from hbtool.driveline.metrics import MESHES
 from hbtool.provenance import provenance_line
+from hbtool.results.branch import IMPACT_NAMES
 from hbtool.runtime import limit_worker_threads
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # sweep_checks.py, beside this script
@@ -39,11 +42,15 @@ import sweep_checks  # noqa: E402
 HERE = sweep_checks.HERE
 #: the time domain from rest: B-coast's period-2 orbit is reached after ~1000 periods at 3000 r/min
 TD_SETTINGS = {"max_periods": 2400, "max_period_multiple": 4}
+#: the sweep's own time-domain verdict where no traced response is stable (SweepOptions.
+#: non_periodic_periods), from the unstable orbit: B-coast's torus band 1690-2270 r/min has
+#: |mu| ~ 1.04, so a perturbation of the HB orbit's size (1e-3) grows to O(1) in ~180 periods
+NON_PERIODIC_PERIODS = 600
 
 
 def load_sweep(vehicle, name: str, rpm_range: tuple[float, float]) -> xr.Dataset:
     """The sweep of ``name`` over ``rpm_range`` with its period-doubled branches, cached per source hash."""
-    opt = SweepOptions(period_doubling=True, check_points=0, spot_checks=1)
+    opt = SweepOptions(period_doubling=True, check_points=0, spot_checks=1, non_periodic_periods=NON_PERIODIC_PERIODS)
     file_name = f"{name}_period_doubling_{rpm_range[0]:.0f}_{rpm_range[1]:.0f}.nc"
     return sweep_checks.load_sweep(vehicle, name, rpm_range, options=opt, file_name=file_name)
 
@@ -88,7 +95,14 @@ def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None) -> dict:
         agree = all(_matches(stable, x) for x in [t, *others])
         verdict = ", ".join(f"{r['source']}: {r['impact']['unloaded']}" for r in stable)
     else:
-        agree, verdict = None, "none stable (non-periodic for HB)"
+        # the map's answer there: the sweep's time-domain verdict of the non-periodic band
+        code = int(attractor_codes(ds, np.array([rpm]))[0][0, MESHES.index("unloaded")])
+        if code == UNKNOWN:
+            agree, verdict = None, "none stable, no time-domain verdict"
+        else:
+            name = IMPACT_NAMES[code]
+            agree = all(x["metrics"].get("unloaded", {}).get("impact", "?") == name for x in [t, *others])
+            verdict = f"none stable; the sweep's time-domain verdict: {name}"
     reached = sorted({i for x in [t, *others] for i in _matches(stable, x)})
     return {
         "rpm": rpm,
@@ -116,7 +130,9 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         "stable or not at each speed (every branch crossing the speed). Time domain: `simulate_steady_state` "
         f"from the static equilibrium, up to {TD_SETTINGS['max_periods']} periods, period multiples up to "
         f"{TD_SETTINGS['max_period_multiple']}. Agree: the time domain's period multiple and unloaded impact "
-        "type are those of a stable HB response at that speed.",
+        "type are those of a stable HB response at that speed; where no traced response is stable, that the "
+        "sweep's time-domain verdict for the band (`non_periodic_periods`) has the unloaded impact type the "
+        "time domain from rest shows.",
         "",
         f"Sweep: status {s['status']}; bifurcations of the T-branch: "
         + (", ".join(f"{b['type']} at {b['rpm']:.1f}" for b in s["bifurcations"]) or "none")
@@ -155,7 +171,7 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         )
         t = r["td"]
         nu = t["period_multiple"] if t["period_multiple"] is not None else f"not periodic ({t['status']})"
-        agree = {True: "yes", False: "**no**", None: "(TD decides)"}[r["agree"]]
+        agree = {True: "yes", False: "**no**", None: "(no verdict)"}[r["agree"]]
         for o in r["others"]:
             onu = o["period_multiple"] if o["period_multiple"] is not None else "not periodic"
             nu = f"{nu}; from {o['start_rpm']:.0f}: {onu}"
@@ -168,7 +184,15 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
     n_yes = sum(r["agree"] is True for r in rows)
     n_no = sum(r["agree"] is False for r in rows)
     n_none = sum(r["agree"] is None for r in rows)
-    lines += ["", f"Agree at {n_yes} of {len(rows)} speeds; differ at {n_no}; no stable HB response at {n_none}.", ""]
+    n_td = sum(r["n_stable"] == 0 and r["agree"] is not None for r in rows)
+    lines += [
+        "",
+        f"Agree at {n_yes} of {len(rows)} speeds; differ at {n_no}; no verdict at {n_none}. At {n_td} of the "
+        "speeds no traced response is stable and the map's answer is the sweep's own time-domain verdict of "
+        f"that band ({NON_PERIODIC_PERIODS} periods from the unstable T-orbit at the band's middle), compared "
+        "on the unloaded impact type only.",
+        "",
+    ]
     if any(r["others"] for r in rows):
         lines += [
             "Where HB has more than one stable response (past a fold), the time domain also starts on "

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 import math
 import time
 from pathlib import Path
@@ -50,23 +51,34 @@ TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
 TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
 
 
+def _options_record(opt: SweepOptions) -> tuple[dict, dict]:
+    """The sweep's options as its dataset stores them (attributes ``options`` and
+    ``continuation_options``)."""
+    d = asdict(opt)
+    return {k: v for k, v in d.items() if k != "continuation"}, d["continuation"]
+
+
 def load_sweep(
     vehicle, name: str, rpm_range=(1000.0, 4000.0), orbit_points: int = 0, options=None, file_name=None
 ) -> xr.Dataset:
     """The sweep of ``name`` ("B-wot"), cached as NetCDF (``file_name``, default ``<name>.nc``)
-    and recomputed when the package source changes (the file's ``provenance_source_hash`` is not
-    the current :func:`~hbtool.provenance.source_hash`, or it has none); with ``orbit_points``
+    and recomputed when the package source or the options change (the file's
+    ``provenance_source_hash`` is not the current :func:`~hbtool.provenance.source_hash`, or its
+    ``options`` are not ``options``); with ``orbit_points``
     its own time-domain spot checks (ORBIT_PERIODS periods from the HB orbit) at that many spread
     speeds and every rattle band's middle; ``options`` (a SweepOptions) replace those."""
     SWEEPS.mkdir(parents=True, exist_ok=True)
     path = SWEEPS / (file_name or f"{name}.nc")
+    opt = options or SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
     if path.exists():
         ds = xr.load_dataset(path, engine="scipy")
-        if ds.attrs.get("provenance_source_hash") == source_hash():
+        same_options = [json.loads(ds.attrs.get(k, "null")) for k in ("options", "continuation_options")] == [
+            json.loads(json.dumps(x, default=str)) for x in _options_record(opt)
+        ]
+        if ds.attrs.get("provenance_source_hash") == source_hash() and same_options:
             return ds
-        print(f"{name}: the cached sweep was not made by the current source, recomputing", flush=True)
+        print(f"{name}: the cached sweep was not made by the current source and options, recomputing", flush=True)
     clutch, cond = name.split("-")
-    opt = options or SweepOptions(spot_checks=orbit_points, spot_check_periods=ORBIT_PERIODS)
     res = sweep_case(vehicle.case(clutch, cond), *rpm_range, opt, labels={"clutch": clutch})
     # written with the provenance attributes (sweep_case stamps its options already)
     write_netcdf(res.dataset, path)
