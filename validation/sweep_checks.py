@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict
 import math
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
