@@ -43,15 +43,14 @@ from hbtool.analysis.boundary import rattle_boundaries  # noqa: E402
 from hbtool.analysis.sweep import SweepOptions, sweep_case  # noqa: E402
 from hbtool.analysis.sweep.laws import SweepLaws, samples_at  # noqa: E402
 from hbtool.config import vehicle_builder  # noqa: E402
-from hbtool.driveline.metrics import orbit_mesh_metrics, window_metrics  # noqa: E402
+from hbtool.driveline.metrics import orbit_mesh_metrics  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
-from hbtool.provenance import code_hash, provenance, provenance_line  # noqa: E402
+from hbtool.provenance import provenance, provenance_line  # noqa: E402
 from hbtool.runtime import limit_worker_threads  # noqa: E402
-from hbtool.solvers import timedomain as td  # noqa: E402
 from hbtool.solvers.hb.solve import solve_periodic  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from sweep_checks import CACHE, TD_CODE  # noqa: E402
+from sweep_checks import cached_td  # noqa: E402
 
 HERE = Path(__file__).resolve().parent / "results"
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "boundary.md"
@@ -110,25 +109,10 @@ def grid_needed(curves: list[dict], resolution: float) -> int:
 
 
 def td_point(value: float, rpm: float) -> dict:
-    """The time domain from rest at (value, rpm), cached by the hash of the time-domain code."""
-    CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"td_boundary_{TAG}{value:.2f}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
-    if path.exists():
-        return json.loads(path.read_text())
-    model = driveline_model(case_at(value).at_rpm(rpm))
-    res = td.simulate_steady_state(model.system, model.firing_omega, **TD_SETTINGS)
-    met = window_metrics(model.system, res)
-    out = {
-        "value": value,
-        "rpm": rpm,
-        "status": str(res.status),
-        "period_multiple": res.period_multiple,
-        "periods": res.periods_simulated,
-        "impact": {k: met.get(k, {}).get("impact", "") for k in ("engaged", "unloaded")},
-        "provenance": provenance({"value": value, "rpm": rpm, **TD_SETTINGS}),
-    }
-    path.write_text(json.dumps(out, indent=1, default=float))
-    return out
+    """The time domain from rest at (value, rpm) (:func:`sweep_checks.cached_td`)."""
+    return cached_td(
+        f"td_boundary_{TAG}{value:.2f}_{rpm:.2f}", case_at(value).at_rpm(rpm), TD_SETTINGS, {"value": value, "rpm": rpm}
+    )
 
 
 def hb_margin(result, rpm: float, friction_rate: float | None = None) -> dict:

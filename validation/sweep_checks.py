@@ -85,42 +85,50 @@ def load_sweep(
     return res.dataset
 
 
-def td_point(vehicle, name: str, rpm: float, settings=None, prefix: str = "td_sweep", start=None) -> dict:
-    """Time-domain steady state at ``rpm`` from rest (cached JSON ``<prefix>_<case>_<rpm>_<hash>``,
-    keyed by the case, the speed and the hash of the code in TD_CODE; a cached run made with
-    other ``settings`` (default TD_SETTINGS) is recomputed). ``start``: another initial state
-    (``{"q": [...], "qdot": [...]}``, e.g. another run's ``state``; give it its own ``prefix``).
-    The record's ``state`` is the state at the start of the last window (a whole number of
-    periods in), from which a run at a neighbouring speed can start."""
-    settings = TD_SETTINGS if settings is None else settings
+def cached_td(stem: str, case, settings: dict, fields: dict, start=None) -> dict:
+    """The time-domain steady state of ``case`` (a DrivelineCase at its speed) from rest, or from
+    ``start`` (``{"q": [...], "qdot": [...]}``), cached as JSON ``<stem>_<hash>`` in CACHE, the
+    hash that of the code in TD_CODE; a cached run made with other ``settings`` or another start
+    is recomputed. ``fields`` (what the stem encodes: the case, the speed, a parameter value)
+    head the record and its provenance. The record has the period multiple, the window's
+    ``metrics`` and ``impact`` per pair, and ``state``: the state at the start of the last window
+    (a whole number of periods in), from which a run at a neighbouring speed can start."""
     CACHE.mkdir(parents=True, exist_ok=True)
-    path = CACHE / f"{prefix}_{name}_{rpm:.2f}_{code_hash(*TD_CODE)}.json"
+    path = CACHE / f"{stem}_{code_hash(*TD_CODE)}.json"
     if path.exists():
         out = json.loads(path.read_text())
         # the file name does not hold the settings: they are checked against the record
         options = (out.get("provenance") or {}).get("options") or {}
         if all(options.get(k) == v for k, v in settings.items()) and options.get("start") == start:
             return out
-    clutch, cond = name.split("-")
-    case = vehicle.case(clutch, cond).at_rpm(rpm)
     model = driveline_model(case)
     init = {} if start is None else {"q0": np.asarray(start["q"], float), "qdot0": np.asarray(start["qdot"], float)}
     res = td.simulate_steady_state(model.system, model.firing_omega, **settings, **init)
     met = window_metrics(model.system, res)
     out = {
-        "rpm": rpm,
-        "status": res.status,
+        **fields,
+        "status": str(res.status),
         "message": res.message,
         "period_multiple": res.period_multiple,
         "periodic": bool(res.periodic),
         "periods_simulated": res.periods_simulated,
         "wall_time_s": res.wall_time_s,
         "metrics": met,
+        "impact": {k: met.get(k, {}).get("impact", "") for k in ("engaged", "unloaded")},
         "state": {"q": res.q[:, 0].tolist(), "qdot": res.qdot[:, 0].tolist()} if res.q.shape[1] else None,
-        "provenance": provenance({"case": name, "rpm": rpm, **settings, "start": start}),
+        "provenance": provenance({**fields, **settings, "start": start}),
     }
     path.write_text(json.dumps(out, indent=1, default=float))
     return out
+
+
+def td_point(vehicle, name: str, rpm: float, settings=None, prefix: str = "td_sweep", start=None) -> dict:
+    """:func:`cached_td` of case ``name`` ("B-wot") at ``rpm`` (file ``<prefix>_<case>_<rpm>``;
+    settings default TD_SETTINGS; a run from another ``start`` needs its own ``prefix``)."""
+    clutch, cond = name.split("-")
+    case = vehicle.case(clutch, cond).at_rpm(rpm)
+    settings = TD_SETTINGS if settings is None else settings
+    return cached_td(f"{prefix}_{name}_{rpm:.2f}", case, settings, {"case": name, "rpm": rpm}, start)
 
 
 def grazing_distance(ds: xr.Dataset, i: int) -> float:
