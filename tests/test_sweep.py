@@ -1265,3 +1265,52 @@ def test_a_point_between_two_bridged_gaps_is_a_response_and_the_rattle_band_span
     assert responses_at(ds, 1125.0) == []  # inside a gap: not traced
     ((band,),) = [sweep_summary(ds)["rattle"]["unloaded"]]
     assert (band["rpm_from"], band["rpm_to"], band["impact"]) == (1000.0, 1250.0, "single-sided")
+
+
+def test_non_periodic_check_leaves_the_unstable_orbit_before_it_is_judged():
+    """Started on an unstable periodic orbit, a run stays periodic to the tolerance for many
+    periods: the check's first half is a warm-up, so its verdict is what the run settles on.
+    Two forced linear oscillators named as the driveline's meshes (clearances never reached),
+    the first with negative damping: its forced orbit is unstable (multiplier exp(pi/omega
+    0.05) = 1.37 per period at omega = 0.5), the run from it grows without bound; started 1e-6
+    off the orbit it is still within the periodicity tolerance after the first tested chunk."""
+    import types
+
+    from hbtool.analysis.sweep.dataset import non_periodic_checks
+    from hbtool.eom.elements import Backlash
+    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+
+    omega, c = 0.5, np.array([-0.05, 0.2])
+    system = MechanicalSystem(
+        mass=np.eye(2),
+        damping=np.diag(c),
+        stiffness=np.eye(2),
+        elements=(
+            Backlash([1.0, 0.0], stiffness=1.0, gap=1e3, name="engaged_mesh"),
+            Backlash([0.0, 1.0], stiffness=1.0, gap=1e3, name="unloaded_mesh"),
+        ),
+        excitation=HarmonicExcitation(mean=[0.0, 0.0], cos=[[1.0, 1.0]], sin=[[0.0, 0.0]]),
+    )
+    x = 1.0 / (1.0 - omega**2 + 1j * omega * c)  # forced orbit q = Re(x e^{i omega t})
+    coef = np.stack([[0.0, z.real, -z.imag] for z in x]) + np.array([[0.0, 1e-6, 0.0], [0.0, 0.0, 0.0]])
+    ds = xr.Dataset(
+        {"impact": (("point", "mesh"), np.zeros((2, 2), np.int8)), "stable": ("point", [0, 0]),
+         "segment": ("point", [0, 0])},
+        coords={"rpm": ("point", [1000.0, 1001.0])},
+    )  # fmt: skip
+    pts = {"rpm": np.array([1000.0, 1001.0]), "harmonics": np.array([1, 1]), "coefficients": [coef, coef]}
+    run = types.SimpleNamespace(
+        opt=SweepOptions(non_periodic_periods=60),
+        seconds_left=lambda: float("inf"),
+        model=types.SimpleNamespace(system=system),
+        factor=omega / 1000.0,
+    )
+    (rec,) = non_periodic_checks(run, ds, pts)
+    assert rec["warm_up_periods"] == 30 and rec["status"] == "not_periodic" and rec["period_multiple"] is None
+    # the same start judged from its first chunk on: "periodic" (what the warm-up prevents)
+    from hbtool.solvers.hb.basis import HarmonicBasis
+    from hbtool.solvers.timedomain import simulate_steady_state
+
+    b = HarmonicBasis(1, 3)
+    q0, v0 = b.synthesize(coef)[:, 0], b.synthesize(b.derivative(coef, omega))[:, 0]
+    assert simulate_steady_state(system, omega, q0=q0, qdot0=v0, max_periods=60).status == "periodic"

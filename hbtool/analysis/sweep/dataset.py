@@ -385,13 +385,19 @@ def with_doubled(ds: xr.Dataset, run: SweepRun, checks: bool = True) -> xr.Datas
     return out
 
 
+#: A periodicity tolerance no run meets: the warm-up of a non-periodic check is never judged.
+NEVER_PERIODIC = 1e-300
+
+
 def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[str, Any]]:
     """Where no traced response is stable (``non_periodic`` attractor bands), the time domain on
     the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the band's
-    middle: its period multiple (None: not periodic), the impact types and P-P deflections over
-    its last window, and the spread of the unloaded pair's P-P deflection from period to period
-    over that window ((max - min) / mean). Within what is left of the sweep's wall-time budget:
-    a run cut short has status ``timeout``, one not started ``skipped``; neither is a verdict."""
+    middle, the first half a warm-up that is not tested for periodicity (``warm_up_periods``;
+    a run that fails or runs out of time there is the record): its period multiple (None: not
+    periodic), the impact types and P-P deflections over its last window, and the spread of the
+    unloaded pair's P-P deflection from period to period over that window ((max - min) / mean).
+    Within what is left of the sweep's wall-time budget: a run cut short has status
+    ``timeout``, one not started ``skipped``; neither is a verdict."""
     n_periods = run.opt.non_periodic_periods
     if not n_periods or not pts:
         return []
@@ -416,15 +422,33 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
         basis = HarmonicBasis(h, 2 * h + 1)
         om = run.factor * float(rpm[i])
         q0, v0 = basis.synthesize(coef)[:, 0], basis.synthesize(basis.derivative(coef, om))[:, 0]
-        res = simulate_steady_state(
+        # started on the unstable orbit, the run is periodic to the tolerance for many periods
+        # before the instability shows (A-coast 2190 r/min: "periodic" after 16 periods, while
+        # from rest it is not periodic in 2400): the first half is a warm-up, not judged
+        budget = left if math.isfinite(left) else math.inf
+        t_start = time.perf_counter()
+        warm = simulate_steady_state(
             run.model.system,
             om,
             q0=q0,
             qdot0=v0,
-            max_periods=n_periods,
-            max_period_multiple=4,
-            max_wall_time=left if math.isfinite(left) else math.inf,
+            max_periods=max(n_periods // 2, 2),
+            max_period_multiple=1,
+            periodicity_tol=NEVER_PERIODIC,
+            max_wall_time=budget,
         )
+        res = warm
+        if warm.status == Status.NOT_PERIODIC and warm.q.shape[1]:
+            budget = budget - (time.perf_counter() - t_start)
+            res = simulate_steady_state(
+                run.model.system,
+                om,
+                q0=warm.q[:, 0],  # the state one period before the warm-up's end, at a period boundary
+                qdot0=warm.qdot[:, 0],
+                max_periods=max(n_periods - warm.periods_simulated, 2),
+                max_period_multiple=4,
+                max_wall_time=budget if budget > 0 else 1e-3,
+            )
         met = window_metrics(run.model.system, res)
         spread = math.nan
         if res.q.shape[1] and res.window_periods:
@@ -440,10 +464,11 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
                 "status": str(res.status),
                 "period_multiple": res.period_multiple,
                 "periods": int(res.periods_simulated),
+                "warm_up_periods": int(warm.periods_simulated),
                 "impact": {k: met.get(k, {}).get("impact", "") for k in MESHES},
                 "pp_disp": {k: float(met.get(k, {}).get("pp_disp", math.nan)) for k in MESHES},
                 "unloaded_pp_disp_spread": spread,
-                "wall_time_s": float(res.wall_time_s),
+                "wall_time_s": float(time.perf_counter() - t_start),
             }
         )
     return out
