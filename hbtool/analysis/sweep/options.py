@@ -85,8 +85,10 @@ class SweepOptions:
     non_periodic_periods : int
         Where no traced response is stable (a ``non_periodic`` band of the attractor map,
         :mod:`hbtool.analysis.sweep.attractors`), run the time domain on the paper's laws for
-        this many periods from the unstable T-orbit at the band's middle and take its verdict
-        (``non_periodic_checks`` attribute; 0: none).
+        this many periods from the unstable T-orbit at the band's middle, the first half a
+        warm-up not tested for periodicity (on the unstable orbit a run is periodic to the
+        tolerance until the instability shows), and take its verdict (``non_periodic_checks``
+        attribute; 0: none).
     locate_events : bool
         Locate where a mesh grazes a flank (the contact pattern, and with it the impact type,
         changes) by bisection inside each continuation segment, and store both ends of the
