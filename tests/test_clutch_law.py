@@ -193,6 +193,19 @@ def test_scalar_law_equals_the_array_law(vehicle, name, variant):
     np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-9)
 
 
+def test_rate_scaled_scalar_law_equals_its_array_law(vehicle):
+    """The sweep's rate-scaled clutch (its time-domain start guards run on it) on floats."""
+    from hbtool.eom.elements import ClutchElement, scalar_law
+    from hbtool.solvers.hb.laws import RateScaled
+
+    element = RateScaled(ClutchElement([1.0], vehicle.clutches["B"]), alpha=0.1)
+    law = scalar_law(element)
+    assert law is not element.law
+    d, v = np.linspace(-0.3, 0.3, 41), np.linspace(-0.05, 0.05, 41)
+    got = np.array([law(a, b) for a, b in zip(d, v)])
+    np.testing.assert_allclose(got, np.array(element.law(d, v)).T, rtol=1e-13, atol=1e-9)
+
+
 def test_mean_stage_stiffness_of_clutch_a_at_wot_mean_torque(vehicle):
     assert vehicle.clutches["A"].mean_stage_stiffness(168.9) == pytest.approx(1838.0)
 

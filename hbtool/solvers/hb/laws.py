@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hbtool.eom.elements import Backlash, NonlinearElement
+from hbtool.eom.elements import Backlash, NonlinearElement, scalar_law
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 
@@ -77,6 +77,22 @@ class RateScaled:
     def law(self, z: ArrayLike, zdot: ArrayLike) -> tuple[NDArray, NDArray, NDArray]:
         """f(z, alpha z'), df/dz and alpha df/dz' at the samples."""
         f, gz, gv = self.element.law(z, self.alpha * np.asarray(zdot, dtype=float))
+        return f, gz, self.alpha * gv
+
+    def scalar_law(self) -> _ScalarRateScaled:
+        """The law on one (z, z') pair of floats (:func:`hbtool.eom.elements.scalar_law`), for the
+        time domain on the sweep's laws (its start guards and warm-ups)."""
+        return _ScalarRateScaled(scalar_law(self.element), self.alpha)
+
+
+class _ScalarRateScaled:
+    """f(z, alpha z') of a float law, as :meth:`RateScaled.law`."""
+
+    def __init__(self, law, alpha: float) -> None:
+        self.law, self.alpha = law, float(alpha)
+
+    def __call__(self, z: float, zdot: float) -> tuple[float, float, float]:
+        f, gz, gv = self.law(z, self.alpha * zdot)
         return f, gz, self.alpha * gv
 
 
