@@ -423,8 +423,9 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
         om = run.factor * float(rpm[i])
         q0, v0 = basis.synthesize(coef)[:, 0], basis.synthesize(basis.derivative(coef, om))[:, 0]
         # started on the unstable orbit, the run is periodic to the tolerance for many periods
-        # before the instability shows (A-coast 2190 r/min: "periodic" after 16 periods, while
-        # from rest it is not periodic in 2400): the first half is a warm-up, not judged
+        # before the instability shows (A-coast's band 2055-2324 r/min: the check at 2190 r/min
+        # was "periodic" after 16 periods, while from rest at 2100 r/min the run is not periodic
+        # in 2400): the first half is a warm-up, not judged
         budget = left if math.isfinite(left) else math.inf
         t_start = time.perf_counter()
         warm = simulate_steady_state(
