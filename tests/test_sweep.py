@@ -1157,7 +1157,8 @@ def test_attractor_bands_report_the_coexisting_responses_past_a_fold():
 def test_b_coast_neimark_sacker_band_is_classified_by_the_time_domain(vehicle):
     """B-coast near 2100 r/min: the T-orbit (double-sided rattle) is unstable by Neimark-Sacker and
     no other branch is traced: the band is non-periodic for HB, and the time domain from that
-    orbit (100 periods) says double-sided impacts, not periodic. About 200 s: marked slow."""
+    orbit (100 periods, 50 of them a warm-up) says double-sided impacts, not periodic. About
+    60 s: marked slow."""
     opt = SweepOptions(check_points=0, non_periodic_periods=100)
     s = sweep_summary(sweep_case(vehicle.case("B", "coast"), 2080.0, 2120.0, opt).dataset)
     (band,) = s["attractor"]
