@@ -170,7 +170,7 @@ def test_derivatives_against_finite_differences(vehicle, name, law):
 
 
 @pytest.mark.parametrize("name", ["A", "B", "C"])
-@pytest.mark.parametrize("variant", ["paper", "symmetric", "sharp", "stoppers"])
+@pytest.mark.parametrize("variant", ["paper", "symmetric", "sharp", "stoppers", "preload angle"])
 def test_scalar_law_equals_the_array_law(vehicle, name, variant):
     """The float law of the ODE right-hand side against the array law, near every switch
     (within a few tanh widths, where the switches overlap), at random points and at the
@@ -181,6 +181,7 @@ def test_scalar_law_equals_the_array_law(vehicle, name, variant):
         "symmetric": replace(c, hysteresis_law="symmetric"),
         "sharp": sharp(c),
         "stoppers": replace(c, stopper_negative=True, stopper_positive=True),
+        "preload angle": replace(c, preload_angle=0.013, preload_positive=3.0, preload_negative=-2.0),
     }[variant]
     rng = np.random.default_rng(3)
     switches = np.array(c.positive_angles + c.negative_angles + (0.0,)) + c.preload_angle
@@ -196,11 +197,11 @@ def test_scalar_law_equals_the_array_law(vehicle, name, variant):
 def test_rate_scaled_scalar_law_equals_its_array_law(vehicle):
     """The sweep's rate-scaled clutch (its time-domain start guards run on it) on floats."""
     from hbtool.eom.elements import ClutchElement, scalar_law
-    from hbtool.solvers.hb.laws import RateScaled
+    from hbtool.solvers.hb.laws import RateScaled, _ScalarRateScaled
 
     element = RateScaled(ClutchElement([1.0], vehicle.clutches["B"]), alpha=0.1)
     law = scalar_law(element)
-    assert law is not element.law
+    assert isinstance(law, _ScalarRateScaled)
     d, v = np.linspace(-0.3, 0.3, 41), np.linspace(-0.05, 0.05, 41)
     got = np.array([law(a, b) for a, b in zip(d, v)])
     np.testing.assert_allclose(got, np.array(element.law(d, v)).T, rtol=1e-13, atol=1e-9)

@@ -29,7 +29,7 @@ import numpy as np
 import xarray as xr
 
 from hbtool.analysis.sweep import SweepOptions, sweep_summary
-from hbtool.analysis.sweep.attractors import UNKNOWN, attractor_codes, responses_at
+from hbtool.analysis.sweep.attractors import attractor_codes, attractors_at, responses_at
 from hbtool.config import load_vehicle
 from hbtool.driveline.metrics import MESHES
 from hbtool.provenance import provenance_line
@@ -95,10 +95,12 @@ def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None) -> dict:
         agree = all(_matches(stable, x) for x in [t, *others])
         verdict = ", ".join(f"{r['source']}: {r['impact']['unloaded']}" for r in stable)
     else:
-        # the map's answer there: the sweep's time-domain verdict of the non-periodic band
+        # the map's answer there: the sweep's time-domain verdict of the non-periodic band (none
+        # where no branch reaches the speed or the stability was not computed)
+        kind = attractors_at(ds, rpm)[1]
         code = int(attractor_codes(ds, np.array([rpm]))[0][0, MESHES.index("unloaded")])
-        if code == UNKNOWN:
-            agree, verdict = None, "none stable, no time-domain verdict"
+        if kind != "none stable" or code < 0:
+            agree, verdict = None, {"none stable": "none stable, no time-domain verdict"}.get(kind, kind)
         else:
             name = IMPACT_NAMES[code]
             agree = all(x["metrics"].get("unloaded", {}).get("impact", "?") == name for x in [t, *others])

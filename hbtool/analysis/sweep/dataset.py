@@ -393,11 +393,13 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
     """Where no traced response is stable (``non_periodic`` attractor bands), the time domain on
     the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the band's
     middle, the first half a warm-up that is not tested for periodicity (``warm_up_periods``;
-    a run that fails or runs out of time there is the record): its period multiple (None: not
-    periodic), the impact types and P-P deflections over its last window, and the spread of the
-    unloaded pair's P-P deflection from period to period over that window ((max - min) / mean).
-    Within what is left of the sweep's wall-time budget: a run cut short has status
-    ``timeout``, one not started ``skipped``; neither is a verdict."""
+    a run that fails or runs out of time there is the record; ``periods`` counts both): its
+    period multiple (None: not periodic), the impact types and P-P deflections over its last
+    window, and the spread of the unloaded pair's P-P deflection from period to period over
+    that window ((max - min) / mean). An instability too weak to grow in half the periods
+    (ln|mu| below ~2/N) still reads as periodic. Within what is left of the sweep's wall-time
+    budget: a run cut short has status ``timeout``, one not started ``skipped``; neither is a
+    verdict."""
     n_periods = run.opt.non_periodic_periods
     if not n_periods or not pts:
         return []
@@ -438,21 +440,24 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
             periodicity_tol=NEVER_PERIODIC,
             max_wall_time=budget,
         )
-        res = warm
+        res, periods = warm, warm.periods_simulated
         if warm.status == Status.NOT_PERIODIC and warm.q.shape[1]:
             budget = budget - (time.perf_counter() - t_start)
+            # from the state one period before the warm-up's end (the start of its one-period
+            # window, a period boundary): that period is integrated again
             res = simulate_steady_state(
                 run.model.system,
                 om,
-                q0=warm.q[:, 0],  # the state one period before the warm-up's end, at a period boundary
+                q0=warm.q[:, 0],
                 qdot0=warm.qdot[:, 0],
-                max_periods=max(n_periods - warm.periods_simulated, 2),
+                max_periods=max(n_periods - warm.periods_simulated + 1, 2),
                 max_period_multiple=4,
                 max_wall_time=budget if budget > 0 else 1e-3,
             )
+            periods = warm.periods_simulated - 1 + res.periods_simulated
         met = window_metrics(run.model.system, res)
-        spread = math.nan
-        if res.q.shape[1] and res.window_periods:
+        spread = math.nan  # also for a warm-up cut short: its one-period window shows no spread
+        if res.q.shape[1] and res.window_periods and res is not warm:
             mesh = next(e for e in run.model.system.elements if e.name == "unloaded_mesh")
             z = np.asarray(mesh.direction) @ res.q
             per = z[: (z.size // res.window_periods) * res.window_periods].reshape(res.window_periods, -1)
@@ -464,7 +469,7 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
                 "band": [band["rpm_from"], band["rpm_to"]],
                 "status": str(res.status),
                 "period_multiple": res.period_multiple,
-                "periods": int(res.periods_simulated),
+                "periods": int(periods),
                 "warm_up_periods": int(warm.periods_simulated),
                 "impact": {k: met.get(k, {}).get("impact", "") for k in MESHES},
                 "pp_disp": {k: float(met.get(k, {}).get("pp_disp", math.nan)) for k in MESHES},
