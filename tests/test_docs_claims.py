@@ -674,3 +674,61 @@ def test_load_boundary_numbers_quoted_in_the_boundary_docs():
     text = path.read_text()
     assert f"band edge: {worst} r/min over 6 load values; the time domain shows the expected impact type at {ok} of " \
            f"{total} speeds" in text  # fmt: skip
+
+
+def test_coast_attractor_checks_quoted_in_the_sweep_docs():
+    """docs/sweeps.md quotes the A-coast and C-coast attractor tables, and the numbers behind
+    A-coast's two exceptions come from its stored sweep and time-domain runs."""
+    import json
+
+    import xarray as xr
+
+    c_rows = markdown_table(VALIDATION / "attractor_checks_C-coast.md", "r/min", 0)
+    (c_ok, c_total) = quoted("docs/sweeps.md", r"On C-coast .*? they agree at (\d+) of (\d+) speeds")
+    assert len(c_rows) == int(c_total) == 31 and sum(r["agree"] == "yes" for r in c_rows) == int(c_ok)
+    kinds = [r["TD unloaded impact"] for r in c_rows]
+    runs = [k for i, k in enumerate(kinds) if i == 0 or k != kinds[i - 1]]
+    assert runs == ["double-sided", "single-sided", "none", "single-sided", "none"]
+    assert [r["r/min"] for r in c_rows if r["TD unloaded impact"] == "single-sided"][-2:] == ["2500", "2600"]
+
+    rows = {r["r/min"]: r for r in markdown_table(VALIDATION / "attractor_checks_A-coast.md", "r/min", 0)}
+    ok, total, imp_ok, imp_total = quoted(
+        "docs/sweeps.md",
+        r"On A-coast .*? they agree at (\d+) of\s+(\d+) speeds, the unloaded impact type at (\d+) of (\d+)",
+    )
+    assert len(rows) == int(total) == int(imp_total) == 31
+    assert sum(r["agree"].startswith("yes") for r in rows.values()) == int(ok)
+    same_impact = [k for k, r in rows.items() if r["TD unloaded impact"].split(";")[0] in r["HB attractor(s)"]]
+    assert len(same_impact) == int(imp_ok)
+    assert [k for k, r in rows.items() if not r["agree"].startswith("yes")] == ["2500", "3100"]
+    assert "time domain reached 2 of 2" in rows["1900"]["agree"]
+    for rpm in ("2100", "2200", "2300", "2400"):
+        assert rows[rpm]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: double-sided"
+        assert rows[rpm]["TD period multiple"].startswith("not periodic") and rows[rpm]["agree"] == "yes"
+    assert rows["2500"]["TD period multiple"].startswith("not periodic")
+    assert rows["2500"]["TD unloaded impact"] == "double-sided"
+    assert rows["3100"]["TD unloaded impact"] == "single-sided"
+    assert rows["3100"]["HB attractor(s)"] == "periodic: double-sided"
+    mu, ns, past, edge, short = quoted(
+        "docs/sweeps.md",
+        r"\|mu\| ([\d.]+) at the nearest point, just above the Neimark-Sacker point at ([\d.]+) r/min.*?"
+        r"passes the coast flank by ([\d.]+) um \(its double- to single-sided edge is at ([\d.]+) r/min.*?"
+        r"the time domain's stops ([\d.]+) um",
+    )
+    assert f"neimark-sacker at {ns}" in (VALIDATION / "attractor_checks_A-coast.md").read_text()
+    half = 0.5e-4
+    with xr.open_dataset(VALIDATION / "sweeps" / "A-coast_period_doubling_1000_4000.nc", engine="scipy") as ds:
+        rpm = ds["rpm"].values
+        i = int(np.argmin(np.abs(rpm - 2500.0)))
+        assert ds["stable"].values[i] and 2500.0 < rpm[i] < 2510.0
+        assert_rounds_to(mu, float(ds["max_multiplier"].values[i]), "|mu| near 2500 r/min")
+        j = int(np.argmin(np.abs(rpm - 3100.0)))
+        assert ds["impact"].values[j, 1] == 2
+        assert_rounds_to(past, (-float(ds["min_disp"].values[j, 1]) - half) * 1e6, "overlap at 3100 r/min [um]")
+        order = np.argsort(rpm)
+        r, imp = rpm[order], ds["impact"].values[order, 1]
+        k = int(np.flatnonzero((r > 3100.0) & (imp == 1))[0])
+        assert imp[k - 1] == 2
+        assert_rounds_to(edge, float(r[k]), "double- to single-sided edge")
+    td = json.loads((VALIDATION / "cache" / "td_attractor_A-coast_3100.00_1147d51fa7c6b3b5.json").read_text())
+    assert_rounds_to(short, (half + float(td["metrics"]["unloaded"]["min_disp"])) * 1e6, "TD gap at 3100 r/min [um]")
