@@ -513,33 +513,71 @@ def test_h_per_stretch_benchmark():
 
 
 def test_attractor_checks_quoted_in_the_sweep_docs():
-    path = ROOT / "validation" / "results" / "attractor_checks_B-coast.md"
+    """docs/sweeps.md quotes validation/results/attractor_checks_B-coast.md (every 100 r/min,
+    1000-4000 r/min) and, for its 3800 r/min exception, validation/results/stability_methods.md."""
+    path = VALIDATION / "attractor_checks_B-coast.md"
+    text = path.read_text()
     rows = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}
-    agree, total, none_stable, differ, td_periods = quoted(
+    ok, total, imp_ok, imp_total = quoted(
         "docs/sweeps.md",
-        r"at every 100 r/min from 2800 to 3800 r/min: agree at (\d+)\s+of (\d+) speeds.*?no stable HB response at (\d+)"
-        r".*?and differ at (\d+): at 3800 r/min the time domain settles on the T-orbit in (\d+) periods",
+        r"every 100 r/min from 1000 to 4000 r/min: agree at (\d+)\s+of (\d+) speeds, the unloaded impact type at "
+        r"(\d+) of (\d+)\. The period-2",
     )
-    assert len(rows) == int(total)
-    assert sum(r["agree"] == "yes" for r in rows.values()) == int(agree)
-    assert sum(r["agree"] == "(TD decides)" for r in rows.values()) == int(none_stable)
-    assert sum(r["agree"] == "**no**" for r in rows.values()) == int(differ)
-    r3800 = rows["3800"]
-    assert r3800["agree"] == "**no**" and r3800["TD period multiple"] == "1" and r3800["TD periods"] == td_periods
-    assert "periodic: unstable, none" in r3800["HB responses (source: stable?, unloaded impact)"]
+    assert len(rows) == int(total) == int(imp_total) == 31
+    assert sum(r["agree"].startswith("yes") for r in rows.values()) == int(ok)
+    assert [k for k, r in rows.items() if not r["agree"].startswith("yes")] == ["3300", "3800"]
+    # the unloaded impact type differs at 3300 r/min only
+    assert int(imp_ok) == 30 and rows["3800"]["TD unloaded impact"] == "none" in rows["3800"]["HB attractor(s)"]
+    pd, lo, hi, rattle = quoted(
+        "docs/sweeps.md",
+        r"period-2 branch from the doubling at\s+([\d.]+) r/min is stable from ([\d.]+) to ([\d.]+) r/min with "
+        r"single-sided rattle from ([\d.]+) r/min",
+    )
+    m = re.search(r"Period-doubled branch 1: from the period doubling at ([\d.]+) r/min.*?unloaded rattle "
+                  r"([\d.]+)-[\d.]+ single-sided; stable ([\d.]+)-([\d.]+),", text)  # fmt: skip
+    assert m and m.groups() == (pd, rattle, lo, hi)
     for rpm in ("3000", "3100", "3200"):
         assert rows[rpm]["HB attractor(s)"] == "period-2: single-sided" and rows[rpm]["TD period multiple"] == "2"
-    for rpm in ("3300", "3400", "3500", "3600", "3700"):
+    ns1, ns2 = quoted("docs/sweeps.md", r"Neimark-Sacker points at ([\d.]+) and ([\d.]+) r/min")
+    assert f"neimark-sacker at {ns1}" in text and f"neimark-sacker at {ns2}" in text
+    torus = [str(r) for r in range(1700, 2300, 100)]
+    high = [str(r) for r in range(3300, 3800, 100)]
+    for rpm in torus:
+        assert rows[rpm]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: double-sided"
+        assert rows[rpm]["TD period multiple"].startswith("not periodic") and rows[rpm]["agree"] == "yes"
+    for rpm in high:
+        assert rows[rpm]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: none"
         assert rows[rpm]["TD period multiple"].startswith("not periodic")
     assert rows["3300"]["TD unloaded impact"] == "single-sided"
-    assert all(rows[r]["TD unloaded impact"] == "none" for r in ("3400", "3500", "3600", "3700"))
-    (mu,) = quoted("docs/sweeps.md", r"which the sweep's sampled monodromy calls unstable \(\|mu\| ([\d.]+)\)")
+    assert all(rows[r]["TD unloaded impact"] == "none" for r in high[1:])
+    import json
+
     import xarray as xr
 
-    with xr.open_dataset(ROOT / "validation" / "results" / "sweeps" / "B-coast_period_doubling_2800_3800.nc") as ds:
-        i = int(np.argmin(np.abs(ds["rpm"].values - 3800.0)))
-        assert ds["rpm"].values[i] == 3800.0 and not ds["stable"].values[i]
-        assert_rounds_to(mu, float(ds["max_multiplier"].values[i]), "|mu| of the T-orbit at 3800 r/min")
+    with xr.open_dataset(VALIDATION / "sweeps" / "B-coast_period_doubling_1000_4000.nc", engine="scipy") as ds:
+        checks = json.loads(ds.attrs["non_periodic_checks"])
+    (b1lo, b1hi, b2lo, b2hi, at) = quoted(
+        "docs/sweeps.md",
+        r"for the band ([\d.]+)-([\d.]+) r/min, as from rest at all six speeds, and not\s+periodic without impacts "
+        r"for the band ([\d.]+)-([\d.]+) r/min.*?the band's one run \(at ([\d.]+) r/min\)",
+    )
+    bands = {(f"{c['band'][0]:.1f}", f"{c['band'][1]:.1f}"): c for c in checks}
+    c1, c2 = bands[(b1lo, b1hi)], bands[(b2lo, b2hi)]
+    assert (c1["status"], c1["impact"]["unloaded"]) == ("not_periodic", "double-sided")
+    assert (c2["status"], c2["impact"]["unloaded"]) == ("not_periodic", "none")
+    assert_rounds_to(at, c2["rpm"], "the check of the 3256-3654 r/min band")
+    periods, mono, hill = quoted(
+        "docs/sweeps.md",
+        r"settles on the T-orbit in (\d+) periods.*?the sampled\s+monodromy gives \|mu\| ([\d.]+) and Hill's method "
+        r"on 16 harmonics ([\d.]+)",
+    )
+    assert rows["3800"]["TD periods"] == periods and rows["3800"]["TD period multiple"] == "1"
+    (st,) = markdown_table(VALIDATION / "stability_methods.md", "r/min", 0)
+    assert st["r/min"] == "3800" and st["TD period multiple"] == "1" and st["TD periods"] == periods
+    assert (st["sampled monodromy max abs(mu)"], st["Hill max abs(mu)"]) == (mono, hill)
+    assert float(mono) > 1.0 > float(hill)
+    for rpm in ("3900", "4000"):
+        assert "time domain reached 1 of 2" in rows[rpm]["agree"]
 
 
 def test_b_wot_attractor_checks_quoted_in_the_sweep_docs():
