@@ -199,12 +199,12 @@ def render(data: dict) -> str:
                 f"{r['periods_to_periodic'] or '-'} | {r['periods_simulated']} | {r['wall_time_s']:.1f} | "
                 f"{r['n_rhs']} | {r['us_per_rhs']:.0f} |"
             )
+        us = [r["us_per_rhs"] for r in data["steady"]]
         lines += [
             "",
-            "One right-hand side costs 94-140 us on a quiet machine (measured before these runs: "
-            "138 us for A WOT at load 0.1, 94 us over a B WOT run at load ~1); the us per RHS column "
-            "shows how much other jobs inflated each wall time. A quiet-machine estimate of the "
-            "baseline is RHS evals x ~0.12 ms. ~70 % of a right-hand side is the clutch law.",
+            f"One right-hand side costs {min(us):.0f}-{max(us):.0f} us in this run (the us per RHS column; "
+            "other jobs on the machine inflate it, see the load above). The element laws are evaluated on "
+            "floats there (`hbtool.eom.elements.scalar_law`), not through the array laws of harmonic balance.",
         ]
     return "\n".join(lines) + "\n"
 
