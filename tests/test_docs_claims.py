@@ -770,3 +770,10 @@ def test_coast_attractor_checks_quoted_in_the_sweep_docs():
         assert_rounds_to(edge, float(r[k]), "double- to single-sided edge")
     td = json.loads((VALIDATION / "cache" / "td_attractor_A-coast_3100.00_1147d51fa7c6b3b5.json").read_text())
     assert_rounds_to(short, (half + float(td["metrics"]["unloaded"]["min_disp"])) * 1e6, "TD gap at 3100 r/min [um]")
+
+
+def test_time_domain_cost_per_right_hand_side_quoted_in_the_docs():
+    lo, hi = quoted("docs/timedomain.md", r"One right-hand side costs (\d+)-(\d+) us")
+    rows = markdown_table(BENCHMARKS / "timedomain.md", "case", 1)
+    us = [int(r["us per RHS"]) for r in rows]
+    assert len(rows) == 6 and (min(us), max(us)) == (int(lo), int(hi))
