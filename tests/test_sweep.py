@@ -1315,3 +1315,37 @@ def test_non_periodic_check_leaves_the_unstable_orbit_before_it_is_judged():
     b = HarmonicBasis(1, 3)
     q0, v0 = b.synthesize(coef)[:, 0], b.synthesize(b.derivative(coef, omega))[:, 0]
     assert simulate_steady_state(system, omega, q0=q0, qdot0=v0, max_periods=60).status == "periodic"
+
+
+def test_a_wide_non_periodic_band_gets_one_check_per_stretch_and_each_answers_for_its_part():
+    """A non-periodic band wider than NON_PERIODIC_SPACING is cut into equal stretches, each
+    checked on its own: the rattle may change inside the band (B-coast 3256-3654 r/min), and one
+    run at the band's middle would answer for all of it."""
+    from hbtool.analysis.sweep.attractors import attractor_bands, attractor_codes
+    from hbtool.analysis.sweep.dataset import NON_PERIODIC_SPACING, _check_stretches
+
+    rpm = np.arange(1000.0, 1251.0, 10.0)
+    ds = xr.Dataset(
+        {"impact": (("point", "mesh"), np.zeros((rpm.size, 2), np.int8)), "stable": ("point", np.zeros(rpm.size, int)),
+         "segment": ("point", np.zeros(rpm.size, int))},
+        coords={"rpm": ("point", rpm)},
+    )  # fmt: skip
+    stretches = [s for _, s in _check_stretches(attractor_bands(ds))]
+    assert NON_PERIODIC_SPACING == 100.0 and len(stretches) == 3
+    assert stretches[0][0] == 1000.0 and stretches[-1][1] == 1250.0
+    assert all(abs((hi - lo) - 250.0 / 3) < 1e-9 for lo, hi in stretches)
+
+    def rec(r, band, impact, status="not_periodic"):
+        return {"rpm": r, "band": band, "status": status, "period_multiple": None,
+                "impact": {"engaged": "none", "unloaded": impact}}  # fmt: skip
+
+    (a, b), (c, d), (e, f) = stretches
+    ds.attrs["non_periodic_checks"] = json.dumps(
+        [rec(1040.0, [a, b], "single-sided"), rec(1120.0, [c, d], "none"), rec(1210.0, [e, f], "", "skipped")]
+    )
+    parts = attractor_bands(ds)
+    assert [(p["rpm_from"], p["rpm_to"]) for p in parts] == [(1000.0, b), (b, d), (d, 1250.0)]
+    assert [p["responses"][0]["impact"]["unloaded"] for p in parts[:2]] == ["single-sided", "none"]
+    assert parts[2]["responses"] == [] and "time_domain" not in parts[2]  # skipped: no verdict
+    codes, _ = attractor_codes(ds, np.array([1010.0, 1150.0, 1230.0]))
+    assert codes[:, 1].tolist() == [1, 0, -2]  # the skipped stretch stays unknown

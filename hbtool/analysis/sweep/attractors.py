@@ -224,24 +224,51 @@ def attractor_bands(ds: xr.Dataset) -> list[dict[str, Any]]:
                 "stability": kind,
             }
         )
-    # where none is stable, the time domain's verdict (SweepOptions.non_periodic_periods)
-    for rec in _time_domain_verdicts(ds):
-        for b in bands:
-            if b["non_periodic"] and b["rpm_from"] <= rec["rpm"] <= b["rpm_to"]:
-                b["responses"] = [_verdict(rec)]
-                b["time_domain"] = rec
-    return bands
+    # where none is stable, the time domain's verdicts (SweepOptions.non_periodic_periods): one
+    # per stretch of a wide band, each the answer for its part of the band
+    checks = _time_domain_checks(ds)
+    out: list[dict[str, Any]] = []
+    for b in bands:
+        recs = sorted(
+            (r for r in checks if b["non_periodic"] and b["rpm_from"] - RPM_TOL <= r["rpm"] <= b["rpm_to"] + RPM_TOL),
+            key=lambda r: r["rpm"],
+        )
+        if not recs:
+            out.append(b)
+            continue
+        # the parts meet where the checks' stretches meet (between the two check speeds)
+        cuts = [b["rpm_from"]]
+        for r0, r1 in zip(recs, recs[1:]):
+            edge = float((r0.get("band") or [0.0, 0.5 * (r0["rpm"] + r1["rpm"])])[1])
+            cuts.append(min(max(edge, r0["rpm"]), r1["rpm"]))
+        cuts.append(b["rpm_to"])
+        for k, rec in enumerate(recs):
+            part = {**b, "rpm_from": cuts[k], "rpm_to": cuts[k + 1]}
+            if _is_verdict(rec):
+                part["responses"] = [_verdict(rec)]
+                part["time_domain"] = rec
+            out.append(part)
+    return out
 
 
 #: Statuses of a time-domain check that give no verdict (it did not run to its end).
 NO_VERDICT = ("skipped", "timeout", "failed", "interrupted")
 
 
+def _time_domain_checks(ds: xr.Dataset) -> list[dict[str, Any]]:
+    """The sweep's ``non_periodic_checks``, verdicts or not."""
+    checks = ds.attrs.get("non_periodic_checks", "[]")
+    return json.loads(checks) if isinstance(checks, str) and checks else []
+
+
+def _is_verdict(rec: dict[str, Any]) -> bool:
+    """A check that ran to its end."""
+    return str(rec.get("status", "")) not in NO_VERDICT
+
+
 def _time_domain_verdicts(ds: xr.Dataset) -> list[dict[str, Any]]:
     """The sweep's ``non_periodic_checks`` that ran to their end."""
-    checks = ds.attrs.get("non_periodic_checks", "[]")
-    recs = json.loads(checks) if isinstance(checks, str) and checks else []
-    return [r for r in recs if str(r.get("status", "")) not in NO_VERDICT]
+    return [r for r in _time_domain_checks(ds) if _is_verdict(r)]
 
 
 def _verdict(rec: dict[str, Any]) -> dict[str, Any]:

@@ -387,35 +387,53 @@ def with_doubled(ds: xr.Dataset, run: SweepRun, checks: bool = True) -> xr.Datas
 
 #: A periodicity tolerance no run meets: the warm-up of a non-periodic check is never judged.
 NEVER_PERIODIC = 1e-300
+#: Largest stretch [r/min] of a non-periodic band one time-domain check answers for: the rattle
+#: can change inside a wide band (B-coast 3256-3654 r/min: single-sided at 3300 r/min from rest,
+#: no impacts at 3400-3700), so a band gets one check per stretch of at most this width.
+NON_PERIODIC_SPACING = 100.0
+
+
+def _check_stretches(bands: list[dict[str, Any]]) -> list[tuple[dict[str, Any], tuple[float, float]]]:
+    """The non-periodic bands cut into equal stretches of at most NON_PERIODIC_SPACING r/min."""
+    out = []
+    for b in bands:
+        if not b["non_periodic"]:
+            continue
+        lo, hi = b["rpm_from"], b["rpm_to"]
+        n = max(1, math.ceil((hi - lo) / NON_PERIODIC_SPACING - 1e-9))
+        edges = np.linspace(lo, hi, n + 1)
+        out += [(b, (float(edges[k]), float(edges[k + 1]))) for k in range(n)]
+    return out
 
 
 def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[str, Any]]:
     """Where no traced response is stable (``non_periodic`` attractor bands), the time domain on
-    the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the band's
-    middle, the first half a warm-up that is not tested for periodicity (``warm_up_periods``;
-    a run that fails or runs out of time there is the record; ``periods`` counts both): its
-    period multiple (None: not periodic), the impact types and P-P deflections over its last
-    window, and the spread of the unloaded pair's P-P deflection from period to period over
-    that window ((max - min) / mean). An instability too weak to grow in half the periods
-    (ln|mu| below ~2/N) still reads as periodic. Within what is left of the sweep's wall-time
-    budget: a run cut short has status ``timeout``, one not started ``skipped``; neither is a
-    verdict."""
+    the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the middle
+    of each stretch of at most NON_PERIODIC_SPACING r/min of the band (``band``: the stretch it
+    answers for; a stretch without a point of its own is answered by its neighbours). The first
+    half is a warm-up that is not tested for periodicity (``warm_up_periods``; a run that fails
+    or runs out of time there is the record; ``periods`` counts both). Each record: the period
+    multiple (None: not periodic), the impact types and P-P deflections over its last window,
+    and the spread of the unloaded pair's P-P deflection from period to period over that window
+    ((max - min) / mean). An instability too weak to grow in half the periods (ln|mu| below
+    ~2/N) still reads as periodic. Within what is left of the sweep's wall-time budget: a run
+    cut short has status ``timeout``, one not started ``skipped``; neither is a verdict."""
     n_periods = run.opt.non_periodic_periods
     if not n_periods or not pts:
         return []
     out = []
     rpm = np.asarray(pts["rpm"], float)
-    for band in attractor_bands(ds):
-        if not band["non_periodic"]:
-            continue
-        mid = 0.5 * (band["rpm_from"] + band["rpm_to"])
+    for band, (lo, hi) in _check_stretches(attractor_bands(ds)):
+        mid = 0.5 * (lo + hi)
         inside = np.flatnonzero((rpm >= band["rpm_from"]) & (rpm <= band["rpm_to"]))
         if not inside.size:
             continue
         i = int(inside[np.argmin(np.abs(rpm[inside] - mid))])
+        if not lo <= rpm[i] <= hi or any(r["rpm"] == float(rpm[i]) for r in out):
+            continue  # no point of its own in this stretch: the neighbouring stretches' checks answer
         left = run.seconds_left()
         if left <= 0:
-            out.append({"rpm": float(rpm[i]), "band": [band["rpm_from"], band["rpm_to"]], "status": "skipped",
+            out.append({"rpm": float(rpm[i]), "band": [lo, hi], "status": "skipped",
                         "message": "wall-time budget used up", "period_multiple": None,
                         "impact": {k: "" for k in MESHES}})  # fmt: skip
             continue
@@ -466,7 +484,7 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
         out.append(
             {
                 "rpm": float(rpm[i]),
-                "band": [band["rpm_from"], band["rpm_to"]],
+                "band": [lo, hi],
                 "status": str(res.status),
                 "period_multiple": res.period_multiple,
                 "periods": int(periods),
