@@ -572,10 +572,28 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
         r"on 16 harmonics ([\d.]+)",
     )
     assert rows["3800"]["TD periods"] == periods and rows["3800"]["TD period multiple"] == "1"
-    (st,) = markdown_table(VALIDATION / "stability_methods.md", "r/min", 0)
-    assert st["r/min"] == "3800" and st["TD period multiple"] == "1" and st["TD periods"] == periods
+    methods = {r["r/min"]: r for r in markdown_table(VALIDATION / "stability_methods.md", "r/min", 0)}
+    st = methods["3800"]
+    assert st["TD period multiple"] == "1" and st["TD periods"] == periods
     assert (st["sampled monodromy max abs(mu)"], st["Hill max abs(mu)"]) == (mono, hill)
     assert float(mono) > 1.0 > float(hill)
+    hill4, mono4 = quoted(
+        "docs/sweeps.md",
+        r"at 4000 r/min Hill's method misjudges the orbit instead \(\|mu\| ([\d.]+)\s+against the sampled "
+        r"monodromy's ([\d.]+);",
+    )
+    st4 = methods["4000"]
+    assert (st4["Hill max abs(mu)"], st4["sampled monodromy max abs(mu)"], st4["TD period multiple"]) == (
+        hill4,
+        mono4,
+        "1",
+    )
+    assert float(hill4) > 1.0 > float(mono4)
+    # where both methods agree with the time domain: unstable and not period 1, or stable and period 1
+    for rpm in ("3000", "3500", "3700", "3900"):
+        r = methods[rpm]
+        unstable = [float(r[k]) > 1.0 for k in ("Hill max abs(mu)", "sampled monodromy max abs(mu)")]
+        assert unstable[0] == unstable[1] == (r["TD period multiple"] != "1")
     for rpm in ("3900", "4000"):
         assert "time domain reached 1 of 2" in rows[rpm]["agree"]
 
