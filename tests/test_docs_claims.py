@@ -555,17 +555,25 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
     import xarray as xr
 
     with xr.open_dataset(VALIDATION / "sweeps" / "B-coast_period_doubling_1000_4000.nc", engine="scipy") as ds:
-        checks = json.loads(ds.attrs["non_periodic_checks"])
-    (b1lo, b1hi, b2lo, b2hi, at) = quoted(
+        checks = sorted(json.loads(ds.attrs["non_periodic_checks"]), key=lambda c: c["rpm"])
+    (n1, b1lo, b1hi, b2lo, b2hi, s_lo, s_hi, at) = quoted(
         "docs/sweeps.md",
-        r"for the band ([\d.]+)-([\d.]+) r/min, as from rest at all six speeds, and not\s+periodic without impacts "
-        r"for the band ([\d.]+)-([\d.]+) r/min.*?the band's one run \(at ([\d.]+) r/min\)",
+        r"in all (\d+) stretches of the band ([\d.]+)-([\d.]+) r/min, as\s+from rest at all six speeds, and not "
+        r"periodic without impacts in the band ([\d.]+)-([\d.]+) r/min.*?The band's first stretch, ([\d.]+)-([\d.]+) "
+        r"r/min, has no\s+point of the traced branch.*?so the check at ([\d.]+) r/min answers for it",
     )
-    bands = {(f"{c['band'][0]:.1f}", f"{c['band'][1]:.1f}"): c for c in checks}
-    c1, c2 = bands[(b1lo, b1hi)], bands[(b2lo, b2hi)]
-    assert (c1["status"], c1["impact"]["unloaded"]) == ("not_periodic", "double-sided")
-    assert (c2["status"], c2["impact"]["unloaded"]) == ("not_periodic", "none")
-    assert_rounds_to(at, c2["rpm"], "the check of the 3256-3654 r/min band")
+    torus_checks = [c for c in checks if float(b1lo) <= c["rpm"] <= float(b1hi)]
+    assert len(torus_checks) == int(n1) == 6
+    assert all((c["status"], c["impact"]["unloaded"]) == ("not_periodic", "double-sided") for c in torus_checks)
+    assert f"{torus_checks[0]['band'][0]:.1f}" == b1lo and f"{torus_checks[-1]['band'][1]:.1f}" == b1hi
+    high_checks = [c for c in checks if float(b2lo) <= c["rpm"] <= float(b2hi)]
+    assert all((c["status"], c["impact"]["unloaded"]) == ("not_periodic", "none") for c in high_checks)
+    assert f"{high_checks[-1]['band'][1]:.1f}" == b2hi
+    assert not [c for c in high_checks if c["rpm"] <= float(s_hi)]  # the first stretch has no check of its own
+    first = high_checks[0]
+    assert_rounds_to(at, first["rpm"], "the check answering for the first stretch")
+    # the first stretch ends where the first check's stretch begins
+    assert s_lo == b2lo and s_hi == f"{first['band'][0]:.1f}"
     periods, mono, hill = quoted(
         "docs/sweeps.md",
         r"settles on the T-orbit in (\d+) periods.*?the sampled\s+monodromy gives \|mu\| ([\d.]+) and Hill's method "

@@ -10,7 +10,7 @@ time-domain code) says what the vehicle settles on: its period multiple and impa
 speed agrees when the time domain's (period multiple, unloaded impact type) is that of a stable
 HB response there; where no traced response is stable the band is non-periodic for HB (torus,
 chaos, or a branch not traced) and the map's answer is the sweep's own time-domain verdict for
-the band (``NON_PERIODIC_PERIODS`` periods from the unstable T-orbit at the band's middle),
+the band (``NON_PERIODIC_PERIODS`` periods from the unstable T-orbit, one run per stretch of at most 100 r/min),
 checked against the run from rest on the unloaded impact type.
 
 Usage::
@@ -191,7 +191,7 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         "",
         f"Agree at {n_yes} of {len(rows)} speeds; differ at {n_no}; no verdict at {n_none}. At {n_td} of the "
         "speeds no traced response is stable and the map's answer is the sweep's own time-domain verdict of "
-        f"that band ({NON_PERIODIC_PERIODS} periods from the unstable T-orbit at the band's middle), compared "
+        f"that band ({NON_PERIODIC_PERIODS} periods from the unstable T-orbit, one run per stretch of at most 100 r/min), compared "
         "on the unloaded impact type only.",
         "",
     ]
