@@ -512,6 +512,12 @@ def test_h_per_stretch_benchmark():
     assert edges(c_u["unloaded rattle bands"])[1] == float(c_end_u)
 
 
+def attractor_impacts(cell: str) -> set[str]:
+    """The unloaded impact types of an attractor table's "HB attractor(s)" cell ("periodic: none,
+    period-2: none"; "none stable; the sweep's time-domain verdict: double-sided")."""
+    return {part.split(": ")[-1] for part in cell.split(", ")}
+
+
 def test_attractor_checks_quoted_in_the_sweep_docs():
     """docs/sweeps.md quotes validation/results/attractor_checks_B-coast.md (every 100 r/min,
     1000-4000 r/min) and, for its 3800 r/min exception, validation/results/stability_methods.md."""
@@ -526,8 +532,10 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
     assert len(rows) == int(total) == int(imp_total) == 31
     assert sum(r["agree"].startswith("yes") for r in rows.values()) == int(ok)
     assert [k for k, r in rows.items() if not r["agree"].startswith("yes")] == ["3300", "3800"]
-    # the unloaded impact type differs at 3300 r/min only
-    assert int(imp_ok) == 30 and rows["3800"]["TD unloaded impact"] == "none" in rows["3800"]["HB attractor(s)"]
+    same = [
+        k for k, r in rows.items() if r["TD unloaded impact"].split(";")[0] in attractor_impacts(r["HB attractor(s)"])
+    ]
+    assert len(same) == int(imp_ok) and sorted(set(rows) - set(same)) == ["3300"]
     pd, lo, hi, rattle = quoted(
         "docs/sweeps.md",
         r"period-2 branch from the doubling at\s+([\d.]+) r/min is stable from ([\d.]+) to ([\d.]+) r/min with "
@@ -762,7 +770,9 @@ def test_coast_attractor_checks_quoted_in_the_sweep_docs():
     )
     assert len(rows) == int(total) == int(imp_total) == 31
     assert sum(r["agree"].startswith("yes") for r in rows.values()) == int(ok)
-    same_impact = [k for k, r in rows.items() if r["TD unloaded impact"].split(";")[0] in r["HB attractor(s)"]]
+    same_impact = [
+        k for k, r in rows.items() if r["TD unloaded impact"].split(";")[0] in attractor_impacts(r["HB attractor(s)"])
+    ]
     assert len(same_impact) == int(imp_ok)
     assert [k for k, r in rows.items() if not r["agree"].startswith("yes")] == ["2500", "3100"]
     assert "time domain reached 2 of 2" in rows["1900"]["agree"]
