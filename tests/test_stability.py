@@ -178,3 +178,56 @@ def test_the_propagator_product_is_the_matrix_exponential_of_a_constant_system()
     a = np.array([[0.0, 1.0], [-400.0, -2.0]])
     prop = ordered_product(interval_propagators(np.repeat(a[None], 64, axis=0), 1.0 / 64))
     np.testing.assert_allclose(prop, scipy.linalg.expm(a), rtol=1e-10, atol=1e-12)
+
+
+def _stop_oscillator():
+    return MechanicalSystem(
+        [[1.0]], [[0.05]], [[1.0]], (UnilateralSpring([1.0], 20.0, 0.3),), HarmonicExcitation([0.0], [[0.5]], [[0.0]])
+    )
+
+
+@pytest.mark.parametrize("case", ["duffing", "impacting"])
+def test_flow_floquet_matches_the_variational_monodromy(case):
+    """The finite differences of the time-domain flow against the monodromy matrix of the
+    variational equations on the same HB orbit: the smooth Duffing orbit and the orbit that
+    touches a stop 20x stiffer than its spring (no saltation terms: the force is continuous)."""
+    from hbtool.solvers.flow_floquet import flow_floquet
+
+    sysm, omega, h = (duffing(), 1.4, 16) if case == "duffing" else (_stop_oscillator(), 1.3, 128)
+    _, _, q0, v0 = _hb_orbit(sysm, omega, harmonics=h, samples=max(256, 32 * h))
+    mono = monodromy_multipliers(sysm, omega, q0, v0, rtol=1e-11, method="DOP853")
+    fd = flow_floquet(sysm, omega, q0, v0)
+    assert fd.status == "converged" and fd.integrations == 5 and fd.closure < 1e-3
+    assert _partners(fd.multipliers, mono.multipliers) < 1e-5
+    assert fd.stable == mono.stable and fd.max_multiplier == pytest.approx(np.max(np.abs(mono.multipliers)), abs=1e-5)
+
+
+def test_flow_floquet_refines_a_start_off_the_orbit_by_shooting():
+    """Started 1 % off the Duffing orbit, the unrefined multipliers are those of the wrong state;
+    a few chord-Newton steps bring the start onto the flow's orbit (closure at the integration
+    error) and the multipliers back to the orbit's."""
+    from hbtool.solvers.flow_floquet import flow_floquet
+
+    sysm, omega = duffing(), 1.4
+    _, _, q0, v0 = _hb_orbit(sysm, omega, harmonics=16, samples=256)
+    exact = flow_floquet(sysm, omega, q0, v0)
+    off = (1.01 * q0, 1.01 * v0)
+    rough = flow_floquet(sysm, omega, *off)
+    refined = flow_floquet(sysm, omega, *off, refine=5)
+    assert rough.closure > 1e-3 and refined.closure < 1e-8 and "refined by shooting" in refined.message
+    assert _partners(refined.multipliers, exact.multipliers) < 1e-6 < _partners(rough.multipliers, exact.multipliers)
+
+
+def test_flow_floquet_reports_failure_and_rejects_bad_input():
+    from hbtool.exceptions import ModelError
+    from hbtool.solvers.flow_floquet import flow_floquet
+
+    sysm = duffing()
+    res = flow_floquet(sysm, 1.0, [1e200], [0.0])
+    assert res.status == "failed" and not res.stable and math.isnan(res.max_multiplier)
+    for kw in ({"omega": 0.0}, {"omega": math.nan}, {"eps": 0.5}):
+        args = {"omega": 1.0, "eps": 1e-5, **kw}
+        with pytest.raises(ModelError):
+            flow_floquet(sysm, args["omega"], [0.0], [0.0], eps=args["eps"])
+    with pytest.raises(ModelError, match="finite"):
+        flow_floquet(sysm, 1.0, [0.0, 1.0], [0.0])

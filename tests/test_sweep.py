@@ -1349,3 +1349,55 @@ def test_a_wide_non_periodic_band_gets_one_check_per_stretch_and_each_answers_fo
     assert parts[2]["responses"] == [] and "time_domain" not in parts[2]  # skipped: no verdict
     codes, _ = attractor_codes(ds, np.array([1010.0, 1150.0, 1230.0]))
     assert codes[:, 1].tolist() == [1, 0, -2]  # the skipped stretch stays unknown
+
+
+def test_a_stretch_without_a_point_of_its_own_is_checked_at_its_middle_from_the_nearest_orbit():
+    """A non-periodic band traced in long steps leaves a stretch without a point of the branch
+    (B-coast 3256-3356 r/min): its check runs at the stretch's middle speed, started from the
+    nearest point's orbit, so it answers for its own stretch. Two damped linear oscillators named
+    as the meshes (clearances never reached): each run settles on the forced orbit of the speed
+    it ran at, whose P-P deflection 2 / |1 - w^2 + i w c| tells which speed that was."""
+    import types
+
+    from hbtool.analysis.sweep.dataset import non_periodic_checks
+    from hbtool.eom.elements import Backlash
+    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+
+    c = np.array([0.3, 0.3])
+    system = MechanicalSystem(
+        mass=np.eye(2),
+        damping=np.diag(c),
+        stiffness=np.eye(2),
+        elements=(
+            Backlash([1.0, 0.0], stiffness=1.0, gap=1e3, name="engaged_mesh"),
+            Backlash([0.0, 1.0], stiffness=1.0, gap=1e3, name="unloaded_mesh"),
+        ),
+        excitation=HarmonicExcitation(mean=[0.0, 0.0], cos=[[1.0, 1.0]], sin=[[0.0, 0.0]]),
+    )
+    rpm = np.array([1000.0, 1010.0, 1250.0])
+    factor = 0.5 / 1000.0
+
+    def orbit(r):
+        x = 1.0 / (1.0 - (factor * r) ** 2 + 1j * factor * r * c)
+        return np.stack([[0.0, z.real, -z.imag] for z in x])
+
+    ds = xr.Dataset(
+        {"impact": (("point", "mesh"), np.zeros((3, 2), np.int8)), "stable": ("point", [0, 0, 0]),
+         "segment": ("point", [0, 0, 0])},
+        coords={"rpm": ("point", rpm)},
+    )  # fmt: skip
+    pts = {"rpm": rpm, "harmonics": np.array([1, 1, 1]), "coefficients": [orbit(r) for r in rpm]}
+    run = types.SimpleNamespace(
+        opt=SweepOptions(non_periodic_periods=80),
+        seconds_left=lambda: float("inf"),
+        model=types.SimpleNamespace(system=system),
+        factor=factor,
+    )
+    recs = non_periodic_checks(run, ds, pts)
+    # stretches 1000-1083.3 (points 1000, 1010), 1083.3-1166.7 (none), 1166.7-1250 (1250)
+    assert [r["rpm"] for r in recs] == pytest.approx([1010.0, 1125.0, 1250.0])
+    assert [r["start_rpm"] for r in recs] == [1010.0, 1010.0, 1250.0]
+    for r in recs:
+        w = factor * r["rpm"]
+        assert r["period_multiple"] == 1
+        assert r["pp_disp"]["unloaded"] == pytest.approx(2.0 / abs(1.0 - w**2 + 1j * w * c[1]), rel=1e-3)

@@ -408,9 +408,10 @@ def _check_stretches(bands: list[dict[str, Any]]) -> list[tuple[dict[str, Any], 
 
 def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[str, Any]]:
     """Where no traced response is stable (``non_periodic`` attractor bands), the time domain on
-    the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit at the middle
+    the paper's laws for ``non_periodic_periods`` periods from the unstable T-orbit nearest the middle
     of each stretch of at most NON_PERIODIC_SPACING r/min of the band (``band``: the stretch it
-    answers for; a stretch without a point of its own is answered by its neighbours). The first
+    answers for; ``rpm``: where it ran; a stretch without a point of the branch of its own is
+    checked at its middle from the nearest point's orbit, ``start_rpm``). The first
     half is a warm-up that is not tested for periodicity (``warm_up_periods``; a run that fails
     or runs out of time there is the record; ``periods`` counts both). Each record: the period
     multiple (None: not periodic), the impact types and P-P deflections over its last window,
@@ -428,20 +429,26 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
         inside = np.flatnonzero((rpm >= band["rpm_from"]) & (rpm <= band["rpm_to"]))
         if not inside.size:
             continue
+        # the point nearest the middle; it lies in the stretch if any point does
         i = int(inside[np.argmin(np.abs(rpm[inside] - mid))])
-        if not lo <= rpm[i] <= hi or any(r["rpm"] == float(rpm[i]) for r in out):
-            continue  # no point of its own in this stretch: the neighbouring stretches' checks answer
+        # a stretch without a point of its own (a branch traced in long steps) is checked at its
+        # middle, from the nearest orbit: the warm-up forgets the start, and a neighbour's check
+        # would answer for a part of the band where the rattle can differ (B-coast 3300 r/min)
+        speed = float(rpm[i]) if lo <= rpm[i] <= hi else mid
+        if any(r["rpm"] == speed for r in out):
+            continue
         left = run.seconds_left()
         if left <= 0:
-            out.append({"rpm": float(rpm[i]), "band": [lo, hi], "status": "skipped",
+            out.append({"rpm": speed, "start_rpm": float(rpm[i]), "band": [lo, hi], "status": "skipped",
                         "message": "wall-time budget used up", "period_multiple": None,
                         "impact": {k: "" for k in MESHES}})  # fmt: skip
             continue
         h = int(pts["harmonics"][i])
         coef = pts["coefficients"][i][:, : 2 * h + 1]
         basis = HarmonicBasis(h, 2 * h + 1)
-        om = run.factor * float(rpm[i])
-        q0, v0 = basis.synthesize(coef)[:, 0], basis.synthesize(basis.derivative(coef, om))[:, 0]
+        om = run.factor * speed
+        q0 = basis.synthesize(coef)[:, 0]
+        v0 = basis.synthesize(basis.derivative(coef, run.factor * float(rpm[i])))[:, 0]
         # started on the unstable orbit, the run is periodic to the tolerance for many periods
         # before the instability shows (A-coast's band 2055-2324 r/min: the check at 2190 r/min
         # was "periodic" after 16 periods, while from rest at 2100 r/min the run is not periodic
@@ -483,7 +490,8 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
             spread = float((pp.max() - pp.min()) / max(pp.mean(), 1e-300))
         out.append(
             {
-                "rpm": float(rpm[i]),
+                "rpm": speed,
+                "start_rpm": float(rpm[i]),
                 "band": [lo, hi],
                 "status": str(res.status),
                 "period_multiple": res.period_multiple,

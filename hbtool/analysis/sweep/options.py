@@ -85,8 +85,9 @@ class SweepOptions:
     non_periodic_periods : int
         Where no traced response is stable (a ``non_periodic`` band of the attractor map,
         :mod:`hbtool.analysis.sweep.attractors`), run the time domain on the paper's laws for
-        this many periods from the unstable T-orbit at the middle of every stretch of at most
-        100 r/min of the band (each the answer for its stretch), the first half a
+        this many periods from the unstable T-orbit nearest the middle of every stretch of at
+        most 100 r/min of the band (each the answer for its stretch; a stretch without a point
+        of the branch is run at its middle from the nearest orbit), the first half a
         warm-up not tested for periodicity (on the unstable orbit a run is periodic to the
         tolerance until the instability shows), and take its verdict (``non_periodic_checks``
         attribute; 0: none).
