@@ -60,6 +60,39 @@ def td_from_rest(name: str, rpm: float) -> dict:
     return sweep_checks.td_point(load_vehicle(), name, rpm, TD_SETTINGS, "td_attractor")
 
 
+#: a run from rest judged periodic to TD_SETTINGS' tolerance (1e-3) can hide a period-2
+#: component below it: just past a period doubling the doubled orbit is that close to the
+#: T-orbit (B-coast 3800 r/min: "1 x T" after 264 periods, period 2 when continued to 1e-6).
+#: Such runs are continued from their last window to this tolerance.
+CONFIRM_SETTINGS = {"max_periods": 1200, "max_period_multiple": 4, "periodicity_tol": 1e-6}
+#: speeds within this distance [r/min] of a period doubling located on the T-branch get the
+#: continued run (and so does every speed whose period multiple no stable response has)
+CONFIRM_NEAR_DOUBLING = 100.0
+
+
+def td_confirmed(name: str, rpm: float, rest: dict) -> dict:
+    """The run from rest continued from its last window to CONFIRM_SETTINGS' tolerance."""
+    return sweep_checks.td_point(load_vehicle(), name, rpm, CONFIRM_SETTINGS, "td_confirm", start=rest["state"])
+
+
+def confirm_speeds(ds: xr.Dataset, tds: list[dict]) -> list[float]:
+    """The speeds whose periodic run from rest is continued (CONFIRM_SETTINGS): near a located
+    period doubling of the T-branch, or where no stable HB response has its period multiple."""
+    pd = []
+    if "special" in ds.dims:
+        kinds, values = ds["special_kind"].values, ds["special_value"].values
+        pd = [float(v) for k, v in zip(kinds, values) if str(k) == "period-doubling"]
+    out = []
+    for t in tds:
+        if not t["periodic"] or not t.get("state"):
+            continue
+        stable = [r for r in responses_at(ds, t["rpm"]) if r["stable"]]
+        near = any(abs(t["rpm"] - x) <= CONFIRM_NEAR_DOUBLING for x in pd)
+        if near or (stable and all(r["period_multiple"] != t["period_multiple"] for r in stable)):
+            out.append(t["rpm"])
+    return out
+
+
 def td_from_neighbour(name: str, rpm: float, neighbour: dict) -> dict:
     """The time domain at ``rpm`` started on the state the run from rest at a neighbouring
     speed settled on (a run-up from below, a run-down from above)."""
@@ -82,10 +115,14 @@ def _matches(stable: list[dict], t: dict) -> list[int]:
     ]
 
 
-def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None) -> dict:
+def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None, confirmed: dict | None = None) -> dict:
     """One speed: the HB responses, the time domain's verdict from rest (and, past a fold, from
     the neighbouring speeds' attractors: ``others``), and whether they agree: every time-domain
-    run settles on a stable HB response (None where HB has none)."""
+    run settles on a stable HB response (None where HB has none). ``confirmed``: the run from
+    rest continued to CONFIRM_SETTINGS' tolerance; where it is periodic it is the verdict."""
+    rest = t
+    if confirmed is not None and confirmed["periodic"]:
+        t = {**confirmed, "rpm": rest["rpm"]}
     rpm = t["rpm"]
     hb = responses_at(ds, rpm)
     stable = [r for r in hb if r["stable"]]
@@ -112,6 +149,8 @@ def row(ds: xr.Dataset, t: dict, others: list[dict] | None = None) -> dict:
         "verdict": verdict,
         "td_impact": td_imp,
         "td": t,
+        "rest": rest,
+        "confirmed": confirmed,
         "others": others,
         "reached": reached,
         "n_stable": len(stable),
@@ -171,18 +210,26 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         hb = "; ".join(
             f"{x['source']}: {'stable' if x['stable'] else 'unstable'}, {x['impact']['unloaded']}" for x in r["hb"]
         )
-        t = r["td"]
+        t, c = r["rest"], r["confirmed"]
         nu = t["period_multiple"] if t["period_multiple"] is not None else f"not periodic ({t['status']})"
+        periods = f"{t['periods_simulated']}"
+        if c is not None:
+            cnu = c["period_multiple"] if c["periodic"] else f"not periodic in {c['periods_simulated']}"
+            nu = f"{nu}; continued to 1e-6: {cnu}"
+            periods += f" + {c['periods_simulated']}"
         agree = {True: "yes", False: "**no**", None: "(no verdict)"}[r["agree"]]
         for o in r["others"]:
             onu = o["period_multiple"] if o["period_multiple"] is not None else "not periodic"
             nu = f"{nu}; from {o['start_rpm']:.0f}: {onu}"
-        imp = r["td_impact"][1] + "".join(
+        imp = r["rest"]["metrics"].get("unloaded", {}).get("impact", "?")
+        if c is not None and c["periodic"]:
+            imp += f"; continued: {r['td_impact'][1]}"
+        imp += "".join(
             f"; from {o['start_rpm']:.0f}: {o['metrics'].get('unloaded', {}).get('impact', '?')}" for o in r["others"]
         )
         if r["n_stable"] > 1:
             agree += f" (time domain reached {len(r['reached'])} of {r['n_stable']})"
-        lines.append(f"| {r['rpm']:.0f} | {hb} | {r['verdict']} | {nu} | {imp} | {t['periods_simulated']} | {agree} |")
+        lines.append(f"| {r['rpm']:.0f} | {hb} | {r['verdict']} | {nu} | {imp} | {periods} | {agree} |")
     n_yes = sum(r["agree"] is True for r in rows)
     n_no = sum(r["agree"] is False for r in rows)
     n_none = sum(r["agree"] is None for r in rows)
@@ -195,6 +242,17 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
         "on the unloaded impact type only.",
         "",
     ]
+    if any(r["confirmed"] is not None for r in rows):
+        lines += [
+            "A run from rest judged periodic to 1e-3 can hide a period-2 component below that tolerance (just past "
+            "a period doubling the doubled orbit is that close to the T-orbit). So at every speed within "
+            f"{CONFIRM_NEAR_DOUBLING:.0f} r/min of a period doubling located on the T-branch, and at every speed "
+            "whose period multiple no stable HB response has, the run is continued from its last window to "
+            f"the tolerance {CONFIRM_SETTINGS['periodicity_tol']:g} (up to {CONFIRM_SETTINGS['max_periods']} "
+            "periods; `continued to 1e-6`). Where it is periodic there, its period multiple and impacts are "
+            "the time domain's verdict. Where it is not, the verdict stays the run from rest.",
+            "",
+        ]
     if any(r["others"] for r in rows):
         lines += [
             "Where HB has more than one stable response (past a fold), the time domain also starts on "
@@ -235,9 +293,11 @@ def check_case(case: str, lo: float, hi: float, speeds: list[float], step: float
                 t = by_rpm.get(nb)
                 if t is not None and t.get("state"):
                     later.setdefault(r, []).append((nb, pool.submit(td_from_neighbour, case, r, t)))
+        cont = {r: pool.submit(td_confirmed, case, r, by_rpm[r]) for r in confirm_speeds(ds, tds)}
         others = {r: [{**f.result(), "start_rpm": nb} for nb, f in fs] for r, fs in later.items()}
-    rows = [row(ds, t, others.get(t["rpm"])) for t in tds]
-    options = {"case": case, "rpm": [lo, hi], "step": step, **TD_SETTINGS}
+        confirmed = {r: f.result() for r, f in cont.items()}
+    rows = [row(ds, t, others.get(t["rpm"]), confirmed.get(t["rpm"])) for t in tds]
+    options = {"case": case, "rpm": [lo, hi], "step": step, **TD_SETTINGS, "confirm": CONFIRM_SETTINGS}
     print(write_report(case, (lo, hi), ds, rows, options).read_text(), flush=True)
 
 
