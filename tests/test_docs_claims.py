@@ -520,7 +520,8 @@ def attractor_impacts(cell: str) -> set[str]:
 
 def test_attractor_checks_quoted_in_the_sweep_docs():
     """docs/sweeps.md quotes validation/results/attractor_checks_B-coast.md (every 100 r/min,
-    1000-4000 r/min) and, for its 3800 r/min exception, validation/results/stability_methods.md."""
+    1000-4000 r/min), the stored sweep's non-periodic checks, and, for 3800 r/min,
+    validation/results/stability_methods_B-coast.md."""
     path = VALIDATION / "attractor_checks_B-coast.md"
     text = path.read_text()
     rows = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}
@@ -531,11 +532,18 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
     )
     assert len(rows) == int(total) == int(imp_total) == 31
     assert sum(r["agree"].startswith("yes") for r in rows.values()) == int(ok)
-    assert [k for k, r in rows.items() if not r["agree"].startswith("yes")] == ["3300", "3800"]
+
+    def verdict_impact(cell: str) -> str:
+        """The time domain's verdict in a "TD unloaded impact" cell: the continued run's where
+        there is one, else the run from rest's (not the runs from the neighbouring speeds)."""
+        parts = [p.strip() for p in cell.split(";")]
+        cont = [p for p in parts if p.startswith("continued: ")]
+        return cont[0].removeprefix("continued: ") if cont else parts[0]
+
     same = [
-        k for k, r in rows.items() if r["TD unloaded impact"].split(";")[0] in attractor_impacts(r["HB attractor(s)"])
+        k for k, r in rows.items() if verdict_impact(r["TD unloaded impact"]) in attractor_impacts(r["HB attractor(s)"])
     ]
-    assert len(same) == int(imp_ok) and sorted(set(rows) - set(same)) == ["3300"]
+    assert len(same) == int(imp_ok)
     pd, lo, hi, rattle = quoted(
         "docs/sweeps.md",
         r"period-2 branch from the doubling at\s+([\d.]+) r/min is stable from ([\d.]+) to ([\d.]+) r/min with "
@@ -545,7 +553,7 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
                   r"([\d.]+)-[\d.]+ single-sided; stable ([\d.]+)-([\d.]+),", text)  # fmt: skip
     assert m and m.groups() == (pd, rattle, lo, hi)
     for rpm in ("3000", "3100", "3200"):
-        assert rows[rpm]["HB attractor(s)"] == "period-2: single-sided" and rows[rpm]["TD period multiple"] == "2"
+        assert rows[rpm]["HB attractor(s)"] == "period-2: single-sided" and rows[rpm]["TD period multiple"][0] == "2"
     ns1, ns2 = quoted("docs/sweeps.md", r"Neimark-Sacker points at ([\d.]+) and ([\d.]+) r/min")
     assert f"neimark-sacker at {ns1}" in text and f"neimark-sacker at {ns2}" in text
     torus = [str(r) for r in range(1700, 2300, 100)]
@@ -553,9 +561,11 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
     for rpm in torus:
         assert rows[rpm]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: double-sided"
         assert rows[rpm]["TD period multiple"].startswith("not periodic") and rows[rpm]["agree"] == "yes"
-    for rpm in high:
+    assert rows["3300"]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: single-sided"
+    for rpm in high[1:]:
         assert rows[rpm]["HB attractor(s)"] == "none stable; the sweep's time-domain verdict: none"
-        assert rows[rpm]["TD period multiple"].startswith("not periodic")
+    for rpm in high:
+        assert rows[rpm]["TD period multiple"].startswith("not periodic") and rows[rpm]["agree"] == "yes"
     assert rows["3300"]["TD unloaded impact"] == "single-sided"
     assert all(rows[r]["TD unloaded impact"] == "none" for r in high[1:])
     import json
@@ -564,52 +574,98 @@ def test_attractor_checks_quoted_in_the_sweep_docs():
 
     with xr.open_dataset(VALIDATION / "sweeps" / "B-coast_period_doubling_1000_4000.nc", engine="scipy") as ds:
         checks = sorted(json.loads(ds.attrs["non_periodic_checks"]), key=lambda c: c["rpm"])
-    (n1, b1lo, b1hi, b2lo, b2hi, s_lo, s_hi, at) = quoted(
+        branch_rpm = ds["rpm"].values
+    (n1, b1lo, b1hi, b2lo, s_hi, mid, start, b2hi) = quoted(
         "docs/sweeps.md",
-        r"in all (\d+) stretches of the band ([\d.]+)-([\d.]+) r/min, as\s+from rest at all six speeds, and not "
-        r"periodic without impacts in the band ([\d.]+)-([\d.]+) r/min.*?The band's first stretch, ([\d.]+)-([\d.]+) "
-        r"r/min, has no\s+point of the traced branch.*?so the check at ([\d.]+) r/min answers for it",
-    )
+        r"in all (\d+) stretches of the band ([\d.]+)-([\d.]+) r/min, as\s+from rest at all six speeds\. In the band "
+        r"([\d.]+)-[\d.]+ r/min the rattle changes: its first\s+stretch, [\d.]+-([\d.]+) r/min, has no point of the "
+        r"traced branch.*?its check runs at the stretch's middle, ([\d.]+) r/min, from the\s+orbit at the nearest "
+        r"point \(([\d.]+) r/min\)",
+    ) + quoted("docs/sweeps.md", r"In the band [\d.]+-([\d.]+) r/min the rattle changes")
     torus_checks = [c for c in checks if float(b1lo) <= c["rpm"] <= float(b1hi)]
     assert len(torus_checks) == int(n1) == 6
     assert all((c["status"], c["impact"]["unloaded"]) == ("not_periodic", "double-sided") for c in torus_checks)
     assert f"{torus_checks[0]['band'][0]:.1f}" == b1lo and f"{torus_checks[-1]['band'][1]:.1f}" == b1hi
     high_checks = [c for c in checks if float(b2lo) <= c["rpm"] <= float(b2hi)]
-    assert all((c["status"], c["impact"]["unloaded"]) == ("not_periodic", "none") for c in high_checks)
-    assert f"{high_checks[-1]['band'][1]:.1f}" == b2hi
-    assert not [c for c in high_checks if c["rpm"] <= float(s_hi)]  # the first stretch has no check of its own
-    first = high_checks[0]
-    assert_rounds_to(at, first["rpm"], "the check answering for the first stretch")
-    # the first stretch ends where the first check's stretch begins
-    assert s_lo == b2lo and s_hi == f"{first['band'][0]:.1f}"
-    periods, mono, hill = quoted(
+    first, rest = high_checks[0], high_checks[1:]
+    assert f"{first['band'][0]:.1f}" == b2lo and f"{first['band'][1]:.1f}" == s_hi
+    assert f"{high_checks[-1]['band'][1]:.1f}" == b2hi and len(rest) == 3
+    # the first stretch has no point of the branch: its check ran at its middle from the nearest point
+    assert not np.any((branch_rpm >= first["band"][0]) & (branch_rpm <= first["band"][1]))
+    assert_rounds_to(mid, first["rpm"], "the first stretch's check speed")
+    assert_rounds_to(mid, 0.5 * sum(first["band"]), "the first stretch's middle")
+    assert_rounds_to(start, first["start_rpm"], "the orbit the first stretch's check starts from")
+    assert (first["status"], first["impact"]["unloaded"]) == ("not_periodic", "single-sided")
+    assert all((c["status"], c["impact"]["unloaded"]) == ("not_periodic", "none") for c in rest)
+    # 3800 r/min: periodic to 1e-3 with the T-period, period 2 when continued to 1e-6
+    periods, more = quoted(
         "docs/sweeps.md",
-        r"settles on the T-orbit in (\d+) periods.*?the sampled\s+monodromy gives \|mu\| ([\d.]+) and Hill's method "
-        r"on 16 harmonics ([\d.]+)",
+        r"At 3800 r/min the run from rest is periodic to the tolerance 1e-3\s+after (\d+) periods with the T-period.*?"
+        r"the run is period 2 after (\d+) more periods",
     )
-    assert rows["3800"]["TD periods"] == periods and rows["3800"]["TD period multiple"] == "1"
-    methods = {r["r/min"]: r for r in markdown_table(VALIDATION / "stability_methods.md", "r/min", 0)}
-    st = methods["3800"]
-    assert st["TD period multiple"] == "1" and st["TD periods"] == periods
-    assert (st["sampled monodromy max abs(mu)"], st["Hill max abs(mu)"]) == (mono, hill)
-    assert float(mono) > 1.0 > float(hill)
-    hill4, mono4 = quoted(
+    r38 = rows["3800"]
+    assert r38["TD period multiple"] == "1; continued to 1e-6: 2" and r38["TD periods"] == f"{periods} + {more}"
+    assert r38["HB attractor(s)"] == "period-2: none" and r38["agree"] == "yes"
+    # the speeds continued: near a located period doubling of the T-branch
+    doublings = [float(x) for x in re.findall(r"period-doubling at (\d+\.\d)", text.split("Period-doubled")[0])]
+    continued = [k for k, r in rows.items() if "continued to 1e-6" in r["TD period multiple"]]
+    assert continued == [k for k in rows if any(abs(float(k) - d) <= 100 for d in doublings) and
+                         not rows[k]["TD period multiple"].startswith("not periodic")]  # fmt: skip
+    unreached = quoted(
+        "docs/sweeps.md", r"that tolerance is not reached in 1200 periods at\s+([\d, and]+) r/min \(at 3000 r/min"
+    )[0]
+    assert [x for x in re.split(r",\s*|\s+and\s+", unreached) if x] == [
+        k for k in continued if "not periodic in 1200" in rows[k]["TD period multiple"]
+    ]
+    conf = json.loads(next((VALIDATION / "cache").glob("td_confirm_B-coast_3000.00_*.json")).read_text())
+    e2 = quoted("docs/sweeps.md", r"at 3000 r/min e_2 is still ([\d.e-]+);")[0]
+    assert float(re.search(r"e_1\.\.e_4 = ([^;]+);", conf["message"]).group(1).split(", ")[1]) == float(e2)
+    methods = {r["r/min"]: r for r in markdown_table(VALIDATION / "stability_methods_B-coast.md", "r/min", 0)}
+    flow38, flow40, mono38, mono40, hill38, hill40 = quoted(
         "docs/sweeps.md",
-        r"at 4000 r/min Hill's method misjudges the orbit instead \(\|mu\| ([\d.]+)\s+against the sampled "
-        r"monodromy's ([\d.]+);",
+        r"The flow gives ([-\d.]+) at 3800 r/min \(unstable\s+by period doubling.*?a complex pair of modulus "
+        r"([\d.]+) at 4000\s+r/min \(stable\); the sampled monodromy has the flow's verdict at all six speeds "
+        r"\(\|mu\| ([\d.]+)\s+and ([\d.]+) there\), Hill's method misjudges both speeds \(([\d.]+) and ([\d.]+)\)",
     )
-    st4 = methods["4000"]
-    assert (st4["Hill max abs(mu)"], st4["sampled monodromy max abs(mu)"], st4["TD period multiple"]) == (
-        hill4,
-        mono4,
-        "1",
+    assert methods["3800"]["flow: largest mu"] == flow38 and float(flow38) < -1.0
+    assert methods["4000"]["flow: largest mu"] == f"abs {flow40} (complex)" and float(flow40) < 1.0
+    assert (methods["3800"]["sampled monodromy max abs(mu)"], methods["4000"]["sampled monodromy max abs(mu)"]) == (
+        mono38,
+        mono40,
     )
-    assert float(hill4) > 1.0 > float(mono4)
-    # where both methods agree with the time domain: unstable and not period 1, or stable and period 1
-    for rpm in ("3000", "3500", "3700", "3900"):
-        r = methods[rpm]
-        unstable = [float(r[k]) > 1.0 for k in ("Hill max abs(mu)", "sampled monodromy max abs(mu)")]
-        assert unstable[0] == unstable[1] == (r["TD period multiple"] != "1")
+    assert (methods["3800"]["Hill max abs(mu)"], methods["4000"]["Hill max abs(mu)"]) == (hill38, hill40)
+    assert methods["3800"]["continued to 1e-6: period multiple"] == "2"
+
+    def flow_abs(cell: str) -> float:
+        return float(cell.split()[1]) if cell.startswith("abs") else abs(float(cell))
+
+    assert len(methods) == 6
+    for rpm, r in methods.items():
+        flow_unstable = flow_abs(r["flow: largest mu"]) > 1.0
+        assert (float(r["sampled monodromy max abs(mu)"]) > 1.0) == flow_unstable
+        hill_right = (float(r["Hill max abs(mu)"]) > 1.0) == flow_unstable
+        assert hill_right == (rpm not in ("3800", "4000"))
+        # the flow's verdict is the time domain's: period 1 exactly where the T-orbit is stable
+        nu = r["continued to 1e-6: period multiple"]
+        nu = nu if nu not in ("-", "not periodic") else r["TD period multiple (tol 1e-3)"]
+        assert (nu == "1") == (not flow_unstable)
+    real_lo, real_hi, hill_off, complex_off = quoted(
+        "docs/sweeps.md",
+        r"the sampled monodromy is ([\d.]+)-([\d.]+) % above the flow's in\s+modulus at 3000-3800 r/min \(Hill's "
+        r"method up to (\d+) % off\); on the complex pair at 3900 and\s+4000 r/min it is within ([\d.e-]+) ",
+    )
+    real = [k for k in methods if not methods[k]["flow: largest mu"].startswith("abs")]
+    assert real == ["3000", "3500", "3700", "3800"]
+    excess = [100 * (float(methods[k]["sampled monodromy max abs(mu)"]) / flow_abs(methods[k]["flow: largest mu"]) - 1)
+              for k in real]  # fmt: skip
+    assert all(x > 0 for x in excess)
+    assert_rounds_to(real_lo, min(excess), "the sampled monodromy's smallest excess")
+    assert_rounds_to(real_hi, max(excess), "the sampled monodromy's largest excess")
+    hill_err = max(abs(float(r["Hill max abs(mu)"]) / flow_abs(r["flow: largest mu"]) - 1) for r in methods.values())
+    assert round(100 * hill_err) == int(hill_off)
+    for k in ("3900", "4000"):
+        off = abs(float(methods[k]["sampled monodromy max abs(mu)"]) - flow_abs(methods[k]["flow: largest mu"]))
+        assert off <= float(complex_off) + 1e-12
     for rpm in ("3900", "4000"):
         assert "time domain reached 1 of 2" in rows[rpm]["agree"]
 
@@ -813,3 +869,27 @@ def test_time_domain_cost_per_right_hand_side_quoted_in_the_docs():
     rows = markdown_table(BENCHMARKS / "timedomain.md", "case", 1)
     us = [int(r["us per RHS"]) for r in rows]
     assert len(rows) == 6 and (min(us), max(us)) == (int(lo), int(hi))
+
+
+def test_attractor_summary_in_the_validation_index_reads_the_six_tables():
+    """docs/validation.md's summary of the six attractor tables: each case's count of speeds
+    where the attractor map and the time domain from rest agree."""
+
+    def agree(case: str) -> tuple[int, int]:
+        text = (VALIDATION / f"attractor_checks_{case}.md").read_text()
+        m = re.search(r"Agree at (\d+) of (\d+) speeds", text)
+        assert m, case
+        return int(m.group(1)), int(m.group(2))
+
+    ok, total, cases, c_ok, c_total, a_ok, a_total = quoted(
+        "docs/validation.md",
+        r"attractor map and the time domain from rest agree at (\d+) of (\d+) speeds on ([A-Z, a-z-]+?)\s*;\s+on C-WOT "
+        r"\(a table from an earlier commit\) at (\d+) of (\d+), the exception that\s+commit's reading of the range "
+        r"end; on A-coast at (\d+) of (\d+)",
+    )
+    names = [x for x in re.split(r",\s*|\s+and\s+", cases.replace("\n", " ")) if x]
+    assert sorted(names) == ["A-WOT", "B-WOT", "B-coast", "C-coast"]
+    for name in names:
+        assert agree(name.replace("WOT", "wot")) == (int(ok), int(total))
+    assert agree("C-wot") == (int(c_ok), int(c_total))
+    assert agree("A-coast") == (int(a_ok), int(a_total))

@@ -216,6 +216,10 @@ def test_flow_floquet_refines_a_start_off_the_orbit_by_shooting():
     refined = flow_floquet(sysm, omega, *off, refine=5)
     assert rough.closure > 1e-3 and refined.closure < 1e-8 and "refined by shooting" in refined.message
     assert _partners(refined.multipliers, exact.multipliers) < 1e-6 < _partners(rough.multipliers, exact.multipliers)
+    # from far off the orbit the chord steps do not converge: said so, the start's quotients kept
+    far = flow_floquet(sysm, omega, [8.0], [-8.0], refine=2)
+    assert far.status == "converged" and "shooting did not reduce the closure" in far.message
+    assert far.closure > 1.0 and "refined by shooting" not in far.message
 
 
 def test_flow_floquet_reports_failure_and_rejects_bad_input():
@@ -225,9 +229,11 @@ def test_flow_floquet_reports_failure_and_rejects_bad_input():
     sysm = duffing()
     res = flow_floquet(sysm, 1.0, [1e200], [0.0])
     assert res.status == "failed" and not res.stable and math.isnan(res.max_multiplier)
-    for kw in ({"omega": 0.0}, {"omega": math.nan}, {"eps": 0.5}):
-        args = {"omega": 1.0, "eps": 1e-5, **kw}
+    for kw in ({"omega": 0.0}, {"omega": math.nan}, {"omega": "1"}, {"eps": 0.5}, {"rtol": 5.0},
+               {"method": "euler"}, {"refine": -1}):  # fmt: skip
+        args = {"omega": 1.0, **kw}
         with pytest.raises(ModelError):
-            flow_floquet(sysm, args["omega"], [0.0], [0.0], eps=args["eps"])
+            flow_floquet(sysm, args.pop("omega"), [0.0], [0.0], **args)
+    assert flow_floquet(sysm, np.float32(1.0), [0.0], [0.5]).status == "converged"
     with pytest.raises(ModelError, match="finite"):
         flow_floquet(sysm, 1.0, [0.0, 1.0], [0.0])

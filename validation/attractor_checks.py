@@ -1,4 +1,4 @@
-"""What the vehicle does, against what the sweep's branches say -> validation/results/attractor_checks.md.
+"""What the vehicle does, against what the sweep's branches say -> validation/results/attractor_checks_<case>.md.
 
 For a case and speed range, the sweep with its period-doubled branches
 (``SweepOptions(period_doubling=True)``; cached in ``validation/results/sweeps/`` per source
@@ -11,7 +11,10 @@ speed agrees when the time domain's (period multiple, unloaded impact type) is t
 HB response there; where no traced response is stable the band is non-periodic for HB (torus,
 chaos, or a branch not traced) and the map's answer is the sweep's own time-domain verdict for
 the band (``NON_PERIODIC_PERIODS`` periods from the unstable T-orbit, one run per stretch of at most 100 r/min),
-checked against the run from rest on the unloaded impact type.
+checked against the run from rest on the unloaded impact type. A periodic run from rest near a
+located period doubling of the T-branch, or with a period multiple no stable HB response has,
+is continued to a tighter tolerance (``CONFIRM_SETTINGS``): a period-2 component can hide below
+the first.
 
 Usage::
 
@@ -66,7 +69,7 @@ def td_from_rest(name: str, rpm: float) -> dict:
 #: Such runs are continued from their last window to this tolerance.
 CONFIRM_SETTINGS = {"max_periods": 1200, "max_period_multiple": 4, "periodicity_tol": 1e-6}
 #: speeds within this distance [r/min] of a period doubling located on the T-branch get the
-#: continued run (and so does every speed whose period multiple no stable response has)
+#: continued run (and so does every speed where HB has stable responses, none with its multiple)
 CONFIRM_NEAR_DOUBLING = 100.0
 
 
@@ -77,7 +80,8 @@ def td_confirmed(name: str, rpm: float, rest: dict) -> dict:
 
 def confirm_speeds(ds: xr.Dataset, tds: list[dict]) -> list[float]:
     """The speeds whose periodic run from rest is continued (CONFIRM_SETTINGS): near a located
-    period doubling of the T-branch, or where no stable HB response has its period multiple."""
+    period doubling of the T-branch, or where HB has stable responses but none with its period
+    multiple."""
     pd = []
     if "special" in ds.dims:
         kinds, values = ds["special_kind"].values, ds["special_value"].values
@@ -247,7 +251,7 @@ def write_report(name: str, rpm_range, ds: xr.Dataset, rows: list[dict], options
             "A run from rest judged periodic to 1e-3 can hide a period-2 component below that tolerance (just past "
             "a period doubling the doubled orbit is that close to the T-orbit). So at every speed within "
             f"{CONFIRM_NEAR_DOUBLING:.0f} r/min of a period doubling located on the T-branch, and at every speed "
-            "whose period multiple no stable HB response has, the run is continued from its last window to "
+            "where HB has stable responses but none with the run's period multiple, the run is continued from its last window to "
             f"the tolerance {CONFIRM_SETTINGS['periodicity_tol']:g} (up to {CONFIRM_SETTINGS['max_periods']} "
             "periods; `continued to 1e-6`). Where it is periodic there, its period multiple and impacts are "
             "the time domain's verdict. Where it is not, the verdict stays the run from rest.",

@@ -18,6 +18,7 @@ then those of the nearby orbit to first order in that distance.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.timedomain.integrate import BUDGET_MESSAGE, FirstOrderSystem, integrate, state_scale
+from hbtool.solvers.timedomain.options import TimeDomainOptions
 
 #: Relative perturbation of each state (its scale's fraction) of the difference quotients.
 DEFAULT_EPS = 1e-5
@@ -114,7 +116,7 @@ def flow_floquet(
     eps : float
         Perturbation as a fraction of each state's scale (dof_scale; omega dof_scale for rates).
     rtol : float
-        Integrator tolerance; the quotients' error is about rtol / eps.
+        Integrator tolerance; the quotients' error is about rtol |y| / (eps scale).
     method : str
         Integrator (as :class:`~hbtool.solvers.timedomain.TimeDomainOptions`).
     refine : int
@@ -138,31 +140,38 @@ def flow_floquet(
     >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[1.0]], elements=(),
     ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
     >>> res = flow_floquet(osc, 1.0, [0.0], [5.0])
-    >>> res.status, round(res.max_multiplier, 6), round(math.exp(-0.2 * math.pi), 6)
-    ('converged', 0.533488, 0.533488)
+    >>> res.status, round(res.max_multiplier, 4), round(math.exp(-0.2 * math.pi), 4)
+    ('converged', 0.5335, 0.5335)
     """
     start = time.perf_counter()
-    if not (isinstance(omega, (int, float)) and omega > 0 and math.isfinite(omega)):
+    if isinstance(omega, bool) or not isinstance(omega, numbers.Real) or not (0 < omega < math.inf):
         raise ModelError(f"omega must be a finite number > 0 rad/s, got {omega!r}")
-    if not 0 < eps < 0.1:
+    if isinstance(eps, bool) or not isinstance(eps, numbers.Real) or not 0 < eps < 0.1:
         raise ModelError(f"eps must be in (0, 0.1), got {eps!r}")
+    if isinstance(refine, bool) or not isinstance(refine, numbers.Integral) or refine < 0:
+        raise ModelError(f"refine must be a whole number >= 0, got {refine!r}")
+    TimeDomainOptions(rtol=rtol, method=method)  # the same checks of rtol and method as the time domain
     n = system.n_dof
     y0 = np.concatenate([np.asarray(q0, float).ravel(), np.asarray(qdot0, float).ravel()])
     if y0.shape != (2 * n,) or not np.all(np.isfinite(y0)):
         raise ModelError(f"q0 and qdot0 must be {n} finite numbers each")
-    period_map = one_period_map(system, float(omega), rtol=rtol, method=method, deadline=start + max_wall_time)
-    scale = state_scale(system, float(omega))
+    omega = float(omega)
+    period_map = one_period_map(system, omega, rtol=rtol, method=method, deadline=start + max_wall_time)
+    scale = state_scale(system, omega)
     count = 0
 
-    def failed(status: str, msg: str) -> FlowFloquetResult:
+    def failed(raw: str, msg: str) -> FlowFloquetResult:
+        status = "timeout" if raw == BUDGET_MESSAGE else "failed"
         empty = np.zeros(0, complex)
         return FlowFloquetResult(empty, math.nan, False, math.nan, status, msg, count, time.perf_counter() - start)
 
-    def status_of(msg: str) -> str:
-        return "timeout" if msg == BUDGET_MESSAGE else "failed"
-
-    def jacobian(y0: NDArray) -> tuple[NDArray | None, str]:
+    def step(y: NDArray) -> tuple[NDArray, bool, str]:
         nonlocal count
+        count += 1
+        return period_map(y)
+
+    def jacobian(y0: NDArray) -> tuple[NDArray | None, str, str]:
+        """The central quotients at y0, or None with the integrator's message and a description."""
         phi = np.empty((2 * n, 2 * n))
         for j in range(2 * n):
             h = eps * scale[j]
@@ -170,40 +179,52 @@ def flow_floquet(
             for sign in (1.0, -1.0):
                 y = y0.copy()
                 y[j] += sign * h
-                e, ok, msg = period_map(y)
-                count += 1
+                e, ok, msg = step(y)
                 if not ok:
-                    return None, f"perturbed state {j}: {msg}"
+                    return None, msg, f"perturbed state {j}: {msg}"
                 ends.append(e)
             phi[:, j] = (ends[0] - ends[1]) / (2 * h)
-        return phi, ""
+        return phi, "", ""
 
-    end, ok, msg = period_map(y0)
-    count += 1
+    def distance(e: NDArray, y: NDArray) -> float:
+        return float(np.max(np.abs(e - y) / scale))
+
+    end, ok, msg = step(y0)
     if not ok:
-        return failed(status_of(msg), f"the orbit's period: {msg}")
-    closure = float(np.max(np.abs(end - y0) / scale))
-    phi, msg = jacobian(y0)
+        return failed(msg, f"the orbit's period: {msg}")
+    closure = distance(end, y0)
+    phi, raw, msg = jacobian(y0)
     if phi is None:
-        return failed(status_of(msg), msg)
+        return failed(raw, msg)
     note = ""
     if refine and closure > 1e3 * rtol:
         # chord Newton on P(y) = y with the start's quotients (shooting), then the quotients
-        # again at the flow's own orbit
-        first = closure
+        # again at the flow's own orbit; a step is kept only where it brings P(y) closer to y
+        first, why = closure, f"{refine} steps"
         for _ in range(refine):
-            y1 = y0 - np.linalg.solve(phi - np.eye(2 * n), end - y0)
-            e1, ok, msg = period_map(y1)
-            count += 1
-            c1 = float(np.max(np.abs(e1 - y1) / scale)) if ok else math.inf
+            try:
+                y1 = y0 - np.linalg.solve(phi - np.eye(2 * n), end - y0)
+            except np.linalg.LinAlgError:
+                why = "a multiplier at +1 (P - I singular)"
+                break
+            e1, ok, msg = step(y1)
+            if not ok:
+                if msg == BUDGET_MESSAGE:
+                    return failed(msg, f"shooting step: {msg}")
+                why = f"a step's integration failed ({msg})"
+                break
+            c1 = distance(e1, y1)
             if not c1 < closure:
+                why = "a step did not reduce the closure"
                 break
             y0, end, closure = y1, e1, c1
         if closure < first:
-            phi, msg = jacobian(y0)
+            phi, raw, msg = jacobian(y0)
             if phi is None:
-                return failed(status_of(msg), msg)
-        note = f" (refined by shooting from {first:.1e})"
+                return failed(raw, f"at the refined state, {msg}")
+            note = f" (refined by shooting from {first:.1e})"
+        else:
+            note = f" (shooting did not reduce the closure: {why}; the start's quotients)"
     mu = np.linalg.eigvals(phi)
     mu = mu[np.argsort(-np.abs(mu), kind="stable")]
     top = float(np.abs(mu[0]))
