@@ -263,6 +263,15 @@ def test_sweep_benchmark():
     assert int(td_total) == int(r["TD on the same grid [s] (scaled)"]) and f"{ratio}x" == r["speed-up"]
     mean = re.search(r"Mean time-domain cost per speed: ([\d.]+) s", (BENCHMARKS / "sweep.md").read_text())
     assert mean and mean.group(1) == td_each
+    # against the time domain on a 100 r/min grid, what a user would run instead of the sweep
+    n_grid, grid_total, grid_ratio = quoted(
+        "docs/sweeps.md",
+        r"the time domain on a 100 r/min grid \((\d+) speeds, (\d+) s scaled from the same mean\), the sweep is\s+"
+        r"only ([\d.]+)x faster",
+    )
+    assert int(n_grid) == 31
+    assert_rounds_to(grid_total, int(n_grid) * float(td_each), "time domain on the 100 r/min grid")
+    assert_rounds_to(grid_ratio, int(n_grid) * float(td_each) / float(r["sweep wall [s]"]), "ratio on that grid")
     wall64, points64, per64 = quoted(
         "docs/sweeps.md", r"At H = 64 the sweep is complete in (\d+) s \((\d+) points, ([\d.]+) s per point"
     )
