@@ -748,22 +748,22 @@ def test_the_criterion_comparison_quoted_in_the_boundary_docs():
 
 
 def test_c_wot_attractor_checks_quoted_in_the_sweep_docs():
-    """30 of 31 agree; the 4000 r/min row's "no stable HB response" is the old range-end reading:
-    the attractor map now finds the stored sweep's stable T-orbit there, the time domain's verdict."""
+    """31 of 31 agree, the range end included: the sweep's last point falls short of 4000 r/min
+    by rounding, and the attractor map reads its stable T-orbit there, the time domain's verdict."""
     import xarray as xr
 
     from hbtool.analysis.sweep.attractors import attractors_at
 
     path = ROOT / "validation" / "results" / "attractor_checks_C-wot.md"
     rows = {r["r/min"]: r for r in markdown_table(path, "r/min", 0)}
-    agree, total = quoted("docs/sweeps.md", r"\(`attractor_checks_C-wot.md`, made at an earlier commit\) they agree at "
-                                            r"(\d+) of (\d+)")  # fmt: skip
-    assert len(rows) == int(total) and sum(r["agree"] == "yes" for r in rows.values()) == int(agree)
-    (last,) = [k for k, r in rows.items() if r["agree"] != "yes"]
-    assert last == "4000" and rows[last]["agree"] == "(TD decides)" and rows[last]["TD unloaded impact"] == "none"
-    (end,) = quoted("docs/sweeps.md", r"the\s+sweep's last point is at ([\d.]+) r/min")
+    agree, total = quoted(
+        "docs/sweeps.md", r"\(`attractor_checks_C-wot.md`\) they agree at (\d+) of (\d+), the range end"
+    )
+    assert len(rows) == int(total) == 31 and sum(r["agree"] == "yes" for r in rows.values()) == int(agree)
+    assert rows["4000"]["HB attractor(s)"] == "periodic: none" and rows["4000"]["TD unloaded impact"] == "none"
+    (end,) = quoted("docs/sweeps.md", r"the sweep's\s+last point is at ([\d.]+) r/min")
     with xr.open_dataset(ROOT / "validation" / "results" / "sweeps" / "C-wot_period_doubling_1000_4000.nc") as ds:
-        assert repr(float(ds["rpm"].values.max())) == end
+        assert repr(float(ds["rpm"].values.max())) == end and float(end) < 4000.0
         resp, kind = attractors_at(ds, 4000.0)
     assert kind == "stable" and [(r["period_multiple"], r["impact"]["unloaded"]) for r in resp] == [(1, "none")]
 
@@ -890,15 +890,13 @@ def test_attractor_summary_in_the_validation_index_reads_the_six_tables():
         assert m, case
         return int(m.group(1)), int(m.group(2))
 
-    ok, total, cases, c_ok, c_total, a_ok, a_total = quoted(
+    ok, total, cases, a_ok, a_total = quoted(
         "docs/validation.md",
-        r"attractor map and the time domain from rest agree at (\d+) of (\d+) speeds on ([A-Z, a-z-]+?)\s*;\s+on C-WOT "
-        r"\(a table from an earlier commit\) at (\d+) of (\d+), the exception that\s+commit's reading of the range "
-        r"end; on A-coast at (\d+) of (\d+)",
+        r"attractor map and the time domain from rest agree at (\d+) of (\d+) speeds on ([A-Z, a-z-]+?)\s*;\s+on "
+        r"A-coast at (\d+) of (\d+)",
     )
     names = [x for x in re.split(r",\s*|\s+and\s+", cases.replace("\n", " ")) if x]
-    assert sorted(names) == ["A-WOT", "B-WOT", "B-coast", "C-coast"]
+    assert sorted(names) == ["A-WOT", "B-WOT", "B-coast", "C-WOT", "C-coast"]
     for name in names:
         assert agree(name.replace("WOT", "wot")) == (int(ok), int(total))
-    assert agree("C-wot") == (int(c_ok), int(c_total))
     assert agree("A-coast") == (int(a_ok), int(a_total))
