@@ -220,6 +220,8 @@ def test_flow_floquet_refines_a_start_off_the_orbit_by_shooting():
     far = flow_floquet(sysm, omega, [8.0], [-8.0], refine=2)
     assert far.status == "converged" and "shooting did not reduce the closure" in far.message
     assert far.closure > 1.0 and "refined by shooting" not in far.message
+    start = flow_floquet(sysm, omega, [8.0], [-8.0])
+    assert far.closure == start.closure and np.array_equal(far.multipliers, start.multipliers)
 
 
 def test_flow_floquet_reports_failure_and_rejects_bad_input():

@@ -1268,6 +1268,24 @@ def test_a_point_between_two_bridged_gaps_is_a_response_and_the_rattle_band_span
     assert (band["rpm_from"], band["rpm_to"], band["impact"]) == (1000.0, 1250.0, "single-sided")
 
 
+def _mesh_oscillators(damping: np.ndarray):
+    """Two unit linear oscillators with damping ``damping``, forced by cos(omega t), whose
+    elements are named as the driveline's meshes (clearances never reached)."""
+    from hbtool.eom.elements import Backlash
+    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+
+    return MechanicalSystem(
+        mass=np.eye(2),
+        damping=np.diag(damping),
+        stiffness=np.eye(2),
+        elements=(
+            Backlash([1.0, 0.0], stiffness=1.0, gap=1e3, name="engaged_mesh"),
+            Backlash([0.0, 1.0], stiffness=1.0, gap=1e3, name="unloaded_mesh"),
+        ),
+        excitation=HarmonicExcitation(mean=[0.0, 0.0], cos=[[1.0, 1.0]], sin=[[0.0, 0.0]]),
+    )
+
+
 def test_non_periodic_check_leaves_the_unstable_orbit_before_it_is_judged():
     """Started on an unstable periodic orbit, a run stays periodic to the tolerance for many
     periods: the check's first half is a warm-up, so its verdict is what the run settles on.
@@ -1278,20 +1296,9 @@ def test_non_periodic_check_leaves_the_unstable_orbit_before_it_is_judged():
     import types
 
     from hbtool.analysis.sweep.dataset import non_periodic_checks
-    from hbtool.eom.elements import Backlash
-    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 
     omega, c = 0.5, np.array([-0.05, 0.2])
-    system = MechanicalSystem(
-        mass=np.eye(2),
-        damping=np.diag(c),
-        stiffness=np.eye(2),
-        elements=(
-            Backlash([1.0, 0.0], stiffness=1.0, gap=1e3, name="engaged_mesh"),
-            Backlash([0.0, 1.0], stiffness=1.0, gap=1e3, name="unloaded_mesh"),
-        ),
-        excitation=HarmonicExcitation(mean=[0.0, 0.0], cos=[[1.0, 1.0]], sin=[[0.0, 0.0]]),
-    )
+    system = _mesh_oscillators(c)
     x = 1.0 / (1.0 - omega**2 + 1j * omega * c)  # forced orbit q = Re(x e^{i omega t})
     coef = np.stack([[0.0, z.real, -z.imag] for z in x]) + np.array([[0.0, 1e-6, 0.0], [0.0, 0.0, 0.0]])
     ds = xr.Dataset(
@@ -1360,20 +1367,9 @@ def test_a_stretch_without_a_point_of_its_own_is_checked_at_its_middle_from_the_
     import types
 
     from hbtool.analysis.sweep.dataset import non_periodic_checks
-    from hbtool.eom.elements import Backlash
-    from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 
     c = np.array([0.3, 0.3])
-    system = MechanicalSystem(
-        mass=np.eye(2),
-        damping=np.diag(c),
-        stiffness=np.eye(2),
-        elements=(
-            Backlash([1.0, 0.0], stiffness=1.0, gap=1e3, name="engaged_mesh"),
-            Backlash([0.0, 1.0], stiffness=1.0, gap=1e3, name="unloaded_mesh"),
-        ),
-        excitation=HarmonicExcitation(mean=[0.0, 0.0], cos=[[1.0, 1.0]], sin=[[0.0, 0.0]]),
-    )
+    system = _mesh_oscillators(c)
     rpm = np.array([1000.0, 1010.0, 1250.0])
     factor = 0.5 / 1000.0
 
