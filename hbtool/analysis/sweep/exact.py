@@ -1,0 +1,278 @@
+"""The engine-speed sweep by the exact piecewise-linear solver (``hbtool sweep --solver exact``).
+
+The sweep's laws (exact contacts, the clutch with sharp stage switches and its friction switch
+as a ramp of the rate-scaled slope, :mod:`hbtool.solvers.piecewise.laws`) are propagated in
+closed form between cell-border crossings; the T-periodic orbit is found by shooting with the
+exact monodromy matrix and traced in engine speed
+(:func:`~hbtool.solvers.piecewise.continue_exact`), started by shooting from the static
+equilibrium at the first speed (:func:`start_state`). Every point's P-P deflections and
+accelerations and its impact types come from the propagated period on the uniform grid of
+``steps`` samples, its stability from the monodromy matrix; band edges (grazing) and stability
+changes are located in speed (:func:`~hbtool.solvers.piecewise.events.branch_events`). No truncation in harmonics, so no
+check in H is needed; a contact shorter than one grid step would be missed (docs/sweeps.md).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+import xarray as xr
+
+from hbtool.analysis.sweep.laws import sweep_system
+from hbtool.analysis.sweep.options import SweepOptions
+from hbtool.analysis.sweep.run import check_torque_map_range
+from hbtool.driveline.hb import solve_case
+from hbtool.driveline.metrics import MESHES, mesh_metrics
+from hbtool.eom.driveline import driveline_model
+from hbtool.exceptions import ModelError
+from hbtool.provenance import stamp
+from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, branch_dataset
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.piecewise import (
+    ExactBranch,
+    PiecewiseLinearFlow,
+    PropagationError,
+    continue_exact,
+    piecewise_linear_law,
+    shoot,
+)
+from hbtool.solvers.piecewise.events import branch_events, grazing_values
+from hbtool.solvers.timedomain.integrate import static_solution
+
+#: Uniform samples (steps) of the propagated period: the output grid and the crossing search.
+DEFAULT_STEPS = 2048
+
+
+#: Warm-up rounds (of ``WARMUP_PERIODS`` periods of the exact flow) before shooting gives up on
+#: the static start and the harmonic-balance cold start seeds it.
+WARMUP_ROUNDS, WARMUP_PERIODS = 40, 10
+
+
+def start_state(system, flow: PiecewiseLinearFlow, case, opt: SweepOptions) -> tuple[np.ndarray | None, str]:
+    """The orbit's state at the first speed: shooting from the static equilibrium, after
+    rounds of ``WARMUP_PERIODS`` periods of the exact flow where it does not converge (measured
+    on the six paper cases at 1000 r/min: 0.1-0.8 s, all converged within two rounds, on the
+    orbit the HB cold start finds); the HB cold start at H = ``opt.harmonics`` as the last
+    resort. Returns (state or None, how it was found)."""
+    point = _from_rest(flow, math.inf)
+    if point is not None:
+        return point.state, "shooting from the static equilibrium (with warm-up periods where needed)"
+    sol = solve_case(case, harmonics=int(opt.harmonics)).solution
+    if not np.all(np.isfinite(sol.coefficients)):
+        return None, f"no shooting start from rest, and HB at H = {opt.harmonics}: {sol.status}"
+    basis = HarmonicBasis(sol.harmonics, sol.coefficients.shape[1])
+    c = sol.coefficients
+    y0 = np.concatenate([basis.synthesize(c)[:, 0], basis.synthesize(basis.derivative(c, sol.omega))[:, 0]])
+    return y0, f"HB cold start at H = {opt.harmonics} ({sol.status})"
+
+
+#: Smallest continuation step [r/min]: below it the segment ends and a bridge restarts beyond.
+MIN_STEP = 1e-2
+#: Speeds [r/min] beyond the farthest point reached at which a stalled segment is restarted.
+BRIDGE_STEPS = (1.0, 5.0, 25.0, 50.0)
+
+
+def trace_segments(
+    flow_at: Callable[[float], PiecewiseLinearFlow],
+    y0: np.ndarray,
+    rpm_start: float,
+    rpm_stop: float,
+    deadline: float,
+    progress: Callable[[float], None] | None = None,
+) -> tuple[list[ExactBranch], list[list[float]]]:
+    """Continuation segments over the range: where one stalls (a cluster of nonsmooth folds,
+    as on A-coast near 2052 r/min), shooting restarts ``BRIDGE_STEPS`` beyond the farthest
+    speed reached, from the last orbit and failing that from rest (:func:`start_state`'s
+    warm-up), and a new segment starts there; every gap is returned."""
+    direction = 1.0 if rpm_stop > rpm_start else -1.0
+    segments, gaps = [], []
+    y, p = y0, rpm_start
+    while True:
+        remaining = deadline - time.perf_counter()
+        if p == rpm_stop:
+            pt, msg = shoot(flow_at(p), y, p, deadline=deadline)
+            ok = pt is not None
+            segments.append(ExactBranch([pt] if ok else [], "complete" if ok else "stalled",
+                                        "reached the end of the range" if ok else msg, [], 1))  # fmt: skip
+            break
+        br = continue_exact(flow_at, y, p, rpm_stop, min_step=MIN_STEP, max_wall_time=remaining, progress=progress)
+        segments.append(br)
+        if br.status != "stalled" or not br.points:
+            break
+        far = max((q.parameter for q in br.points), key=lambda v: v * direction)
+        bridged = None
+        for d in BRIDGE_STEPS:
+            q = far + direction * d
+            if (q - rpm_stop) * direction > 0:
+                q = rpm_stop
+            fl = flow_at(q)
+            pt, _ = shoot(fl, br.points[-1].state, q, deadline=deadline)
+            if pt is None:
+                pt = _from_rest(fl, deadline)
+            if pt is not None:
+                bridged = (q, pt.state)
+                break
+            if q == rpm_stop:
+                break
+        if bridged is None:
+            break
+        gaps.append([float(far), float(bridged[0])])
+        p, y = bridged
+    return segments, gaps
+
+
+def _from_rest(flow: PiecewiseLinearFlow, deadline: float):
+    """Shooting after the warm-up from the static equilibrium (None when it fails)."""
+    y = np.concatenate([static_solution(flow.system, omega=flow.omega), np.zeros(flow.n)])
+    for _ in range(WARMUP_ROUNDS):
+        try:
+            point, _ = shoot(flow, y, max_iterations=6, deadline=deadline)
+            if point is not None:
+                return point
+            for _ in range(WARMUP_PERIODS):
+                y = flow.period(y, deadline=deadline).state
+        except PropagationError:
+            return None
+    return None
+
+
+def exact_sweep(
+    case,
+    rpm_start: float,
+    rpm_stop: float,
+    options: SweepOptions | None = None,
+    *,
+    steps: int = DEFAULT_STEPS,
+    max_wall_time: float = math.inf,
+    progress: Callable[[float], None] | None = None,
+) -> xr.Dataset:
+    """Trace the T-periodic response of a driveline case over engine speed, exactly.
+
+    Parameters
+    ----------
+    case : DrivelineCase
+        Clutch and condition (``load_vehicle().case("B", "wot")``).
+    rpm_start, rpm_stop : float
+        Engine-speed range [r/min].
+    options : SweepOptions, optional
+        Its ``friction_rate`` and ``harmonics`` (of the HB seed) are used; the contact laws must
+        be exact (``contact_width = 0``).
+    steps : int
+        Samples per period (module docstring).
+    max_wall_time : float
+        Budget [s]; past it the dataset holds the points traced (status ``timeout``).
+    progress : callable, optional
+        Called with each new point's speed [r/min].
+
+    Returns
+    -------
+    xarray.Dataset
+        Dims ``point`` and ``mesh``; variables ``pp_disp``, ``pp_accel``, ``min_disp``,
+        ``max_disp``, ``impact``, ``impacts_per_period``, ``stable``, ``max_multiplier``,
+        ``closure``, ``iterations``; attributes ``status``, ``message``, ``solver``,
+        ``wall_time_s`` and the provenance.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.exact import exact_sweep
+    >>> from hbtool.config import load_vehicle
+    >>> ds = exact_sweep(load_vehicle().case("B", "wot"), 3000.0, 3200.0)
+    >>> ds.attrs["status"], int(ds["impact"].max()), bool(ds["stable"].all())
+    ('complete', 0, True)
+    """
+    opt = options or SweepOptions()
+    if opt.contact_width != 0:
+        raise ModelError("the exact solver needs the exact contact laws (contact_width = 0)")
+    for name, r in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
+        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+            raise ModelError(f"{name} must be a finite engine speed > 0 r/min, got {r!r}")
+    t0 = time.perf_counter()
+    if rpm_start == rpm_stop:
+        raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_stop} r/min)")
+    if case.torque_map is not None:
+        check_torque_map_range(case, float(rpm_start), float(rpm_stop))
+    first = case.at_rpm(float(rpm_start))
+    model = driveline_model(first)
+    system = sweep_system(model, opt)
+    laws = tuple(piecewise_linear_law(e) for e in system.elements)
+    factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
+
+    def flow_at(rpm: float) -> PiecewiseLinearFlow:
+        return PiecewiseLinearFlow(system, factor * rpm, steps=steps, laws=laws)
+
+    y0, seed = start_state(system, flow_at(float(rpm_start)), first, opt)
+    attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
+             "laws": "contacts exact; clutch stage, pre-load and hysteresis-level switches sharp; friction "
+                     f"switch a ramp of slope {opt.friction_rate:g} s_C",
+             "seed": seed}  # fmt: skip
+    segments: list[ExactBranch] = []
+    gaps: list[list[float]] = []
+    if y0 is None:
+        status, message, periods = "failed", f"no start at {rpm_start} r/min: {seed}", 0
+    else:
+        deadline = t0 + max_wall_time
+        segments, gaps = trace_segments(flow_at, y0, float(rpm_start), float(rpm_stop), deadline, progress)
+        status, message = segments[-1].status, segments[-1].message
+        periods = sum(b.periods for b in segments)
+    attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
+    attrs["gaps_rpm"] = gaps
+    branch_points = [p for b in segments for p in b.points]
+    segment = np.concatenate(
+        [np.full(len(b.points), k, np.int32) for k, b in enumerate(segments)] or [np.zeros(0, np.int32)]
+    )
+    npts = len(branch_points)
+    mets, grazing = [], []
+    n = system.n_dof
+    for p in branch_points:
+        res = flow_at(p.parameter).period(p.state, record=True)
+        mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
+        grazing.append(grazing_values(system, res.samples[:, :n]))
+    events, first_index = [], 0
+    for b in segments:  # located within each segment (a bridged gap is not searched)
+        pts = b.points
+        k = len(pts)
+        steps_dir = np.sign(np.diff([q.parameter for q in pts]))
+        turning = frozenset(int(i) + 1 for i in np.nonzero(steps_dir[1:] * steps_dir[:-1] < 0)[0])
+        for e in branch_events(flow_at, pts, grazing[first_index : first_index + k], turning=turning):
+            events.append({**e, "index": e["index"] + first_index})
+        first_index += k
+    rpm = np.array([p.parameter for p in branch_points], float)
+
+    def per_mesh(key: str) -> np.ndarray:
+        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npts, len(MESHES))
+
+    variables = {
+        "pp_disp": (("point", "mesh"), per_mesh("pp_disp"),
+                    {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
+        "pp_accel": (("point", "mesh"), per_mesh("pp_accel"),
+                     {"units": "m s-2", "long_name": "peak-to-peak mesh deflection acceleration"}),
+        "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
+        "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
+        "impact": (("point", "mesh"),
+                   np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npts, 2),
+                   {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
+        "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
+                               {"units": "1", "long_name": "flank impacts per excitation period"}),
+        "stable": (("point",), np.array([p.stable for p in branch_points], bool),
+                   {"units": "1", "long_name": "stable (monodromy matrix)"}),
+        "max_multiplier": (("point",), np.array([p.max_multiplier for p in branch_points], float),
+                           {"units": "1", "long_name": "largest Floquet multiplier modulus"}),
+        "closure": (("point",), np.array([p.closure for p in branch_points], float),
+                    {"units": "1", "long_name": "scaled shooting closure max |P(y) - y| / scale"}),
+        "iterations": (("point",), np.array([p.iterations for p in branch_points], np.int32),
+                       {"units": "1", "long_name": "shooting Newton iterations"}),
+        "segment": (("point",), segment, {"units": "1", "long_name": "continuation segment (bridged gaps between)"}),
+    }  # fmt: skip
+    wall = time.perf_counter() - t0
+    attrs.update({"status": status, "message": message, "periods_propagated": int(periods), "wall_time_s": wall,
+                  "case": case.label})  # fmt: skip
+    attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in events]
+    ds = branch_dataset("rpm", rpm, "r/min", "engine speed", np.arange(npts, dtype=float), variables,
+                        special_points=events,
+                        coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
+                        attrs=attrs)  # fmt: skip
+    return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
+                      "friction_rate": opt.friction_rate, "harmonics_seed": int(opt.harmonics)})  # fmt: skip

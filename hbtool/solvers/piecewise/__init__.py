@@ -1,0 +1,25 @@
+"""Exact solver for systems whose element laws are piecewise linear: closed-form propagation
+between cell-border crossings, shooting, pseudo-arc-length continuation (docs/sweeps.md)."""
+
+from hbtool.solvers.piecewise.flow import PeriodResult, PiecewiseLinearFlow, PropagationError
+from hbtool.solvers.piecewise.laws import (
+    PiecewiseLinearElement,
+    PiecewiseLinearLaw,
+    as_piecewise_linear,
+    piecewise_linear_law,
+)
+from hbtool.solvers.piecewise.shooting import ExactBranch, ShootingPoint, continue_exact, shoot
+
+__all__ = [
+    "ExactBranch",
+    "PeriodResult",
+    "PiecewiseLinearElement",
+    "PiecewiseLinearFlow",
+    "PiecewiseLinearLaw",
+    "PropagationError",
+    "ShootingPoint",
+    "as_piecewise_linear",
+    "continue_exact",
+    "piecewise_linear_law",
+    "shoot",
+]

@@ -1,0 +1,345 @@
+"""Closed-form propagation of a system with piecewise-linear element laws over one period.
+
+In a *mode* (one cell of every element's law, :mod:`hbtool.solvers.piecewise.laws`) the
+equations of motion are linear with harmonic forcing. With the forcing's harmonics carried as
+extra states (x = [q, qdot, 1, cos(k omega t), sin(k omega t)]) they are autonomous, x' = A x,
+so one step is x -> expm(A h) x, exact to rounding. The period 2 pi / omega is cut into
+``steps`` equal steps; the states of ``chunk`` steps ahead come from the precomputed powers of
+expm(A h) in one batched product and the first step that leaves the cell is searched there.
+Inside that step the crossing instant is located on the Taylor series of x(tau) (bisection and
+Newton on a polynomial), the mode switched, and the step finished in the new mode, so the
+samples stay on the uniform grid.
+
+The monodromy matrix is the product of the steps' propagators (the 2n x 2n block) and, at each
+crossing, the saltation matrix I + (f+ - f-) n^T / (n^T f-) (the identity where the force is
+continuous across the border, as for contacts and the friction ramp; not where a hysteresis
+level steps at a stage transition). A crossing that starts and ends inside one step (a contact
+shorter than 2 pi / (omega steps)) is not seen, as an AFT sample grid does not see it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import NDArray
+
+from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
+from hbtool.solvers.piecewise.laws import PiecewiseLinearLaw, piecewise_linear_law
+
+#: Taylor order of expm(A tau), tau <= h, inside one step: with the spectral radius of A h at
+#: most ``MAX_STEP_RADIUS`` the truncation is below 1e-20 of the largest term.
+TAYLOR_ORDER = 20
+MAX_STEP_RADIUS = 0.8
+#: Points of the sign search for a crossing inside one step (the polynomial's values there).
+_SEARCH = np.linspace(0.0, 1.0, 9)[:, None] ** np.arange(TAYLOR_ORDER + 1)[None, :]
+#: Crossings inside one step past which the propagation stops (chattering on a border).
+MAX_CROSSINGS_PER_STEP = 16
+
+
+class PropagationError(RuntimeError):
+    """The propagation could not finish the period (chattering, a time budget, a bad state)."""
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodResult:
+    """One period propagated from a state at t = 0.
+
+    Attributes
+    ----------
+    state : ndarray, shape (2 n,)
+        [q, qdot] at t = 2 pi / omega.
+    monodromy : ndarray, shape (2 n, 2 n)
+        d state / d start.
+    crossings : int
+        Cell-border crossings over the period.
+    modes : int
+        Distinct modes visited.
+    samples : ndarray or None, shape (steps + 1, 2 n)
+        The states on the uniform grid t_k = k 2 pi / (omega steps) (when recorded).
+    accelerations : ndarray or None, shape (steps + 1, n)
+        qddot at those samples (when recorded).
+    """
+
+    state: NDArray[np.float64]
+    monodromy: NDArray[np.float64]
+    crossings: int
+    modes: int
+    samples: NDArray[np.float64] | None = None
+    accelerations: NDArray[np.float64] | None = None
+
+
+class PiecewiseLinearFlow:
+    """The exact one-period map of ``system`` at ``omega`` (module docstring).
+
+    Parameters
+    ----------
+    system : MechanicalSystem
+        Every element must have a piecewise-linear law (:func:`piecewise_linear_law`).
+    omega : float
+        Excitation angular frequency [rad/s].
+    steps : int
+        Uniform steps per period (the sample grid; a contact shorter than one step is missed).
+    chunk : int
+        Steps checked in one batched product.
+    laws : sequence of PiecewiseLinearLaw, optional
+        The elements' laws (converted from ``system.elements`` when not given).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[1.0]], elements=(),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> res = PiecewiseLinearFlow(osc, 1.0, steps=64).period(np.zeros(2))
+    >>> round(float(np.abs(np.linalg.eigvals(res.monodromy)).max()), 4), round(float(np.exp(-0.2 * np.pi)), 4)
+    (0.5335, 0.5335)
+    """
+
+    def __init__(
+        self,
+        system: MechanicalSystem,
+        omega: float,
+        steps: int = 2048,
+        chunk: int = 32,
+        laws: Sequence[PiecewiseLinearLaw] | None = None,
+    ) -> None:
+        if not (isinstance(omega, int | float) and math.isfinite(omega) and omega > 0):
+            raise ModelError(f"omega must be a finite number > 0 rad/s, got {omega!r}")
+        if int(steps) < 8 or int(chunk) < 1:
+            raise ModelError(f"steps must be >= 8 and chunk >= 1, got {steps!r}, {chunk!r}")
+        self.system, self.omega = system, float(omega)
+        self.laws = tuple(laws) if laws is not None else tuple(piecewise_linear_law(e) for e in system.elements)
+        n = system.n_dof
+        self.n = n
+        self.directions = np.asarray(system.directions, float).reshape(len(self.laws), n)
+        exc = system.excitation_at(self.omega)
+        self.n_harmonics = exc.n_harmonics
+        self.minv = np.linalg.inv(system.mass)
+        self._force0, self._fcos, self._fsin = exc.mean, exc.cos, exc.sin
+        self.period_s = 2.0 * math.pi / self.omega
+        self.steps, self.chunk = int(steps), min(int(chunk), int(steps))
+        self.h = self.period_s / self.steps
+        self.dim = 2 * n + 1 + 2 * self.n_harmonics
+        self._modes: dict[tuple, tuple] = {}
+        scale = np.concatenate([system.dof_scale, system.dof_scale * self.omega])
+        self.state_scale = scale
+
+    # -- modes ---------------------------------------------------------------------------
+    def mode_of(self, y: NDArray) -> tuple:
+        """The mode (cell of every law) holding the state y = [q, qdot]."""
+        z = self.directions @ y[: self.n]
+        zd = self.directions @ y[self.n : 2 * self.n]
+        return tuple(law.cell(a, b) for law, a, b in zip(self.laws, z, zd))
+
+    def _generator(self, mode: tuple) -> tuple[NDArray, NDArray, NDArray]:
+        n, w = self.n, self.directions
+        kk, cc = self.system.stiffness.copy(), self.system.damping.copy()
+        f0 = np.zeros(n)
+        rows = []
+        for law, cell, wi in zip(self.laws, mode, w):
+            k, c, f = law.affine(cell)
+            kk += k * np.outer(wi, wi)
+            cc += c * np.outer(wi, wi)
+            f0 += f * wi
+            for az, azd, a0 in law.borders(cell):
+                rows.append(np.concatenate([az * wi, azd * wi, [a0], np.zeros(2 * self.n_harmonics)]))
+        a = np.zeros((self.dim, self.dim))
+        a[:n, n : 2 * n] = np.eye(n)
+        a[n : 2 * n, :n] = -self.minv @ kk
+        a[n : 2 * n, n : 2 * n] = -self.minv @ cc
+        a[n : 2 * n, 2 * n] = self.minv @ (self._force0 - f0)
+        for k in range(self.n_harmonics):
+            ic = 2 * n + 1 + 2 * k
+            a[n : 2 * n, ic] = self.minv @ self._fcos[k]
+            a[n : 2 * n, ic + 1] = self.minv @ self._fsin[k]
+            a[ic, ic + 1], a[ic + 1, ic] = -(k + 1) * self.omega, (k + 1) * self.omega
+        g = np.array(rows).reshape(len(rows), self.dim)
+        # a border is crossed when its row is below -tol: the row's size on the state's scale
+        scale = np.concatenate([self.state_scale, [1.0], np.ones(2 * self.n_harmonics)])
+        tol = 1e-12 * (np.abs(g) @ scale)
+        return a, g, tol
+
+    def _mode(self, mode: tuple) -> tuple:
+        data = self._modes.get(mode)
+        if data is None:
+            a, g, tol = self._generator(mode)
+            n2 = 2 * self.n
+            radius = float(np.max(np.abs(np.linalg.eigvals(a[:n2, :n2])))) * self.h
+            # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
+            q = max(1, math.ceil(radius / MAX_STEP_RADIUS))
+            taylor = np.empty((TAYLOR_ORDER + 1, self.dim, self.dim))  # (A h / q)^k / k!
+            taylor[0] = np.eye(self.dim)
+            ah = a * self.h
+            for k in range(1, TAYLOR_ORDER + 1):
+                taylor[k] = (ah @ taylor[k - 1]) / (k * q)
+            e = scipy.linalg.expm(ah)
+            powers = np.empty((self.chunk, self.dim, self.dim))
+            powers[0] = e
+            for j in range(1, self.chunk):
+                powers[j] = e @ powers[j - 1]
+            data = (a, g, tol, powers, (taylor, self.h / q))
+            self._modes[mode] = data
+        return data
+
+    @staticmethod
+    def _expm(taylor: tuple[NDArray, float], tau: float) -> NDArray:
+        """expm(A tau), 0 <= tau <= h, from the mode's Taylor terms of its sub-step."""
+        terms, sub = taylor
+        e = None
+        while tau > 0.0:
+            part = np.tensordot((min(tau, sub) / sub) ** np.arange(TAYLOR_ORDER + 1), terms, axes=1)
+            e = part if e is None else part @ e
+            tau -= sub
+        return e if e is not None else terms[0]
+
+    def _augmented(self, y: NDArray) -> NDArray:
+        x = np.zeros(self.dim)
+        x[: 2 * self.n] = y
+        x[2 * self.n] = 1.0
+        x[2 * self.n + 1 :: 2] = 1.0  # cos(0); sin(0) = 0
+        return x
+
+    # -- one period -----------------------------------------------------------------------
+    def period(self, y0: NDArray, record: bool = False, deadline: float = math.inf) -> PeriodResult:
+        """Propagate one period from y0 = [q, qdot] at t = 0 (raises PropagationError)."""
+        n2 = 2 * self.n
+        y0 = np.asarray(y0, float)
+        if y0.shape != (n2,) or not np.all(np.isfinite(y0)):
+            raise PropagationError(f"the start must be {n2} finite numbers")
+        x = self._augmented(y0)
+        mode = self.mode_of(y0)
+        phi = np.eye(n2)
+        samples = [x[:n2].copy()] if record else None
+        modes_at = [mode] if record else None
+        k, crossings = 0, 0
+        while k < self.steps:
+            if time.perf_counter() > deadline:
+                raise PropagationError("time budget exceeded")
+            a, g, tol, powers, _ = self._mode(mode)
+            m = min(self.chunk, self.steps - k)
+            ahead = powers[:m] @ x
+            out = np.any(ahead @ g.T < -tol, axis=1)
+            first = int(np.argmax(out)) if out.any() else m
+            if first:
+                phi = powers[first - 1][:n2, :n2] @ phi
+                x = ahead[first - 1]
+                k += first
+                if record:
+                    samples.extend(ahead[:first, :n2])
+                    modes_at.extend([mode] * first)
+            if first == m:
+                continue
+            x, phi, mode, c = self._step_with_crossings(x, phi, mode)
+            crossings += c
+            k += 1
+            if record:
+                samples.append(x[:n2].copy())
+                modes_at.append(mode)
+        if not np.all(np.isfinite(x)):
+            raise PropagationError("the state became non-finite")
+        acc = None
+        if record:
+            samples = np.array(samples)
+            acc = np.empty((len(samples), self.n))
+            aug = np.zeros((len(samples), self.dim))
+            aug[:, :n2] = samples
+            t = np.arange(len(samples)) * self.h
+            hk = self.omega * np.arange(1, self.n_harmonics + 1)
+            aug[:, n2] = 1.0
+            aug[:, n2 + 1 :: 2] = np.cos(np.outer(t, hk))
+            aug[:, n2 + 2 :: 2] = np.sin(np.outer(t, hk))
+            for md in set(modes_at):
+                idx = [i for i, mm in enumerate(modes_at) if mm == md]
+                acc[idx] = aug[idx] @ self._mode(md)[0][self.n : n2].T
+        return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes), samples, acc)
+
+    def _step_with_crossings(self, x: NDArray, phi: NDArray, mode: tuple) -> tuple[NDArray, NDArray, tuple, int]:
+        """One grid step of length h from x (whose end leaves the cell), switching modes at every
+        crossing inside it. After a crossing the rest of the step is searched again only when
+        its end leaves the new cell (as at the grid: a crossing pair inside one step is unseen)."""
+        n2 = 2 * self.n
+        left, count = self.h, 0
+        while True:
+            a, g, tol, _, taylor = self._mode(mode)
+            tau = self._first_crossing(taylor, g, tol, x, left)
+            e = self._expm(taylor, left if tau is None else tau)
+            if tau is None:
+                return e @ x, e[:n2, :n2] @ phi, mode, count
+            x = e @ x
+            phi = e[:n2, :n2] @ phi
+            f_before = a @ x
+            new = self.mode_of(x[:n2] + 1e-9 * self.h * f_before[:n2])
+            if new == mode:  # numerically on the border: leave it along the field
+                new = self.mode_of(x[:n2] + 1e-6 * self.h * f_before[:n2])
+            a_new, g_new, tol_new, _, taylor_new = self._mode(new)
+            jump = (a_new @ x)[:n2] - f_before[:n2]
+            if np.any(jump):
+                # saltation on the crossed border: its row is the one closest to zero
+                row = g[int(np.argmin(np.abs(g @ x)))][:n2]
+                speed = row @ f_before[:n2]
+                if speed != 0.0:
+                    phi = (np.eye(n2) + np.outer(jump, row) / speed) @ phi
+            mode, left, count = new, left - tau, count + 1
+            if left <= 0.0:
+                return x, phi, mode, count
+            e_rest = self._expm(taylor_new, left)
+            end = e_rest @ x
+            if not np.any(g_new @ end < -tol_new):
+                return end, e_rest[:n2, :n2] @ phi, mode, count
+            if count > MAX_CROSSINGS_PER_STEP:
+                raise PropagationError(f"{count} crossings inside one step (chattering on a cell border)")
+
+    def _first_crossing(
+        self, taylor: tuple[NDArray, float], g: NDArray, tol: NDArray, x: NDArray, tmax: float
+    ) -> float | None:
+        """Earliest tau in (0, tmax] at which a border row falls below -tol (None: none)."""
+        terms, sub = taylor
+        done = 0.0
+        while done < tmax:
+            span = min(sub, tmax - done)
+            u = terms @ x  # x(done + s span) = sum_k u_k (s span / sub)^k
+            coef = (u @ g.T) * ((span / sub) ** np.arange(TAYLOR_ORDER + 1))[:, None]
+            coef[0] += tol
+            vals = _SEARCH @ coef
+            best = None
+            for r in np.nonzero(np.any(vals[1:] < 0.0, axis=0))[0]:
+                i = int(np.argmax(vals[1:, r] < 0.0))
+                lo, hi = i / 8.0, (i + 1) / 8.0
+                if best is not None and lo >= best:
+                    continue
+                best = _root(coef[::-1, r].tolist(), lo, hi, 1e-14 * self.period_s / span)
+            if best is not None:
+                return done + best * span
+            x = np.tensordot((span / sub) ** np.arange(TAYLOR_ORDER + 1), u, axes=1)
+            done += span
+        return None
+
+
+def _root(p: list[float], lo: float, hi: float, xtol: float) -> float:
+    """The sign change of the polynomial p (highest power first) in (lo, hi], p(lo) >= 0 >
+    p(hi): safeguarded Newton; returns a point at or just past the root (p <= 0 there)."""
+    dp = [c * (len(p) - 1 - i) for i, c in enumerate(p[:-1])]
+    tau = 0.5 * (lo + hi)
+    for _ in range(60):
+        f = 0.0
+        for c in p:
+            f = f * tau + c
+        if f < 0.0:
+            hi = tau
+        else:
+            lo = tau
+        if hi - lo < xtol:
+            break
+        df = 0.0
+        for c in dp:
+            df = df * tau + c
+        step = tau - f / df if df else lo - 1.0
+        tau = step if lo < step < hi else 0.5 * (lo + hi)
+    return hi

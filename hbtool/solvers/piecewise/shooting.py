@@ -1,0 +1,344 @@
+"""Periodic orbits of piecewise-linear systems by shooting on the exact one-period map, and
+their branches by continuation in the parameter, through folds.
+
+Shooting solves P(y) - y = 0 by Newton's method with the exact monodromy matrix of
+:class:`~hbtool.solvers.piecewise.flow.PiecewiseLinearFlow` (its propagators and saltation
+matrices), so the Jacobian is exact and the Floquet multipliers of the converged orbit are the
+monodromy's eigenvalues at no extra cost.
+
+The continuation is in the natural parameter with a secant predictor through the last two
+orbits (shooting at a fixed parameter), the step grown or shrunk with the Newton iterations and
+halved where shooting fails. Where the step falls below ``FOLD_STEP`` (a fold: the orbit no
+longer moves with the parameter) the branch is parametrised locally instead: in the scaled
+unknowns u = (y / scale, lambda / parameter_scale) the corrector holds the state component the
+secant moves most, with lambda an unknown (dP/dlambda from a forward difference, one extra
+period per iteration), until lambda's share of the secant is back above ``PARAMETER_SHARE``.
+Folds are where the parameter's direction reverses.
+
+A pseudo-arc-length corrector was tried first and measured: on B-WOT the branch's tangent jumps
+at every contact onset (the laws' kinks), so a turn limit stalled it at 1311 r/min after 376
+points, where this continuation needs 85 points for 1000-4000 r/min.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from hbtool.exceptions import ModelError
+from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow, PropagationError
+
+#: Scaled closure max |P(y) - y| / scale below which an orbit is converged.
+DEFAULT_TOL = 1e-10
+#: At a fold, the parameter is held again once its share of the secant is at least this.
+PARAMETER_SHARE = 0.2
+#: A natural step below this [parameter units] makes the corrector hold a state instead.
+FOLD_STEP = 0.05
+#: An orbit farther from the predictor than this many predictor steps is another branch's.
+JUMP = 2.0
+
+
+@dataclass(frozen=True, eq=False)
+class ShootingPoint:
+    """A periodic orbit found by shooting.
+
+    Attributes
+    ----------
+    parameter : float
+        The continuation parameter (e.g. engine speed [r/min]).
+    state : ndarray, shape (2 n,)
+        [q, qdot] at t = 0 (excitation phase 0).
+    monodromy : ndarray, shape (2 n, 2 n)
+    closure : float
+        max |P(y) - y| / scale at the last iterate (dimensionless).
+    iterations : int
+        Newton iterations.
+    multipliers : ndarray of complex
+        Floquet multipliers, by decreasing modulus.
+    """
+
+    parameter: float
+    state: NDArray[np.float64]
+    monodromy: NDArray[np.float64]
+    closure: float
+    iterations: int
+    multipliers: NDArray[np.complex128] = field(init=False)
+
+    def __post_init__(self) -> None:
+        mu = np.linalg.eigvals(self.monodromy)
+        object.__setattr__(self, "multipliers", mu[np.argsort(-np.abs(mu))])
+
+    @property
+    def max_multiplier(self) -> float:
+        """Largest Floquet multiplier modulus."""
+        return float(np.abs(self.multipliers[0]))
+
+    @property
+    def stable(self) -> bool:
+        """All multipliers inside the unit circle."""
+        return self.max_multiplier < 1.0
+
+
+def shoot(
+    flow: PiecewiseLinearFlow,
+    start: ArrayLike,
+    parameter: float = math.nan,
+    *,
+    tol: float = DEFAULT_TOL,
+    max_iterations: int = 12,
+    deadline: float = math.inf,
+) -> tuple[ShootingPoint | None, str]:
+    """Newton's method on P(y) = y from ``start`` (module docstring).
+
+    Returns
+    -------
+    (ShootingPoint or None, message)
+        None when it did not converge; the message says why.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from hbtool.eom.elements import Backlash
+    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+    >>> from hbtool.solvers.piecewise import PiecewiseLinearFlow, shoot
+    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+    ...                        elements=(Backlash([1.0], 4.0, 0.5),),
+    ...                        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))
+    >>> point, message = shoot(PiecewiseLinearFlow(osc, 1.2, steps=256), np.zeros(2))
+    >>> message, point.stable, point.iterations < 12
+    ('converged', True, True)
+    """
+    y = np.asarray(start, float).copy()
+    scale = flow.state_scale
+    closure = math.inf
+    for it in range(max_iterations + 1):
+        try:
+            res = flow.period(y, deadline=deadline)
+        except PropagationError as exc:
+            return None, f"propagation failed at iteration {it}: {exc}"
+        r = res.state - y
+        closure = float(np.max(np.abs(r) / scale))
+        if closure < tol:
+            return ShootingPoint(float(parameter), y, res.monodromy, closure, it), "converged"
+        if it == max_iterations:
+            break
+        try:
+            dy = np.linalg.solve(res.monodromy - np.eye(y.size), -r)
+        except np.linalg.LinAlgError:
+            return None, "singular P - I (a multiplier at +1: a fold)"
+        y = y + dy
+    return None, f"no convergence in {max_iterations} iterations (closure {closure:.1e})"
+
+
+@dataclass(frozen=True, eq=False)
+class ExactBranch:
+    """A branch traced by :func:`continue_exact`.
+
+    Attributes
+    ----------
+    points : list of ShootingPoint
+        In the order traced.
+    status : str
+        ``"complete"`` (reached the range's end), ``"stalled"`` (the step fell below its
+        minimum, or the branch turned back out of the range), ``"failed"`` (no orbit at the
+        start), ``"timeout"`` or ``"interrupted"``.
+    message : str
+    folds : list of float
+        Parameters where the branch turned (lambda's secant component changed sign).
+    periods : int
+        One-period propagations made.
+    """
+
+    points: list[ShootingPoint]
+    status: str
+    message: str
+    folds: list[float]
+    periods: int
+
+
+def continue_exact(
+    flow_at: Callable[[float], PiecewiseLinearFlow],
+    start: ArrayLike,
+    parameter_start: float,
+    parameter_stop: float,
+    *,
+    step: float = 5.0,
+    min_step: float = 1e-3,
+    max_step: float = 50.0,
+    parameter_scale: float = 100.0,
+    tol: float = DEFAULT_TOL,
+    max_iterations: int = 8,
+    max_points: int = 20000,
+    max_wall_time: float = math.inf,
+    progress: Callable[[float], None] | None = None,
+) -> ExactBranch:
+    """Trace the periodic orbit from ``start`` at ``parameter_start`` to ``parameter_stop``
+    (module docstring), through folds.
+
+    Parameters
+    ----------
+    flow_at : callable
+        parameter -> the exact flow of the system there.
+    start : array_like, shape (2 n,)
+        A state near the orbit at ``parameter_start`` (e.g. an HB orbit at t = 0).
+    step, min_step, max_step : float
+        First, smallest and largest step of the held component, in parameter units (a state
+        component's step is measured on the same scale: parameter_scale per scaled unit).
+    parameter_scale : float
+        Parameter units per scaled unit.
+    tol, max_iterations
+        The corrector's closure tolerance and iterations per point.
+    max_points : int
+        Points past which the branch ends (status ``stalled``).
+    max_wall_time : float
+        Budget [s] (status ``timeout`` past it, with the points traced so far).
+    progress : callable, optional
+        Called with each new point's parameter.
+
+    Returns
+    -------
+    ExactBranch
+    """
+    if not (math.isfinite(parameter_start) and math.isfinite(parameter_stop)) or parameter_start == parameter_stop:
+        raise ModelError("the continuation needs two different finite parameter values")
+    if not 0 < min_step <= step <= max_step:
+        raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
+    deadline = time.perf_counter() + max_wall_time
+    direction = 1.0 if parameter_stop > parameter_start else -1.0
+    ps = float(parameter_scale)
+    count = [0]
+
+    flows: dict[float, PiecewiseLinearFlow] = {}
+
+    def period(p: float, y: NDArray):
+        count[0] += 1
+        if p not in flows:
+            if len(flows) > 8:  # the corrector's parameters: keep the cache small
+                flows.clear()
+            flows[p] = flow_at(p)
+        return flows[p].period(y, deadline=deadline)
+
+    first, msg = shoot(flow_at(parameter_start), start, parameter_start, tol=tol, deadline=deadline)
+    count[0] += 1 + (first.iterations if first else 12)
+    if first is None:
+        return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], count[0])
+    scale = flow_at(parameter_start).state_scale
+    m = scale.size
+
+    def scaled(pt: ShootingPoint) -> NDArray:
+        return np.concatenate([pt.state / scale, [pt.parameter / ps]])
+
+    def correct(pred: NDArray, held: int) -> tuple[ShootingPoint | None, str]:
+        """Newton on P(y) = y with component ``held`` of u fixed at the predictor's."""
+        u = pred.copy()
+        for it in range(max_iterations + 1):
+            p, y = u[-1] * ps, u[:-1] * scale
+            try:
+                res = period(p, y)
+            except PropagationError as exc:
+                return None, str(exc)
+            r = (res.state - y) / scale
+            if np.max(np.abs(r)) < tol:
+                return ShootingPoint(p, y, res.monodromy, float(np.max(np.abs(r))), it), "converged"
+            if it == max_iterations:
+                break
+            jy = (res.monodromy - np.eye(m)) * scale[None, :] / scale[:, None]
+            if held == m:  # lambda held: shooting at a fixed parameter
+                try:
+                    u[:-1] += np.linalg.solve(jy, -r)
+                except np.linalg.LinAlgError:
+                    return None, "singular P - I"
+                continue
+            dp = 1e-7 * ps
+            try:
+                moved = period(p + dp, y)
+            except PropagationError as exc:
+                return None, str(exc)
+            jp = (moved.state - res.state) / dp / scale * ps
+            a = np.hstack([jy, jp[:, None]])
+            a = np.delete(a, held, axis=1)
+            try:
+                du = np.linalg.solve(a, -r)
+            except np.linalg.LinAlgError:
+                return None, "singular corrector"
+            u[np.arange(m + 1) != held] += du
+        return None, f"no convergence in {max_iterations} iterations"
+
+    points, folds = [first], []
+    h = float(step) / ps  # natural: the parameter's step; at a fold: the held state's step
+    held = m
+    status, message = "stalled", ""
+    try:
+        while True:
+            if len(points) >= max_points:
+                message = f"{max_points} points"
+                break
+            if time.perf_counter() > deadline:
+                status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded"
+                break
+            u = scaled(points[-1])
+            if len(points) == 1:
+                d = np.zeros(m + 1)
+                d[-1] = direction
+            else:
+                d = u - scaled(points[-2])
+                d /= np.linalg.norm(d)
+            if held == m:
+                pred = u + d * (h / abs(d[-1]))
+                if (pred[-1] * ps - parameter_stop) * direction >= 0:
+                    pred = u + d * ((parameter_stop / ps - u[-1]) / d[-1])
+                    pred[-1] = parameter_stop / ps
+            else:
+                pred = u + d * (h / abs(d[held]))
+            new, msg = correct(pred, held)
+            if new is None and held == m and len(points) > 1:
+                # near a fold the secant is steeper than the branch ahead: the last orbit itself,
+                # unless that lands on another branch (far off the secant's prediction)
+                flat = u.copy()
+                flat[-1] = pred[-1]
+                new, msg = correct(flat, held)
+                if new is not None and np.max(np.abs(scaled(new) - pred)) > JUMP * np.max(np.abs(pred - u)):
+                    new, msg = None, "the last orbit converged to another branch"
+            if new is None:
+                h *= 0.5
+                if held == m and h * ps < FOLD_STEP and len(points) > 1:
+                    # the parameter no longer moves the orbit: hold the state the secant moves most
+                    held = int(np.argmax(np.abs(d[:-1])))
+                    h = abs(u[held] - scaled(points[-2])[held])
+                    continue
+                if h * ps < min_step:
+                    message = f"step below {min_step} at {points[-1].parameter:.6g} (last attempt: {msg})"
+                    break
+                continue
+            if len(points) > 1 and d[-1] != 0 and np.sign(new.parameter - points[-1].parameter) != np.sign(d[-1]):
+                folds.append(points[-1].parameter)
+            if (new.parameter - parameter_stop) * direction > 0:
+                # passed the end with a state held: the end itself at the fixed parameter
+                w = (parameter_stop - points[-1].parameter) / (new.parameter - points[-1].parameter)
+                guess = (1 - w) * points[-1].state + w * new.state
+                new, msg = shoot(flow_at(parameter_stop), guess, parameter_stop, tol=tol, deadline=deadline)
+                if new is None:
+                    message = f"the range's end: {msg}"
+                    break
+            du = scaled(new) - u
+            points.append(new)
+            if progress is not None:
+                progress(new.parameter)
+            if new.parameter == parameter_stop:
+                status, message = "complete", "reached the end of the range"
+                break
+            if (new.parameter - parameter_start) * direction < 0:
+                message = "the branch turned back out of the range"
+                break
+            grow = 1.5 if new.iterations <= 2 else (1.0 if new.iterations <= 4 else 0.5)
+            if held != m and abs(du[-1]) >= PARAMETER_SHARE * np.max(np.abs(du)):
+                held, h = m, abs(du[-1])  # past the fold: back to the parameter
+            h = min(max_step / ps, h * grow) if held == m else h * grow
+    except KeyboardInterrupt:
+        status, message = "interrupted", "interrupted (Ctrl-C)"
+    return ExactBranch(points, status, message, folds, count[0])
