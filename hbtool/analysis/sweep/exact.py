@@ -82,6 +82,7 @@ def trace_segments(
     rpm_stop: float,
     deadline: float,
     progress: Callable[[float], None] | None = None,
+    max_step: float = 50.0,
 ) -> tuple[list[ExactBranch], list[list[float]]]:
     """Continuation segments over the range: where one stalls (a cluster of nonsmooth folds,
     as on A-coast near 2052 r/min), shooting restarts ``BRIDGE_STEPS`` beyond the farthest
@@ -98,7 +99,8 @@ def trace_segments(
             segments.append(ExactBranch([pt] if ok else [], "complete" if ok else "stalled",
                                         "reached the end of the range" if ok else msg, [], 1))  # fmt: skip
             break
-        br = continue_exact(flow_at, y, p, rpm_stop, min_step=MIN_STEP, max_wall_time=remaining, progress=progress)
+        br = continue_exact(flow_at, y, p, rpm_stop, step=min(5.0, max_step), min_step=MIN_STEP, max_step=max_step,
+                            max_wall_time=remaining, progress=progress)  # fmt: skip
         segments.append(br)
         if br.status != "stalled" or not br.points:
             break
@@ -143,9 +145,10 @@ def exact_sweep(
     case,
     rpm_start: float,
     rpm_stop: float,
-    options: SweepOptions | None = None,
     *,
+    friction_rate: float = 1.0,
     steps: int = DEFAULT_STEPS,
+    max_step: float = 50.0,
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
 ) -> xr.Dataset:
@@ -157,11 +160,15 @@ def exact_sweep(
         Clutch and condition (``load_vehicle().case("B", "wot")``).
     rpm_start, rpm_stop : float
         Engine-speed range [r/min].
-    options : SweepOptions, optional
-        Its ``friction_rate`` and ``harmonics`` (of the HB seed) are used; the contact laws must
-        be exact (``contact_width = 0``).
+    friction_rate : float
+        Rate scale of the clutch friction switch (1: the paper's s_C; the ramp's slope is
+        friction_rate s_C). Unlike HB, the exact solver needs no wider switch (measured at
+        B-WOT 1300 r/min: at 1 its P-P deflections and accelerations are within 0.3 % of the
+        time-domain validator on the paper's laws, at 0.1 within 2.7 %).
     steps : int
         Samples per period (module docstring).
+    max_step : float
+        Largest continuation step [r/min] (the band edges are located whatever the step).
     max_wall_time : float
         Budget [s]; past it the dataset holds the points traced (status ``timeout``).
     progress : callable, optional
@@ -183,9 +190,9 @@ def exact_sweep(
     >>> ds.attrs["status"], int(ds["impact"].max()), bool(ds["stable"].all())
     ('complete', 0, True)
     """
-    opt = options or SweepOptions()
-    if opt.contact_width != 0:
-        raise ModelError("the exact solver needs the exact contact laws (contact_width = 0)")
+    if isinstance(friction_rate, bool) or not (isinstance(friction_rate, int | float) and 0 < friction_rate < math.inf):
+        raise ModelError(f"friction_rate must be a finite number > 0, got {friction_rate!r}")
+    opt = SweepOptions(friction_rate=float(friction_rate))
     for name, r in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
         if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
             raise ModelError(f"{name} must be a finite engine speed > 0 r/min, got {r!r}")
@@ -214,7 +221,7 @@ def exact_sweep(
         status, message, periods = "failed", f"no start at {rpm_start} r/min: {seed}", 0
     else:
         deadline = t0 + max_wall_time
-        segments, gaps = trace_segments(flow_at, y0, float(rpm_start), float(rpm_stop), deadline, progress)
+        segments, gaps = trace_segments(flow_at, y0, float(rpm_start), float(rpm_stop), deadline, progress, max_step)
         status, message = segments[-1].status, segments[-1].message
         periods = sum(b.periods for b in segments)
     attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
@@ -275,4 +282,4 @@ def exact_sweep(
                         coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
                         attrs=attrs)  # fmt: skip
     return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
-                      "friction_rate": opt.friction_rate, "harmonics_seed": int(opt.harmonics)})  # fmt: skip
+                      "friction_rate": opt.friction_rate, "max_step": float(max_step)})  # fmt: skip

@@ -36,6 +36,8 @@ from hbtool.solvers.piecewise.laws import PiecewiseLinearLaw, piecewise_linear_l
 #: most ``MAX_STEP_RADIUS`` the truncation is below 1e-20 of the largest term.
 TAYLOR_ORDER = 20
 MAX_STEP_RADIUS = 0.8
+#: Sub-steps per step past which a mode is too stiff for the grid (the samples would alias it).
+MAX_SUBSTEPS = 256
 #: Points of the sign search for a crossing inside one step (the polynomial's values there).
 _SEARCH = np.linspace(0.0, 1.0, 9)[:, None] ** np.arange(TAYLOR_ORDER + 1)[None, :]
 #: Crossings inside one step past which the propagation stops (chattering on a border).
@@ -174,6 +176,10 @@ class PiecewiseLinearFlow:
             radius = float(np.max(np.abs(np.linalg.eigvals(a[:n2, :n2])))) * self.h
             # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
             q = max(1, math.ceil(radius / MAX_STEP_RADIUS))
+            if q > MAX_SUBSTEPS:
+                need = math.ceil(self.steps * q / MAX_SUBSTEPS)
+                raise ModelError(f"{self.steps} steps per period are too few for the stiffest mode (|lambda| h = "
+                                 f"{radius:.3g}): use steps >= {need}")  # fmt: skip
             taylor = np.empty((TAYLOR_ORDER + 1, self.dim, self.dim))  # (A h / q)^k / k!
             taylor[0] = np.eye(self.dim)
             ah = a * self.h
@@ -184,20 +190,23 @@ class PiecewiseLinearFlow:
             powers[0] = e
             for j in range(1, self.chunk):
                 powers[j] = e @ powers[j - 1]
-            data = (a, g, tol, powers, (taylor, self.h / q))
+            sub = self.h / q
+            subpowers = np.empty((q, self.dim, self.dim))  # expm(A sub)^j, j = 1..q
+            subpowers[0] = scipy.linalg.expm(a * sub) if q > 1 else e
+            for j in range(1, q):
+                subpowers[j] = subpowers[0] @ subpowers[j - 1]
+            data = (a, g, tol, powers, (taylor, sub, subpowers))
             self._modes[mode] = data
         return data
 
     @staticmethod
-    def _expm(taylor: tuple[NDArray, float], tau: float) -> NDArray:
-        """expm(A tau), 0 <= tau <= h, from the mode's Taylor terms of its sub-step."""
-        terms, sub = taylor
-        e = None
-        while tau > 0.0:
-            part = np.tensordot((min(tau, sub) / sub) ** np.arange(TAYLOR_ORDER + 1), terms, axes=1)
-            e = part if e is None else part @ e
-            tau -= sub
-        return e if e is not None else terms[0]
+    def _expm(taylor: tuple, tau: float) -> NDArray:
+        """expm(A tau), 0 <= tau <= h: whole sub-steps from their powers, the rest by Taylor."""
+        terms, sub, subpowers = taylor
+        whole = min(int(tau / sub), len(subpowers))
+        rest = tau - whole * sub
+        part = np.tensordot((max(rest, 0.0) / sub) ** np.arange(TAYLOR_ORDER + 1), terms, axes=1)
+        return part @ subpowers[whole - 1] if whole else part
 
     def _augmented(self, y: NDArray) -> NDArray:
         x = np.zeros(self.dim)
@@ -296,12 +305,20 @@ class PiecewiseLinearFlow:
             if count > MAX_CROSSINGS_PER_STEP:
                 raise PropagationError(f"{count} crossings inside one step (chattering on a cell border)")
 
-    def _first_crossing(
-        self, taylor: tuple[NDArray, float], g: NDArray, tol: NDArray, x: NDArray, tmax: float
-    ) -> float | None:
-        """Earliest tau in (0, tmax] at which a border row falls below -tol (None: none)."""
-        terms, sub = taylor
+    def _first_crossing(self, taylor: tuple, g: NDArray, tol: NDArray, x: NDArray, tmax: float) -> float | None:
+        """Earliest tau in (0, tmax] at which a border row falls below -tol (None: none).
+
+        Stiff modes have several sub-steps per step: their ends are checked in one batched
+        product, and the Taylor search runs in the first sub-step whose end leaves the cell."""
+        terms, sub, subpowers = taylor
         done = 0.0
+        whole = min(int(tmax / sub * (1.0 + 1e-12)), len(subpowers))
+        if len(subpowers) > 1 and whole:
+            ends = subpowers[:whole] @ x
+            out = np.any(ends @ g.T < -tol, axis=1)
+            j = int(np.argmax(out)) if out.any() else whole
+            if j:
+                x, done = ends[j - 1], j * sub
         while done < tmax:
             span = min(sub, tmax - done)
             u = terms @ x  # x(done + s span) = sum_k u_k (s span / sub)^k

@@ -11,8 +11,9 @@ orbits (shooting at a fixed parameter), the step grown or shrunk with the Newton
 halved where shooting fails. Where the step falls below ``FOLD_STEP`` (a fold: the orbit no
 longer moves with the parameter) the branch is parametrised locally instead: in the scaled
 unknowns u = (y / scale, lambda / parameter_scale) the corrector holds the state component the
-secant moves most, with lambda an unknown (dP/dlambda from a forward difference, one extra
-period per iteration), until lambda's share of the secant is back above ``PARAMETER_SHARE``.
+tangent moves most (the null vector of [dR/dy, dR/dlambda] at the last orbit, oriented by the
+secant), with lambda an unknown (dP/dlambda from a forward difference, one extra period per
+iteration), until lambda's share of the step is back above ``PARAMETER_SHARE``.
 Folds are where the parameter's direction reverses.
 
 A pseudo-arc-length corrector was tried first and measured: on B-WOT the branch's tangent jumps
@@ -240,7 +241,7 @@ def continue_exact(
             p, y = u[-1] * ps, u[:-1] * scale
             try:
                 res = period(p, y)
-            except PropagationError as exc:
+            except (PropagationError, ModelError) as exc:  # a trial parameter outside the model's range too
                 return None, str(exc)
             r = (res.state - y) / scale
             if np.max(np.abs(r)) < tol:
@@ -257,7 +258,7 @@ def continue_exact(
             dp = 1e-7 * ps
             try:
                 moved = period(p + dp, y)
-            except PropagationError as exc:
+            except (PropagationError, ModelError) as exc:  # a trial parameter outside the model's range too
                 return None, str(exc)
             jp = (moved.state - res.state) / dp / scale * ps
             a = np.hstack([jy, jp[:, None]])
@@ -268,6 +269,26 @@ def continue_exact(
                 return None, "singular corrector"
             u[np.arange(m + 1) != held] += du
         return None, f"no convergence in {max_iterations} iterations"
+
+    def tangent(pt: ShootingPoint, orient: NDArray) -> NDArray:
+        """Unit null vector of [dR/dy, dR/dlambda] at an orbit, oriented along ``orient``
+        (``orient`` itself when it cannot be computed)."""
+        dp = 1e-7 * ps
+        try:
+            moved = period(pt.parameter + dp, pt.state)
+        except (PropagationError, ModelError):
+            return orient
+        jy = (pt.monodromy - np.eye(m)) * scale[None, :] / scale[:, None]
+        jp = (moved.state - pt.state) / dp / scale * ps
+        a = np.vstack([np.hstack([jy, jp[:, None]]), orient[None, :]])
+        b = np.zeros(m + 1)
+        b[-1] = 1.0
+        try:
+            t = np.linalg.solve(a, b)
+        except np.linalg.LinAlgError:
+            return orient
+        norm = float(np.linalg.norm(t))
+        return t / norm if math.isfinite(norm) and norm > 0 else orient
 
     points, folds = [first], []
     h = float(step) / ps  # natural: the parameter's step; at a fold: the held state's step
@@ -287,7 +308,15 @@ def continue_exact(
                 d[-1] = direction
             else:
                 d = u - scaled(points[-2])
-                d /= np.linalg.norm(d)
+                norm = float(np.linalg.norm(d))
+                if not (math.isfinite(norm) and norm > 0.0):
+                    message = f"the branch stopped moving at {points[-1].parameter:.6g}"
+                    break
+                d /= norm
+            if held != m:
+                # at a fold the secant lags the turning branch: the tangent of the last orbit
+                d = tangent(points[-1], d)
+                held = int(np.argmax(np.abs(d[:-1])))
             if held == m:
                 pred = u + d * (h / abs(d[-1]))
                 if (pred[-1] * ps - parameter_stop) * direction >= 0:
@@ -315,7 +344,10 @@ def continue_exact(
                     message = f"step below {min_step} at {points[-1].parameter:.6g} (last attempt: {msg})"
                     break
                 continue
-            if len(points) > 1 and d[-1] != 0 and np.sign(new.parameter - points[-1].parameter) != np.sign(d[-1]):
+            if (
+                len(points) > 1
+                and (new.parameter - points[-1].parameter) * (points[-1].parameter - points[-2].parameter) < 0
+            ):
                 folds.append(points[-1].parameter)
             if (new.parameter - parameter_stop) * direction > 0:
                 # passed the end with a state held: the end itself at the fixed parameter

@@ -1,0 +1,318 @@
+"""The exact solver for piecewise-linear laws (hbtool.solvers.piecewise) and its sweep.
+
+Cross-checks: the laws against the elements' own laws, the closed-form period map against the
+time-domain integrator on the same laws, the monodromy matrix against finite differences (with
+and without a force jump), shooting against harmonic balance on the same laws (converging in H),
+the continuation through both folds of a hardening oscillator, and the sweep's located band
+edges against a fine-step reference.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from hbtool.config import load_vehicle
+from hbtool.eom.elements import Backlash, ClutchElement, CubicSpring, UnilateralSpring
+from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
+from hbtool.exceptions import ModelError
+from hbtool.model.clutch import clutch_torque
+from hbtool.solvers.flow_floquet import one_period_map
+from hbtool.solvers.hb.basis import HarmonicBasis
+from hbtool.solvers.hb.laws import RateScaled
+from hbtool.solvers.hb.solve import solve_periodic
+from hbtool.solvers.piecewise import (
+    PiecewiseLinearElement,
+    PiecewiseLinearFlow,
+    PiecewiseLinearLaw,
+    PropagationError,
+    as_piecewise_linear,
+    continue_exact,
+    piecewise_linear_law,
+    shoot,
+)
+
+RNG = np.random.default_rng(7)
+
+
+def _two_mass(elements, force=2.0):
+    """Two masses in a chain, forced at the second; elements act on the first and the pair."""
+    return MechanicalSystem(
+        mass=[[1.0, 0.0], [0.0, 0.5]],
+        damping=[[0.08, -0.02], [-0.02, 0.05]],
+        stiffness=[[2.0, -1.0], [-1.0, 1.5]],
+        elements=elements,
+        excitation=HarmonicExcitation([0.1, 0.0], [[0.0, force], [0.0, 0.3 * force]], [[0.0, 0.0], [0.0, 0.2]]),
+    )
+
+
+def _ramp_friction(level=0.3, slope=20.0):
+    """A friction law level * clip(slope zdot, -1, 1) as a piecewise-linear element."""
+    coef = np.array([[(0.0, 0.0, -level), (0.0, level * slope, 0.0), (0.0, 0.0, level)]])
+    return PiecewiseLinearLaw((), (-1.0 / slope, 1.0 / slope), coef)
+
+
+def _mixed_system():
+    """Backlash between the masses, a one-sided stop on the first, a friction ramp on it."""
+    return _two_mass(
+        (
+            Backlash([1.0, -1.0], stiffness=30.0, gap=0.2, name="mesh"),
+            UnilateralSpring([1.0, 0.0], stiffness=50.0, gap=0.5, name="stop"),
+            PiecewiseLinearElement(np.array([1.0, 0.0]), _ramp_friction(), name="friction"),
+        )
+    )
+
+
+def test_contact_laws_are_the_elements_exact_laws():
+    z = RNG.uniform(-2.0, 2.0, 400)
+    for el in (Backlash([1.0], stiffness=7.0, gap=0.4), UnilateralSpring([1.0], stiffness=3.0, gap=0.3)):
+        law = piecewise_linear_law(el)
+        f, k, c = law.law(z, np.zeros_like(z))
+        f_ref, k_ref, _ = el.law(z, np.zeros_like(z))
+        np.testing.assert_allclose(f, f_ref, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(k, k_ref)
+        assert not np.any(c)
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C"])
+@pytest.mark.parametrize("alpha", [1.0, 0.1])
+def test_clutch_law_is_the_sharp_law_with_a_friction_ramp(name, alpha):
+    damper = load_vehicle().clutches[name]
+    law = piecewise_linear_law(RateScaled(ClutchElement(np.array([1.0]), damper), alpha))
+    slope = alpha * damper.sharpness
+    sharp = type(damper)(**{**damper.__dict__, "sharpness": math.inf})
+    d = RNG.uniform(-0.5, 0.6, 500)
+    # away from the stage switches the sharp law is affine; the paper's tanh differs only within 1/s_C of them
+    far = np.min(np.abs(d[:, None] - np.asarray(law.z_breaks)[None, :]), axis=1) > 1e-6
+    d = d[far]
+    fast = np.where(RNG.random(d.size) < 0.5, -1.0, 1.0) * RNG.uniform(2.0 / slope, 5.0, d.size)
+    np.testing.assert_allclose(law.force(d, fast), clutch_torque(sharp, d, fast)[0], rtol=1e-12, atol=1e-9)
+    # inside the band the friction part is the ramp between its two sliding values
+    u = RNG.uniform(-1.0, 1.0, d.size)
+    up, down = clutch_torque(sharp, d, np.ones_like(d))[0], clutch_torque(sharp, d, -np.ones_like(d))[0]
+    expected = 0.5 * (up + down) + 0.5 * (up - down) * u
+    np.testing.assert_allclose(law.force(d, u / slope), expected, rtol=1e-12, atol=1e-9)
+
+
+def test_laws_without_a_piecewise_linear_form_are_refused():
+    with pytest.raises(ModelError, match="no piecewise-linear law"):
+        piecewise_linear_law(CubicSpring([1.0], 2.0))
+    with pytest.raises(ModelError, match="exact contact law"):
+        piecewise_linear_law(Backlash([1.0], stiffness=1.0, gap=0.1, law_type="tanh", sharpness=1e3))
+    damper = load_vehicle().clutches["B"]
+    with pytest.raises(ModelError, match="finite friction sharpness"):
+        piecewise_linear_law(ClutchElement(np.array([1.0]), type(damper)(**{**damper.__dict__, "sharpness": math.inf})))
+    with pytest.raises(ModelError, match="strictly increasing"):
+        PiecewiseLinearLaw((0.5, 0.1), (), np.zeros((3, 1, 3)))
+
+
+def _impacting_state(system, omega, periods=60):
+    flow = PiecewiseLinearFlow(system, omega, steps=512)
+    y = np.zeros(2 * system.n_dof)
+    for _ in range(periods):
+        y = flow.period(y).state
+    return flow, y
+
+
+def test_period_map_matches_the_time_domain_on_the_same_laws():
+    system = _mixed_system()
+    omega = 1.3
+    flow, y = _impacting_state(system, omega)
+    res = flow.period(y, record=True)
+    assert res.crossings >= 4  # both contacts and the friction ramp are crossed
+    td = one_period_map(as_piecewise_linear(system), omega, rtol=1e-12)
+    y_td, ok, msg = td(y)
+    assert ok, msg
+    scale = np.abs(res.samples).max(axis=0)
+    np.testing.assert_allclose(res.state / scale, y_td / scale, atol=2e-8)
+
+
+def _fd_monodromy(flow, y, eps=1e-6):
+    scale = np.maximum(np.abs(y), 1e-3)
+    cols = []
+    for j in range(y.size):
+        e = np.zeros_like(y)
+        e[j] = eps * scale[j]
+        cols.append((flow.period(y + e).state - flow.period(y - e).state) / (2 * e[j]))
+    return np.array(cols).T
+
+
+def test_monodromy_matches_finite_differences_of_the_period_map():
+    system = _mixed_system()
+    flow, y = _impacting_state(system, 1.3)
+    phi = flow.period(y).monodromy
+    fd = _fd_monodromy(flow, y)
+    assert np.max(np.abs(phi - fd)) < 1e-6 * np.max(np.abs(fd))
+
+
+def test_monodromy_has_the_saltation_term_where_the_force_jumps():
+    # a law whose constant steps by 0.4 at z = 0.1: without the saltation matrix the
+    # propagators' product misses the jump's effect on the crossing instant
+    coef = np.array([[(1.0, 0.0, 0.0)], [(1.0, 0.0, 0.4)]])
+    jump = PiecewiseLinearElement(np.array([1.0]), PiecewiseLinearLaw((0.1,), (), coef), name="step")
+    system = MechanicalSystem(
+        mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=(jump,),
+        excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]),
+    )  # fmt: skip
+    flow, y = _impacting_state(system, 0.9)
+    res = flow.period(y)
+    fd = _fd_monodromy(flow, y)
+    assert np.max(np.abs(res.monodromy - fd)) < 1e-6 * np.max(np.abs(fd))
+    assert res.crossings >= 2  # the orbit crosses the step (removing the saltation fails this test)
+
+
+def test_shooting_is_the_limit_of_harmonic_balance_on_the_same_laws():
+    system = _two_mass((Backlash([1.0, -1.0], stiffness=30.0, gap=0.2, name="mesh"),), force=0.8)
+    omega = 1.3  # a stable double-sided impacting orbit
+    flow, y = _impacting_state(system, omega, periods=100)
+    flow = PiecewiseLinearFlow(system, omega, steps=4096)
+    point, msg = shoot(flow, y)
+    assert msg == "converged" and point.closure < 1e-10
+    res = flow.period(point.state, record=True)
+    z = res.samples[:, 0] - res.samples[:, 1]
+    exact_pp = np.ptp(z)
+    assert z.max() > 0.2 and z.min() < -0.2 and point.stable  # both flanks
+    errors, start = [], None
+    for h in (16, 32, 64):
+        sol = solve_periodic(as_piecewise_linear(system), omega, initial=start, harmonics=h, samples=64 * h)
+        assert sol.status == "converged"
+        basis = HarmonicBasis(h, 2 * h + 1)
+        q = basis.synthesize(sol.coefficients)
+        errors.append(abs(np.ptp(q[0] - q[1]) - exact_pp) / exact_pp)
+        start = sol.coefficients
+    assert errors[2] < errors[0] and errors[2] < 5e-3, errors
+    # and the multipliers are those of the time-domain flow's finite differences
+    from hbtool.solvers.flow_floquet import flow_floquet
+
+    ff = flow_floquet(as_piecewise_linear(system), omega, point.state[:2], point.state[2:], rtol=1e-11)
+    assert ff.status == "converged"
+    assert abs(ff.max_multiplier - point.max_multiplier) < 1e-4
+
+
+def _hardening():
+    return MechanicalSystem(
+        mass=[[1.0]], damping=[[0.05]], stiffness=[[1.0]], elements=(Backlash([1.0], 4.0, 0.5),),
+        excitation=HarmonicExcitation([0.0], [[0.6]], [[0.0]]),
+    )  # fmt: skip
+
+
+def test_continuation_traces_both_folds_of_a_hardening_resonance():
+    system = _hardening()
+    flow, y = _impacting_state(system, 0.8, periods=200)
+    br = continue_exact(lambda w: PiecewiseLinearFlow(system, w, steps=256), y, 0.8, 2.6,
+                        step=0.02, max_step=0.05, parameter_scale=1.0, min_step=1e-5)  # fmt: skip
+    assert br.status == "complete", br.message
+    assert len(br.folds) == 2
+    upper, lower = max(br.folds), min(br.folds)
+    assert upper > lower + 0.3
+    params = np.array([p.parameter for p in br.points])
+    stable = np.array([p.stable for p in br.points])
+    # between the folds the branch runs back, unstable; outside them it is stable
+    back = np.nonzero(np.diff(params) < 0)[0] + 1
+    assert back.size and not stable[back[1:-1]].any()
+    # every point is an orbit: three responses coexist between the folds
+    mid = 0.5 * (upper + lower)
+    amps = []
+    for i in np.nonzero(np.diff(np.sign(params - mid)))[0]:
+        res = PiecewiseLinearFlow(system, br.points[i].parameter, steps=256).period(br.points[i].state, record=True)
+        amps.append(np.ptp(res.samples[:, 0]))
+    assert len(amps) == 3 and max(amps) > 2 * min(amps)
+
+
+def test_bad_input_gives_clear_errors():
+    system = _hardening()
+    with pytest.raises(ModelError, match="omega"):
+        PiecewiseLinearFlow(system, 0.0)
+    with pytest.raises(ModelError, match="steps"):
+        PiecewiseLinearFlow(system, 1.0, steps=4)
+    flow = PiecewiseLinearFlow(system, 1.0, steps=64)
+    with pytest.raises(PropagationError, match="finite"):
+        flow.period(np.array([np.nan, 0.0]))
+    with pytest.raises(PropagationError, match="2 finite numbers"):
+        flow.period(np.zeros(3))
+    stiff = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[1e8]], elements=(),
+                             excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+    with pytest.raises(ModelError, match="too few for the stiffest mode"):
+        PiecewiseLinearFlow(stiff, 1.0, steps=64).period(np.zeros(2))
+    with pytest.raises(ModelError, match="two different"):
+        continue_exact(lambda w: PiecewiseLinearFlow(system, w), np.zeros(2), 1.0, 1.0)
+    # a start far from any orbit: a status, not an exception
+    point, msg = shoot(PiecewiseLinearFlow(system, 1.0, steps=64), np.array([1e3, 0.0]), max_iterations=2)
+    assert point is None and "no convergence" in msg
+
+
+# -- the driveline sweep ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def bwot_edge():
+    """B-WOT 1150-1250 r/min: the unloaded pair starts to rattle near 1196 r/min."""
+    from hbtool.analysis.sweep.exact import exact_sweep
+
+    case = load_vehicle().case("B", "wot")
+    return {step: exact_sweep(case, 1150.0, 1250.0, max_step=step) for step in (50.0, 2.0)}
+
+
+def test_sweep_band_edge_does_not_depend_on_the_step(bwot_edge):
+    edges = {}
+    for step, ds in bwot_edge.items():
+        assert ds.attrs["status"] == "complete"
+        kinds = list(ds["special_kind"].values)
+        assert kinds.count("graze:unloaded_mesh:leaves-upper") == 1, kinds
+        i = kinds.index("graze:unloaded_mesh:leaves-upper")
+        edges[step] = float(ds["special_value"].values[i])
+        assert ds["special_hi"].values[i] - ds["special_lo"].values[i] <= 1e-2
+        # the located edge separates the points' impact types
+        rpm, imp = ds["rpm"].values, ds["impact"].sel(mesh="unloaded").values
+        assert np.all(imp[rpm < edges[step] - 1e-3] == 0) and np.all(imp[rpm > edges[step] + 1e-3] == 1)
+    assert bwot_edge[2.0].sizes["point"] > 3 * bwot_edge[50.0].sizes["point"]
+    assert abs(edges[50.0] - edges[2.0]) < 0.05
+
+
+def test_sweep_dataset_has_units_status_and_provenance(bwot_edge, tmp_path):
+    import xarray as xr
+
+    ds = bwot_edge[50.0]
+    for name, var in ds.data_vars.items():
+        assert "units" in var.attrs and "long_name" in var.attrs, name
+    assert ds.attrs["solver"] == "exact piecewise-linear shooting"
+    assert "provenance_commit" in ds.attrs and ds.attrs["friction_rate"] == 1.0
+    assert np.all(ds["closure"].values < 1e-10)
+    path = tmp_path / "exact.nc"
+    ds.to_netcdf(path)
+    back = xr.open_dataset(path)
+    np.testing.assert_array_equal(back["impact"].values, ds["impact"].values)
+
+
+def test_sweep_orbit_agrees_with_the_time_domain_from_rest():
+    """B-WOT 1300 r/min (single-sided rattle) against the validator's run from rest on the
+    paper's laws, cached by validation/attractor_checks.py (metrics of its steady window)."""
+    import json
+    from pathlib import Path
+
+    from hbtool.analysis.sweep.exact import exact_sweep
+
+    cached = sorted(
+        (Path(__file__).resolve().parents[1] / "validation/results/cache").glob("td_attractor_B-wot_1300.00_*.json")
+    )
+    td = [json.loads(p.read_text()) for p in cached]
+    td = [d for d in td if d["provenance"]["options"].get("max_periods") == 2400 and d["periodic"]]
+    assert td, "no cached time-domain run from rest"
+    ds = exact_sweep(load_vehicle().case("B", "wot"), 1300.0, 1301.0)
+    for j, mesh in enumerate(("engaged", "unloaded")):
+        met = td[-1]["metrics"][mesh]
+        assert int(ds["impact"].values[0, j]) == {"none": 0, "single-sided": 1, "double-sided": 2}[met["impact"]]
+        assert abs(ds["pp_disp"].values[0, j] / met["pp_disp"] - 1) < 5e-3
+        assert abs(ds["pp_accel"].values[0, j] / met["pp_accel"] - 1) < 1e-2
+
+
+def test_sweep_bad_input():
+    from hbtool.analysis.sweep.exact import exact_sweep
+
+    case = load_vehicle().case("B", "wot")
+    with pytest.raises(ModelError, match="engine speed"):
+        exact_sweep(case, 0.0, 2000.0)
+    with pytest.raises(ModelError, match="empty"):
+        exact_sweep(case, 2000.0, 2000.0)
+    with pytest.raises(ModelError, match="friction_rate"):
+        exact_sweep(case, 1000.0, 2000.0, friction_rate=-1.0)
