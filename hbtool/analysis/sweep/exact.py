@@ -29,7 +29,7 @@ from hbtool.driveline.metrics import MESHES, mesh_metrics
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.provenance import stamp
-from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, branch_dataset
+from hbtool.results.branch import IMPACT_CODES, IMPACT_FLAG_ATTRS, bands, branch_dataset
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.piecewise import (
     ExactBranch,
@@ -283,3 +283,77 @@ def exact_sweep(
                         attrs=attrs)  # fmt: skip
     return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
                       "friction_rate": opt.friction_rate, "max_step": float(max_step)})  # fmt: skip
+
+
+def exact_summary(ds: xr.Dataset) -> dict:
+    """The JSON summary of an exact sweep (``hbtool sweep --solver exact --json``).
+
+    Keys: ``solver``, ``status``, ``message``, ``points``, ``rpm_min``, ``rpm_max``,
+    ``wall_time_s``; ``rattle`` (per mesh, the traced branch's impact bands with their edges at
+    the located grazings, ``edge_located`` saying which are), ``unstable`` (speed ranges of
+    unstable points), ``bifurcations`` (located stability changes and folds), ``gaps`` (bridged
+    speed ranges) and ``seed``.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
+    >>> from hbtool.config import load_vehicle
+    >>> s = exact_summary(exact_sweep(load_vehicle().case("B", "wot"), 1150.0, 1250.0))
+    >>> s["status"], [round(b["rpm_from"], 1) for b in s["rattle"]["unloaded"]], s["rattle"]["unloaded"][0]["impact"]
+    ('complete', [1195.9], 'single-sided')
+    """
+    rpm = ds["rpm"].values
+    n = int(rpm.size)
+    kinds = [str(k) for k in ds["special_kind"].values]
+    values = [float(v) for v in ds["special_value"].values]
+    order = np.argsort(rpm, kind="stable")
+    rattle = {}
+    for j, mesh in enumerate(MESHES):
+        edges = sorted(v for k, v in zip(kinds, values) if k.startswith(f"graze:{mesh}_mesh:"))
+        rattle[mesh] = _located_bands(rpm[order], ds["impact"].values[order, j], edges)
+    changes = sorted(v for k, v in zip(kinds, values) if not k.startswith("graze:"))
+    unstable_codes = (~ds["stable"].values[order].astype(bool)).astype(int)
+    unstable = [
+        {k: v for k, v in b.items() if k != "impact"} for b in _located_bands(rpm[order], unstable_codes, changes)
+    ]
+    bif = [{"type": k, "rpm": v} for k, v in zip(kinds, values) if not k.startswith("graze:")]
+    return {
+        "solver": str(ds.attrs.get("solver", "")),
+        "status": str(ds.attrs.get("status", "")),
+        "message": str(ds.attrs.get("message", "")),
+        "points": n,
+        "rpm_min": float(rpm.min()) if n else None,
+        "rpm_max": float(rpm.max()) if n else None,
+        "wall_time_s": float(ds.attrs.get("wall_time_s", math.nan)),
+        "rattle": rattle,
+        "unstable": unstable,
+        "bifurcations": bif,
+        "gaps": [list(g) for g in _attr_list(ds.attrs.get("gaps_rpm", []))],
+        "seed": str(ds.attrs.get("seed", "")),
+    }
+
+
+def _located_bands(rpm: np.ndarray, codes: np.ndarray, edges: list[float]) -> list[dict]:
+    """Bands of non-zero ``codes`` over sorted speeds, each end moved to the located event
+    between it and its neighbour point where there is one (``rpm_from_located``, ...)."""
+    n = rpm.size
+    out = []
+    for b in bands(rpm, codes):
+        band = {"rpm_from": float(b["from"]), "rpm_to": float(b["to"]), "impact": b["impact"]}
+        for key, side in (("rpm_from", -1), ("rpm_to", 1)):
+            i = int(np.searchsorted(rpm, band[key]))
+            nb = float(rpm[min(max(i + side, 0), n - 1)])
+            lo, hi = sorted((nb, band[key]))
+            inside = [e for e in edges if lo <= e <= hi]
+            band[f"{key}_located"] = bool(inside) and nb != band[key]
+            if band[f"{key}_located"]:
+                band[key] = float(inside[0] if side < 0 else inside[-1])
+        out.append(band)
+    return out
+
+
+def _attr_list(v) -> list:
+    """A list attribute (NetCDF-safe attributes may hold it as JSON text)."""
+    import json
+
+    return json.loads(v) if isinstance(v, str) else list(v)

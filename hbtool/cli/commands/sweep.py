@@ -1,4 +1,5 @@
-"""``hbtool sweep``: engine-speed sweep of one clutch and condition by HB continuation."""
+"""``hbtool sweep``: engine-speed sweep of one clutch and condition by HB continuation, or by the
+exact piecewise-linear solver (``--solver exact``)."""
 
 from __future__ import annotations
 
@@ -26,9 +27,19 @@ def register(sub) -> None:
         "laws) and pseudo-arc-length continuation, with stability (the sampled monodromy, or Hill's method) "
         "and bifurcation detection; report where each gear pair rattles, its band edges located. A sweep "
         "that stops early, or is interrupted (Ctrl-C), keeps and "
-        "writes every point computed.",
+        "writes every point computed. --solver exact traces the same T-periodic branch without harmonic "
+        "truncation: the piecewise-linear laws propagated in closed form, shooting, continuation through "
+        "folds, band edges and stability changes located (docs/sweeps.md).",
         epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc",
     )
+    p.add_argument(
+        "--solver",
+        choices=("hb", "exact"),
+        default="hb",
+        help="hb: harmonic balance (default); exact: the exact piecewise-linear solver (T-branch only: no "
+        "period-doubled branches, attractor map or check in H)",
+    )
+    p.add_argument("--steps", type=int, default=2048, help="exact solver: samples per period (default 2048)")
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min] (default 1000:4000)")
@@ -54,8 +65,8 @@ def register(sub) -> None:
     p.add_argument(
         "--friction-rate",
         type=float,
-        default=0.1,
-        help="rate scale of the clutch friction switches (1 = the paper's s_C; default 0.1)",
+        default=None,
+        help="rate scale of the clutch friction switches (1 = the paper's s_C; default 0.1 with hb, 1 with exact)",
     )
     p.add_argument(
         "--contact-width",
@@ -124,6 +135,10 @@ def run(args) -> int:
 
     lo, hi = parse_range(args.rpm, "--rpm")
     check_speed(lo), check_speed(hi)
+    if args.solver == "exact":
+        return run_exact(args, lo, hi)
+    if args.friction_rate is None:
+        args.friction_rate = 0.1
     opt = SweepOptions(
         harmonics=args.harmonics,
         samples=args.samples,
@@ -184,3 +199,45 @@ def run(args) -> int:
     if res.status == "interrupted":
         return 130
     return 0 if res.success else 1
+
+
+def run_exact(args, lo: float, hi: float) -> int:
+    """``--solver exact``: :func:`hbtool.analysis.sweep.exact.exact_sweep`."""
+    from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
+
+    vehicle = load_vehicle_from_args(args)
+    case = vehicle.case(args.clutch, args.condition, lo)
+    rate = 1.0 if args.friction_rate is None else args.friction_rate
+    budget = positive_seconds(args.max_wall_time, "--max-wall-time")
+    update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition} (exact)", args.no_progress)
+    try:
+        ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps, max_wall_time=budget, progress=update)
+    finally:
+        close()
+    ds.attrs.update({"clutch": args.clutch, "condition": args.condition, "harmonics": "none (exact)"})
+    if args.out:
+        save_dataset(ds, args.out)
+    if args.plot and ds.sizes["point"]:
+        from hbtool.plots.sweep import sweep_plot
+
+        save_plot(sweep_plot(ds), args.plot)
+    summary = exact_summary(ds)
+    if args.json:
+        print_json(summary)
+    else:
+        print(
+            f"{args.clutch}-{args.condition} {lo:g}-{hi:g} r/min (exact solver): {summary['status']} "
+            f"({summary['message']}); {summary['points']} points, {summary['wall_time_s']:.1f} s"
+        )
+        for mesh, found in summary["rattle"].items():
+            text = ", ".join(f"{b['rpm_from']:.1f}-{b['rpm_to']:.1f} r/min {b['impact']}" for b in found)
+            print(f"  {mesh:9s}: {text or 'no impacts'}")
+        text = ", ".join(f"{b['rpm_from']:.1f}-{b['rpm_to']:.1f} r/min" for b in summary["unstable"])
+        print(f"  unstable : {text or 'none'}")
+        for b in summary["bifurcations"]:
+            print(f"  {b['type']:16s} at {b['rpm']:.1f} r/min")
+        if summary["gaps"]:
+            print(f"  {len(summary['gaps'])} gaps bridged (see the dataset's gaps_rpm)")
+    if summary["status"] == "interrupted":
+        return 130
+    return 0 if summary["status"] == "complete" else 1
