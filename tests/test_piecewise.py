@@ -31,6 +31,7 @@ from hbtool.solvers.piecewise import (
     piecewise_linear_law,
     shoot,
 )
+from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
 
 RNG = np.random.default_rng(7)
 
@@ -76,13 +77,12 @@ def test_contact_laws_are_the_elements_exact_laws():
 
 @pytest.mark.parametrize("name", ["A", "B", "C"])
 @pytest.mark.parametrize("alpha", [1.0, 0.1])
-def test_clutch_law_is_the_sharp_law_with_a_friction_ramp(name, alpha):
+def test_clutch_law_with_sharp_switches_is_the_sharp_law_with_a_friction_ramp(name, alpha):
     damper = load_vehicle().clutches[name]
-    law = piecewise_linear_law(RateScaled(ClutchElement(np.array([1.0]), damper), alpha))
+    law = piecewise_linear_law(RateScaled(ClutchElement(np.array([1.0]), damper), alpha), switch_offsets=())
     slope = alpha * damper.sharpness
     sharp = type(damper)(**{**damper.__dict__, "sharpness": math.inf})
     d = RNG.uniform(-0.5, 0.6, 500)
-    # away from the stage switches the sharp law is affine; the paper's tanh differs only within 1/s_C of them
     far = np.min(np.abs(d[:, None] - np.asarray(law.z_breaks)[None, :]), axis=1) > 1e-6
     d = d[far]
     fast = np.where(RNG.random(d.size) < 0.5, -1.0, 1.0) * RNG.uniform(2.0 / slope, 5.0, d.size)
@@ -92,6 +92,35 @@ def test_clutch_law_is_the_sharp_law_with_a_friction_ramp(name, alpha):
     up, down = clutch_torque(sharp, d, np.ones_like(d))[0], clutch_torque(sharp, d, -np.ones_like(d))[0]
     expected = 0.5 * (up + down) + 0.5 * (up - down) * u
     np.testing.assert_allclose(law.force(d, u / slope), expected, rtol=1e-12, atol=1e-9)
+
+
+def _switch_error(damper, offsets):
+    law = piecewise_linear_law(ClutchElement(np.array([1.0]), damper), switch_offsets=offsets)
+    d = np.linspace(-0.6, 0.6, 120001)
+    err = [
+        np.abs(law.force(d, v) - clutch_torque(damper, d, v)[0])
+        for v in (np.full_like(d, 10.0), np.full_like(d, -10.0))
+    ]
+    return np.maximum(*err), d, law
+
+
+@pytest.mark.parametrize("name", ["A", "B", "C"])
+def test_clutch_law_interpolates_the_papers_smoothed_switches(name):
+    """Outside the friction band the knots follow the paper's tanh-smoothed law (eqs. 17-22):
+    away from every switch to the tanh tail, near one to the interpolation and the friction
+    amplitude held per cell; denser knots come closer."""
+    damper = load_vehicle().clutches[name]
+    err, d, law = _switch_error(damper, SWITCH_OFFSETS)
+    knots = np.asarray(law.z_breaks)
+    gap = np.min(np.abs(d[:, None] - knots[None, :]), axis=1)
+    steps = np.abs(np.diff(np.asarray(damper.hysteresis)))
+    jumps = [abs(damper.preload_positive - damper.preload_negative)] + list(steps)
+    assert err[gap > 1.0 / damper.sharpness].max() < 2e-3 * max(jumps)  # tanh(4) is 1 within 7e-4
+    assert err.max() < 0.1 * max(jumps)
+    # the friction amplitude held per cell makes the error first order in the spacing near the
+    # switch: 0.25 / s_C instead of 0.4 / s_C
+    dense, _, _ = _switch_error(damper, tuple(0.25 * np.arange(-16, 17)))
+    assert dense.max() < 0.7 * err.max()
 
 
 def test_laws_without_a_piecewise_linear_form_are_refused():

@@ -57,7 +57,7 @@ def start_state(system, flow: PiecewiseLinearFlow, case, opt: SweepOptions) -> t
     on the six paper cases at 1000 r/min: 0.1-0.8 s, all converged within two rounds, on the
     orbit the HB cold start finds); the HB cold start at H = ``opt.harmonics`` as the last
     resort. Returns (state or None, how it was found)."""
-    point = _from_rest(flow, math.inf)
+    point = from_rest(flow, math.inf)
     if point is not None:
         return point.state, "shooting from the static equilibrium (with warm-up periods where needed)"
     sol = solve_case(case, harmonics=int(opt.harmonics)).solution
@@ -113,7 +113,7 @@ def trace_segments(
             fl = flow_at(q)
             pt, _ = shoot(fl, br.points[-1].state, q, deadline=deadline)
             if pt is None:
-                pt = _from_rest(fl, deadline)
+                pt = from_rest(fl, deadline)
             if pt is not None:
                 bridged = (q, pt.state)
                 break
@@ -126,8 +126,9 @@ def trace_segments(
     return segments, gaps
 
 
-def _from_rest(flow: PiecewiseLinearFlow, deadline: float):
-    """Shooting after the warm-up from the static equilibrium (None when it fails)."""
+def from_rest(flow: PiecewiseLinearFlow, deadline: float = math.inf):
+    """The orbit by shooting from the static equilibrium, after rounds of ``WARMUP_PERIODS``
+    periods of the flow where it does not converge (None when all fail)."""
     y = np.concatenate([static_solution(flow.system, omega=flow.omega), np.zeros(flow.n)])
     for _ in range(WARMUP_ROUNDS):
         try:
@@ -179,8 +180,10 @@ def exact_sweep(
     xarray.Dataset
         Dims ``point`` and ``mesh``; variables ``pp_disp``, ``pp_accel``, ``min_disp``,
         ``max_disp``, ``impact``, ``impacts_per_period``, ``stable``, ``max_multiplier``,
-        ``closure``, ``iterations``; attributes ``status``, ``message``, ``solver``,
-        ``wall_time_s`` and the provenance.
+        ``closure``, ``iterations``, ``segment``; special points (located grazings, stability
+        changes, folds); attributes ``status``, ``message``, ``solver``, ``wall_time_s``,
+        ``seconds`` (start, trace, post-processing, events), ``gaps_rpm``, ``folds_rpm``,
+        ``periods_propagated`` and the provenance.
 
     Examples
     --------
@@ -211,6 +214,7 @@ def exact_sweep(
         return PiecewiseLinearFlow(system, factor * rpm, steps=steps, laws=laws)
 
     y0, seed = start_state(system, flow_at(float(rpm_start)), first, opt)
+    t_start = time.perf_counter()
     attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
              "laws": "contacts exact; clutch stage, pre-load and hysteresis-level switches sharp; friction "
                      f"switch a ramp of slope {opt.friction_rate:g} s_C",
@@ -231,12 +235,14 @@ def exact_sweep(
         [np.full(len(b.points), k, np.int32) for k, b in enumerate(segments)] or [np.zeros(0, np.int32)]
     )
     npts = len(branch_points)
+    t_trace = time.perf_counter()
     mets, grazing = [], []
     n = system.n_dof
     for p in branch_points:
         res = flow_at(p.parameter).period(p.state, record=True)
         mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
         grazing.append(grazing_values(system, res.samples[:, :n]))
+    t_post = time.perf_counter()
     events, first_index = [], 0
     for b in segments:  # located within each segment (a bridged gap is not searched)
         pts = b.points
@@ -272,8 +278,13 @@ def exact_sweep(
         "iterations": (("point",), np.array([p.iterations for p in branch_points], np.int32),
                        {"units": "1", "long_name": "shooting Newton iterations"}),
         "segment": (("point",), segment, {"units": "1", "long_name": "continuation segment (bridged gaps between)"}),
+        "state": (("point", "state"), np.array([p.state for p in branch_points], float).reshape(npts, 2 * n),
+                  {"units": "rad (coordinates), rad s-1 (rates)",
+                   "long_name": "orbit state [q, qdot] at excitation phase 0 (relative coordinates)"}),
     }  # fmt: skip
     wall = time.perf_counter() - t0
+    attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
+                        "events": time.perf_counter() - t_post}  # fmt: skip
     attrs.update({"status": status, "message": message, "periods_propagated": int(periods), "wall_time_s": wall,
                   "case": case.label})  # fmt: skip
     attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in events]
