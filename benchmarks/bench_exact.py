@@ -78,7 +78,12 @@ def main() -> None:
         clutch, cond = a.hb_case.split("-")
         t = time.perf_counter()
         res = sweep_case(vehicle.case(clutch, cond), *RPM_RANGE, SweepOptions())
-        hb = {"name": a.hb_case, "wall": time.perf_counter() - t, "points": res.dataset.sizes["point"], "status": res.status}
+        hb = {
+            "name": a.hb_case,
+            "wall": time.perf_counter() - t,
+            "points": res.dataset.sizes["point"],
+            "status": res.status,
+        }
         print(hb, flush=True)
     load.append(os.getloadavg()[0])
     options = {"cases": [r["name"] for r in runs], "rpm": list(RPM_RANGE), "td_points": a.td_points,

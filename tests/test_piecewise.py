@@ -259,7 +259,9 @@ def test_bad_input_gives_clear_errors():
         flow.period(np.array([np.nan, 0.0]))
     with pytest.raises(PropagationError, match="2 finite numbers"):
         flow.period(np.zeros(3))
-    stiff = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[1e8]], elements=(),
+    # a contact far stiffer than the grid resolves: said when the orbit first reaches it
+    stiff = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[1.0]],
+                             elements=(Backlash([1.0], stiffness=1e12, gap=0.1),),
                              excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
     with pytest.raises(ModelError, match="too few for the stiffest mode"):
         PiecewiseLinearFlow(stiff, 1.0, steps=64).period(np.zeros(2))

@@ -168,34 +168,11 @@ class PiecewiseLinearFlow:
         tol = 1e-12 * (np.abs(g) @ scale)
         return a, g, tol
 
-    def _mode(self, mode: tuple) -> tuple:
+    def _mode(self, mode: tuple) -> _Mode:
         data = self._modes.get(mode)
         if data is None:
             a, g, tol = self._generator(mode)
-            n2 = 2 * self.n
-            radius = float(np.max(np.abs(np.linalg.eigvals(a[:n2, :n2])))) * self.h
-            # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
-            q = max(1, math.ceil(radius / MAX_STEP_RADIUS))
-            if q > MAX_SUBSTEPS:
-                need = math.ceil(self.steps * q / MAX_SUBSTEPS)
-                raise ModelError(f"{self.steps} steps per period are too few for the stiffest mode (|lambda| h = "
-                                 f"{radius:.3g}): use steps >= {need}")  # fmt: skip
-            taylor = np.empty((TAYLOR_ORDER + 1, self.dim, self.dim))  # (A h / q)^k / k!
-            taylor[0] = np.eye(self.dim)
-            ah = a * self.h
-            for k in range(1, TAYLOR_ORDER + 1):
-                taylor[k] = (ah @ taylor[k - 1]) / (k * q)
-            e = scipy.linalg.expm(ah)
-            powers = np.empty((self.chunk, self.dim, self.dim))
-            powers[0] = e
-            for j in range(1, self.chunk):
-                powers[j] = e @ powers[j - 1]
-            sub = self.h / q
-            subpowers = np.empty((q, self.dim, self.dim))  # expm(A sub)^j, j = 1..q
-            subpowers[0] = scipy.linalg.expm(a * sub) if q > 1 else e
-            for j in range(1, q):
-                subpowers[j] = subpowers[0] @ subpowers[j - 1]
-            data = (a, g, tol, powers, (taylor, sub, subpowers))
+            data = _Mode(a, g, tol, scipy.linalg.expm(a * self.h), self)
             self._modes[mode] = data
         return data
 
@@ -231,8 +208,10 @@ class PiecewiseLinearFlow:
         while k < self.steps:
             if time.perf_counter() > deadline:
                 raise PropagationError("time budget exceeded")
-            a, g, tol, powers, _ = self._mode(mode)
-            m = min(self.chunk, self.steps - k)
+            data = self._mode(mode)
+            g, tol = data.g, data.tol
+            m = min(data.lookahead, self.steps - k)
+            powers = data.powers(m)
             ahead = powers[:m] @ x
             out = np.any(ahead @ g.T < -tol, axis=1)
             first = int(np.argmax(out)) if out.any() else m
@@ -244,6 +223,7 @@ class PiecewiseLinearFlow:
                     samples.extend(ahead[:first, :n2])
                     modes_at.extend([mode] * first)
             if first == m:
+                data.lookahead = min(2 * data.lookahead, self.chunk)  # a long stay: look further ahead
                 continue
             x, phi, mode, c = self._step_with_crossings(x, phi, mode)
             crossings += c
@@ -264,9 +244,11 @@ class PiecewiseLinearFlow:
             aug[:, n2] = 1.0
             aug[:, n2 + 1 :: 2] = np.cos(np.outer(t, hk))
             aug[:, n2 + 2 :: 2] = np.sin(np.outer(t, hk))
-            for md in set(modes_at):
-                idx = [i for i, mm in enumerate(modes_at) if mm == md]
-                acc[idx] = aug[idx] @ self._mode(md)[0][self.n : n2].T
+            groups: dict[tuple, list[int]] = {}
+            for i, md in enumerate(modes_at):
+                groups.setdefault(md, []).append(i)
+            for md, idx in groups.items():
+                acc[idx] = aug[idx] @ self._mode(md).a[self.n : n2].T
         return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes), samples, acc)
 
     def _step_with_crossings(self, x: NDArray, phi: NDArray, mode: tuple) -> tuple[NDArray, NDArray, tuple, int]:
@@ -276,7 +258,8 @@ class PiecewiseLinearFlow:
         n2 = 2 * self.n
         left, count = self.h, 0
         while True:
-            a, g, tol, _, taylor = self._mode(mode)
+            data = self._mode(mode)
+            a, g, tol, taylor = data.a, data.g, data.tol, data.series()
             tau = self._first_crossing(taylor, g, tol, x, left)
             e = self._expm(taylor, left if tau is None else tau)
             if tau is None:
@@ -287,7 +270,8 @@ class PiecewiseLinearFlow:
             new = self.mode_of(x[:n2] + 1e-9 * self.h * f_before[:n2])
             if new == mode:  # numerically on the border: leave it along the field
                 new = self.mode_of(x[:n2] + 1e-6 * self.h * f_before[:n2])
-            a_new, g_new, tol_new, _, taylor_new = self._mode(new)
+            new_data = self._mode(new)
+            a_new, g_new, tol_new, taylor_new = new_data.a, new_data.g, new_data.tol, new_data.series()
             jump = (a_new @ x)[:n2] - f_before[:n2]
             if np.any(jump):
                 # saltation on the crossed border: its row is the one closest to zero
@@ -337,6 +321,51 @@ class PiecewiseLinearFlow:
             x = np.tensordot((span / sub) ** np.arange(TAYLOR_ORDER + 1), u, axes=1)
             done += span
         return None
+
+
+class _Mode:
+    """One mode's generator, borders and propagators, the latter built when first needed: the
+    powers of expm(A h) up to the look-ahead reached, the Taylor terms and sub-step powers at the
+    first crossing search (a mode visited for a few steps between two knots needs few)."""
+
+    def __init__(self, a: NDArray, g: NDArray, tol: NDArray, e: NDArray, flow: PiecewiseLinearFlow) -> None:
+        self.a, self.g, self.tol, self.flow = a, g, tol, flow
+        self._powers = np.empty((flow.chunk, flow.dim, flow.dim))
+        self._powers[0] = e
+        self._count = 1
+        self.lookahead = min(4, flow.chunk)
+        self._series: tuple | None = None
+
+    def powers(self, m: int) -> NDArray:
+        """expm(A h)^j for j = 1..m (rows 0..m-1)."""
+        while self._count < m:
+            self._powers[self._count] = self._powers[0] @ self._powers[self._count - 1]
+            self._count += 1
+        return self._powers
+
+    def series(self) -> tuple[NDArray, float, NDArray]:
+        """(Taylor terms of a sub-step, the sub-step, powers of its propagator)."""
+        if self._series is None:
+            fl = self.flow
+            n2 = 2 * fl.n
+            radius = float(np.max(np.abs(np.linalg.eigvals(self.a[:n2, :n2])))) * fl.h
+            # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
+            q = max(1, math.ceil(radius / MAX_STEP_RADIUS))
+            if q > MAX_SUBSTEPS:
+                need = math.ceil(fl.steps * q / MAX_SUBSTEPS)
+                raise ModelError(f"{fl.steps} steps per period are too few for the stiffest mode (|lambda| h = "
+                                 f"{radius:.3g}): use steps >= {need}")  # fmt: skip
+            terms = np.empty((TAYLOR_ORDER + 1, fl.dim, fl.dim))  # (A h / q)^k / k!
+            terms[0] = np.eye(fl.dim)
+            ah = self.a * fl.h
+            for k in range(1, TAYLOR_ORDER + 1):
+                terms[k] = (ah @ terms[k - 1]) / (k * q)
+            subpowers = np.empty((q, fl.dim, fl.dim))  # expm(A h / q)^j, j = 1..q
+            subpowers[0] = scipy.linalg.expm(ah / q) if q > 1 else self._powers[0]
+            for j in range(1, q):
+                subpowers[j] = subpowers[0] @ subpowers[j - 1]
+            self._series = (terms, fl.h / q, subpowers)
+        return self._series
 
 
 def _root(p: list[float], lo: float, hi: float, xtol: float) -> float:
