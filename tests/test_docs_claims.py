@@ -900,3 +900,100 @@ def test_attractor_summary_in_the_validation_index_reads_the_six_tables():
     for name in names:
         assert agree(name.replace("WOT", "wot")) == (int(ok), int(total))
     assert agree("A-coast") == (int(a_ok), int(a_total))
+
+
+# --------------------------------------------------------------------------- the exact solver
+def exact_rows() -> dict[str, dict[str, str]]:
+    """The summary table of validation/results/exact_checks.md, by case."""
+    return {r["case"]: r for r in markdown_table(VALIDATION / "exact_checks.md", "case")}
+
+
+def exact_detail(case: str) -> list[dict[str, str]]:
+    """The per-speed table of one case in validation/results/exact_checks.md."""
+    names = ["A-wot", "B-wot", "C-wot", "A-coast", "B-coast", "C-coast"]
+    return markdown_table(VALIDATION / "exact_checks.md", "r/min", names.index(case))
+
+
+def test_exact_solver_against_the_time_domain_quoted_in_the_sweeps_page():
+    import json
+
+    rows = exact_rows()
+    (agree,) = quoted("docs/sweeps.md", r"and no stable T-orbit where it is not, at (\d+) of 186 speeds")
+    counts = [tuple(int(x) for x in r["agree with the time domain"].split("/")) for r in rows.values()]
+    assert sum(c[1] for c in counts) == 186 and sum(c[0] for c in counts) == int(agree)
+    # the exceptions the page names are the table's
+    noes = sorted((case, float(d["r/min"])) for case in rows for d in exact_detail(case) if d["agree"] == "**no**")
+    named = quoted("docs/sweeps.md", r"The (\w+) exceptions? (?:is|are)")[0]
+    assert {"one": 1, "two": 2}[named] == len(noes)
+    assert ("A-coast", 2500.0) in noes
+    mu, ns = quoted(
+        "docs/sweeps.md", r"stable by a hair, \|mu\| ([\d.]+), just above its Neimark-Sacker point at ([\d.]+) r/min"
+    )
+    row = next(d for d in exact_detail("A-coast") if d["r/min"] == "2500")
+    assert f"({mu})" in row["exact orbits (stability, unloaded impact)"]
+    summary = re.search(
+        r"## A-coast\s+Exact sweep: .*?neimark-sacker ([\d.]+)", (VALIDATION / "exact_checks.md").read_text()
+    )
+    assert summary and any(
+        abs(float(x) - float(ns)) <= 0.05 for x in re.findall(r"neimark-sacker ([\d.]+)", summary.group(0))
+    )
+    wot_disp, wot_acc, c_coast, a_coast, b_coast, b_rpm = quoted(
+        "docs/sweeps.md",
+        r"P-P deflections differ by at most ([\d.]+) % and the P-P accelerations by at most ([\d.]+) % on the WOT "
+        r"cases .*? at most ([\d.]+) % on C-coast and ([\d.]+) % on A-coast; on B-coast at most ([\d.]+) %, "
+        r"at (\d+) r/min",
+    )
+    assert_bound(
+        wot_disp, [percent(rows[c]["max P-P deflection difference"]) for c in ("A-wot", "B-wot", "C-wot")], "WOT disp"
+    )
+    assert_bound(
+        wot_acc, [percent(rows[c]["max P-P acceleration difference"]) for c in ("A-wot", "B-wot", "C-wot")], "WOT acc"
+    )
+    for case, text in (("C-coast", c_coast), ("A-coast", a_coast), ("B-coast", b_coast)):
+        both = [
+            percent(rows[case]["max P-P deflection difference"]),
+            percent(rows[case]["max P-P acceleration difference"]),
+        ]
+        assert_bound(text, both, case)
+    worst = max(
+        (
+            d
+            for d in exact_detail("B-coast")
+            if d["agree"] == "yes" and "%" in d["P-P disp / accel difference (engaged / unloaded)"]
+        ),
+        key=lambda d: max(
+            abs(float(x)) for x in re.findall(r"([+-][\d.]+) %", d["P-P disp / accel difference (engaged / unloaded)"])
+        ),
+    )
+    assert worst["r/min"] == b_rpm
+    (e1,) = quoted("docs/sweeps.md", r"its window closed at the tolerance e_1 = ([\d.e-]+)\)")
+    td = json.loads(
+        next((VALIDATION / "cache").glob(f"td_attractor_B-coast_{float(b_rpm):.2f}_1147d51fa7c6b3b5.json")).read_text()
+    )
+    assert f"e_1 = {e1}" in td["message"]
+
+
+def test_hb_converges_to_the_exact_orbit_quoted_in_the_docs():
+    rows = {r["solution"]: r for r in markdown_table(VALIDATION / "exact_checks.md", "solution", 0)}
+    for page in ("docs/sweeps.md", "docs/harmonic-balance.md"):
+        d128, d256, d512 = quoted(page, r"([\d.]+) % at\s+H = 128, ([\d.]+) % at H = 256 and\s+([\d.]+) % at H = 512")
+        for text, h in ((d128, 128), (d256, 256), (d512, 512)):
+            row = next(r for k, r in rows.items() if k.startswith(f"HB, H = {h} "))
+            assert row["status"] == "converged"
+            assert_rounds_to(text, percent(row["largest difference to the reference"]), f"HB at H = {h}")
+
+
+def test_knot_study_quoted_in_the_theory_page():
+    rows = {r["solution"]: r for r in markdown_table(VALIDATION / "exact_checks.md", "solution", 1)}
+    sharp_pct, knots_pct = quoted(
+        "docs/theory.md",
+        r"the sharp switches put the unloaded\s+P-P deflection (\d+) % above HB .*? "
+        r"the 13 default knots within (\d+) %",
+    )
+
+    def pp(row: str) -> float:
+        return float(rows[row]["B-coast 2800 r/min"].split("/")[0])
+
+    hb = pp("HB on the paper's laws, H = 256")
+    assert_rounds_to(sharp_pct, 100 * (pp("exact, sharp switches") / hb - 1), "sharp switches vs HB")
+    assert 100 * abs(pp("exact, 13 knots (the default)") / hb - 1) <= float(knots_pct)

@@ -117,6 +117,11 @@ def test_clutch_law_interpolates_the_papers_smoothed_switches(name):
     jumps = [abs(damper.preload_positive - damper.preload_negative)] + list(steps)
     assert err[gap > 1.0 / damper.sharpness].max() < 2e-3 * max(jumps)  # tanh(4) is 1 within 7e-4
     assert err.max() < 0.1 * max(jumps)
+    # the friction ramp meets the sliding values at its ends, in every knot cell
+    slope = damper.sharpness
+    for v in (1.0, -1.0):
+        np.testing.assert_allclose(law.force(d, np.full_like(d, v / slope)), law.force(d, np.full_like(d, 10.0 * v)),
+                                   rtol=1e-12, atol=1e-9)  # fmt: skip
     # the friction amplitude held per cell makes the error first order in the spacing near the
     # switch: 0.25 / s_C instead of 0.4 / s_C
     dense, _, _ = _switch_error(damper, tuple(0.25 * np.arange(-16, 17)))
@@ -218,6 +223,39 @@ def test_shooting_is_the_limit_of_harmonic_balance_on_the_same_laws():
     assert abs(ff.max_multiplier - point.max_multiplier) < 1e-4
 
 
+def test_the_earliest_of_two_crossings_in_one_step_is_taken():
+    """Two force steps 5e-4 apart (within one grid step): the period map must not depend on
+    the order of the elements, and must equal that of one element with both steps."""
+
+    def step_at(z0, size):
+        coef = np.array([[(0.0, 0.0, 0.0)], [(0.0, 0.0, size)]])
+        return PiecewiseLinearLaw((z0,), (), coef)
+
+    both = PiecewiseLinearLaw((0.3, 0.3005), (), np.array([[(0.0, 0.0, 0.0)], [(0.0, 0.0, 0.2)], [(0.0, 0.0, 0.5)]]))
+
+    def run(laws):
+        els = tuple(PiecewiseLinearElement(np.array([1.0]), law, name=f"e{i}") for i, law in enumerate(laws))
+        system = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=els,
+                                  excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+        return PiecewiseLinearFlow(system, 1.0, steps=64).period(np.array([0.0, 1.0]))
+
+    a, b = step_at(0.3, 0.2), step_at(0.3005, 0.3)
+    ref = run((both,))
+    for laws in ((a, b), (b, a)):
+        res = run(laws)
+        np.testing.assert_allclose(res.state, ref.state, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(res.monodromy, ref.monodromy, rtol=1e-8, atol=1e-10)
+
+
+def test_recorded_accelerations_are_the_equation_of_motion():
+    system = _mixed_system()
+    flow, y = _impacting_state(system, 1.3)
+    res = flow.period(y, record=True)
+    t = np.arange(res.samples.shape[0]) * flow.h
+    qdd = as_piecewise_linear(system).acceleration(t, res.samples[:, :2].T, res.samples[:, 2:].T, 1.3)
+    np.testing.assert_allclose(res.accelerations, qdd.T, rtol=1e-9, atol=1e-9 * np.abs(qdd).max())
+
+
 def _hardening():
     return MechanicalSystem(
         mass=[[1.0]], damping=[[0.05]], stiffness=[[1.0]], elements=(Backlash([1.0], 4.0, 0.5),),
@@ -238,7 +276,7 @@ def test_continuation_traces_both_folds_of_a_hardening_resonance():
     stable = np.array([p.stable for p in br.points])
     # between the folds the branch runs back, unstable; outside them it is stable
     back = np.nonzero(np.diff(params) < 0)[0] + 1
-    assert back.size and not stable[back[1:-1]].any()
+    assert back.size > 4 and not stable[back[1:-1]].any()
     # every point is an orbit: three responses coexist between the folds
     mid = 0.5 * (upper + lower)
     amps = []
@@ -335,6 +373,26 @@ def test_sweep_orbit_agrees_with_the_time_domain_from_rest():
         assert int(ds["impact"].values[0, j]) == {"none": 0, "single-sided": 1, "double-sided": 2}[met["impact"]]
         assert abs(ds["pp_disp"].values[0, j] / met["pp_disp"] - 1) < 5e-3
         assert abs(ds["pp_accel"].values[0, j] / met["pp_accel"] - 1) < 1e-2
+
+
+def test_cli_exact_sweep(run_cli, tmp_path):
+    import json
+
+    import xarray as xr
+
+    nc = tmp_path / "exact.nc"
+    code, out, err = run_cli("sweep", "--solver", "exact", "--clutch", "B", "--condition", "wot", "--rpm", "1150:1250",
+                             "--json", "--out", str(nc), "--no-progress")  # fmt: skip
+    assert code == 0, err
+    summary = json.loads(out)
+    assert summary["solver"] == "exact piecewise-linear shooting" and summary["status"] == "complete"
+    band = summary["rattle"]["unloaded"][0]
+    assert band["impact"] == "single-sided" and band["rpm_from_located"] and 1190 < band["rpm_from"] < 1200
+    assert xr.open_dataset(nc).attrs["clutch"] == "B"
+    code, _, err = run_cli("sweep", "--solver", "exact", "--rpm", "1150:1250", "--period-doubling")
+    assert code == 3 and "not of --solver exact" in err
+    code, _, err = run_cli("sweep", "--rpm", "1150:1250", "--steps", "512")
+    assert code == 3 and "--steps" in err
 
 
 def test_sweep_bad_input():

@@ -8,7 +8,8 @@ speed, solved at the speed by shooting: more than one where responses coexist pa
 set beside
 
 * the time domain from rest on the paper's laws (``attractor_checks.td_from_rest``, cached:
-  the same runs as the attractor tables): where that run is periodic with period T, a stable
+  the same runs as the attractor tables, and where those tables continued a periodic run to the
+  tolerance 1e-6, ``attractor_checks.td_confirmed``, that verdict): where it is periodic with period T, a stable
   exact orbit must have its impact types, and the P-P deflections and accelerations are compared
   with it; where the run is not T-periodic, no exact T-orbit may be stable;
 * the stored HB sweep (``validation/results/sweeps/<case>.nc``, H = 128, the T-branch): the impact
@@ -36,7 +37,7 @@ from hbtool.config import load_vehicle
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics, orbit_mesh_metrics
 from hbtool.eom.driveline import driveline_model
-from hbtool.provenance import provenance_line
+from hbtool.provenance import code_hash, provenance_line
 from hbtool.results.branch import IMPACT_NAMES
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.solve import solve_periodic
@@ -45,6 +46,7 @@ from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import attractor_checks  # noqa: E402
+import sweep_checks  # noqa: E402
 
 RESULTS = Path(__file__).resolve().parent / "results"
 CASES = ("A-wot", "B-wot", "C-wot", "A-coast", "B-coast", "C-coast")
@@ -89,6 +91,12 @@ def check_case(name: str) -> tuple[list[dict], dict, xr.Dataset]:
     rows = []
     for rpm in SPEEDS:
         td = attractor_checks.td_from_rest(name, float(rpm))
+        # a run continued to the tolerance 1e-6 (the attractor tables' confirmations) decides
+        stem = f"td_confirm_{name}_{float(rpm):.2f}_{code_hash(*sweep_checks.TD_CODE)}.json"
+        if td["periodic"] and td.get("state") and (sweep_checks.CACHE / stem).exists():
+            cont = attractor_checks.td_confirmed(name, float(rpm), td)
+            if cont["periodic"]:
+                td = {**cont, "continued": True}
         orbits = [o for o in orbits_at(ds, system, factor, float(rpm)) if o["ok"]]
         stable = [o for o in orbits if o["stable"]]
         row = {"rpm": float(rpm), "td": td, "orbits": orbits, "stable": stable}

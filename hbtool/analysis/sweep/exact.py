@@ -1,7 +1,7 @@
 """The engine-speed sweep by the exact piecewise-linear solver (``hbtool sweep --solver exact``).
 
-The sweep's laws (exact contacts, the clutch with sharp stage switches and its friction switch
-as a ramp of the rate-scaled slope, :mod:`hbtool.solvers.piecewise.laws`) are propagated in
+The sweep's laws (exact contacts; the clutch with its tanh-smoothed switches interpolated on
+knots and its friction switch as a ramp of the same slope, :mod:`hbtool.solvers.piecewise.laws`) are propagated in
 closed form between cell-border crossings; the T-periodic orbit is found by shooting with the
 exact monodromy matrix and traced in engine speed
 (:func:`~hbtool.solvers.piecewise.continue_exact`), started by shooting from the static
@@ -40,6 +40,7 @@ from hbtool.solvers.piecewise import (
     shoot,
 )
 from hbtool.solvers.piecewise.events import branch_events, grazing_values
+from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
 from hbtool.solvers.timedomain.integrate import static_solution
 
 #: Uniform samples (steps) of the propagated period: the output grid and the crossing search.
@@ -51,13 +52,15 @@ DEFAULT_STEPS = 2048
 WARMUP_ROUNDS, WARMUP_PERIODS = 40, 10
 
 
-def start_state(system, flow: PiecewiseLinearFlow, case, opt: SweepOptions) -> tuple[np.ndarray | None, str]:
+def start_state(
+    system, flow: PiecewiseLinearFlow, case, opt: SweepOptions, deadline: float = math.inf
+) -> tuple[np.ndarray | None, str]:
     """The orbit's state at the first speed: shooting from the static equilibrium, after
     rounds of ``WARMUP_PERIODS`` periods of the exact flow where it does not converge (measured
     on the six paper cases at 1000 r/min: 0.1-0.8 s, all converged within two rounds, on the
     orbit the HB cold start finds); the HB cold start at H = ``opt.harmonics`` as the last
     resort. Returns (state or None, how it was found)."""
-    point = from_rest(flow, math.inf)
+    point = from_rest(flow, deadline)
     if point is not None:
         return point.state, "shooting from the static equilibrium (with warm-up periods where needed)"
     sol = solve_case(case, harmonics=int(opt.harmonics)).solution
@@ -137,7 +140,7 @@ def from_rest(flow: PiecewiseLinearFlow, deadline: float = math.inf):
                 return point
             for _ in range(WARMUP_PERIODS):
                 y = flow.period(y, deadline=deadline).state
-        except PropagationError:
+        except (PropagationError, ModelError):  # incl. a mode too stiff for the grid
             return None
     return None
 
@@ -150,6 +153,7 @@ def exact_sweep(
     friction_rate: float = 1.0,
     steps: int = DEFAULT_STEPS,
     max_step: float = 50.0,
+    locate_events: bool = True,
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
 ) -> xr.Dataset:
@@ -170,6 +174,8 @@ def exact_sweep(
         Samples per period (module docstring).
     max_step : float
         Largest continuation step [r/min] (the band edges are located whatever the step).
+    locate_events : bool
+        Locate the grazings and stability changes between points (off: band edges at points).
     max_wall_time : float
         Budget [s]; past it the dataset holds the points traced (status ``timeout``).
     progress : callable, optional
@@ -193,8 +199,8 @@ def exact_sweep(
     >>> ds.attrs["status"], int(ds["impact"].max()), bool(ds["stable"].all())
     ('complete', 0, True)
     """
-    if isinstance(friction_rate, bool) or not (isinstance(friction_rate, int | float) and 0 < friction_rate < math.inf):
-        raise ModelError(f"friction_rate must be a finite number > 0, got {friction_rate!r}")
+    if isinstance(friction_rate, bool) or not (isinstance(friction_rate, int | float) and 0 < friction_rate <= 1):
+        raise ModelError(f"friction_rate must be in (0, 1] (1: the paper's s_C), got {friction_rate!r}")
     opt = SweepOptions(friction_rate=float(friction_rate))
     for name, r in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
         if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
@@ -213,21 +219,31 @@ def exact_sweep(
     def flow_at(rpm: float) -> PiecewiseLinearFlow:
         return PiecewiseLinearFlow(system, factor * rpm, steps=steps, laws=laws)
 
-    y0, seed = start_state(system, flow_at(float(rpm_start)), first, opt)
-    t_start = time.perf_counter()
-    attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
-             "laws": "contacts exact; clutch stage, pre-load and hysteresis-level switches sharp; friction "
-                     f"switch a ramp of slope {opt.friction_rate:g} s_C",
-             "seed": seed}  # fmt: skip
+    deadline = t0 + max_wall_time
     segments: list[ExactBranch] = []
     gaps: list[list[float]] = []
-    if y0 is None:
-        status, message, periods = "failed", f"no start at {rpm_start} r/min: {seed}", 0
-    else:
-        deadline = t0 + max_wall_time
-        segments, gaps = trace_segments(flow_at, y0, float(rpm_start), float(rpm_stop), deadline, progress, max_step)
-        status, message = segments[-1].status, segments[-1].message
-        periods = sum(b.periods for b in segments)
+    status, message, periods, seed = "interrupted", "interrupted (Ctrl-C)", 0, "not started"
+    t_start = t0
+    try:
+        y0, seed = start_state(system, flow_at(float(rpm_start)), first, opt, deadline)
+        t_start = time.perf_counter()
+        if y0 is None:
+            status, message = "failed", f"no start at {rpm_start} r/min: {seed}"
+        else:
+            segments, gaps = trace_segments(
+                flow_at, y0, float(rpm_start), float(rpm_stop), deadline, progress, max_step
+            )
+            status, message = segments[-1].status, segments[-1].message
+            periods = sum(b.periods for b in segments)
+    except KeyboardInterrupt:  # the points traced are kept (the segments so far)
+        pass
+    if status in ("stalled", "failed") and time.perf_counter() > deadline:
+        status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded ({message})"
+    attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
+             "laws": f"contacts exact; clutch switches tanh-smoothed as in the paper, interpolated on "
+                     f"{len(SWITCH_OFFSETS)} knots within {max(SWITCH_OFFSETS):g}/s_C; friction switch a ramp "
+                     f"of slope {opt.friction_rate:g} s_C",
+             "seed": seed}  # fmt: skip
     attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
     attrs["gaps_rpm"] = gaps
     branch_points = [p for b in segments for p in b.points]
@@ -236,22 +252,31 @@ def exact_sweep(
     )
     npts = len(branch_points)
     t_trace = time.perf_counter()
-    mets, grazing = [], []
+    mets, grazing, events = [], [], []
     n = system.n_dof
-    for p in branch_points:
-        res = flow_at(p.parameter).period(p.state, record=True)
-        mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
-        grazing.append(grazing_values(system, res.samples[:, :n]))
-    t_post = time.perf_counter()
-    events, first_index = [], 0
-    for b in segments:  # located within each segment (a bridged gap is not searched)
-        pts = b.points
-        k = len(pts)
-        steps_dir = np.sign(np.diff([q.parameter for q in pts]))
-        turning = frozenset(int(i) + 1 for i in np.nonzero(steps_dir[1:] * steps_dir[:-1] < 0)[0])
-        for e in branch_events(flow_at, pts, grazing[first_index : first_index + k], turning=turning):
-            events.append({**e, "index": e["index"] + first_index})
-        first_index += k
+    t_post = t_trace
+    try:
+        for p in branch_points:
+            res = flow_at(p.parameter).period(p.state, record=True)
+            mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
+            grazing.append(grazing_values(system, res.samples[:, :n]))
+        t_post = time.perf_counter()
+        first_index = 0
+        for b in segments:  # located within each segment (a bridged gap is not searched)
+            pts = b.points
+            k = len(pts)
+            steps_dir = np.sign(np.diff([q.parameter for q in pts]))
+            turning = frozenset(int(i) + 1 for i in np.nonzero(steps_dir[1:] * steps_dir[:-1] < 0)[0])
+            if locate_events and status not in ("interrupted", "timeout") and time.perf_counter() < deadline:
+                for e in branch_events(flow_at, pts, grazing[first_index : first_index + k], turning=turning):
+                    events.append({**e, "index": e["index"] + first_index})
+            first_index += k
+    except KeyboardInterrupt:
+        status, message = "interrupted", "interrupted (Ctrl-C) in the post-processing: metrics of the points done"
+        branch_points = branch_points[: len(mets)]
+        segment = segment[: len(mets)]
+        events = []
+    npts = len(branch_points)
     rpm = np.array([p.parameter for p in branch_points], float)
 
     def per_mesh(key: str) -> np.ndarray:

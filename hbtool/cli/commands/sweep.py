@@ -17,6 +17,7 @@ from hbtool.cli.common import (
     save_dataset,
     save_plot,
 )
+from hbtool.exceptions import ModelError
 
 
 def register(sub) -> None:
@@ -137,6 +138,8 @@ def run(args) -> int:
     check_speed(lo), check_speed(hi)
     if args.solver == "exact":
         return run_exact(args, lo, hi)
+    if args.steps is not None:
+        raise ModelError("--steps is an option of --solver exact (HB's samples: --samples)")
     if args.friction_rate is None:
         args.friction_rate = 0.1
     opt = SweepOptions(
@@ -205,13 +208,27 @@ def run_exact(args, lo: float, hi: float) -> int:
     """``--solver exact``: :func:`hbtool.analysis.sweep.exact.exact_sweep`."""
     from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
 
+    hb_only = {
+        "--samples": args.samples is not None,
+        "--harmonics-min": args.harmonics_min is not None,
+        "--contact-width": args.contact_width != 0.0,
+        "--period-doubling": args.period_doubling,
+        "--stretches": args.stretches != 1,
+        "--workers": args.workers is not None,
+        "--non-periodic-periods": args.non_periodic_periods != 0,
+        "--no-stability": args.no_stability,
+    }
+    given = [k for k, v in hb_only.items() if v]
+    if given:
+        raise ModelError(f"{', '.join(given)}: options of the HB sweep, not of --solver exact (docs/sweeps.md)")
     vehicle = load_vehicle_from_args(args)
     case = vehicle.case(args.clutch, args.condition, lo)
     rate = 1.0 if args.friction_rate is None else args.friction_rate
     budget = positive_seconds(args.max_wall_time, "--max-wall-time")
     update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition} (exact)", args.no_progress)
     try:
-        ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps, max_wall_time=budget, progress=update)
+        ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps or 2048, locate_events=not args.no_events,
+                         max_wall_time=budget, progress=update)  # fmt: skip
     finally:
         close()
     ds.attrs.update({"clutch": args.clutch, "condition": args.condition, "harmonics": "none (exact)"})

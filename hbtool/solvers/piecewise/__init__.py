@@ -1,5 +1,6 @@
 """Exact solver for systems whose element laws are piecewise linear: closed-form propagation
-between cell-border crossings, shooting, pseudo-arc-length continuation (docs/sweeps.md)."""
+between cell-border crossings, shooting, continuation through folds, located events
+(docs/sweeps.md, docs/theory.md)."""
 
 from hbtool.solvers.piecewise.flow import PeriodResult, PiecewiseLinearFlow, PropagationError
 from hbtool.solvers.piecewise.laws import (

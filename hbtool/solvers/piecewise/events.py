@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 
 from hbtool.eom.elements import UnilateralSpring
 from hbtool.eom.system import MechanicalSystem
+from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.events import GRAZINGS
 from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow, PropagationError
 from hbtool.solvers.piecewise.shooting import ShootingPoint, shoot
@@ -102,7 +103,7 @@ def locate_event(
             return pa + w * (pb - pa), min(pa, pb), max(pa, pb), f"no orbit at {p:.6g}: bracket kept"
         try:
             fp = value(fl, pt)
-        except PropagationError as exc:
+        except (PropagationError, ModelError) as exc:
             return p, min(pa, pb), max(pa, pb), f"propagation failed at {p:.6g}: {exc}"
         if np.sign(fp) == np.sign(fa):
             pa, fa, ya = p, fp, pt.state

@@ -20,6 +20,7 @@ shorter than 2 pi / (omega steps)) is not seen, as an AFT sample grid does not s
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -61,7 +62,7 @@ class PeriodResult:
     crossings : int
         Cell-border crossings over the period.
     modes : int
-        Distinct modes visited.
+        Distinct modes the flow has built so far (over all its periods).
     samples : ndarray or None, shape (steps + 1, 2 n)
         The states on the uniform grid t_k = k 2 pi / (omega steps) (when recorded).
     accelerations : ndarray or None, shape (steps + 1, n)
@@ -112,12 +113,14 @@ class PiecewiseLinearFlow:
         chunk: int = 32,
         laws: Sequence[PiecewiseLinearLaw] | None = None,
     ) -> None:
-        if not (isinstance(omega, int | float) and math.isfinite(omega) and omega > 0):
+        if isinstance(omega, bool) or not (isinstance(omega, numbers.Real) and math.isfinite(omega) and omega > 0):
             raise ModelError(f"omega must be a finite number > 0 rad/s, got {omega!r}")
         if int(steps) < 8 or int(chunk) < 1:
             raise ModelError(f"steps must be >= 8 and chunk >= 1, got {steps!r}, {chunk!r}")
         self.system, self.omega = system, float(omega)
         self.laws = tuple(laws) if laws is not None else tuple(piecewise_linear_law(e) for e in system.elements)
+        if len(self.laws) != len(system.elements):
+            raise ModelError(f"{len(self.laws)} laws for {len(system.elements)} elements")
         n = system.n_dof
         self.n = n
         self.directions = np.asarray(system.directions, float).reshape(len(self.laws), n)
@@ -231,7 +234,7 @@ class PiecewiseLinearFlow:
             if record:
                 samples.append(x[:n2].copy())
                 modes_at.append(mode)
-        if not np.all(np.isfinite(x)):
+        if not (np.all(np.isfinite(x)) and np.all(np.isfinite(phi))):
             raise PropagationError("the state became non-finite")
         acc = None
         if record:
@@ -272,13 +275,15 @@ class PiecewiseLinearFlow:
                 new = self.mode_of(x[:n2] + 1e-6 * self.h * f_before[:n2])
             new_data = self._mode(new)
             a_new, g_new, tol_new, taylor_new = new_data.a, new_data.g, new_data.tol, new_data.series()
-            jump = (a_new @ x)[:n2] - f_before[:n2]
-            if np.any(jump):
-                # saltation on the crossed border: its row is the one closest to zero
-                row = g[int(np.argmin(np.abs(g @ x)))][:n2]
-                speed = row @ f_before[:n2]
-                if speed != 0.0:
-                    phi = (np.eye(n2) + np.outer(jump, row) / speed) @ phi
+            # saltation on the crossed border (the row closest to zero), its force step taken on
+            # the border itself: x is up to tol past it, where a continuous law's fields differ
+            r = int(np.argmin(np.abs(g @ x)))
+            speed = g[r] @ f_before
+            if speed != 0.0:
+                on = x - (g[r] @ x) / speed * f_before  # back along the field onto g_r x = 0
+                jump = ((a_new - a) @ on)[:n2]
+                if np.max(np.abs(jump)) > 1e-9 * np.max(np.abs(f_before[self.n : n2])):
+                    phi = (np.eye(n2) + np.outer(jump, g[r][:n2]) / speed) @ phi
             mode, left, count = new, left - tau, count + 1
             if left <= 0.0:
                 return x, phi, mode, count
@@ -315,7 +320,8 @@ class PiecewiseLinearFlow:
                 lo, hi = i / 8.0, (i + 1) / 8.0
                 if best is not None and lo >= best:
                     continue
-                best = _root(coef[::-1, r].tolist(), lo, hi, 1e-14 * self.period_s / span)
+                root = _root(coef[::-1, r].tolist(), lo, hi, 1e-14 * self.period_s / span)
+                best = root if best is None else min(best, root)
             if best is not None:
                 return done + best * span
             x = np.tensordot((span / sub) ** np.arange(TAYLOR_ORDER + 1), u, axes=1)

@@ -69,7 +69,13 @@ class PiecewiseLinearLaw:
     coefficients: NDArray[np.float64]
 
     def __post_init__(self) -> None:
-        zb, rb = np.asarray(self.z_breaks, float), np.asarray(self.rate_breaks, float)
+        zb, rb = np.asarray(self.z_breaks, float).ravel(), np.asarray(self.rate_breaks, float).ravel()
+        object.__setattr__(self, "z_breaks", tuple(float(b) for b in zb))
+        object.__setattr__(self, "rate_breaks", tuple(float(b) for b in rb))
+        coef = np.asarray(self.coefficients, float)
+        object.__setattr__(self, "coefficients", coef)
+        if not np.all(np.isfinite(coef)):
+            raise ModelError("piecewise-linear law: the coefficients must be finite")
         if (
             np.any(np.diff(zb) <= 0)
             or np.any(np.diff(rb) <= 0)
@@ -169,7 +175,7 @@ def _contact(stiffness: float, gap: float, two_sided: bool) -> PiecewiseLinearLa
 #: tanh smoothing is interpolated linearly between them (its sharp limit lies beyond
 #: 3.5/s_C, where tanh is within 2e-3 of +-1). Measured in validation/results/exact_checks.md:
 #: where an orbit dwells in a switch's smoothing, these 13 knots put the P-P deflections within
-#: 2 % of 33 equally spaced ones, and the sharp switches (no knots) 20-27 % off.
+#: 2 % of 33 equally spaced ones, and the sharp switches (no knots) 13-20 % off.
 SWITCH_OFFSETS = (-3.5, -2.5, -1.75, -1.25, -0.8, -0.4, 0.0, 0.4, 0.8, 1.25, 1.75, 2.5, 3.5)
 
 
@@ -190,6 +196,8 @@ def _clutch(c: ClutchDamper, rate_scale: float, offsets=SWITCH_OFFSETS) -> Piece
         return _sharp_clutch(c, slope, switches)
     offsets = np.asarray(offsets, float) / c.sharpness
     zb = np.unique(np.concatenate([sw + offsets for sw in sorted(switches)])) if switches else np.zeros(0)
+    if zb.size:  # knots of two nearby switches that coincide to rounding: one knot
+        zb = zb[np.concatenate([[True], np.diff(zb) > 1e-9 / c.sharpness])]
     edges = np.concatenate([[zb[0] - 1.0], zb, [zb[-1] + 1.0]]) if zb.size else np.array([-1.0, 1.0])
     d_edges = edges  # in d = d1 - preload angle
     t_el = elastic_torque(c, d_edges)[0] + preload_torque(c, d_edges)[0]

@@ -120,7 +120,7 @@ def shoot(
     for it in range(max_iterations + 1):
         try:
             res = flow.period(y, deadline=deadline)
-        except PropagationError as exc:
+        except (PropagationError, ModelError) as exc:  # incl. a mode too stiff for the grid
             return None, f"propagation failed at iteration {it}: {exc}"
         r = res.state - y
         closure = float(np.max(np.abs(r) / scale))
@@ -209,6 +209,8 @@ def continue_exact(
         raise ModelError("the continuation needs two different finite parameter values")
     if not 0 < min_step <= step <= max_step:
         raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
+    if not (math.isfinite(parameter_scale) and parameter_scale > 0):
+        raise ModelError(f"parameter_scale must be a finite number > 0, got {parameter_scale!r}")
     deadline = time.perf_counter() + max_wall_time
     direction = 1.0 if parameter_stop > parameter_start else -1.0
     ps = float(parameter_scale)
@@ -370,7 +372,7 @@ def continue_exact(
             grow = 1.5 if new.iterations <= 2 else (1.0 if new.iterations <= 4 else 0.5)
             if held != m and abs(du[-1]) >= PARAMETER_SHARE * np.max(np.abs(du)):
                 held, h = m, abs(du[-1])  # past the fold: back to the parameter
-            h = min(max_step / ps, h * grow) if held == m else h * grow
+            h = min(max_step / ps, h * grow)
     except KeyboardInterrupt:
         status, message = "interrupted", "interrupted (Ctrl-C)"
     return ExactBranch(points, status, message, folds, count[0])
