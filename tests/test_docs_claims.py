@@ -931,9 +931,7 @@ def test_exact_solver_against_the_time_domain_quoted_in_the_sweeps_page():
     )
     row = next(d for d in exact_detail("A-coast") if d["r/min"] == "2500")
     assert f"({mu})" in row["exact orbits (stability, unloaded impact)"]
-    summary = re.search(
-        r"## A-coast\s+Exact sweep: .*?neimark-sacker ([\d.]+)", (VALIDATION / "exact_checks.md").read_text()
-    )
+    summary = re.search(r"## A-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text())
     assert summary and any(
         abs(float(x) - float(ns)) <= 0.05 for x in re.findall(r"neimark-sacker ([\d.]+)", summary.group(0))
     )
@@ -970,7 +968,9 @@ def test_exact_solver_against_the_time_domain_quoted_in_the_sweeps_page():
     td = json.loads(
         next((VALIDATION / "cache").glob(f"td_attractor_B-coast_{float(b_rpm):.2f}_1147d51fa7c6b3b5.json")).read_text()
     )
-    assert f"e_1 = {e1}" in td["message"]
+    m = re.search(r"e_1 = ([\d.e+-]+)\)", td["message"])
+    assert m and td["periodic"]
+    assert_rounds_to(e1.replace("e-4", "e-04"), float(m.group(1)), "e_1 of the run from rest")
 
 
 def test_hb_converges_to_the_exact_orbit_quoted_in_the_docs():
@@ -997,3 +997,24 @@ def test_knot_study_quoted_in_the_theory_page():
     hb = pp("HB on the paper's laws, H = 256")
     assert_rounds_to(sharp_pct, 100 * (pp("exact, sharp switches") / hb - 1), "sharp switches vs HB")
     assert 100 * abs(pp("exact, 13 knots (the default)") / hb - 1) <= float(knots_pct)
+
+
+def test_exact_sweep_benchmark_quoted_in_the_sweeps_page():
+    rows = {r["case"]: r for r in markdown_table(BENCHMARKS / "exact_sweep.md", "case")}
+    text = quoted("docs/sweeps.md", r"the six sweeps 1000-4000 r/min take (.*?) \(all complete")[0]
+    got = dict(re.findall(r"([ABC]-(?:WOT|coast)) ([\d.]+) s", text))
+    assert sorted(got) == sorted(c.replace("wot", "WOT") for c in rows)
+    for case, wall in got.items():
+        r = rows[case.replace("WOT", "wot")]
+        assert r["status"] == "complete"
+        assert_rounds_to(wall, float(r["exact sweep [s]"]), f"{case} exact sweep wall")
+    lo, hi = quoted("docs/sweeps.md", r"the time domain on the 100 r/min grid \(31 speeds[^)]*\), (\d+)-(\d+)x faster")
+    ratios = [int(r["speed-up"].rstrip("x")) for r in rows.values()]
+    assert (min(ratios), max(ratios)) == (int(lo), int(hi))
+    hb_wall, ratio = quoted("docs/sweeps.md", r"the HB sweep of B-WOT takes ([\d.]+) s in the same run: (\d+)x")
+    hb = markdown_table(BENCHMARKS / "exact_sweep.md", "sweep")[0]
+    assert_rounds_to(hb_wall, float(hb["wall [s]"]), "HB sweep wall")
+    assert f"{ratio}x" == hb["exact sweep faster by"]
+    met = quoted("docs/sweeps.md", r"The issue's time targets \(.*?\) are met on ([^;]*);")[0]
+    ok = sorted(c.replace("wot", "WOT") for c, r in rows.items() if r["time target"] == "met")
+    assert sorted(re.findall(r"[ABC]-(?:WOT|coast)", met)) == ok
