@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from hbtool.config import load_vehicle
+from hbtool.driveline.piecewise import SWITCH_OFFSETS, clutch_law, clutch_switches, driveline_laws
 from hbtool.eom.elements import Backlash, ClutchElement, CubicSpring, UnilateralSpring
 from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 from hbtool.exceptions import ModelError
@@ -31,7 +32,6 @@ from hbtool.solvers.piecewise import (
     piecewise_linear_law,
     shoot,
 )
-from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
 
 RNG = np.random.default_rng(7)
 
@@ -79,7 +79,10 @@ def test_contact_laws_are_the_elements_exact_laws():
 @pytest.mark.parametrize("alpha", [1.0, 0.1])
 def test_clutch_law_with_sharp_switches_is_the_sharp_law_with_a_friction_ramp(name, alpha):
     damper = load_vehicle().clutches[name]
-    law = piecewise_linear_law(RateScaled(ClutchElement(np.array([1.0]), damper), alpha), switch_offsets=())
+    system = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[1.0]],
+                              elements=(RateScaled(ClutchElement(np.array([1.0]), damper), alpha),),
+                              excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+    (law,) = driveline_laws(system, switch_offsets=())
     slope = alpha * damper.sharpness
     sharp = type(damper)(**{**damper.__dict__, "sharpness": math.inf})
     d = RNG.uniform(-0.5, 0.6, 500)
@@ -95,7 +98,7 @@ def test_clutch_law_with_sharp_switches_is_the_sharp_law_with_a_friction_ramp(na
 
 
 def _switch_error(damper, offsets):
-    law = piecewise_linear_law(ClutchElement(np.array([1.0]), damper), switch_offsets=offsets)
+    law = clutch_law(damper, 1.0, offsets)
     d = np.linspace(-0.6, 0.6, 120001)
     err = [
         np.abs(law.force(d, v) - clutch_torque(damper, d, v)[0])
@@ -128,6 +131,20 @@ def test_clutch_law_interpolates_the_papers_smoothed_switches(name):
     assert dense.max() < 0.7 * err.max()
 
 
+@pytest.mark.parametrize("name", ["A", "B", "C"])
+def test_clutch_switches_are_the_laws_own(name):
+    """The switch positions the knots sit on are those of the law's own switch table."""
+    damper = load_vehicle().clutches[name]
+    phi_p, phi_n, dk_p, dk_n = damper._switches()
+    own = {float(p) for p, k in zip(phi_p, dk_p) if k} | {float(-p) for p, k in zip(phi_n, dk_n) if k}
+    dh = np.diff(np.asarray(damper.hysteresis, float))
+    own |= {float(p) for p, d in zip(damper.positive_angles[:-1], dh) if d}
+    own |= {float(p) for p, d in zip(damper.negative_angles[:-1], dh) if d}
+    if damper.preload_positive or damper.preload_negative:
+        own.add(0.0)
+    assert clutch_switches(damper) == own
+
+
 def test_laws_without_a_piecewise_linear_form_are_refused():
     with pytest.raises(ModelError, match="no piecewise-linear law"):
         piecewise_linear_law(CubicSpring([1.0], 2.0))
@@ -135,7 +152,9 @@ def test_laws_without_a_piecewise_linear_form_are_refused():
         piecewise_linear_law(Backlash([1.0], stiffness=1.0, gap=0.1, law_type="tanh", sharpness=1e3))
     damper = load_vehicle().clutches["B"]
     with pytest.raises(ModelError, match="finite friction sharpness"):
-        piecewise_linear_law(ClutchElement(np.array([1.0]), type(damper)(**{**damper.__dict__, "sharpness": math.inf})))
+        clutch_law(type(damper)(**{**damper.__dict__, "sharpness": math.inf}))
+    with pytest.raises(ModelError, match="no piecewise-linear law"):
+        piecewise_linear_law(ClutchElement(np.array([1.0]), damper))  # the generic solver does not know it
     with pytest.raises(ModelError, match="strictly increasing"):
         PiecewiseLinearLaw((0.5, 0.1), (), np.zeros((3, 1, 3)))
 

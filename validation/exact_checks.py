@@ -36,13 +36,13 @@ from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.config import load_vehicle
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics, orbit_mesh_metrics
+from hbtool.driveline.piecewise import SWITCH_OFFSETS, driveline_laws
 from hbtool.eom.driveline import driveline_model
 from hbtool.provenance import code_hash, provenance_line
 from hbtool.results.branch import IMPACT_NAMES
 from hbtool.solvers.hb.basis import HarmonicBasis
 from hbtool.solvers.hb.solve import solve_periodic
-from hbtool.solvers.piecewise import PiecewiseLinearFlow, as_piecewise_linear, piecewise_linear_law, shoot
-from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
+from hbtool.solvers.piecewise import PiecewiseLinearFlow, as_piecewise_linear, shoot
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import attractor_checks  # noqa: E402
@@ -65,7 +65,7 @@ def orbits_at(ds: xr.Dataset, system, factor: float, rpm: float) -> list[dict]:
         if seg[i] != seg[i + 1] or not (min(r[i], r[i + 1]) <= rpm <= max(r[i], r[i + 1])) or r[i] == r[i + 1]:
             continue
         w = (rpm - r[i]) / (r[i + 1] - r[i])
-        flow = PiecewiseLinearFlow(system, factor * rpm, steps=DEFAULT_STEPS)
+        flow = PiecewiseLinearFlow(system, factor * rpm, steps=DEFAULT_STEPS, laws=driveline_laws(system))
         pt, msg = shoot(flow, (1 - w) * states[i] + w * states[i + 1], rpm)
         if pt is None:
             out.append({"ok": False, "message": msg})
@@ -144,13 +144,13 @@ def hb_limit() -> list[str]:
     y0 = np.concatenate([basis0.synthesize(seed)[:, 0], basis0.synthesize(basis0.derivative(seed, omega))[:, 0]])
     w = np.asarray(system.directions, float)
     for steps in (2048, 8192):
-        flow = PiecewiseLinearFlow(system, omega, steps=steps)
+        flow = PiecewiseLinearFlow(system, omega, steps=steps, laws=driveline_laws(system))
         pt, msg = shoot(flow, y0)
         res = flow.period(pt.state, record=True)
         z, a = res.samples[:, : system.n_dof] @ w.T, res.accelerations @ w.T
         rows.append((f"exact, {steps} samples per period", msg, z, a))
     init = seed
-    pwl = as_piecewise_linear(system)
+    pwl = as_piecewise_linear(system, driveline_laws(system))
     for h in LIMIT_LEVELS:
         sol = solve_periodic(pwl, omega, initial=init, harmonics=h, samples=32 * h)
         basis = HarmonicBasis(h, sol.coefficients.shape[1])
@@ -222,7 +222,7 @@ def knot_study() -> list[str]:
         system = sweep_system(model, SweepOptions(friction_rate=1.0))
         n = system.n_dof
         for label, offsets in KNOT_SETS.items():
-            laws = tuple(piecewise_linear_law(e, switch_offsets=offsets) for e in system.elements)
+            laws = driveline_laws(system, switch_offsets=offsets)
             flow = PiecewiseLinearFlow(system, model.firing_omega, steps=DEFAULT_STEPS, laws=laws)
             pt = from_rest(flow)
             if pt is None:

@@ -26,6 +26,7 @@ from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.run import check_torque_map_range
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics
+from hbtool.driveline.piecewise import SWITCH_OFFSETS, driveline_laws
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.provenance import stamp
@@ -36,11 +37,9 @@ from hbtool.solvers.piecewise import (
     PiecewiseLinearFlow,
     PropagationError,
     continue_exact,
-    piecewise_linear_law,
     shoot,
 )
 from hbtool.solvers.piecewise.events import branch_events, grazing_values
-from hbtool.solvers.piecewise.laws import SWITCH_OFFSETS
 from hbtool.solvers.timedomain.integrate import static_solution
 
 #: Uniform samples (steps) of the propagated period: the output grid and the crossing search.
@@ -145,6 +144,67 @@ def from_rest(flow: PiecewiseLinearFlow, deadline: float = math.inf):
     return None
 
 
+def _variables(branch_points, mets: list[dict], segment: np.ndarray, n: int) -> dict:
+    """The dataset's variables (name -> (dims, data, attrs))."""
+    npts = len(branch_points)
+
+    def per_mesh(key: str) -> np.ndarray:
+        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npts, len(MESHES))
+
+    return {
+        "pp_disp": (("point", "mesh"), per_mesh("pp_disp"),
+                    {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
+        "pp_accel": (("point", "mesh"), per_mesh("pp_accel"),
+                     {"units": "m s-2", "long_name": "peak-to-peak mesh deflection acceleration"}),
+        "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
+        "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
+        "impact": (("point", "mesh"),
+                   np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npts, 2),
+                   {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
+        "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
+                               {"units": "1", "long_name": "flank impacts per excitation period"}),
+        "stable": (("point",), np.array([p.stable for p in branch_points], bool),
+                   {"units": "1", "long_name": "stable (monodromy matrix)"}),
+        "max_multiplier": (("point",), np.array([p.max_multiplier for p in branch_points], float),
+                           {"units": "1", "long_name": "largest Floquet multiplier modulus"}),
+        "closure": (("point",), np.array([p.closure for p in branch_points], float),
+                    {"units": "1", "long_name": "scaled shooting closure max |P(y) - y| / scale"}),
+        "iterations": (("point",), np.array([p.iterations for p in branch_points], np.int32),
+                       {"units": "1", "long_name": "shooting Newton iterations"}),
+        "segment": (("point",), segment, {"units": "1", "long_name": "continuation segment (bridged gaps between)"}),
+        "state": (("point", "state"), np.array([p.state for p in branch_points], float).reshape(npts, 2 * n),
+                  {"units": "rad (coordinates), rad s-1 (rates)",
+                   "long_name": "orbit state [q, qdot] at excitation phase 0 (relative coordinates)"}),
+    }  # fmt: skip
+
+
+def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, deadline: float):
+    """Metrics of every point (one recorded period each) and the events located between them
+    within each segment (a bridged gap is not searched). Returns (metrics, events, the time
+    the metrics were done, the message of a Ctrl-C or "")."""
+    mets, grazing, events = [], [], []
+    n = system.n_dof
+    t_post = time.perf_counter()
+    try:
+        for p in (q for b in segments for q in b.points):
+            res = flow_at(p.parameter).period(p.state, record=True)
+            mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
+            grazing.append(grazing_values(system, res.samples[:, :n]))
+        t_post = time.perf_counter()
+        first = 0
+        for b in segments:
+            pts, k = b.points, len(b.points)
+            steps_dir = np.sign(np.diff([q.parameter for q in pts]))
+            turning = frozenset(int(i) + 1 for i in np.nonzero(steps_dir[1:] * steps_dir[:-1] < 0)[0])
+            if search and time.perf_counter() < deadline:
+                for e in branch_events(flow_at, pts, grazing[first : first + k], turning=turning):
+                    events.append({**e, "index": e["index"] + first})
+            first += k
+    except KeyboardInterrupt:
+        return mets, [], t_post, "interrupted (Ctrl-C) in the post-processing: metrics of the points done"
+    return mets, events, t_post, ""
+
+
 def exact_sweep(
     case,
     rpm_start: float,
@@ -213,7 +273,7 @@ def exact_sweep(
     first = case.at_rpm(float(rpm_start))
     model = driveline_model(first)
     system = sweep_system(model, opt)
-    laws = tuple(piecewise_linear_law(e) for e in system.elements)
+    laws = driveline_laws(system)
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
 
     def flow_at(rpm: float) -> PiecewiseLinearFlow:
@@ -250,70 +310,21 @@ def exact_sweep(
     segment = np.concatenate(
         [np.full(len(b.points), k, np.int32) for k, b in enumerate(segments)] or [np.zeros(0, np.int32)]
     )
-    npts = len(branch_points)
     t_trace = time.perf_counter()
-    mets, grazing, events = [], [], []
-    n = system.n_dof
-    t_post = t_trace
-    try:
-        for p in branch_points:
-            res = flow_at(p.parameter).period(p.state, record=True)
-            mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
-            grazing.append(grazing_values(system, res.samples[:, :n]))
-        t_post = time.perf_counter()
-        first_index = 0
-        for b in segments:  # located within each segment (a bridged gap is not searched)
-            pts = b.points
-            k = len(pts)
-            steps_dir = np.sign(np.diff([q.parameter for q in pts]))
-            turning = frozenset(int(i) + 1 for i in np.nonzero(steps_dir[1:] * steps_dir[:-1] < 0)[0])
-            if locate_events and status not in ("interrupted", "timeout") and time.perf_counter() < deadline:
-                for e in branch_events(flow_at, pts, grazing[first_index : first_index + k], turning=turning):
-                    events.append({**e, "index": e["index"] + first_index})
-            first_index += k
-    except KeyboardInterrupt:
-        status, message = "interrupted", "interrupted (Ctrl-C) in the post-processing: metrics of the points done"
-        branch_points = branch_points[: len(mets)]
-        segment = segment[: len(mets)]
-        events = []
-    npts = len(branch_points)
+    search = locate_events and status not in ("interrupted", "timeout")
+    mets, events, t_post, stop = _post_process(flow_at, system, segments, search, deadline)
+    if stop:
+        status, message = "interrupted", stop
+        branch_points, segment = branch_points[: len(mets)], segment[: len(mets)]
     rpm = np.array([p.parameter for p in branch_points], float)
-
-    def per_mesh(key: str) -> np.ndarray:
-        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npts, len(MESHES))
-
-    variables = {
-        "pp_disp": (("point", "mesh"), per_mesh("pp_disp"),
-                    {"units": "m", "long_name": "peak-to-peak mesh deflection"}),
-        "pp_accel": (("point", "mesh"), per_mesh("pp_accel"),
-                     {"units": "m s-2", "long_name": "peak-to-peak mesh deflection acceleration"}),
-        "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
-        "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
-        "impact": (("point", "mesh"),
-                   np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npts, 2),
-                   {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
-        "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
-                               {"units": "1", "long_name": "flank impacts per excitation period"}),
-        "stable": (("point",), np.array([p.stable for p in branch_points], bool),
-                   {"units": "1", "long_name": "stable (monodromy matrix)"}),
-        "max_multiplier": (("point",), np.array([p.max_multiplier for p in branch_points], float),
-                           {"units": "1", "long_name": "largest Floquet multiplier modulus"}),
-        "closure": (("point",), np.array([p.closure for p in branch_points], float),
-                    {"units": "1", "long_name": "scaled shooting closure max |P(y) - y| / scale"}),
-        "iterations": (("point",), np.array([p.iterations for p in branch_points], np.int32),
-                       {"units": "1", "long_name": "shooting Newton iterations"}),
-        "segment": (("point",), segment, {"units": "1", "long_name": "continuation segment (bridged gaps between)"}),
-        "state": (("point", "state"), np.array([p.state for p in branch_points], float).reshape(npts, 2 * n),
-                  {"units": "rad (coordinates), rad s-1 (rates)",
-                   "long_name": "orbit state [q, qdot] at excitation phase 0 (relative coordinates)"}),
-    }  # fmt: skip
+    variables = _variables(branch_points, mets, segment, system.n_dof)
     wall = time.perf_counter() - t0
     attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
                         "events": time.perf_counter() - t_post}  # fmt: skip
     attrs.update({"status": status, "message": message, "periods_propagated": int(periods), "wall_time_s": wall,
                   "case": case.label})  # fmt: skip
     attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in events]
-    ds = branch_dataset("rpm", rpm, "r/min", "engine speed", np.arange(npts, dtype=float), variables,
+    ds = branch_dataset("rpm", rpm, "r/min", "engine speed", np.arange(rpm.size, dtype=float), variables,
                         special_points=events,
                         coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
                         attrs=attrs)  # fmt: skip

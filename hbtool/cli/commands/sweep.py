@@ -25,22 +25,13 @@ def register(sub) -> None:
         "sweep",
         help="engine-speed sweep: rattle zones, stability, bifurcations",
         description="Trace the periodic response over engine speed by harmonic balance (AFT, exact contact "
-        "laws) and pseudo-arc-length continuation, with stability (the sampled monodromy, or Hill's method) "
-        "and bifurcation detection; report where each gear pair rattles, its band edges located. A sweep "
-        "that stops early, or is interrupted (Ctrl-C), keeps and "
-        "writes every point computed. --solver exact traces the same T-periodic branch without harmonic "
-        "truncation: the piecewise-linear laws propagated in closed form, shooting, continuation through "
-        "folds, band edges and stability changes located (docs/sweeps.md).",
+        "laws) and pseudo-arc-length continuation, with stability and bifurcation detection; report where "
+        "each gear pair rattles, its band edges located. A sweep that stops early, or is interrupted "
+        "(Ctrl-C), keeps and writes every point computed. --solver exact: the same T-branch without "
+        "harmonic truncation (docs/sweeps.md).",
         epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc",
     )
-    p.add_argument(
-        "--solver",
-        choices=("hb", "exact"),
-        default="hb",
-        help="hb: harmonic balance (default); exact: the exact piecewise-linear solver (T-branch only: no "
-        "period-doubled branches, attractor map or check in H)",
-    )
-    p.add_argument("--steps", type=int, default=2048, help="exact solver: samples per period (default 2048)")
+    _add_solver_options(p)
     p.add_argument("--clutch", default="A", help="clutch name from the config (default: A)")
     p.add_argument("--condition", default="wot", help="wot or coast (default: wot)")
     p.add_argument("--rpm", default="1000:4000", metavar="LO:HI", help="engine-speed range [r/min] (default 1000:4000)")
@@ -128,6 +119,18 @@ def register(sub) -> None:
     add_wall_time_option(p, "the sweep then stops with status timeout, every point kept")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _add_solver_options(p) -> None:
+    """``--solver`` and the exact solver's ``--steps``."""
+    p.add_argument(
+        "--solver",
+        choices=("hb", "exact"),
+        default="hb",
+        help="hb: harmonic balance (default); exact: the exact piecewise-linear solver (T-branch only: no "
+        "period-doubled branches, attractor map or check in H)",
+    )
+    p.add_argument("--steps", type=int, default=None, help="--solver exact: samples per period (default 2048)")
 
 
 def run(args) -> int:

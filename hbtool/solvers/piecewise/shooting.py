@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from hbtool.exceptions import ModelError
-from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow, PropagationError
+from hbtool.solvers.piecewise.flow import PeriodResult, PiecewiseLinearFlow, PropagationError
 
 #: Scaled closure max |P(y) - y| / scale below which an orbit is converged.
 DEFAULT_TOL = 1e-10
@@ -162,6 +162,99 @@ class ExactBranch:
     periods: int
 
 
+def _check_arguments(start: float, stop: float, step: float, min_step: float, max_step: float, scale: float) -> None:
+    if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
+        raise ModelError("the continuation needs two different finite parameter values")
+    if not 0 < min_step <= step <= max_step:
+        raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
+    if not (math.isfinite(scale) and scale > 0):
+        raise ModelError(f"parameter_scale must be a finite number > 0, got {scale!r}")
+
+
+def _secant(u: NDArray, previous: NDArray | None, direction: float) -> NDArray | None:
+    """The unit secant from the previous point (the parameter's direction at the first; None
+    when the two points coincide)."""
+    if previous is None:
+        d = np.zeros(u.size)
+        d[-1] = direction
+        return d
+    d = u - previous
+    norm = float(np.linalg.norm(d))
+    return d / norm if math.isfinite(norm) and norm > 0.0 else None
+
+
+class _Corrector:
+    """The continuation's corrector in the scaled unknowns u = (y / scale, lambda / ps): one-period
+    propagations (the flows of the last few parameters cached), Newton with a held component,
+    and the branch's tangent."""
+
+    def __init__(self, flow_at, scale: NDArray, ps: float, tol: float, max_iterations: int, deadline: float):
+        self.flow_at, self.scale, self.ps, self.tol = flow_at, scale, ps, tol
+        self.max_iterations, self.deadline = max_iterations, deadline
+        self.m = scale.size
+        self.count = 0
+        self._flows: dict[float, PiecewiseLinearFlow] = {}
+
+    def period(self, p: float, y: NDArray):
+        self.count += 1
+        if p not in self._flows:
+            if len(self._flows) > 8:  # the corrector's parameters: keep the cache small
+                self._flows.clear()
+            self._flows[p] = self.flow_at(p)
+        return self._flows[p].period(y, deadline=self.deadline)
+
+    def scaled(self, pt: ShootingPoint) -> NDArray:
+        return np.concatenate([pt.state / self.scale, [pt.parameter / self.ps]])
+
+    def _jacobians(self, p: float, y: NDArray, res) -> tuple[NDArray, NDArray]:
+        """Scaled dR/dy (from the monodromy) and dR/dlambda (a forward difference)."""
+        sc, ps = self.scale, self.ps
+        jy = (res.monodromy - np.eye(self.m)) * sc[None, :] / sc[:, None]
+        dp = 1e-7 * ps
+        moved = self.period(p + dp, y)
+        return jy, (moved.state - res.state) / dp / sc * ps
+
+    def correct(self, pred: NDArray, held: int) -> tuple[ShootingPoint | None, str]:
+        """Newton on P(y) = y with component ``held`` of u fixed at the predictor's."""
+        u, m, sc, ps = pred.copy(), self.m, self.scale, self.ps
+        for it in range(self.max_iterations + 1):
+            p, y = u[-1] * ps, u[:-1] * sc
+            try:
+                res = self.period(p, y)
+                r = (res.state - y) / sc
+                if np.max(np.abs(r)) < self.tol:
+                    return ShootingPoint(p, y, res.monodromy, float(np.max(np.abs(r))), it), "converged"
+                if it == self.max_iterations:
+                    break
+                if held == m:  # lambda held: shooting at a fixed parameter
+                    jy = (res.monodromy - np.eye(m)) * sc[None, :] / sc[:, None]
+                    u[:-1] += np.linalg.solve(jy, -r)
+                    continue
+                jy, jp = self._jacobians(p, y, res)
+                u[np.arange(m + 1) != held] += np.linalg.solve(
+                    np.delete(np.hstack([jy, jp[:, None]]), held, axis=1), -r
+                )
+            except (PropagationError, ModelError) as exc:  # a trial parameter outside the model's range too
+                return None, str(exc)
+            except np.linalg.LinAlgError:
+                return None, "singular corrector"
+        return None, f"no convergence in {self.max_iterations} iterations"
+
+    def tangent(self, pt: ShootingPoint, orient: NDArray) -> NDArray:
+        """Unit null vector of [dR/dy, dR/dlambda] at an orbit, oriented along ``orient``
+        (``orient`` itself when it cannot be computed)."""
+        try:
+            jy, jp = self._jacobians(pt.parameter, pt.state, PeriodResult(pt.state, pt.monodromy, 0, 0))
+            a = np.vstack([np.hstack([jy, jp[:, None]]), orient[None, :]])
+            b = np.zeros(self.m + 1)
+            b[-1] = 1.0
+            t = np.linalg.solve(a, b)
+        except (PropagationError, ModelError, np.linalg.LinAlgError):
+            return orient
+        norm = float(np.linalg.norm(t))
+        return t / norm if math.isfinite(norm) and norm > 0 else orient
+
+
 def continue_exact(
     flow_at: Callable[[float], PiecewiseLinearFlow],
     start: ArrayLike,
@@ -205,93 +298,16 @@ def continue_exact(
     -------
     ExactBranch
     """
-    if not (math.isfinite(parameter_start) and math.isfinite(parameter_stop)) or parameter_start == parameter_stop:
-        raise ModelError("the continuation needs two different finite parameter values")
-    if not 0 < min_step <= step <= max_step:
-        raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
-    if not (math.isfinite(parameter_scale) and parameter_scale > 0):
-        raise ModelError(f"parameter_scale must be a finite number > 0, got {parameter_scale!r}")
+    _check_arguments(parameter_start, parameter_stop, step, min_step, max_step, parameter_scale)
     deadline = time.perf_counter() + max_wall_time
     direction = 1.0 if parameter_stop > parameter_start else -1.0
     ps = float(parameter_scale)
-    count = [0]
-
-    flows: dict[float, PiecewiseLinearFlow] = {}
-
-    def period(p: float, y: NDArray):
-        count[0] += 1
-        if p not in flows:
-            if len(flows) > 8:  # the corrector's parameters: keep the cache small
-                flows.clear()
-            flows[p] = flow_at(p)
-        return flows[p].period(y, deadline=deadline)
-
     first, msg = shoot(flow_at(parameter_start), start, parameter_start, tol=tol, deadline=deadline)
-    count[0] += 1 + (first.iterations if first else 12)
     if first is None:
-        return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], count[0])
-    scale = flow_at(parameter_start).state_scale
-    m = scale.size
-
-    def scaled(pt: ShootingPoint) -> NDArray:
-        return np.concatenate([pt.state / scale, [pt.parameter / ps]])
-
-    def correct(pred: NDArray, held: int) -> tuple[ShootingPoint | None, str]:
-        """Newton on P(y) = y with component ``held`` of u fixed at the predictor's."""
-        u = pred.copy()
-        for it in range(max_iterations + 1):
-            p, y = u[-1] * ps, u[:-1] * scale
-            try:
-                res = period(p, y)
-            except (PropagationError, ModelError) as exc:  # a trial parameter outside the model's range too
-                return None, str(exc)
-            r = (res.state - y) / scale
-            if np.max(np.abs(r)) < tol:
-                return ShootingPoint(p, y, res.monodromy, float(np.max(np.abs(r))), it), "converged"
-            if it == max_iterations:
-                break
-            jy = (res.monodromy - np.eye(m)) * scale[None, :] / scale[:, None]
-            if held == m:  # lambda held: shooting at a fixed parameter
-                try:
-                    u[:-1] += np.linalg.solve(jy, -r)
-                except np.linalg.LinAlgError:
-                    return None, "singular P - I"
-                continue
-            dp = 1e-7 * ps
-            try:
-                moved = period(p + dp, y)
-            except (PropagationError, ModelError) as exc:  # a trial parameter outside the model's range too
-                return None, str(exc)
-            jp = (moved.state - res.state) / dp / scale * ps
-            a = np.hstack([jy, jp[:, None]])
-            a = np.delete(a, held, axis=1)
-            try:
-                du = np.linalg.solve(a, -r)
-            except np.linalg.LinAlgError:
-                return None, "singular corrector"
-            u[np.arange(m + 1) != held] += du
-        return None, f"no convergence in {max_iterations} iterations"
-
-    def tangent(pt: ShootingPoint, orient: NDArray) -> NDArray:
-        """Unit null vector of [dR/dy, dR/dlambda] at an orbit, oriented along ``orient``
-        (``orient`` itself when it cannot be computed)."""
-        dp = 1e-7 * ps
-        try:
-            moved = period(pt.parameter + dp, pt.state)
-        except (PropagationError, ModelError):
-            return orient
-        jy = (pt.monodromy - np.eye(m)) * scale[None, :] / scale[:, None]
-        jp = (moved.state - pt.state) / dp / scale * ps
-        a = np.vstack([np.hstack([jy, jp[:, None]]), orient[None, :]])
-        b = np.zeros(m + 1)
-        b[-1] = 1.0
-        try:
-            t = np.linalg.solve(a, b)
-        except np.linalg.LinAlgError:
-            return orient
-        norm = float(np.linalg.norm(t))
-        return t / norm if math.isfinite(norm) and norm > 0 else orient
-
+        return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], 1 + max_iterations)
+    cor = _Corrector(flow_at, flow_at(parameter_start).state_scale, ps, tol, max_iterations, deadline)
+    cor.count += 1 + first.iterations
+    m, scaled, correct, tangent = cor.m, cor.scaled, cor.correct, cor.tangent
     points, folds = [first], []
     h = float(step) / ps  # natural: the parameter's step; at a fold: the held state's step
     held = m
@@ -305,16 +321,10 @@ def continue_exact(
                 status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded"
                 break
             u = scaled(points[-1])
-            if len(points) == 1:
-                d = np.zeros(m + 1)
-                d[-1] = direction
-            else:
-                d = u - scaled(points[-2])
-                norm = float(np.linalg.norm(d))
-                if not (math.isfinite(norm) and norm > 0.0):
-                    message = f"the branch stopped moving at {points[-1].parameter:.6g}"
-                    break
-                d /= norm
+            d = _secant(u, scaled(points[-2]) if len(points) > 1 else None, direction)
+            if d is None:
+                message = f"the branch stopped moving at {points[-1].parameter:.6g}"
+                break
             if held != m:
                 # at a fold the secant lags the turning branch: the tangent of the last orbit
                 d = tangent(points[-1], d)
@@ -375,4 +385,4 @@ def continue_exact(
             h = min(max_step / ps, h * grow)
     except KeyboardInterrupt:
         status, message = "interrupted", "interrupted (Ctrl-C)"
-    return ExactBranch(points, status, message, folds, count[0])
+    return ExactBranch(points, status, message, folds, cor.count)
