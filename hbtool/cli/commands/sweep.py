@@ -170,12 +170,7 @@ def run(args) -> int:
     finally:
         close()
     ds = res.dataset
-    if args.out:
-        save_dataset(ds, args.out)
-    if args.plot and ds.sizes["point"]:
-        from hbtool.plots.sweep import sweep_plot
-
-        save_plot(sweep_plot(ds), args.plot)
+    _write(ds, args)
     summary = sweep_summary(ds)
     if args.json:
         print_json(summary)
@@ -207,6 +202,16 @@ def run(args) -> int:
     return 0 if res.success else 1
 
 
+def _write(ds, args) -> None:
+    """The sweep's NetCDF (``--out``) and figure (``--plot``), either solver."""
+    if args.out:
+        save_dataset(ds, args.out)
+    if args.plot and ds.sizes["point"]:
+        from hbtool.plots.sweep import sweep_plot
+
+        save_plot(sweep_plot(ds), args.plot)
+
+
 def run_exact(args, lo: float, hi: float) -> int:
     """``--solver exact``: :func:`hbtool.analysis.sweep.exact.exact_sweep`."""
     from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
@@ -235,12 +240,7 @@ def run_exact(args, lo: float, hi: float) -> int:
     finally:
         close()
     ds.attrs.update({"clutch": args.clutch, "condition": args.condition, "harmonics": "none (exact)"})
-    if args.out:
-        save_dataset(ds, args.out)
-    if args.plot and ds.sizes["point"]:
-        from hbtool.plots.sweep import sweep_plot
-
-        save_plot(sweep_plot(ds), args.plot)
+    _write(ds, args)
     summary = exact_summary(ds)
     if args.json:
         print_json(summary)

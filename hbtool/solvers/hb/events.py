@@ -56,12 +56,19 @@ def contact_events(problem: HBProblem) -> dict[str, Callable[[NDArray, float], f
     {'reaches-upper': 0.6, 'leaves-upper': -1.8, 'reaches-lower': 0.2, 'leaves-lower': 2.6}
     """
     out: dict[str, Callable[[NDArray, float], float]] = {}
-    for i, e in enumerate(problem.system.elements):
-        if not hasattr(e, "gap") or e.uses_velocity or float(e.gap) <= 0:
-            continue
-        sides = GRAZINGS[:2] if isinstance(e, UnilateralSpring) else GRAZINGS
-        for which, extreme, sign in sides:
-            out[f"graze:{e.name}:{which}"] = _grazing(problem, i, float(e.gap), extreme, sign)
+    for i, name, gap, two_sided in clearance_elements(problem.system):
+        for which, extreme, sign in GRAZINGS if two_sided else GRAZINGS[:2]:
+            out[f"graze:{name}:{which}"] = _grazing(problem, i, gap, extreme, sign)
+    return out
+
+
+def clearance_elements(system) -> list[tuple[int, str, float, bool]]:
+    """(index, name, gap, two_sided) of the elements with a clearance: a positive ``gap`` and a
+    law of the displacement only (a ``UnilateralSpring`` is one-sided)."""
+    out = []
+    for i, e in enumerate(system.elements):
+        if hasattr(e, "gap") and not e.uses_velocity and float(e.gap) > 0:
+            out.append((i, e.name, float(e.gap), not isinstance(e, UnilateralSpring)))
     return out
 
 

@@ -17,22 +17,11 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from hbtool.eom.elements import UnilateralSpring
 from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
-from hbtool.solvers.hb.events import GRAZINGS
+from hbtool.solvers.hb.events import GRAZINGS, clearance_elements
 from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow, PropagationError
 from hbtool.solvers.piecewise.shooting import ShootingPoint, shoot
-
-
-def clearance_elements(system: MechanicalSystem) -> list[tuple[int, str, float, bool]]:
-    """(index, name, gap, two_sided) of the elements with a clearance (as
-    :func:`hbtool.solvers.hb.events.contact_events` counts them)."""
-    out = []
-    for i, e in enumerate(system.elements):
-        if hasattr(e, "gap") and not e.uses_velocity and float(e.gap) > 0:
-            out.append((i, e.name, float(e.gap), not isinstance(e, UnilateralSpring)))
-    return out
 
 
 def grazing_values(system: MechanicalSystem, q: NDArray) -> dict[str, float]:
