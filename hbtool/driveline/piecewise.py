@@ -29,6 +29,12 @@ from hbtool.solvers.piecewise.laws import PiecewiseLinearLaw, piecewise_linear_l
 #: where an orbit dwells in a switch's smoothing, these 13 knots put the P-P deflections within
 #: 2 % of 33 equally spaced ones, and the sharp switches (no knots) 13-20 % off.
 SWITCH_OFFSETS = (-3.5, -2.5, -1.75, -1.25, -0.8, -0.4, 0.0, 0.4, 0.8, 1.25, 1.75, 2.5, 3.5)
+#: Fine knots for orbits that hinge on nanometres of a flank: 89 equally spaced within 5.5/s_C
+#: (tanh within 3e-5 of +-1 beyond). B-coast's period-2 orbit at 3000 r/min, whose unloaded pair
+#: separates by nanometres, has its unloaded P-P acceleration 34 % above the tight time domain
+#: with the 13 default knots and within a few % with these
+#: (``validation/results/exact_period2.md``).
+FINE_SWITCH_OFFSETS = tuple(float(v) for v in np.linspace(-5.5, 5.5, 89))
 
 
 def clutch_switches(c: ClutchDamper) -> set[float]:

@@ -187,7 +187,7 @@ def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, de
     t_post = time.perf_counter()
     try:
         for p in (q for b in segments for q in b.points):
-            res = flow_at(p.parameter).period(p.state, record=True)
+            res = p.orbit if p.orbit is not None else flow_at(p.parameter).period(p.state, record=True)
             mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
             grazing.append(grazing_values(system, res.samples[:, :n]))
         t_post = time.perf_counter()
@@ -216,6 +216,7 @@ def exact_sweep(
     locate_events: bool = True,
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
+    switch_offsets: tuple[float, ...] = SWITCH_OFFSETS,
 ) -> xr.Dataset:
     """Trace the T-periodic response of a driveline case over engine speed, exactly.
 
@@ -240,6 +241,9 @@ def exact_sweep(
         Budget [s]; past it the dataset holds the points traced (status ``timeout``).
     progress : callable, optional
         Called with each new point's speed [r/min].
+    switch_offsets : tuple of float
+        Knots of the clutch's switches in units of 1/s_C (:data:`hbtool.driveline.piecewise.SWITCH_OFFSETS`;
+        ``FINE_SWITCH_OFFSETS`` where a pair separates by nanometres, docs/sweeps.md).
 
     Returns
     -------
@@ -273,11 +277,13 @@ def exact_sweep(
     first = case.at_rpm(float(rpm_start))
     model = driveline_model(first)
     system = sweep_system(model, opt)
-    laws = driveline_laws(system)
+    laws = driveline_laws(system, switch_offsets=switch_offsets)
     factor = model.firing_omega / float(rpm_start)  # firing omega per r/min
 
+    base = PiecewiseLinearFlow(system, factor * float(rpm_start), steps=steps, laws=laws)
+
     def flow_at(rpm: float) -> PiecewiseLinearFlow:
-        return PiecewiseLinearFlow(system, factor * rpm, steps=steps, laws=laws)
+        return base.at(factor * rpm)
 
     deadline = t0 + max_wall_time
     segments: list[ExactBranch] = []
@@ -301,7 +307,7 @@ def exact_sweep(
         status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded ({message})"
     attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
              "laws": f"contacts exact; clutch switches tanh-smoothed as in the paper, interpolated on "
-                     f"{len(SWITCH_OFFSETS)} knots within {max(SWITCH_OFFSETS):g}/s_C; friction switch a ramp "
+                     f"{len(switch_offsets)} knots within {max(switch_offsets):g}/s_C; friction switch a ramp "
                      f"of slope {opt.friction_rate:g} s_C",
              "seed": seed}  # fmt: skip
     attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
@@ -329,7 +335,8 @@ def exact_sweep(
                         coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
                         attrs=attrs)  # fmt: skip
     return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
-                      "friction_rate": opt.friction_rate, "max_step": float(max_step)})  # fmt: skip
+                      "friction_rate": opt.friction_rate, "max_step": float(max_step),
+                      "switch_offsets": [float(o) for o in switch_offsets]})  # fmt: skip
 
 
 def exact_summary(ds: xr.Dataset) -> dict:

@@ -9,7 +9,13 @@ from hbtool.solvers.piecewise.laws import (
     as_piecewise_linear,
     piecewise_linear_law,
 )
-from hbtool.solvers.piecewise.shooting import ExactBranch, ShootingPoint, continue_exact, shoot
+from hbtool.solvers.piecewise.shooting import (
+    ExactBranch,
+    ShootingPoint,
+    continue_exact,
+    doubled_orbit,
+    shoot,
+)
 
 __all__ = [
     "ExactBranch",
@@ -21,6 +27,7 @@ __all__ = [
     "ShootingPoint",
     "as_piecewise_linear",
     "continue_exact",
+    "doubled_orbit",
     "piecewise_linear_law",
     "shoot",
 ]

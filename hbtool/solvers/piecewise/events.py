@@ -51,8 +51,8 @@ def grazing_values(system: MechanicalSystem, q: NDArray) -> dict[str, float]:
 
 
 def orbit_grazing(flow: PiecewiseLinearFlow, point: ShootingPoint) -> dict[str, float]:
-    """:func:`grazing_values` of a converged orbit (one recorded period)."""
-    res = flow.period(point.state, record=True)
+    """:func:`grazing_values` of a converged orbit (its recorded period)."""
+    res = point.orbit if point.orbit is not None else flow.period(point.state, record=True)
     return grazing_values(flow.system, res.samples[:, : flow.n])
 
 

@@ -26,7 +26,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 from numpy.typing import NDArray
 
 from hbtool.eom.system import MechanicalSystem
@@ -40,7 +39,8 @@ MAX_STEP_RADIUS = 0.8
 #: Sub-steps per step past which a mode is too stiff for the grid (the samples would alias it).
 MAX_SUBSTEPS = 256
 #: Points of the sign search for a crossing inside one step (the polynomial's values there).
-_SEARCH = np.linspace(0.0, 1.0, 9)[:, None] ** np.arange(TAYLOR_ORDER + 1)[None, :]
+_ORDERS = np.arange(TAYLOR_ORDER + 1)
+_SEARCH = np.linspace(0.0, 1.0, 9)[:, None] ** _ORDERS[None, :]
 #: Crossings inside one step past which the propagation stops (chattering on a border).
 MAX_CROSSINGS_PER_STEP = 16
 
@@ -112,6 +112,7 @@ class PiecewiseLinearFlow:
         steps: int = 2048,
         chunk: int = 32,
         laws: Sequence[PiecewiseLinearLaw] | None = None,
+        _table: _ModeTable | None = None,
     ) -> None:
         if isinstance(omega, bool) or not (isinstance(omega, numbers.Real) and math.isfinite(omega) and omega > 0):
             raise ModelError(f"omega must be a finite number > 0 rad/s, got {omega!r}")
@@ -132,9 +133,25 @@ class PiecewiseLinearFlow:
         self.steps, self.chunk = int(steps), min(int(chunk), int(steps))
         self.h = self.period_s / self.steps
         self.dim = 2 * n + 1 + 2 * self.n_harmonics
-        self._modes: dict[tuple, tuple] = {}
+        self._modes: dict[tuple, _Mode] = {}
+        self._table = _table if _table is not None else _ModeTable(self)
         scale = np.concatenate([system.dof_scale, system.dof_scale * self.omega])
         self.state_scale = scale
+        # the generator's entries common to every mode: the forcing harmonics and their rotation
+        template = np.zeros((self.dim, self.dim))
+        template[:n, n : 2 * n] = np.eye(n)
+        for k in range(self.n_harmonics):
+            ic = 2 * n + 1 + 2 * k
+            template[n : 2 * n, ic] = self.minv @ self._fcos[k]
+            template[n : 2 * n, ic + 1] = self.minv @ self._fsin[k]
+            template[ic, ic + 1], template[ic + 1, ic] = -(k + 1) * self.omega, (k + 1) * self.omega
+        self._template, self._mean = template, self.minv @ self._force0
+        self._forcing: NDArray | None = None
+
+    def at(self, omega: float) -> PiecewiseLinearFlow:
+        """The flow of the same system and laws at another ``omega``. It shares this flow's table
+        of the modes' omega-independent parts: a sweep meets the same modes at every speed."""
+        return PiecewiseLinearFlow(self.system, omega, self.steps, self.chunk, self.laws, _table=self._table)
 
     # -- modes ---------------------------------------------------------------------------
     def mode_of(self, y: NDArray) -> tuple:
@@ -143,39 +160,19 @@ class PiecewiseLinearFlow:
         zd = self.directions @ y[self.n : 2 * self.n]
         return tuple(law.cell(a, b) for law, a, b in zip(self.laws, z, zd))
 
-    def _generator(self, mode: tuple) -> tuple[NDArray, NDArray, NDArray]:
-        n, w = self.n, self.directions
-        kk, cc = self.system.stiffness.copy(), self.system.damping.copy()
-        f0 = np.zeros(n)
-        rows = []
-        for law, cell, wi in zip(self.laws, mode, w):
-            k, c, f = law.affine(cell)
-            kk += k * np.outer(wi, wi)
-            cc += c * np.outer(wi, wi)
-            f0 += f * wi
-            for az, azd, a0 in law.borders(cell):
-                rows.append(np.concatenate([az * wi, azd * wi, [a0], np.zeros(2 * self.n_harmonics)]))
-        a = np.zeros((self.dim, self.dim))
-        a[:n, n : 2 * n] = np.eye(n)
-        a[n : 2 * n, :n] = -self.minv @ kk
-        a[n : 2 * n, n : 2 * n] = -self.minv @ cc
-        a[n : 2 * n, 2 * n] = self.minv @ (self._force0 - f0)
-        for k in range(self.n_harmonics):
-            ic = 2 * n + 1 + 2 * k
-            a[n : 2 * n, ic] = self.minv @ self._fcos[k]
-            a[n : 2 * n, ic + 1] = self.minv @ self._fsin[k]
-            a[ic, ic + 1], a[ic + 1, ic] = -(k + 1) * self.omega, (k + 1) * self.omega
-        g = np.array(rows).reshape(len(rows), self.dim)
-        # a border is crossed when its row is below -tol: the row's size on the state's scale
-        scale = np.concatenate([self.state_scale, [1.0], np.ones(2 * self.n_harmonics)])
-        tol = 1e-12 * (np.abs(g) @ scale)
-        return a, g, tol
-
     def _mode(self, mode: tuple) -> _Mode:
         data = self._modes.get(mode)
         if data is None:
-            a, g, tol = self._generator(mode)
-            data = _Mode(a, g, tol, scipy.linalg.expm(a * self.h), self)
+            mech = self._table.get(mode)
+            n, n2 = self.n, 2 * self.n
+            a = self._template.copy()
+            a[n:n2, :n2] = mech.rows
+            a[n:n2, n2] = self._mean + mech.bias
+            g = np.zeros((mech.borders.shape[0], self.dim))
+            g[:, : n2 + 1] = mech.borders
+            # a border is crossed when its row is below -tol: the row's size on the state's scale
+            tol = 1e-12 * (np.abs(mech.borders) @ np.append(self.state_scale, 1.0))
+            data = _Mode(a, g, tol, mech.radius * self.h, self)
             self._modes[mode] = data
         return data
 
@@ -185,7 +182,7 @@ class PiecewiseLinearFlow:
         terms, sub, subpowers = taylor
         whole = min(int(tau / sub), len(subpowers))
         rest = tau - whole * sub
-        part = np.tensordot((max(rest, 0.0) / sub) ** np.arange(TAYLOR_ORDER + 1), terms, axes=1)
+        part = _taylor_sum(terms, max(rest, 0.0) / sub)
         return part @ subpowers[whole - 1] if whole else part
 
     def _augmented(self, y: NDArray) -> NDArray:
@@ -196,6 +193,22 @@ class PiecewiseLinearFlow:
         return x
 
     # -- one period -----------------------------------------------------------------------
+    def periods(self, y0: NDArray, count: int = 1, record: bool = False, deadline: float = math.inf) -> PeriodResult:
+        """Propagate ``count`` periods from y0 (the map of a ``count`` T-periodic orbit): the
+        periods' monodromies multiplied, their samples joined on one grid of count steps + 1."""
+        res = self.period(y0, record=record, deadline=deadline)
+        for _ in range(int(count) - 1):
+            nxt = self.period(res.state, record=record, deadline=deadline)
+            joined = {}
+            if record:
+                joined = {
+                    "samples": np.concatenate([res.samples[:-1], nxt.samples]),
+                    "accelerations": np.concatenate([res.accelerations[:-1], nxt.accelerations]),
+                }
+            res = PeriodResult(nxt.state, nxt.monodromy @ res.monodromy, res.crossings + nxt.crossings, nxt.modes,
+                               **joined)  # fmt: skip
+        return res
+
     def period(self, y0: NDArray, record: bool = False, deadline: float = math.inf) -> PeriodResult:
         """Propagate one period from y0 = [q, qdot] at t = 0 (raises PropagationError)."""
         n2 = 2 * self.n
@@ -205,8 +218,10 @@ class PiecewiseLinearFlow:
         x = self._augmented(y0)
         mode = self.mode_of(y0)
         phi = np.eye(n2)
-        samples = [x[:n2].copy()] if record else None
-        modes_at = [mode] if record else None
+        if record:
+            samples = np.empty((self.steps + 1, n2))
+            samples[0] = y0
+            runs = [(0, mode)]  # (first sample, its mode): the mode changes only at crossings
         k, crossings = 0, 0
         while k < self.steps:
             if time.perf_counter() > deadline:
@@ -223,8 +238,7 @@ class PiecewiseLinearFlow:
                 x = ahead[first - 1]
                 k += first
                 if record:
-                    samples.extend(ahead[:first, :n2])
-                    modes_at.extend([mode] * first)
+                    samples[k - first + 1 : k + 1] = ahead[:first, :n2]
             if first == m:
                 data.lookahead = min(2 * data.lookahead, self.chunk)  # a long stay: look further ahead
                 continue
@@ -232,27 +246,31 @@ class PiecewiseLinearFlow:
             crossings += c
             k += 1
             if record:
-                samples.append(x[:n2].copy())
-                modes_at.append(mode)
+                samples[k] = x[:n2]
+                if mode != runs[-1][1]:
+                    runs.append((k, mode))
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(phi))):
             raise PropagationError("the state became non-finite")
-        acc = None
-        if record:
-            samples = np.array(samples)
-            acc = np.empty((len(samples), self.n))
-            aug = np.zeros((len(samples), self.dim))
-            aug[:, :n2] = samples
-            t = np.arange(len(samples)) * self.h
-            hk = self.omega * np.arange(1, self.n_harmonics + 1)
-            aug[:, n2] = 1.0
-            aug[:, n2 + 1 :: 2] = np.cos(np.outer(t, hk))
-            aug[:, n2 + 2 :: 2] = np.sin(np.outer(t, hk))
-            groups: dict[tuple, list[int]] = {}
-            for i, md in enumerate(modes_at):
-                groups.setdefault(md, []).append(i)
-            for md, idx in groups.items():
-                acc[idx] = aug[idx] @ self._mode(md).a[self.n : n2].T
+        if not record:
+            return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes))
+        acc = self._accelerations(samples, runs)
         return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes), samples, acc)
+
+    def _accelerations(self, samples: NDArray, runs: list[tuple[int, tuple]]) -> NDArray:
+        """qddot at the recorded samples, each from the generator of the mode it lies in."""
+        n, n2 = self.n, 2 * self.n
+        if self._forcing is None:  # [1, cos(k omega t), sin(k omega t)] on the sample grid
+            t = np.arange(self.steps + 1) * self.h
+            hk = self.omega * np.arange(1, self.n_harmonics + 1)
+            forcing = np.ones((self.steps + 1, 1 + 2 * self.n_harmonics))
+            forcing[:, 1::2] = np.cos(np.outer(t, hk))
+            forcing[:, 2::2] = np.sin(np.outer(t, hk))
+            self._forcing = forcing
+        acc = np.empty((self.steps + 1, n))
+        for (i0, md), (i1, _) in zip(runs, [*runs[1:], (self.steps + 1, None)]):
+            a = self._mode(md).a[n:n2]
+            acc[i0:i1] = samples[i0:i1] @ a[:, :n2].T + self._forcing[i0:i1] @ a[:, n2:].T
+        return acc
 
     def _step_with_crossings(self, x: NDArray, phi: NDArray, mode: tuple) -> tuple[NDArray, NDArray, tuple, int]:
         """One grid step of length h from x (whose end leaves the cell), switching modes at every
@@ -311,7 +329,7 @@ class PiecewiseLinearFlow:
         while done < tmax:
             span = min(sub, tmax - done)
             u = terms @ x  # x(done + s span) = sum_k u_k (s span / sub)^k
-            coef = (u @ g.T) * ((span / sub) ** np.arange(TAYLOR_ORDER + 1))[:, None]
+            coef = (u @ g.T) * ((span / sub) ** _ORDERS)[:, None]
             coef[0] += tol
             vals = _SEARCH @ coef
             best = None
@@ -324,26 +342,72 @@ class PiecewiseLinearFlow:
                 best = root if best is None else min(best, root)
             if best is not None:
                 return done + best * span
-            x = np.tensordot((span / sub) ** np.arange(TAYLOR_ORDER + 1), u, axes=1)
+            x = ((span / sub) ** _ORDERS) @ u
             done += span
         return None
 
 
-class _Mode:
-    """One mode's generator, borders and propagators, the latter built when first needed: the
-    powers of expm(A h) up to the look-ahead reached, the Taylor terms and sub-step powers at the
-    first crossing search (a mode visited for a few steps between two knots needs few)."""
+class _ModeTable:
+    """The omega-independent part of every mode met by the flows of one system and its laws:
+    the rows -M^-1 [K C] and -M^-1 f0 of the generator, the border rows on [q, qdot, 1] and the
+    spectral radius of the mechanical block (for the sub-steps)."""
 
-    def __init__(self, a: NDArray, g: NDArray, tol: NDArray, e: NDArray, flow: PiecewiseLinearFlow) -> None:
-        self.a, self.g, self.tol, self.flow = a, g, tol, flow
-        self._powers = np.empty((flow.chunk, flow.dim, flow.dim))
-        self._powers[0] = e
-        self._count = 1
+    def __init__(self, flow: PiecewiseLinearFlow) -> None:
+        self.system, self.laws, self.directions, self.minv = flow.system, flow.laws, flow.directions, flow.minv
+        self._entries: dict[tuple, _Mechanical] = {}
+
+    def get(self, mode: tuple) -> _Mechanical:
+        entry = self._entries.get(mode)
+        if entry is None:
+            n = self.system.n_dof
+            kk, cc = self.system.stiffness.copy(), self.system.damping.copy()
+            f0 = np.zeros(n)
+            rows = []
+            for law, cell, wi in zip(self.laws, mode, self.directions):
+                k, c, f = law.affine(cell)
+                ww = np.outer(wi, wi)
+                kk += k * ww
+                cc += c * ww
+                f0 += f * wi
+                rows.extend(np.concatenate([az * wi, azd * wi, [a0]]) for az, azd, a0 in law.borders(cell))
+            mech = -self.minv @ np.hstack([kk, cc])
+            block = np.zeros((2 * n, 2 * n))
+            block[:n, n:] = np.eye(n)
+            block[n:] = mech
+            radius = float(np.max(np.abs(np.linalg.eigvals(block))))
+            borders = np.array(rows, float).reshape(len(rows), 2 * n + 1)
+            entry = _Mechanical(mech, -self.minv @ f0, borders, radius)
+            self._entries[mode] = entry
+        return entry
+
+
+@dataclass(frozen=True, eq=False)
+class _Mechanical:
+    rows: NDArray  # -M^-1 [K C], shape (n, 2 n)
+    bias: NDArray  # -M^-1 f0, shape (n,)
+    borders: NDArray  # border rows on [q, qdot, 1]
+    radius: float  # spectral radius of [[0, I], -M^-1 [K C]] [1/s]
+
+
+class _Mode:
+    """One mode's generator, borders and propagators at one omega, the latter built when first
+    needed: the Taylor terms of a sub-step and the powers of its propagator, and the powers of
+    expm(A h) up to the look-ahead reached (a mode visited for a few steps between two knots
+    needs few)."""
+
+    def __init__(self, a: NDArray, g: NDArray, tol: NDArray, radius: float, flow: PiecewiseLinearFlow) -> None:
+        self.a, self.g, self.tol, self.radius, self.flow = a, g, tol, radius, flow
+        self._powers: NDArray | None = None
+        self._count = 0
         self.lookahead = min(4, flow.chunk)
         self._series: tuple | None = None
 
     def powers(self, m: int) -> NDArray:
         """expm(A h)^j for j = 1..m (rows 0..m-1)."""
+        if self._powers is None:
+            self._powers = np.empty((self.flow.chunk, self.flow.dim, self.flow.dim))
+            self._powers[0] = self.series()[2][-1]
+            self._count = 1
         while self._count < m:
             self._powers[self._count] = self._powers[0] @ self._powers[self._count - 1]
             self._count += 1
@@ -353,25 +417,28 @@ class _Mode:
         """(Taylor terms of a sub-step, the sub-step, powers of its propagator)."""
         if self._series is None:
             fl = self.flow
-            n2 = 2 * fl.n
-            radius = float(np.max(np.abs(np.linalg.eigvals(self.a[:n2, :n2])))) * fl.h
             # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
-            q = max(1, math.ceil(radius / MAX_STEP_RADIUS))
+            q = max(1, math.ceil(self.radius / MAX_STEP_RADIUS))
             if q > MAX_SUBSTEPS:
                 need = math.ceil(fl.steps * q / MAX_SUBSTEPS)
                 raise ModelError(f"{fl.steps} steps per period are too few for the stiffest mode (|lambda| h = "
-                                 f"{radius:.3g}): use steps >= {need}")  # fmt: skip
+                                 f"{self.radius:.3g}): use steps >= {need}")  # fmt: skip
             terms = np.empty((TAYLOR_ORDER + 1, fl.dim, fl.dim))  # (A h / q)^k / k!
             terms[0] = np.eye(fl.dim)
-            ah = self.a * fl.h
+            ahq = self.a * (fl.h / q)
             for k in range(1, TAYLOR_ORDER + 1):
-                terms[k] = (ah @ terms[k - 1]) / (k * q)
+                terms[k] = (ahq @ terms[k - 1]) / k
             subpowers = np.empty((q, fl.dim, fl.dim))  # expm(A h / q)^j, j = 1..q
-            subpowers[0] = scipy.linalg.expm(ah / q) if q > 1 else self._powers[0]
+            subpowers[0] = terms.sum(axis=0)  # the series' sum: |A h / q| <= MAX_STEP_RADIUS
             for j in range(1, q):
                 subpowers[j] = subpowers[0] @ subpowers[j - 1]
             self._series = (terms, fl.h / q, subpowers)
         return self._series
+
+
+def _taylor_sum(terms: NDArray, s: float) -> NDArray:
+    """sum_k terms[k] s^k (a sub-step's propagator over the fraction s of it)."""
+    return ((s**_ORDERS) @ terms.reshape(TAYLOR_ORDER + 1, -1)).reshape(terms.shape[1:])
 
 
 def _root(p: list[float], lo: float, hi: float, xtol: float) -> float:
@@ -393,5 +460,8 @@ def _root(p: list[float], lo: float, hi: float, xtol: float) -> float:
         for c in dp:
             df = df * tau + c
         step = tau - f / df if df else lo - 1.0
+        if lo < step < hi and abs(step - tau) < 0.5 * xtol:
+            # Newton converges from one side: a probe just across the root closes the bracket
+            step = min(step + 0.5 * xtol, 0.5 * (step + hi)) if f >= 0.0 else max(step - 0.5 * xtol, 0.5 * (step + lo))
         tau = step if lo < step < hi else 0.5 * (lo + hi)
     return hi

@@ -15,6 +15,7 @@ and the time-domain integrator can run on exactly the laws the exact solver prop
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -72,7 +73,7 @@ class PiecewiseLinearLaw:
 
     def cell(self, z: float, zdot: float) -> tuple[int, int]:
         """The cell (i, j) holding (z, zdot)."""
-        return int(np.searchsorted(self.z_breaks, z)), int(np.searchsorted(self.rate_breaks, zdot))
+        return bisect_left(self.z_breaks, z), bisect_left(self.rate_breaks, zdot)
 
     def affine(self, cell: tuple[int, int]) -> tuple[float, float, float]:
         """(k, c, f0) of a cell."""

@@ -59,6 +59,11 @@ class ShootingPoint:
         max |P(y) - y| / scale at the last iterate (dimensionless).
     iterations : int
         Newton iterations.
+    orbit : PeriodResult or None
+        The last iterate's recorded period(s) (its samples and accelerations: the orbit's outputs
+        without propagating it again).
+    period_multiple : int
+        The orbit's period in excitation periods (the map shot: P^period_multiple).
     multipliers : ndarray of complex
         Floquet multipliers, by decreasing modulus.
     """
@@ -68,6 +73,8 @@ class ShootingPoint:
     monodromy: NDArray[np.float64]
     closure: float
     iterations: int
+    orbit: PeriodResult | None = None
+    period_multiple: int = 1
     multipliers: NDArray[np.complex128] = field(init=False)
 
     def __post_init__(self) -> None:
@@ -93,8 +100,11 @@ def shoot(
     tol: float = DEFAULT_TOL,
     max_iterations: int = 12,
     deadline: float = math.inf,
+    period_multiple: int = 1,
 ) -> tuple[ShootingPoint | None, str]:
-    """Newton's method on P(y) = y from ``start`` (module docstring).
+    """Newton's method on P(y) = y from ``start`` (module docstring); on P^m(y) = y with
+    ``period_multiple`` m > 1 (an orbit of m excitation periods: found only when the start is
+    nearer to it than to the T-orbit, which is a root too; :func:`doubled_orbit`).
 
     Returns
     -------
@@ -114,18 +124,20 @@ def shoot(
     >>> message, point.stable, point.iterations < 12
     ('converged', True, True)
     """
+    if isinstance(period_multiple, bool) or not isinstance(period_multiple, int | np.integer) or period_multiple < 1:
+        raise ModelError(f"period_multiple must be an integer >= 1, got {period_multiple!r}")
     y = np.asarray(start, float).copy()
     scale = flow.state_scale
     closure = math.inf
     for it in range(max_iterations + 1):
         try:
-            res = flow.period(y, deadline=deadline)
+            res = flow.periods(y, period_multiple, record=True, deadline=deadline)
         except (PropagationError, ModelError) as exc:  # incl. a mode too stiff for the grid
             return None, f"propagation failed at iteration {it}: {exc}"
         r = res.state - y
         closure = float(np.max(np.abs(r) / scale))
         if closure < tol:
-            return ShootingPoint(float(parameter), y, res.monodromy, closure, it), "converged"
+            return ShootingPoint(float(parameter), y, res.monodromy, closure, it, res, period_multiple), "converged"
         if it == max_iterations:
             break
         try:
@@ -162,13 +174,18 @@ class ExactBranch:
     periods: int
 
 
-def _check_arguments(start: float, stop: float, step: float, min_step: float, max_step: float, scale: float) -> None:
+def _check_arguments(start: float, stop: float, step: float, min_step: float, max_step: float, scale: float,
+                     multiple) -> int:  # fmt: skip
+    """Raise on bad continuation arguments; returns the period multiple as an int."""
     if not (math.isfinite(start) and math.isfinite(stop)) or start == stop:
         raise ModelError("the continuation needs two different finite parameter values")
     if not 0 < min_step <= step <= max_step:
         raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
     if not (math.isfinite(scale) and scale > 0):
         raise ModelError(f"parameter_scale must be a finite number > 0, got {scale!r}")
+    if isinstance(multiple, bool) or not isinstance(multiple, int | np.integer) or multiple < 1:
+        raise ModelError(f"period_multiple must be an integer >= 1, got {multiple!r}")
+    return int(multiple)
 
 
 def _secant(u: NDArray, previous: NDArray | None, direction: float) -> NDArray | None:
@@ -188,20 +205,21 @@ class _Corrector:
     propagations (the flows of the last few parameters cached), Newton with a held component,
     and the branch's tangent."""
 
-    def __init__(self, flow_at, scale: NDArray, ps: float, tol: float, max_iterations: int, deadline: float):
-        self.flow_at, self.scale, self.ps, self.tol = flow_at, scale, ps, tol
+    def __init__(self, flow_at, scale: NDArray, ps: float, tol: float, max_iterations: int, deadline: float,
+                 multiple: int = 1):  # fmt: skip
+        self.flow_at, self.scale, self.ps, self.tol, self.multiple = flow_at, scale, ps, tol, multiple
         self.max_iterations, self.deadline = max_iterations, deadline
         self.m = scale.size
         self.count = 0
         self._flows: dict[float, PiecewiseLinearFlow] = {}
 
-    def period(self, p: float, y: NDArray):
+    def period(self, p: float, y: NDArray, record: bool = False):
         self.count += 1
         if p not in self._flows:
             if len(self._flows) > 8:  # the corrector's parameters: keep the cache small
                 self._flows.clear()
             self._flows[p] = self.flow_at(p)
-        return self._flows[p].period(y, deadline=self.deadline)
+        return self._flows[p].periods(y, self.multiple, record=record, deadline=self.deadline)
 
     def scaled(self, pt: ShootingPoint) -> NDArray:
         return np.concatenate([pt.state / self.scale, [pt.parameter / self.ps]])
@@ -220,10 +238,11 @@ class _Corrector:
         for it in range(self.max_iterations + 1):
             p, y = u[-1] * ps, u[:-1] * sc
             try:
-                res = self.period(p, y)
+                res = self.period(p, y, record=True)
                 r = (res.state - y) / sc
                 if np.max(np.abs(r)) < self.tol:
-                    return ShootingPoint(p, y, res.monodromy, float(np.max(np.abs(r))), it), "converged"
+                    closure = float(np.max(np.abs(r)))
+                    return ShootingPoint(p, y, res.monodromy, closure, it, res, self.multiple), "converged"
                 if it == self.max_iterations:
                     break
                 if held == m:  # lambda held: shooting at a fixed parameter
@@ -270,6 +289,7 @@ def continue_exact(
     max_points: int = 20000,
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
+    period_multiple: int = 1,
 ) -> ExactBranch:
     """Trace the periodic orbit from ``start`` at ``parameter_start`` to ``parameter_stop``
     (module docstring), through folds.
@@ -293,19 +313,23 @@ def continue_exact(
         Budget [s] (status ``timeout`` past it, with the points traced so far).
     progress : callable, optional
         Called with each new point's parameter.
+    period_multiple : int
+        The branch's period in excitation periods (2: a period-doubled branch, started on one
+        of its orbits, e.g. from :func:`doubled_orbit`).
 
     Returns
     -------
     ExactBranch
     """
-    _check_arguments(parameter_start, parameter_stop, step, min_step, max_step, parameter_scale)
+    mult = _check_arguments(parameter_start, parameter_stop, step, min_step, max_step, parameter_scale, period_multiple)
     deadline = time.perf_counter() + max_wall_time
     direction = 1.0 if parameter_stop > parameter_start else -1.0
     ps = float(parameter_scale)
-    first, msg = shoot(flow_at(parameter_start), start, parameter_start, tol=tol, deadline=deadline)
+    p0 = parameter_start
+    first, msg = shoot(flow_at(p0), start, p0, tol=tol, deadline=deadline, period_multiple=mult)
     if first is None:
-        return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], 1 + max_iterations)
-    cor = _Corrector(flow_at, flow_at(parameter_start).state_scale, ps, tol, max_iterations, deadline)
+        return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], mult * (1 + max_iterations))
+    cor = _Corrector(flow_at, flow_at(parameter_start).state_scale, ps, tol, max_iterations, deadline, mult)
     cor.count += 1 + first.iterations
     m, scaled, correct, tangent = cor.m, cor.scaled, cor.correct, cor.tangent
     points, folds = [first], []
@@ -365,7 +389,8 @@ def continue_exact(
                 # passed the end with a state held: the end itself at the fixed parameter
                 w = (parameter_stop - points[-1].parameter) / (new.parameter - points[-1].parameter)
                 guess = (1 - w) * points[-1].state + w * new.state
-                new, msg = shoot(flow_at(parameter_stop), guess, parameter_stop, tol=tol, deadline=deadline)
+                fl = flow_at(parameter_stop)
+                new, msg = shoot(fl, guess, parameter_stop, tol=tol, deadline=deadline, period_multiple=mult)
                 if new is None:
                     message = f"the range's end: {msg}"
                     break
@@ -385,4 +410,58 @@ def continue_exact(
             h = min(max_step / ps, h * grow)
     except KeyboardInterrupt:
         status, message = "interrupted", "interrupted (Ctrl-C)"
-    return ExactBranch(points, status, message, folds, cor.count)
+    return ExactBranch(points, status, message, folds, cor.count * mult)
+
+
+#: Sizes of the kick off a T-orbit along its multiplier's eigenvector, relative to the orbit's
+#: own peak-to-peak state (tried in turn, both signs, by :func:`doubled_orbit`).
+KICKS = (0.02, 0.05, 0.1, 0.2)
+#: Periods of the flow from the kicked state before shooting again, where shooting from it fails.
+SETTLE_PERIODS = 40
+
+
+def doubled_orbit(
+    flow: PiecewiseLinearFlow, point: ShootingPoint, *, tol: float = DEFAULT_TOL, deadline: float = math.inf
+) -> tuple[ShootingPoint | None, str]:
+    """The period-2 orbit next to a T-orbit past a period doubling (a real multiplier below -1).
+
+    Shooting on P^2 starts from the T-orbit kicked along the multiplier's eigenvector by
+    ``KICKS`` of the orbit's size; where that converges back to the T-orbit (a root of P^2 too)
+    or fails, the flow runs ``SETTLE_PERIODS`` periods from the kicked state first (the unstable
+    T-orbit repels it towards the doubled orbit when that one is stable). An orbit is accepted
+    only when one period does not close it (max |P(y) - y| / scale above 1e3 ``tol``).
+
+    Returns
+    -------
+    (ShootingPoint or None, message)
+        The point has ``period_multiple`` 2; None (and why) when no doubled orbit was found.
+    """
+    mu, vecs = np.linalg.eig(point.monodromy)
+    real = np.nonzero((np.abs(mu.imag) <= 1e-9 * np.abs(mu)) & (mu.real < -1.0))[0]
+    if real.size == 0:
+        return None, "no real multiplier below -1 at this orbit: not past a period doubling"
+    v = np.real(vecs[:, real[np.argmin(mu.real[real])]])
+    scale = flow.state_scale
+    size = (np.ptp(point.orbit.samples, axis=0) if point.orbit is not None else np.abs(point.state)) + scale * 1e-12
+    v = v / np.max(np.abs(v) / size)  # the kick's largest component: the orbit's size in it
+    tried = []
+    for settle in (0, SETTLE_PERIODS):
+        for kick in KICKS:
+            for sign in (1.0, -1.0):
+                y = point.state + sign * kick * v
+                try:
+                    for _ in range(settle):
+                        y = flow.period(y, deadline=deadline).state
+                except (PropagationError, ModelError) as exc:
+                    tried.append(f"kick {sign * kick:+g}: {exc}")
+                    continue
+                pt, msg = shoot(flow, y, point.parameter, tol=tol, deadline=deadline, period_multiple=2)
+                if pt is None:
+                    tried.append(f"kick {sign * kick:+g}: {msg}")
+                    continue
+                half = flow.period(pt.state, deadline=deadline).state
+                if np.max(np.abs(half - pt.state) / scale) > 1e3 * tol:
+                    how = f"after {settle} periods of the flow" if settle else "directly"
+                    return pt, f"converged from a kick of {sign * kick:+g} along the eigenvector ({how})"
+                tried.append(f"kick {sign * kick:+g}: converged to the T-orbit")
+    return None, "no period-2 orbit found: " + "; ".join(tried[-4:])
