@@ -29,6 +29,7 @@ from hbtool.solvers.piecewise import (
     PropagationError,
     as_piecewise_linear,
     continue_exact,
+    doubled_orbit,
     piecewise_linear_law,
     shoot,
 )
@@ -327,6 +328,104 @@ def test_bad_input_gives_clear_errors():
     # a start far from any orbit: a status, not an exception
     point, msg = shoot(PiecewiseLinearFlow(system, 1.0, steps=64), np.array([1e3, 0.0]), max_iterations=2)
     assert point is None and "no convergence" in msg
+
+
+def test_flows_sharing_a_mode_table_propagate_as_fresh_flows():
+    system = _mixed_system()
+    base, y = _impacting_state(system, 1.3)
+    for omega in (1.25, 1.4):
+        shared = base.at(omega).period(y, record=True)
+        fresh = PiecewiseLinearFlow(system, omega, steps=512).period(y, record=True)
+        np.testing.assert_allclose(shared.state, fresh.state, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(shared.monodromy, fresh.monodromy, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(shared.accelerations, fresh.accelerations, rtol=1e-12, atol=1e-14)
+        assert shared.crossings == fresh.crossings >= 4
+
+
+def test_several_periods_are_the_period_map_composed():
+    system = _mixed_system()
+    flow, y = _impacting_state(system, 1.3)
+    first = flow.period(y, record=True)
+    second = flow.period(first.state, record=True)
+    both = flow.periods(y, 2, record=True)
+    np.testing.assert_array_equal(both.state, second.state)
+    np.testing.assert_allclose(both.monodromy, second.monodromy @ first.monodromy, rtol=1e-13)
+    assert both.samples.shape == (2 * flow.steps + 1, 4) and both.crossings == first.crossings + second.crossings
+    np.testing.assert_array_equal(both.samples[flow.steps], first.state)
+    np.testing.assert_array_equal(both.accelerations[flow.steps :], second.accelerations)
+
+
+def test_the_natural_predictor_extrapolates_a_parabola_and_falls_back_to_the_secant():
+    from hbtool.solvers.piecewise.shooting import _natural_predictor
+
+    def u(p):
+        return np.array([1.0 + 2.0 * p - 0.5 * p**2, -(p**2), p])
+
+    pts = [u(0.0), u(0.1), u(0.3)]
+    d = (pts[2] - pts[1]) / np.linalg.norm(pts[2] - pts[1])
+    np.testing.assert_allclose(_natural_predictor(pts, d, 0.6), u(0.6), rtol=1e-12)
+    # a fold between the points (parameters not monotone): the secant through the last two
+    folded = [u(0.2), u(0.1), u(0.3)]
+    lin = pts[2] + d * ((0.6 - 0.3) / d[-1])
+    np.testing.assert_allclose(_natural_predictor(folded, d, 0.6), lin, rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def bcoast_doubled():
+    """B-coast at 3000 r/min: the T-orbit (from rest) and the period-2 orbit next to it."""
+    from hbtool.analysis.sweep.exact import from_rest
+    from hbtool.analysis.sweep.laws import sweep_system
+    from hbtool.analysis.sweep.options import SweepOptions
+    from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS
+    from hbtool.eom.driveline import driveline_model
+
+    model = driveline_model(load_vehicle().case("B", "coast").at_rpm(3000.0))
+    system = sweep_system(model, SweepOptions())
+    flow = PiecewiseLinearFlow(system, model.firing_omega, laws=driveline_laws(system, FINE_SWITCH_OFFSETS))
+    t_orbit = from_rest(flow)
+    p2, msg = doubled_orbit(flow, t_orbit)
+    return system, flow, t_orbit, p2, msg
+
+
+def test_doubled_orbit_is_the_tight_time_domains_period_2_orbit(bcoast_doubled):
+    """Against the tight time domain on the paper's laws (validation/exact_period2.py's cached run)."""
+    import json
+    from pathlib import Path
+
+    from hbtool.driveline.metrics import mesh_metrics
+
+    system, flow, t_orbit, p2, msg = bcoast_doubled
+    assert t_orbit.multipliers[0].real < -1.0  # past the period doubling: the T-orbit is unstable
+    assert p2 is not None, msg
+    assert p2.period_multiple == 2 and p2.stable and p2.closure < 1e-10
+    one = flow.period(p2.state).state
+    assert np.max(np.abs(one - p2.state) / flow.state_scale) > 1e-3  # not the T-orbit
+    cached = sorted(
+        (Path(__file__).resolve().parents[1] / "validation/results/cache").glob("td_tight_B-coast_3000.00_*.json")
+    )
+    assert cached, "no cached tight time-domain run"
+    td = json.loads(cached[-1].read_text())
+    assert td["period_multiple"] == 2 and td["provenance"]["options"]["rtol"] == 1e-10
+    n = system.n_dof
+    met = mesh_metrics(system, p2.orbit.samples[:-1, :n].T, p2.orbit.accelerations[:-1].T)
+    for mesh in ("engaged", "unloaded"):
+        ref = td["metrics"][mesh]
+        assert met[mesh]["impact"] == ref["impact"]
+        assert abs(met[mesh]["pp_disp"] / ref["pp_disp"] - 1) < 5e-3
+        assert abs(met[mesh]["pp_accel"] / ref["pp_accel"] - 1) < 0.05  # the nm-sensitive impact
+    # the unloaded pair's drive flank separates by nanometres: the orbit has them right
+    assert abs(met["unloaded"]["min_disp"] - ref["min_disp"]) < 1e-9
+
+
+def test_doubled_orbit_and_period_multiple_bad_input(bcoast_doubled):
+    system, flow, t_orbit, p2, _ = bcoast_doubled
+    point, msg = doubled_orbit(flow, p2)  # a stable orbit: no multiplier below -1
+    assert point is None and "not past a period doubling" in msg
+    for bad in (0, 1.5, True):
+        with pytest.raises(ModelError, match="period_multiple"):
+            shoot(flow, t_orbit.state, period_multiple=bad)
+        with pytest.raises(ModelError, match="period_multiple"):
+            continue_exact(flow.at, t_orbit.state, 1.0, 2.0, period_multiple=bad)
 
 
 # -- the driveline sweep ------------------------------------------------------------------------

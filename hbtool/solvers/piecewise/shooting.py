@@ -188,6 +188,23 @@ def _check_arguments(start: float, stop: float, step: float, min_step: float, ma
     return int(multiple)
 
 
+def _natural_predictor(last: list[NDArray], d: NDArray, target: float) -> NDArray:
+    """The orbit predicted at the scaled parameter ``target`` from the last (up to three) scaled
+    points: along the secant ``d``, or by the parabola through three points where their
+    parameters are monotone (one Newton iteration fewer on a smooth stretch)."""
+    u = last[-1]
+    pred = u + d * ((target - u[-1]) / d[-1])
+    pred[-1] = target
+    if len(last) == 3:
+        p0, p1, p2 = (v[-1] for v in last)
+        if (p1 - p0) * (p2 - p1) > 0 and (target - p2) * (p2 - p1) > 0:
+            w0 = (target - p1) * (target - p2) / ((p0 - p1) * (p0 - p2))
+            w1 = (target - p0) * (target - p2) / ((p1 - p0) * (p1 - p2))
+            w2 = (target - p0) * (target - p1) / ((p2 - p0) * (p2 - p1))
+            pred[:-1] = w0 * last[0][:-1] + w1 * last[1][:-1] + w2 * last[2][:-1]
+    return pred
+
+
 def _secant(u: NDArray, previous: NDArray | None, direction: float) -> NDArray | None:
     """The unit secant from the previous point (the parameter's direction at the first; None
     when the two points coincide)."""
@@ -354,10 +371,9 @@ def continue_exact(
                 d = tangent(points[-1], d)
                 held = int(np.argmax(np.abs(d[:-1])))
             if held == m:
-                pred = u + d * (h / abs(d[-1]))
-                if (pred[-1] * ps - parameter_stop) * direction >= 0:
-                    pred = u + d * ((parameter_stop / ps - u[-1]) / d[-1])
-                    pred[-1] = parameter_stop / ps
+                target = u[-1] + math.copysign(h, d[-1])
+                pred = _natural_predictor([scaled(q) for q in points[-3:]], d, min(target, parameter_stop / ps)
+                                          if direction > 0 else max(target, parameter_stop / ps))  # fmt: skip
             else:
                 pred = u + d * (h / abs(d[held]))
             new, msg = correct(pred, held)
