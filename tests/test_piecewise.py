@@ -511,6 +511,15 @@ def test_cli_exact_sweep(run_cli, tmp_path):
     assert code == 3 and "not of --solver exact" in err
     code, _, err = run_cli("sweep", "--rpm", "1150:1250", "--steps", "512")
     assert code == 3 and "--steps" in err
+    code, _, err = run_cli("sweep", "--rpm", "1150:1250", "--knots", "fine")
+    assert code == 3 and "--knots" in err
+    fine = tmp_path / "fine.nc"
+    code, out, err = run_cli("sweep", "--solver", "exact", "--clutch", "B", "--condition", "wot", "--rpm", "1190:1200",
+                             "--knots", "fine", "--no-events", "--out", str(fine), "--no-progress")  # fmt: skip
+    assert code == 0, err
+    ds = xr.open_dataset(fine)
+    assert "89 knots within 5.5/s_C" in ds.attrs["laws"]
+    assert len(json.loads(ds.attrs["provenance_options"])["switch_offsets"]) == 89
 
 
 def test_sweep_bad_input():

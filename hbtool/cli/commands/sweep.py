@@ -131,6 +131,13 @@ def _add_solver_options(p) -> None:
         "period-doubled branches, attractor map or check in H)",
     )
     p.add_argument("--steps", type=int, default=None, help="--solver exact: samples per period (default 2048)")
+    p.add_argument(
+        "--knots",
+        choices=("default", "fine"),
+        default=None,
+        help="--solver exact: knots of the clutch's tanh switches (default: 13 within 3.5/s_C; fine: 89 within "
+        "5.5/s_C, for orbits whose pair separates by nanometres, docs/sweeps.md)",
+    )
 
 
 def run(args) -> int:
@@ -141,8 +148,8 @@ def run(args) -> int:
     check_speed(lo), check_speed(hi)
     if args.solver == "exact":
         return run_exact(args, lo, hi)
-    if args.steps is not None:
-        raise ModelError("--steps is an option of --solver exact (HB's samples: --samples)")
+    if args.steps is not None or args.knots is not None:
+        raise ModelError("--steps and --knots are options of --solver exact (HB's samples: --samples)")
     if args.friction_rate is None:
         args.friction_rate = 0.1
     opt = SweepOptions(
@@ -215,6 +222,7 @@ def _write(ds, args) -> None:
 def run_exact(args, lo: float, hi: float) -> int:
     """``--solver exact``: :func:`hbtool.analysis.sweep.exact.exact_sweep`."""
     from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
+    from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS, SWITCH_OFFSETS
 
     hb_only = {
         "--samples": args.samples is not None,
@@ -236,7 +244,8 @@ def run_exact(args, lo: float, hi: float) -> int:
     update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition} (exact)", args.no_progress)
     try:
         ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps or 2048, locate_events=not args.no_events,
-                         max_wall_time=budget, progress=update)  # fmt: skip
+                         max_wall_time=budget, progress=update,
+                         switch_offsets=FINE_SWITCH_OFFSETS if args.knots == "fine" else SWITCH_OFFSETS)  # fmt: skip
     finally:
         close()
     ds.attrs.update({"clutch": args.clutch, "condition": args.condition, "harmonics": "none (exact)"})
