@@ -10,10 +10,13 @@ Measured:
 * the time-domain validator (:func:`simulate_steady_state` from the static state, default
   settings, the paper's laws) at ``--td-points`` speeds of each case spread over the range; its
   cost on the 100 r/min grid (31 speeds) is the mean times 31 (stated as scaled);
+* the exact sweep of ``--doubled-cases`` (B-coast) again with its period-2 branches
+  (``period_doubling=True``);
 * the HB sweep of B-WOT (:func:`hbtool.analysis.sweep.sweep_case`, defaults) in the same run.
 
 Writes ``benchmarks/results/exact_sweep.md``. Usage:
-``.venv/bin/python benchmarks/bench_exact.py [--cases A-wot,...] [--td-points 6] [--hb-case B-wot]``.
+``.venv/bin/python benchmarks/bench_exact.py [--cases A-wot,...] [--td-points 6] [--hb-case B-wot]
+[--doubled-cases B-coast]``.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES))
     ap.add_argument("--td-points", type=int, default=6)
     ap.add_argument("--hb-case", default="B-wot", help="case of the HB sweep in the same run ('none': skip)")
+    ap.add_argument("--doubled-cases", default="B-coast", help="cases swept again with their period-2 branches")
     a = ap.parse_args()
     vehicle = load_vehicle()
     load = [os.getloadavg()[0]]
@@ -64,6 +68,16 @@ def main() -> None:
         runs.append({"name": name, "cond": cond, "wall": wall, "summary": s, "periods": int(ds.attrs["periods_propagated"]),
                      "seconds": json.loads(ds.attrs["seconds"])})  # fmt: skip
         print(name, f"{wall:.2f}s", s["status"], s["points"], flush=True)
+    doubled = []
+    for name in [c for c in a.doubled_cases.split(",") if c]:
+        clutch, cond = name.split("-")
+        t = time.perf_counter()
+        ds = exact_sweep(vehicle.case(clutch, cond), *RPM_RANGE, period_doubling=True)
+        s = exact_summary(ds)
+        doubled.append({"name": name, "cond": cond, "wall": time.perf_counter() - t, "summary": s,
+                        "pd_points": int(ds.sizes.get("pd_point", 0)),
+                        "pd_seconds": float(ds.attrs.get("seconds_period_doubled", 0.0))})  # fmt: skip
+        print(name, "with period-2 branches", f"{doubled[-1]['wall']:.2f}s", flush=True)
     td = {}
     for r in runs:
         clutch, cond = r["name"].split("-")
@@ -87,7 +101,7 @@ def main() -> None:
         print(hb, flush=True)
     load.append(os.getloadavg()[0])
     options = {"cases": [r["name"] for r in runs], "rpm": list(RPM_RANGE), "td_points": a.td_points,
-               "hb_case": a.hb_case}  # fmt: skip
+               "hb_case": a.hb_case, "doubled_cases": [d["name"] for d in doubled]}  # fmt: skip
     lines = [
         "# Exact piecewise-linear sweeps: all six cases against the time domain",
         "",
@@ -121,6 +135,28 @@ def main() -> None:
         )
     total = sum(r["wall"] for r in runs)
     lines += ["", f"All {len(runs)} exact sweeps: {total:.1f} s in total.", ""]
+    if doubled:
+        lines += [
+            "The same sweeps with their period-2 branches (`exact_sweep(period_doubling=True)`: from every located "
+            "period doubling, shooting on the two-period map), in the same run; the speed-up against the same "
+            "time-domain grid as above:",
+            "",
+            "| case | status | T-branch points | period-2 branches (status, points) | period-2 points | "
+            "of which the period-2 branches [s] | wall [s] | speed-up | time target |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+    for d in doubled:
+        s = d["summary"]
+        branches = "; ".join(f"from {b['from_rpm']:.1f}: {b['status']}, {b['points']}" for b in s["period_doubled"])
+        base = next((r for r in runs if r["name"] == d["name"]), None)
+        speed = f"{GRID * np.mean([t[1] for t in td[d['name']]]) / d['wall']:.0f}x" if base else "-"
+        lines.append(
+            f"| {d['name']} | {s['status']} | {s['points']} | {branches or 'none'} | {d['pd_points']} | "
+            f"{d['pd_seconds']:.1f} | {d['wall']:.1f} | {speed} | "
+            f"{'met' if d['wall'] <= TARGET_S[d['cond']] else '**not met**'} |"
+        )
+    if doubled:
+        lines.append("")
     if hb is not None:
         ex = next((r for r in runs if r["name"] == hb["name"]), None)
         ratio = f"{hb['wall'] / ex['wall']:.0f}x" if ex else "-"

@@ -507,7 +507,7 @@ def test_cli_exact_sweep(run_cli, tmp_path):
     band = summary["rattle"]["unloaded"][0]
     assert band["impact"] == "single-sided" and band["rpm_from_located"] and 1190 < band["rpm_from"] < 1200
     assert xr.open_dataset(nc).attrs["clutch"] == "B"
-    code, _, err = run_cli("sweep", "--solver", "exact", "--rpm", "1150:1250", "--period-doubling")
+    code, _, err = run_cli("sweep", "--solver", "exact", "--rpm", "1150:1250", "--stretches", "2")
     assert code == 3 and "not of --solver exact" in err
     code, _, err = run_cli("sweep", "--rpm", "1150:1250", "--steps", "512")
     assert code == 3 and "--steps" in err
@@ -520,6 +520,44 @@ def test_cli_exact_sweep(run_cli, tmp_path):
     ds = xr.open_dataset(fine)
     assert "89 knots within 5.5/s_C" in ds.attrs["laws"]
     assert len(json.loads(ds.attrs["provenance_options"])["switch_offsets"]) == 89
+
+
+def test_cli_exact_sweep_traces_the_period_doubled_branch(run_cli, tmp_path):
+    """B-coast 2900-3100 r/min: the T-branch doubles near 2932.6 r/min; the period-2 branch from
+    there is the attractor at 3000 r/min, as the time domain from rest says (cached run)."""
+    import json
+    from pathlib import Path
+
+    import xarray as xr
+
+    from hbtool.analysis.sweep.attractors import attractors_at
+
+    nc, png = tmp_path / "pd.nc", tmp_path / "pd.png"
+    args = ["--clutch", "B", "--condition", "coast", "--rpm", "2900:3100", "--period-doubling", "--json"]
+    code, out, err = run_cli("sweep", "--solver", "exact", *args, "--out", str(nc), "--plot", str(png), "--no-progress")
+    assert code == 0, err
+    summary = json.loads(out)
+    (pd,) = [b for b in summary["bifurcations"] if b["type"] == "period-doubling"]
+    (branch,) = summary["period_doubled"]
+    assert branch["points"] > 10 and abs(branch["from_rpm"] - pd["rpm"]) < 1e-9
+    assert branch["stable"] and branch["stable"][0]["rpm_to"] > 3050
+    ds = xr.open_dataset(nc)
+    assert ds.sizes["pd_point"] == branch["points"] and set(ds["pd_period_multiple"].values) == {2}
+    assert abs(float(ds["pd_rpm"].min()) - pd["rpm"]) < 1.0  # traced inward to the doubling
+    assert png.stat().st_size > 0
+    responses, verdict = attractors_at(ds, 3000.0)
+    assert verdict == "stable" and [r["period_multiple"] for r in responses] == [2]
+    cached = sorted(
+        (Path(__file__).resolve().parents[1] / "validation/results/cache").glob("td_attractor_B-coast_3000.00_*.json")
+    )
+    td = [json.loads(p.read_text()) for p in cached]
+    td = [d for d in td if d["provenance"]["options"].get("max_periods") == 2400]
+    assert td and td[-1]["period_multiple"] == 2
+    assert responses[0]["impact"] == td[-1]["impact"]
+    i = int(np.argmin(np.abs(ds["pd_rpm"].values - 3000.0)))
+    assert abs(ds["pd_rpm"].values[i] - 3000.0) < 10.0
+    ref = td[-1]["metrics"]["engaged"]["pp_disp"]
+    assert abs(ds["pd_pp_disp"].values[i, 0] / ref - 1) < 0.01
 
 
 def test_sweep_bad_input():

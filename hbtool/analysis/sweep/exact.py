@@ -21,9 +21,12 @@ from collections.abc import Callable
 import numpy as np
 import xarray as xr
 
+from hbtool.analysis.sweep.doubled import doubled_variables
+from hbtool.analysis.sweep.exact_doubled import trace_exact_doubled
 from hbtool.analysis.sweep.laws import sweep_system
 from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.analysis.sweep.run import check_torque_map_range
+from hbtool.analysis.sweep.summary import doubled_summary
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics
 from hbtool.driveline.piecewise import SWITCH_OFFSETS, driveline_laws
@@ -205,6 +208,33 @@ def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, de
     return mets, events, t_post, ""
 
 
+def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float):
+    """The ``pd_*`` variables and the branch records of the period-doubled branches."""
+    records, branches = trace_exact_doubled(flow_at, points, events, rpm_range, deadline, max_step)
+    pts = [(k, p) for k, b in enumerate(branches, start=1) for p in b]
+    n = system.n_dof
+    mets = [mesh_metrics(system, p.orbit.samples[:-1, :n].T, p.orbit.accelerations[:-1].T) for _, p in pts]
+    npd = len(pts)
+
+    def per_mesh(key: str) -> np.ndarray:
+        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npd, len(MESHES))
+
+    data = {
+        "rpm": np.array([p.parameter for _, p in pts], float),
+        "branch": np.array([k for k, _ in pts], np.int32),
+        "period_multiple": np.array([p.period_multiple for _, p in pts], np.int32),
+        "harmonics": np.zeros(npd, np.int32),
+        "stable": np.array([p.stable for _, p in pts], bool),
+        "max_multiplier": np.array([p.max_multiplier for _, p in pts], float),
+        "pp_disp": per_mesh("pp_disp"),
+        "pp_accel": per_mesh("pp_accel"),
+        "impact": np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npd, 2),
+    }
+    variables = doubled_variables(data)
+    del variables["pd_harmonics"]  # no truncation in harmonics
+    return variables, records
+
+
 def exact_sweep(
     case,
     rpm_start: float,
@@ -217,6 +247,7 @@ def exact_sweep(
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
     switch_offsets: tuple[float, ...] = SWITCH_OFFSETS,
+    period_doubling: bool = False,
 ) -> xr.Dataset:
     """Trace the T-periodic response of a driveline case over engine speed, exactly.
 
@@ -244,6 +275,10 @@ def exact_sweep(
     switch_offsets : tuple of float
         Knots of the clutch's switches in units of 1/s_C (:data:`hbtool.driveline.piecewise.SWITCH_OFFSETS`;
         ``FINE_SWITCH_OFFSETS`` where a pair separates by nanometres, docs/sweeps.md).
+    period_doubling : bool
+        Trace the period-2 branch from every located period doubling
+        (:mod:`hbtool.analysis.sweep.exact_doubled`; the ``pd_*`` variables, dim ``pd_point``,
+        and the attribute ``period_doubled_branches``, as the HB sweep's).
 
     Returns
     -------
@@ -324,6 +359,13 @@ def exact_sweep(
         branch_points, segment = branch_points[: len(mets)], segment[: len(mets)]
     rpm = np.array([p.parameter for p in branch_points], float)
     variables = _variables(branch_points, mets, segment, system.n_dof)
+    pd_vars = {}
+    if period_doubling and search:
+        t_pd = time.perf_counter()
+        pd_vars, attrs["period_doubled_branches"] = _doubled(
+            flow_at, system, branch_points, events, (float(rpm_start), float(rpm_stop)), deadline, max_step
+        )
+        attrs["seconds_period_doubled"] = time.perf_counter() - t_pd
     wall = time.perf_counter() - t0
     attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
                         "events": time.perf_counter() - t_post}  # fmt: skip
@@ -334,9 +376,11 @@ def exact_sweep(
                         special_points=events,
                         coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
                         attrs=attrs)  # fmt: skip
+    ds = ds.assign({k: xr.Variable(dims, data, va) for k, (dims, data, va) in pd_vars.items()})
     return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
                       "friction_rate": opt.friction_rate, "max_step": float(max_step),
-                      "switch_offsets": [float(o) for o in switch_offsets]})  # fmt: skip
+                      "switch_offsets": [float(o) for o in switch_offsets],
+                      "period_doubling": bool(period_doubling)})  # fmt: skip
 
 
 def exact_summary(ds: xr.Dataset) -> dict:
@@ -346,7 +390,8 @@ def exact_summary(ds: xr.Dataset) -> dict:
     ``wall_time_s``; ``rattle`` (per mesh, the traced branch's impact bands with their edges at
     the located grazings, ``edge_located`` saying which are), ``unstable`` (speed ranges of
     unstable points), ``bifurcations`` (located stability changes and folds), ``gaps`` (bridged
-    speed ranges) and ``seed``.
+    speed ranges), ``seed`` and ``period_doubled`` (with ``period_doubling``: per doubled branch
+    its record, rattle bands and stable ranges, :func:`hbtool.analysis.sweep.summary.doubled_summary`).
 
     Examples
     --------
@@ -384,6 +429,7 @@ def exact_summary(ds: xr.Dataset) -> dict:
         "bifurcations": bif,
         "gaps": [list(g) for g in _attr_list(ds.attrs.get("gaps_rpm", []))],
         "seed": str(ds.attrs.get("seed", "")),
+        "period_doubled": doubled_summary(ds),
     }
 
 

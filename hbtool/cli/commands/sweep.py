@@ -27,8 +27,8 @@ def register(sub) -> None:
         description="Trace the periodic response over engine speed by harmonic balance (AFT, exact contact "
         "laws) and pseudo-arc-length continuation, with stability and bifurcation detection; report where "
         "each gear pair rattles, its band edges located. A sweep that stops early, or is interrupted "
-        "(Ctrl-C), keeps and writes every point computed. --solver exact: the same T-branch without "
-        "harmonic truncation (docs/sweeps.md).",
+        "(Ctrl-C), keeps and writes every point computed. --solver exact: the same branches without "
+        "harmonic truncation, by shooting on the exact period map (docs/sweeps.md).",
         epilog="example: hbtool sweep --clutch B --condition wot --rpm 1000:4000 --plot sweep.png --out sweep.nc",
     )
     _add_solver_options(p)
@@ -79,7 +79,8 @@ def register(sub) -> None:
         "--period-doubling",
         action="store_true",
         help="at every period doubling of the T-periodic branch, trace the branch of twice the period "
-        "(HB branch switching) with its stability and rattle bands",
+        "(HB branch switching; with --solver exact, shooting on the two-period map) with its stability "
+        "and rattle bands",
     )
     p.add_argument(
         "--non-periodic-periods",
@@ -127,8 +128,8 @@ def _add_solver_options(p) -> None:
         "--solver",
         choices=("hb", "exact"),
         default="hb",
-        help="hb: harmonic balance (default); exact: the exact piecewise-linear solver (T-branch only: no "
-        "period-doubled branches, attractor map or check in H)",
+        help="hb: harmonic balance (default); exact: the exact piecewise-linear solver (the T-branch and, "
+        "with --period-doubling, the period-2 branches; no period-4 branches, non-periodic verdicts or check in H)",
     )
     p.add_argument("--steps", type=int, default=None, help="--solver exact: samples per period (default 2048)")
     p.add_argument(
@@ -228,7 +229,6 @@ def run_exact(args, lo: float, hi: float) -> int:
         "--samples": args.samples is not None,
         "--harmonics-min": args.harmonics_min is not None,
         "--contact-width": args.contact_width != 0.0,
-        "--period-doubling": args.period_doubling,
         "--stretches": args.stretches != 1,
         "--workers": args.workers is not None,
         "--non-periodic-periods": args.non_periodic_periods != 0,
@@ -244,7 +244,7 @@ def run_exact(args, lo: float, hi: float) -> int:
     update, close = progress_bar(lo, hi, f"{args.clutch}-{args.condition} (exact)", args.no_progress)
     try:
         ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps or 2048, locate_events=not args.no_events,
-                         max_wall_time=budget, progress=update,
+                         max_wall_time=budget, progress=update, period_doubling=args.period_doubling,
                          switch_offsets=FINE_SWITCH_OFFSETS if args.knots == "fine" else SWITCH_OFFSETS)  # fmt: skip
     finally:
         close()
@@ -267,6 +267,10 @@ def run_exact(args, lo: float, hi: float) -> int:
             print(f"  {b['type']:16s} at {b['rpm']:.1f} r/min")
         if summary["gaps"]:
             print(f"  {len(summary['gaps'])} gaps bridged (see the dataset's gaps_rpm)")
+        for b in summary["period_doubled"]:
+            stable = ", ".join(f"{s['rpm_from']:.1f}-{s['rpm_to']:.1f}" for s in b["stable"]) or "nowhere"
+            print(f"  period-2 branch from {b['from_rpm']:.1f} r/min: {b['status']} ({b['points']} points), "
+                  f"stable {stable}")  # fmt: skip
     if summary["status"] == "interrupted":
         return 130
     return 0 if summary["status"] == "complete" else 1
