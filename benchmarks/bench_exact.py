@@ -147,7 +147,11 @@ def main() -> None:
         ]
     for d in doubled:
         s = d["summary"]
-        branches = "; ".join(f"from {b['from_rpm']:.1f}: {b['status']}, {b['points']}" for b in s["period_doubled"])
+        branches = "; ".join(
+            f"from {b['from_rpm']:.1f}: {b['status']}, {b['points']}"
+            + (f", rejoins at {b['rejoin_rpm']:.1f}" if b.get("rejoin_rpm") else "")
+            for b in s["period_doubled"]
+        )
         base = next((r for r in runs if r["name"] == d["name"]), None)
         speed = f"{GRID * np.mean([t[1] for t in td[d['name']]]) / d['wall']:.0f}x" if base else "-"
         lines.append(
