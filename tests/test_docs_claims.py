@@ -1018,3 +1018,48 @@ def test_exact_sweep_benchmark_quoted_in_the_sweeps_page():
     met = quoted("docs/sweeps.md", r"The issue's time targets \(.*?\) are met on ([^;]*);")[0]
     ok = sorted(c.replace("wot", "WOT") for c, r in rows.items() if r["time target"] == "met")
     assert sorted(re.findall(r"[ABC]-(?:WOT|coast)", met)) == ok
+
+
+def test_exact_period_2_orbit_quoted_in_the_sweeps_page():
+    """The paragraph on B-coast's period-2 orbit at 3000 r/min: validation/results/exact_period2.md."""
+    path = VALIDATION / "exact_period2.md"
+    td = {r["run"]: r for r in markdown_table(path, "run")}
+    rest = next(r for k, r in td.items() if k.startswith("from rest"))
+    tight = next(r for k, r in td.items() if k.startswith("tight"))
+    rows = {r["knots (in 1/s_C)"]: r for r in markdown_table(path, "knots (in 1/s_C)")}
+    default, fine = rows["default: 13 within 3.5"], rows["fine: 89 within 5.5"]
+    d_pct, f_pct, nm, warm, ratio, tight_s, rest_s = quoted(
+        "docs/sweeps.md",
+        r"unloaded P-P acceleration is ([+-][\d.]+) % off with the default knots and ([+-][\d.]+) % with the fine "
+        r"ones, the minimum deflection ([\d.]+) nm from the time domain's; the warm step .*? takes ([\d.]+) s, "
+        r"(\d+)x less than that time domain \((\d+) s, from the end state of a run from rest that took (\d+) s\)",
+    )
+    assert_rounds_to(d_pct, percent(default["unloaded P-P accel"]), "default knots")
+    assert_rounds_to(f_pct, percent(fine["unloaded P-P accel"]), "fine knots")
+    gap = abs(float(fine["unloaded min deflection [m]"]) - float(tight["unloaded min deflection [m]"]))
+    assert_rounds_to(nm, gap / 1e-9, "minimum deflection apart [nm]")
+    assert_rounds_to(warm, float(fine["warm step [s]"]), "warm step")
+    assert f"{ratio}x" == fine["tight TD / warm step"]
+    assert_rounds_to(tight_s, float(tight["wall [s]"]), "tight time domain wall")
+    assert_rounds_to(rest_s, float(rest["wall [s]"]), "time domain from rest wall")
+    assert "2 x T" in tight["status"] and "2 x T" in rest["status"]
+    assert abs(float(f_pct)) < 10.0  # the issue's target: 10 % on the unloaded P-P acceleration
+    h, hb_pct = quoted("docs/sweeps.md", r"HB needs H = (\d+) to come within ([\d.]+) % there")
+    study = {r["H"]: r for r in markdown_table(VALIDATION / "hb_vs_td.md", "case", 3)}
+    assert_rounds_to(hb_pct, abs(percent(study[h]["unloaded P-P accel"])), "HB at the highest H")
+    assert max(int(k) for k in study) == int(h)
+
+
+def test_exact_period_2_branch_quoted_in_the_sweeps_page():
+    start, rejoin = quoted(
+        "docs/sweeps.md", r"On B-coast the branch from ([\d.]+) r/min rejoins near (\d+) r/min and is the attractor"
+    )
+    rows = {r["case"]: r for r in markdown_table(BENCHMARKS / "exact_sweep.md", "case", 1)}
+    text = rows["B-coast"]["period-2 branches (status, points)"]
+    m = re.search(r"from ([\d.]+): complete, \d+, rejoins at ([\d.]+)", text)
+    assert m and m.group(1) == start and abs(float(m.group(2)) - float(rejoin)) < 10.0
+    summary = re.search(r"## B-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
+    assert f"period-doubling {start}" in summary and f"period-doubling {rejoin}." in summary
+    ns = quoted("docs/sweeps.md", r"A-coast's unstable window from ([\d.]+) to ([\d.]+) r/min, between two Neimark")
+    a_summary = re.search(r"## A-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
+    assert all(f"neimark-sacker {v}" in a_summary for v in ns)

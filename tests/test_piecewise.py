@@ -419,7 +419,12 @@ def test_doubled_orbit_is_the_tight_time_domains_period_2_orbit(bcoast_doubled):
 
 def test_doubled_orbit_and_period_multiple_bad_input(bcoast_doubled):
     system, flow, t_orbit, p2, _ = bcoast_doubled
-    point, msg = doubled_orbit(flow, p2)  # a stable orbit: no multiplier below -1
+    point, msg = doubled_orbit(flow, p2)  # only T-orbits are doubled
+    assert point is None and "period multiple 2" in msg
+    from hbtool.solvers.piecewise import ShootingPoint
+
+    stable = ShootingPoint(3000.0, t_orbit.state, 0.5 * np.eye(t_orbit.state.size), 0.0, 0, t_orbit.orbit)
+    point, msg = doubled_orbit(flow, stable)  # no multiplier below -1
     assert point is None and "not past a period doubling" in msg
     for bad in (0, 1.5, True):
         with pytest.raises(ModelError, match="period_multiple"):
@@ -523,8 +528,9 @@ def test_cli_exact_sweep(run_cli, tmp_path):
 
 
 def test_cli_exact_sweep_traces_the_period_doubled_branch(run_cli, tmp_path):
-    """B-coast 2900-3100 r/min: the T-branch doubles near 2932.6 r/min; the period-2 branch from
-    there is the attractor at 3000 r/min, as the time domain from rest says (cached run)."""
+    """B-coast 2900-3900 r/min: the T-branch doubles near 2932.6 and 3815 r/min; the period-2
+    branch from the first rejoins it at the second (traced once), and it is the attractor at
+    3000 r/min, as the time domain from rest says (cached run)."""
     import json
     from pathlib import Path
 
@@ -533,17 +539,22 @@ def test_cli_exact_sweep_traces_the_period_doubled_branch(run_cli, tmp_path):
     from hbtool.analysis.sweep.attractors import attractors_at
 
     nc, png = tmp_path / "pd.nc", tmp_path / "pd.png"
-    args = ["--clutch", "B", "--condition", "coast", "--rpm", "2900:3100", "--period-doubling", "--json"]
+    args = ["--clutch", "B", "--condition", "coast", "--rpm", "2900:3900", "--period-doubling", "--json"]
     code, out, err = run_cli("sweep", "--solver", "exact", *args, "--out", str(nc), "--plot", str(png), "--no-progress")
     assert code == 0, err
     summary = json.loads(out)
-    (pd,) = [b for b in summary["bifurcations"] if b["type"] == "period-doubling"]
-    (branch,) = summary["period_doubled"]
+    pd, far = [b for b in summary["bifurcations"] if b["type"] == "period-doubling"]
+    branch, second = summary["period_doubled"]
     assert branch["points"] > 10 and abs(branch["from_rpm"] - pd["rpm"]) < 1e-9
     assert branch["stable"] and branch["stable"][0]["rpm_to"] > 3050
+    # it merges back into the T-branch at the second doubling, which is not traced again
+    assert abs(branch["rejoin_rpm"] - far["rpm"]) < 25.0
+    assert second["status"] == "not traced" and "covered by doubled branch 1" in second["message"]
     ds = xr.open_dataset(nc)
     assert ds.sizes["pd_point"] == branch["points"] and set(ds["pd_period_multiple"].values) == {2}
     assert abs(float(ds["pd_rpm"].min()) - pd["rpm"]) < 1.0  # traced inward to the doubling
+    assert np.all(np.diff(ds["pd_rpm"].values) > 0)  # one half of the doubling's parabola only
+    assert attractors_at(ds, 3400.0)[1] == "none stable"  # the time domain is not periodic there
     assert png.stat().st_size > 0
     responses, verdict = attractors_at(ds, 3000.0)
     assert verdict == "stable" and [r["period_multiple"] for r in responses] == [2]

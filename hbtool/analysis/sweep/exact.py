@@ -208,9 +208,18 @@ def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, de
     return mets, events, t_post, ""
 
 
-def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float):
-    """The ``pd_*`` variables and the branch records of the period-doubled branches."""
-    records, branches = trace_exact_doubled(flow_at, points, events, rpm_range, deadline, max_step)
+def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float, searched: bool):
+    """The ``pd_*`` variables of the period-doubled branches, the dataset attributes (their
+    records, the time they took) and the message of a Ctrl-C (or ""): none are traced where the
+    events were not searched (a timeout, an interruption)."""
+    if not searched:
+        return {}, {"period_doubled_branches": [], "period_doubled_skipped": "the events were not searched"}, ""
+    t0 = time.perf_counter()
+    try:
+        records, branches = trace_exact_doubled(flow_at, points, events, rpm_range, deadline, max_step)
+    except KeyboardInterrupt:  # the T-branch is kept
+        return {}, {"period_doubled_branches": []}, "interrupted (Ctrl-C) while tracing the period-2 branches"
+    attrs = {"period_doubled_branches": records, "seconds_period_doubled": time.perf_counter() - t0}
     pts = [(k, p) for k, b in enumerate(branches, start=1) for p in b]
     n = system.n_dof
     mets = [mesh_metrics(system, p.orbit.samples[:-1, :n].T, p.orbit.accelerations[:-1].T) for _, p in pts]
@@ -232,7 +241,7 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
     }
     variables = doubled_variables(data)
     del variables["pd_harmonics"]  # no truncation in harmonics
-    return variables, records
+    return variables, attrs, ""
 
 
 def exact_sweep(
@@ -307,6 +316,8 @@ def exact_sweep(
     t0 = time.perf_counter()
     if rpm_start == rpm_stop:
         raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_stop} r/min)")
+    if period_doubling and not locate_events:
+        raise ModelError("period_doubling needs locate_events: the branches start at the located doublings")
     if case.torque_map is not None:
         check_torque_map_range(case, float(rpm_start), float(rpm_stop))
     first = case.at_rpm(float(rpm_start))
@@ -340,10 +351,12 @@ def exact_sweep(
         pass
     if status in ("stalled", "failed") and time.perf_counter() > deadline:
         status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded ({message})"
+    clutch = "clutch switches sharp (no knots)"
+    if len(switch_offsets):
+        clutch = (f"clutch switches tanh-smoothed as in the paper, interpolated on {len(switch_offsets)} knots "
+                  f"within {max(switch_offsets):g}/s_C")  # fmt: skip
     attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
-             "laws": f"contacts exact; clutch switches tanh-smoothed as in the paper, interpolated on "
-                     f"{len(switch_offsets)} knots within {max(switch_offsets):g}/s_C; friction switch a ramp "
-                     f"of slope {opt.friction_rate:g} s_C",
+             "laws": f"contacts exact; {clutch}; friction switch a ramp of slope {opt.friction_rate:g} s_C",
              "seed": seed}  # fmt: skip
     attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
     attrs["gaps_rpm"] = gaps
@@ -359,16 +372,17 @@ def exact_sweep(
         branch_points, segment = branch_points[: len(mets)], segment[: len(mets)]
     rpm = np.array([p.parameter for p in branch_points], float)
     variables = _variables(branch_points, mets, segment, system.n_dof)
-    pd_vars = {}
-    if period_doubling and search:
-        t_pd = time.perf_counter()
-        pd_vars, attrs["period_doubled_branches"] = _doubled(
-            flow_at, system, branch_points, events, (float(rpm_start), float(rpm_stop)), deadline, max_step
-        )
-        attrs["seconds_period_doubled"] = time.perf_counter() - t_pd
-    wall = time.perf_counter() - t0
     attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
                         "events": time.perf_counter() - t_post}  # fmt: skip
+    pd_vars = {}
+    if period_doubling:
+        pd_vars, pd_attrs, stop = _doubled(flow_at, system, branch_points, events, (float(rpm_start), float(rpm_stop)),
+                                           deadline, max_step, search)  # fmt: skip
+        attrs.update(pd_attrs)
+        periods += sum(r["periods"] for r in pd_attrs["period_doubled_branches"])
+        if stop:
+            status, message = "interrupted", stop
+    wall = time.perf_counter() - t0
     attrs.update({"status": status, "message": message, "periods_propagated": int(periods), "wall_time_s": wall,
                   "case": case.label})  # fmt: skip
     attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in events]

@@ -2,10 +2,12 @@
 
 At every period doubling located on the traced T-branch the period-2 orbit is found next to the
 T-orbit on the unstable side (:func:`hbtool.solvers.piecewise.doubled_orbit`) and traced by the
-same continuation on the two-period map, outward to the range's end (it stops where it rejoins
-the T-branch at the next doubling, or stalls) and inward to the doubling. A doubling whose
-unstable side an earlier doubled branch already covers (the far end of the same branch) is not
-traced again. A doubling of a doubled branch (period 4) is not followed.
+same continuation on the two-period map: outward to the range's end, stopped where one period
+closes the orbit again (it has rejoined the T-branch, at the next doubling), and inward to the
+doubling, stopped where the speed turns back (the vertex of the doubling's parabola: beyond it
+lie the same orbits one period on). A doubling whose unstable side an earlier doubled branch
+already covers (the far end of the same branch) is not traced again. A doubling of a doubled
+branch (period 4) is not followed.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from hbtool.solvers.piecewise import PiecewiseLinearFlow, ShootingPoint, continue_exact, doubled_orbit
+from hbtool.solvers.piecewise.shooting import REAL, SEPARATION
 
 
 def trace_exact_doubled(
@@ -33,19 +36,23 @@ def trace_exact_doubled(
     -------
     (records, branches)
         Per doubling, a record (``from_rpm``, ``period_multiple``, ``status``, ``message``,
-        ``start_rpm``, ``rejoin_rpm``, ``points``, ``seconds``) and its points in speed order
+        ``start_rpm``, ``rejoin_rpm``, ``points``, ``periods`` (one-period propagations of its
+        shooting and continuations), ``seconds``) and its points in speed order
         along the branch (inward part reversed, then outward); a doubling not traced has a record
         whose status says why and no points.
     """
     lo, hi = min(rpm_range), max(rpm_range)
     records, branches = [], []
+    doublings = [float(e["value"]) for e in events if e["kind"] == "period-doubling"]
     for e in (e for e in events if e["kind"] == "period-doubling"):
         t0 = time.perf_counter()
         pair = points[e["index"]], points[e["index"] + 1]
-        unstable = [p for p in pair if p.multipliers[0].real < -1.0 and abs(p.multipliers[0].imag) < 1e-9]
+        unstable = [p for p in pair if _past_doubling(p)]
         rec = {"from_rpm": float(e["value"]), "from_branch": 0, "period_multiple": 2, "start_rpm": None,
-               "rejoin_rpm": None, "points": 0}  # fmt: skip
-        covered = [k + 1 for k, b in enumerate(branches) if b and _spans(b, [p.parameter for p in unstable])]
+               "rejoin_rpm": None, "points": 0, "periods": 0}  # fmt: skip
+        # the far end of a branch already traced: it rejoined the T-branch at this doubling
+        covered = [k + 1 for k, r in enumerate(records)
+                   if r["rejoin_rpm"] is not None and abs(r["rejoin_rpm"] - e["value"]) <= REJOIN_NEAR]  # fmt: skip
         if not unstable or covered or time.perf_counter() > deadline:
             why = ("no orbit past the doubling with a multiplier below -1" if not unstable
                    else f"covered by doubled branch {covered[0]}" if covered else "time budget exceeded")  # fmt: skip
@@ -60,43 +67,59 @@ def trace_exact_doubled(
             continue
         away = 1.0 if u.parameter > e["value"] else -1.0
         end = hi if away > 0 else lo
-        parts, messages, status = [], [how], "complete"
-        for stop in (end, float(e["value"])):
+        scale = flow_at(u.parameter).state_scale
+
+        def rejoined(pts: list[ShootingPoint], scale=scale) -> bool:
+            return _one_period_closure(pts[-1], scale) <= SEPARATION
+
+        def on_branch(p: ShootingPoint, scale=scale) -> bool:
+            # a T-orbit (a root of P^2 too) is the end of the branch only next to a doubling;
+            # elsewhere the corrector jumped onto the T-branch
+            near = min(abs(p.parameter - v) for v in doublings) <= REJOIN_NEAR
+            return near or _one_period_closure(p, scale) > SEPARATION
+
+        def turned(pts: list[ShootingPoint], away=away) -> bool:  # past the doubling's vertex: its other half
+            return rejoined(pts) or (len(pts) > 1 and (pts[-1].parameter - pts[-2].parameter) * away > 0)
+
+        parts, messages, status, periods = {}, [how], "complete", 2 * (start.iterations + 1)
+        for side, stop, until in (("outward", end, rejoined), ("inward", float(e["value"]), turned)):
             if stop == u.parameter:
+                parts[side] = [start]
                 continue
             br = continue_exact(flow_at, start.state, u.parameter, stop, step=min(5.0, max_step), max_step=max_step,
                                 min_step=1e-2, max_wall_time=max(deadline - time.perf_counter(), 0.0),
-                                period_multiple=2)  # fmt: skip
-            parts.append(br.points)
-            messages.append(f"{'outward' if stop == end else 'inward'}: {br.status} ({br.message})")
-            if stop == end and br.status != "complete":
+                                period_multiple=2, stop_when=until, accept=on_branch)  # fmt: skip
+            pts, periods = br.points, periods + br.periods
+            if side == "inward" and br.status == "stopped" and len(pts) > 1 and not rejoined(pts):
+                pts = pts[:-1]  # the point past the vertex: the first half's orbit one period on
+            parts[side] = pts
+            messages.append(f"{side}: {br.status} ({br.message})")
+            if side == "outward" and br.status not in ("complete", "stopped"):
                 status = br.status
-        outward, inward = parts[0] if parts else [start], parts[1][1:] if len(parts) > 1 else []
-        scale = flow_at(u.parameter).state_scale
-        outward, rejoin = _until_rejoined(outward, scale)
-        inward, _ = _until_rejoined(inward, scale)
+        outward, inward = parts["outward"], parts["inward"][1:]
+        rejoin = float(outward[-1].parameter) if outward and rejoined(outward) else None
         pts = inward[::-1] + outward
         records.append({**rec, "status": status, "message": "; ".join(messages), "start_rpm": float(u.parameter),
-                        "rejoin_rpm": rejoin, "points": len(pts), "seconds": time.perf_counter() - t0})  # fmt: skip
+                        "rejoin_rpm": rejoin, "points": len(pts), "periods": periods,
+                        "seconds": time.perf_counter() - t0})  # fmt: skip
         branches.append(pts)
     return records, branches
 
 
-def _spans(branch: list[ShootingPoint], speeds: list[float]) -> bool:
-    r = [p.parameter for p in branch]
-    return any(min(r) <= s <= max(r) for s in speeds)
+def _past_doubling(p: ShootingPoint) -> bool:
+    mu = p.multipliers[0]
+    return mu.real < -1.0 and abs(mu.imag) <= REAL * abs(mu)
 
 
-#: One-period closure (scaled) below which a point of a doubled branch is a T-orbit again.
-REJOIN_TOL = 1e-6
+#: Largest distance [r/min] between where a traced branch rejoined the T-branch and a later
+#: doubling for that doubling to be the branch's far end (the rejoin is the first traced point
+#: past the merge: within a continuation step of it).
+REJOIN_NEAR = 25.0
 
 
-def _until_rejoined(part: list[ShootingPoint], scale: np.ndarray) -> tuple[list[ShootingPoint], float | None]:
-    """The part up to its first point that one period closes (``REJOIN_TOL``): there the doubled
-    branch has merged back into the T-branch (a doubling), and a continuation past it would
-    trace the T-orbit as a two-period one. Returns (the points kept, that speed or None)."""
-    for i, p in enumerate(part):
-        steps = (p.orbit.samples.shape[0] - 1) // 2
-        if np.max(np.abs(p.orbit.samples[steps] - p.orbit.samples[0]) / scale) < REJOIN_TOL:
-            return part[: i + 1], float(p.parameter)
-    return part, None
+def _one_period_closure(point: ShootingPoint, scale: np.ndarray) -> float:
+    """max |P(y) - y| / scale of a two-period orbit, from its recorded samples (at the end of
+    its first period): at most ``SEPARATION`` it has merged back into the T-branch, and a
+    continuation past it would trace the T-orbit as a two-period one."""
+    steps = (point.orbit.samples.shape[0] - 1) // 2
+    return float(np.max(np.abs(point.orbit.samples[steps] - point.orbit.samples[0]) / scale))

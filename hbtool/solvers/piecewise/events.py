@@ -21,7 +21,7 @@ from hbtool.eom.system import MechanicalSystem
 from hbtool.exceptions import ModelError
 from hbtool.solvers.hb.events import GRAZINGS, clearance_elements
 from hbtool.solvers.piecewise.flow import PiecewiseLinearFlow, PropagationError
-from hbtool.solvers.piecewise.shooting import ShootingPoint, shoot
+from hbtool.solvers.piecewise.shooting import REAL, ShootingPoint, shoot
 
 
 def grazing_values(system: MechanicalSystem, q: NDArray) -> dict[str, float]:
@@ -118,7 +118,7 @@ def crossing_kind(point: ShootingPoint) -> str:
     """How the largest multiplier of an orbit just past a stability change left the unit
     circle: ``"period-doubling"`` (real, < 0), ``"neimark-sacker"`` (complex) or ``"fold"``."""
     mu = point.multipliers[0]
-    if abs(mu.imag) > 1e-6 * abs(mu):
+    if abs(mu.imag) > REAL * abs(mu):
         return "neimark-sacker"
     return "period-doubling" if mu.real < 0 else "fold"
 

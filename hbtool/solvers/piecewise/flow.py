@@ -172,7 +172,8 @@ class PiecewiseLinearFlow:
             g[:, : n2 + 1] = mech.borders
             # a border is crossed when its row is below -tol: the row's size on the state's scale
             tol = 1e-12 * (np.abs(mech.borders) @ np.append(self.state_scale, 1.0))
-            data = _Mode(a, g, tol, mech.radius * self.h, self)
+            # the harmonics' rotation counts too: on a coarse grid k omega h is not small
+            data = _Mode(a, g, tol, max(mech.radius, self.n_harmonics * self.omega) * self.h, self)
             self._modes[mode] = data
         return data
 

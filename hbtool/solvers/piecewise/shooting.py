@@ -197,7 +197,9 @@ def _natural_predictor(last: list[NDArray], d: NDArray, target: float) -> NDArra
     pred[-1] = target
     if len(last) == 3:
         p0, p1, p2 = (v[-1] for v in last)
-        if (p1 - p0) * (p2 - p1) > 0 and (target - p2) * (p2 - p1) > 0:
+        ratio = (p2 - p1) / (p1 - p0) if p1 != p0 else 0.0
+        # monotone speeds, steps of comparable size (not the sqrt-shaped stretch just past a fold)
+        if 0.25 <= ratio <= 4.0 and (target - p2) * (p2 - p1) > 0:
             w0 = (target - p1) * (target - p2) / ((p0 - p1) * (p0 - p2))
             w1 = (target - p0) * (target - p2) / ((p1 - p0) * (p1 - p2))
             w2 = (target - p0) * (target - p1) / ((p2 - p0) * (p2 - p1))
@@ -276,6 +278,20 @@ class _Corrector:
                 return None, "singular corrector"
         return None, f"no convergence in {self.max_iterations} iterations"
 
+    def predict(self, points: list[ShootingPoint], d: NDArray, held: int, h: float, stop: float, direction: float):
+        """(direction, held component, predicted u) of the next point: along the tangent of the
+        last orbit where a state is held (at a fold the secant lags the turning branch), else
+        by :func:`_natural_predictor` to the scaled parameter h beyond, clipped to ``stop``."""
+        u = self.scaled(points[-1])
+        if held != self.m:
+            d = self.tangent(points[-1], d)
+            held = int(np.argmax(np.abs(d[:-1])))
+        if held != self.m:
+            return d, held, u + d * (h / abs(d[held]))
+        target = u[-1] + math.copysign(h, d[-1])
+        target = min(target, stop) if direction > 0 else max(target, stop)
+        return d, held, _natural_predictor([self.scaled(q) for q in points[-3:]], d, target)
+
     def tangent(self, pt: ShootingPoint, orient: NDArray) -> NDArray:
         """Unit null vector of [dR/dy, dR/dlambda] at an orbit, oriented along ``orient``
         (``orient`` itself when it cannot be computed)."""
@@ -307,6 +323,8 @@ def continue_exact(
     max_wall_time: float = math.inf,
     progress: Callable[[float], None] | None = None,
     period_multiple: int = 1,
+    stop_when: Callable[[list[ShootingPoint]], bool] | None = None,
+    accept: Callable[[ShootingPoint], bool] | None = None,
 ) -> ExactBranch:
     """Trace the periodic orbit from ``start`` at ``parameter_start`` to ``parameter_stop``
     (module docstring), through folds.
@@ -333,6 +351,12 @@ def continue_exact(
     period_multiple : int
         The branch's period in excitation periods (2: a period-doubled branch, started on one
         of its orbits, e.g. from :func:`doubled_orbit`).
+    stop_when : callable, optional
+        Called with the points after each new one; True ends the branch there (status
+        ``"stopped"``), e.g. where a period-doubled branch has merged back into the T-branch.
+    accept : callable, optional
+        A corrected orbit it returns False for is another branch's: the step is halved as for a
+        failed correction (e.g. a period-2 branch's corrector landing on the T-orbit).
 
     Returns
     -------
@@ -348,7 +372,7 @@ def continue_exact(
         return ExactBranch([], "failed", f"no orbit at the start: {msg}", [], mult * (1 + max_iterations))
     cor = _Corrector(flow_at, flow_at(parameter_start).state_scale, ps, tol, max_iterations, deadline, mult)
     cor.count += 1 + first.iterations
-    m, scaled, correct, tangent = cor.m, cor.scaled, cor.correct, cor.tangent
+    m, scaled, correct = cor.m, cor.scaled, cor.correct
     points, folds = [first], []
     h = float(step) / ps  # natural: the parameter's step; at a fold: the held state's step
     held = m
@@ -366,16 +390,7 @@ def continue_exact(
             if d is None:
                 message = f"the branch stopped moving at {points[-1].parameter:.6g}"
                 break
-            if held != m:
-                # at a fold the secant lags the turning branch: the tangent of the last orbit
-                d = tangent(points[-1], d)
-                held = int(np.argmax(np.abs(d[:-1])))
-            if held == m:
-                target = u[-1] + math.copysign(h, d[-1])
-                pred = _natural_predictor([scaled(q) for q in points[-3:]], d, min(target, parameter_stop / ps)
-                                          if direction > 0 else max(target, parameter_stop / ps))  # fmt: skip
-            else:
-                pred = u + d * (h / abs(d[held]))
+            d, held, pred = cor.predict(points, d, held, h, parameter_stop / ps, direction)
             new, msg = correct(pred, held)
             if new is None and held == m and len(points) > 1:
                 # near a fold the secant is steeper than the branch ahead: the last orbit itself,
@@ -385,6 +400,8 @@ def continue_exact(
                 new, msg = correct(flat, held)
                 if new is not None and np.max(np.abs(scaled(new) - pred)) > JUMP * np.max(np.abs(pred - u)):
                     new, msg = None, "the last orbit converged to another branch"
+            if new is not None and accept is not None and not accept(new):
+                new, msg = None, f"the orbit at {new.parameter:.6g} is another branch's"
             if new is None:
                 h *= 0.5
                 if held == m and h * ps < FOLD_STEP and len(points) > 1:
@@ -414,6 +431,9 @@ def continue_exact(
             points.append(new)
             if progress is not None:
                 progress(new.parameter)
+            if stop_when is not None and stop_when(points):
+                status, message = "stopped", f"the stop condition held at {new.parameter:.6g}"
+                break
             if new.parameter == parameter_stop:
                 status, message = "complete", "reached the end of the range"
                 break
@@ -434,6 +454,14 @@ def continue_exact(
 KICKS = (0.02, 0.05, 0.1, 0.2)
 #: Periods of the flow from the kicked state before shooting again, where shooting from it fails.
 SETTLE_PERIODS = 40
+#: Scaled one-period closure max |P(y) - y| / scale above which a two-period orbit is not the
+#: T-orbit (below it, a doubled branch has merged back into the T-branch).
+SEPARATION = 1e-6
+#: Largest distance of a doubled orbit from the T-orbit it is born from, in units of the
+#: T-orbit's own size (per component): farther, it is another attractor, not this doubling's.
+NEAR = 0.5
+#: A multiplier is real when its imaginary part is below this fraction of its modulus.
+REAL = 1e-6
 
 
 def doubled_orbit(
@@ -445,20 +473,26 @@ def doubled_orbit(
     ``KICKS`` of the orbit's size; where that converges back to the T-orbit (a root of P^2 too)
     or fails, the flow runs ``SETTLE_PERIODS`` periods from the kicked state first (the unstable
     T-orbit repels it towards the doubled orbit when that one is stable). An orbit is accepted
-    only when one period does not close it (max |P(y) - y| / scale above 1e3 ``tol``).
+    only when one period does not close it (max |P(y) - y| / scale above ``SEPARATION``) and it
+    lies within ``NEAR`` of the T-orbit's size from it.
 
     Returns
     -------
     (ShootingPoint or None, message)
         The point has ``period_multiple`` 2; None (and why) when no doubled orbit was found.
     """
+    if point.period_multiple != 1:
+        return None, f"the orbit has period multiple {point.period_multiple}: only T-orbits are doubled here"
     mu, vecs = np.linalg.eig(point.monodromy)
-    real = np.nonzero((np.abs(mu.imag) <= 1e-9 * np.abs(mu)) & (mu.real < -1.0))[0]
+    real = np.nonzero((np.abs(mu.imag) <= REAL * np.abs(mu)) & (mu.real < -1.0))[0]
     if real.size == 0:
         return None, "no real multiplier below -1 at this orbit: not past a period doubling"
     v = np.real(vecs[:, real[np.argmin(mu.real[real])]])
     scale = flow.state_scale
-    size = (np.ptp(point.orbit.samples, axis=0) if point.orbit is not None else np.abs(point.state)) + scale * 1e-12
+    ptp = np.ptp(point.orbit.samples, axis=0) if point.orbit is not None else np.abs(point.state)
+    # per component, but not below 1e-3 of the largest (in scaled units): a component the orbit
+    # barely moves must not shrink the kick to nothing
+    size = np.maximum(ptp, 1e-3 * np.max(ptp / scale) * scale)
     v = v / np.max(np.abs(v) / size)  # the kick's largest component: the orbit's size in it
     tried = []
     for settle in (0, SETTLE_PERIODS):
@@ -475,9 +509,13 @@ def doubled_orbit(
                 if pt is None:
                     tried.append(f"kick {sign * kick:+g}: {msg}")
                     continue
-                half = flow.period(pt.state, deadline=deadline).state
-                if np.max(np.abs(half - pt.state) / scale) > 1e3 * tol:
-                    how = f"after {settle} periods of the flow" if settle else "directly"
-                    return pt, f"converged from a kick of {sign * kick:+g} along the eigenvector ({how})"
-                tried.append(f"kick {sign * kick:+g}: converged to the T-orbit")
+                half = pt.orbit.samples[flow.steps]  # one period on
+                if np.max(np.abs(half - pt.state) / scale) <= SEPARATION:
+                    tried.append(f"kick {sign * kick:+g}: converged to the T-orbit")
+                    continue
+                if np.max(np.abs(pt.state - point.state) / size) > NEAR:
+                    tried.append(f"kick {sign * kick:+g}: converged to another attractor, far from the T-orbit")
+                    continue
+                how = f"after {settle} periods of the flow" if settle else "directly"
+                return pt, f"converged from a kick of {sign * kick:+g} along the eigenvector ({how})"
     return None, "no period-2 orbit found: " + "; ".join(tried[-4:])
