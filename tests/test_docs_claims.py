@@ -1052,12 +1052,12 @@ def test_exact_period_2_orbit_quoted_in_the_sweeps_page():
 
 def test_exact_period_2_branch_quoted_in_the_sweeps_page():
     start, rejoin = quoted(
-        "docs/sweeps.md", r"On B-coast the branch from ([\d.]+) r/min rejoins near (\d+) r/min and is the attractor"
+        "docs/sweeps.md", r"On B-coast the branch from ([\d.]+) r/min rejoins at ([\d.]+) r/min \(the record"
     )
     rows = {r["case"]: r for r in markdown_table(BENCHMARKS / "exact_sweep.md", "case", 1)}
     text = rows["B-coast"]["period-2 branches (status, points)"]
     m = re.search(r"from ([\d.]+): complete, \d+, rejoins at ([\d.]+)", text)
-    assert m and m.group(1) == start and abs(float(m.group(2)) - float(rejoin)) < 10.0
+    assert m and m.group(1) == start and m.group(2) == rejoin
     summary = re.search(r"## B-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
     assert f"period-doubling {start}" in summary and f"period-doubling {rejoin}." in summary
     ns = quoted("docs/sweeps.md", r"A-coast's unstable window from ([\d.]+) to ([\d.]+) r/min, between two Neimark")

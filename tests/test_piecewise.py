@@ -548,7 +548,7 @@ def test_cli_exact_sweep_traces_the_period_doubled_branch(run_cli, tmp_path):
     assert branch["points"] > 10 and abs(branch["from_rpm"] - pd["rpm"]) < 1e-9
     assert branch["stable"] and branch["stable"][0]["rpm_to"] > 3050
     # it merges back into the T-branch at the second doubling, which is not traced again
-    assert abs(branch["rejoin_rpm"] - far["rpm"]) < 25.0
+    assert branch["rejoin_rpm"] == far["rpm"]
     assert second["status"] == "not traced" and "covered by doubled branch 1" in second["message"]
     ds = xr.open_dataset(nc)
     assert ds.sizes["pd_point"] == branch["points"] and set(ds["pd_period_multiple"].values) == {2}

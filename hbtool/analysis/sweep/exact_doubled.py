@@ -51,8 +51,7 @@ def trace_exact_doubled(
         rec = {"from_rpm": float(e["value"]), "from_branch": 0, "period_multiple": 2, "start_rpm": None,
                "rejoin_rpm": None, "points": 0, "periods": 0}  # fmt: skip
         # the far end of a branch already traced: it rejoined the T-branch at this doubling
-        covered = [k + 1 for k, r in enumerate(records)
-                   if r["rejoin_rpm"] is not None and abs(r["rejoin_rpm"] - e["value"]) <= REJOIN_NEAR]  # fmt: skip
+        covered = [k + 1 for k, r in enumerate(records) if r["rejoin_rpm"] == e["value"]]
         if not unstable or covered or time.perf_counter() > deadline:
             why = ("no orbit past the doubling with a multiplier below -1" if not unstable
                    else f"covered by doubled branch {covered[0]}" if covered else "time budget exceeded")  # fmt: skip
@@ -81,7 +80,7 @@ def trace_exact_doubled(
         def turned(pts: list[ShootingPoint], away=away) -> bool:  # past the doubling's vertex: its other half
             return rejoined(pts) or (len(pts) > 1 and (pts[-1].parameter - pts[-2].parameter) * away > 0)
 
-        parts, messages, status, periods = {}, [how], "complete", 2 * (start.iterations + 1)
+        parts, messages, status, periods, rejoin = {}, [how], "complete", 2 * (start.iterations + 1), None
         for side, stop, until in (("outward", end, rejoined), ("inward", float(e["value"]), turned)):
             if stop == u.parameter:
                 parts[side] = [start]
@@ -90,14 +89,17 @@ def trace_exact_doubled(
                                 min_step=1e-2, max_wall_time=max(deadline - time.perf_counter(), 0.0),
                                 period_multiple=2, stop_when=until, accept=on_branch)  # fmt: skip
             pts, periods = br.points, periods + br.periods
-            if side == "inward" and br.status == "stopped" and len(pts) > 1 and not rejoined(pts):
-                pts = pts[:-1]  # the point past the vertex: the first half's orbit one period on
+            if br.status == "stopped" and len(pts) > 1:
+                # the last point is a T-orbit (merged back: the rejoin is the located doubling
+                # next to it) or past the doubling's vertex (the first half's orbit one period on)
+                if side == "outward" and rejoined(pts):
+                    rejoin = min(doublings, key=lambda v, p=pts[-1].parameter: abs(v - p))
+                pts = pts[:-1]
             parts[side] = pts
             messages.append(f"{side}: {br.status} ({br.message})")
             if side == "outward" and br.status not in ("complete", "stopped"):
                 status = br.status
         outward, inward = parts["outward"], parts["inward"][1:]
-        rejoin = float(outward[-1].parameter) if outward and rejoined(outward) else None
         pts = inward[::-1] + outward
         records.append({**rec, "status": status, "message": "; ".join(messages), "start_rpm": float(u.parameter),
                         "rejoin_rpm": rejoin, "points": len(pts), "periods": periods,
@@ -111,9 +113,9 @@ def _past_doubling(p: ShootingPoint) -> bool:
     return mu.real < -1.0 and abs(mu.imag) <= REAL * abs(mu)
 
 
-#: Largest distance [r/min] between where a traced branch rejoined the T-branch and a later
-#: doubling for that doubling to be the branch's far end (the rejoin is the first traced point
-#: past the merge: within a continuation step of it).
+#: Largest distance [r/min] of a T-orbit traced on a doubled branch from a located doubling for
+#: it to be the branch's merge into the T-branch (the first point past the merge lies within a
+#: step of it; farther, the corrector jumped and the step is halved).
 REJOIN_NEAR = 25.0
 
 
