@@ -1018,6 +1018,19 @@ def test_exact_sweep_benchmark_quoted_in_the_sweeps_page():
     met = quoted("docs/sweeps.md", r"The issue's time targets \(.*?\) are met on ([^;]*);")[0]
     ok = sorted(c.replace("wot", "WOT") for c, r in rows.items() if r["time target"] == "met")
     assert sorted(re.findall(r"[ABC]-(?:WOT|coast)", met)) == ok
+    a_ratio = quoted("docs/sweeps.md", r"A-coast is over its 15 s and reaches (\d+)x \(target 50x\)")[0]
+    assert rows["A-coast"]["speed-up"] == f"{a_ratio}x" and rows["A-coast"]["speed-up target"] == "**not met**"
+    a_ms, lo_ms, hi_ms, a_points = quoted(
+        "docs/sweeps.md",
+        r"A-coast's period costs ([\d.]+) ms against ([\d.]+)-([\d.]+) ms on the WOT cases, over its (\d+) points",
+    )
+    assert_rounds_to(a_ms, float(rows["A-coast"]["ms per period"]), "A-coast ms per period")
+    wot = [float(rows[c]["ms per period"]) for c in ("A-wot", "B-wot", "C-wot")]
+    assert (float(lo_ms), float(hi_ms)) == (min(wot), max(wot)) and rows["A-coast"]["points"] == a_points
+    pd_wall, pd_ratio = quoted("docs/sweeps.md", r"B-coast takes ([\d.]+) s, (\d+)x\.")
+    pd = {r["case"]: r for r in markdown_table(BENCHMARKS / "exact_sweep.md", "case", 1)}["B-coast"]
+    assert_rounds_to(pd_wall, float(pd["wall [s]"]), "B-coast with its period-2 branch")
+    assert pd["speed-up"] == f"{pd_ratio}x" and pd["time target"] == "met"
 
 
 def test_exact_period_2_orbit_quoted_in_the_sweeps_page():
@@ -1059,7 +1072,7 @@ def test_exact_period_2_branch_quoted_in_the_sweeps_page():
     m = re.search(r"from ([\d.]+): complete, \d+, rejoins at ([\d.]+)", text)
     assert m and m.group(1) == start and m.group(2) == rejoin
     summary = re.search(r"## B-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
-    assert f"period-doubling {start}" in summary and f"period-doubling {rejoin}." in summary
+    assert f"period-doubling {start}" in summary and f"period-doubling {rejoin}" in summary
     ns = quoted("docs/sweeps.md", r"A-coast's unstable window from ([\d.]+) to ([\d.]+) r/min, between two Neimark")
     a_summary = re.search(r"## A-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
     assert all(f"neimark-sacker {v}" in a_summary for v in ns)
