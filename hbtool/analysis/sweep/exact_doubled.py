@@ -5,9 +5,10 @@ T-orbit on the unstable side (:func:`hbtool.solvers.piecewise.doubled_orbit`) an
 same continuation on the two-period map: outward to the range's end, stopped where one period
 closes the orbit again (it has rejoined the T-branch, at the next doubling), and inward to the
 doubling, stopped where the speed turns back (the vertex of the doubling's parabola: beyond it
-lie the same orbits one period on). A doubling whose unstable side an earlier doubled branch
-already covers (the far end of the same branch) is not traced again. A doubling of a doubled
-branch (period 4) is not followed.
+lie the same orbits one period on). A T-orbit the corrector lands on farther than
+``REJOIN_NEAR`` from every located doubling is taken for a jump onto the T-branch (the step is
+halved). A doubling at which an earlier branch rejoined is that branch's far end and is not
+traced again. A doubling of a doubled branch (period 4) is not followed.
 """
 
 from __future__ import annotations
