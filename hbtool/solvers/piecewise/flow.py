@@ -196,7 +196,7 @@ class PiecewiseLinearFlow:
     # -- one period -----------------------------------------------------------------------
     def periods(self, y0: NDArray, count: int = 1, record: bool = False, deadline: float = math.inf) -> PeriodResult:
         """Propagate ``count`` periods from y0 (the map of a ``count`` T-periodic orbit): the
-        periods' monodromies multiplied, their samples joined on one grid of count steps + 1."""
+        periods' monodromies multiplied, their samples joined on one grid of count * steps + 1."""
         res = self.period(y0, record=record, deadline=deadline)
         for _ in range(int(count) - 1):
             nxt = self.period(res.state, record=record, deadline=deadline)
