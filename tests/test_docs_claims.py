@@ -1076,3 +1076,31 @@ def test_exact_period_2_branch_quoted_in_the_sweeps_page():
     ns = quoted("docs/sweeps.md", r"A-coast's unstable window from ([\d.]+) to ([\d.]+) r/min, between two Neimark")
     a_summary = re.search(r"## A-coast\s+(Exact sweep: [^\n]*)", (VALIDATION / "exact_checks.md").read_text()).group(1)
     assert all(f"neimark-sacker {v}" in a_summary for v in ns)
+
+
+def test_exact_period_2_branch_against_the_time_domain_quoted_in_the_sweeps_page():
+    rows = markdown_table(VALIDATION / "exact_period2.md", "r/min")
+    agree, total, disp, rpm, mu = quoted(
+        "docs/sweeps.md",
+        r"the sweep with its period-2 branch agrees at (\d+) of (\d+) speeds: .*? the P-P deflections of the "
+        r"agreeing orbits within ([\d.]+) %\. The exception is (\d+) r/min, where the period-2 orbit is "
+        r"stable by a hair \(\|mu\| ([\d.]+)\)",
+    )
+    assert len(rows) == int(total) and sum(r["agree"] == "yes" for r in rows) == int(agree)
+    (no,) = [r for r in rows if r["agree"] == "**no**"]
+    assert (
+        no["r/min"] == rpm
+        and f"2T, stable, {mu}" in no["exact orbits (period, stability, max abs(mu), unloaded impact)"]
+    )
+    assert no["time domain"] == "not periodic"
+    disps = [
+        float(x)
+        for r in rows
+        if r["agree"] == "yes"
+        for cell in (r["engaged difference"], r["unloaded difference"])
+        if cell
+        for x in [re.match(r"([+-][\d.]+) %", cell).group(1)]
+    ]
+    assert_bound(disp, disps, "P-P deflections of the agreeing orbits")
+    period2 = [r["r/min"] for r in rows if r["time domain"].startswith("period 2") and r["agree"] == "yes"]
+    assert period2 == ["3000", "3100", "3200", "3800"]

@@ -14,6 +14,12 @@ within 10 % (``validation/results/hb_vs_td.md``).
   same way at 2990 r/min, then shot at 3000 r/min from its state, timed. That step is repeated
   with the clutch's switches on several knot sets (``SWITCH_OFFSETS``, denser and wider ones up
   to ``FINE_SWITCH_OFFSETS`` and beyond), since the orbit hinges on the tanh tails of the law.
+* The period-2 branch of the exact sweep 2900-3900 r/min (``exact_sweep(period_doubling=True)``,
+  default knots) against the time domain from rest at every 100 r/min (the attractor tables'
+  cached runs, and their continuation to the tolerance 1e-6 where it exists): where the run is
+  period 2, a stable exact period-2 orbit with its impact types must be there (P-P deflections
+  and accelerations compared); where it is not periodic, no exact orbit may be stable; where it
+  is T-periodic, a stable exact T-orbit.
 
 Usage: ``.venv/bin/python validation/exact_period2.py``.
 """
@@ -26,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hbtool.analysis.sweep.exact import DEFAULT_STEPS, from_rest
+from hbtool.analysis.sweep.exact import DEFAULT_STEPS, exact_sweep, from_rest
 from hbtool.analysis.sweep.laws import sweep_system
 from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.config import load_vehicle
@@ -87,6 +93,82 @@ def warm_step(system, factor: float, offsets) -> dict:
         "mu": pt.max_multiplier,
         "metrics": orbit_metrics(system, pt),
     }
+
+
+BRANCH_RANGE = (2900.0, 3900.0)
+
+
+def branch_orbits(ds, system, factor: float, rpm: float, prefix: str) -> list[dict]:
+    """The sweep's orbits at ``rpm`` on the T-branch (``prefix`` "") or the period-2 branch
+    ("pd_"): shooting at the speed from every pair of consecutive points around it."""
+    r, states = ds[f"{prefix}rpm"].values, ds[f"{prefix}state"].values
+    mult = 2 if prefix else 1
+    flow = PiecewiseLinearFlow(system, factor * rpm, steps=DEFAULT_STEPS, laws=driveline_laws(system))
+    out = []
+    for i in range(r.size - 1):
+        if not (min(r[i], r[i + 1]) <= rpm <= max(r[i], r[i + 1])) or r[i] == r[i + 1]:
+            continue
+        w = (rpm - r[i]) / (r[i + 1] - r[i])
+        pt, _ = shoot(flow, (1 - w) * states[i] + w * states[i + 1], rpm, period_multiple=mult)
+        if pt is not None and not any(np.max(np.abs(pt.state - o["state"]) / flow.state_scale) < 1e-6 for o in out):
+            out.append({"state": pt.state, "multiple": mult, "stable": pt.stable, "mu": pt.max_multiplier,
+                        "metrics": orbit_metrics(system, pt)})  # fmt: skip
+    return out
+
+
+def branch_rows(vehicle, case, system, factor: float) -> tuple[list[dict], dict]:
+    ds = exact_sweep(case, *BRANCH_RANGE, period_doubling=True)
+    rows = []
+    for rpm in np.arange(BRANCH_RANGE[0], BRANCH_RANGE[1] + 1.0, 100.0):
+        td = attractor_checks.td_from_rest(CASE, float(rpm))
+        cont = attractor_checks.td_confirmed(CASE, float(rpm), td) if td["periodic"] and td.get("state") else None
+        if cont is not None and cont["periodic"]:
+            td = {**cont, "continued": True}
+        orbits = branch_orbits(ds, system, factor, float(rpm), "") + branch_orbits(
+            ds, system, factor, float(rpm), "pd_"
+        )
+        stable = [o for o in orbits if o["stable"]]
+        row = {"rpm": float(rpm), "td": td, "orbits": orbits}
+        if td["periodic"]:
+            match = [o for o in stable if o["multiple"] == td["period_multiple"]
+                     and all(o["metrics"][k]["impact"] == td["metrics"][k]["impact"] for k in MESHES)]  # fmt: skip
+            row["agree"] = bool(match)
+            if match:
+                row["diff"] = {k: {q: match[0]["metrics"][k][q] / td["metrics"][k][q] - 1 for q in ("pp_disp", "pp_accel")}
+                               for k in MESHES}  # fmt: skip
+        else:
+            row["agree"] = not stable
+        rows.append(row)
+    return rows, {"records": ds.attrs["period_doubled_branches"], "wall": float(ds.attrs["wall_time_s"])}
+
+
+def branch_lines(rows: list[dict], info: dict) -> list[str]:
+    lines = [
+        "",
+        f"## The period-2 branch against the time domain, {BRANCH_RANGE[0]:.0f}-{BRANCH_RANGE[1]:.0f} r/min",
+        "",
+        f"The exact sweep with its period-2 branches (default knots, {info['wall']:.1f} s; branch records: "
+        f"`{info['records']}`) against the time domain from rest (continued to 1e-6 where the attractor tables did). "
+        "Differences: of the agreeing stable orbit against the run, P-P deflection / P-P acceleration.",
+        "",
+        "| r/min | exact orbits (period, stability, max abs(mu), unloaded impact) | time domain | agree | "
+        "engaged difference | unloaded difference |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        td = r["td"]
+        ex = "; ".join(f"{o['multiple']}T, {'stable' if o['stable'] else 'unstable'}, {o['mu']:.3f}, "
+                       f"{o['metrics']['unloaded']['impact']}" for o in r["orbits"]) or "none"  # fmt: skip
+        td_text = (f"period {td['period_multiple']}, {td['metrics']['unloaded']['impact']}"
+                   + (" (continued)" if td.get("continued") else "") if td["periodic"] else "not periodic")  # fmt: skip
+        d = r.get("diff")
+        cells = [f"{100 * d[k]['pp_disp']:+.2f} % / {100 * d[k]['pp_accel']:+.2f} %" for k in MESHES] if d else ["", ""]
+        lines.append(
+            f"| {r['rpm']:.0f} | {ex} | {td_text} | {'yes' if r['agree'] else '**no**'} | {cells[0]} | {cells[1]} |"
+        )
+    agree = sum(r["agree"] for r in rows)
+    lines += ["", f"Agree at {agree} of {len(rows)} speeds."]
+    return lines
 
 
 def pct(a: float, b: float) -> str:
@@ -162,6 +244,7 @@ def main() -> None:
             + f" | {m['unloaded']['min_disp']:.6e} | {r['warm']:.2f} | {tight['wall_time_s'] / r['warm']:.0f}x | "
             f"{r['cold']:.2f} |"
         )
+    b_rows, b_info = branch_rows(vehicle, case, system, factor)
     fine = dict(rows)["fine: 89 within 5.5"]
     default = dict(rows)["default: 13 within 3.5"]
     lines += [
@@ -179,6 +262,7 @@ def main() -> None:
         f"less than the tight time domain ({tight['wall_time_s']:.0f} s from the run from rest's end state, which "
         f"itself took {rest['wall_time_s']:.0f} s).",
     ]
+    lines += branch_lines(b_rows, b_info)
     OUT.write_text("\n".join(lines) + "\n")
     print(OUT)
 

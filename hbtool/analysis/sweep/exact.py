@@ -241,6 +241,10 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
     }
     variables = doubled_variables(data)
     del variables["pd_harmonics"]  # no truncation in harmonics
+    states = np.array([p.state for _, p in pts], float).reshape(npd, 2 * n)
+    variables["pd_state"] = (("pd_point", "state"), states, {
+        "units": "rad (coordinates), rad s-1 (rates)",
+        "long_name": "orbit state [q, qdot] at excitation phase 0 (period-doubled branches)"})  # fmt: skip
     return variables, attrs, ""
 
 

@@ -3,7 +3,8 @@
 At every period doubling located on the traced T-branch the period-2 orbit is found next to the
 T-orbit on the unstable side (:func:`hbtool.solvers.piecewise.doubled_orbit`) and traced by the
 same continuation on the two-period map: outward to the range's end, stopped where one period
-closes the orbit again (it has rejoined the T-branch, at the next doubling), and inward to the
+closes the orbit again (it has rejoined the T-branch, at the next doubling; the last stretch is
+then traced from the last period-2 orbit to that doubling's vertex), and inward to the
 doubling, stopped where the speed turns back (the vertex of the doubling's parabola: beyond it
 lie the same orbits one period on). A T-orbit the corrector lands on farther than
 ``REJOIN_NEAR`` from every located doubling is taken for a jump onto the T-branch (the step is
@@ -65,48 +66,61 @@ def trace_exact_doubled(
             records.append({**rec, "status": "failed", "message": how, "seconds": time.perf_counter() - t0})
             branches.append([])
             continue
-        away = 1.0 if u.parameter > e["value"] else -1.0
-        end = hi if away > 0 else lo
-        scale = flow_at(u.parameter).state_scale
-
-        def rejoined(pts: list[ShootingPoint], scale=scale) -> bool:
-            return _one_period_closure(pts[-1], scale) <= SEPARATION
-
-        def on_branch(p: ShootingPoint, scale=scale) -> bool:
-            # a T-orbit (a root of P^2 too) is the end of the branch only next to a doubling;
-            # elsewhere the corrector jumped onto the T-branch
-            near = min(abs(p.parameter - v) for v in doublings) <= REJOIN_NEAR
-            return near or _one_period_closure(p, scale) > SEPARATION
-
-        def turned(pts: list[ShootingPoint], away=away) -> bool:  # past the doubling's vertex: its other half
-            return rejoined(pts) or (len(pts) > 1 and (pts[-1].parameter - pts[-2].parameter) * away > 0)
-
-        parts, messages, status, periods, rejoin = {}, [how], "complete", 2 * (start.iterations + 1), None
-        for side, stop, until in (("outward", end, rejoined), ("inward", float(e["value"]), turned)):
-            if stop == u.parameter:
-                parts[side] = [start]
-                continue
-            br = continue_exact(flow_at, start.state, u.parameter, stop, step=min(5.0, max_step), max_step=max_step,
-                                min_step=1e-2, max_wall_time=max(deadline - time.perf_counter(), 0.0),
-                                period_multiple=2, stop_when=until, accept=on_branch)  # fmt: skip
-            pts, periods = br.points, periods + br.periods
-            if br.status == "stopped" and len(pts) > 1:
-                # the last point is a T-orbit (merged back: the rejoin is the located doubling
-                # next to it) or past the doubling's vertex (the first half's orbit one period on)
-                if side == "outward" and rejoined(pts):
-                    rejoin = min(doublings, key=lambda v, p=pts[-1].parameter: abs(v - p))
-                pts = pts[:-1]
-            parts[side] = pts
-            messages.append(f"{side}: {br.status} ({br.message})")
-            if side == "outward" and br.status not in ("complete", "stopped"):
-                status = br.status
-        outward, inward = parts["outward"], parts["inward"][1:]
-        pts = inward[::-1] + outward
-        records.append({**rec, "status": status, "message": "; ".join(messages), "start_rpm": float(u.parameter),
-                        "rejoin_rpm": rejoin, "points": len(pts), "periods": periods,
+        pts, traced = _trace_branch(flow_at, start, float(e["value"]), doublings, (lo, hi), deadline, max_step)
+        records.append({**rec, **traced, "message": "; ".join([how, traced["message"]]),
+                        "start_rpm": float(u.parameter), "points": len(pts),
+                        "periods": traced["periods"] + 2 * (start.iterations + 1),
                         "seconds": time.perf_counter() - t0})  # fmt: skip
         branches.append(pts)
     return records, branches
+
+
+def _trace_branch(flow_at, start: ShootingPoint, born: float, doublings: list[float], rpm_range, deadline: float,
+                  max_step: float) -> tuple[list[ShootingPoint], dict]:  # fmt: skip
+    """The period-2 branch through ``start`` (module docstring): its points in speed order and
+    (``status``, ``message``, ``rejoin_rpm``, ``periods``)."""
+    away = 1.0 if start.parameter > born else -1.0
+    scale = flow_at(start.parameter).state_scale
+
+    def rejoined(pts: list[ShootingPoint]) -> bool:
+        return _one_period_closure(pts[-1], scale) <= SEPARATION
+
+    def on_branch(p: ShootingPoint) -> bool:
+        # a T-orbit (a root of P^2 too) is the end of the branch only next to a doubling;
+        # elsewhere the corrector jumped onto the T-branch
+        return min(abs(p.parameter - v) for v in doublings) <= REJOIN_NEAR or not rejoined([p])
+
+    def turned(sign: float):  # moving against ``sign``: past a doubling's vertex, on its other half
+        return lambda pts: rejoined(pts) or (len(pts) > 1 and (pts[-1].parameter - pts[-2].parameter) * sign < 0)
+
+    # (name, start, stop, stop condition): outward to the range's end, inward to the doubling
+    todo = [
+        ("outward", start, max(rpm_range) if away > 0 else min(rpm_range), rejoined),
+        ("inward", start, born, turned(-away)),
+    ]
+    parts, messages, status, periods, rejoin = {}, [], "complete", 0, None
+    while todo:
+        side, first, stop, until = todo.pop(0)
+        if stop == first.parameter:
+            parts[side] = [first]
+            continue
+        br = continue_exact(flow_at, first.state, first.parameter, stop, step=min(5.0, max_step), max_step=max_step,
+                            min_step=1e-2, max_wall_time=max(deadline - time.perf_counter(), 0.0),
+                            period_multiple=2, stop_when=until, accept=on_branch)  # fmt: skip
+        pts, periods = br.points, periods + br.periods
+        messages.append(f"{side}: {br.status} ({br.message})")
+        if br.status == "stopped" and len(pts) > 1:
+            if side == "outward" and rejoined(pts) and len(pts) > 2:
+                # merged back at the next doubling: trace the last stretch to that doubling's
+                # vertex as the inward part, from the last period-2 orbit
+                rejoin = min(doublings, key=lambda v, p=pts[-1].parameter: abs(v - p))
+                todo.append(("far end", pts[-2], rejoin, turned(away)))
+            pts = pts[:-1]  # a T-orbit, or past a vertex: the first half's orbits one period on
+        parts[side] = pts
+        if side == "outward" and br.status not in ("complete", "stopped"):
+            status = br.status
+    pts = parts["inward"][1:][::-1] + parts["outward"] + parts.get("far end", [None])[1:]
+    return pts, {"status": status, "message": "; ".join(messages), "rejoin_rpm": rejoin, "periods": periods}
 
 
 def _past_doubling(p: ShootingPoint) -> bool:
