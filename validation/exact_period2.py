@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from hbtool.analysis.sweep.exact import DEFAULT_STEPS, exact_sweep, from_rest
+from hbtool.analysis.sweep.exact import DEFAULT_STEPS, exact_sweep, from_rest, orbit_metrics
 from hbtool.analysis.sweep.laws import sweep_system
 from hbtool.analysis.sweep.options import SweepOptions
 from hbtool.config import load_vehicle
-from hbtool.driveline.metrics import MESHES, mesh_metrics
+from hbtool.driveline.metrics import MESHES
 from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS, SWITCH_OFFSETS, driveline_laws
 from hbtool.eom.driveline import driveline_model
 from hbtool.provenance import provenance_line
@@ -58,11 +58,6 @@ KNOTS = (
     ("fine: 89 within 5.5", FINE_SWITCH_OFFSETS),
     ("105 within 6.5", tuple(np.linspace(-6.5, 6.5, 105))),
 )
-
-
-def orbit_metrics(system, point) -> dict:
-    n = system.n_dof
-    return mesh_metrics(system, point.orbit.samples[:-1, :n].T, point.orbit.accelerations[:-1].T)
 
 
 def warm_step(system, factor: float, offsets) -> dict:

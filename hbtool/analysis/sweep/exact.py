@@ -147,12 +147,28 @@ def from_rest(flow: PiecewiseLinearFlow, deadline: float = math.inf):
     return None
 
 
+def orbit_metrics(system, point) -> dict:
+    """:func:`mesh_metrics` of a shooting point's recorded orbit (all its periods)."""
+    n = system.n_dof
+    orbit = point.orbit
+    return mesh_metrics(system, orbit.samples[:-1, :n].T, orbit.accelerations[:-1].T, periods=point.period_multiple)
+
+
+def _per_mesh(mets: list[dict], key: str) -> np.ndarray:
+    """Metric ``key`` of every point and pair, shape (points, meshes); impact types as codes."""
+    if key == "impact":
+        return np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(
+            -1, len(MESHES)
+        )
+    return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(-1, len(MESHES))
+
+
 def _variables(branch_points, mets: list[dict], segment: np.ndarray, n: int) -> dict:
     """The dataset's variables (name -> (dims, data, attrs))."""
     npts = len(branch_points)
 
     def per_mesh(key: str) -> np.ndarray:
-        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npts, len(MESHES))
+        return _per_mesh(mets, key)
 
     return {
         "pp_disp": (("point", "mesh"), per_mesh("pp_disp"),
@@ -161,8 +177,7 @@ def _variables(branch_points, mets: list[dict], segment: np.ndarray, n: int) -> 
                      {"units": "m s-2", "long_name": "peak-to-peak mesh deflection acceleration"}),
         "min_disp": (("point", "mesh"), per_mesh("min_disp"), {"units": "m", "long_name": "minimum mesh deflection"}),
         "max_disp": (("point", "mesh"), per_mesh("max_disp"), {"units": "m", "long_name": "maximum mesh deflection"}),
-        "impact": (("point", "mesh"),
-                   np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npts, 2),
+        "impact": (("point", "mesh"), per_mesh("impact"),
                    {"units": "1", "long_name": "impact type", **IMPACT_FLAG_ATTRS}),
         "impacts_per_period": (("point", "mesh"), per_mesh("impacts_per_period"),
                                {"units": "1", "long_name": "flank impacts per excitation period"}),
@@ -190,9 +205,8 @@ def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, de
     t_post = time.perf_counter()
     try:
         for p in (q for b in segments for q in b.points):
-            res = p.orbit if p.orbit is not None else flow_at(p.parameter).period(p.state, record=True)
-            mets.append(mesh_metrics(system, res.samples[:-1, :n].T, res.accelerations[:-1].T))
-            grazing.append(grazing_values(system, res.samples[:, :n]))
+            mets.append(orbit_metrics(system, p))
+            grazing.append(grazing_values(system, p.orbit.samples[:, :n]))
         t_post = time.perf_counter()
         first = 0
         for b in segments:
@@ -222,12 +236,8 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
     attrs = {"period_doubled_branches": records, "seconds_period_doubled": time.perf_counter() - t0}
     pts = [(k, p) for k, b in enumerate(branches, start=1) for p in b]
     n = system.n_dof
-    mets = [mesh_metrics(system, p.orbit.samples[:-1, :n].T, p.orbit.accelerations[:-1].T) for _, p in pts]
+    mets = [orbit_metrics(system, p) for _, p in pts]
     npd = len(pts)
-
-    def per_mesh(key: str) -> np.ndarray:
-        return np.array([[m[k][key] for k in MESHES] for m in mets], float).reshape(npd, len(MESHES))
-
     data = {
         "rpm": np.array([p.parameter for _, p in pts], float),
         "branch": np.array([k for k, _ in pts], np.int32),
@@ -235,9 +245,7 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
         "harmonics": np.zeros(npd, np.int32),
         "stable": np.array([p.stable for _, p in pts], bool),
         "max_multiplier": np.array([p.max_multiplier for _, p in pts], float),
-        "pp_disp": per_mesh("pp_disp"),
-        "pp_accel": per_mesh("pp_accel"),
-        "impact": np.array([[IMPACT_CODES[m[k]["impact"]] for k in MESHES] for m in mets], np.int8).reshape(npd, 2),
+        **{key: _per_mesh(mets, key) for key in ("pp_disp", "pp_accel", "impact")},
     }
     variables = doubled_variables(data)
     del variables["pd_harmonics"]  # no truncation in harmonics

@@ -124,8 +124,7 @@ def shoot(
     >>> message, point.stable, point.iterations < 12
     ('converged', True, True)
     """
-    if isinstance(period_multiple, bool) or not isinstance(period_multiple, int | np.integer) or period_multiple < 1:
-        raise ModelError(f"period_multiple must be an integer >= 1, got {period_multiple!r}")
+    _period_multiple(period_multiple)
     y = np.asarray(start, float).copy()
     scale = flow.state_scale
     closure = math.inf
@@ -183,9 +182,14 @@ def _check_arguments(start: float, stop: float, step: float, min_step: float, ma
         raise ModelError(f"need 0 < min_step <= step <= max_step, got {min_step}, {step}, {max_step}")
     if not (math.isfinite(scale) and scale > 0):
         raise ModelError(f"parameter_scale must be a finite number > 0, got {scale!r}")
-    if isinstance(multiple, bool) or not isinstance(multiple, int | np.integer) or multiple < 1:
-        raise ModelError(f"period_multiple must be an integer >= 1, got {multiple!r}")
-    return int(multiple)
+    return _period_multiple(multiple)
+
+
+def _period_multiple(value) -> int:
+    """``value`` as a period multiple (an integer >= 1; ModelError otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ModelError(f"period_multiple must be an integer >= 1, got {value!r}")
+    return int(value)
 
 
 def _natural_predictor(last: list[NDArray], d: NDArray, target: float) -> NDArray:
