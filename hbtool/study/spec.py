@@ -450,8 +450,8 @@ def default_study(base_config: dict | None = None) -> Study:
     --------
     >>> from hbtool.study.spec import default_study
     >>> s = default_study()
-    >>> s.variants, s.conditions, s.rpm, s.sweep_options().max_wall_time
-    (('A', 'B', 'C'), ('wot', 'coast'), (1000.0, 4000.0), 80.0)
+    >>> s.variants, s.conditions, s.rpm, s.sweep_options().solver, s.sweep_options().max_wall_time
+    (('A', 'B', 'C'), ('wot', 'coast'), (1000.0, 4000.0), 'exact', inf)
     """
     from importlib.resources import as_file, files
 

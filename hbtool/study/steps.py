@@ -226,33 +226,7 @@ def step_sweeps(study, design, out: Path) -> StepResult:
     files = list(res.files)
     opt = study.sweep_options()
     lines = [
-        f"HB continuation in engine speed, {study.rpm[0]:g}-{study.rpm[1]:g} r/min, H = {opt.harmonics} "
-        f"(N = {opt.time_samples}), exact contact laws"
-        + (
-            f" (smoothed over {opt.impact_width:g} b/2 where a pair clearly rattles, docs/sweeps.md)"
-            if opt.impact_width > 0 and opt.contact_width == 0
-            else ""
-        )
-        + f", clutch friction switches at rate scale {opt.friction_rate:g}"
-        + (
-            (
-                ", stability by the sampled monodromy (Hill's method at the check points)"
-                if opt.stability_method == "sampled-monodromy"
-                else ", stability by Hill's method"
-            )
-            if opt.stability
-            else ", no stability"
-        )
-        + (", rattle-band edges located (grazing events)" if opt.locate_events else "")
-        + "; rattle bands from the attractor map: the stable responses at each speed"
-        + (", with the period-2 branches switched to at period doublings" if opt.period_doubling else "")
-        + " (an unstable orbit's impacts are not rattle; where no response is stable the band says so)"
-        + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
-        "started on the HB orbit, at the middle of every rattle band and at "
-        f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
-        "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
-        "domain runs the paper's clutch friction, the sweep its rate-scaled form). A sweep that stops "
-        "early keeps its points (status partial or timeout, the reason in the message).",
+        _sweeps_header(study.rpm, opt),
         "",
         "| case | status | points | unloaded pair rattles [r/min] | engaged pair rattles [r/min] | "
         "bifurcations [r/min] | unstable [r/min] | spot checks: impact types / whole orbit agree | "
@@ -283,6 +257,55 @@ def step_sweeps(study, design, out: Path) -> StepResult:
         lines += ["", "Notes:", *notes]
     lines += ["", "Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
     return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
+
+
+def _sweeps_header(rpm: tuple[float, float], opt) -> str:
+    """The report's paragraph on how the sweeps were made (either solver)."""
+    span = f"{rpm[0]:g}-{rpm[1]:g} r/min"
+    if opt.solver == "exact":
+        knots = "89 knots within 5.5/s_C" if opt.knots == "fine" else "13 knots within 3.5/s_C"
+        method = (
+            f'Exact piecewise-linear shooting in engine speed, {span} (docs/sweeps.md, "The exact solver"): '
+            f"exact contact laws, the clutch's tanh switches interpolated on {knots}, its friction switch a "
+            f"ramp at rate scale {opt.friction_rate:g} (1: the paper's), each period propagated in closed form; "
+            "stability from the exact monodromy matrix"
+            + (", rattle-band edges, folds and stability changes located (events)" if opt.locate_events else "")
+        )
+        start, laws = "exact", "the paper's tanh switches, the sweep their piecewise-linear form"
+    else:
+        method = (
+            f"HB continuation in engine speed, {span}, H = {opt.harmonics} "
+            f"(N = {opt.time_samples}), exact contact laws"
+            + (
+                f" (smoothed over {opt.impact_width:g} b/2 where a pair clearly rattles, docs/sweeps.md)"
+                if opt.impact_width > 0 and opt.contact_width == 0
+                else ""
+            )
+            + f", clutch friction switches at rate scale {opt.friction_rate:g}"
+            + (
+                (
+                    ", stability by the sampled monodromy (Hill's method at the check points)"
+                    if opt.stability_method == "sampled-monodromy"
+                    else ", stability by Hill's method"
+                )
+                if opt.stability
+                else ", no stability"
+            )
+            + (", rattle-band edges located (grazing events)" if opt.locate_events else "")
+        )
+        start, laws = "HB", "the paper's clutch friction, the sweep its rate-scaled form"
+    return (
+        method
+        + "; rattle bands from the attractor map: the stable responses at each speed"
+        + (", with the period-2 branches switched to at period doublings" if opt.period_doubling else "")
+        + " (an unstable orbit's impacts are not rattle; where no response is stable the band says so)"
+        + f"; time-domain spot checks: {opt.spot_check_periods} periods on the paper's laws "
+        f"started on the {start} orbit, at the middle of every rattle band and at "
+        f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
+        "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
+        f"domain runs {laws}). A sweep that stops early keeps its points (status partial or timeout, "
+        "the reason in the message)."
+    )
 
 
 def _sweep_row(case, ds, sm: dict) -> str:

@@ -73,7 +73,8 @@ def sweep_task(
         Extra dataset attributes.
 
     A sweep that stops early returns its points with its ``status`` (``partial``, ``timeout``); only bad input
-    raises (and is recorded as the task's error by the batch runner).
+    raises (and is recorded as the task's error by the batch runner). ``solver = "exact"`` in
+    ``options`` runs :func:`hbtool.analysis.sweep.exact.exact_case_sweep` instead of HB.
 
     Examples
     --------
@@ -88,17 +89,15 @@ def sweep_task(
     (1800.0, 1850.0, 0)
     """
     from hbtool.analysis.sweep import SweepOptions, sweep_case
+    from hbtool.analysis.sweep.exact import exact_case_sweep
     from hbtool.config import vehicle_from_config
 
     case = vehicle_from_config(config).case(clutch, condition, float(rpm_start))
-    res = sweep_case(
-        case,
-        float(rpm_start),
-        float(rpm_end),
-        SweepOptions.from_table(options or {}),
-        labels={"clutch": clutch, "condition": condition, **(labels or {})},
-    )
-    return res.dataset
+    opt = SweepOptions.from_table(options or {})
+    tags = {"clutch": clutch, "condition": condition, **(labels or {})}
+    if opt.solver == "exact":
+        return exact_case_sweep(case, float(rpm_start), float(rpm_end), opt, tags)
+    return sweep_case(case, float(rpm_start), float(rpm_end), opt, labels=tags).dataset
 
 
 def study_tasks(study: Study) -> list[Task]:

@@ -30,6 +30,14 @@ UNKNOWN = -2
 #: Speeds closer than this [r/min] are the same speed.
 RPM_TOL = 1e-6
 
+#: Largest distance [r/min] between a period-doubled branch's end point and the doubling it
+#: begins or rejoins at over which the branch is read at that end point. Next to the doubling
+#: its orbits lie within the separation the tracer can tell from the T-orbit (they split like
+#: the square root of the distance), so its first and last traced points stop short of it:
+#: B-coast's exact branch ends 1.4 r/min before its rejoin at 3815.1 r/min. Without this, the
+#: speeds between read as ones without a stable response, where the period-2 orbit is.
+DOUBLING_REACH = 25.0
+
 #: Located special points at which a branch's stability changes.
 STABILITY_CHANGES = ("period-doubling", "neimark-sacker", "fold", "branch-point", "stability-change")
 
@@ -39,13 +47,28 @@ def _source(nu: int) -> str:
 
 
 def _crossings(
-    rpm: np.ndarray, at: float, changes: dict[int, float] | None = None, breaks: set[int] | None = None
+    rpm: np.ndarray,
+    at: float,
+    changes: dict[int, float] | None = None,
+    breaks: set[int] | None = None,
+    reach: tuple[float, ...] = (),
 ) -> list[int]:
     """Indices of the points that say what a branch (points in branch order) is where it crosses
     ``at``: the nearer of the two points around the crossing, or, where a stability change was
     located between them (``changes``: index of the point before -> speed), the point on the
     same side of it. Intervals in ``breaks`` (index of the point before) are not the branch (a
-    bridged gap)."""
+    bridged gap). Between an end point and a speed of ``reach`` (the doublings a period-doubled
+    branch begins and rejoins at) within :data:`DOUBLING_REACH` of it, the end point says it."""
+    out = _inner_crossings(rpm, at, changes, breaks)
+    for e in sorted({0, rpm.size - 1}) if not out and rpm.size else ():
+        if any(abs(v - rpm[e]) <= DOUBLING_REACH and min(v, rpm[e]) - RPM_TOL <= at <= max(v, rpm[e]) + RPM_TOL
+               for v in reach):  # fmt: skip
+            out.append(int(e))
+    return out
+
+
+def _inner_crossings(rpm: np.ndarray, at: float, changes, breaks) -> list[int]:
+    """:func:`_crossings` within the branch's points."""
     if rpm.size == 1:
         return [0] if abs(rpm[0] - at) <= RPM_TOL else []
     a, b = rpm[:-1], rpm[1:]
@@ -80,6 +103,7 @@ class _Branch:
     known: np.ndarray  # stability computed at the point
     changes: dict[int, float] | None = None
     breaks: set[int] | None = None
+    reach: tuple[float, ...] = ()
 
 
 def branches_of(ds: xr.Dataset) -> list[_Branch]:
@@ -110,14 +134,28 @@ def branches_of(ds: xr.Dataset) -> list[_Branch]:
     out = [_Branch(r, stable, ds["impact"].values, 1, 0, known(mu, r.size), located,
                    {int(i) for i in np.flatnonzero(broken)})]  # fmt: skip
     if "pd_point" in ds.dims:
+        records = _records(ds.attrs.get("period_doubled_branches", "[]"))
         for k in np.unique(ds["pd_branch"].values):
             sel = ds["pd_branch"].values == k
             nu = int(ds["pd_period_multiple"].values[sel][0])
             pmu = ds["pd_max_multiplier"].values[sel] if "pd_max_multiplier" in ds else None
             rr = np.asarray(ds["pd_rpm"].values[sel], float)
             out.append(_Branch(rr, np.asarray(ds["pd_stable"].values[sel], bool), ds["pd_impact"].values[sel], nu,
-                               int(k), known(pmu, rr.size)))  # fmt: skip
+                               int(k), known(pmu, rr.size), reach=_reach(records, int(k))))  # fmt: skip
     return out
+
+
+def _records(v) -> list:
+    """The ``period_doubled_branches`` attribute (JSON text in a NetCDF file)."""
+    if isinstance(v, str):
+        return json.loads(v) if v else []
+    return list(v)
+
+
+def _reach(records: list, k: int) -> tuple[float, ...]:
+    """The doublings doubled branch ``k`` (from 1) begins and rejoins at."""
+    rec = records[k - 1] if 0 < k <= len(records) else {}
+    return tuple(float(rec[key]) for key in ("from_rpm", "rejoin_rpm") if rec.get(key) is not None)
 
 
 def responses_at(ds: xr.Dataset | list[_Branch], rpm: float) -> list[dict[str, Any]]:
@@ -140,7 +178,7 @@ def responses_at(ds: xr.Dataset | list[_Branch], rpm: float) -> list[dict[str, A
     branches = branches_of(ds) if isinstance(ds, xr.Dataset) else ds
     out: list[dict[str, Any]] = []
     for b in branches:
-        for j in _crossings(b.rpm, float(rpm), b.changes, b.breaks):
+        for j in _crossings(b.rpm, float(rpm), b.changes, b.breaks, b.reach):
             out.append(
                 {
                     "source": _source(b.period_multiple),

@@ -506,38 +506,46 @@ def non_periodic_checks(run: SweepRun, ds: xr.Dataset, pts: dict) -> list[dict[s
     return out
 
 
+def doubled_spot_indices(rpm: np.ndarray, branch: np.ndarray, impact: np.ndarray) -> list[tuple[int, int]]:
+    """(branch, index) of the point nearest the middle of every rattle band of either pair on
+    every period-doubled branch (``branch`` numbers from 1; ``impact`` codes per pair)."""
+    out = []
+    for k in range(1, int(branch.max(initial=0)) + 1):
+        idx = np.flatnonzero(branch == k)
+        idx = idx[np.argsort(rpm[idx], kind="stable")]
+        for m in range(impact.shape[1]):
+            for b in bands(rpm[idx], impact[idx, m]):
+                inside = [i for i in idx if impact[i, m] != 0 and b["from"] <= rpm[i] <= b["to"]]
+                if inside:
+                    mid = 0.5 * (b["from"] + b["to"])
+                    out.append((k, int(min(inside, key=lambda q: abs(rpm[q] - mid)))))
+    return out
+
+
 def doubled_spot_checks(run: SweepRun, pts: dict[str, np.ndarray]) -> list[dict[str, Any]]:
     """The short time-domain validator at the middle of every rattle band of either pair on
     every period-doubled branch (``spot_checks`` > 0), over whole response periods."""
     out = []
     order = [(k, br, j) for k, d in enumerate(run.doubled, start=1) for br, j in d.points()]
-    for k in range(1, len(run.doubled) + 1):
-        idx = np.flatnonzero(pts["branch"] == k)
-        idx = idx[np.argsort(pts["rpm"][idx], kind="stable")]
-        for m in range(len(MESHES)):
-            for b in bands(pts["rpm"][idx], pts["impact"][idx, m]):
-                inside = [i for i in idx if pts["impact"][i, m] != 0 and b["from"] <= pts["rpm"][i] <= b["to"]]
-                if not inside:
-                    continue
-                mid = 0.5 * (b["from"] + b["to"])
-                i = min(inside, key=lambda q: abs(pts["rpm"][q] - mid))
-                _, br, j = order[i]
-                rec = spot_check(
-                    run.model.system,  # the paper's laws, as the sweep's own spot checks
-                    br.coefficients[j],
-                    run.factor * float(pts["rpm"][i]),
-                    run.opt.spot_check_periods,
-                    int(i),
-                    float(pts["rpm"][i]),
-                    [int(c) for c in pts["impact"][i]],
-                    int(pts["period_multiple"][i]),
-                )
-                out.append({"branch": k, **rec})
+    for k, i in doubled_spot_indices(pts["rpm"], pts["branch"], pts["impact"]):
+        _, br, j = order[i]
+        rec = spot_check(
+            run.model.system,  # the paper's laws, as the sweep's own spot checks
+            br.coefficients[j],
+            run.factor * float(pts["rpm"][i]),
+            run.opt.spot_check_periods,
+            int(i),
+            float(pts["rpm"][i]),
+            [int(c) for c in pts["impact"][i]],
+            int(pts["period_multiple"][i]),
+        )
+        out.append({"branch": k, **rec})
     return out
 
 
-def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
-    """The dataset with the spot checks along a ``check`` dimension (unchanged without any)."""
+def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]], solver: str = "HB") -> xr.Dataset:
+    """The dataset with the spot checks along a ``check`` dimension (unchanged without any);
+    ``solver`` names the sweep's orbits (the ``check_hb_*`` variables hold theirs)."""
     if not spots:
         return ds
     flags = {
@@ -574,7 +582,7 @@ def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
             "check_hb_impact": (
                 ("check", "mesh"),
                 col("hb_impact", np.int8),
-                {"units": "1", "long_name": "impact type, HB", **flags},
+                {"units": "1", "long_name": f"impact type, {solver}", **flags},
             ),
             "check_td_impact": (
                 ("check", "mesh"),
@@ -596,7 +604,7 @@ def with_spot_checks(ds: xr.Dataset, spots: list[dict[str, Any]]) -> xr.Dataset:
     ds.attrs["spot_checks_agree"] = f"{sum(c['agree'] for c in spots)} of {len(spots)}"
     ds.attrs["spot_checks_impact_agree"] = f"{sum(c['impact_agree'] for c in spots)} of {len(spots)}"
     ds.attrs["spot_check_method"] = (
-        f"time-domain validator (paper's laws) started on the HB orbit, {spots[0]['periods']} periods"
+        f"time-domain validator (paper's laws) started on the {solver} orbit, {spots[0]['periods']} periods"
     )
     return ds
 

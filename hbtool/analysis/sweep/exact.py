@@ -14,6 +14,7 @@ check in H is needed; a contact shorter than one grid step would be missed (docs
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from collections.abc import Callable
@@ -21,7 +22,9 @@ from collections.abc import Callable
 import numpy as np
 import xarray as xr
 
+from hbtool.analysis.sweep.dataset import with_spot_checks
 from hbtool.analysis.sweep.doubled import doubled_variables
+from hbtool.analysis.sweep.exact_checks import exact_doubled_checks, exact_spot_checks
 from hbtool.analysis.sweep.exact_doubled import trace_exact_doubled
 from hbtool.analysis.sweep.laws import sweep_system
 from hbtool.analysis.sweep.options import SweepOptions
@@ -29,7 +32,7 @@ from hbtool.analysis.sweep.run import check_torque_map_range
 from hbtool.analysis.sweep.summary import doubled_summary
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics
-from hbtool.driveline.piecewise import SWITCH_OFFSETS, driveline_laws
+from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS, SWITCH_OFFSETS, driveline_laws
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.provenance import stamp
@@ -222,10 +225,80 @@ def _post_process(flow_at, system, segments: list[ExactBranch], search: bool, de
     return mets, events, t_post, ""
 
 
-def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float, searched: bool):
+def _check_inputs(friction_rate, rpm_start, rpm_stop, spot_checks, spot_check_periods) -> None:
+    """:func:`exact_sweep`'s arguments, checked before any work."""
+    if isinstance(friction_rate, bool) or not (isinstance(friction_rate, int | float) and 0 < friction_rate <= 1):
+        raise ModelError(f"friction_rate must be in (0, 1] (1: the paper's s_C), got {friction_rate!r}")
+    for name, r in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
+        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
+            raise ModelError(f"{name} must be a finite engine speed > 0 r/min, got {r!r}")
+    if rpm_start == rpm_stop:
+        raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_stop} r/min)")
+    for name, v, least in (("spot_checks", spot_checks, 0), ("spot_check_periods", spot_check_periods, 1)):
+        if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < least:
+            raise ModelError(f"{name} must be an integer >= {least}, got {v!r}")
+
+
+def _law_attrs(switch_offsets, steps: int, friction_rate: float) -> dict:
+    """The dataset attributes that say which laws and grid the sweep ran."""
+    clutch = "clutch switches sharp (no knots)"
+    if len(switch_offsets):
+        clutch = (f"clutch switches tanh-smoothed as in the paper, interpolated on {len(switch_offsets)} knots "
+                  f"within {max(switch_offsets):g}/s_C")  # fmt: skip
+    return {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": friction_rate,
+            "laws": f"contacts exact; {clutch}; friction switch a ramp of slope {friction_rate:g} s_C"}  # fmt: skip
+
+
+def with_brackets(system, points: list, mets: list[dict], segment: np.ndarray, events: list[dict]):
+    """The branch ``points`` with the orbits at both ends of every event's bracket (``ends``)
+    inserted between the two points it lies between, their metrics and segments, and the events
+    with ``index`` the point before each in the new list (``ends`` dropped).
+
+    Returns
+    -------
+    (points, metrics, segment, events)
+    """
+    extra: dict[int, list] = {}
+    for e in events:
+        i = e["index"]
+        for q in e.get("ends", ()):
+            if q is not points[i] and q is not points[i + 1] and all(q is not r for r in extra.get(i, [])):
+                extra.setdefault(i, []).append(q)
+    out_pts, out_mets, out_seg = [], [], []
+    for i, p in enumerate(points):
+        out_pts.append(p)
+        out_mets.append(mets[i])
+        out_seg.append(segment[i])
+        for q in sorted(extra.get(i, []), key=lambda q, p=p: abs(q.parameter - p.parameter)):
+            out_pts.append(q)
+            out_mets.append(orbit_metrics(system, q))
+            out_seg.append(segment[i])
+    where = {id(p): k for k, p in enumerate(out_pts)}
+    located = [
+        {**{k: v for k, v in e.items() if k != "ends"}, "index": where[id(e["ends"][0])] if "ends" in e else e["index"]}
+        for e in events
+    ]
+    return out_pts, out_mets, np.asarray(out_seg, np.int32), located
+
+
+def _spot_checks(points, impact: np.ndarray, checks: tuple) -> list[dict]:
+    """The T-branch's spot checks (``checks``: the time domain's laws, the sweep's, the firing
+    omega per r/min, the spread count, the periods; a Ctrl-C keeps those done)."""
+    td_system, system, factor, spread, periods = checks
+    out: list[dict] = []
+    try:
+        out += exact_spot_checks(td_system, system, factor, points, impact, spread, periods)
+    except KeyboardInterrupt:
+        pass
+    return out
+
+
+def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float, searched: bool,
+             checks: tuple):  # fmt: skip
     """The ``pd_*`` variables of the period-doubled branches, the dataset attributes (their
-    records, the time they took) and the message of a Ctrl-C (or ""): none are traced where the
-    events were not searched (a timeout, an interruption)."""
+    records, the time they took, with ``checks`` spread > 0 their spot checks) and the message
+    of a Ctrl-C (or ""): none are traced where the events were not searched (a timeout, an
+    interruption)."""
     if not searched:
         return {}, {"period_doubled_branches": [], "period_doubled_skipped": "the events were not searched"}, ""
     t0 = time.perf_counter()
@@ -247,6 +320,14 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
         "max_multiplier": np.array([p.max_multiplier for _, p in pts], float),
         **{key: _per_mesh(mets, key) for key in ("pp_disp", "pp_accel", "impact")},
     }
+    td_system, _, factor, spread, periods = checks
+    if spread:
+        try:
+            spots = exact_doubled_checks(td_system, system, factor, [p for _, p in pts], data["branch"],
+                                         data["impact"], periods)  # fmt: skip
+        except KeyboardInterrupt:
+            spots = []
+        attrs["period_doubled_checks"] = json.dumps(spots, default=float)
     variables = doubled_variables(data)
     del variables["pd_harmonics"]  # no truncation in harmonics
     states = np.array([p.state for _, p in pts], float).reshape(npd, 2 * n)
@@ -269,6 +350,8 @@ def exact_sweep(
     progress: Callable[[float], None] | None = None,
     switch_offsets: tuple[float, ...] = SWITCH_OFFSETS,
     period_doubling: bool = False,
+    spot_checks: int = 0,
+    spot_check_periods: int = 3,
 ) -> xr.Dataset:
     """Trace the T-periodic response of a driveline case over engine speed, exactly.
 
@@ -300,6 +383,13 @@ def exact_sweep(
         Trace the period-2 branch from every located period doubling
         (:mod:`hbtool.analysis.sweep.exact_doubled`; the ``pd_*`` variables, dim ``pd_point``,
         and the attribute ``period_doubled_branches``, as the HB sweep's).
+    spot_checks : int
+        Time-domain spot checks (:mod:`hbtool.analysis.sweep.exact_checks`: the paper's laws
+        for ``spot_check_periods`` periods from the exact orbit) at the middle of every rattle
+        band of either pair, at this many points spread over the sweep and, with
+        ``period_doubling``, at the middle of every rattle band of every period-2 branch
+        (0: none; the ``check_*`` variables and ``period_doubled_checks``, as the HB sweep's).
+    spot_check_periods : int
 
     Returns
     -------
@@ -319,17 +409,11 @@ def exact_sweep(
     >>> ds.attrs["status"], int(ds["impact"].max()), bool(ds["stable"].all())
     ('complete', 0, True)
     """
-    if isinstance(friction_rate, bool) or not (isinstance(friction_rate, int | float) and 0 < friction_rate <= 1):
-        raise ModelError(f"friction_rate must be in (0, 1] (1: the paper's s_C), got {friction_rate!r}")
-    opt = SweepOptions(friction_rate=float(friction_rate))
-    for name, r in (("rpm_start", rpm_start), ("rpm_stop", rpm_stop)):
-        if not (isinstance(r, int | float) and math.isfinite(r) and r > 0):
-            raise ModelError(f"{name} must be a finite engine speed > 0 r/min, got {r!r}")
     t0 = time.perf_counter()
-    if rpm_start == rpm_stop:
-        raise ModelError(f"the engine-speed range is empty ({rpm_start} to {rpm_stop} r/min)")
+    _check_inputs(friction_rate, rpm_start, rpm_stop, spot_checks, spot_check_periods)
     if period_doubling and not locate_events:
         raise ModelError("period_doubling needs locate_events: the branches start at the located doublings")
+    opt = SweepOptions(friction_rate=float(friction_rate))
     if case.torque_map is not None:
         check_torque_map_range(case, float(rpm_start), float(rpm_stop))
     first = case.at_rpm(float(rpm_start))
@@ -363,13 +447,7 @@ def exact_sweep(
         pass
     if status in ("stalled", "failed") and time.perf_counter() > deadline:
         status, message = "timeout", f"time budget of {max_wall_time:.0f} s exceeded ({message})"
-    clutch = "clutch switches sharp (no knots)"
-    if len(switch_offsets):
-        clutch = (f"clutch switches tanh-smoothed as in the paper, interpolated on {len(switch_offsets)} knots "
-                  f"within {max(switch_offsets):g}/s_C")  # fmt: skip
-    attrs = {"solver": "exact piecewise-linear shooting", "steps": int(steps), "friction_rate": opt.friction_rate,
-             "laws": f"contacts exact; {clutch}; friction switch a ramp of slope {opt.friction_rate:g} s_C",
-             "seed": seed}  # fmt: skip
+    attrs = {**_law_attrs(switch_offsets, steps, opt.friction_rate), "seed": seed}
     attrs["folds_rpm"] = [float(f) for b in segments for f in b.folds]
     attrs["gaps_rpm"] = gaps
     branch_points = [p for b in segments for p in b.points]
@@ -382,14 +460,21 @@ def exact_sweep(
     if stop:
         status, message = "interrupted", stop
         branch_points, segment = branch_points[: len(mets)], segment[: len(mets)]
-    rpm = np.array([p.parameter for p in branch_points], float)
-    variables = _variables(branch_points, mets, segment, system.n_dof)
+    # the dataset's points: the branch with the orbits at both ends of every located bracket,
+    # so that what reads points (the attractor map, the report's bands) has its edges located
+    points, mets, segment, located = with_brackets(system, branch_points, mets, segment, events)
+    rpm = np.array([p.parameter for p in points], float)
+    variables = _variables(points, mets, segment, system.n_dof)
     attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
                         "events": time.perf_counter() - t_post}  # fmt: skip
+    checks = (model.system, system, factor, int(spot_checks), int(spot_check_periods))
+    t_checks = time.perf_counter()
+    spots = _spot_checks(points, variables["impact"][1], checks) if spot_checks and not stop else []
+    attrs["seconds"]["spot_checks"] = time.perf_counter() - t_checks
     pd_vars = {}
     if period_doubling:
         pd_vars, pd_attrs, stop = _doubled(flow_at, system, branch_points, events, (float(rpm_start), float(rpm_stop)),
-                                           deadline, max_step, search)  # fmt: skip
+                                           deadline, max_step, search, checks)  # fmt: skip
         attrs.update(pd_attrs)
         periods += sum(r["periods"] for r in pd_attrs["period_doubled_branches"])
         if stop:
@@ -397,16 +482,50 @@ def exact_sweep(
     wall = time.perf_counter() - t0
     attrs.update({"status": status, "message": message, "periods_propagated": int(periods), "wall_time_s": wall,
                   "case": case.label})  # fmt: skip
-    attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in events]
+    attrs["events"] = [{k: e[k] for k in ("kind", "value", "lo", "hi", "message") if k in e} for e in located]
     ds = branch_dataset("rpm", rpm, "r/min", "engine speed", np.arange(rpm.size, dtype=float), variables,
-                        special_points=events,
+                        special_points=located,
                         coords={"mesh": ("mesh", list(MESHES), {"long_name": "gear pair", "units": "1"})},
                         attrs=attrs)  # fmt: skip
     ds = ds.assign({k: xr.Variable(dims, data, va) for k, (dims, data, va) in pd_vars.items()})
+    ds = with_spot_checks(ds, spots, solver="exact")
     return stamp(ds, {"rpm": [float(rpm_start), float(rpm_stop)], "steps": int(steps),
                       "friction_rate": opt.friction_rate, "max_step": float(max_step),
                       "switch_offsets": [float(o) for o in switch_offsets],
-                      "period_doubling": bool(period_doubling)})  # fmt: skip
+                      "period_doubling": bool(period_doubling), "spot_checks": int(spot_checks),
+                      "spot_check_periods": int(spot_check_periods)})  # fmt: skip
+
+
+def exact_case_sweep(
+    case,
+    rpm_start: float,
+    rpm_stop: float,
+    options: SweepOptions,
+    labels: dict | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> xr.Dataset:
+    """:func:`exact_sweep` with the options of a ``[sweep]`` table of ``solver = "exact"`` (a
+    study's sweeps, :func:`hbtool.study.tasks.sweep_task`), ``labels`` added to its attributes.
+
+    Examples
+    --------
+    >>> from hbtool.analysis.sweep.exact import exact_case_sweep
+    >>> from hbtool.analysis.sweep.options import SweepOptions
+    >>> from hbtool.config import load_vehicle
+    >>> opt = SweepOptions(solver="exact", spot_checks=1)
+    >>> ds = exact_case_sweep(load_vehicle().case("B", "wot"), 3000.0, 3200.0, opt, {"clutch": "B"})
+    >>> ds.attrs["clutch"], ds.attrs["friction_rate"], ds.attrs["spot_checks_agree"]
+    ('B', 1.0, '1 of 1')
+    """
+    if not isinstance(options, SweepOptions) or options.solver != "exact":
+        raise ModelError("exact_case_sweep needs a SweepOptions with solver = 'exact'")
+    offsets = FINE_SWITCH_OFFSETS if options.knots == "fine" else SWITCH_OFFSETS
+    ds = exact_sweep(case, rpm_start, rpm_stop, friction_rate=float(options.friction_rate),
+                     locate_events=options.locate_events, max_wall_time=options.max_wall_time, progress=progress,
+                     switch_offsets=offsets, period_doubling=options.period_doubling,
+                     spot_checks=options.spot_checks, spot_check_periods=options.spot_check_periods)  # fmt: skip
+    ds.attrs.update({"harmonics": "none (exact)", "knots": options.knots, **(labels or {})})
+    return ds
 
 
 def exact_summary(ds: xr.Dataset) -> dict:

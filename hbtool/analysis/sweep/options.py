@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 
 import numpy as np
 
@@ -39,19 +39,45 @@ SWEEP_CONTINUATION = ContinuationOptions(
 )
 
 
+#: The sweep solvers (:attr:`SweepOptions.solver`) and the exact solver's knot sets.
+SOLVERS = ("hb", "exact")
+KNOTS = ("default", "fine")
+#: The options the exact solver takes (HB takes every one but ``knots``).
+EXACT_OPTIONS = frozenset(
+    {"solver", "knots", "friction_rate", "period_doubling", "locate_events", "spot_checks", "spot_check_periods",
+     "max_wall_time"}
+)  # fmt: skip
+
+
+def _default(f):
+    """A dataclass field's default value."""
+    return f.default_factory() if f.default_factory is not MISSING else f.default
+
+
 @dataclass(frozen=True)
 class SweepOptions:
     """Options of :func:`sweep_case` (validated at construction).
 
     Parameters
     ----------
+    solver : str
+        ``"hb"`` (harmonic balance and continuation, :func:`sweep_case`) or ``"exact"`` (the
+        exact piecewise-linear shooting, :func:`hbtool.analysis.sweep.exact.exact_sweep`). The
+        exact solver takes ``friction_rate``, ``knots``, ``period_doubling``,
+        ``locate_events``, ``spot_checks``, ``spot_check_periods`` and ``max_wall_time``; an
+        HB-only option set to other than its default is refused with it.
+    knots : str
+        ``solver = "exact"``: knots of the clutch's tanh switches, ``"default"`` (13 within
+        3.5/s_C) or ``"fine"`` (89 within 5.5/s_C, where a pair separates by nanometres:
+        docs/sweeps.md).
     harmonics : int
         H of the continuation (of the firing frequency).
     samples : int, optional
         AFT samples N (default 32 H: impacting orbits of the unloaded gear need far more
         samples than harmonics, and the Jacobian cost grows only like N log N).
-    friction_rate : float
-        Rate scale alpha of the clutch friction switches (1: the paper's s_C).
+    friction_rate : float, optional
+        Rate scale alpha of the clutch friction switches (1: the paper's s_C). Default: 0.1
+        with HB (its orbits need the smoother switch), 1 with the exact solver.
     contact_width : float
         Softplus width of both contact laws relative to the half backlash (0: exact).
     impact_width : float
@@ -150,6 +176,13 @@ class SweepOptions:
     >>> o = SweepOptions(harmonics=64)
     >>> o.time_samples, o.impact_width, o.friction_rate
     (2048, 0.001, 0.1)
+    >>> SweepOptions(solver="exact").friction_rate   # the paper's friction switch
+    1.0
+    >>> try:
+    ...     SweepOptions(solver="exact", harmonics=64)
+    ... except ValueError as exc:
+    ...     print(str(exc)[:46])
+    harmonics: not options of solver = 'exact' (it
     >>> try:
     ...     SweepOptions(harmonics=0)
     ... except ValueError as exc:
@@ -157,9 +190,11 @@ class SweepOptions:
     harmonics must be an integer >= 1, got 0
     """
 
+    solver: str = "hb"
+    knots: str = "default"
     harmonics: int = 128
     samples: int | None = None
-    friction_rate: float = 0.1
+    friction_rate: float | None = None
     contact_width: float = 0.0
     impact_width: float = 1e-3
     stability: bool = True
@@ -195,6 +230,12 @@ class SweepOptions:
                 raise ModelError(f"{name} must be a number, got {v!r}")
             return float(v)
 
+        if self.solver not in SOLVERS:
+            raise ModelError(f"solver must be one of {', '.join(SOLVERS)}, got {self.solver!r}")
+        if self.knots not in KNOTS:
+            raise ModelError(f"knots must be one of {', '.join(KNOTS)}, got {self.knots!r}")
+        if self.friction_rate is None:  # frozen: the resolved default is set once, here
+            object.__setattr__(self, "friction_rate", 1.0 if self.solver == "exact" else 0.1)
         integer("harmonics", 1)
         if self.samples is not None:
             integer("samples", 2 * int(self.harmonics) + 1)
@@ -247,6 +288,22 @@ class SweepOptions:
             raise ModelError(f"max_wall_time must be > 0 [s], got {self.max_wall_time!r}")
         if not isinstance(self.continuation, ContinuationOptions):
             raise ModelError(f"continuation must be a ContinuationOptions, got {type(self.continuation).__name__}")
+        self._check_solver_options()
+
+    def _check_solver_options(self) -> None:
+        """An option the chosen solver does not take is refused unless it has its default."""
+        names = {f.name for f in fields(self)}
+        own = EXACT_OPTIONS if self.solver == "exact" else names - {"knots"}
+        given = [f.name for f in fields(self) if f.name not in own and getattr(self, f.name) != _default(f)]
+        if given:
+            raise ModelError(
+                f"{', '.join(given)}: not options of solver = {self.solver!r} "
+                + (
+                    f"(it takes {', '.join(sorted(own - {'solver'}))}; docs/sweeps.md)"
+                    if self.solver == "exact"
+                    else "(the exact solver's: solver = 'exact')"
+                )
+            )
 
     @classmethod
     def from_table(cls, table: dict) -> SweepOptions:
@@ -262,8 +319,8 @@ class SweepOptions:
         >>> try:
         ...     SweepOptions.from_table({"harmonic": 64})
         ... except ValueError as exc:
-        ...     print(str(exc)[:60])
-        unknown sweep option 'harmonic'; valid: harmonics, samples,
+        ...     print(str(exc)[:54])
+        unknown sweep option 'harmonic'; valid: solver, knots,
         """
         if not isinstance(table, dict):
             raise ModelError(f"a [sweep] table must be a table of options, got {type(table).__name__}")

@@ -177,7 +177,8 @@ def sweep_summary(ds: xr.Dataset) -> dict[str, Any]:
         "gaps": [list(g) for g in _json_attr(ds.attrs.get("gaps_rpm", "[]"))],
         "stretches": _json_attr(ds.attrs.get("stretches", "[]")),
         "stretch_joins": _json_attr(ds.attrs.get("stretch_joins", "[]")),
-        "harmonics": int(ds.attrs.get("harmonics", 0)),
+        # None for the exact solver (no truncation in harmonics)
+        "harmonics": int(h) if str(h := ds.attrs.get("harmonics", 0)).isdigit() else None,
         # every H the points used (more than one after an escalation to 2H)
         "harmonics_used": sorted({int(v) for v in ds["harmonics"].values}) if "harmonics" in ds else [],
         # H chosen per stretch (harmonics_min): where H was checked, the levels compared, the H chosen

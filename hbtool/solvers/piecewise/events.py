@@ -64,20 +64,20 @@ def locate_event(
     *,
     xtol: float = 1e-2,
     max_trials: int = 30,
-) -> tuple[float, float, float, str]:
+) -> tuple[float, float, float, str, tuple[ShootingPoint, ShootingPoint]]:
     """The parameter where ``value`` changes sign between the points a and b.
 
     Returns
     -------
-    (estimate, lo, hi, message)
+    (estimate, lo, hi, message, ends)
         The bracket [lo, hi] holds the sign change; ``estimate`` is its linear root; the
-        message says whether it was located to ``xtol`` or why the search stopped.
+        message says whether it was located to ``xtol`` or why the search stopped; ``ends``
+        the orbits at the bracket's ends, a's side first (a or b where that side never moved).
     """
     fa, fb = value(flow_at(a.parameter), a), value(flow_at(b.parameter), b)
     pa, pb = a.parameter, b.parameter
-    ya, yb = a.state, b.state
     if not (math.isfinite(fa) and math.isfinite(fb)) or np.sign(fa) == np.sign(fb):
-        return 0.5 * (pa + pb), min(pa, pb), max(pa, pb), "no sign change"
+        return 0.5 * (pa + pb), min(pa, pb), max(pa, pb), "no sign change", (a, b)
     side = 0
     for _ in range(max_trials):
         if abs(pb - pa) <= xtol:
@@ -87,26 +87,27 @@ def locate_event(
         w = min(max(w, 0.05), 0.95)
         p = pa + w * (pb - pa)
         fl = flow_at(p)
-        pt, _ = shoot(fl, (1 - w) * ya + w * yb, p)
+        pt, _ = shoot(fl, (1 - w) * a.state + w * b.state, p)
         if pt is None:
-            return pa + w * (pb - pa), min(pa, pb), max(pa, pb), f"no orbit at {p:.6g}: bracket kept"
+            return pa + w * (pb - pa), min(pa, pb), max(pa, pb), f"no orbit at {p:.6g}: bracket kept", (a, b)
         try:
             fp = value(fl, pt)
         except (PropagationError, ModelError) as exc:
-            return p, min(pa, pb), max(pa, pb), f"propagation failed at {p:.6g}: {exc}"
+            return p, min(pa, pb), max(pa, pb), f"propagation failed at {p:.6g}: {exc}", (a, b)
         if np.sign(fp) == np.sign(fa):
-            pa, fa, ya = p, fp, pt.state
+            pa, fa, a = p, fp, pt
             if side == -1:
                 fb *= 0.5
             side = -1
         else:
-            pb, fb, yb = p, fp, pt.state
+            pb, fb, b = p, fp, pt
             if side == 1:
                 fa *= 0.5
             side = 1
     est = pa + fa / (fa - fb) * (pb - pa) if fa != fb else 0.5 * (pa + pb)
     located = abs(pb - pa) <= xtol
-    return float(est), min(pa, pb), max(pa, pb), "located" if located else f"bracket {abs(pb - pa):.3g} wide"
+    msg = "located" if located else f"bracket {abs(pb - pa):.3g} wide"
+    return float(est), min(pa, pb), max(pa, pb), msg, (a, b)
 
 
 def stability_value(flow: PiecewiseLinearFlow, point: ShootingPoint) -> float:
@@ -149,7 +150,8 @@ def branch_events(
     list of dict
         ``kind`` (``"graze:<element>:<which>"``, ``"period-doubling"``, ``"neimark-sacker"``,
         ``"fold"``), ``value`` (located parameter), ``lo``, ``hi`` (bracket), ``index`` (the
-        point before), ``message``.
+        point before), ``message`` and ``ends`` (the orbits at the bracket's ends, in branch
+        order: the two points themselves where it was not searched).
     """
     out = []
     for i in range(len(points) - 1):
@@ -160,20 +162,20 @@ def branch_events(
             if np.sign(ga) != np.sign(gb) and math.isfinite(gb):
                 if at_fold:
                     lo, hi = sorted((a.parameter, b.parameter))
-                    est, msg = b.parameter, "between two points at a fold (not searched)"
+                    est, msg, ends = b.parameter, "between two points at a fold (not searched)", (a, b)
                 else:
-                    est, lo, hi, msg = locate_event(
+                    est, lo, hi, msg, ends = locate_event(
                         flow_at, a, b, lambda fl, pt, name=name: orbit_grazing(fl, pt)[name], xtol=xtol
                     )
-                out.append({"kind": name, "value": est, "lo": lo, "hi": hi, "index": i, "message": msg})
+                out.append({"kind": name, "value": est, "lo": lo, "hi": hi, "index": i, "message": msg, "ends": ends})
         if a.stable != b.stable:
             if at_fold:
                 f = points[i if i in turning else i + 1].parameter
                 lo, hi = sorted((a.parameter, b.parameter))
                 out.append({"kind": "fold", "value": f, "lo": lo, "hi": hi, "index": i,
-                            "message": "the parameter's turning point"})  # fmt: skip
+                            "message": "the parameter's turning point", "ends": (a, b)})  # fmt: skip
                 continue
-            est, lo, hi, msg = locate_event(flow_at, a, b, stability_value, xtol=xtol)
+            est, lo, hi, msg, ends = locate_event(flow_at, a, b, stability_value, xtol=xtol)
             kind = crossing_kind(b if a.stable else a)
-            out.append({"kind": kind, "value": est, "lo": lo, "hi": hi, "index": i, "message": msg})
+            out.append({"kind": kind, "value": est, "lo": lo, "hi": hi, "index": i, "message": msg, "ends": ends})
     return out
