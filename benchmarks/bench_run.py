@@ -87,10 +87,12 @@ def main() -> None:
         f"| fresh output folder | {first:.1f} | {code1} | "
         + ("met" if first <= TARGET_S and complete and code1 == 0 else "**not met**")
         + " |",
-        f"| again, from the cache | {second:.1f} | {code2} | " + ("met" if second <= 10.0 and code2 == 0 else "**not met**")
+        f"| again, from the cache | {second:.1f} | {code2} | "
+        + ("met" if second <= 10.0 and code2 == 0 else "**not met**")
         + " |",
         "",
-        "The first run's steps (their own times, from `report.md`; the sweeps run on the process pool):",
+        "The first run's steps (their times from `report.md`, one after another; the sweeps' step includes "
+        "the sweeps, run on the process pool, and their files):",
         "",
         "| step | computed in [s] |",
         "|---|---|",

@@ -256,7 +256,9 @@ def step_sweeps(study, design, out: Path) -> StepResult:
     if notes:
         lines += ["", "Notes:", *notes]
     lines += ["", "Design ranking: [ranking.md](ranking.md); comparison figure: comparison.png."]
-    return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), time.perf_counter() - t0)
+    # the step's time includes the sweeps themselves (run by run_design_study before it)
+    wall = float(getattr(design, "wall_time_s", 0.0)) + time.perf_counter() - t0
+    return StepResult("Engine-speed sweeps", tuple(lines), tuple(files), wall)
 
 
 def _sweeps_header(rpm: tuple[float, float], opt) -> str:
