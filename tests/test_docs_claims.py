@@ -1104,3 +1104,20 @@ def test_exact_period_2_branch_against_the_time_domain_quoted_in_the_sweeps_page
     assert_bound(disp, disps, "P-P deflections of the agreeing orbits")
     period2 = [r["r/min"] for r in rows if r["time domain"].startswith("period 2") and r["agree"] == "yes"]
     assert period2 == ["3000", "3100", "3200", "3800"]
+
+
+def test_make_run_time_quoted_in_the_readme_and_the_studies_page():
+    """`make run`'s wall time (benchmarks/results/run.md): every sweep complete, no budget."""
+    path = BENCHMARKS / "run.md"
+    runs = {r["run"]: r for r in markdown_table(path, "run")}
+    fresh, cached = runs["fresh output folder"], runs["again, from the cache"]
+    assert fresh["exit code"] == "0" and fresh["target"] == "met" and cached["target"] == "met"
+    assert "Every sweep complete: yes." in path.read_text()
+    sweeps = markdown_table(path, "case")
+    assert len(sweeps) == 6 and all(r["status"] == "complete" for r in sweeps)
+    readme = quoted("README.md", r"the whole study takes ([\d.]+) s on two cores")[0]
+    assert_rounds_to(readme, float(fresh["wall [s]"]), "make run wall (README)")
+    first, second = quoted("docs/studies.md", r"fresh output folder\s+takes ([\d.]+) s on this .*?and ([\d.]+) s again")
+    assert_rounds_to(first, float(fresh["wall [s]"]), "make run wall (studies)")
+    assert_rounds_to(second, float(cached["wall [s]"]), "make run from the cache")
+    assert float(fresh["wall [s]"]) <= 90.0  # the issue's target
