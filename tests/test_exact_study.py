@@ -115,14 +115,14 @@ def test_study_on_the_exact_solver_reports_located_bands(tmp_path):
                                    "steps": ["sweeps"]},
                          "sweep": {"solver": "exact", "spot_checks": 1},
                          "variant": [{"name": "B", "clutch": "B"}]})  # fmt: skip
-    run_study(study, tmp_path, workers=1)
+    first = run_study(study, tmp_path, workers=1)
     report = (tmp_path / "report.md").read_text()
     assert "Exact piecewise-linear shooting in engine speed, 1150-1250 r/min" in report
     row = next(ln for ln in report.splitlines() if ln.startswith("| B/wot |"))
     cells = [c.strip() for c in row.strip("|").split("|")]
     assert cells[1] == "complete" and cells[3] == "1196-1250 single-sided" and cells[7] == "2 / 2 of 2"
     again = run_study(study, tmp_path, workers=1)  # from the cache
-    assert again[0].lines == run_study(study, tmp_path, workers=1)[0].lines
+    assert again[0].lines == first[0].lines
 
 
 def test_period_2_branch_is_the_attractor_up_to_both_doublings():
@@ -137,3 +137,41 @@ def test_period_2_branch_is_the_attractor_up_to_both_doublings():
     checks = json.loads(ds.attrs["period_doubled_checks"])
     assert checks and all(c["branch"] == 1 and c["agree"] for c in checks)
     assert 3000 < checks[0]["rpm"] < 3250 and checks[0]["td_impact"] == [0, 1]
+
+
+def test_a_doubled_branch_is_read_at_one_end_and_only_towards_its_doubling():
+    """Between a period-2 branch's end point and the doubling it starts (or rejoins) at, the
+    end point says what it is; not beyond the doubling, not at the far end of a short branch."""
+    from hbtool.analysis.sweep.attractors import _crossings
+
+    rpm = np.array([3001.0, 3005.0, 3009.0])
+    both = (3000.0, 3010.0)
+    assert _crossings(rpm, 3000.5, reach=both) == [0] and _crossings(rpm, 3009.5, reach=both) == [2]
+    assert _crossings(rpm, 3009.5, reach=(3000.0,)) == []  # no doubling beyond the last point
+    assert _crossings(rpm, 2999.0, reach=both) == []  # beyond the doubling
+    assert _crossings(rpm, 3003.0, reach=both) == [0]  # inside: the nearer point, as without reach
+    assert _crossings(rpm, 2950.0, reach=(2950.0,)) == []  # farther than DOUBLING_REACH
+
+
+def test_events_sharing_an_interval_point_at_the_interval_holding_them(monkeypatch):
+    """Two located events between the same two branch points (one bracket kept wide, one
+    narrow): each event's index is the inserted point just before its value."""
+    from types import SimpleNamespace
+
+    import hbtool.analysis.sweep.exact as exact
+
+    monkeypatch.setattr(exact, "orbit_metrics", lambda system, q: {"rpm": q.parameter})
+    pts = [SimpleNamespace(parameter=p) for p in (0.0, 10.0)]
+    wide = (SimpleNamespace(parameter=1.5), SimpleNamespace(parameter=9.0))
+    narrow = (SimpleNamespace(parameter=2.0), SimpleNamespace(parameter=2.01))
+    events = [
+        {"kind": "graze:a", "value": 5.0, "index": 0, "ends": wide},
+        {"kind": "graze:b", "value": 2.005, "index": 0, "ends": narrow},
+        {"kind": "fold", "value": 10.0, "index": 0, "ends": (pts[0], pts[1])},
+    ]
+    out, mets, seg, located = exact.with_brackets(None, pts, [{}, {}], np.zeros(2, np.int32), events)
+    r = [p.parameter for p in out]
+    assert r == [0.0, 1.5, 2.0, 2.01, 9.0, 10.0] and seg.tolist() == [0] * 6 and len(mets) == 6
+    for e in located:
+        j = e["index"]
+        assert r[j] <= e["value"] <= r[j + 1] and "ends" not in e, (e, r)

@@ -202,6 +202,7 @@ def rattle_boundaries(
     if not (math.isfinite(p0) and math.isfinite(p1)) or p0 == p1:
         raise ModelError(f"need a parameter range of two different finite values, got {value_range!r}")
     opt = options or SweepOptions()
+    opt.require_hb("the rattle-boundary trace")
     # the sweep locates the grazings on the exact laws; its checks are not needed here
     opt = replace(opt, stability=stability, check_points=0, spot_checks=0, locate_events=True, period_doubling=False)
     opt = replace(opt, max_wall_time=min(opt.max_wall_time, max_wall_time))

@@ -135,6 +135,7 @@ def rattle_map(
     codes, coexist, status, points, walls, done = [], [], [], [], [], []
     t0 = time.perf_counter()
     opt = options or SweepOptions()
+    opt.require_hb("rattle_map")
     ended = ""
     first = None
     for k, v in enumerate(vals):

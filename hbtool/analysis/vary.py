@@ -75,6 +75,7 @@ def vary_parameter(
     if not (math.isfinite(v0) and math.isfinite(v1)) or v0 == v1:
         raise ModelError(f"need a parameter range of two different finite values, got {value_range!r}")
     opt = options or SweepOptions()
+    opt.require_hb("vary_parameter")
     budget = min(opt.max_wall_time, max_wall_time)
     start_opt = replace(opt, check_points=0, spot_checks=0, period_doubling=False, max_wall_time=budget)
     start = sweep_case(build_case(v0), float(rpm), float(rpm) + START_SPAN, start_opt)

@@ -173,15 +173,12 @@ def sweep_plot(ds, title: str | None = None):
     axes[1].set_xlabel("engine speed [r/min]")
     import textwrap
 
-    axes[0].set_title(
-        textwrap.fill(
-            title
-            or f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: "
-            f"H = {ds.attrs.get('harmonics', '?')}, {ds.attrs.get('laws', '')}",
-            120,
-        ),
-        fontsize=8,
+    h = ds.attrs.get("harmonics", "?")
+    solved = "exact solver" if "exact" in str(h) else f"H = {h}"
+    default = (
+        f"clutch {ds.attrs.get('clutch', '?')}, {ds.attrs.get('condition', '?')}: {solved}, {ds.attrs.get('laws', '')}"
     )
+    axes[0].set_title(textwrap.fill(title or default, 120), fontsize=8)
     return fig
 
 

@@ -274,6 +274,7 @@ def _sweeps_header(rpm: tuple[float, float], opt) -> str:
             + (", rattle-band edges, folds and stability changes located (events)" if opt.locate_events else "")
         )
         start, laws = "exact", "the paper's tanh switches, the sweep their piecewise-linear form"
+        ends = "status stalled, timeout or interrupted"
     else:
         method = (
             f"HB continuation in engine speed, {span}, H = {opt.harmonics} "
@@ -296,6 +297,7 @@ def _sweeps_header(rpm: tuple[float, float], opt) -> str:
             + (", rattle-band edges located (grazing events)" if opt.locate_events else "")
         )
         start, laws = "HB", "the paper's clutch friction, the sweep its rate-scaled form"
+        ends = "status partial or timeout"
     return (
         method
         + "; rattle bands from the attractor map: the stable responses at each speed"
@@ -305,8 +307,7 @@ def _sweeps_header(rpm: tuple[float, float], opt) -> str:
         f"started on the {start} orbit, at the middle of every rattle band and at "
         f"{opt.spot_checks} points spread over the sweep; the whole orbit agrees when, besides the impact "
         "types, the period-map drift is below 0.05 and the P-P deflections are within 5 % (the time "
-        f"domain runs {laws}). A sweep that stops early keeps its points (status partial or timeout, "
-        "the reason in the message)."
+        f"domain runs {laws}). A sweep that stops early keeps its points ({ends}, the reason in the message)."
     )
 
 

@@ -57,13 +57,19 @@ def _crossings(
     ``at``: the nearer of the two points around the crossing, or, where a stability change was
     located between them (``changes``: index of the point before -> speed), the point on the
     same side of it. Intervals in ``breaks`` (index of the point before) are not the branch (a
-    bridged gap). Between an end point and a speed of ``reach`` (the doublings a period-doubled
-    branch begins and rejoins at) within :data:`DOUBLING_REACH` of it, the end point says it."""
+    bridged gap). Beyond the branch's lowest (highest) speed, up to a speed of ``reach`` (the
+    doublings a period-doubled branch begins and rejoins at) within :data:`DOUBLING_REACH` below
+    (above) it, the point at that speed says it."""
     out = _inner_crossings(rpm, at, changes, breaks)
-    for e in sorted({0, rpm.size - 1}) if not out and rpm.size else ():
-        if any(abs(v - rpm[e]) <= DOUBLING_REACH and min(v, rpm[e]) - RPM_TOL <= at <= max(v, rpm[e]) + RPM_TOL
-               for v in reach):  # fmt: skip
-            out.append(int(e))
+    if out or not rpm.size or not reach:
+        return out
+    lo, hi = float(rpm.min()), float(rpm.max())
+    # beyond the branch's speeds, on the side of a doubling within reach: the end point there
+    for v in reach:
+        if lo - DOUBLING_REACH <= v < lo and v - RPM_TOL <= at < lo:
+            return [int(np.argmin(rpm))]
+        if hi < v <= hi + DOUBLING_REACH and hi < at <= v + RPM_TOL:
+            return [int(np.argmax(rpm))]
     return out
 
 

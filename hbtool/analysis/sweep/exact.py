@@ -274,23 +274,29 @@ def with_brackets(system, points: list, mets: list[dict], segment: np.ndarray, e
             out_mets.append(orbit_metrics(system, q))
             out_seg.append(segment[i])
     where = {id(p): k for k, p in enumerate(out_pts)}
-    located = [
-        {**{k: v for k, v in e.items() if k != "ends"}, "index": where[id(e["ends"][0])] if "ends" in e else e["index"]}
-        for e in events
-    ]
+    located = []
+    for e in events:
+        # the interval of the new list between the event's two points that holds its value
+        first, last = where[id(points[e["index"]])], where[id(points[e["index"] + 1])]
+        r = [out_pts[j].parameter for j in range(first, last + 1)]
+        inside = [j for j in range(len(r) - 1) if min(r[j], r[j + 1]) <= e["value"] <= max(r[j], r[j + 1])]
+        index = first + (inside[-1] if inside else 0)
+        located.append({**{k: v for k, v in e.items() if k != "ends"}, "index": index})
     return out_pts, out_mets, np.asarray(out_seg, np.int32), located
 
 
-def _spot_checks(points, impact: np.ndarray, checks: tuple) -> list[dict]:
+def _spot_checks(points, impact: np.ndarray, checks: tuple) -> tuple[list[dict], str]:
     """The T-branch's spot checks (``checks``: the time domain's laws, the sweep's, the firing
-    omega per r/min, the spread count, the periods; a Ctrl-C keeps those done)."""
-    td_system, system, factor, spread, periods = checks
+    omega per r/min, the spread count, the periods, the deadline) and the message of a Ctrl-C
+    (or ""; those done are kept)."""
+    td_system, system, factor, spread, periods, deadline = checks
     out: list[dict] = []
     try:
-        out += exact_spot_checks(td_system, system, factor, points, impact, spread, periods)
+        for rec in exact_spot_checks(td_system, system, factor, points, impact, spread, periods, deadline):
+            out.append(rec)
     except KeyboardInterrupt:
-        pass
-    return out
+        return out, f"interrupted (Ctrl-C) in the spot checks: {len(out)} done"
+    return out, ""
 
 
 def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_step: float, searched: bool,
@@ -320,13 +326,16 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
         "max_multiplier": np.array([p.max_multiplier for _, p in pts], float),
         **{key: _per_mesh(mets, key) for key in ("pp_disp", "pp_accel", "impact")},
     }
-    td_system, _, factor, spread, periods = checks
+    td_system, _, factor, spread, periods, _ = checks
+    stop = ""
     if spread:
+        spots: list[dict] = []
         try:
-            spots = exact_doubled_checks(td_system, system, factor, [p for _, p in pts], data["branch"],
-                                         data["impact"], periods)  # fmt: skip
+            for rec in exact_doubled_checks(td_system, system, factor, [p for _, p in pts], data["branch"],
+                                            data["impact"], periods, deadline):  # fmt: skip
+                spots.append(rec)
         except KeyboardInterrupt:
-            spots = []
+            stop = f"interrupted (Ctrl-C) in the period-2 spot checks: {len(spots)} done"
         attrs["period_doubled_checks"] = json.dumps(spots, default=float)
     variables = doubled_variables(data)
     del variables["pd_harmonics"]  # no truncation in harmonics
@@ -334,7 +343,7 @@ def _doubled(flow_at, system, points, events, rpm_range, deadline: float, max_st
     variables["pd_state"] = (("pd_point", "state"), states, {
         "units": "rad (coordinates), rad s-1 (rates)",
         "long_name": "orbit state [q, qdot] at excitation phase 0 (period-doubled branches)"})  # fmt: skip
-    return variables, attrs, ""
+    return variables, attrs, stop
 
 
 def exact_sweep(
@@ -467,12 +476,16 @@ def exact_sweep(
     variables = _variables(points, mets, segment, system.n_dof)
     attrs["seconds"] = {"start": t_start - t0, "trace": t_trace - t_start, "post_processing": t_post - t_trace,
                         "events": time.perf_counter() - t_post}  # fmt: skip
-    checks = (model.system, system, factor, int(spot_checks), int(spot_check_periods))
+    checks = (model.system, system, factor, int(spot_checks), int(spot_check_periods), deadline)
     t_checks = time.perf_counter()
-    spots = _spot_checks(points, variables["impact"][1], checks) if spot_checks and not stop else []
+    spots: list[dict] = []
+    if spot_checks and not stop:
+        spots, stop = _spot_checks(points, variables["impact"][1], checks)
+        if stop:
+            status, message = "interrupted", stop
     attrs["seconds"]["spot_checks"] = time.perf_counter() - t_checks
     pd_vars = {}
-    if period_doubling:
+    if period_doubling and not stop:
         pd_vars, pd_attrs, stop = _doubled(flow_at, system, branch_points, events, (float(rpm_start), float(rpm_stop)),
                                            deadline, max_step, search, checks)  # fmt: skip
         attrs.update(pd_attrs)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -68,16 +69,15 @@ def exact_spot_checks(
     spread: int,
     periods: int = 3,
     deadline: float = math.inf,
-) -> list[dict[str, Any]]:
-    """Spot checks of the T-branch: the middle of every rattle band of either pair and
-    ``spread`` points spread over the sweep's speeds (none past the ``deadline``)."""
+) -> Iterator[dict[str, Any]]:
+    """Spot checks of the T-branch, one record at a time (a caller interrupted keeps those
+    done): the middle of every rattle band of either pair and ``spread`` points spread over the
+    sweep's speeds (none started past the ``deadline``)."""
     rpm = np.array([p.parameter for p in points], float)
-    out = []
     for i in spot_indices(rpm, impact, spread) if rpm.size else ():
         if time.perf_counter() > deadline:
-            break
-        out.append(exact_spot_check(td_system, system, points[i], factor * float(rpm[i]), i, periods))
-    return out
+            return
+        yield exact_spot_check(td_system, system, points[i], factor * float(rpm[i]), i, periods)
 
 
 def exact_doubled_checks(
@@ -89,13 +89,11 @@ def exact_doubled_checks(
     impact: np.ndarray,
     periods: int = 3,
     deadline: float = math.inf,
-) -> list[dict[str, Any]]:
+) -> Iterator[dict[str, Any]]:
     """Spot checks at the middle of every rattle band of either pair on every period-2 branch
-    (``points`` along dim ``pd_point``, ``branch`` their branch numbers from 1)."""
+    (``points`` along dim ``pd_point``, ``branch`` their branch numbers from 1), one at a time."""
     rpm = np.array([p.parameter for p in points], float)
-    out = []
     for k, i in doubled_spot_indices(rpm, branch, impact):
         if time.perf_counter() > deadline:
-            break
-        out.append({"branch": k, **exact_spot_check(td_system, system, points[i], factor * float(rpm[i]), i, periods)})
-    return out
+            return
+        yield {"branch": k, **exact_spot_check(td_system, system, points[i], factor * float(rpm[i]), i, periods)}

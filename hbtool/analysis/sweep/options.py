@@ -290,6 +290,15 @@ class SweepOptions:
             raise ModelError(f"continuation must be a ContinuationOptions, got {type(self.continuation).__name__}")
         self._check_solver_options()
 
+    def require_hb(self, what: str) -> None:
+        """Refuse options of the exact solver where only harmonic balance runs (``what``)."""
+        if self.solver != "hb":
+            raise ModelError(
+                f"{what} runs harmonic balance: its options must have solver = 'hb', got {self.solver!r} "
+                "(the exact solver's sweeps: hbtool.analysis.sweep.exact.exact_case_sweep, a study's "
+                "[sweep] table, hbtool sweep --solver exact)"
+            )
+
     def _check_solver_options(self) -> None:
         """An option the chosen solver does not take is refused unless it has its default."""
         names = {f.name for f in fields(self)}

@@ -122,6 +122,7 @@ def _checked_options(options: SweepOptions | None) -> SweepOptions:
             f"options must be a SweepOptions, got {type(options).__name__} "
             "(a [sweep] table: SweepOptions.from_table(table))"
         )
+    options.require_hb("sweep_case")
     return options
 
 
