@@ -869,7 +869,7 @@ def test_coast_attractor_checks_quoted_in_the_sweep_docs():
         k = int(np.flatnonzero((r > 3100.0) & (imp == 1))[0])
         assert imp[k - 1] == 2
         assert_rounds_to(edge, float(r[k]), "double- to single-sided edge")
-    td = json.loads((VALIDATION / "cache" / "td_attractor_A-coast_3100.00_1147d51fa7c6b3b5.json").read_text())
+    td = json.loads((VALIDATION / "cache" / "td_attractor_A-coast_3100.00_616b609c1cf90723.json").read_text())
     assert_rounds_to(short, (half + float(td["metrics"]["unloaded"]["min_disp"])) * 1e6, "TD gap at 3100 r/min [um]")
 
 
@@ -966,7 +966,7 @@ def test_exact_solver_against_the_time_domain_quoted_in_the_sweeps_page():
     assert worst["r/min"] == b_rpm
     (e1,) = quoted("docs/sweeps.md", r"its window closed at the tolerance e_1 = ([\d.e-]+)\)")
     td = json.loads(
-        next((VALIDATION / "cache").glob(f"td_attractor_B-coast_{float(b_rpm):.2f}_1147d51fa7c6b3b5.json")).read_text()
+        next((VALIDATION / "cache").glob(f"td_attractor_B-coast_{float(b_rpm):.2f}_616b609c1cf90723.json")).read_text()
     )
     m = re.search(r"e_1 = ([\d.e+-]+)\)", td["message"])
     assert m and td["periodic"]

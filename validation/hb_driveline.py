@@ -47,7 +47,10 @@ TD_MAX_PERIODS = 2400
 #: the package modules the time-domain references depend on: their hash is part of the cache
 #: key, so a change to the solver, the model or the configuration recomputes them (a change
 #: to HB does not: they are the independent reference)
-TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
+# the vehicle's configuration files, not the built-in study's (hbtool/config/study.toml): a
+# change of the study's solver or options must not invalidate hours of time-domain runs
+TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config/default.toml", "config/__init__.py",
+           "config/problem.py", "driveline/metrics.py")  # fmt: skip
 
 
 def cache_file(cache: Path, label: str, suffix: str) -> Path:

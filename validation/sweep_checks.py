@@ -48,7 +48,10 @@ TD_SETTINGS = {"max_periods": 600, "max_period_multiple": 4}
 #: the package modules a time-domain run depends on: their hash is part of the cache key, so a
 #: change to the solver, the model or the configuration recomputes the cached runs (a change
 #: elsewhere, e.g. to HB, does not: these runs are the independent baseline)
-TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config", "driveline/metrics.py")
+# the vehicle's configuration files, not the built-in study's (hbtool/config/study.toml): a
+# change of the study's solver or options must not invalidate hours of time-domain runs
+TD_CODE = ("solvers/timedomain", "solvers/metrics.py", "eom", "model", "config/default.toml", "config/__init__.py",
+           "config/problem.py", "driveline/metrics.py")  # fmt: skip
 
 
 def _options_record(opt: SweepOptions) -> tuple[dict, dict]:
