@@ -34,17 +34,8 @@ class OrbitCheck:
 
     Examples
     --------
-    >>> from hbtool.eom.elements import Backlash
-    >>> from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
-    >>> from hbtool.solvers.hb.check import orbit_check
-    >>> from hbtool.solvers.hb.solve import solve_periodic
-    >>> # a mean force keeps the mass on one flank of the backlash (no impacts)
-    >>> osc = MechanicalSystem(mass=[[1.0]], damping=[[0.2]], stiffness=[[4.0]],
-    ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
-    ...                        excitation=HarmonicExcitation([10.0], [[1.0]], [[0.0]]))
-    >>> chk = orbit_check(osc, solve_periodic(osc, 1.0, harmonics=5).coefficients, 1.0)
-    >>> chk.agree, chk.drift < 1e-4, chk.problems, chk.hb["backlash"]["impact"], chk.time_domain["backlash"]["impact"]
-    (True, True, (), 'none', 'none')
+    :func:`state_check` (a linear orbit and a false one) and
+    :func:`hbtool.solvers.hb.check.orbit_check` (a harmonic-balance orbit with a contact).
     """
 
     agree: bool

@@ -24,12 +24,8 @@ def orbit_check(
     drift_tol: float = 5e-2,
     contact_rtol: float = 0.05,
 ) -> OrbitCheck:
-    """Integrate ``periods`` periods from the HB state at t = 0 and compare with the HB orbit.
-
-    The period-map drift is the test of the orbit: the in-period drift of an impacting orbit
-    is dominated by the velocity jumps of impacts shifted by a tiny timing error and says
-    little about the orbit itself. Contact elements (those with a ``gap``) must also agree
-    on the impact type and, within ``contact_rtol``, the P-P deflection.
+    """Integrate ``periods`` periods from the HB state at t = 0 and compare with the HB orbit
+    (:func:`hbtool.solvers.check.state_check`: what is compared, and why the period-map drift).
 
     Parameters
     ----------
@@ -57,8 +53,9 @@ def orbit_check(
     ...                        elements=(Backlash([1.0], stiffness=10.0, gap=0.5),),
     ...                        excitation=HarmonicExcitation([10.0], [[1.0]], [[0.0]]))
     >>> c = solve_periodic(osc, 1.0, harmonics=5).coefficients
-    >>> orbit_check(osc, c, 1.0).agree
-    True
+    >>> chk = orbit_check(osc, c, 1.0)
+    >>> chk.agree, chk.drift < 1e-4, chk.problems, chk.hb["backlash"]["impact"], chk.time_domain["backlash"]["impact"]
+    (True, True, (), 'none', 'none')
     >>> bad = orbit_check(osc, 2.0 * c, 1.0)          # not an orbit: caught by the drift and the deflection
     >>> bad.agree, bad.problems
     (False, ('period-map drift 1.75e+00 > 5.0e-02', 'backlash: P-P deflection 3.077e-01 (HB) vs 6.284e-01'))
