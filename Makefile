@@ -1,5 +1,5 @@
-# The two quick-start commands. Each creates .venv (with the package and its test extra)
-# when it is missing or older than pyproject.toml, then runs.
+# The two quick-start commands. Each creates .venv (with the package and its test extra, and
+# the exact solver's compiled period loop) when it is missing or older than pyproject.toml, then runs.
 PYTHON ?= python3
 VENV   ?= .venv
 BIN    := $(VENV)/bin
@@ -14,6 +14,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -c 'from hbtool.solvers.piecewise.flow import compile_kernel as c; print(f"exact solver compiled in {c():.0f} s")'
 	touch $(STAMP)
 
 # The solvers factorise many small dense matrices: BLAS threads only add overhead on small cores.

@@ -12,7 +12,9 @@ Measured:
   cost on the 100 r/min grid (31 speeds) is the mean times 31 (stated as scaled);
 * the exact sweep of ``--doubled-cases`` (B-coast) again with its period-2 branches
   (``period_doubling=True``);
-* the HB sweep of B-WOT (:func:`hbtool.analysis.sweep.sweep_case`, defaults) in the same run.
+* the HB sweep of B-WOT (:func:`hbtool.analysis.sweep.sweep_case`, defaults) in the same run;
+* the exact solver's compiled loop: its compile in a fresh environment (a subprocess with an
+  empty numba cache) and its load from the cache in this process, before the sweeps.
 
 Writes ``benchmarks/results/exact_sweep.md``. Usage:
 ``.venv/bin/python benchmarks/bench_exact.py [--cases A-wot,...] [--td-points 6] [--hb-case B-wot]
@@ -26,6 +28,9 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -36,6 +41,7 @@ from hbtool.analysis.sweep.exact import exact_summary, exact_sweep  # noqa: E402
 from hbtool.config import load_vehicle  # noqa: E402
 from hbtool.eom.driveline import driveline_model  # noqa: E402
 from hbtool.provenance import provenance_line  # noqa: E402
+from hbtool.solvers.piecewise.flow import compile_kernel  # noqa: E402
 from hbtool.solvers.timedomain import simulate_steady_state  # noqa: E402
 
 OUT = Path(__file__).resolve().parent / "results" / "exact_sweep.md"
@@ -47,6 +53,16 @@ TARGET_S = {"wot": 5.0, "coast": 15.0}
 TARGET_SPEEDUP = 50.0
 
 
+def kernel_cost() -> dict:
+    """Seconds to compile the exact solver's period loop in a fresh environment (a subprocess
+    with an empty numba cache) and to load it here from the cache (before the sweeps)."""
+    with tempfile.TemporaryDirectory() as cache:
+        out = subprocess.run([sys.executable, "-c", "from hbtool.solvers.piecewise.flow import compile_kernel as c; "
+                              "print(c())"], env={**os.environ, "NUMBA_CACHE_DIR": cache}, capture_output=True,
+                             text=True, check=True)  # fmt: skip
+    return {"compile": float(out.stdout.split()[-1]), "load": compile_kernel()}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default=",".join(CASES))
@@ -56,6 +72,7 @@ def main() -> None:
     a = ap.parse_args()
     vehicle = load_vehicle()
     load = [os.getloadavg()[0]]
+    compiled = kernel_cost()
     runs = []
     for name in a.cases.split(","):
         clutch, cond = name.split("-")
@@ -114,6 +131,11 @@ def main() -> None:
         f"at {a.td_points} speeds per case; its cost on the 100 r/min grid ({GRID} speeds) is their mean times "
         f"{GRID} (scaled). Targets (the sweep-speed issue): <= {TARGET_S['wot']:g} s per WOT sweep, <= "
         f"{TARGET_S['coast']:g} s per coast sweep, >= {TARGET_SPEEDUP:g}x the time domain on the grid.",
+        "",
+        f"The exact solver's compiled period loop (`hbtool/solvers/piecewise/kernel.py`, numba): "
+        f"{compiled['compile']:.1f} s to compile in a fresh environment, once (`make` does it when it creates the "
+        f"environment; numba keeps it on disk), and {compiled['load']:.1f} s to load it in this process, before "
+        "the sweeps below and not counted in them.",
         "",
         "| case | status | points | gaps | exact sweep [s] | start / trace / post-processing / events [s] | "
         "periods propagated | ms per period | TD mean per speed [s] | TD on the 100 r/min grid [s] (scaled) | "

@@ -306,6 +306,33 @@ def test_continuation_traces_both_folds_of_a_hardening_resonance():
     assert len(amps) == 3 and max(amps) > 2 * min(amps)
 
 
+def test_an_orbit_far_from_the_predictor_with_a_state_held_is_refused(monkeypatch):
+    """With a state held the parameter is free, and Newton can land on a far part of the same
+    branch (as on A-coast, from 1869 to 2380 r/min in one step): such a correction is refused
+    and the step halved, so the stretch between is traced. Here the first held-state correction
+    is replaced by the orbit at the range's end."""
+    from hbtool.solvers.piecewise import shooting
+
+    system = _hardening()
+    _, y = _impacting_state(system, 0.8, periods=200)
+    flow_at = lambda w: PiecewiseLinearFlow(system, w, steps=256)  # noqa: E731
+    far, _ = shoot(flow_at(2.6), y, 2.6)
+    real = shooting._Corrector.correct
+    calls = []
+
+    def correct(self, pred, held):
+        if held != self.m and not calls:
+            calls.append(pred[-1])
+            return far, "converged"
+        return real(self, pred, held)
+
+    monkeypatch.setattr(shooting._Corrector, "correct", correct)
+    br = continue_exact(flow_at, y, 0.8, 2.6, step=0.02, max_step=0.05, parameter_scale=1.0, min_step=1e-5)
+    assert calls and br.status == "complete" and len(br.folds) == 2, br.message
+    params = np.array([p.parameter for p in br.points])
+    assert np.max(np.abs(np.diff(params))) <= 0.05 + 1e-12  # no jump of 1.8 to the end
+
+
 def test_bad_input_gives_clear_errors():
     system = _hardening()
     with pytest.raises(ModelError, match="omega"):
@@ -340,6 +367,38 @@ def test_flows_sharing_a_mode_table_propagate_as_fresh_flows():
         np.testing.assert_allclose(shared.monodromy, fresh.monodromy, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(shared.accelerations, fresh.accelerations, rtol=1e-12, atol=1e-14)
         assert shared.crossings == fresh.crossings >= 4
+
+
+def test_a_flow_growing_its_tables_mid_period_or_reusing_a_released_flows_is_a_fresh_flow(monkeypatch):
+    """The kernel's bookkeeping (hbtool.solvers.piecewise.kernel): tables too small for the
+    modes a period meets are grown where the kernel says they are full, and a flow gone leaves
+    its tables to the next flow of the same system, emptied; either way the period is the one
+    of a flow that had ample room from the start, to the bit."""
+    import gc
+
+    import hbtool.solvers.piecewise.flow as flow_module
+
+    system = _mixed_system()
+    _, y = _impacting_state(system, 1.3)
+    ample = PiecewiseLinearFlow(system, 1.3, steps=512).period(y, record=True)
+    monkeypatch.setattr(flow_module, "INITIAL_SLOTS", 1)
+    monkeypatch.setattr(flow_module, "INITIAL_POOL", 1)
+    small = PiecewiseLinearFlow(system, 1.3, steps=512)
+    grown = small.period(y, record=True)
+    assert small._holder[0][1].shape[0] > 1 and grown.modes == ample.modes > 4
+    monkeypatch.undo()
+    later = small.at(1.4)  # shares the table
+    del small
+    gc.collect()
+    assert later._table._spare  # the released tables
+    reused = later.period(y, record=True)
+    assert not later._table._spare
+    fresh = PiecewiseLinearFlow(system, 1.4, steps=512).period(y, record=True)
+    for a, b in ((grown, ample), (reused, fresh)):
+        np.testing.assert_array_equal(a.state, b.state)
+        np.testing.assert_array_equal(a.monodromy, b.monodromy)
+        np.testing.assert_array_equal(a.accelerations, b.accelerations)
+        assert a.crossings == b.crossings
 
 
 def test_several_periods_are_the_period_map_composed():

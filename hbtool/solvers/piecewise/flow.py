@@ -15,6 +15,10 @@ crossing, the saltation matrix I + (f+ - f-) n^T / (n^T f-) (the identity where 
 continuous across the border, as for contacts and the friction ramp; not where a hysteresis
 level steps at a stage transition). A crossing that starts and ends inside one step (a contact
 shorter than 2 pi / (omega steps)) is not seen, as an AFT sample grid does not see it.
+
+The period loop and the per-omega build of a mode's propagators are compiled
+(:mod:`hbtool.solvers.piecewise.kernel`); this module keeps what is built once per system (the
+omega-independent table of the modes met, shared by the flows at every speed) and the checks.
 """
 
 from __future__ import annotations
@@ -22,27 +26,39 @@ from __future__ import annotations
 import math
 import numbers
 import time
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numba import types
+from numba.typed import Dict
 from numpy.typing import NDArray
 
-from hbtool.eom.system import MechanicalSystem
+from hbtool.eom.system import HarmonicExcitation, MechanicalSystem
 from hbtool.exceptions import ModelError
+from hbtool.solvers.piecewise.kernel import (
+    CHATTER,
+    DONE,
+    FULL,
+    MAX_STEP_RADIUS,
+    MAX_SUBSTEPS,
+    MISS,
+    STIFF,
+    TAYLOR_ORDER,
+    accelerations,
+    period_kernel,
+)
 from hbtool.solvers.piecewise.laws import PiecewiseLinearLaw, piecewise_linear_law
 
-#: Taylor order of expm(A tau), tau <= h, inside one step: with the spectral radius of A h at
-#: most ``MAX_STEP_RADIUS`` the truncation is below 1e-20 of the largest term.
-TAYLOR_ORDER = 20
-MAX_STEP_RADIUS = 0.8
-#: Sub-steps per step past which a mode is too stiff for the grid (the samples would alias it).
-MAX_SUBSTEPS = 256
 #: Points of the sign search for a crossing inside one step (the polynomial's values there).
 _ORDERS = np.arange(TAYLOR_ORDER + 1)
 _SEARCH = np.linspace(0.0, 1.0, 9)[:, None] ** _ORDERS[None, :]
 #: Crossings inside one step past which the propagation stops (chattering on a border).
 MAX_CROSSINGS_PER_STEP = 16
+#: A flow's first tables: modes built at its omega, and sub-step powers (doubled when full; the
+#: A-coast orbit at 2000 r/min meets 115 modes in a period).
+INITIAL_SLOTS, INITIAL_POOL = 128, 256
 
 
 class PropagationError(RuntimeError):
@@ -128,13 +144,11 @@ class PiecewiseLinearFlow:
         exc = system.excitation_at(self.omega)
         self.n_harmonics = exc.n_harmonics
         self.minv = np.linalg.inv(system.mass)
-        self._force0, self._fcos, self._fsin = exc.mean, exc.cos, exc.sin
         self.period_s = 2.0 * math.pi / self.omega
         self.steps, self.chunk = int(steps), min(int(chunk), int(steps))
         self.h = self.period_s / self.steps
         self.dim = 2 * n + 1 + 2 * self.n_harmonics
-        self._modes: dict[tuple, _Mode] = {}
-        self._table = _table if _table is not None else _ModeTable(self)
+        self._table = _table if _table is not None else _ModeTable(system, self.laws, self.directions, self.minv)
         scale = np.concatenate([system.dof_scale, system.dof_scale * self.omega])
         self.state_scale = scale
         # the generator's entries common to every mode: the forcing harmonics and their rotation
@@ -142,10 +156,13 @@ class PiecewiseLinearFlow:
         template[:n, n : 2 * n] = np.eye(n)
         for k in range(self.n_harmonics):
             ic = 2 * n + 1 + 2 * k
-            template[n : 2 * n, ic] = self.minv @ self._fcos[k]
-            template[n : 2 * n, ic + 1] = self.minv @ self._fsin[k]
+            template[n : 2 * n, ic] = self.minv @ exc.cos[k]
+            template[n : 2 * n, ic + 1] = self.minv @ exc.sin[k]
             template[ic, ic + 1], template[ic + 1, ic] = -(k + 1) * self.omega, (k + 1) * self.omega
-        self._template, self._mean = template, self.minv @ self._force0
+        self._grid = (self.steps, self.h, n, self.chunk, self.period_s, _SEARCH, MAX_CROSSINGS_PER_STEP, template,
+                      self.minv @ exc.mean, np.append(scale, 1.0), self.n_harmonics * self.omega)  # fmt: skip
+        self._holder: list = [None]  # this flow's tables (kernel module docstring), released when it goes
+        weakref.finalize(self, self._table.release, self._holder)
         self._forcing: NDArray | None = None
 
     def at(self, omega: float) -> PiecewiseLinearFlow:
@@ -153,38 +170,11 @@ class PiecewiseLinearFlow:
         of the modes' omega-independent parts: a sweep meets the same modes at every speed."""
         return PiecewiseLinearFlow(self.system, omega, self.steps, self.chunk, self.laws, _table=self._table)
 
-    # -- modes ---------------------------------------------------------------------------
     def mode_of(self, y: NDArray) -> tuple:
         """The mode (cell of every law) holding the state y = [q, qdot]."""
         z = self.directions @ y[: self.n]
         zd = self.directions @ y[self.n : 2 * self.n]
         return tuple(law.cell(a, b) for law, a, b in zip(self.laws, z, zd))
-
-    def _mode(self, mode: tuple) -> _Mode:
-        data = self._modes.get(mode)
-        if data is None:
-            mech = self._table.get(mode)
-            n, n2 = self.n, 2 * self.n
-            a = self._template.copy()
-            a[n:n2, :n2] = mech.rows
-            a[n:n2, n2] = self._mean + mech.bias
-            g = np.zeros((mech.borders.shape[0], self.dim))
-            g[:, : n2 + 1] = mech.borders
-            # a border is crossed when its row is below -tol: the row's size on the state's scale
-            tol = 1e-12 * (np.abs(mech.borders) @ np.append(self.state_scale, 1.0))
-            # the harmonics' rotation counts too: on a coarse grid k omega h is not small
-            data = _Mode(a, g, tol, max(mech.radius, self.n_harmonics * self.omega) * self.h, self)
-            self._modes[mode] = data
-        return data
-
-    @staticmethod
-    def _expm(taylor: tuple, tau: float) -> NDArray:
-        """expm(A tau), 0 <= tau <= h: whole sub-steps from their powers, the rest by Taylor."""
-        terms, sub, subpowers = taylor
-        whole = min(int(tau / sub), len(subpowers))
-        rest = tau - whole * sub
-        part = _taylor_sum(terms, max(rest, 0.0) / sub)
-        return part @ subpowers[whole - 1] if whole else part
 
     def _augmented(self, y: NDArray) -> NDArray:
         x = np.zeros(self.dim)
@@ -211,258 +201,225 @@ class PiecewiseLinearFlow:
         return res
 
     def period(self, y0: NDArray, record: bool = False, deadline: float = math.inf) -> PeriodResult:
-        """Propagate one period from y0 = [q, qdot] at t = 0 (raises PropagationError)."""
+        """Propagate one period from y0 = [q, qdot] at t = 0 (raises PropagationError), by the
+        compiled loop (:func:`~hbtool.solvers.piecewise.kernel.period_kernel`)."""
         n2 = 2 * self.n
         y0 = np.asarray(y0, float)
         if y0.shape != (n2,) or not np.all(np.isfinite(y0)):
             raise PropagationError(f"the start must be {n2} finite numbers")
-        x = self._augmented(y0)
-        mode = self.mode_of(y0)
-        phi = np.eye(n2)
-        if record:
-            samples = np.empty((self.steps + 1, n2))
-            samples[0] = y0
-            runs = [(0, mode)]  # (first sample, its mode): the mode changes only at crossings
-        k, crossings = 0, 0
-        while k < self.steps:
+        if time.perf_counter() > deadline:
+            raise PropagationError("time budget exceeded")
+        table = self._table
+        mode = table.id_of(self.mode_of(y0))
+        tables = self._tables_for(len(table.modes))
+        x, phi, k, crossings = self._augmented(y0), np.eye(n2), 0, 0
+        samples = np.empty((self.steps + 1 if record else 1, n2))
+        samples[0] = y0
+        runs = np.zeros((self.steps + 2, 2), np.int64)  # [first sample, mode id] per run of a mode
+        runs[0, 1], nruns = mode, 1
+        while True:
+            x, phi, k, mode, crossings, nruns, status, probe = period_kernel(
+                x, phi, k, mode, crossings, self._grid, tables, table.arrays, table.laws_arrays, table.ids, record,
+                samples, runs, nruns,
+            )  # fmt: skip
+            if status == DONE:
+                break
+            if status == CHATTER:
+                raise PropagationError(f"more than {MAX_CROSSINGS_PER_STEP} crossings inside one step (chattering "
+                                       "on a cell border)")  # fmt: skip
+            if status == STIFF:
+                raise ModelError(self._stiff_message(self.mode_of(probe)))
+            if status == MISS:  # met for the first time at any speed: into the table, and the step again
+                table.id_of(self.mode_of(probe))
+                tables = self._tables_for(len(table.modes))
+            elif status == FULL:
+                tables = self._tables_for(len(table.modes), grow=True)
             if time.perf_counter() > deadline:
                 raise PropagationError("time budget exceeded")
-            data = self._mode(mode)
-            g, tol = data.g, data.tol
-            m = min(data.lookahead, self.steps - k)
-            powers = data.powers(m)
-            ahead = powers[:m] @ x
-            out = np.any(ahead @ g.T < -tol, axis=1)
-            first = int(np.argmax(out)) if out.any() else m
-            if first:
-                phi = powers[first - 1][:n2, :n2] @ phi
-                x = ahead[first - 1]
-                k += first
-                if record:
-                    samples[k - first + 1 : k + 1] = ahead[:first, :n2]
-            if first == m:
-                data.lookahead = min(2 * data.lookahead, self.chunk)  # a long stay: look further ahead
-                continue
-            x, phi, mode, c = self._step_with_crossings(x, phi, mode)
-            crossings += c
-            k += 1
-            if record:
-                samples[k] = x[:n2]
-                if mode != runs[-1][1]:
-                    runs.append((k, mode))
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(phi))):
             raise PropagationError("the state became non-finite")
+        built = int(tables[13][0])
         if not record:
-            return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes))
-        acc = self._accelerations(samples, runs)
-        return PeriodResult(x[:n2].copy(), phi, crossings, len(self._modes), samples, acc)
+            return PeriodResult(x[:n2].copy(), phi, int(crossings), built)
+        acc = accelerations(samples, runs[:nruns], tables, self._forcing_samples(), self.n)
+        return PeriodResult(x[:n2].copy(), phi, int(crossings), built, samples, acc)
 
-    def _accelerations(self, samples: NDArray, runs: list[tuple[int, tuple]]) -> NDArray:
-        """qddot at the recorded samples, each from the generator of the mode it lies in."""
-        n, n2 = self.n, 2 * self.n
-        if self._forcing is None:  # [1, cos(k omega t), sin(k omega t)] on the sample grid
+    def _stiff_message(self, mode: tuple) -> str:
+        radius = max(self._table.radius[self._table.id_of(mode)], self._grid[10]) * self.h
+        need = math.ceil(self.steps * math.ceil(radius / MAX_STEP_RADIUS) / MAX_SUBSTEPS)
+        return (f"{self.steps} steps per period are too few for the stiffest mode (|lambda| h = {radius:.3g}): use "
+                f"steps >= {need}")  # fmt: skip
+
+    def _tables_for(self, modes: int, grow: bool = False) -> tuple:
+        """This flow's tables with a slot entry for each of the ``modes`` modes of the shared
+        table (twice the slots and pool rows with ``grow``; the modes built so far kept): a
+        released flow's where one fits, so a sweep reuses the same memory."""
+        tables = self._holder[0]
+        if tables is None:
+            tables = self._table.spare(self.dim, self.chunk)
+        if tables is None:
+            tables = _allocate_tables(INITIAL_SLOTS, INITIAL_POOL, modes, self._table.rows, self.dim, self.chunk)
+        if grow:
+            tables = _allocate_tables(2 * tables[1].shape[0], 2 * tables[8].shape[0] + MAX_SUBSTEPS, modes,
+                                      self._table.rows, self.dim, self.chunk, tables)  # fmt: skip
+        elif tables[0].size < modes or tables[2].shape[1] < self._table.rows:
+            tables = _allocate_tables(tables[1].shape[0], tables[8].shape[0], modes, self._table.rows, self.dim,
+                                      self.chunk, tables)  # fmt: skip
+        self._holder[0] = tables
+        return tables
+
+    def _forcing_samples(self) -> NDArray:
+        """[1, cos(k omega t), sin(k omega t)] on the sample grid."""
+        if self._forcing is None:
             t = np.arange(self.steps + 1) * self.h
             hk = self.omega * np.arange(1, self.n_harmonics + 1)
             forcing = np.ones((self.steps + 1, 1 + 2 * self.n_harmonics))
             forcing[:, 1::2] = np.cos(np.outer(t, hk))
             forcing[:, 2::2] = np.sin(np.outer(t, hk))
             self._forcing = forcing
-        acc = np.empty((self.steps + 1, n))
-        for (i0, md), (i1, _) in zip(runs, [*runs[1:], (self.steps + 1, None)]):
-            a = self._mode(md).a[n:n2]
-            acc[i0:i1] = samples[i0:i1] @ a[:, :n2].T + self._forcing[i0:i1] @ a[:, n2:].T
-        return acc
+        return self._forcing
 
-    def _step_with_crossings(self, x: NDArray, phi: NDArray, mode: tuple) -> tuple[NDArray, NDArray, tuple, int]:
-        """One grid step of length h from x (whose end leaves the cell), switching modes at every
-        crossing inside it. After a crossing the rest of the step is searched again only when
-        its end leaves the new cell (as at the grid: a crossing pair inside one step is unseen)."""
-        n2 = 2 * self.n
-        left, count = self.h, 0
-        while True:
-            data = self._mode(mode)
-            a, g, tol, taylor = data.a, data.g, data.tol, data.series()
-            tau = self._first_crossing(taylor, g, tol, x, left)
-            e = self._expm(taylor, left if tau is None else tau)
-            if tau is None:
-                return e @ x, e[:n2, :n2] @ phi, mode, count
-            x = e @ x
-            phi = e[:n2, :n2] @ phi
-            f_before = a @ x
-            new = self.mode_of(x[:n2] + 1e-9 * self.h * f_before[:n2])
-            if new == mode:  # numerically on the border: leave it along the field
-                new = self.mode_of(x[:n2] + 1e-6 * self.h * f_before[:n2])
-            new_data = self._mode(new)
-            a_new, g_new, tol_new, taylor_new = new_data.a, new_data.g, new_data.tol, new_data.series()
-            # saltation on the crossed border (the row closest to zero), its force step taken on
-            # the border itself: x is up to tol past it, where a continuous law's fields differ
-            r = int(np.argmin(np.abs(g @ x)))
-            speed = g[r] @ f_before
-            if speed != 0.0:
-                on = x - (g[r] @ x) / speed * f_before  # back along the field onto g_r x = 0
-                jump = ((a_new - a) @ on)[:n2]
-                if np.max(np.abs(jump)) > 1e-9 * np.max(np.abs(f_before[self.n : n2])):
-                    phi = (np.eye(n2) + np.outer(jump, g[r][:n2]) / speed) @ phi
-            mode, left, count = new, left - tau, count + 1
-            if left <= 0.0:
-                return x, phi, mode, count
-            e_rest = self._expm(taylor_new, left)
-            end = e_rest @ x
-            if not np.any(g_new @ end < -tol_new):
-                return end, e_rest[:n2, :n2] @ phi, mode, count
-            if count > MAX_CROSSINGS_PER_STEP:
-                raise PropagationError(f"{count} crossings inside one step (chattering on a cell border)")
 
-    def _first_crossing(self, taylor: tuple, g: NDArray, tol: NDArray, x: NDArray, tmax: float) -> float | None:
-        """Earliest tau in (0, tmax] at which a border row falls below -tol (None: none).
+def compile_kernel() -> float:
+    """Compile the period loop now (numba keeps it on disk beside its source, so this is done once
+    per environment; ``make`` calls it when it creates the environment). Returns the seconds it
+    took: about 25 s to compile on this 2-core machine, about 1 s to load it once compiled."""
+    from hbtool.eom.elements import Backlash
 
-        Stiff modes have several sub-steps per step: their ends are checked in one batched
-        product, and the Taylor search runs in the first sub-step whose end leaves the cell."""
-        terms, sub, subpowers = taylor
-        done = 0.0
-        whole = min(int(tmax / sub * (1.0 + 1e-12)), len(subpowers))
-        if len(subpowers) > 1 and whole:
-            ends = subpowers[:whole] @ x
-            out = np.any(ends @ g.T < -tol, axis=1)
-            j = int(np.argmax(out)) if out.any() else whole
-            if j:
-                x, done = ends[j - 1], j * sub
-        while done < tmax:
-            span = min(sub, tmax - done)
-            u = terms @ x  # x(done + s span) = sum_k u_k (s span / sub)^k
-            coef = (u @ g.T) * ((span / sub) ** _ORDERS)[:, None]
-            coef[0] += tol
-            vals = _SEARCH @ coef
-            best = None
-            for r in np.nonzero(np.any(vals[1:] < 0.0, axis=0))[0]:
-                i = int(np.argmax(vals[1:, r] < 0.0))
-                lo, hi = i / 8.0, (i + 1) / 8.0
-                if best is not None and lo >= best:
-                    continue
-                root = _root(coef[::-1, r].tolist(), lo, hi, 1e-14 * self.period_s / span)
-                best = root if best is None else min(best, root)
-            if best is not None:
-                return done + best * span
-            x = ((span / sub) ** _ORDERS) @ u
-            done += span
-        return None
+    t0 = time.perf_counter()
+    osc = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]], elements=(Backlash([1.0], 4.0, 0.5),),
+                           excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+    PiecewiseLinearFlow(osc, 1.2, steps=64).period(np.array([1.0, 0.0]), record=True)
+    return time.perf_counter() - t0
+
+
+def _allocate_tables(
+    slots: int, pool: int, modes: int, rows: int, dim: int, chunk: int, old: tuple | None = None
+) -> tuple:
+    """A flow's tables (:mod:`hbtool.solvers.piecewise.kernel`) with ``slots`` slots, ``pool``
+    rows of sub-step powers and a slot entry for ``modes`` modes (room for twice as many), the
+    used part of ``old`` copied."""
+    rows = max(rows, 1)
+    new = (np.full(max(2 * modes, 64), -1, np.int64), np.empty((slots, dim, dim)), np.zeros((slots, rows, dim)),
+           np.full((slots, rows), np.inf), np.empty((slots, TAYLOR_ORDER + 1, dim, dim)), np.zeros(slots),
+           np.zeros(slots, np.int64), np.zeros(slots, np.int64), np.empty((pool, dim, dim)),
+           np.empty((slots, chunk, dim, dim)), np.zeros(slots, np.int64), np.zeros(slots, np.int64),
+           np.zeros(slots, np.int64), np.zeros(2, np.int64))  # fmt: skip
+    if old is not None:
+        used, taken = int(old[13][0]), int(old[13][1])
+        new[0][: old[0].size] = old[0]
+        for j in (1, 4, 5, 6, 7, 10, 11, 12):
+            new[j][:used] = old[j][:used]
+        r0 = old[2].shape[1]
+        new[2][:used, :r0], new[3][:used, :r0] = old[2][:used], old[3][:used]
+        new[8][:taken] = old[8][:taken]
+        for i in range(used):
+            new[9][i, : old[11][i]] = old[9][i, : old[11][i]]
+        new[13][:] = old[13]
+    return new
 
 
 class _ModeTable:
-    """The omega-independent part of every mode met by the flows of one system and its laws:
-    the rows -M^-1 [K C] and -M^-1 f0 of the generator, the border rows on [q, qdot, 1] and the
-    spectral radius of the mechanical block (for the sub-steps)."""
+    """The omega-independent part of every mode met by the flows of one system and its laws, as
+    the arrays :func:`~hbtool.solvers.piecewise.kernel.period_kernel` reads (its ``table``):
+    the rows -M^-1 [K C] and -M^-1 f0 of the generator, the border rows on [q, qdot, 1], and
+    the spectral radius of the mechanical block (for the sub-steps); ``modes[i]`` is the mode
+    of id i and ``ids`` maps the kernel's mode codes to ids."""
 
-    def __init__(self, flow: PiecewiseLinearFlow) -> None:
-        self.system, self.laws, self.directions, self.minv = flow.system, flow.laws, flow.directions, flow.minv
-        self._entries: dict[tuple, _Mechanical] = {}
+    def __init__(self, system: MechanicalSystem, laws: Sequence[PiecewiseLinearLaw], directions: NDArray,
+                 minv: NDArray) -> None:  # fmt: skip
+        self.system, self.laws, self.minv = system, tuple(laws), minv
+        self.modes: list[tuple] = []
+        self.ids = Dict.empty(key_type=types.int64, value_type=types.int64)
+        self._known: dict[tuple, int] = {}
+        self._rates = [len(law.rate_breaks) + 1 for law in self.laws]
+        self._radix = [(len(law.z_breaks) + 1) * r for law, r in zip(self.laws, self._rates)]
+        z = [np.asarray(law.z_breaks, float) for law in self.laws]
+        r = [np.asarray(law.rate_breaks, float) for law in self.laws]
+        self.laws_arrays = (
+            np.ascontiguousarray(directions),
+            np.concatenate(z) if z else np.zeros(0),
+            np.cumsum([0] + [b.size for b in z]).astype(np.int64),
+            np.concatenate(r) if r else np.zeros(0),
+            np.cumsum([0] + [b.size for b in r]).astype(np.int64),
+            np.asarray(self._radix, np.int64),
+        )
+        n = system.n_dof
+        self.rows = 0  # the most border rows of a mode
+        self.arrays = (np.zeros((0, n, 2 * n)), np.zeros((0, n)), np.zeros((0, 0, 2 * n + 1)), np.zeros(0, np.int64),
+                       np.zeros(0))  # fmt: skip
+        self._spare: list[tuple] = []  # the tables of flows gone, for the next flows
 
-    def get(self, mode: tuple) -> _Mechanical:
-        entry = self._entries.get(mode)
-        if entry is None:
-            n = self.system.n_dof
-            kk, cc = self.system.stiffness.copy(), self.system.damping.copy()
-            f0 = np.zeros(n)
-            rows = []
-            for law, cell, wi in zip(self.laws, mode, self.directions):
-                k, c, f = law.affine(cell)
-                ww = np.outer(wi, wi)
-                kk += k * ww
-                cc += c * ww
-                f0 += f * wi
-                rows.extend(np.concatenate([az * wi, azd * wi, [a0]]) for az, azd, a0 in law.borders(cell))
-            mech = -self.minv @ np.hstack([kk, cc])
-            block = np.zeros((2 * n, 2 * n))
-            block[:n, n:] = np.eye(n)
-            block[n:] = mech
-            radius = float(np.max(np.abs(np.linalg.eigvals(block))))
-            borders = np.array(rows, float).reshape(len(rows), 2 * n + 1)
-            entry = _Mechanical(mech, -self.minv @ f0, borders, radius)
-            self._entries[mode] = entry
-        return entry
+    @property
+    def radius(self) -> NDArray:
+        """Spectral radius of every mode's mechanical block [1/s]."""
+        return self.arrays[4]
 
+    def release(self, holder: list) -> None:
+        """Keep a flow's tables (``holder[0]``) for the next flow (as many as the corrector
+        keeps flows of its last parameters, which it releases at once)."""
+        if holder[0] is not None and len(self._spare) < 10:
+            self._spare.append(holder[0])
+        holder[0] = None
 
-@dataclass(frozen=True, eq=False)
-class _Mechanical:
-    rows: NDArray  # -M^-1 [K C], shape (n, 2 n)
-    bias: NDArray  # -M^-1 f0, shape (n,)
-    borders: NDArray  # border rows on [q, qdot, 1]
-    radius: float  # spectral radius of [[0, I], -M^-1 [K C]] [1/s]
+    def spare(self, dim: int, chunk: int) -> tuple | None:
+        """A released flow's tables of this shape, emptied (None when there is none)."""
+        while self._spare:
+            tables = self._spare.pop()
+            if tables[1].shape[1] == dim and tables[9].shape[1] == chunk:
+                tables[0][:] = -1
+                tables[13][:] = 0
+                return tables
+        return None
 
+    def code(self, mode: tuple) -> int:
+        """The integer code of a mode (cells (i, j) per law), as the kernel's ``mode_code``."""
+        c = 0
+        for (i, j), rates, radix in zip(mode, self._rates, self._radix):
+            c = c * radix + i * rates + j
+        return c
 
-class _Mode:
-    """One mode's generator, borders and propagators at one omega, the latter built when first
-    needed: the Taylor terms of a sub-step and the powers of its propagator, and the powers of
-    expm(A h) up to the look-ahead reached (a mode visited for a few steps between two knots
-    needs few)."""
+    def id_of(self, mode: tuple) -> int:
+        """The id of ``mode``, its entry built when new."""
+        known = self._known.get(mode)
+        if known is not None:
+            return known
+        n = self.system.n_dof
+        kk, cc = self.system.stiffness.copy(), self.system.damping.copy()
+        f0 = np.zeros(n)
+        borders = []
+        for law, cell, wi in zip(self.laws, mode, self.laws_arrays[0]):
+            k, c, f = law.affine(cell)
+            ww = np.outer(wi, wi)
+            kk += k * ww
+            cc += c * ww
+            f0 += f * wi
+            borders.extend(np.concatenate([az * wi, azd * wi, [a0]]) for az, azd, a0 in law.borders(cell))
+        mech = -self.minv @ np.hstack([kk, cc])
+        block = np.zeros((2 * n, 2 * n))
+        block[:n, n:] = np.eye(n)
+        block[n:] = mech
+        i = len(self.modes)
+        self._append(i, mech, -self.minv @ f0, np.array(borders, float).reshape(len(borders), 2 * n + 1),
+                     float(np.max(np.abs(np.linalg.eigvals(block)))))  # fmt: skip
+        self.modes.append(mode)
+        self.ids[self.code(mode)] = i
+        self._known[mode] = i
+        return i
 
-    def __init__(self, a: NDArray, g: NDArray, tol: NDArray, radius: float, flow: PiecewiseLinearFlow) -> None:
-        self.a, self.g, self.tol, self.radius, self.flow = a, g, tol, radius, flow
-        self._powers: NDArray | None = None
-        self._count = 0
-        self.lookahead = min(4, flow.chunk)
-        self._series: tuple | None = None
-
-    def powers(self, m: int) -> NDArray:
-        """expm(A h)^j for j = 1..m (rows 0..m-1)."""
-        if self._powers is None:
-            self._powers = np.empty((self.flow.chunk, self.flow.dim, self.flow.dim))
-            self._powers[0] = self.series()[2][-1]
-            self._count = 1
-        while self._count < m:
-            self._powers[self._count] = self._powers[0] @ self._powers[self._count - 1]
-            self._count += 1
-        return self._powers
-
-    def series(self) -> tuple[NDArray, float, NDArray]:
-        """(Taylor terms of a sub-step, the sub-step, powers of its propagator)."""
-        if self._series is None:
-            fl = self.flow
-            # Taylor terms of a sub-step h / q short enough for the series (stiff friction ramps)
-            q = max(1, math.ceil(self.radius / MAX_STEP_RADIUS))
-            if q > MAX_SUBSTEPS:
-                need = math.ceil(fl.steps * q / MAX_SUBSTEPS)
-                raise ModelError(f"{fl.steps} steps per period are too few for the stiffest mode (|lambda| h = "
-                                 f"{self.radius:.3g}): use steps >= {need}")  # fmt: skip
-            terms = np.empty((TAYLOR_ORDER + 1, fl.dim, fl.dim))  # (A h / q)^k / k!
-            terms[0] = np.eye(fl.dim)
-            ahq = self.a * (fl.h / q)
-            for k in range(1, TAYLOR_ORDER + 1):
-                terms[k] = (ahq @ terms[k - 1]) / k
-            subpowers = np.empty((q, fl.dim, fl.dim))  # expm(A h / q)^j, j = 1..q
-            subpowers[0] = terms.sum(axis=0)  # the series' sum: |A h / q| <= MAX_STEP_RADIUS
-            for j in range(1, q):
-                subpowers[j] = subpowers[0] @ subpowers[j - 1]
-            self._series = (terms, fl.h / q, subpowers)
-        return self._series
-
-
-def _taylor_sum(terms: NDArray, s: float) -> NDArray:
-    """sum_k terms[k] s^k (a sub-step's propagator over the fraction s of it)."""
-    return ((s**_ORDERS) @ terms.reshape(TAYLOR_ORDER + 1, -1)).reshape(terms.shape[1:])
-
-
-def _root(p: list[float], lo: float, hi: float, xtol: float) -> float:
-    """The sign change of the polynomial p (highest power first) in (lo, hi], p(lo) >= 0 >
-    p(hi): safeguarded Newton; returns a point at or just past the root (p <= 0 there)."""
-    dp = [c * (len(p) - 1 - i) for i, c in enumerate(p[:-1])]
-    tau = 0.5 * (lo + hi)
-    for _ in range(60):
-        f = 0.0
-        for c in p:
-            f = f * tau + c
-        if f < 0.0:
-            hi = tau
-        else:
-            lo = tau
-        if hi - lo < xtol:
-            break
-        df = 0.0
-        for c in dp:
-            df = df * tau + c
-        step = tau - f / df if df else lo - 1.0
-        if lo < step < hi and abs(step - tau) < 0.5 * xtol:
-            # Newton converges from one side: a probe just across the root closes the bracket
-            step = min(step + 0.5 * xtol, 0.5 * (step + hi)) if f >= 0.0 else max(step - 0.5 * xtol, 0.5 * (step + lo))
-        tau = step if lo < step < hi else 0.5 * (lo + hi)
-    return hi
+    def _append(self, i: int, mech: NDArray, bias: NDArray, borders: NDArray, radius: float) -> None:
+        rows, bias_all, borders_all, nrows, radius_all = self.arrays
+        size = rows.shape[0]
+        if i >= size or borders.shape[0] > borders_all.shape[1]:  # room for twice as many
+            size = max(2 * size, 16) if i >= size else size
+            width = max(borders.shape[0], borders_all.shape[1])
+            grown = (np.zeros((size, *rows.shape[1:])), np.zeros((size, bias_all.shape[1])),
+                     np.zeros((size, width, borders_all.shape[2])), np.zeros(size, np.int64),
+                     np.zeros(size))  # fmt: skip
+            for new, old in zip(grown, self.arrays):
+                new[(slice(0, i), *(slice(0, w) for w in old.shape[1:]))] = old[:i]
+            rows, bias_all, borders_all, nrows, radius_all = self.arrays = grown
+        rows[i], bias_all[i], nrows[i] = mech, bias, borders.shape[0]
+        borders_all[i, : borders.shape[0]] = borders
+        radius_all[i] = radius
+        self.rows = max(self.rows, borders.shape[0])

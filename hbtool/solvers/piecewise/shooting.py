@@ -396,6 +396,11 @@ def continue_exact(
                 break
             d, held, pred = cor.predict(points, d, held, h, parameter_stop / ps, direction)
             new, msg = correct(pred, held)
+            if new is not None and held != m and np.max(np.abs(scaled(new) - pred)) > JUMP * np.max(np.abs(pred - u)):
+                # with a state held the parameter is free: Newton can land on a far part of the
+                # branch (measured on A-coast: from 1869 to 2380 r/min in one step, the stretch
+                # between skipped)
+                new, msg = None, "the corrected orbit is far from the predictor (another part of the branch)"
             if new is None and held == m and len(points) > 1:
                 # near a fold the secant is steeper than the branch ahead: the last orbit itself,
                 # unless that lands on another branch (far off the secant's prediction)
