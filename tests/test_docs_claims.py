@@ -1121,3 +1121,25 @@ def test_make_run_time_quoted_in_the_readme_and_the_studies_page():
     assert_rounds_to(first, float(fresh["wall [s]"]), "make run wall (studies)")
     assert_rounds_to(second, float(cached["wall [s]"]), "make run from the cache")
     assert float(fresh["wall [s]"]) <= 90.0  # the issue's target
+
+
+def test_exact_band_edges_against_the_time_domain_quoted_in_the_sweeps_page():
+    """validation/results/exact_edges.md: the located edges checked by the time domain 2 r/min
+    either side, and the stored HB sweeps' edges beside them."""
+    rows = markdown_table(VALIDATION / "exact_edges.md", "case")
+    confirmed, total, hb_within, far, far_case, far_rpm, spacing = quoted(
+        "docs/sweeps.md",
+        r"(\d+) of the (\d+) edges have\s+the time domain's impact type on both sides, .*? are within 2 r/min of "
+        r"(\d+) of them; the farthest is ([\d.]+) r/min\s+off \(([ABC]-(?:WOT|coast)) near (\d+) r/min, where two HB "
+        r"points are (\d+) r/min apart\)",
+    )
+    assert len(rows) == int(total)
+    assert sum(r["within 2 r/min of the time domain"] == "yes" for r in rows) == int(confirmed)
+    hb = [r["HB - exact [r/min]"] for r in rows]
+    assert sum("(within 2;" in c for c in hb) == int(hb_within)
+    worst = max(rows, key=lambda r: abs(float(r["HB - exact [r/min]"].split()[0])))
+    assert_rounds_to(far, abs(float(worst["HB - exact [r/min]"].split()[0])), "farthest HB edge")
+    assert worst["case"] == far_case.replace("WOT", "wot")
+    assert round(float(worst["exact located edge e [r/min]"])) == int(far_rpm)
+    lo, hi = re.search(r"points ([\d.]+)-([\d.]+)", worst["stored HB edge [r/min]"]).groups()
+    assert round(float(hi) - float(lo)) == int(spacing)

@@ -350,6 +350,13 @@ def test_bad_input_gives_clear_errors():
                              excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
     with pytest.raises(ModelError, match="too few for the stiffest mode"):
         PiecewiseLinearFlow(stiff, 1.0, steps=64).period(np.zeros(2))
+    # more cell combinations than the compiled loop's 64-bit mode codes hold
+    fine = PiecewiseLinearLaw(tuple(np.linspace(-1.0, 1.0, 2**16)), (), np.zeros((2**16 + 1, 1, 3)))
+    many = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
+                            elements=tuple(PiecewiseLinearElement(np.array([1.0]), fine) for _ in range(4)),
+                            excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+    with pytest.raises(ModelError, match="too many for the exact solver's mode codes"):
+        PiecewiseLinearFlow(many, 1.0)
     with pytest.raises(ModelError, match="two different"):
         continue_exact(lambda w: PiecewiseLinearFlow(system, w), np.zeros(2), 1.0, 1.0)
     # a start far from any orbit: a status, not an exception

@@ -334,6 +334,9 @@ class _ModeTable:
         self._known: dict[tuple, int] = {}
         self._rates = [len(law.rate_breaks) + 1 for law in self.laws]
         self._radix = [(len(law.z_breaks) + 1) * r for law, r in zip(self.laws, self._rates)]
+        if math.prod(self._radix) >= 2**62:  # the kernel's mode codes are 64-bit integers
+            raise ModelError(f"{math.prod(self._radix):.3g} cell combinations of the {len(self.laws)} laws: too many "
+                             "for the exact solver's mode codes (at most 2^62)")  # fmt: skip
         z = [np.asarray(law.z_breaks, float) for law in self.laws]
         r = [np.asarray(law.rate_breaks, float) for law in self.laws]
         self.laws_arrays = (
