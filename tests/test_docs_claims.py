@@ -1015,11 +1015,19 @@ def test_exact_sweep_benchmark_quoted_in_the_sweeps_page():
     hb = markdown_table(BENCHMARKS / "exact_sweep.md", "sweep")[0]
     assert_rounds_to(hb_wall, float(hb["wall [s]"]), "HB sweep wall")
     assert f"{ratio}x" == hb["exact sweep faster by"]
-    met = quoted("docs/sweeps.md", r"The issue's time targets \(.*?\) are met on ([^;]*);")[0]
-    ok = sorted(c.replace("wot", "WOT") for c, r in rows.items() if r["time target"] == "met")
-    assert sorted(re.findall(r"[ABC]-(?:WOT|coast)", met)) == ok
-    a_ratio = quoted("docs/sweeps.md", r"A-coast is over its 15 s and reaches (\d+)x \(target 50x\)")[0]
-    assert rows["A-coast"]["speed-up"] == f"{a_ratio}x" and rows["A-coast"]["speed-up target"] == "**not met**"
+    targets = (
+        r"The issue's targets \(5 s per WOT\s+sweep, 15 s per coast sweep, 50x the time domain\) are met on all six\."
+    )
+    quoted("docs/sweeps.md", targets)
+    assert all(r["time target"] == "met" and r["speed-up target"] == "met" for r in rows.values())
+    compile_s, load_s = quoted(
+        "docs/sweeps.md",
+        r"The compiled loop takes ([\d.]+) s to\s+compile once per environment .*? and ([\d.]+) s to load",
+    )
+    text = (BENCHMARKS / "exact_sweep.md").read_text()
+    got = re.search(r"numba\): ([\d.]+) s to compile in a fresh environment.*?and ([\d.]+) s to load it", text)
+    assert_rounds_to(compile_s, float(got.group(1)), "kernel compile")
+    assert_rounds_to(load_s, float(got.group(2)), "kernel load")
     a_ms, lo_ms, hi_ms, a_points = quoted(
         "docs/sweeps.md",
         r"A-coast's period costs ([\d.]+) ms against ([\d.]+)-([\d.]+) ms on the WOT cases, over its (\d+) points",
