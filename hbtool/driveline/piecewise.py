@@ -35,6 +35,8 @@ SWITCH_OFFSETS = (-3.5, -2.5, -1.75, -1.25, -0.8, -0.4, 0.0, 0.4, 0.8, 1.25, 1.7
 #: with the 13 default knots and within a few % with these
 #: (``validation/results/exact_period2.md``).
 FINE_SWITCH_OFFSETS = tuple(float(v) for v in np.linspace(-5.5, 5.5, 89))
+#: The knot sets by name (the sweep's ``knots`` option and ``hbtool sweep --knots``).
+KNOT_SETS = {"default": SWITCH_OFFSETS, "fine": FINE_SWITCH_OFFSETS}
 
 
 def clutch_switches(c: ClutchDamper) -> set[float]:

@@ -32,7 +32,7 @@ from hbtool.analysis.sweep.run import check_torque_map_range
 from hbtool.analysis.sweep.summary import doubled_summary
 from hbtool.driveline.hb import solve_case
 from hbtool.driveline.metrics import MESHES, mesh_metrics
-from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS, SWITCH_OFFSETS, driveline_laws
+from hbtool.driveline.piecewise import KNOT_SETS, SWITCH_OFFSETS, driveline_laws
 from hbtool.eom.driveline import driveline_model
 from hbtool.exceptions import ModelError
 from hbtool.provenance import stamp
@@ -532,7 +532,7 @@ def exact_case_sweep(
     """
     if not isinstance(options, SweepOptions) or options.solver != "exact":
         raise ModelError("exact_case_sweep needs a SweepOptions with solver = 'exact'")
-    offsets = FINE_SWITCH_OFFSETS if options.knots == "fine" else SWITCH_OFFSETS
+    offsets = KNOT_SETS[options.knots]
     ds = exact_sweep(case, rpm_start, rpm_stop, friction_rate=float(options.friction_rate),
                      locate_events=options.locate_events, max_wall_time=options.max_wall_time, progress=progress,
                      switch_offsets=offsets, period_doubling=options.period_doubling,

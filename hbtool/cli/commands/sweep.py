@@ -223,7 +223,7 @@ def _write(ds, args) -> None:
 def run_exact(args, lo: float, hi: float) -> int:
     """``--solver exact``: :func:`hbtool.analysis.sweep.exact.exact_sweep`."""
     from hbtool.analysis.sweep.exact import exact_summary, exact_sweep
-    from hbtool.driveline.piecewise import FINE_SWITCH_OFFSETS, SWITCH_OFFSETS
+    from hbtool.driveline.piecewise import KNOT_SETS
 
     hb_only = {
         "--samples": args.samples is not None,
@@ -245,7 +245,7 @@ def run_exact(args, lo: float, hi: float) -> int:
     try:
         ds = exact_sweep(case, lo, hi, friction_rate=rate, steps=args.steps or 2048, locate_events=not args.no_events,
                          max_wall_time=budget, progress=update, period_doubling=args.period_doubling,
-                         switch_offsets=FINE_SWITCH_OFFSETS if args.knots == "fine" else SWITCH_OFFSETS)  # fmt: skip
+                         switch_offsets=KNOT_SETS[args.knots or "default"])  # fmt: skip
     finally:
         close()
     ds.attrs.update({"clutch": args.clutch, "condition": args.condition, "harmonics": "none (exact)"})
