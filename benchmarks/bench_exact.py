@@ -14,7 +14,7 @@ Measured:
   (``period_doubling=True``);
 * the HB sweep of B-WOT (:func:`hbtool.analysis.sweep.sweep_case`, defaults) in the same run;
 * the exact solver's compiled loop: its compile in a fresh environment (a subprocess with an
-  empty numba cache) and its load from the cache in this process, before the sweeps.
+  empty numba cache) and its load from the cache in a new process, before the sweeps.
 
 Writes ``benchmarks/results/exact_sweep.md``. Usage:
 ``.venv/bin/python benchmarks/bench_exact.py [--cases A-wot,...] [--td-points 6] [--hb-case B-wot]
@@ -55,12 +55,21 @@ TARGET_SPEEDUP = 50.0
 
 def kernel_cost() -> dict:
     """Seconds to compile the exact solver's period loop in a fresh environment (a subprocess
-    with an empty numba cache) and to load it here from the cache (before the sweeps)."""
+    with an empty numba cache) and to load it from the cache in a new process (a second one
+    after the first has refreshed the cache if the kernel changed); then loaded here, before the
+    sweeps."""
+    code = "from hbtool.solvers.piecewise.flow import compile_kernel as c; print(c())"
+
+    def run(env: dict) -> float:
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        return float(out.stdout.split()[-1])
+
     with tempfile.TemporaryDirectory() as cache:
-        out = subprocess.run([sys.executable, "-c", "from hbtool.solvers.piecewise.flow import compile_kernel as c; "
-                              "print(c())"], env={**os.environ, "NUMBA_CACHE_DIR": cache}, capture_output=True,
-                             text=True, check=True)  # fmt: skip
-    return {"compile": float(out.stdout.split()[-1]), "load": compile_kernel()}
+        fresh = run({**os.environ, "NUMBA_CACHE_DIR": cache})
+    run(dict(os.environ))
+    load = run(dict(os.environ))
+    compile_kernel()
+    return {"compile": fresh, "load": load}
 
 
 def main() -> None:
@@ -134,8 +143,8 @@ def main() -> None:
         "",
         f"The exact solver's compiled period loop (`hbtool/solvers/piecewise/kernel.py`, numba): "
         f"{compiled['compile']:.1f} s to compile in a fresh environment, once (`make` does it when it creates the "
-        f"environment; numba keeps it on disk), and {compiled['load']:.1f} s to load it in this process, before "
-        "the sweeps below and not counted in them.",
+        f"environment; numba keeps it on disk), and {compiled['load']:.1f} s to load it in a new process; this "
+        "process loaded it before the sweeps below, which do not count it.",
         "",
         "| case | status | points | gaps | exact sweep [s] | start / trace / post-processing / events [s] | "
         "periods propagated | ms per period | TD mean per speed [s] | TD on the 100 r/min grid [s] (scaled) | "

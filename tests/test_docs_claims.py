@@ -1151,3 +1151,15 @@ def test_exact_band_edges_against_the_time_domain_quoted_in_the_sweeps_page():
     assert round(float(worst["exact located edge e [r/min]"])) == int(far_rpm)
     lo, hi = re.search(r"points ([\d.]+)-([\d.]+)", worst["stored HB edge [r/min]"]).groups()
     assert round(float(hi) - float(lo)) == int(spacing)
+
+
+def test_exact_solver_constants_quoted_in_the_sweeps_page():
+    """The look-ahead and the held-state guard as docs/sweeps.md states them."""
+    import inspect
+
+    from hbtool.solvers.piecewise import PiecewiseLinearFlow, shooting
+
+    (look,) = quoted("docs/sweeps.md", r"its precomputed powers look ahead \(up to (\d+)\s+steps\)")
+    assert inspect.signature(PiecewiseLinearFlow).parameters["chunk"].default == int(look)
+    quoted("docs/sweeps.md", r"correction farther from its predictor than twice the predictor's step is refused")
+    assert shooting.JUMP == 2.0

@@ -350,6 +350,12 @@ def test_bad_input_gives_clear_errors():
                              excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
     with pytest.raises(ModelError, match="too few for the stiffest mode"):
         PiecewiseLinearFlow(stiff, 1.0, steps=64).period(np.zeros(2))
+    # so stiff that the sub-step count overflows an integer: still said, not a non-finite state
+    stiffer = MechanicalSystem(mass=[[1.0]], damping=[[0.0]], stiffness=[[1.0]],
+                               elements=(Backlash([1.0], stiffness=1e300, gap=0.1),),
+                               excitation=HarmonicExcitation([0.0], [[1.0]], [[0.0]]))  # fmt: skip
+    with pytest.raises(ModelError, match="too few for the stiffest mode"):
+        PiecewiseLinearFlow(stiffer, 1.0, steps=64).period(np.zeros(2))
     # more cell combinations than the compiled loop's 64-bit mode codes hold
     fine = PiecewiseLinearLaw(tuple(np.linspace(-1.0, 1.0, 2**16)), (), np.zeros((2**16 + 1, 1, 3)))
     many = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[1.0]],
@@ -402,10 +408,41 @@ def test_a_flow_growing_its_tables_mid_period_or_reusing_a_released_flows_is_a_f
     assert not later._table._spare
     fresh = PiecewiseLinearFlow(system, 1.4, steps=512).period(y, record=True)
     for a, b in ((grown, ample), (reused, fresh)):
-        np.testing.assert_array_equal(a.state, b.state)
-        np.testing.assert_array_equal(a.monodromy, b.monodromy)
-        np.testing.assert_array_equal(a.accelerations, b.accelerations)
+        np.testing.assert_allclose(a.state, b.state, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(a.monodromy, b.monodromy, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(a.samples, b.samples, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(a.accelerations, b.accelerations, rtol=1e-12, atol=1e-14)
         assert a.crossings == b.crossings
+
+
+def test_each_modes_propagator_is_the_matrix_exponential_and_a_flow_pickles():
+    """The kernel's per-mode build (Taylor terms to the mode's own order, sub-step powers)
+    against scipy's expm of the generator times the step, for every mode a period meets; the
+    mode codes round-trip; a flow pickles as its description and propagates the same."""
+    import pickle
+
+    from scipy.linalg import expm
+
+    system = _mixed_system()
+    _, y = _impacting_state(system, 1.3)
+    flow = PiecewiseLinearFlow(system, 1.3, steps=512)
+    res = flow.period(y, record=True)
+    tables, table = flow._holder[0], flow._table
+    used = int(tables[13][0])
+    assert used == res.modes > 4
+    orders = set()
+    for mode in range(len(table.modes)):
+        i = tables[0][mode]
+        if i < 0:
+            continue
+        a, step = tables[1][i], tables[9][i, 0]
+        np.testing.assert_allclose(step, expm(a * flow.h), rtol=0, atol=1e-14 * np.abs(step).max())
+        orders.add(int(tables[12][i]))
+        assert table.decode(table.code(table.modes[mode])) == table.modes[mode]
+    assert max(orders) <= 20 and len(orders) > 1  # the order follows each mode's |lambda| h
+    again = pickle.loads(pickle.dumps(flow)).period(y, record=True)
+    np.testing.assert_allclose(again.state, res.state, rtol=1e-13, atol=1e-15)
+    assert again.crossings == res.crossings
 
 
 def test_several_periods_are_the_period_map_composed():

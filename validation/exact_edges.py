@@ -21,7 +21,9 @@ at speed e:
   of the sweeps' spot checks (:func:`hbtool.solvers.check.state_check`, as
   :func:`hbtool.analysis.sweep.exact_checks.exact_spot_check`): 3 periods first, then 10, 30,
   100 until two successive lengths give the same impact type and a grazing value within 20 %
-  (the shorter of the two is reported); its impact type and grazing value over the last period;
+  (the longer of the two is reported, with its period-map drift: a run that drifts more than
+  the spot checks' 5e-2 has left the orbit and gives no verdict); its impact type and grazing
+  value over the last period;
 * tangles: an edge with a fold, or more than one exact T-orbit (shooting from every pair of
   consecutive branch points around the speed), within 2 r/min is reported as tangled, without
   a verdict; an unstable exact orbit on either side is flagged;
@@ -72,6 +74,9 @@ SIDE = 2.0
 PERIODS = (3, 10, 30, 100)
 #: Largest relative change of the time domain's grazing value between two lengths that agree.
 SETTLE_RTOL = 0.2
+#: Largest period-map drift of a time-domain run from the exact orbit's state (the spot checks'
+#: tolerance, :func:`hbtool.solvers.check.state_check`): beyond it the run is not that orbit's.
+DRIFT_TOL = 5e-2
 #: Two shooting solutions at one speed closer than this (scaled state) are the same orbit.
 SAME_ORBIT = 1e-6
 PAIR_OF = {e: p for p, e in MESH_ELEMENTS.items()}
@@ -170,17 +175,19 @@ def td_run(s: dict, orbit: dict, rpm: float, kind: str, pair: str, periods: int)
 
 def td_settled(s: dict, orbit: dict, rpm: float, kind: str, pair: str) -> dict:
     """:func:`td_run` at the lengths ``PERIODS`` in turn until two successive ones give the same
-    impact type and a grazing value within ``SETTLE_RTOL``: the shorter of the two, with
-    ``settled``; the longest run with ``settled`` False when none agree."""
+    impact type and a grazing value within ``SETTLE_RTOL``: the longer of the two, with
+    ``settled`` (and ``confirmed_by``, the shorter's length); the longest run with ``settled``
+    False when none agree. ``drifted``: the longer run's period-map drift is above the spot
+    checks' tolerance, i.e. the run leaves the exact orbit's neighbourhood."""
     prev = td_run(s, orbit, rpm, kind, pair, PERIODS[0])
     for p in PERIODS[1:]:
         cur = td_run(s, orbit, rpm, kind, pair, p)
         if not (prev["ok"] and cur["ok"]):
-            return {**cur, "settled": False}
+            return {**cur, "settled": False, "drifted": False}
         if prev["impact"] == cur["impact"] and abs(cur["graze"] - prev["graze"]) <= SETTLE_RTOL * abs(cur["graze"]):
-            return {**prev, "settled": True, "confirmed_by": p}
+            return {**cur, "settled": True, "confirmed_by": prev["periods"], "drifted": cur["drift"] > DRIFT_TOL}
         prev = cur
-    return {**prev, "settled": False}
+    return {**prev, "settled": False, "drifted": prev["drift"] > DRIFT_TOL}
 
 
 def fold_near(ds: xr.Dataset, value: float) -> list[float]:
@@ -204,7 +211,7 @@ def check_edge(s: dict, edge: dict) -> dict:
         row["sides"].append({"rpm": rpm, "claim": claim, "exact": orbit, "td": td})
     row["tangled"] = bool(row["folds"]) or any(c > 1 for c in row["orbits"])
     sides = row["sides"]
-    if row["tangled"] or any(x["exact"] is None or not x["td"]["settled"] for x in sides):
+    if row["tangled"] or any(x["exact"] is None or not x["td"]["settled"] or x["td"]["drifted"] for x in sides):
         row["within"] = None
     else:
         row["within"] = all(x["td"]["impact"] == x["claim"] for x in sides)
@@ -251,12 +258,12 @@ def check_case(name: str) -> tuple[list[dict], dict]:
     the case's notes (the sweep's status and wall time, the grazings left out)."""
     s = setup(name)
     edges, skipped = located_edges(s["ds"])
-    hb = xr.open_dataset(RESULTS / "sweeps" / f"{name}.nc")
     rows = []
-    for edge in edges:
-        row = check_edge(s, edge)
-        row["hb"] = hb_nearest(hb_edges(hb, edge["pair"], mesh_gap(s["td_system"], edge["pair"])), edge)
-        rows.append(row)
+    with xr.open_dataset(RESULTS / "sweeps" / f"{name}.nc") as hb:
+        for edge in edges:
+            row = check_edge(s, edge)
+            row["hb"] = hb_nearest(hb_edges(hb, edge["pair"], mesh_gap(s["td_system"], edge["pair"])), edge)
+            rows.append(row)
     note = {"name": name, "status": s["ds"].attrs["status"], "wall": s["wall"], "skipped": skipped}
     return rows, note
 
@@ -265,8 +272,8 @@ def _exact_text(x: dict) -> str:
     o = x["exact"]
     if o is None:
         return "no orbit"
-    flag = "" if o["stable"] else f", **unstable** (mu {o['mu']:.3f})"
-    return f"{o['impact']} ({o['graze']:+.1e}{flag})"
+    flag = f"|mu| {o['mu']:.3f}" if o["stable"] else f"**unstable**, |mu| {o['mu']:.3f}"
+    return f"{o['impact']} ({o['graze']:+.1e}, {flag})"
 
 
 def _td_text(x: dict) -> str:
@@ -274,7 +281,7 @@ def _td_text(x: dict) -> str:
     if td is None:
         return "not run"
     runs = f"{td['periods']} periods" + (f", {td['confirmed_by']} agree" if td["settled"] else ", not settled")
-    return f"{td['impact']} ({td['graze']:+.1e}; {runs})"
+    return f"{td['impact']} ({td['graze']:+.1e}; {runs}; drift {td['drift']:.1e})"
 
 
 def _verdict_text(r: dict) -> str:
@@ -283,7 +290,7 @@ def _verdict_text(r: dict) -> str:
         parts += [f"{r['orbits'][0]} / {r['orbits'][1]} exact orbits at e-2 / e+2"] if max(r["orbits"]) > 1 else []
         return "tangled: " + "; ".join(parts)
     if r["within"] is None:
-        return "undecided (the time domain did not settle or an orbit is missing)"
+        return "undecided (the time domain did not settle or left the orbit, or an orbit is missing)"
     if r["within"]:
         return "yes"
     seen = " / ".join(x["td"]["impact"] for x in r["sides"])
@@ -361,7 +368,9 @@ def report(names: list[str], rows: dict, notes: list[dict], wall: float) -> list
         "branch, within 2 r/min is marked tangled instead (other attractors, off the traced branch, are not "
         "sought). Impact types are given with the edge's grazing value (extreme deflection "
         "minus the flank, over the half clearance: its sign is the side of the grazing) and the time domain's "
-        "run length (the shorter of two successive lengths that agree). The stored HB sweep's (H = 128, clutch "
+        "run length (the longer of two successive lengths that agree) and its period-map drift (above the spot "
+        "checks' 5e-2 the run has left the orbit: no verdict); the exact orbit's with its largest Floquet "
+        "multiplier. The stored HB sweep's (H = 128, clutch "
         "friction switch at 0.1 s_C, no located grazings) edge of the same pair and change nearest to the exact "
         "one is set beside it: its two bracketing points and an estimate from their grazing values interpolated "
         "linearly.",

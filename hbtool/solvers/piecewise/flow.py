@@ -4,8 +4,8 @@ In a *mode* (one cell of every element's law, :mod:`hbtool.solvers.piecewise.law
 equations of motion are linear with harmonic forcing. With the forcing's harmonics carried as
 extra states (x = [q, qdot, 1, cos(k omega t), sin(k omega t)]) they are autonomous, x' = A x,
 so one step is x -> expm(A h) x, exact to rounding. The period 2 pi / omega is cut into
-``steps`` equal steps; the states of ``chunk`` steps ahead come from the precomputed powers of
-expm(A h) in one batched product and the first step that leaves the cell is searched there.
+``steps`` equal steps; the states up to ``chunk`` steps ahead come from the precomputed powers of
+expm(A h), and the first step that leaves the cell is searched there.
 Inside that step the crossing instant is located on the Taylor series of x(tau) (bisection and
 Newton on a polynomial), the mode switched, and the step finished in the new mode, so the
 samples stay on the uniform grid.
@@ -47,6 +47,7 @@ from hbtool.solvers.piecewise.kernel import (
     STIFF,
     TAYLOR_ORDER,
     accelerations,
+    mode_code,
     period_kernel,
 )
 from hbtool.solvers.piecewise.laws import PiecewiseLinearLaw, piecewise_linear_law
@@ -59,6 +60,8 @@ MAX_CROSSINGS_PER_STEP = 16
 #: A flow's first tables: modes built at its omega, and sub-step powers (doubled when full; the
 #: A-coast orbit at 2000 r/min meets 115 modes in a period).
 INITIAL_SLOTS, INITIAL_POOL = 128, 256
+#: Released tables with more slots than this are not kept for the next flow (memory).
+MAX_SPARE_SLOTS = 512
 
 
 class PropagationError(RuntimeError):
@@ -105,7 +108,7 @@ class PiecewiseLinearFlow:
     steps : int
         Uniform steps per period (the sample grid; a contact shorter than one step is missed).
     chunk : int
-        Steps checked in one batched product.
+        Most steps looked ahead from one state with the precomputed powers of the step's propagator.
     laws : sequence of PiecewiseLinearLaw, optional
         The elements' laws (converted from ``system.elements`` when not given).
 
@@ -165,6 +168,11 @@ class PiecewiseLinearFlow:
         weakref.finalize(self, self._table.release, self._holder)
         self._forcing: NDArray | None = None
 
+    def __reduce__(self):
+        # a flow pickles as its description: the unpickled one builds its own table (the
+        # compiled lookup in the table does not pickle)
+        return (PiecewiseLinearFlow, (self.system, self.omega, self.steps, self.chunk, self.laws))
+
     def at(self, omega: float) -> PiecewiseLinearFlow:
         """The flow of the same system and laws at another ``omega``. It shares this flow's table
         of the modes' omega-independent parts: a sweep meets the same modes at every speed."""
@@ -210,7 +218,7 @@ class PiecewiseLinearFlow:
         if time.perf_counter() > deadline:
             raise PropagationError("time budget exceeded")
         table = self._table
-        mode = table.id_of(self.mode_of(y0))
+        mode = self._mode_id(y0)
         tables = self._tables_for(len(table.modes))
         x, phi, k, crossings = self._augmented(y0), np.eye(n2), 0, 0
         samples = np.empty((self.steps + 1 if record else 1, n2))
@@ -228,9 +236,12 @@ class PiecewiseLinearFlow:
                 raise PropagationError(f"more than {MAX_CROSSINGS_PER_STEP} crossings inside one step (chattering "
                                        "on a cell border)")  # fmt: skip
             if status == STIFF:
-                raise ModelError(self._stiff_message(self.mode_of(probe)))
+                raise ModelError(self._stiff_message(self._mode_id(probe)))
             if status == MISS:  # met for the first time at any speed: into the table, and the step again
-                table.id_of(self.mode_of(probe))
+                known = len(table.modes)
+                self._mode_id(probe)
+                if len(table.modes) == known:  # the same code is known: the kernel would miss it again
+                    raise PropagationError("the kernel missed a mode the table holds")
                 tables = self._tables_for(len(table.modes))
             elif status == FULL:
                 tables = self._tables_for(len(table.modes), grow=True)
@@ -244,8 +255,18 @@ class PiecewiseLinearFlow:
         acc = accelerations(samples, runs[:nruns], tables, self._forcing_samples(), self.n)
         return PeriodResult(x[:n2].copy(), phi, int(crossings), built, samples, acc)
 
-    def _stiff_message(self, mode: tuple) -> str:
-        radius = max(self._table.radius[self._table.id_of(mode)], self._grid[10]) * self.h
+    def _mode_id(self, y: NDArray) -> int:
+        """The table id of the mode holding y = [q, qdot], by the kernel's own cell lookup (so
+        Python and the kernel never place a state within rounding of a border differently)."""
+        if not np.all(np.isfinite(y)):
+            raise PropagationError("the state became non-finite")
+        table = self._table
+        return table.id_of(table.decode(mode_code(np.ascontiguousarray(y, float), self.n, *table.laws_arrays)))
+
+    def _stiff_message(self, mode: int) -> str:
+        radius = max(self._table.radius[mode], self._grid[10]) * self.h
+        if not math.isfinite(radius):
+            return f"a mode's spectral radius is {radius}: the stiffness or damping of a cell is not finite"
         need = math.ceil(self.steps * math.ceil(radius / MAX_STEP_RADIUS) / MAX_SUBSTEPS)
         return (f"{self.steps} steps per period are too few for the stiffest mode (|lambda| h = {radius:.3g}): use "
                 f"steps >= {need}")  # fmt: skip
@@ -259,12 +280,17 @@ class PiecewiseLinearFlow:
             tables = self._table.spare(self.dim, self.chunk)
         if tables is None:
             tables = _allocate_tables(INITIAL_SLOTS, INITIAL_POOL, modes, self._table.rows, self.dim, self.chunk)
-        if grow:
-            tables = _allocate_tables(2 * tables[1].shape[0], 2 * tables[8].shape[0] + MAX_SUBSTEPS, modes,
+        slots, pool = tables[1].shape[0], tables[8].shape[0]
+        if grow:  # the dimension that is full: slots, or the sub-step pool
+            full = tables[13][0] >= slots
+            tables = _allocate_tables(2 * slots if full else slots, pool if full else 2 * pool + MAX_SUBSTEPS, modes,
                                       self._table.rows, self.dim, self.chunk, tables)  # fmt: skip
-        elif tables[0].size < modes or tables[2].shape[1] < self._table.rows:
-            tables = _allocate_tables(tables[1].shape[0], tables[8].shape[0], modes, self._table.rows, self.dim,
-                                      self.chunk, tables)  # fmt: skip
+        elif tables[2].shape[1] < self._table.rows:
+            tables = _allocate_tables(slots, pool, modes, self._table.rows, self.dim, self.chunk, tables)
+        elif tables[0].size < modes:  # only the slot index: the rest stays
+            slot = np.full(max(2 * modes, 64), -1, np.int64)
+            slot[: tables[0].size] = tables[0]
+            tables = (slot, *tables[1:])
         self._holder[0] = tables
         return tables
 
@@ -360,8 +386,9 @@ class _ModeTable:
 
     def release(self, holder: list) -> None:
         """Keep a flow's tables (``holder[0]``) for the next flow (as many as the corrector
-        keeps flows of its last parameters, which it releases at once)."""
-        if holder[0] is not None and len(self._spare) < 10:
+        keeps flows of its last parameters, which it releases at once; not the largest)."""
+        tables = holder[0]
+        if tables is not None and len(self._spare) < 10 and tables[1].shape[0] <= MAX_SPARE_SLOTS:
             self._spare.append(holder[0])
         holder[0] = None
 
@@ -381,6 +408,14 @@ class _ModeTable:
         for (i, j), rates, radix in zip(mode, self._rates, self._radix):
             c = c * radix + i * rates + j
         return c
+
+    def decode(self, code: int) -> tuple:
+        """The mode (cells (i, j) per law) of an integer code: :meth:`code` inverted."""
+        cells = []
+        for rates, radix in zip(reversed(self._rates), reversed(self._radix)):
+            code, cell = divmod(int(code), radix)
+            cells.append(divmod(cell, rates))
+        return tuple(reversed(cells))
 
     def id_of(self, mode: tuple) -> int:
         """The id of ``mode``, its entry built when new."""

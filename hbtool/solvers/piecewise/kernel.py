@@ -20,10 +20,9 @@ Every function here works on arrays only. Two sets of tables:
   meets far more modes than one speed does); when they are full the kernel returns
   :data:`FULL` and Python grows them.
 
-Why compiled: on the double-sided coast orbits a period crosses cell borders 50-130 times,
-and in Python each crossing cost about 200 us of interpreter work around a few small matrix
-products; a flow at a new speed builds every mode it meets again (about 25 per period on
-A-coast), about 360 us each in Python (docs/sweeps.md, "The exact solver").
+Why compiled: the double-sided coast orbits cross cell borders many times in a period, and a
+flow at a new speed meets every mode again; in Python each crossing and each mode built cost
+interpreter work around a few small matrix products (docs/sweeps.md, "The exact solver").
 """
 
 from __future__ import annotations
@@ -189,9 +188,9 @@ def _build(mode, tables, table, grid):
     h, n, chunk, template, mean, scale1, rotation = grid[1], grid[2], grid[3], grid[7], grid[8], grid[9], grid[10]
     # the harmonics' rotation counts too: on a coarse grid k omega h is not small
     radius = max(radius_all[mode], rotation) * h
-    q = max(1, int(np.ceil(radius / MAX_STEP_RADIUS)))
-    if q > MAX_SUBSTEPS:
+    if not radius <= MAX_SUBSTEPS * MAX_STEP_RADIUS:  # before the int: a huge or NaN radius is no count
         return STIFF
+    q = max(1, int(np.ceil(radius / MAX_STEP_RADIUS)))
     if used[0] >= a_all.shape[0] or used[1] + q > pool.shape[0]:
         return FULL
     i, off = used[0], used[1]
