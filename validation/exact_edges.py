@@ -272,7 +272,7 @@ def _exact_text(x: dict) -> str:
     o = x["exact"]
     if o is None:
         return "no orbit"
-    flag = f"|mu| {o['mu']:.3f}" if o["stable"] else f"**unstable**, |mu| {o['mu']:.3f}"
+    flag = f"max abs(mu) {o['mu']:.3f}" if o["stable"] else f"**unstable**, max abs(mu) {o['mu']:.3f}"
     return f"{o['impact']} ({o['graze']:+.1e}, {flag})"
 
 
