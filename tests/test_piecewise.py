@@ -370,6 +370,27 @@ def test_bad_input_gives_clear_errors():
     assert point is None and "no convergence" in msg
 
 
+def test_a_sliding_mode_is_reported_as_chattering_and_the_time_budget_is_kept():
+    """A relay force pushing the mass onto its border from both sides: near the border the
+    crossings come faster than the grid (more than MAX_CROSSINGS_PER_STEP in one step), which
+    the compiled loop reports instead of looping; away from it the same flow propagates. A
+    deadline already passed stops a period, and shooting says so."""
+    import time
+
+    coef = np.array([[(0.0, 0.0, -1.0)], [(0.0, 0.0, 1.0)]])
+    relay = PiecewiseLinearElement(np.array([1.0]), PiecewiseLinearLaw((0.0,), (), coef), name="relay")
+    system = MechanicalSystem(mass=[[1.0]], damping=[[0.1]], stiffness=[[0.0]], elements=(relay,),
+                              excitation=HarmonicExcitation([0.0], [[0.1]], [[0.0]]))  # fmt: skip
+    flow = PiecewiseLinearFlow(system, 1.0, steps=64)
+    assert flow.period(np.array([1e-3, 0.0])).crossings > 20
+    with pytest.raises(PropagationError, match="chattering"):
+        flow.period(np.array([1e-7, 0.0]))
+    with pytest.raises(PropagationError, match="time budget"):
+        flow.period(np.array([1e-3, 0.0]), deadline=time.perf_counter() - 1.0)
+    point, msg = shoot(flow, np.array([1e-3, 0.0]), deadline=time.perf_counter() - 1.0)
+    assert point is None and "time budget" in msg
+
+
 def test_flows_sharing_a_mode_table_propagate_as_fresh_flows():
     system = _mixed_system()
     base, y = _impacting_state(system, 1.3)
