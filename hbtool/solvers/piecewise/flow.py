@@ -60,8 +60,10 @@ MAX_CROSSINGS_PER_STEP = 16
 #: A flow's first tables: modes built at its omega, and sub-step powers (doubled when full; the
 #: A-coast orbit at 2000 r/min meets 115 modes in a period).
 INITIAL_SLOTS, INITIAL_POOL = 128, 256
-#: Released tables with more slots than this are not kept for the next flow (memory).
-MAX_SPARE_SLOTS = 512
+#: Released tables kept for the next flows, and the most slots of one kept (memory: measured on
+#: the A-coast sweep, 10 spares and a corrector keeping the flows of 9 speeds peaked at 1.12 GB
+#: resident, 4 and 4 at 0.83 GB, in the same time).
+MAX_SPARE, MAX_SPARE_SLOTS = 4, 512
 
 
 class PropagationError(RuntimeError):
@@ -388,7 +390,7 @@ class _ModeTable:
         """Keep a flow's tables (``holder[0]``) for the next flow (as many as the corrector
         keeps flows of its last parameters, which it releases at once; not the largest)."""
         tables = holder[0]
-        if tables is not None and len(self._spare) < 10 and tables[1].shape[0] <= MAX_SPARE_SLOTS:
+        if tables is not None and len(self._spare) < MAX_SPARE and tables[1].shape[0] <= MAX_SPARE_SLOTS:
             self._spare.append(holder[0])
         holder[0] = None
 

@@ -239,7 +239,7 @@ class _Corrector:
     def period(self, p: float, y: NDArray, record: bool = False):
         self.count += 1
         if p not in self._flows:
-            if len(self._flows) > 8:  # the corrector's parameters: keep the cache small
+            if len(self._flows) > 3:  # the corrector's last parameters (each flow holds its mode tables)
                 self._flows.clear()
             self._flows[p] = self.flow_at(p)
         return self._flows[p].periods(y, self.multiple, record=record, deadline=self.deadline)
