@@ -181,10 +181,11 @@ class PiecewiseLinearFlow:
         return PiecewiseLinearFlow(self.system, omega, self.steps, self.chunk, self.laws, _table=self._table)
 
     def mode_of(self, y: NDArray) -> tuple:
-        """The mode (cell of every law) holding the state y = [q, qdot]."""
-        z = self.directions @ y[: self.n]
-        zd = self.directions @ y[self.n : 2 * self.n]
-        return tuple(law.cell(a, b) for law, a, b in zip(self.laws, z, zd))
+        """The mode (cell of every law) holding the state y = [q, qdot], by the kernel's own
+        cell lookup (so Python and the kernel never place a state within rounding of a border
+        differently)."""
+        table = self._table
+        return table.decode(mode_code(np.ascontiguousarray(y, float), self.n, *table.laws_arrays))
 
     def _augmented(self, y: NDArray) -> NDArray:
         x = np.zeros(self.dim)
@@ -258,12 +259,10 @@ class PiecewiseLinearFlow:
         return PeriodResult(x[:n2].copy(), phi, int(crossings), built, samples, acc)
 
     def _mode_id(self, y: NDArray) -> int:
-        """The table id of the mode holding y = [q, qdot], by the kernel's own cell lookup (so
-        Python and the kernel never place a state within rounding of a border differently)."""
+        """The table id of :meth:`mode_of` (the mode added to the table when new)."""
         if not np.all(np.isfinite(y)):
             raise PropagationError("the state became non-finite")
-        table = self._table
-        return table.id_of(table.decode(mode_code(np.ascontiguousarray(y, float), self.n, *table.laws_arrays)))
+        return self._table.id_of(self.mode_of(y))
 
     def _stiff_message(self, mode: int) -> str:
         radius = max(self._table.radius[mode], self._grid[10]) * self.h
